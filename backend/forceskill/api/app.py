@@ -1,0 +1,77 @@
+"""The FastAPI application factory: REST API under /api/v1, OpenAPI at /docs, the pages at /."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, FastAPI, Request
+from starlette.middleware.base import BaseHTTPMiddleware, RequestResponseEndpoint
+from starlette.responses import Response
+
+from forceskill import __version__
+from forceskill.api.errors import error_response, install_error_handlers
+from forceskill.api.ratelimit import FailureLimiter
+from forceskill.api.routers import (
+    auth,
+    cohorts,
+    exchange,
+    experts,
+    health,
+    instruments,
+    subjects,
+    tokens,
+    trials,
+    users,
+)
+from forceskill.api.static import mount_frontend
+from forceskill.settings import Settings
+from forceskill.storage.engine import make_engine, make_session_factory
+
+API_PREFIX = "/api/v1"
+
+
+class BodySizeLimit(BaseHTTPMiddleware):
+    """Refuse bodies over the configured size with 413 before any route reads them."""
+
+    def __init__(self, app: object, max_bytes: int) -> None:
+        super().__init__(app)  # type: ignore[arg-type]
+        self.max_bytes = max_bytes
+
+    async def dispatch(self, request: Request, call_next: RequestResponseEndpoint) -> Response:
+        length = request.headers.get("content-length")
+        if length is not None and length.isdigit() and int(length) > self.max_bytes:
+            return error_response(
+                413,
+                "payload_too_large",
+                f"the request body exceeds {self.max_bytes} bytes; split the upload",
+            )
+        return await call_next(request)
+
+
+def api_router() -> APIRouter:
+    router = APIRouter(prefix=API_PREFIX)
+    for module in (
+        health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
+    ):  # fmt: skip
+        router.include_router(module.router)
+    return router
+
+
+def create_app(settings: Settings) -> FastAPI:
+    """Build the app on `settings`; the database must already be migrated."""
+    app = FastAPI(
+        title="forceskill",
+        version=__version__,
+        description="Surgical cutting skill from scalpel force: trials, fits, features, reports.",
+        docs_url="/docs",
+        openapi_url="/openapi.json",
+    )
+    engine = make_engine(settings.database_url)
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.session_factory = make_session_factory(engine)
+    app.state.secret_key = settings.resolved_secret_key()
+    app.state.login_limiter = FailureLimiter(settings.login_attempts_per_minute)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    install_error_handlers(app)
+    app.include_router(api_router())
+    mount_frontend(app)
+    return app

@@ -1,0 +1,68 @@
+"""Password login to an HttpOnly, SameSite session cookie; logout; who am I."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Request, Response
+
+from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal, DbSession
+from forceskill.api.schemas.accounts import LoginRequest, MeRead, UserRead
+from forceskill.services import accounts
+from forceskill.services.errors import TooManyRequests
+
+router = APIRouter(prefix="/auth", tags=["auth"])
+
+
+def _me(principal_user, csrf: str | None) -> MeRead:  # type: ignore[no-untyped-def]
+    base = UserRead.model_validate(principal_user).model_dump()
+    subject = principal_user.subject
+    return MeRead(**base, subject_id=subject.id if subject else None, csrf_token=csrf)
+
+
+@router.post("/login", response_model=MeRead)
+def login(body: LoginRequest, request: Request, response: Response, session: DbSession) -> MeRead:
+    """Open a browser session. Failed attempts are limited per account and per address."""
+    settings = request.app.state.settings
+    limiter = request.app.state.login_limiter
+    client = request.client.host if request.client else "unknown"
+    keys = (f"email:{body.email.strip().lower()}", f"client:{client}")
+    if limiter.blocked(*keys):
+        raise TooManyRequests("too many failed logins; wait a minute and try again")
+    try:
+        opened = accounts.login(
+            session,
+            request.app.state.secret_key,
+            email=body.email,
+            password=body.password,
+            session_hours=settings.session_hours,
+        )
+    except accounts.NotAuthenticated:
+        limiter.fail(*keys)
+        raise
+    response.set_cookie(
+        SESSION_COOKIE,
+        opened.token,
+        httponly=True,
+        samesite="strict",
+        secure=settings.cookie_secure,
+        max_age=int(settings.session_hours * 3600),
+        path="/",
+    )
+    return _me(opened.user, opened.csrf_token)
+
+
+@router.post("/logout", status_code=204)
+def logout(request: Request, response: Response, session: DbSession) -> None:
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if cookie:
+        accounts.logout(session, request.app.state.secret_key, cookie)
+    response.delete_cookie(SESSION_COOKIE, path="/")
+
+
+@router.get("/me", response_model=MeRead)
+def me(request: Request, principal: CurrentPrincipal, session: DbSession) -> MeRead:
+    """The caller, with the CSRF token the page must send on state-changing requests."""
+    csrf = None
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if principal.via == "session" and cookie:
+        _, csrf = accounts.resolve_session(session, request.app.state.secret_key, cookie)
+    return _me(principal.user, csrf)

@@ -1,0 +1,52 @@
+"""Cohorts, and the export of a whole cohort as JSON or CSV."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from fastapi import APIRouter
+from fastapi.responses import PlainTextResponse
+
+from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.schemas.catalog import CohortCreate, CohortRead
+from forceskill.api.schemas.trials import ExportDocument
+from forceskill.services import cohorts, exchange, trials
+
+router = APIRouter(prefix="/cohorts", tags=["cohorts"])
+
+
+@router.get("", response_model=list[CohortRead])
+def list_cohorts(principal: CurrentPrincipal, session: DbSession) -> list[CohortRead]:
+    return [CohortRead.model_validate(c) for c in cohorts.visible_cohorts(session, principal)]
+
+
+@router.post("", response_model=CohortRead, status_code=201)
+def create_cohort(
+    body: CohortCreate, principal: CurrentPrincipal, session: DbSession
+) -> CohortRead:
+    cohort = cohorts.create_cohort(session, principal, **body.model_dump())
+    return CohortRead.model_validate(cohort)
+
+
+@router.get("/{cohort_id}", response_model=CohortRead)
+def read_cohort(cohort_id: int, principal: CurrentPrincipal, session: DbSession) -> CohortRead:
+    return CohortRead.model_validate(cohorts.get_cohort(session, principal, cohort_id))
+
+
+@router.get(
+    "/{cohort_id}/export",
+    response_model=ExportDocument,
+    responses={200: {"content": {"text/csv": {}}}},
+)
+def export_cohort(
+    cohort_id: int,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    format: Literal["json", "csv"] = "json",
+) -> object:
+    """Every trial of the cohort you may see: JSON that imports back unchanged, or CSV."""
+    cohort = cohorts.get_cohort(session, principal, cohort_id)
+    rows = trials.list_trials(session, principal, cohort_id=cohort.id, page_size=10**6).items
+    if format == "csv":
+        return PlainTextResponse(exchange.export_csv(rows), media_type="text/csv")
+    return exchange.export_document(cohort, rows)

@@ -1,0 +1,166 @@
+"""Trials: list with filters, read, create, update, upload incisions (JSON or CSV), export."""
+
+from __future__ import annotations
+
+import json
+from datetime import date
+from typing import Literal
+
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import PlainTextResponse
+from pydantic import ValidationError
+
+from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.schemas.common import Page
+from forceskill.api.schemas.trials import (
+    ExportDocument,
+    IncisionRead,
+    ProfilesUpload,
+    TrialCreate,
+    TrialRead,
+    TrialUpdate,
+    trial_read,
+)
+from forceskill.services import exchange, profiles, trials
+from forceskill.services.errors import InvalidInput, PayloadTooLarge
+from forceskill.storage.models import TrialStatus
+
+router = APIRouter(prefix="/trials", tags=["trials"])
+
+UPLOAD_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "application/json": {"schema": ProfilesUpload.model_json_schema()},
+            "text/csv": {"schema": {"type": "string", "description": "incision,sample,force"}},
+        },
+    }
+}
+
+
+@router.get("", response_model=Page[TrialRead])
+def list_trials(
+    principal: CurrentPrincipal,
+    session: DbSession,
+    subject_id: int | None = None,
+    cohort_id: int | None = None,
+    status: TrialStatus | None = None,
+    date_from: date | None = None,
+    date_to: date | None = None,
+    page: int = Query(1, ge=1, le=10**6),
+    page_size: int = Query(50, ge=1, le=500),
+) -> Page[TrialRead]:
+    result = trials.list_trials(
+        session,
+        principal,
+        subject_id=subject_id,
+        cohort_id=cohort_id,
+        status=status,
+        date_from=date_from,
+        date_to=date_to,
+        page=page,
+        page_size=page_size,
+    )
+    return Page[TrialRead](
+        items=[trial_read(t) for t in result.items],
+        total=result.total,
+        page=result.page,
+        page_size=result.page_size,
+    )
+
+
+@router.post("", response_model=TrialRead, status_code=201)
+def create_trial(
+    body: TrialCreate, request: Request, principal: CurrentPrincipal, session: DbSession
+) -> TrialRead:
+    settings = request.app.state.settings
+    fields = body.model_dump()
+    fields["sample_rate_hz"] = fields["sample_rate_hz"] or settings.sample_rate_hz
+    trial = trials.create_trial(
+        session, principal, reference_force_n=settings.reference_force_n, **fields
+    )
+    return trial_read(trial)
+
+
+@router.get("/{trial_id}", response_model=TrialRead)
+def read_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialRead:
+    return trial_read(trials.get_trial(session, principal, trial_id))
+
+
+@router.patch("/{trial_id}", response_model=TrialRead)
+def update_trial(
+    trial_id: int, body: TrialUpdate, principal: CurrentPrincipal, session: DbSession
+) -> TrialRead:
+    changes = body.model_dump(exclude_unset=True)
+    return trial_read(trials.update_trial(session, principal, trial_id, changes=changes))
+
+
+@router.get("/{trial_id}/incisions", response_model=list[IncisionRead])
+def list_incisions(
+    trial_id: int, principal: CurrentPrincipal, session: DbSession
+) -> list[IncisionRead]:
+    trial = trials.get_trial(session, principal, trial_id)
+    return [IncisionRead.model_validate(i) for i in trial.incisions]
+
+
+async def _read_upload(
+    request: Request, unit: str, rate: float | None
+) -> tuple[profiles.UploadedProfiles, float | None]:
+    """The upload's profiles and sample rate, from a CSV or a ProfilesUpload JSON body."""
+    body = await request.body()
+    limit = request.app.state.settings.max_upload_bytes
+    if len(body) > limit:
+        raise PayloadTooLarge(f"the upload exceeds {limit} bytes; split it")
+    media = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if media == "text/csv":
+        try:
+            text = body.decode("utf-8")
+        except UnicodeDecodeError:
+            raise InvalidInput("the CSV is not UTF-8 text") from None
+        return profiles.parse_profiles_csv(text, unit), rate
+    if media != "application/json":
+        raise InvalidInput("send the profiles as application/json or text/csv")
+    try:
+        upload = ProfilesUpload.model_validate(json.loads(body))
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(f"malformed JSON: {exc.msg} at line {exc.lineno}") from None
+    except ValidationError as exc:
+        raise InvalidInput(
+            "the JSON does not match the upload schema",
+            details=[{"location": list(e["loc"]), "message": e["msg"]} for e in exc.errors()],
+        ) from None
+    return profiles.validate_profiles(upload.profiles, upload.unit), upload.sample_rate_hz or rate
+
+
+@router.put("/{trial_id}/incisions", response_model=TrialRead, openapi_extra=UPLOAD_BODY)
+async def upload_incisions(
+    trial_id: int,
+    request: Request,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    unit: Literal["newton", "normalised"] = "newton",
+    sample_rate_hz: float | None = Query(None, gt=0, le=100_000),
+) -> TrialRead:
+    """Replace the trial's incisions with an upload: JSON (ProfilesUpload) or CSV with the
+    columns incision, sample, force (`unit` and `sample_rate_hz` as query parameters)."""
+    upload, rate = await _read_upload(request, unit, sample_rate_hz)
+    trial = trials.replace_incisions(session, principal, trial_id, upload, sample_rate_hz=rate)
+    return trial_read(trial)
+
+
+@router.get(
+    "/{trial_id}/export",
+    response_model=ExportDocument,
+    responses={200: {"content": {"text/csv": {}}}},
+)
+def export_trial(
+    trial_id: int,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    format: Literal["json", "csv"] = "json",
+) -> object:
+    """One trial as JSON (imports back unchanged through POST /import) or as CSV."""
+    trial = trials.get_trial(session, principal, trial_id)
+    if format == "csv":
+        return PlainTextResponse(exchange.export_csv([trial]), media_type="text/csv")
+    return exchange.export_document(trial.subject.cohort, [trial])

@@ -1,0 +1,38 @@
+"""User administration (admins only)."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter
+
+from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.schemas.accounts import UserCreate, UserRead, UserUpdate
+from forceskill.services import accounts
+from forceskill.storage.models import UserRole
+
+router = APIRouter(prefix="/users", tags=["users"])
+
+
+@router.get("", response_model=list[UserRead])
+def list_users(principal: CurrentPrincipal, session: DbSession) -> list[UserRead]:
+    principal.require_role(UserRole.ADMIN)
+    return [UserRead.model_validate(u) for u in accounts.list_users(session)]
+
+
+@router.post("", response_model=UserRead, status_code=201)
+def create_user(body: UserCreate, principal: CurrentPrincipal, session: DbSession) -> UserRead:
+    principal.require_role(UserRole.ADMIN)
+    principal.require_scope("admin")
+    user = accounts.create_user(session, principal.user, **body.model_dump())
+    return UserRead.model_validate(user)
+
+
+@router.patch("/{user_id}", response_model=UserRead)
+def update_user(
+    user_id: int, body: UserUpdate, principal: CurrentPrincipal, session: DbSession
+) -> UserRead:
+    principal.require_role(UserRole.ADMIN)
+    principal.require_scope("admin")
+    user = accounts.update_user(
+        session, principal.user, user_id, **body.model_dump(exclude_unset=True)
+    )
+    return UserRead.model_validate(user)

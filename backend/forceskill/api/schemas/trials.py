@@ -1,0 +1,147 @@
+"""Schemas of trials, incisions and the export document."""
+
+from __future__ import annotations
+
+from datetime import date, datetime
+from typing import Literal
+
+from pydantic import BaseModel, Field
+
+from forceskill.api.schemas.common import ORMModel, StrictInput
+from forceskill.storage.models import Side, SubjectRole, Trial, TrialStatus
+
+
+class TrialCreate(StrictInput):
+    subject_id: int
+    attempt: int | None = Field(default=None, ge=1, le=10_000)
+    label: str | None = Field(default=None, min_length=1, max_length=64)
+    performed_on: date | None = None
+    instrument_id: int | None = None
+    sample_rate_hz: float | None = Field(default=None, gt=0, le=100_000, allow_inf_nan=False)
+    notes: str = Field(default="", max_length=10000)
+
+
+class TrialUpdate(StrictInput):
+    performed_on: date | None = None
+    instrument_id: int | None = None
+    notes: str | None = Field(default=None, max_length=10000)
+
+
+class TrialRead(ORMModel):
+    id: int
+    label: str
+    subject_id: int
+    subject_code: str
+    attempt: int
+    performed_on: date | None
+    instrument_id: int | None
+    calibration_id: int | None
+    status: TrialStatus
+    sample_rate_hz: float
+    reference_force_n: float
+    calibrated: bool
+    notes: str
+    incision_count: int
+    created_at: datetime
+
+
+class IncisionRead(ORMModel):
+    id: int
+    trial_id: int
+    index: int
+    excision_number: int
+    side: Side
+    sample_rate_hz: float
+    force_n: list[float] | None
+    force_normalised: list[float]
+
+
+class ProfilesUpload(StrictInput):
+    """A trial's incision profiles, one list of force samples per incision, in upload order."""
+
+    unit: Literal["newton", "normalised"] = "newton"
+    sample_rate_hz: float | None = Field(default=None, gt=0, le=100_000, allow_inf_nan=False)
+    profiles: list[list[float]] = Field(min_length=1, max_length=64)
+
+
+class ExportCohort(BaseModel):
+    name: str = Field(min_length=1, max_length=120)
+    description: str = ""
+    is_reference: bool = False
+
+
+class ExportSubject(BaseModel):
+    code: str = Field(min_length=1, max_length=64)
+    role: SubjectRole
+
+
+class ExportExpert(BaseModel):
+    code: str = Field(min_length=1, max_length=32)
+    name: str = Field(min_length=1, max_length=120)
+
+
+class ExportIncision(BaseModel):
+    index: int = Field(ge=1)
+    excision_number: int = Field(ge=1)
+    side: Side
+    sample_rate_hz: float = Field(gt=0, allow_inf_nan=False)
+    force_n: list[float] | None = None
+    force_normalised: list[float] = Field(min_length=2)
+
+
+class ExportRating(BaseModel):
+    expert: str
+    score: float | None = Field(default=None, allow_inf_nan=False)
+    scale_min: float = 0.0
+    scale_max: float = 3.0
+    raw_score: float | None = None
+    raw_scale_max: float | None = None
+    comment: str = ""
+
+
+class ExportTrial(BaseModel):
+    label: str = Field(min_length=1, max_length=64)
+    subject: str
+    attempt: int = Field(ge=1)
+    performed_on: date | None = None
+    sample_rate_hz: float = Field(gt=0, allow_inf_nan=False)
+    reference_force_n: float = Field(gt=0, allow_inf_nan=False)
+    calibrated: bool = True
+    notes: str = ""
+    incisions: list[ExportIncision] = Field(default_factory=list, max_length=64)
+    ratings: list[ExportRating] = Field(default_factory=list)
+
+
+class ExportDocument(BaseModel):
+    """A JSON export of trials with their cohort, subjects, experts, forces and ratings."""
+
+    format: Literal["forceskill.export/1"]
+    cohort: ExportCohort
+    subjects: list[ExportSubject]
+    experts: list[ExportExpert]
+    trials: list[ExportTrial]
+
+
+class ImportResult(BaseModel):
+    trials: list[TrialRead]
+
+
+def trial_read(trial: Trial) -> TrialRead:
+    """The response view of a trial, with its subject code and incision count."""
+    return TrialRead(
+        id=trial.id,
+        label=trial.label,
+        subject_id=trial.subject_id,
+        subject_code=trial.subject.code,
+        attempt=trial.attempt,
+        performed_on=trial.performed_on,
+        instrument_id=trial.instrument_id,
+        calibration_id=trial.calibration_id,
+        status=trial.status,
+        sample_rate_hz=trial.sample_rate_hz,
+        reference_force_n=trial.reference_force_n,
+        calibrated=trial.calibrated,
+        notes=trial.notes,
+        incision_count=len(trial.incisions),
+        created_at=trial.created_at,
+    )

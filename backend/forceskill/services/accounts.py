@@ -1,0 +1,218 @@
+"""Users, password login with rate limiting, browser sessions and scoped API tokens."""
+
+from __future__ import annotations
+
+import secrets
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+
+from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
+
+from forceskill.services import audit
+from forceskill.services.access import ROLE_SCOPES, SCOPES, Principal
+from forceskill.services.errors import (
+    Conflict,
+    Forbidden,
+    InvalidInput,
+    NotAuthenticated,
+    NotFound,
+)
+from forceskill.services.security import (
+    hash_password,
+    new_token,
+    token_digest,
+    verify_password,
+)
+from forceskill.storage.base import utcnow
+from forceskill.storage.models import ApiToken, LoginSession, User, UserRole
+
+MIN_PASSWORD_LENGTH = 8
+
+
+def _aware(moment: datetime) -> datetime:
+    """SQLite returns naive datetimes; every stored time is UTC."""
+    return moment if moment.tzinfo else moment.replace(tzinfo=UTC)
+
+
+def create_user(
+    session: Session,
+    actor: User | None,
+    *,
+    email: str,
+    display_name: str,
+    role: UserRole,
+    password: str,
+) -> User:
+    if len(password) < MIN_PASSWORD_LENGTH:
+        raise InvalidInput(f"the password needs at least {MIN_PASSWORD_LENGTH} characters")
+    email = email.strip().lower()
+    if session.scalar(select(User.id).where(User.email == email)) is not None:
+        raise Conflict(f"a user with email {email} already exists")
+    user = User(
+        email=email, display_name=display_name, role=role, password_hash=hash_password(password)
+    )
+    session.add(user)
+    session.flush()
+    audit.record(session, actor, "create", "user", user.id, email=email, role=role.value)
+    return user
+
+
+def update_user(
+    session: Session,
+    actor: User,
+    user_id: int,
+    *,
+    display_name: str | None = None,
+    role: UserRole | None = None,
+    is_active: bool | None = None,
+    password: str | None = None,
+) -> User:
+    user = get_user(session, user_id)
+    if password is not None:
+        if len(password) < MIN_PASSWORD_LENGTH:
+            raise InvalidInput(f"the password needs at least {MIN_PASSWORD_LENGTH} characters")
+        user.password_hash = hash_password(password)
+    if display_name is not None:
+        user.display_name = display_name
+    if role is not None:
+        user.role = role
+    if is_active is not None:
+        user.is_active = is_active
+        if not is_active:
+            session.execute(delete(LoginSession).where(LoginSession.user_id == user.id))
+    session.flush()
+    audit.record(session, actor, "update", "user", user.id)
+    return user
+
+
+def get_user(session: Session, user_id: int) -> User:
+    user = session.get(User, user_id)
+    if user is None:
+        raise NotFound(f"no user with id {user_id}")
+    return user
+
+
+def list_users(session: Session) -> list[User]:
+    return list(session.scalars(select(User).order_by(User.id)))
+
+
+@dataclass(frozen=True)
+class NewSession:
+    """A login's cookie token (shown once) and the CSRF token the page must echo."""
+
+    token: str
+    csrf_token: str
+    user: User
+    expires_at: datetime
+
+
+def login(
+    session: Session,
+    secret_key: str,
+    *,
+    email: str,
+    password: str,
+    session_hours: float,
+) -> NewSession:
+    """Check a password and open a browser session (rate limiting is the caller's edge)."""
+    email = email.strip().lower()
+    user = session.scalar(select(User).where(User.email == email))
+    if user is None or not user.is_active or not verify_password(user.password_hash, password):
+        raise NotAuthenticated("wrong email or password")
+    token = new_token()
+    csrf = secrets.token_urlsafe(24)
+    expires = utcnow() + timedelta(hours=session_hours)
+    session.add(
+        LoginSession(
+            user_id=user.id,
+            token_hash=token_digest(secret_key, token),
+            csrf_token=csrf,
+            expires_at=expires,
+        )
+    )
+    session.flush()
+    audit.record(session, user, "login", "user", user.id)
+    return NewSession(token=token, csrf_token=csrf, user=user, expires_at=expires)
+
+
+def logout(session: Session, secret_key: str, token: str) -> None:
+    session.execute(
+        delete(LoginSession).where(LoginSession.token_hash == token_digest(secret_key, token))
+    )
+
+
+def resolve_session(session: Session, secret_key: str, token: str) -> tuple[Principal, str]:
+    """The principal and CSRF token behind a session cookie, or NotAuthenticated."""
+    row = session.scalar(
+        select(LoginSession).where(LoginSession.token_hash == token_digest(secret_key, token))
+    )
+    if row is None or _aware(row.expires_at) < utcnow() or not row.user.is_active:
+        raise NotAuthenticated("your session has ended; log in again")
+    return Principal(user=row.user, scopes=ROLE_SCOPES[row.user.role], via="session"), (
+        row.csrf_token
+    )
+
+
+@dataclass(frozen=True)
+class NewToken:
+    """A freshly created API token; `token` is shown this once and never again."""
+
+    token: str
+    row: ApiToken
+
+
+def create_token(
+    session: Session, secret_key: str, principal: Principal, *, name: str, scopes: list[str]
+) -> NewToken:
+    """A token for the caller, with no scope beyond their role and the credential in use."""
+    owner = principal.user
+    unknown = sorted(set(scopes) - set(SCOPES))
+    if unknown:
+        raise InvalidInput(f"unknown scopes {unknown}; choose from {list(SCOPES)}")
+    if not scopes:
+        raise InvalidInput("a token needs at least one scope")
+    beyond = sorted(set(scopes) - (ROLE_SCOPES[owner.role] & principal.scopes))
+    if beyond:
+        raise Forbidden(f"this account or credential cannot grant the scopes {beyond}")
+    token = new_token()
+    row = ApiToken(
+        user_id=owner.id,
+        name=name,
+        prefix=token[:10],
+        token_hash=token_digest(secret_key, token),
+        scopes=sorted(set(scopes)),
+    )
+    session.add(row)
+    session.flush()
+    audit.record(session, owner, "create", "api_token", row.id, scopes=row.scopes)
+    return NewToken(token=token, row=row)
+
+
+def list_tokens(session: Session, principal: Principal) -> list[ApiToken]:
+    stmt = select(ApiToken).order_by(ApiToken.id)
+    if principal.role is not UserRole.ADMIN:
+        stmt = stmt.where(ApiToken.user_id == principal.user.id)
+    return list(session.scalars(stmt))
+
+
+def revoke_token(session: Session, principal: Principal, token_id: int) -> ApiToken:
+    """Revoke at once: the next request with this token is refused."""
+    row = session.get(ApiToken, token_id)
+    if row is None or (principal.role is not UserRole.ADMIN and row.user_id != principal.user.id):
+        raise NotFound(f"no token with id {token_id}")
+    if row.revoked_at is None:
+        row.revoked_at = utcnow()
+        session.flush()
+        audit.record(session, principal.user, "revoke", "api_token", row.id)
+    return row
+
+
+def resolve_token(session: Session, secret_key: str, token: str) -> Principal:
+    row = session.scalar(
+        select(ApiToken).where(ApiToken.token_hash == token_digest(secret_key, token))
+    )
+    if row is None or row.revoked_at is not None or not row.user.is_active:
+        raise NotAuthenticated("this API token is unknown or revoked")
+    row.last_used_at = utcnow()
+    return Principal(user=row.user, scopes=frozenset(row.scopes), via="token")

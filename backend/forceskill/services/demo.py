@@ -1,0 +1,66 @@
+"""The demo site: reference cohort, an admin, an instructor and a trainee with their subject."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from forceskill.services.accounts import create_user
+from forceskill.services.cohorts import assign_instructor
+from forceskill.services.reference_cohort import import_reference
+from forceskill.services.security import new_password
+from forceskill.storage.models import Cohort, Subject, SubjectRole, User, UserRole
+
+DEMO_COHORT = "Demo cohort"
+DEMO_SUBJECT = "DEMO-01"
+DEMO_ACCOUNTS = (
+    ("admin@forceskill.local", "Demo admin", UserRole.ADMIN),
+    ("instructor@forceskill.local", "Demo instructor", UserRole.INSTRUCTOR),
+    ("trainee@forceskill.local", "Demo trainee", UserRole.TRAINEE),
+)
+
+
+@dataclass
+class DemoSetup:
+    """What the demo created: new accounts' passwords (shown once) and the import counts."""
+
+    new_passwords: dict[str, str] = field(default_factory=dict)
+    trials_added: int = 0
+
+
+def ensure_demo(session: Session, reference_force_n: float) -> DemoSetup:
+    """Create what is missing; existing accounts keep their passwords (never printed again)."""
+    setup = DemoSetup()
+    summary = import_reference(session, None, reference_force_n)
+    setup.trials_added = summary.trials_added
+    users: dict[UserRole, User] = {}
+    for email, name, role in DEMO_ACCOUNTS:
+        user = session.scalar(select(User).where(User.email == email))
+        if user is None:
+            password = new_password()
+            user = create_user(
+                session, None, email=email, display_name=name, role=role, password=password
+            )
+            setup.new_passwords[email] = password
+        users[role] = user
+    demo_cohort = session.scalar(select(Cohort).where(Cohort.name == DEMO_COHORT))
+    if demo_cohort is None:
+        demo_cohort = Cohort(name=DEMO_COHORT, description="Trainees of the demo site.")
+        session.add(demo_cohort)
+        session.flush()
+    reference = session.get_one(Cohort, summary.cohort_id)
+    for cohort in (reference, demo_cohort):
+        assign_instructor(session, None, cohort, users[UserRole.INSTRUCTOR])
+    if session.scalar(select(Subject).where(Subject.code == DEMO_SUBJECT)) is None:
+        session.add(
+            Subject(
+                code=DEMO_SUBJECT,
+                cohort_id=demo_cohort.id,
+                role=SubjectRole.STUDENT,
+                user_id=users[UserRole.TRAINEE].id,
+            )
+        )
+    session.flush()
+    return setup

@@ -1,0 +1,60 @@
+"""Runtime configuration from the environment (prefix FORCESKILL_), validated once at start."""
+
+from __future__ import annotations
+
+import secrets
+from functools import lru_cache
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+INSECURE_DEFAULT_KEY = "change-me"
+
+
+class Settings(BaseSettings):
+    """Every FORCESKILL_ variable; the README's configuration table lists the same names."""
+
+    model_config = SettingsConfigDict(env_prefix="FORCESKILL_", extra="ignore")
+
+    mode: Literal["local", "production"] = "local"
+    database_url: str = "sqlite:///./forceskill.db"
+    secret_key: str = ""
+    secret_key_file: Path = Path("forceskill-secret.key")
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=1, le=65535)
+    reference_force_n: float = Field(
+        default=10.0, gt=0, description="Fixed force (N) that new trials are normalised against."
+    )
+    sample_rate_hz: float = Field(default=30.0, gt=0, description="Default scalpel sample rate.")
+    max_upload_bytes: int = Field(default=5_000_000, gt=0)
+    login_attempts_per_minute: int = Field(default=10, gt=0)
+    session_hours: float = Field(default=12.0, gt=0)
+    cookie_secure: bool = False
+
+    @model_validator(mode="after")
+    def _require_secret_in_production(self) -> Settings:
+        if self.mode == "production" and self.secret_key in ("", INSECURE_DEFAULT_KEY):
+            raise ValueError(
+                "FORCESKILL_SECRET_KEY must be set to a long random value in production mode"
+            )
+        return self
+
+    def resolved_secret_key(self) -> str:
+        """The secret key; in local mode generated once and kept in `secret_key_file`."""
+        if self.secret_key:
+            return self.secret_key
+        path = self.secret_key_file
+        if path.exists():
+            return path.read_text(encoding="utf-8").strip()
+        key = secrets.token_urlsafe(48)
+        path.write_text(key, encoding="utf-8")
+        path.chmod(0o600)
+        return key
+
+
+@lru_cache
+def get_settings() -> Settings:
+    """Process-wide settings, read from the environment on first use."""
+    return Settings()

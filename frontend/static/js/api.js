@@ -1,0 +1,46 @@
+// The REST client of every page: session cookie, CSRF header, one error shape.
+
+let csrfToken = null;
+
+export class ApiError extends Error {
+  constructor(status, body) {
+    const error = (body && body.error) || {};
+    super(error.message || `request failed (${status})`);
+    this.status = status;
+    this.code = error.code;
+    this.details = error.details;
+  }
+}
+
+export async function api(path, { method = "GET", body, headers = {} } = {}) {
+  const init = { method, headers: { ...headers }, credentials: "same-origin" };
+  if (body !== undefined) {
+    init.headers["Content-Type"] = "application/json";
+    init.body = JSON.stringify(body);
+  }
+  if (method !== "GET" && csrfToken) init.headers["X-CSRF-Token"] = csrfToken;
+  const response = await fetch(`/api/v1${path}`, init);
+  if (response.status === 204) return null;
+  const data = await response.json().catch(() => null);
+  if (!response.ok) throw new ApiError(response.status, data);
+  return data;
+}
+
+export function setCsrf(token) {
+  csrfToken = token;
+}
+
+// The logged-in user, or a redirect to the login page.
+export async function requireUser() {
+  try {
+    const me = await api("/auth/me");
+    setCsrf(me.csrf_token);
+    return me;
+  } catch (error) {
+    if (error.status === 401) {
+      window.location.assign(`/login?next=${encodeURIComponent(location.pathname + location.search)}`);
+      return new Promise(() => {});
+    }
+    throw error;
+  }
+}

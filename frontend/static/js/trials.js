@@ -1,0 +1,65 @@
+// The trials list: what the user may see, filtered by cohort and date, page by page.
+import { api, requireUser } from "./api.js";
+import { escapeHtml, renderHeader } from "./shell.js";
+
+const PAGE_SIZE = 25;
+let page = 1;
+const status = document.getElementById("trials-status");
+const table = document.getElementById("trials-table");
+
+function query() {
+  const params = new URLSearchParams({ page, page_size: PAGE_SIZE });
+  const cohort = document.getElementById("filter-cohort").value;
+  const from = document.getElementById("filter-from").value;
+  const to = document.getElementById("filter-to").value;
+  if (cohort) params.set("cohort_id", cohort);
+  if (from) params.set("date_from", from);
+  if (to) params.set("date_to", to);
+  return params;
+}
+
+async function load() {
+  status.textContent = "Loading trials…";
+  status.hidden = false;
+  try {
+    const result = await api(`/trials?${query()}`);
+    const rows = result.items.map((t) => `
+      <tr data-trial="${t.id}">
+        <td>${escapeHtml(t.label)}</td>
+        <td>${escapeHtml(t.subject_code)}</td>
+        <td>${t.attempt}</td>
+        <td>${t.performed_on ?? "—"}</td>
+        <td>${t.incision_count}</td>
+        <td><span class="badge badge-${t.status}">${t.status}</span></td>
+        <td>${t.calibrated ? "newtons" : "normalised"}</td>
+      </tr>`);
+    table.querySelector("tbody").innerHTML = rows.join("");
+    table.hidden = result.items.length === 0;
+    if (result.total === 0) {
+      status.textContent = "No trials yet. Trials you record or are given access to appear here.";
+    } else {
+      status.hidden = true;
+    }
+    const pages = Math.max(1, Math.ceil(result.total / PAGE_SIZE));
+    document.getElementById("page-info").textContent = `Page ${page} of ${pages} · ${result.total} trials`;
+    document.getElementById("prev-page").disabled = page <= 1;
+    document.getElementById("next-page").disabled = page >= pages;
+  } catch (error) {
+    status.textContent = `Could not load trials: ${error.message}`;
+    status.classList.add("error");
+  }
+}
+
+async function main() {
+  const me = await requireUser();
+  renderHeader(me);
+  const cohorts = await api("/cohorts");
+  const select = document.getElementById("filter-cohort");
+  for (const c of cohorts) select.add(new Option(c.name, c.id));
+  document.getElementById("filters").addEventListener("change", () => { page = 1; load(); });
+  document.getElementById("prev-page").addEventListener("click", () => { page -= 1; load(); });
+  document.getElementById("next-page").addEventListener("click", () => { page += 1; load(); });
+  await load();
+}
+
+main();
