@@ -6,7 +6,7 @@ from datetime import datetime
 
 from pydantic import Field
 
-from forceskill.api.schemas.common import ORMModel, StrictInput
+from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
 from forceskill.storage.models import UserRole
 
 
@@ -36,7 +36,7 @@ class UserCreate(StrictInput):
     password: str = Field(min_length=8, max_length=1024)
 
 
-class UserUpdate(StrictInput):
+class UserUpdate(PartialUpdate):
     display_name: str | None = Field(default=None, min_length=1, max_length=120)
     role: UserRole | None = None
     is_active: bool | None = None

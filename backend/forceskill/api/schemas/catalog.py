@@ -6,7 +6,7 @@ from datetime import datetime
 
 from pydantic import Field
 
-from forceskill.api.schemas.common import ORMModel, StrictInput
+from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
 from forceskill.storage.models import SubjectRole
 
 CODE_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
@@ -32,7 +32,9 @@ class SubjectCreate(StrictInput):
     user_id: int | None = None
 
 
-class SubjectUpdate(StrictInput):
+class SubjectUpdate(PartialUpdate):
+    NULLABLE = frozenset({"user_id"})
+
     code: str | None = Field(default=None, min_length=1, max_length=64, pattern=CODE_PATTERN)
     cohort_id: int | None = None
     role: SubjectRole | None = None
@@ -53,7 +55,7 @@ class ExpertCreate(StrictInput):
     name: str = Field(min_length=1, max_length=120)
 
 
-class ExpertUpdate(StrictInput):
+class ExpertUpdate(PartialUpdate):
     name: str = Field(min_length=1, max_length=120)
 
 
@@ -74,7 +76,9 @@ class RatingCreate(StrictInput):
     comment: str = Field(default="", max_length=10000)
 
 
-class RatingUpdate(StrictInput):
+class RatingUpdate(PartialUpdate):
+    NULLABLE = frozenset({"score"})
+
     score: float | None = Field(default=None, allow_inf_nan=False)
     comment: str | None = Field(default=None, max_length=10000)
 
@@ -97,7 +101,7 @@ class InstrumentCreate(StrictInput):
     description: str = Field(default="", max_length=5000)
 
 
-class InstrumentUpdate(StrictInput):
+class InstrumentUpdate(PartialUpdate):
     name: str | None = Field(default=None, min_length=1, max_length=120)
     description: str | None = Field(default=None, max_length=5000)
 

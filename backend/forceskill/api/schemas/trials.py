@@ -7,7 +7,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
-from forceskill.api.schemas.common import ORMModel, StrictInput
+from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
 from forceskill.storage.models import Side, SubjectRole, Trial, TrialStatus
 
 
@@ -21,7 +21,9 @@ class TrialCreate(StrictInput):
     notes: str = Field(default="", max_length=10000)
 
 
-class TrialUpdate(StrictInput):
+class TrialUpdate(PartialUpdate):
+    NULLABLE = frozenset({"performed_on", "instrument_id"})
+
     performed_on: date | None = None
     instrument_id: int | None = None
     notes: str | None = Field(default=None, max_length=10000)

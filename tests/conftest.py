@@ -1,0 +1,162 @@
+"""Shared fixtures: a migrated database per backend (SQLite file, real PostgreSQL), a rolled-back
+transaction per test, the app bound to it, and logged-in clients per role."""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import Connection, Engine
+from sqlalchemy.orm import Session, sessionmaker
+
+from forceskill.api.app import create_app
+from forceskill.settings import Settings
+from forceskill.storage.engine import make_engine
+from forceskill.storage.migrate import upgrade
+
+from tests import factories
+
+POSTGRES_ADMIN_URL = os.environ.get(
+    "FORCESKILL_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
+)
+
+
+def _postgres_available() -> bool:
+    try:
+        import psycopg
+
+        with psycopg.connect(POSTGRES_ADMIN_URL.replace("+psycopg", ""), connect_timeout=3):
+            return True
+    except Exception:
+        return False
+
+
+def _create_postgres_database() -> str:
+    import psycopg
+
+    name = f"forceskill_test_{uuid.uuid4().hex[:10]}"
+    with psycopg.connect(POSTGRES_ADMIN_URL.replace("+psycopg", ""), autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    return POSTGRES_ADMIN_URL.rsplit("/", 1)[0] + f"/{name}"
+
+
+def _drop_postgres_database(url: str) -> None:
+    import psycopg
+
+    name = url.rsplit("/", 1)[1]
+    with psycopg.connect(POSTGRES_ADMIN_URL.replace("+psycopg", ""), autocommit=True) as conn:
+        conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+def new_database_url(kind: str, folder: Path) -> str:
+    """A fresh, empty database of `kind`; PostgreSQL is required in CI, else skipped if absent."""
+    if kind == "sqlite":
+        return f"sqlite:///{folder / f'test-{uuid.uuid4().hex[:8]}.db'}"
+    if not _postgres_available():
+        if os.environ.get("CI"):
+            pytest.fail("PostgreSQL on 127.0.0.1:5432 is required in CI")
+        pytest.skip("PostgreSQL on 127.0.0.1:5432 is not reachable")
+    return _create_postgres_database()
+
+
+@pytest.fixture(
+    scope="session", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
+)
+def database_url(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[str]:
+    url = new_database_url(request.param, tmp_path_factory.mktemp("db"))
+    upgrade(url)
+    yield url
+    if request.param == "postgres":
+        _drop_postgres_database(url)
+
+
+@pytest.fixture(scope="session")
+def engine(database_url: str) -> Iterator[Engine]:
+    engine = make_engine(database_url)
+    yield engine
+    engine.dispose()
+
+
+@pytest.fixture
+def connection(engine: Engine) -> Iterator[Connection]:
+    """An outer transaction rolled back after the test, whatever the test committed."""
+    with engine.connect() as connection:
+        outer = connection.begin()
+        yield connection
+        outer.rollback()
+
+
+@pytest.fixture
+def session_factory(connection: Connection) -> sessionmaker[Session]:
+    return sessionmaker(
+        bind=connection, join_transaction_mode="create_savepoint", expire_on_commit=False
+    )
+
+
+@pytest.fixture
+def session(session_factory: sessionmaker[Session]) -> Iterator[Session]:
+    with session_factory() as session:
+        yield session
+
+
+@pytest.fixture
+def settings(database_url: str, tmp_path: Path) -> Settings:
+    return Settings(
+        database_url=database_url,
+        secret_key="test-secret-key-" + "x" * 32,
+        max_upload_bytes=200_000,
+        login_attempts_per_minute=5,
+    )
+
+
+@pytest.fixture
+def app(settings: Settings, session_factory: sessionmaker[Session]):  # type: ignore[no-untyped-def]
+    app = create_app(settings)
+    app.state.engine.dispose()
+    app.state.session_factory = session_factory
+    return app
+
+
+@pytest.fixture
+def client(app) -> Iterator[TestClient]:  # type: ignore[no-untyped-def]
+    with TestClient(app, raise_server_exceptions=False) as client:
+        yield client
+
+
+@pytest.fixture
+def world(session: Session) -> factories.World:
+    """Two cohorts, an admin, an instructor of cohort 1, two trainees with subjects and trials."""
+    world = factories.build_world(session)
+    session.commit()
+    return world
+
+
+def login_client(app, email: str) -> TestClient:  # type: ignore[no-untyped-def]
+    client = TestClient(app, raise_server_exceptions=False)
+    response = client.post(
+        "/api/v1/auth/login", json={"email": email, "password": factories.PASSWORD}
+    )
+    assert response.status_code == 200, response.text
+    client.headers["X-CSRF-Token"] = response.json()["csrf_token"]
+    return client
+
+
+@pytest.fixture
+def as_admin(app, world):  # type: ignore[no-untyped-def]
+    return login_client(app, world.admin.email)
+
+
+@pytest.fixture
+def as_instructor(app, world):  # type: ignore[no-untyped-def]
+    return login_client(app, world.instructor.email)
+
+
+@pytest.fixture
+def as_trainee(app, world):  # type: ignore[no-untyped-def]
+    return login_client(app, world.trainee.email)
