@@ -17,7 +17,6 @@ from forceskill.api.app import create_app
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine
 from forceskill.storage.migrate import upgrade
-
 from tests import factories
 
 POSTGRES_ADMIN_URL = os.environ.get(
@@ -110,7 +109,7 @@ def settings(database_url: str, tmp_path: Path) -> Settings:
     return Settings(
         database_url=database_url,
         secret_key="test-secret-key-" + "x" * 32,
-        max_upload_bytes=200_000,
+        max_upload_bytes=2_000_000,
         login_attempts_per_minute=5,
     )
 

@@ -1,3 +1,4 @@
+# ruff: noqa: E501 - the case table reads best one case per line
 """Bad input gets the documented error body, a message a person can act on, and changes nothing."""
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ CASES = [
     ("nan in json", "put", "upload", {"content": b'{"profiles": [[1, NaN, 2]]}', "headers": {"Content-Type": "application/json"}}, 422),
     ("wrong types json", "put", "upload", {"json": {"profiles": "many"}}, 422),
     ("unknown field", "put", "upload", {"json": {"profiles": [[1, 2]], "colour": "red"}}, 422),
-    ("oversized upload", "put", "upload", {"content": b"incision,sample,force\n" + b"1,0,1.0\n" * 40_000, "headers": {"Content-Type": "text/csv"}}, 413),
+    ("oversized upload", "put", "upload", {"content": b"incision,sample,force\n" + b"1,0,1.0\n" * 300_000, "headers": {"Content-Type": "text/csv"}}, 413),
     ("unknown trial", "put", "/api/v1/trials/999999/incisions", {"json": {"profiles": [[1, 2]]}}, 404),
     ("unknown subject", "post", "/api/v1/trials", {"json": {"subject_id": 999999}}, 404),
     ("duplicate subject code", "post", "/api/v1/subjects", {"json": {"code": "S01", "cohort_id": "COHORT"}}, 409),
@@ -76,7 +77,7 @@ def _resolve(value, world, upload_url):  # type: ignore[no-untyped-def]
 )
 def test_bad_input_changes_nothing(
     name, method, url, kwargs, status, as_admin, world, session, upload_url
-):  # noqa: E501
+):
     before = snapshot(session)
     incisions_before = [i.force_normalised for i in world.trial.incisions]
     url = _resolve(url, world, upload_url)

@@ -32,15 +32,11 @@ export function setCsrf(token) {
 
 // The logged-in user, or a redirect to the login page.
 export async function requireUser() {
-  try {
-    const me = await api("/auth/me");
-    setCsrf(me.csrf_token);
-    return me;
-  } catch (error) {
-    if (error.status === 401) {
-      window.location.assign(`/login?next=${encodeURIComponent(location.pathname + location.search)}`);
-      return new Promise(() => {});
-    }
-    throw error;
+  const status = await api("/auth/status");
+  if (!status.authenticated) {
+    window.location.assign(`/login?next=${encodeURIComponent(location.pathname + location.search)}`);
+    return new Promise(() => {});
   }
+  setCsrf(status.user.csrf_token);
+  return status.user;
 }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response
+from pydantic import BaseModel
 
 from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal, DbSession
 from forceskill.api.schemas.accounts import LoginRequest, MeRead, UserRead
@@ -56,6 +57,24 @@ def logout(request: Request, response: Response, session: DbSession) -> None:
     if cookie:
         accounts.logout(session, request.app.state.secret_key, cookie)
     response.delete_cookie(SESSION_COOKIE, path="/")
+
+
+class SessionStatus(BaseModel):
+    authenticated: bool
+    user: MeRead | None = None
+
+
+@router.get("/status", response_model=SessionStatus)
+def status(request: Request, session: DbSession) -> SessionStatus:
+    """Whether the browser's cookie is a live session (200 either way, for page start-up)."""
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if not cookie:
+        return SessionStatus(authenticated=False)
+    try:
+        principal, csrf = accounts.resolve_session(session, request.app.state.secret_key, cookie)
+    except accounts.NotAuthenticated:
+        return SessionStatus(authenticated=False)
+    return SessionStatus(authenticated=True, user=_me(principal.user, csrf))
 
 
 @router.get("/me", response_model=MeRead)
