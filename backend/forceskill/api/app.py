@@ -10,6 +10,7 @@ from forceskill import __version__
 from forceskill.api.errors import error_response, install_error_handlers
 from forceskill.api.ratelimit import FailureLimiter
 from forceskill.api.routers import (
+    analysis,
     auth,
     cohorts,
     exchange,
@@ -50,6 +51,7 @@ def api_router() -> APIRouter:
     router = APIRouter(prefix=API_PREFIX)
     for module in (
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
+        analysis,
     ):  # fmt: skip
         router.include_router(module.router)
     return router

@@ -1,0 +1,370 @@
+"""Expert ratings: agreement between raters and score predictors with honest errors.
+
+Agreement is the intraclass correlation in the six Shrout-Fleiss forms with 95 % confidence
+intervals (the thesis reports ICC(2,1) of 0.45 for four experts on 15 trials, 5.5).
+
+Predictors map a trial's position (features, principal components or ``v_L, v_U``) to one
+expert's 0-3 score: the thesis' 1-nearest-neighbour regression (6.3.2), its linear
+interpolation over the parameter planes (Fig. 5.13) and two alternatives (k-NN with k = 3 and
+ridge regression). Each is evaluated by leave-one-out on the rated reference trials; the error
+is stored with the predictor and carried by every prediction. Alternatives are offered only
+where they beat 1-NN in leave-one-out MAE.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from scipy import stats
+from scipy.interpolate import LinearNDInterpolator
+from scipy.spatial import Delaunay, QhullError
+
+ICC_FORMS = ("ICC1", "ICC2", "ICC3", "ICC1k", "ICC2k", "ICC3k")
+SCORE_RANGE = (0.0, 3.0)
+
+
+class RatingsError(ValueError):
+    """Raised for a ratings table that cannot be analysed (missing values, too small)."""
+
+
+@dataclass(frozen=True)
+class IntraclassCorrelation:
+    """One Shrout-Fleiss ICC form with its F test and 95 % confidence interval."""
+
+    form: str
+    description: str
+    icc: float
+    f_statistic: float
+    df1: int
+    df2: int
+    p_value: float
+    ci_low: float
+    ci_high: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def intraclass_correlations(ratings: np.ndarray, alpha: float = 0.05) -> list[IntraclassCorrelation]:
+    """All six Shrout-Fleiss ICC forms of a complete targets x raters table.
+
+    Parameters
+    ----------
+    ratings : ndarray, shape (n_targets, k_raters)
+        No missing values (drop incompletely rated targets first).
+    alpha : float
+        1 - confidence level of the intervals.
+
+    Returns
+    -------
+    list of IntraclassCorrelation
+        In :data:`ICC_FORMS` order: one-way random (ICC1), two-way random (ICC2, absolute
+        agreement), two-way mixed (ICC3, consistency), single measures then average of k.
+    """
+    x = np.asarray(ratings, dtype=float)
+    if x.ndim != 2 or x.shape[0] < 2 or x.shape[1] < 2:
+        raise RatingsError("ratings must be a (n_targets >= 2, k_raters >= 2) table")
+    if not np.all(np.isfinite(x)):
+        raise RatingsError("ratings contain missing values; drop incompletely rated targets")
+    n, k = x.shape
+    grand = x.mean()
+    ss_targets = k * np.sum((x.mean(axis=1) - grand) ** 2)
+    ss_raters = n * np.sum((x.mean(axis=0) - grand) ** 2)
+    ss_total = np.sum((x - grand) ** 2)
+    ss_error = ss_total - ss_targets - ss_raters
+    df_targets, df_raters = n - 1, k - 1
+    df_error, df_within = df_targets * df_raters, n * (k - 1)
+    ms_targets = ss_targets / df_targets
+    ms_raters = ss_raters / df_raters
+    ms_error = ss_error / df_error
+    ms_within = (ss_total - ss_targets) / df_within
+    if ms_targets == 0 or ms_error == 0 or ms_within == 0:
+        raise RatingsError("ratings without variance between or within targets have no ICC")
+
+    icc1 = (ms_targets - ms_within) / (ms_targets + (k - 1) * ms_within)
+    icc2 = (ms_targets - ms_error) / (
+        ms_targets + (k - 1) * ms_error + k * (ms_raters - ms_error) / n
+    )
+    icc3 = (ms_targets - ms_error) / (ms_targets + (k - 1) * ms_error)
+    f1 = ms_targets / ms_within
+    f3 = ms_targets / ms_error
+    q = 1.0 - alpha / 2.0
+    f1_low = f1 / stats.f.ppf(q, df_targets, df_within)
+    f1_high = f1 * stats.f.ppf(q, df_within, df_targets)
+    f3_low = f3 / stats.f.ppf(q, df_targets, df_error)
+    f3_high = f3 * stats.f.ppf(q, df_error, df_targets)
+    # ICC(2,1) interval: Satterthwaite degrees of freedom (McGraw & Wong 1996).
+    fj = ms_raters / ms_error
+    common = n * (1 + (k - 1) * icc2) - k * icc2
+    v = (df_error * (k * icc2 * fj + common) ** 2) / (
+        df_targets * k**2 * icc2**2 * fj**2 + common**2
+    )
+    f2_high = stats.f.ppf(q, n - 1, v)
+    f2_low = stats.f.ppf(q, v, n - 1)
+    denominator = k * ms_raters + (k * n - k - n) * ms_error
+    icc2_low = n * (ms_targets - f2_high * ms_error) / (f2_high * denominator + n * ms_targets)
+    icc2_high = n * (f2_low * ms_targets - ms_error) / (denominator + n * f2_low * ms_targets)
+
+    def one(lo_f: float) -> float:
+        return (lo_f - 1.0) / (lo_f + (k - 1))
+
+    def average(single: float) -> float:
+        return single * k / (1.0 + single * (k - 1))
+
+    p1 = float(stats.f.sf(f1, df_targets, df_within))
+    p3 = float(stats.f.sf(f3, df_targets, df_error))
+    rows = [
+        ("ICC1", "one-way random, single", icc1, f1, df_within, p1, one(f1_low), one(f1_high)),
+        ("ICC2", "two-way random, absolute agreement, single", icc2, f3, df_error, p3,
+         icc2_low, icc2_high),
+        ("ICC3", "two-way mixed, consistency, single", icc3, f3, df_error, p3,
+         one(f3_low), one(f3_high)),
+        ("ICC1k", "one-way random, average", (ms_targets - ms_within) / ms_targets, f1,
+         df_within, p1, 1 - 1 / f1_low, 1 - 1 / f1_high),
+        ("ICC2k", "two-way random, absolute agreement, average",
+         (ms_targets - ms_error) / (ms_targets + (ms_raters - ms_error) / n), f3, df_error, p3,
+         average(icc2_low), average(icc2_high)),
+        ("ICC3k", "two-way mixed, consistency, average", (ms_targets - ms_error) / ms_targets,
+         f3, df_error, p3, 1 - 1 / f3_low, 1 - 1 / f3_high),
+    ]  # fmt: skip
+    return [
+        IntraclassCorrelation(
+            form=form,
+            description=text,
+            icc=float(value),
+            f_statistic=float(f_value),
+            df1=int(df_targets),
+            df2=int(df2),
+            p_value=p_value,
+            ci_low=float(low),
+            ci_high=float(high),
+        )
+        for form, text, value, f_value, df2, p_value, low, high in rows
+    ]
+
+
+# --- score predictors -----------------------------------------------------------------------
+
+NEAREST = "nearest_neighbour"
+INTERPOLATION = "linear_interpolation"
+KNN = "k_nearest_neighbours"
+RIDGE = "ridge"
+KNN_K = 3
+RIDGE_ALPHA = 1.0
+THESIS_SPACE = ("amplitude", "consistency")  # the features evaluated in [2] (6.3.2)
+INTERPOLATION_PLANES = (("pc1", "pc2"), ("pc1", "pc3"), ("v_L", "v_U"))  # Fig. 5.13
+RIDGE_SPACE = ("abruptness", "energy", "confidence", "amplitude", "consistency")
+
+
+@dataclass(frozen=True)
+class ScorePrediction:
+    """A predicted score with the leave-one-out error of the predictor that made it."""
+
+    expert: str
+    method: str
+    space: tuple[str, ...]
+    value: float
+    loo_mae: float
+    loo_spearman: float | None
+    extrapolated: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["space"] = list(self.space)
+        return data
+
+
+def _fit_ridge(x: np.ndarray, y: np.ndarray, alpha: float) -> np.ndarray:
+    """Closed-form ridge on centred data; returns (intercept, *coefficients)."""
+    centre = x.mean(axis=0)
+    xc = x - centre
+    coef = np.linalg.solve(xc.T @ xc + alpha * np.eye(x.shape[1]), xc.T @ (y - y.mean()))
+    return np.concatenate([[y.mean() - centre @ coef], coef])
+
+
+def _nearest(x: np.ndarray, query: np.ndarray, k: int) -> np.ndarray:
+    distance = np.sqrt(((x - query) ** 2).sum(axis=1))
+    return np.argsort(distance, kind="stable")[:k]
+
+
+def _raw_predict(method: str, x: np.ndarray, y: np.ndarray, query: np.ndarray) -> tuple[float, bool]:
+    """Predict one score from training points; returns (value, extrapolated)."""
+    outside_box = bool(np.any(query < x.min(axis=0)) or np.any(query > x.max(axis=0)))
+    if method == NEAREST:
+        return float(y[_nearest(x, query, 1)[0]]), outside_box
+    if method == KNN:
+        return float(y[_nearest(x, query, min(KNN_K, len(y)))].mean()), outside_box
+    if method == RIDGE:
+        weights = _fit_ridge(x, y, RIDGE_ALPHA)
+        value = float(weights[0] + query @ weights[1:])
+        return float(np.clip(value, *SCORE_RANGE)), outside_box
+    if method == INTERPOLATION:
+        try:  # NaN outside the convex hull of the training points
+            value = float(LinearNDInterpolator(Delaunay(x), y)(query[None, :])[0])
+        except QhullError:  # degenerate (e.g. collinear) training points
+            value = math.nan
+        if math.isfinite(value):
+            return value, False
+        return float(y[_nearest(x, query, 1)[0]]), True
+    raise ValueError(f"unknown predictor method {method!r}")
+
+
+@dataclass(frozen=True)
+class ScorePredictor:
+    """One expert's score predictor: its training points and leave-one-out record.
+
+    ``improvement_over_nearest`` is 1-NN's LOO MAE minus this predictor's (positive = better);
+    None for 1-NN itself.
+    """
+
+    expert: str
+    method: str
+    space: tuple[str, ...]
+    labels: tuple[str, ...]
+    points: tuple[tuple[float, ...], ...]
+    scores: tuple[float, ...]
+    loo_predictions: tuple[float, ...]
+    loo_mae: float
+    loo_spearman: float | None
+    improvement_over_nearest: float | None
+
+    def predict(self, coordinates: Mapping[str, float]) -> ScorePrediction:
+        """Predict the score of a trial given its coordinates (names as in ``space``)."""
+        query = np.array([float(coordinates[name]) for name in self.space])
+        value, extrapolated = _raw_predict(
+            self.method, np.array(self.points), np.array(self.scores), query
+        )
+        return ScorePrediction(
+            expert=self.expert,
+            method=self.method,
+            space=self.space,
+            value=value,
+            loo_mae=self.loo_mae,
+            loo_spearman=self.loo_spearman,
+            extrapolated=extrapolated,
+        )
+
+    def predict_left_out(self, label: str) -> ScorePrediction:
+        """The leave-one-out prediction of a training trial (what it would get unseen)."""
+        index = self.labels.index(label)
+        rest = [i for i in range(len(self.labels)) if i != index]
+        x = np.array(self.points)
+        value, extrapolated = _raw_predict(
+            self.method, x[rest], np.array(self.scores)[rest], x[index]
+        )
+        return ScorePrediction(
+            self.expert, self.method, self.space, value, self.loo_mae, self.loo_spearman,
+            extrapolated,
+        )  # fmt: skip
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["points"] = [list(p) for p in self.points]
+        for key in ("space", "labels", "scores", "loo_predictions"):
+            data[key] = list(data[key])
+        return data
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ScorePredictor:
+        return cls(
+            expert=str(data["expert"]),
+            method=str(data["method"]),
+            space=tuple(data["space"]),
+            labels=tuple(data["labels"]),
+            points=tuple(tuple(float(v) for v in p) for p in data["points"]),
+            scores=tuple(float(v) for v in data["scores"]),
+            loo_predictions=tuple(float(v) for v in data["loo_predictions"]),
+            loo_mae=float(data["loo_mae"]),
+            loo_spearman=None if data["loo_spearman"] is None else float(data["loo_spearman"]),
+            improvement_over_nearest=None
+            if data["improvement_over_nearest"] is None
+            else float(data["improvement_over_nearest"]),
+        )
+
+
+def _spearman_or_none(a: np.ndarray, b: np.ndarray) -> float | None:
+    if np.ptp(a) == 0 or np.ptp(b) == 0:
+        return None
+    rho = float(stats.spearmanr(a, b).statistic)
+    return rho if math.isfinite(rho) else None
+
+
+def train_predictor(
+    expert: str,
+    method: str,
+    space: Sequence[str],
+    labels: Sequence[str],
+    coordinates: Sequence[Mapping[str, float]],
+    scores: Sequence[float],
+    nearest_mae: float | None = None,
+) -> ScorePredictor:
+    """Build one predictor and evaluate it by leave-one-out.
+
+    Parameters
+    ----------
+    expert, method : str
+    space : sequence of coordinate names
+    labels : trial labels, length n (the rated trials only)
+    coordinates : per trial a mapping of coordinate name -> value
+    scores : the expert's scores, length n
+    nearest_mae : float, optional
+        1-NN's LOO MAE for the same expert, to record the improvement.
+
+    Returns
+    -------
+    ScorePredictor
+    """
+    if len(labels) < 3:
+        raise RatingsError(f"expert {expert}: need at least 3 rated trials, got {len(labels)}")
+    x = np.array([[float(c[name]) for name in space] for c in coordinates])
+    y = np.asarray(scores, dtype=float)
+    loo = np.array(
+        [
+            _raw_predict(method, np.delete(x, i, axis=0), np.delete(y, i), x[i])[0]
+            for i in range(len(y))
+        ]
+    )
+    mae = float(np.mean(np.abs(loo - y)))
+    return ScorePredictor(
+        expert=expert,
+        method=method,
+        space=tuple(space),
+        labels=tuple(labels),
+        points=tuple(tuple(float(v) for v in row) for row in x),
+        scores=tuple(float(v) for v in y),
+        loo_predictions=tuple(float(v) for v in loo),
+        loo_mae=mae,
+        loo_spearman=_spearman_or_none(loo, y),
+        improvement_over_nearest=None if nearest_mae is None else nearest_mae - mae,
+    )
+
+
+def train_expert_predictors(
+    expert: str,
+    labels: Sequence[str],
+    coordinates: Sequence[Mapping[str, float]],
+    scores: Sequence[float],
+) -> list[ScorePredictor]:
+    """The thesis' predictors for one expert plus the alternatives that beat 1-NN.
+
+    Returns 1-NN on (Amplitude, Consistency) first, then linear interpolation on each plane
+    of Fig. 5.13, then k-NN (k = 3) and ridge if their LOO MAE is lower than 1-NN's.
+    """
+    nearest = train_predictor(expert, NEAREST, THESIS_SPACE, labels, coordinates, scores)
+    predictors = [nearest]
+    predictors += [
+        train_predictor(expert, INTERPOLATION, plane, labels, coordinates, scores,
+                        nearest.loo_mae)
+        for plane in INTERPOLATION_PLANES
+    ]  # fmt: skip
+    for method, space in ((KNN, THESIS_SPACE), (RIDGE, RIDGE_SPACE)):
+        candidate = train_predictor(
+            expert, method, space, labels, coordinates, scores, nearest.loo_mae
+        )
+        if candidate.loo_mae < nearest.loo_mae:
+            predictors.append(candidate)
+    return predictors

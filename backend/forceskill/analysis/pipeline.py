@@ -1,0 +1,372 @@
+"""Pure entry points the services and the CLI call: build a reference, analyse a trial.
+
+:func:`build_reference` fits every reference trial, learns the feature axes
+(:mod:`forceskill.analysis.features`) and trains each expert's score predictors
+(:mod:`forceskill.analysis.experts`) into a frozen, versioned :class:`ReferenceModel`.
+:func:`analyse_trial` fits one new trial and places it on that reference without changing it.
+:func:`reference_report` gives, per reference trial, what ``forceskill analyse --reference
+--json`` prints. Everything returned has a JSON-safe ``to_dict()``.
+
+Reference trials are any objects with ``label``, ``role``, ``profiles`` and ``scores``
+attributes (``scores``: expert letter -> 0-3 or None), or ``(label, role, profiles, scores)``
+tuples. They are sorted by label first, so the result does not depend on their order.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from forceskill.analysis.experts import (
+    IntraclassCorrelation,
+    ScorePrediction,
+    ScorePredictor,
+    intraclass_correlations,
+    train_expert_predictors,
+)
+from forceskill.analysis.features import (
+    FEATURE_NAMES,
+    PARAMETER_NAMES,
+    FeaturePosition,
+    ReferenceSetError,
+    ReferenceTransform,
+    feature_positions,
+    fit_reference_transform,
+)
+from forceskill.analysis.force_model import (
+    ForceModelFit,
+    PredictiveCheck,
+    fit_force_model,
+    predictive_check,
+    prepare_profiles,
+)
+from forceskill.analysis.metrics import ForceMetrics, force_metrics
+
+SURGEON_ROLE = "surgeon"
+DEFAULT_FIT_SETTINGS: dict[str, Any] = {
+    "n_states": 2,
+    "window": 120,
+    "dt": 1.0 / 30.0,
+    "stiffness": 1.0,
+    "damping": 0.5,
+    "n_starts": 8,
+    "n_iter": 1000,
+    "tol": 1e-4,
+    "screen_iter": 5,
+    "screen_margin": 0.03,
+    "random_state": 0,
+}
+
+
+@dataclass(frozen=True)
+class CohortTrial:
+    """A reference trial as the pipeline needs it."""
+
+    label: str
+    role: str
+    profiles: np.ndarray
+    scores: Mapping[str, int | None]
+
+
+def _as_cohort_trial(trial: Any) -> CohortTrial:
+    if all(hasattr(trial, name) for name in ("label", "role", "profiles", "scores")):
+        return CohortTrial(trial.label, trial.role, np.asarray(trial.profiles), dict(trial.scores))
+    label, role, profiles, scores = trial
+    return CohortTrial(str(label), str(role), np.asarray(profiles), dict(scores))
+
+
+def _coordinates(
+    transform: ReferenceTransform, parameters: np.ndarray
+) -> dict[str, float]:
+    """Every named position of a trial: PCs, features and the raw parameters."""
+    pcs = transform.project(parameters)
+    features = transform.features(parameters)
+    coordinates = {f"pc{j + 1}": float(v) for j, v in enumerate(pcs)}
+    coordinates |= {name: float(v) for name, v in zip(FEATURE_NAMES, features, strict=True)}
+    coordinates |= {name: float(v) for name, v in zip(PARAMETER_NAMES, parameters, strict=True)}
+    return coordinates
+
+
+@dataclass(frozen=True)
+class ReferenceModel:
+    """The frozen reference: feature axes, the cohort's positions and the score predictors."""
+
+    version: str
+    transform: ReferenceTransform
+    fit_settings: dict[str, Any]
+    labels: tuple[str, ...]
+    roles: tuple[str, ...]
+    parameters: tuple[tuple[float, ...], ...]
+    features: tuple[tuple[float, ...], ...]
+    scores: dict[str, tuple[int | None, ...]]
+    predictors: dict[str, tuple[ScorePredictor, ...]]
+
+    def coordinates(self, parameters: np.ndarray) -> dict[str, float]:
+        """PCs, features and parameters of a parameter vector, shape (8,)."""
+        return _coordinates(self.transform, np.asarray(parameters, dtype=float))
+
+    def positions(self, features: Sequence[float]) -> list[FeaturePosition]:
+        """Percentiles and surgeon comparison of a feature vector, shape (6,)."""
+        surgeons = np.array([role == SURGEON_ROLE for role in self.roles])
+        return feature_positions(features, np.array(self.features), surgeons)
+
+    def predict(self, coordinates: Mapping[str, float]) -> list[ScorePrediction]:
+        """Every stored predictor's prediction for a trial's coordinates."""
+        return [p.predict(coordinates) for ps in self.predictors.values() for p in ps]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "version": self.version,
+            "transform": self.transform.to_dict(),
+            "fit_settings": dict(self.fit_settings),
+            "labels": list(self.labels),
+            "roles": list(self.roles),
+            "parameters": [list(p) for p in self.parameters],
+            "features": [list(f) for f in self.features],
+            "scores": {e: list(s) for e, s in self.scores.items()},
+            "predictors": {e: [p.to_dict() for p in ps] for e, ps in self.predictors.items()},
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ReferenceModel:
+        return cls(
+            version=str(data["version"]),
+            transform=ReferenceTransform.from_dict(data["transform"]),
+            fit_settings=dict(data["fit_settings"]),
+            labels=tuple(data["labels"]),
+            roles=tuple(data["roles"]),
+            parameters=tuple(tuple(float(v) for v in p) for p in data["parameters"]),
+            features=tuple(tuple(float(v) for v in f) for f in data["features"]),
+            scores={e: tuple(s) for e, s in data["scores"].items()},
+            predictors={
+                e: tuple(ScorePredictor.from_dict(p) for p in ps)
+                for e, ps in data["predictors"].items()
+            },
+        )
+
+
+def _fit_settings(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    unknown = set(overrides) - set(DEFAULT_FIT_SETTINGS)
+    if unknown:
+        raise ReferenceSetError(f"unknown fit settings {sorted(unknown)}")
+    return DEFAULT_FIT_SETTINGS | dict(overrides)
+
+
+def _fit_cohort(
+    trials: Iterable[Any], settings: Mapping[str, Any]
+) -> list[tuple[CohortTrial, ForceModelFit]]:
+    cohort = sorted((_as_cohort_trial(t) for t in trials), key=lambda t: t.label)
+    labels = [t.label for t in cohort]
+    if len(set(labels)) != len(labels):
+        raise ReferenceSetError("reference trial labels must be unique")
+    return [(t, fit_force_model(t.profiles, **settings)) for t in cohort]
+
+
+def _reference_from_fits(
+    fitted: Sequence[tuple[CohortTrial, ForceModelFit]], settings: Mapping[str, Any]
+) -> ReferenceModel:
+    parameters = np.array([fit.parameter_vector() for _, fit in fitted])
+    transform = fit_reference_transform(parameters)
+    coordinates = [_coordinates(transform, p) for p in parameters]
+    labels = tuple(t.label for t, _ in fitted)
+    experts = sorted({e for t, _ in fitted for e in t.scores})
+    scores = {e: tuple(t.scores.get(e) for t, _ in fitted) for e in experts}
+    predictors = {}
+    for expert in experts:
+        rated = [i for i, s in enumerate(scores[expert]) if s is not None]
+        if len(rated) >= 3:
+            predictors[expert] = tuple(
+                train_expert_predictors(
+                    expert,
+                    [labels[i] for i in rated],
+                    [coordinates[i] for i in rated],
+                    [scores[expert][i] for i in rated],
+                )
+            )
+    content = {
+        "transform": transform.version,
+        "settings": dict(settings),
+        "labels": labels,
+        "parameters": parameters.tolist(),
+        "scores": scores,
+    }
+    digest = hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()[:12]
+    return ReferenceModel(
+        version=f"reference-{digest}",
+        transform=transform,
+        fit_settings=dict(settings),
+        labels=labels,
+        roles=tuple(t.role for t, _ in fitted),
+        parameters=tuple(tuple(float(v) for v in p) for p in parameters),
+        features=tuple(tuple(float(c[name]) for name in FEATURE_NAMES) for c in coordinates),
+        scores=scores,
+        predictors=predictors,
+    )
+
+
+def build_reference(trials: Iterable[Any], **fit_settings: Any) -> ReferenceModel:
+    """Fit the reference trials and freeze the feature axes and score predictors.
+
+    Parameters
+    ----------
+    trials : iterable of reference trials (see the module docstring)
+    **fit_settings
+        Overrides of :data:`DEFAULT_FIT_SETTINGS` (the published analysis by default).
+
+    Returns
+    -------
+    ReferenceModel
+    """
+    settings = _fit_settings(fit_settings)
+    return _reference_from_fits(_fit_cohort(trials, settings), settings)
+
+
+@dataclass(frozen=True)
+class TrialAnalysis:
+    """Everything computed for one trial against a reference."""
+
+    reference_version: str
+    fit: ForceModelFit
+    coordinates: dict[str, float]
+    positions: tuple[FeaturePosition, ...]
+    predictions: tuple[ScorePrediction, ...]
+    metrics: ForceMetrics
+    check: PredictiveCheck
+    messages: tuple[str, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "reference_version": self.reference_version,
+            "fit": self.fit.to_dict(),
+            "parameters": {name: self.coordinates[name] for name in PARAMETER_NAMES},
+            "principal_components": {
+                key: value for key, value in self.coordinates.items() if key.startswith("pc")
+            },
+            "features": {name: self.coordinates[name] for name in FEATURE_NAMES},
+            "positions": [asdict(p) for p in self.positions],
+            "predictions": [p.to_dict() for p in self.predictions],
+            "metrics": self.metrics.to_dict(),
+            "predictive_check": self.check.to_dict(),
+            "messages": list(self.messages),
+        }
+
+
+def analyse_trial(
+    profiles: Any,
+    reference: ReferenceModel,
+    *,
+    dt: float | None = None,
+    force_scale: float = 1.0,
+    n_synthetic: int = 200,
+    random_state: int = 0,
+) -> TrialAnalysis:
+    """Fit one trial with the reference's settings and place it on the reference.
+
+    Parameters
+    ----------
+    profiles : array-like, shape (n_incisions, n_samples)
+        Onset-aligned incision forces, in the units of ``force_scale``.
+    reference : ReferenceModel
+    dt : float, optional
+        The trial's sampling step; defaults to the reference's. A different step is analysed
+        but flagged: transition probabilities are per sample, so features are not comparable.
+    force_scale : float
+        The fixed force that normalises this trial to the reference's units (1.0 when the
+        profiles are already normalised); metrics stay in the input units.
+    n_synthetic : int
+        Synthetic profiles for the predictive check.
+    random_state : int
+        Seed of the predictive check's draws.
+
+    Returns
+    -------
+    TrialAnalysis
+    """
+    if not (np.isfinite(force_scale) and force_scale > 0):
+        raise ReferenceSetError(f"force_scale must be positive and finite, got {force_scale!r}")
+    settings = dict(reference.fit_settings)
+    messages = []
+    if dt is not None and not np.isclose(dt, settings["dt"], rtol=1e-3):
+        messages.append(
+            f"trial sampled every {dt:.4g} s but the reference every {settings['dt']:.4g} s; "
+            "resample to the reference rate for comparable features"
+        )
+        settings["dt"] = dt
+    cropped = prepare_profiles(profiles, settings["window"])
+    fit = fit_force_model(cropped / force_scale, **settings)
+    messages += list(fit.messages)
+    coordinates = reference.coordinates(fit.parameter_vector())
+    features = [coordinates[name] for name in FEATURE_NAMES]
+    predictions = tuple(reference.predict(coordinates))
+    if any(p.extrapolated for p in predictions):
+        messages.append("the trial lies outside the reference range for some predictors")
+    return TrialAnalysis(
+        reference_version=reference.version,
+        fit=fit,
+        coordinates=coordinates,
+        positions=tuple(reference.positions(features)),
+        predictions=predictions,
+        metrics=force_metrics(cropped, settings["dt"]),
+        check=predictive_check(fit, cropped / force_scale, n_synthetic, random_state),
+        messages=tuple(messages),
+    )
+
+
+def reference_report(trials: Iterable[Any], **fit_settings: Any) -> list[dict[str, Any]]:
+    """Per reference trial: fit, log-likelihood, stability, features and predictions.
+
+    Rated trials get their leave-one-out predictions (the score each predictor gives when the
+    trial is left out), so the report never shows a trial predicting itself.
+
+    Returns
+    -------
+    list of dict, sorted by label, JSON-safe.
+    """
+    settings = _fit_settings(fit_settings)
+    fitted = _fit_cohort(trials, settings)
+    reference = _reference_from_fits(fitted, settings)
+    report = []
+    for trial, fit in fitted:
+        coordinates = reference.coordinates(fit.parameter_vector())
+        predictions = [
+            p.predict_left_out(trial.label) if trial.label in p.labels else p.predict(coordinates)
+            for ps in reference.predictors.values()
+            for p in ps
+        ]
+        report.append(
+            {
+                "label": trial.label,
+                "role": trial.role,
+                "scores": dict(trial.scores),
+                "reference_version": reference.version,
+                "parameters": {name: coordinates[name] for name in PARAMETER_NAMES},
+                "loglik": fit.loglik,
+                "loglik_per_sample": fit.loglik_per_sample,
+                "stability": fit.stability,
+                "n_best": fit.n_best,
+                "n_starts": fit.n_starts,
+                "converged": fit.converged,
+                "degenerate": fit.degenerate,
+                "features": {name: coordinates[name] for name in FEATURE_NAMES},
+                "principal_components": {f"pc{j}": coordinates[f"pc{j}"] for j in (1, 2, 3)},
+                "predictions": [p.to_dict() for p in predictions],
+                "fit": fit.to_dict(),
+            }
+        )
+    return report
+
+
+def expert_agreement(reference: ReferenceModel) -> list[IntraclassCorrelation]:
+    """ICC (all six forms) of the experts on the trials every expert rated."""
+    experts = sorted(reference.scores)
+    table = [
+        [reference.scores[e][i] for e in experts]
+        for i in range(len(reference.labels))
+        if all(reference.scores[e][i] is not None for e in experts)
+    ]
+    return intraclass_correlations(np.array(table, dtype=float))

@@ -1,0 +1,135 @@
+"""The force model over REST: a trial's fit, features, predictions and synthetic profiles,
+pooled subject fits, cohort analytics and the active reference."""
+
+from __future__ import annotations
+
+from datetime import date
+
+from fastapi import APIRouter, Query
+
+from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.schemas.analysis import (
+    CohortAnalyticsRead,
+    FeaturesRead,
+    PredictionsRead,
+    ReferenceRead,
+    SubjectFitCreate,
+    SubjectFitRead,
+    SyntheticRead,
+    TrialFitRead,
+)
+from forceskill.services import analytics, fitting, trials
+from forceskill.services.fitting import FitOutcome
+
+router = APIRouter(tags=["analysis"])
+
+
+def _fit_read(trial_id: int, outcome: FitOutcome) -> TrialFitRead:
+    fit, analysis = outcome.fit, outcome.analysis
+    return TrialFitRead(
+        trial_id=trial_id,
+        model_fit_id=fit.id,
+        code_version=fit.code_version,
+        log_likelihood=fit.log_likelihood,
+        n_starts=fit.n_starts,
+        n_best=fit.n_best,
+        converged=fit.converged,
+        degenerate=fit.degenerate,
+        settings=fit.settings,
+        **{k: analysis[k] for k in TrialFitRead.model_fields if k in analysis and k != "trial_id"},
+    )
+
+
+@router.get("/trials/{trial_id}/fit", response_model=TrialFitRead)
+def read_fit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialFitRead:
+    """The trial's fit on the active reference (fitted now if it has none; fits are
+    deterministic, so this only fills a cache)."""
+    trial = trials.get_trial(session, principal, trial_id)
+    return _fit_read(trial.id, fitting.ensure_fitted(session, trial, principal.user))
+
+
+@router.post("/trials/{trial_id}/fit", response_model=TrialFitRead, status_code=201)
+def refit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialFitRead:
+    """Fit the trial again and store the new result."""
+    principal.require_scope("write")
+    trial = trials.get_trial(session, principal, trial_id)
+    return _fit_read(trial.id, fitting.fit_trial(session, trial, principal.user))
+
+
+@router.get("/trials/{trial_id}/features", response_model=FeaturesRead)
+def read_features(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> FeaturesRead:
+    trial = trials.get_trial(session, principal, trial_id)
+    analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
+    return FeaturesRead(
+        trial_id=trial.id,
+        reference_version=analysis["reference_version"],
+        features=analysis["features"],
+        principal_components=analysis["principal_components"],
+        positions=analysis["positions"],
+    )
+
+
+@router.get("/trials/{trial_id}/predictions", response_model=PredictionsRead)
+def read_predictions(
+    trial_id: int, principal: CurrentPrincipal, session: DbSession
+) -> PredictionsRead:
+    """Predicted expert scores, each with its predictor's leave-one-out error."""
+    trial = trials.get_trial(session, principal, trial_id)
+    analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
+    return PredictionsRead(
+        trial_id=trial.id,
+        reference_version=analysis["reference_version"],
+        predictions=analysis["predictions"],
+    )
+
+
+@router.get("/trials/{trial_id}/synthetic", response_model=SyntheticRead)
+def read_synthetic(
+    trial_id: int,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    n: int = Query(20, ge=1, le=500),
+    seed: int = Query(0, ge=0, le=2**31 - 1),
+) -> SyntheticRead:
+    trial = trials.get_trial(session, principal, trial_id)
+    return SyntheticRead(**analytics.synthetic_profiles(session, trial, n, seed))
+
+
+@router.post("/subjects/{subject_id}/fit", response_model=SubjectFitRead)
+def fit_subject(
+    subject_id: int, body: SubjectFitCreate, principal: CurrentPrincipal, session: DbSession
+) -> SubjectFitRead:
+    """One model fitted to the pooled incisions of the chosen trials of a subject."""
+    result = analytics.pooled_subject_fit(session, principal, subject_id, body.trial_ids)
+    return SubjectFitRead(**{k: result[k] for k in SubjectFitRead.model_fields})
+
+
+@router.get("/analytics/cohort", response_model=CohortAnalyticsRead)
+def cohort_analytics(
+    principal: CurrentPrincipal,
+    session: DbSession,
+    cohort_id: int | None = None,
+    date_from: date | None = None,
+    date_to: date | None = None,
+) -> CohortAnalyticsRead:
+    """PCA coordinates of every visible trial, rater agreement, correlations, group tests."""
+    rows = analytics.cohort_trials(
+        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
+    )
+    return CohortAnalyticsRead(**analytics.cohort_analytics(session, rows))
+
+
+@router.get("/reference", response_model=ReferenceRead)
+def read_reference(principal: CurrentPrincipal, session: DbSession) -> ReferenceRead:
+    """The active reference: its version, trials and score predictors with their LOO errors."""
+    principal.require_scope("read")
+    row = fitting.active_reference(session)
+    model = fitting.reference_of(row)
+    return ReferenceRead(
+        version=row.version,
+        code_version=row.code_version,
+        labels=list(model.labels),
+        roles=list(model.roles),
+        fit_settings=model.fit_settings,
+        predictors=[p.to_dict() for ps in model.predictors.values() for p in ps],
+    )

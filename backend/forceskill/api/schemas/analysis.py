@@ -1,0 +1,90 @@
+"""Schemas of fits, features, predictions and cohort analytics (numbers nested as mappings)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, Field
+
+from forceskill.api.schemas.common import StrictInput
+
+
+class TrialFitRead(BaseModel):
+    """A trial's force-model fit with what it is projected on, and everything derived."""
+
+    trial_id: int
+    model_fit_id: int
+    reference_version: str
+    code_version: str
+    log_likelihood: float
+    n_starts: int
+    n_best: int
+    converged: bool
+    degenerate: str | None
+    settings: dict[str, Any]
+    fit: dict[str, Any]
+    parameters: dict[str, float]
+    principal_components: dict[str, float]
+    features: dict[str, float]
+    positions: list[dict[str, Any]]
+    predictions: list[dict[str, Any]]
+    metrics: dict[str, float]
+    predictive_check: dict[str, Any]
+    messages: list[str]
+
+
+class FeaturesRead(BaseModel):
+    trial_id: int
+    reference_version: str
+    features: dict[str, float]
+    principal_components: dict[str, float]
+    positions: list[dict[str, Any]]
+
+
+class PredictionsRead(BaseModel):
+    trial_id: int
+    reference_version: str
+    predictions: list[dict[str, Any]]
+
+
+class SyntheticRead(BaseModel):
+    dt: float
+    unit: str
+    random_state: int
+    velocity: list[list[float]]
+    displacement: list[list[float]]
+    force: list[list[float]]
+
+
+class CohortAnalyticsRead(BaseModel):
+    reference_version: str
+    points: list[dict[str, Any]]
+    agreement: dict[str, Any]
+    correlations: dict[str, list[dict[str, Any]]]
+    force_by_score: dict[str, Any]
+    predictors: list[dict[str, Any]]
+
+
+class SubjectFitCreate(StrictInput):
+    trial_ids: list[int] = Field(min_length=1, max_length=100)
+
+
+class SubjectFitRead(BaseModel):
+    subject: str
+    trials: list[str]
+    reference_version: str
+    fit: dict[str, Any]
+    parameters: dict[str, float]
+    features: dict[str, float]
+    predictions: list[dict[str, Any]]
+    metrics: dict[str, float]
+    messages: list[str]
+
+
+class ReferenceRead(BaseModel):
+    version: str
+    code_version: str
+    labels: list[str]
+    roles: list[str]
+    fit_settings: dict[str, Any]
+    predictors: list[dict[str, Any]]

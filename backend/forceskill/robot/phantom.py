@@ -1,0 +1,284 @@
+"""SIMULATED tissue phantom: blade pose trajectory in, excision force profile out.
+
+This is a simulator, not a measurement. It exists so that the sawing-parameter optimisation loop
+(thesis 6.3) runs without a robot, in tests and in the simulated study mode. Every result it
+returns carries ``simulated = True`` and the :data:`SIMULATED_LABEL` text.
+
+Model, per sample at 30 Hz:
+
+* the blade's push speed ``v_p`` is its planar tip speed and its slice speed ``v_s`` the sliding
+  of the edge produced by vertical and pitch motion; their ratio ``xi = v_s / v_p`` is the
+  slice/push ratio of thesis 2.2.3;
+* slicing lowers the resistance to cutting by ``1 / sqrt(1 + (k xi)^2)`` (the Atkins slice/push
+  effect), so the effective cutting velocity is ``v = e * v_p / sqrt(1 + (k xi)^2)`` with ``e``
+  the engaged depth fraction of the edge (force is proportional to contact length, 2.5);
+* the force follows the Maxwell body ``(eta/E) f' + f = eta v`` (5.1, 6.5), integrated exactly
+  for piecewise-constant ``v``;
+* pushing without slicing stores strain until the tissue ruptures (2.3: deformation-rupture
+  events): ruptures switch on when the strain-averaged ``xi`` falls below a critical value,
+  and each releases a fraction of the force within ``event_duration_s``;
+* random tissue re-tensioning events by the (simulated) assistant's hand briefly relax the force;
+* additive Gaussian sensor noise.
+
+So sawing lowers the mean force but modulates it, while a perfectly smooth push ruptures often:
+the force model's Smoothness then has an interior optimum over rho. Randomness is drawn up front
+from one seeded generator, so the same seed gives the same uniform draws for every trajectory
+(common random numbers: differences between trajectories are not re-sampled noise).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import lfilter
+from scipy.special import expit, ndtri
+
+from forceskill.robot.sawing import PoseTrajectory, TrajectoryError
+
+SIMULATED_LABEL = "SIMULATED phantom (forceskill.robot.phantom), not a measurement"
+SAMPLE_RATE_HZ = 30.0
+MIN_SAMPLES = 120
+
+
+@dataclass(frozen=True)
+class PhantomParameters:
+    """Material, contact and event parameters of the simulated phantom.
+
+    Attributes
+    ----------
+    stiffness_n_per_cm, damping_n_s_per_cm : float
+        Maxwell spring ``E`` and damper ``eta`` (thesis 5.1: 1 N/cm and 0.5 N s/cm).
+    reference_depth_mm : float
+        Insertion depth at which the whole cutting edge is engaged.
+    slice_gain : float
+        ``k`` in the slice/push resistance factor ``1 / sqrt(1 + (k xi)^2)``.
+    edge_lever_cm : float
+        Distance from the pivot to the cutting edge; pitch rate times this is edge sliding.
+    rupture_rate_hz : float
+        Rupture hazard when pushing without slicing (``xi = 0``) at full engagement.
+    rupture_xi_critical, rupture_xi_width : float
+        The rupture hazard is ``rupture_rate_hz / (1 + exp((xi_m - critical) / width))``: it
+        switches on when the strain-averaged slice/push ratio ``xi_m`` falls below a critical
+        value (slicing reaches the critical stress with less push, 2.2.3).
+    rupture_memory_s : float
+        Time constant of the average ``xi_m`` (strain builds up over time).
+    rupture_drop : float
+        Fraction of the force released by a rupture.
+    retension_rate_hz : float
+        Rate of random tissue re-tensioning events (Poisson).
+    retension_drop : tuple of float
+        Range of the fraction of force lost at a re-tensioning event (uniform).
+    retension_recovery_s : float
+        Time constant of the tension recovering after an event.
+    event_duration_s : float
+        Time over which a rupture or re-tensioning releases its share of the force.
+    noise_n : float
+        Standard deviation of the additive sensor noise, newtons.
+    """
+
+    stiffness_n_per_cm: float = 1.0
+    damping_n_s_per_cm: float = 0.5
+    reference_depth_mm: float = 4.0
+    slice_gain: float = 1.0
+    edge_lever_cm: float = 1.0
+    rupture_rate_hz: float = 4.0
+    rupture_xi_critical: float = 0.3
+    rupture_xi_width: float = 0.04
+    rupture_memory_s: float = 1.0
+    rupture_drop: float = 0.35
+    retension_rate_hz: float = 0.2
+    retension_drop: tuple[float, float] = (0.2, 0.5)
+    retension_recovery_s: float = 0.4
+    event_duration_s: float = 0.15
+    noise_n: float = 0.005
+
+    def __post_init__(self) -> None:
+        positive = {
+            "stiffness_n_per_cm": self.stiffness_n_per_cm,
+            "damping_n_s_per_cm": self.damping_n_s_per_cm,
+            "reference_depth_mm": self.reference_depth_mm,
+            "rupture_xi_width": self.rupture_xi_width,
+            "rupture_memory_s": self.rupture_memory_s,
+            "retension_recovery_s": self.retension_recovery_s,
+            "event_duration_s": self.event_duration_s,
+        }
+        for name, value in positive.items():
+            if not value > 0:
+                raise ValueError(f"phantom parameter {name} must be positive, got {value}")
+        non_negative = {
+            "slice_gain": self.slice_gain,
+            "edge_lever_cm": self.edge_lever_cm,
+            "rupture_rate_hz": self.rupture_rate_hz,
+            "rupture_xi_critical": self.rupture_xi_critical,
+            "retension_rate_hz": self.retension_rate_hz,
+            "noise_n": self.noise_n,
+        }
+        for name, value in non_negative.items():
+            if not value >= 0:
+                raise ValueError(f"phantom parameter {name} must be non-negative, got {value}")
+        low, high = self.retension_drop
+        if not (0 <= self.rupture_drop < 1 and 0 <= low <= high < 1):
+            raise ValueError("rupture_drop and retension_drop must be fractions in [0, 1)")
+
+
+@dataclass(frozen=True)
+class PhantomExcision:
+    """One SIMULATED excision force profile and the quantities that produced it.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n,)
+        Time in seconds at 30 Hz, n >= 120.
+    force : ndarray, shape (n,)
+        Simulated excision force in newtons (including sensor noise).
+    cutting_velocity : ndarray, shape (n,)
+        Effective cutting velocity driving the Maxwell body, cm/s.
+    slice_push_ratio : ndarray, shape (n,)
+        ``xi = v_s / v_p`` per sample.
+    rupture_times, retension_times : ndarray, shape (k,)
+        Times (s) of rupture and re-tensioning events.
+    """
+
+    t: np.ndarray
+    force: np.ndarray
+    cutting_velocity: np.ndarray
+    slice_push_ratio: np.ndarray
+    rupture_times: np.ndarray
+    retension_times: np.ndarray
+    simulated: bool = field(default=True, init=False)
+    label: str = field(default=SIMULATED_LABEL, init=False)
+
+
+def _resample(trajectory: PoseTrajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Trajectory on the 30 Hz grid: time (n,) and columns x, y, z, pitch (4, n)."""
+    n = int(np.floor(trajectory.duration_s * SAMPLE_RATE_HZ + 1e-9)) + 1
+    if n < MIN_SAMPLES:
+        raise TrajectoryError(
+            f"a phantom excision needs at least {MIN_SAMPLES / SAMPLE_RATE_HZ:g} s of trajectory "
+            f"({MIN_SAMPLES} samples at {SAMPLE_RATE_HZ:g} Hz), got {trajectory.duration_s:.2f} s"
+        )
+    t = trajectory.t[0] + np.arange(n) / SAMPLE_RATE_HZ
+    columns = np.array(
+        [np.interp(t, trajectory.t, getattr(trajectory, c)) for c in ("x", "y", "z", "pitch")]
+    )
+    return t - t[0], columns
+
+
+def simulate_excision(
+    trajectory: PoseTrajectory,
+    random_state: int | np.random.Generator | None = None,
+    parameters: PhantomParameters | None = None,
+) -> PhantomExcision:
+    """SIMULATED excision force of one blade trajectory through the phantom.
+
+    Parameters
+    ----------
+    trajectory : PoseTrajectory
+        Blade pose (mm, degrees), at least 4 s long (120 samples at 30 Hz); resampled to 30 Hz.
+        The phantom surface is ``z = 0``; the edge is engaged where ``z < 0``.
+    random_state : int or Generator, optional
+        Seed of events and noise; the same seed and trajectory give the same profile.
+    parameters : PhantomParameters, optional
+        Defaults to the thesis' Maxwell constants and the documented event model.
+
+    Returns
+    -------
+    PhantomExcision
+        Force in newtons at 30 Hz (``simulated`` is True).
+    """
+    if not isinstance(trajectory, PoseTrajectory):
+        raise TrajectoryError(
+            f"trajectory must be a PoseTrajectory, got {type(trajectory).__name__}"
+        )
+    p = parameters or PhantomParameters()
+    t, (x, y, z, pitch) = _resample(trajectory)
+    n = len(t)
+    dt = 1.0 / SAMPLE_RATE_HZ
+    rng = np.random.default_rng(random_state)
+    rupture_draw, retension_draw, retension_size, noise = rng.random((4, n))
+
+    mm_to_cm = 0.1
+    push = np.hypot(np.gradient(x, dt), np.gradient(y, dt)) * mm_to_cm
+    slide = np.abs(np.gradient(z, dt)) * mm_to_cm
+    slide += p.edge_lever_cm * np.abs(np.gradient(np.deg2rad(pitch), dt))
+    ratio = slide / np.maximum(push, 1e-3)
+    engaged = np.clip(-z / p.reference_depth_mm, 0.0, 1.0)
+    velocity = engaged * push / np.sqrt(1.0 + (p.slice_gain * ratio) ** 2)
+
+    memory = np.exp(-dt / p.rupture_memory_s)
+    strain_ratio = lfilter([1.0 - memory], [1.0, -memory], ratio, zi=[memory * ratio[0]])[0]
+    rupture_hazard = (
+        p.rupture_rate_hz
+        * engaged
+        * expit((p.rupture_xi_critical - strain_ratio) / p.rupture_xi_width)
+    )
+    ruptures = rupture_draw < rupture_hazard * dt
+    retensions = (retension_draw < p.retension_rate_hz * dt) & (engaged > 0)
+    low, high = p.retension_drop
+    drops = low + (high - low) * retension_size
+
+    decay = np.exp(-dt * p.stiffness_n_per_cm / p.damping_n_s_per_cm)
+    recovery = np.exp(-dt / p.retension_recovery_s)
+    steps = max(1, round(p.event_duration_s * SAMPLE_RATE_HZ))
+    rupture_step = (1.0 - p.rupture_drop) ** (1.0 / steps)
+    force = np.zeros(n)
+    tension, level = 1.0, 0.0
+    rupture_left = retension_left = 0
+    retension_step = 1.0
+    for i in range(1, n):
+        level = decay * level + (1.0 - decay) * p.damping_n_s_per_cm * velocity[i - 1]
+        if ruptures[i]:
+            rupture_left = steps
+        if rupture_left:
+            level *= rupture_step
+            rupture_left -= 1
+        tension = 1.0 - recovery * (1.0 - tension)
+        if retensions[i]:
+            retension_left, retension_step = steps, (1.0 - drops[i]) ** (1.0 / steps)
+        if retension_left:
+            tension *= retension_step
+            retension_left -= 1
+        force[i] = tension * level
+    sensor_noise = p.noise_n * ndtri(np.clip(noise, 1e-12, 1 - 1e-12))
+    return PhantomExcision(
+        t=t,
+        force=force + sensor_noise,
+        cutting_velocity=velocity,
+        slice_push_ratio=ratio,
+        rupture_times=t[ruptures],
+        retension_times=t[retensions],
+    )
+
+
+def simulate_trial(
+    trajectories: Sequence[PoseTrajectory],
+    random_state: int | None = None,
+    parameters: PhantomParameters | None = None,
+    n_samples: int = MIN_SAMPLES,
+) -> np.ndarray:
+    """SIMULATED force profiles of a trial (one profile per incision), cropped to a window.
+
+    Incision ``i`` uses the seed sequence child ``i`` of ``random_state``, so a trial is
+    reproducible and incisions are independent.
+
+    Returns
+    -------
+    ndarray, shape (len(trajectories), n_samples)
+        Force in newtons at 30 Hz, the first ``n_samples`` of each excision.
+    """
+    if not trajectories:
+        raise TrajectoryError("a trial needs at least one trajectory")
+    if n_samples < 1:
+        raise ValueError(f"n_samples must be positive, got {n_samples}")
+    seeds = np.random.SeedSequence(random_state).spawn(len(trajectories))
+    profiles = []
+    for trajectory, seed in zip(trajectories, seeds, strict=True):
+        force = simulate_excision(trajectory, np.random.default_rng(seed), parameters).force
+        if len(force) < n_samples:
+            raise TrajectoryError(
+                f"trajectory gives {len(force)} samples, fewer than the window of {n_samples}"
+            )
+        profiles.append(force[:n_samples])
+    return np.array(profiles)

@@ -1,0 +1,77 @@
+"""The force model over REST on the reference cohort: fits, features, predictions, analytics."""
+
+from __future__ import annotations
+
+import pytest
+from sqlalchemy import select
+
+from forceskill.services.reference_cohort import import_reference
+from forceskill.storage.models import CohortInstructor, Trial
+
+
+@pytest.fixture
+def reference(session, world):  # type: ignore[no-untyped-def]
+    summary = import_reference(session, None, reference_force_n=10.0)
+    session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
+    session.commit()
+    return {t.label: t for t in session.scalars(select(Trial))}
+
+
+def test_trial_fit_is_stored_and_stable(as_instructor, reference):
+    trial = reference["B"]
+    first = as_instructor.get(f"/api/v1/trials/{trial.id}/fit")
+    assert first.status_code == 200, first.text
+    body = first.json()
+    assert body["n_starts"] >= 8
+    assert set(body["features"]) == {
+        "abruptness", "smoothness", "energy", "confidence", "amplitude", "consistency",
+    }  # fmt: skip
+    assert body["parameters"]["v_L"] < body["parameters"]["v_U"]
+    again = as_instructor.get(f"/api/v1/trials/{trial.id}/fit").json()
+    assert again["model_fit_id"] == body["model_fit_id"]
+    refit = as_instructor.post(f"/api/v1/trials/{trial.id}/fit").json()
+    assert refit["model_fit_id"] != body["model_fit_id"]
+    assert refit["parameters"] == body["parameters"]
+    assert as_instructor.get(f"/api/v1/trials/{trial.id}").json()["status"] == "fitted"
+
+
+def test_predictions_carry_their_error(as_instructor, reference):
+    response = as_instructor.get(f"/api/v1/trials/{reference['F'].id}/predictions")
+    predictions = response.json()["predictions"]
+    assert {p["expert"] for p in predictions} == {"A", "B", "C", "D"}
+    assert all(p["loo_mae"] >= 0 for p in predictions)
+
+
+def test_synthetic_profiles_have_requested_shape(as_instructor, reference):
+    response = as_instructor.get(f"/api/v1/trials/{reference['E'].id}/synthetic?n=5&seed=3")
+    body = response.json()
+    assert len(body["force"]) == 5
+    assert body["unit"] == "normalised"
+    again = as_instructor.get(f"/api/v1/trials/{reference['E'].id}/synthetic?n=5&seed=3").json()
+    assert again["force"] == body["force"]
+
+
+def test_cohort_analytics_cover_every_visible_trial(as_instructor, reference):
+    cohort_id = reference["A1"].subject.cohort_id
+    response = as_instructor.get(f"/api/v1/analytics/cohort?cohort_id={cohort_id}")
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert len(body["points"]) == 18
+    assert body["agreement"]["n_trials"] == 15
+    icc2 = next(f for f in body["agreement"]["icc"] if f["form"] == "ICC2")
+    assert 0.3 < icc2["icc"] < 0.6
+    assert set(body["correlations"]) == {"A", "B", "C", "D"}
+
+
+def test_trial_with_one_incision_gets_a_clear_error(as_trainee, world):
+    trial = as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
+    as_trainee.put(
+        f"/api/v1/trials/{trial['id']}/incisions", json={"profiles": [[0.1 * k for k in range(130)]]}
+    )
+    response = as_trainee.get(f"/api/v1/trials/{trial['id']}/fit")
+    assert response.status_code == 422
+    assert "incision" in response.json()["error"]["message"]
+
+
+def test_trainee_cannot_read_another_subjects_fit(as_trainee, world):
+    assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}/fit").status_code == 403

@@ -1,0 +1,95 @@
+"""Tests of the SIMULATED phantom."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forceskill.robot.phantom import (
+    MIN_SAMPLES,
+    SAMPLE_RATE_HZ,
+    SIMULATED_LABEL,
+    PhantomParameters,
+    simulate_excision,
+    simulate_trial,
+)
+from forceskill.robot.sawing import (
+    PoseTrajectory,
+    SawingModel,
+    TrajectoryError,
+    elliptical_arc,
+    make_demonstrations,
+)
+
+
+@pytest.fixture(scope="module")
+def model() -> SawingModel:
+    return SawingModel().fit(make_demonstrations(random_state=0))
+
+
+def test_output_is_labelled_simulated_newtons_at_30_hz(model: SawingModel) -> None:
+    result = simulate_excision(model.generate(5.0, elliptical_arc(), 0), 0)
+    assert result.simulated is True
+    assert "SIMULATED" in result.label and result.label == SIMULATED_LABEL
+    assert len(result.force) >= MIN_SAMPLES
+    np.testing.assert_allclose(np.diff(result.t), 1 / SAMPLE_RATE_HZ)
+    assert 0.05 < result.force[30:].mean() < 5.0  # newtons, the scale of the reference cohort
+
+
+def test_same_seed_same_profile_different_seed_different_profile(model: SawingModel) -> None:
+    trajectory = model.generate(3.0, elliptical_arc(), 0)
+    first = simulate_excision(trajectory, 11).force
+    np.testing.assert_array_equal(first, simulate_excision(trajectory, 11).force)
+    assert not np.array_equal(first, simulate_excision(trajectory, 12).force)
+    trial = simulate_trial([trajectory] * 3, random_state=5)
+    assert trial.shape == (3, MIN_SAMPLES)
+    np.testing.assert_array_equal(trial, simulate_trial([trajectory] * 3, random_state=5))
+    assert not np.array_equal(trial[0], trial[1])  # incisions get independent seeds
+
+
+def test_more_sawing_lowers_mean_force_and_raises_slice_push_ratio(model: SawingModel) -> None:
+    nominal = elliptical_arc()
+    sawing = [simulate_excision(model.generate(1.0, nominal, s), s) for s in range(15)]
+    smooth = [simulate_excision(model.generate(10.0, nominal, s), s) for s in range(15)]
+    mean_sawing = np.mean([r.force[30:].mean() for r in sawing])
+    mean_smooth = np.mean([r.force[30:].mean() for r in smooth])
+    assert mean_sawing < 0.85 * mean_smooth
+    assert np.mean([r.slice_push_ratio.mean() for r in sawing]) > 2 * np.mean(
+        [r.slice_push_ratio.mean() for r in smooth]
+    )
+
+
+def test_pushing_without_slicing_ruptures_more(model: SawingModel) -> None:
+    nominal = elliptical_arc()
+    count = {
+        rho: sum(
+            len(simulate_excision(model.generate(rho, nominal, s), s).rupture_times)
+            for s in range(15)
+        )
+        for rho in (1.0, 10.0)
+    }
+    assert count[10.0] > 1.5 * count[1.0]
+
+
+def test_maxwell_step_response_without_events_or_noise() -> None:
+    """A straight push at 1 cm/s, fully engaged: f(t) = eta v (1 - exp(-t E / eta)) (5.1)."""
+    quiet = PhantomParameters(rupture_rate_hz=0, retension_rate_hz=0, noise_n=0)
+    t = np.arange(151) / SAMPLE_RATE_HZ
+    push = PoseTrajectory(t=t, x=10.0 * t, y=0 * t, z=np.full_like(t, -4.0), pitch=0 * t + 45)
+    result = simulate_excision(push, 0, quiet)
+    np.testing.assert_allclose(result.cutting_velocity[1:-1], 1.0)
+    np.testing.assert_allclose(result.force, 0.5 * (1 - np.exp(-t / 0.5)), atol=1e-12)
+    assert result.rupture_times.size == 0 and result.retension_times.size == 0
+
+
+def test_bad_input_is_rejected(model: SawingModel) -> None:
+    with pytest.raises(TrajectoryError, match="at least 4 s"):
+        simulate_excision(elliptical_arc(duration_s=3.0), 0)
+    with pytest.raises(TrajectoryError, match="PoseTrajectory"):
+        simulate_excision(np.zeros((150, 5)), 0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="damping_n_s_per_cm"):
+        PhantomParameters(damping_n_s_per_cm=0.0)
+    with pytest.raises(ValueError, match="fractions"):
+        PhantomParameters(rupture_drop=1.5)
+    with pytest.raises(TrajectoryError, match="at least one"):
+        simulate_trial([])
