@@ -38,7 +38,12 @@ from forceskill.analysis.features import FEATURE_NAMES
 from forceskill.analysis.force_model import fit_force_model
 from forceskill.analysis.pipeline import ReferenceModel, build_reference
 from forceskill.reference_data import EXPERTS, load_trials
-from forceskill.robot.bayesopt import BayesOptSettings, expert_score_objective, run_study
+from forceskill.robot.bayesopt import (
+    BayesOptSettings,
+    expert_score_objective,
+    feature_objective,
+    run_study,
+)
 from forceskill.robot.phantom import simulate_trial
 from forceskill.robot.sawing import SawingModel, elliptical_arc, make_demonstrations
 
@@ -85,19 +90,15 @@ class SimulatedTrials:
         return self._cache[rho]
 
     def averaged(self, rho: float) -> dict[str, float]:
-        """Coordinates at rho averaged over the phantom seeds."""
+        """Coordinates at rho averaged over the phantom seeds (the objective's features)."""
         runs = self.coordinates(rho)
         return {key: float(np.mean([c[key] for c in runs])) for key in runs[0]}
 
 
 def expert_objective(simulated: SimulatedTrials, expert: str) -> Callable[[float], float]:
-    """Mean over phantom seeds of the expert's 1-NN predicted score at rho."""
+    """The expert's 1-NN predicted score of the seed-averaged coordinates at rho (6.3.2)."""
     nearest = next(p for p in simulated.reference.predictors[expert] if p.method == NEAREST)
-
-    def mean_score(rho: float) -> float:
-        return float(np.mean([nearest.predict(c).value for c in simulated.coordinates(rho)]))
-
-    return expert_score_objective(lambda rho: {"rho": rho}, lambda f: mean_score(f["rho"]))
+    return expert_score_objective(simulated.averaged, lambda c: nearest.predict(c).value)
 
 
 def random_search(objective: Callable[[float], float], grid: np.ndarray, seed: int) -> float:
@@ -166,7 +167,7 @@ def main() -> None:
     )
 
     print("\nObjective: Smoothness (thesis 6.4, Fig. 6.4)")
-    smoothness = lambda rho: simulated.averaged(rho)["smoothness"]  # noqa: E731
+    smoothness = feature_objective(simulated.averaged, "smoothness")
     print(
         "  g over rho: " + ", ".join(f"{r:.0f}:{smoothness(r):+.2f}" for r in settings.grid[::10])
     )

@@ -35,31 +35,43 @@ $(BUILD)/scalpel-emu: $(HOST_SRC) $(HOST_HDR) $(CORE_SRC) $(CORE_HDR)
 emulator: $(BUILD)/scalpel-emu
 
 # --- MSP430F5528 target -------------------------------------------------------------
-MSP430_CC  ?= msp430-elf-gcc
-MSP430_SUPPORT ?=            # directory with msp430f5528.ld and msp430.h (TI support files)
-TINYUSB_DIR ?=               # checkout of https://github.com/hathach/tinyusb
-TARGET_CFLAGS := $(CSTD) $(WARN) -mmcu=msp430f5528 -mlarge -Os -ffunction-sections \
-                 -fdata-sections -DCFG_TUSB_MCU=OPT_MCU_MSP430x5xx -I$(CORE_DIR) -Isrc/board
-TUSB_SRC = $(TINYUSB_DIR)/src/tusb.c $(TINYUSB_DIR)/src/common/tusb_fifo.c \
-           $(TINYUSB_DIR)/src/device/usbd.c $(TINYUSB_DIR)/src/device/usbd_control.c \
-           $(TINYUSB_DIR)/src/class/cdc/cdc_device.c \
-           $(TINYUSB_DIR)/src/portable/ti/msp430x5xx/dcd_msp430x5xx.c
+MSP430_CC      ?= msp430-elf-gcc
+MSP430_SUPPORT ?=   # TI's support files (msp430f5528.ld, msp430.h), if not in the toolchain
+TINYUSB_DIR    ?=   # a checkout of https://github.com/hathach/tinyusb (not copied here)
+TARGET_DIR     := $(BUILD)/msp430
+TARGET_ARCH    := -mmcu=msp430f5528 -mlarge -Os -ffunction-sections -fdata-sections \
+                  $(if $(MSP430_SUPPORT),-I$(MSP430_SUPPORT))
+TARGET_INC     := -I$(CORE_DIR) -Isrc/board -I$(TINYUSB_DIR)/src -DCFG_TUSB_MCU=OPT_MCU_MSP430x5xx
+TUSB_SRC        = $(addprefix $(TINYUSB_DIR)/src/,tusb.c common/tusb_fifo.c device/usbd.c \
+                  device/usbd_control.c class/cdc/cdc_device.c \
+                  portable/ti/msp430x5xx/dcd_msp430x5xx.c)
+OWN_OBJ         = $(patsubst %.c,$(TARGET_DIR)/%.o,$(CORE_SRC) $(wildcard src/board/*.c))
+TUSB_OBJ        = $(patsubst $(TINYUSB_DIR)/%.c,$(TARGET_DIR)/tinyusb/%.o,$(TUSB_SRC))
 
 target:
 	@if ! command -v $(MSP430_CC) >/dev/null 2>&1; then \
 	  echo "make target: $(MSP430_CC) is missing; the MSP430F5528 image is not built" \
 	       "(install TI's MSP430-GCC and set TINYUSB_DIR to build it)."; \
-	  exit 0; \
-	fi; \
-	if [ -z "$(TINYUSB_DIR)" ] || [ ! -f "$(TINYUSB_DIR)/src/tusb.c" ]; then \
+	elif [ -z "$(TINYUSB_DIR)" ] || [ ! -f "$(TINYUSB_DIR)/src/tusb.c" ]; then \
 	  echo "make target: set TINYUSB_DIR to a tinyusb checkout (src/tusb.c not found)"; \
 	  exit 1; \
-	fi; \
-	mkdir -p $(BUILD)/msp430 && \
-	$(MSP430_CC) $(TARGET_CFLAGS) $(if $(MSP430_SUPPORT),-I$(MSP430_SUPPORT) -L$(MSP430_SUPPORT)) \
-	  -I$(TINYUSB_DIR)/src $(wildcard src/board/*.c) $(CORE_SRC) $(TUSB_SRC) \
-	  -Wl,--gc-sections -o $(BUILD)/msp430/scalpel.elf && \
-	echo "built $(BUILD)/msp430/scalpel.elf"
+	else \
+	  $(MAKE) --no-print-directory $(TARGET_DIR)/scalpel.elf; \
+	fi
+
+# our code: full warnings as errors; tinyusb: its own code, warnings not fatal
+$(TARGET_DIR)/%.o: %.c $(CORE_HDR) $(wildcard src/board/*.h)
+	@mkdir -p $(dir $@)
+	$(MSP430_CC) $(CSTD) $(WARN) $(TARGET_ARCH) $(TARGET_INC) -c $< -o $@
+
+$(TARGET_DIR)/tinyusb/%.o: $(TINYUSB_DIR)/%.c
+	@mkdir -p $(dir $@)
+	$(MSP430_CC) $(CSTD) -Wall $(TARGET_ARCH) $(TARGET_INC) -c $< -o $@
+
+$(TARGET_DIR)/scalpel.elf: $(OWN_OBJ) $(TUSB_OBJ)
+	$(MSP430_CC) $(TARGET_ARCH) $(if $(MSP430_SUPPORT),-L$(MSP430_SUPPORT)) \
+	  -Wl,--gc-sections $^ -o $@
+	@echo "built $@"
 
 clean:
 	rm -rf $(BUILD)

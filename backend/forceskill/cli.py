@@ -54,8 +54,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     _prepare(settings)
-    with transaction(make_session_factory(make_engine(settings.database_url))) as session:
+    factory = make_session_factory(make_engine(settings.database_url))
+    with transaction(factory) as session:
         setup = ensure_demo(session, settings.reference_force_n)
+    with transaction(factory) as session:
+        _fit_pending(session)
     print(f"database: {settings.database_url}")
     if setup.trials_added:
         print(f"imported {setup.trials_added} reference trials")
@@ -66,6 +69,61 @@ def cmd_demo(args: argparse.Namespace) -> int:
     else:
         print("demo accounts exist already; reset a password with `forceskill user password EMAIL`")
     _serve(settings)
+    return 0
+
+
+def _fit_pending(session) -> None:  # type: ignore[no-untyped-def]
+    """Build the reference model and fit unfitted trials, showing progress on stderr."""
+    from forceskill.services.fitting import active_reference, fit_unfitted
+
+    print("building the reference model from the built-in cohort ...", file=sys.stderr)
+    active_reference(session)
+
+    def progress(done: int, total: int, label: str) -> None:
+        print(f"\rfitting trials {done}/{total} ({label})   ", end="", file=sys.stderr)
+
+    if fit_unfitted(session, progress):
+        print(file=sys.stderr)
+
+
+def cmd_analyse(args: argparse.Namespace) -> int:
+    """Fit the reference cohort or one trial's CSV and print the results as JSON."""
+    import json
+
+    from forceskill import reference_data
+    from forceskill.analysis import pipeline
+    from forceskill.services.errors import InvalidInput
+    from forceskill.services.fitting import shipped_reference
+    from forceskill.services.profiles import parse_profiles_csv
+
+    if args.reference == (args.profiles is not None):
+        print("give either --reference or a PROFILES.csv", file=sys.stderr)
+        return 2
+    if args.reference:
+        result: object = pipeline.reference_report(reference_data.load_trials())
+    else:
+        try:
+            text = open(args.profiles, encoding="utf-8").read()  # noqa: SIM115
+            upload = parse_profiles_csv(text, "newton")
+            analysis = pipeline.analyse_trial(
+                upload.profiles,
+                shipped_reference(),
+                dt=1.0 / args.sample_rate,
+                force_scale=args.reference_force,
+            )
+        except (OSError, InvalidInput, ValueError) as exc:
+            print(
+                f"cannot analyse {args.profiles}: {getattr(exc, 'message', exc)}", file=sys.stderr
+            )
+            return 1
+        result = analysis.to_dict()
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        for row in result if isinstance(result, list) else [result]:
+            label = row.get("label", args.profiles)
+            features = ", ".join(f"{k} {v:+.2f}" for k, v in row["features"].items())
+            print(f"{label}: {features}")
     return 0
 
 
@@ -154,6 +212,19 @@ def build_parser() -> argparse.ArgumentParser:
     imp.add_argument("what", choices=["reference"], help="'reference': the built-in cohort")
     _add_database(imp)
     imp.set_defaults(func=cmd_import)
+
+    analyse = commands.add_parser("analyse", help="fit the force model and print features")
+    analyse.add_argument("profiles", nargs="?", help="CSV with columns incision, sample, force")
+    analyse.add_argument("--reference", action="store_true", help="every reference trial")
+    analyse.add_argument("--json", action="store_true", help="print JSON")
+    analyse.add_argument("--sample-rate", type=float, default=30.0, help="Hz (default 30)")
+    analyse.add_argument(
+        "--reference-force",
+        type=float,
+        default=1.0,
+        help="force (in the CSV's unit) that normalises it to the reference cohort (default 1)",
+    )
+    analyse.set_defaults(func=cmd_analyse)
 
     user = commands.add_parser("user", help="accounts")
     user.add_argument("action", choices=["password"], help="'password': set a new random one")

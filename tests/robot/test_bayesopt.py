@@ -131,6 +131,10 @@ def test_invalid_tell_settings_and_state_are_rejected() -> None:
         BayesianOptimiser.from_state(state)
     with pytest.raises(BayesOptError, match="malformed"):
         BayesianOptimiser.from_state({**optimiser.state(), "observations": [[1.0]]})
+    with pytest.raises(BayesOptError, match="malformed"):
+        BayesianOptimiser.from_state({k: v for k, v in optimiser.state().items() if k != "seed"})
+    with pytest.raises(BayesOptError, match="pending"):
+        BayesianOptimiser.from_state({**optimiser.state(), "pending": 42.0})
 
 
 def test_objective_helpers_compose_feature_functions() -> None:

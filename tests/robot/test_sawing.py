@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 
 from forceskill.robot.sawing import (
     CouplingCoefficients,
@@ -131,7 +132,7 @@ def test_malformed_trajectories_are_rejected(model: SawingModel) -> None:
 
 
 def test_unfitted_model_and_degenerate_demonstrations_are_rejected() -> None:
-    with pytest.raises(RuntimeError, match="not fitted"):
+    with pytest.raises(NotFittedError, match="not fitted"):
         SawingModel().generate(5.0, elliptical_arc(), 0)
     same_label = [Demonstration(d.trajectory, 3.0) for d in make_demonstrations((1, 2))]
     with pytest.raises(ValueError, match="two different"):

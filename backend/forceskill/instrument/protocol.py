@@ -193,12 +193,14 @@ def cobs_encode(data: bytes) -> bytes:
 
 def cobs_decode(data: bytes) -> bytes | None:
     """Decode one COBS block (delimiter excluded); ``None`` if it is not valid COBS."""
+    if 0 in data:
+        return None
     out = bytearray()
     i, n = 0, len(data)
     while i < n:
         code = data[i]
         end = i + code
-        if code == 0 or end > n or 0 in data[i + 1 : end]:
+        if end > n:
             return None
         out += data[i + 1 : end]
         i = end

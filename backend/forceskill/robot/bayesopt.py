@@ -355,15 +355,18 @@ class BayesianOptimiser:
             optimiser._initial_design = [float(r) for r in state["initial_design"]]
             for rho, value in state["observations"]:
                 optimiser.tell(rho, value)
-            pending = state["pending"]
+            iteration, pending = int(state["iteration"]), state["pending"]
+            pending = None if pending is None else float(pending)
         except (KeyError, TypeError, ValueError) as error:
             raise BayesOptError(f"malformed optimiser state: {error}") from error
-        if int(state["iteration"]) != optimiser.iteration:
+        if iteration != optimiser.iteration:
             raise BayesOptError(
-                f"state says iteration {state['iteration']} but holds "
-                f"{optimiser.iteration} observations"
+                f"state says iteration {iteration} but holds {optimiser.iteration} observations"
             )
-        optimiser._pending = None if pending is None else float(pending)
+        low, high = optimiser.settings.bounds
+        if pending is not None and not low <= pending <= high:
+            raise BayesOptError(f"pending rho {pending} lies outside [{low:g}, {high:g}]")
+        optimiser._pending = pending
         return optimiser
 
 

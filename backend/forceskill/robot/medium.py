@@ -192,6 +192,7 @@ class SimulatorSettings:
     stiffness_sd: float = 0.2
     torque_noise: float = 0.3
     gain: float = 0.01
+    compliance: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -331,8 +332,11 @@ class TwoMediumSimulator:
         depth = np.empty((n_trials, s.n_steps))
         torques = np.empty((n_trials, s.n_steps, s.n_joints))
         probability = np.full(n_trials, 0.5)
+        offset = np.zeros((n_trials, 2))
         for step in range(s.n_steps):
-            positions[:, step] = corrected_position(self.nominal[step], gain[step], probability)
+            command = corrected_position(self.nominal[step], gain[step], probability)
+            offset += s.compliance * (command - self.nominal[step] - offset)
+            positions[:, step] = self.nominal[step] + offset
             depth[:, step], torques[:, step] = self.sense(
                 positions[:, step], step, coefficients, stiffness, rng
             )

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 from scipy.signal import butter, filtfilt, lfilter
+from sklearn.base import BaseEstimator
+from sklearn.utils.validation import check_is_fitted
 
 logger = logging.getLogger(__name__)
 
@@ -274,7 +276,7 @@ class BehaviourCode:
     sigma: float
 
 
-class SawingModel:
+class SawingModel(BaseEstimator):
     """Learn the label -> AR(2) mapping from demonstrations and generate trajectories (6.1-6.4).
 
     Follows the scikit-learn contract: hyperparameters stored untouched, validated in
@@ -297,7 +299,8 @@ class SawingModel:
     label_model_ : ndarray, shape (2, 4)
         Intercept (row 0) and slope (row 1) of the linear map from label to
         ``(a1, a2, c, log sigma)``. The thesis regresses ``(a1, a2)``; the bias and the log
-        innovation scale are regressed too, so the amplitude of ``z_b`` also follows the label.
+        innovation scale are regressed too, so the amplitude of ``z_b`` also follows the label
+        (the bias holds the mean residual the low-pass leaves at insertion and withdrawal).
     """
 
     def __init__(
@@ -310,13 +313,13 @@ class SawingModel:
         self.basis_per_second = basis_per_second
         self.coefficients = coefficients
 
-    def _n_basis(self, trajectory: PoseTrajectory) -> int:
-        return max(5, round(trajectory.duration_s * self.basis_per_second))
+    def _n_basis(self, duration_s: float) -> int:
+        return max(5, round(duration_s * self.basis_per_second))
 
     def encode(self, trajectory: PoseTrajectory) -> np.ndarray:
         """Basis weights ``theta`` of a trajectory's behaviour component (6.3), shape (N,)."""
         _, behaviour = split_nominal(trajectory.z, trajectory.sample_rate_hz, self.cutoff_hz)
-        phi = basis_matrix(trajectory.t, self._n_basis(trajectory))
+        phi = basis_matrix(trajectory.t, self._n_basis(trajectory.duration_s))
         weights, *_ = np.linalg.lstsq(phi, behaviour, rcond=None)
         return weights
 
@@ -343,8 +346,7 @@ class SawingModel:
 
     def behaviour_parameters(self, rho: float) -> BehaviourCode:
         """AR(2) parameters predicted for ``rho`` by the linear label model (stationary)."""
-        if not hasattr(self, "label_model_"):
-            raise RuntimeError("SawingModel is not fitted; call fit(demonstrations) first")
+        check_is_fitted(self, "label_model_")
         rho = check_rho(rho)
         a1, a2, c, log_sigma = np.array([1.0, rho]) @ self.label_model_
         a1, a2 = _stationary(float(a1), float(a2))
@@ -357,7 +359,7 @@ class SawingModel:
         params = self.behaviour_parameters(rho)
         rng = np.random.default_rng(random_state)
         t = np.asarray(t, dtype=float)
-        n_basis = max(5, round((t[-1] - t[0]) * self.basis_per_second))
+        n_basis = self._n_basis(t[-1] - t[0])
         burn_in = 50
         innovations = params.sigma * rng.standard_normal(n_basis + burn_in)
         mean = params.c / max(1.0 - params.a1 - params.a2, 1e-6)

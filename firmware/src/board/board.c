@@ -178,11 +178,12 @@ fs_status_t board_timer_start(sample_queue_t *queue, uint16_t rate_hz)
     return FS_OK;
 }
 
+void timer0_a1_isr(void);
+
 /* Capture and queue only; the main loop reads the LDC1612 and sends the sample. */
-#pragma vector = TIMER0_A1_VECTOR
-__interrupt void timer0_a1_isr(void)
+void __attribute__((interrupt(TIMER0_A1_VECTOR))) timer0_a1_isr(void)
 {
-    switch (__even_in_range(TA0IV, TA0IV_TAIFG)) {
+    switch (TA0IV) { /* reading TA0IV clears the flag it reports */
     case TA0IV_TACCR1:
         if ((uint32_t)(next_due_us >> 16) == timer_overflows) {
             (void)sample_queue_push(tick_queue, next_due_us); /* overflow is counted */

@@ -1,0 +1,219 @@
+"""Per-trial broadcast of live ingest to browsers, through one bounded queue per client.
+
+Ingest threads (serial readers, bridge batches) call :meth:`LiveHub.publish` and
+:meth:`LiveHub.publish_samples` from any thread; each subscriber lives on the event loop of
+its WebSocket and receives:
+
+* ``samples`` messages at display rate: at most ``message_rate_hz`` a second, each holding
+  the samples since the previous one (decimated by a stride when there are more than
+  ``max_samples_per_message``), so a 1 kHz stream costs a browser 30 messages a second;
+* every other event (incision, warning, gap, trial_complete, ...) as it happens, after the
+  samples that precede it.
+
+A subscriber's queue holds at most ``queue_size`` messages; when a client stops reading, the
+oldest message is dropped (and counted) instead of waiting, so a stalled tab never slows ingest
+or other clients and memory stays bounded.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+logger = logging.getLogger(__name__)
+
+Message = dict[str, Any]
+
+
+class LiveSettingsError(ValueError):
+    """Live hub settings out of range."""
+
+
+@dataclass(slots=True)
+class _SampleBuffer:
+    """Samples waiting for the next display-rate message (bounded by ``limit``)."""
+
+    limit: int
+    seq: list[int] = field(default_factory=list)
+    t: list[float] = field(default_factory=list)
+    force_n: list[float] = field(default_factory=list)
+    skipped: int = 0
+
+    def extend(self, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]) -> None:
+        self.seq.extend(seq)
+        self.t.extend(t)
+        self.force_n.extend(force_n)
+        excess = len(self.seq) - self.limit
+        if excess > 0:
+            del self.seq[:excess], self.t[:excess], self.force_n[:excess]
+            self.skipped += excess
+
+    def take(self, trial_id: int, max_samples: int) -> Message:
+        """The samples message; keeps at most ``max_samples`` by a stride ending at the last."""
+        n = len(self.seq)
+        stride = max(1, math.ceil(n / max_samples))
+        picks = range(n - 1 - ((n - 1) // stride) * stride, n, stride)
+        message: Message = {
+            "type": "samples",
+            "trial_id": trial_id,
+            "seq": [self.seq[i] for i in picks],
+            "t": [self.t[i] for i in picks],
+            "force_n": [self.force_n[i] for i in picks],
+            "stride": stride,
+            "skipped": self.skipped,
+        }
+        self.seq, self.t, self.force_n, self.skipped = [], [], [], 0
+        return message
+
+
+class Subscription:
+    """One client's view of one trial: a bounded queue filled on the client's event loop."""
+
+    def __init__(self, hub: LiveHub, trial_id: int, loop: asyncio.AbstractEventLoop) -> None:
+        self.hub = hub
+        self.trial_id = trial_id
+        self.loop = loop
+        self.queue: asyncio.Queue[Message] = asyncio.Queue(maxsize=hub.queue_size)
+        self.dropped = 0
+        self.closed = False
+        self._buffer = _SampleBuffer(limit=hub.max_buffered_samples)
+        self._last_flush = 0.0
+        self._timer: asyncio.TimerHandle | None = None
+
+    async def get(self) -> Message:
+        """The next message (waits)."""
+        return await self.queue.get()
+
+    # everything below runs on self.loop
+
+    def _put(self, message: Message) -> None:
+        if self.closed:
+            return
+        if self.queue.full():
+            self.queue.get_nowait()
+            self.dropped += 1
+            if self.dropped == 1 or self.dropped % 1000 == 0:
+                logger.info("live client of trial %d is slow: %d dropped", self.trial_id, self.dropped)
+        message = dict(message, dropped=self.dropped) if message["type"] == "samples" else message
+        self.queue.put_nowait(message)
+
+    def _offer_samples(self, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]) -> None:
+        self._buffer.extend(seq, t, force_n)
+        wait = self._last_flush + 1.0 / self.hub.message_rate_hz - time.monotonic()
+        if wait <= 0:
+            self._flush()
+        elif self._timer is None:
+            self._timer = self.loop.call_later(wait, self._flush)
+
+    def _offer(self, message: Message) -> None:
+        self._flush()
+        self._put(message)
+
+    def _flush(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+        if not self._buffer.seq:
+            return
+        self._last_flush = time.monotonic()
+        self._put(self._buffer.take(self.trial_id, self.hub.max_samples_per_message))
+
+    def _close(self) -> None:
+        self.closed = True
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+
+class LiveHub:
+    """Fan-out of one trial's live events to its subscribers (see the module docstring).
+
+    Parameters
+    ----------
+    queue_size : int
+        Messages held per client before the oldest is dropped.
+    message_rate_hz : float
+        Most ``samples`` messages per second and client (display rate).
+    max_samples_per_message : int
+        Samples per message beyond which they are decimated by a stride.
+    max_buffered_samples : int
+        Samples held per client between two messages (older ones are skipped, counted).
+    """
+
+    def __init__(
+        self,
+        *,
+        queue_size: int = 256,
+        message_rate_hz: float = 30.0,
+        max_samples_per_message: int = 100,
+        max_buffered_samples: int = 20_000,
+    ) -> None:
+        if queue_size < 1 or max_samples_per_message < 1 or max_buffered_samples < 1:
+            raise LiveSettingsError("queue_size and the sample limits must be at least 1")
+        if not 0 < message_rate_hz <= 1000:
+            raise LiveSettingsError(f"message_rate_hz must be in (0, 1000], got {message_rate_hz}")
+        self.queue_size = queue_size
+        self.message_rate_hz = message_rate_hz
+        self.max_samples_per_message = max_samples_per_message
+        self.max_buffered_samples = max_buffered_samples
+        self._lock = threading.Lock()
+        self._subscribers: dict[int, tuple[Subscription, ...]] = {}
+
+    def subscribe(self, trial_id: int) -> Subscription:
+        """A new subscription on the running event loop (call from a coroutine)."""
+        subscription = Subscription(self, trial_id, asyncio.get_running_loop())
+        with self._lock:
+            self._subscribers[trial_id] = (*self._subscribers.get(trial_id, ()), subscription)
+        return subscription
+
+    def unsubscribe(self, subscription: Subscription) -> None:
+        """Stop delivering to ``subscription`` (idempotent)."""
+        with self._lock:
+            rest = tuple(s for s in self._subscribers.get(subscription.trial_id, ()) if s is not subscription)
+            if rest:
+                self._subscribers[subscription.trial_id] = rest
+            else:
+                self._subscribers.pop(subscription.trial_id, None)
+        subscription._close()
+
+    def subscribers(self, trial_id: int) -> tuple[Subscription, ...]:
+        """Current subscriptions of a trial."""
+        with self._lock:
+            return self._subscribers.get(trial_id, ())
+
+    def publish(self, trial_id: int, message: Message) -> None:
+        """Send an event to every subscriber of the trial (thread-safe, never blocks)."""
+        for subscription in self.subscribers(trial_id):
+            self._call(subscription, subscription._offer, message)
+
+    def publish_samples(
+        self,
+        trial_id: int,
+        seq: Sequence[int],
+        t: Sequence[float],
+        force_n: Sequence[float],
+    ) -> None:
+        """Offer samples (sequence numbers, device time in s, force in N) at display rate."""
+        if not seq:
+            return
+        for subscription in self.subscribers(trial_id):
+            self._call(subscription, subscription._offer_samples, seq, t, force_n)
+
+    def _call(self, subscription: Subscription, method: Any, *args: Any) -> None:
+        try:
+            running = asyncio.get_running_loop()
+        except RuntimeError:
+            running = None
+        if running is subscription.loop:
+            method(*args)
+            return
+        try:
+            subscription.loop.call_soon_threadsafe(method, *args)
+        except RuntimeError:  # the client's loop has closed
+            self.unsubscribe(subscription)
