@@ -41,7 +41,7 @@ TINYUSB_DIR    ?=   # a checkout of https://github.com/hathach/tinyusb (not copi
 TARGET_DIR     := $(BUILD)/msp430
 TARGET_ARCH    := -mmcu=msp430f5528 -mlarge -Os -ffunction-sections -fdata-sections \
                   $(if $(MSP430_SUPPORT),-I$(MSP430_SUPPORT))
-TARGET_INC     := -I$(CORE_DIR) -Isrc/board -I$(TINYUSB_DIR)/src -DCFG_TUSB_MCU=OPT_MCU_MSP430x5xx
+TARGET_INC     := -I$(CORE_DIR) -Isrc/board -I$(TINYUSB_DIR)/src   # tusb_config.h sets the MCU
 TUSB_SRC        = $(addprefix $(TINYUSB_DIR)/src/,tusb.c common/tusb_fifo.c device/usbd.c \
                   device/usbd_control.c class/cdc/cdc_device.c \
                   portable/ti/msp430x5xx/dcd_msp430x5xx.c)
@@ -59,14 +59,20 @@ target:
 	  $(MAKE) --no-print-directory $(TARGET_DIR)/scalpel.elf; \
 	fi
 
-# our code: full warnings as errors; tinyusb: its own code, warnings not fatal
-$(TARGET_DIR)/%.o: %.c $(CORE_HDR) $(wildcard src/board/*.h)
+# the core: strict C99, warnings as errors; the board layer: the same warnings, GNU C99
+# because TI's msp430.h and the intrinsics need GNU extensions; tinyusb: its own code,
+# warnings not fatal
+$(TARGET_DIR)/src/core/%.o: src/core/%.c $(CORE_HDR)
 	@mkdir -p $(dir $@)
 	$(MSP430_CC) $(CSTD) $(WARN) $(TARGET_ARCH) $(TARGET_INC) -c $< -o $@
 
+$(TARGET_DIR)/src/board/%.o: src/board/%.c $(CORE_HDR) $(wildcard src/board/*.h)
+	@mkdir -p $(dir $@)
+	$(MSP430_CC) -std=gnu99 $(WARN) $(TARGET_ARCH) $(TARGET_INC) -c $< -o $@
+
 $(TARGET_DIR)/tinyusb/%.o: $(TINYUSB_DIR)/%.c
 	@mkdir -p $(dir $@)
-	$(MSP430_CC) $(CSTD) -Wall $(TARGET_ARCH) $(TARGET_INC) -c $< -o $@
+	$(MSP430_CC) -std=gnu99 -Wall $(TARGET_ARCH) $(TARGET_INC) -c $< -o $@
 
 $(TARGET_DIR)/scalpel.elf: $(OWN_OBJ) $(TUSB_OBJ)
 	$(MSP430_CC) $(TARGET_ARCH) $(if $(MSP430_SUPPORT),-L$(MSP430_SUPPORT)) \

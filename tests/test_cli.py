@@ -19,7 +19,7 @@ def test_analyse_csv_in_newtons_matches_the_reference_trial(tmp_path):
     trial = load_trials()[1]
     lines = ["incision,sample,force"]
     for number, profile in enumerate(trial.profiles, start=1):
-        lines += [f"{number},{k},{4.0 * v!r}" for k, v in enumerate(profile)]
+        lines += [f"{number},{k},{4.0 * float(v)!r}" for k, v in enumerate(profile)]
     path = tmp_path / "B.csv"
     path.write_text("\n".join(lines) + "\n")
     result = run("analyse", str(path), "--reference-force", "4", "--json")

@@ -137,6 +137,11 @@ def test_unfitted_model_and_degenerate_demonstrations_are_rejected() -> None:
     same_label = [Demonstration(d.trajectory, 3.0) for d in make_demonstrations((1, 2))]
     with pytest.raises(ValueError, match="two different"):
         SawingModel().fit(same_label)
+    out_of_range = [
+        Demonstration(d.trajectory, 11.0 * i) for i, d in enumerate(make_demonstrations((1, 2)))
+    ]
+    with pytest.raises(ValueError, match="labels must lie"):
+        SawingModel().fit(out_of_range)
     with pytest.raises(ValueError, match="at least 2"):
         SawingModel().fit(make_demonstrations((1,)))
 

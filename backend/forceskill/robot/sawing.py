@@ -67,7 +67,7 @@ class PoseTrajectory:
     def __post_init__(self) -> None:
         columns = {}
         for name in ("t", "x", "y", "z", "pitch"):
-            value = np.asarray(getattr(self, name), dtype=float)
+            value = np.array(getattr(self, name), dtype=float)  # a copy: frozen below
             if value.ndim != 1:
                 raise TrajectoryError(f"trajectory column {name!r} must be 1-D, got {value.shape}")
             if not np.all(np.isfinite(value)):
@@ -332,8 +332,9 @@ class SawingModel(BaseEstimator):
         labels = np.array([float(d.label) for d in demonstrations])
         if np.unique(labels).size < 2:
             raise ValueError("demonstrations need at least two different behaviour labels")
-        for label in labels:
-            check_rho(label)
+        low, high = RHO_BOUNDS
+        if not np.all((labels >= low) & (labels <= high)):
+            raise ValueError(f"behaviour labels must lie in [{low:g}, {high:g}], got {labels}")
         codes = []
         for demo in demonstrations:
             a1, a2, c, sigma = fit_ar2(self.encode(demo.trajectory))

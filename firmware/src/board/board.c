@@ -178,6 +178,17 @@ fs_status_t board_timer_start(sample_queue_t *queue, uint16_t rate_hz)
     return FS_OK;
 }
 
+uint32_t board_millis(void)
+{
+    uint32_t high;
+    uint16_t low;
+    do { /* re-read if the timer overflowed in between */
+        high = timer_overflows;
+        low = TA0R;
+    } while (high != timer_overflows);
+    return (uint32_t)((((uint64_t)high << 16) | low) / 1000u);
+}
+
 void timer0_a1_isr(void);
 
 /* Capture and queue only; the main loop reads the LDC1612 and sends the sample. */

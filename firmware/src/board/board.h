@@ -21,4 +21,7 @@ fs_status_t board_i2c_read_reg(uint8_t address, uint8_t reg, uint16_t *value);
 fs_status_t board_timer_start(sample_queue_t *queue, uint16_t rate_hz);
 fs_status_t board_timer_set_rate(uint16_t rate_hz);
 
+/* Milliseconds since board_timer_start, from the same 1 MHz time base. */
+uint32_t board_millis(void);
+
 #endif

@@ -6,7 +6,7 @@
 #include "ldc1612.h"
 #include "sample_queue.h"
 #include "scalpel.h"
-#include "tusb.h"
+#include "usb_cdc.h"
 
 #ifndef SCALPEL_SERIAL
 #define SCALPEL_SERIAL "FS-0001"
@@ -43,19 +43,6 @@ static fs_status_t ldc_check_identity(void)
                                                                                     : FS_ERR_SENSOR;
 }
 
-static fs_status_t usb_write(void *context, const uint8_t *data, size_t len)
-{
-    (void)context;
-    if (!tud_cdc_connected() || tud_cdc_write_available() < len) {
-        return FS_ERR_NOSPACE;
-    }
-    if (tud_cdc_write(data, (uint32_t)len) != len) {
-        return FS_ERR_IO;
-    }
-    tud_cdc_write_flush();
-    return FS_OK;
-}
-
 static fs_status_t change_rate(void *context, uint16_t rate_hz)
 {
     fs_status_t status;
@@ -73,9 +60,9 @@ static fs_status_t read_channel(uint8_t msb_reg, uint8_t lsb_reg, scalpel_channe
 
 static void poll_host(void)
 {
-    uint8_t buffer[CFG_TUD_CDC_RX_BUFSIZE];
-    while (tud_cdc_available()) {
-        uint32_t n = tud_cdc_read(buffer, sizeof buffer);
+    uint8_t buffer[64];
+    size_t n;
+    while ((n = usb_cdc_read(buffer, sizeof buffer)) > 0) {
         (void)scalpel_receive(&scalpel, buffer, n); /* errors are answered to the host */
     }
 }
@@ -113,7 +100,7 @@ int main(void)
     config.rate_hz = SCALPEL_RATE_DEFAULT_HZ;
     config.serial = SCALPEL_SERIAL;
     config.sensor = sensor_default_config();
-    config.write = usb_write;
+    config.write = usb_cdc_write;
     config.set_rate = change_rate;
     config.context = NULL;
     if (scalpel_init(&scalpel, &config) != FS_OK) {
@@ -122,12 +109,16 @@ int main(void)
         }
     }
     sample_queue_init(&ticks);
-    tud_init(BOARD_TUD_RHPORT);
-    /* a sensor fault at start-up still streams, with the LDC error bits in every sample */
-    (void)board_timer_start(&ticks, SCALPEL_RATE_DEFAULT_HZ);
+    if (board_timer_start(&ticks, SCALPEL_RATE_DEFAULT_HZ) != FS_OK || usb_cdc_init() != FS_OK) {
+        for (;;) {
+            /* no time base or no USB: nothing can be reported; the host sees no device */
+        }
+    }
+    /* An LDC1612 fault at start-up (status != FS_OK) still streams: its reads fail and every
+     * sample then carries the watchdog error flag, so the host sees the fault. */
     (void)status;
     for (;;) {
-        tud_task();
+        usb_cdc_task();
         poll_host();
         process_ticks();
     }

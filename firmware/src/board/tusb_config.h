@@ -7,7 +7,7 @@
 #define CFG_TUD_ENABLED 1
 #define BOARD_TUD_RHPORT 0
 #define CFG_TUSB_RHPORT0_MODE (OPT_MODE_DEVICE | OPT_MODE_FULL_SPEED)
-#define CFG_TUD_ENDPOINT0_SIZE 64
+#define CFG_TUD_ENDPOINT0_SIZE 8 /* the MSP430x5xx USB module's EP0 is 8 bytes */
 #define CFG_TUD_CDC 1
 #define CFG_TUD_CDC_RX_BUFSIZE 64
 #define CFG_TUD_CDC_TX_BUFSIZE 512 /* about 17 framed samples */

@@ -1,0 +1,211 @@
+"""Server-side serial ingest: one background thread reads one port into one trial's stream.
+
+The thread polls :class:`~forceskill.instrument.reader.ScalpelReader` (pyserial, protocol
+detection, gap detection, reconnect), feeds every sample to the stream's pipeline at once
+(live output), and commits the raw samples, finished incisions, gaps and counters every
+``flush_interval_s`` or ``flush_samples`` samples, whichever comes first. After the trial's
+last incision it commits, closes the port and fits the trial.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from forceskill.instrument.protocol import Ack, DeviceInfo, Protocol
+from forceskill.instrument.reader import (
+    ConnectionEvent,
+    Gap,
+    Sample,
+    ScalpelConnectionError,
+    ScalpelReader,
+)
+from forceskill.services.ingest_pipeline import Row, StreamPipeline
+from forceskill.storage.base import utcnow
+from forceskill.storage.engine import transaction
+from forceskill.storage.models import IngestState, IngestStream
+
+logger = logging.getLogger(__name__)
+
+ReaderFactory = Callable[..., ScalpelReader]
+
+
+def sample_row(sample: Sample) -> Row:
+    """The raw row ``[seq, t_us, active, reference, errors]`` of a reader sample."""
+    errors = int(sample.active_errors) | int(sample.reference_errors) << 4
+    return [sample.seq, sample.device_time_us, sample.active, sample.reference, errors]
+
+
+class SerialIngest:
+    """Read a serial port into a stream until stopped or the trial is complete.
+
+    Parameters
+    ----------
+    session_factory : sessionmaker
+        Opens the short transactions of each flush.
+    pipeline : StreamPipeline
+        The stream's processing state.
+    port : str
+        Device path or pyserial URL.
+    protocol : Protocol or None
+        ``None`` detects it.
+    on_complete : callable
+        Called with the trial id once the completing flush is committed (fits the trial).
+    flush_interval_s, flush_samples : float, int
+        Durability cadence: commit at least this often / every this many samples.
+    reader_factory : callable
+        Builds the reader (``ScalpelReader`` by default).
+    """
+
+    def __init__(
+        self,
+        session_factory: sessionmaker[Session],
+        pipeline: StreamPipeline,
+        port: str,
+        protocol: Protocol | None,
+        on_complete: Callable[[int], None],
+        *,
+        flush_interval_s: float = 0.1,
+        flush_samples: int = 500,
+        reader_factory: ReaderFactory = ScalpelReader,
+    ) -> None:
+        self.session_factory = session_factory
+        self.pipeline = pipeline
+        self.port = port
+        self.protocol = protocol
+        self.on_complete = on_complete
+        self.flush_interval_s = flush_interval_s
+        self.flush_samples = flush_samples
+        self._reader = reader_factory(
+            port, protocol=protocol, nominal_rate_hz=pipeline.sample_rate_hz
+        )
+        self._stop = threading.Event()
+        self._tare = threading.Event()
+        self._thread = threading.Thread(
+            target=self._run, name=f"ingest-{pipeline.stream_id}", daemon=True
+        )
+        self._device: dict[str, Any] = {}
+
+    @property
+    def stream_pk(self) -> int:
+        return self.pipeline.stream_pk
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def start(self) -> None:
+        """Open the port (raises ScalpelConnectionError if it cannot) and start the thread."""
+        self._reader.open()
+        self._thread.start()
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Ask the thread to commit what it has and end; waits up to ``timeout`` seconds."""
+        self._stop.set()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+
+    def tare(self) -> None:
+        """Re-tare on the next samples (server-side baseline and the firmware's)."""
+        self._tare.set()
+
+    def _run(self) -> None:
+        state = IngestState.STOPPED
+        error: str | None = None
+        try:
+            self._identify()
+            state = self._loop()
+        except Exception as exc:  # the thread must record why it ended
+            logger.exception("serial ingest of %s failed", self.port)
+            state, error = IngestState.FAILED, f"{type(exc).__name__}: {exc}"
+        finally:
+            self._reader.close()
+            self._finish(state, error)
+        if state is IngestState.COMPLETE:
+            self.on_complete(self.pipeline.trial_id)
+
+    def _identify(self) -> None:
+        """Ask the device for its serial number and firmware (the original scalpel may not say)."""
+        try:
+            info = self._reader.request_info(timeout=1.0)
+        except ScalpelConnectionError:
+            logger.info("no info reply from %s; continuing without device details", self.port)
+            return
+        self._device = {"device_serial": info.serial_number, "firmware_version": info.firmware_version}
+
+    def _loop(self) -> IngestState:
+        last_flush = time.monotonic()
+        unflushed = 0
+        while not self._stop.is_set():
+            if self._tare.is_set():
+                self._tare.clear()
+                self.pipeline.request_tare()
+                self._reader.tare()
+            rows: list[Row] = []
+            for event in self._reader.poll(0.02):
+                if isinstance(event, Sample):
+                    rows.append(sample_row(event))
+                    continue
+                self.pipeline.feed(rows)
+                unflushed += len(rows)
+                rows = []
+                self._on_event(event)
+            self.pipeline.feed(rows)
+            unflushed += len(rows)
+            now = time.monotonic()
+            due = now - last_flush >= self.flush_interval_s or unflushed >= self.flush_samples
+            if self.pipeline.complete or (due and self.pipeline.has_pending()):
+                self._flush()
+                last_flush, unflushed = now, 0
+            if self.pipeline.complete:
+                return IngestState.COMPLETE
+        self._flush()
+        return IngestState.STOPPED
+
+    def _on_event(self, event: Gap | ConnectionEvent | DeviceInfo | Ack) -> None:
+        if isinstance(event, Gap):
+            self.pipeline.add_gap(
+                event.first_missing, event.count, event.reason.value, event.estimated
+            )
+        elif isinstance(event, ConnectionEvent):
+            self.pipeline.publish({"type": "connection", "kind": event.kind, "detail": event.detail})
+        elif isinstance(event, DeviceInfo):
+            self._device = {
+                "device_serial": event.serial_number,
+                "firmware_version": event.firmware_version,
+            }
+
+    def _counters(self) -> dict[str, Any]:
+        stats = self._reader.stats
+        return {
+            "protocol": stats.protocol.value if stats.protocol else None,
+            "crc_errors": stats.crc_errors,
+            "malformed": stats.malformed,
+            "garbage_bytes": stats.garbage_bytes,
+            "reconnects": stats.reconnects,
+            **self._device,
+        }
+
+    def _flush(self) -> None:
+        with transaction(self.session_factory) as session:
+            self.pipeline.flush(session, self._counters())
+
+    def _finish(self, state: IngestState, error: str | None) -> None:
+        try:
+            with transaction(self.session_factory) as session:
+                stream = session.get(IngestStream, self.stream_pk)
+                assert stream is not None
+                for name, value in self._counters().items():
+                    setattr(stream, name, value)
+                if stream.state is IngestState.RUNNING:
+                    stream.state = state
+                    stream.ended_at = utcnow()
+                stream.error = error
+        except Exception:
+            logger.exception("could not record the end of stream %s", self.pipeline.stream_id)
+        self.pipeline.publish({"type": "ingest_ended", "state": state.value, "error": error})
