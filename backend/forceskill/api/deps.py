@@ -13,6 +13,7 @@ from forceskill.services import accounts
 from forceskill.services.access import Principal
 from forceskill.services.errors import Forbidden, NotAuthenticated
 from forceskill.settings import Settings
+from forceskill.storage.engine import transaction
 
 SESSION_COOKIE = "forceskill_session"
 CSRF_HEADER = "X-CSRF-Token"
@@ -25,15 +26,8 @@ def get_settings(request: Request) -> Settings:
 
 def get_session(request: Request) -> Iterator[Session]:
     """The request's unit of work: committed if the route returns, rolled back if it raises."""
-    session: Session = request.app.state.session_factory()
-    try:
+    with transaction(request.app.state.session_factory) as session:
         yield session
-        session.commit()
-    except BaseException:
-        session.rollback()
-        raise
-    finally:
-        session.close()
 
 
 DbSession = Annotated[Session, Depends(get_session)]

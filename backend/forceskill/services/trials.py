@@ -7,6 +7,7 @@ from datetime import date
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from forceskill.analysis import segmentation
 from forceskill.services import audit
 from forceskill.services.access import (
     Principal,
@@ -29,12 +30,11 @@ from forceskill.storage.queries import Page, paginate
 
 
 def side_of(index: int) -> Side:
-    """Incisions alternate upper, lower, upper, ... (each excision is an upper and a lower cut)."""
-    return Side.UPPER if index % 2 == 1 else Side.LOWER
+    """The stored side of 1-based incision `index` (the segmentation's convention)."""
+    return Side(segmentation.side_of(index))
 
 
-def excision_of(index: int) -> int:
-    return (index + 1) // 2
+excision_of = segmentation.excision_of
 
 
 def list_trials(
