@@ -11,6 +11,7 @@ import pytest
 from hmmlearn.hmm import GaussianHMM
 from sklearn.base import clone
 from sklearn.exceptions import NotFittedError
+from threadpoolctl import threadpool_limits
 
 from forceskill.analysis.force_model import (
     ForceModel,
@@ -39,8 +40,11 @@ def fits():
 
 
 @pytest.fixture(scope="module", autouse=True)
-def quiet_hmmlearn():
+def single_threaded_quiet_hmmlearn():
+    # hmmlearn's k-means init spins OpenMP threads, which crawls on a shared 2-core machine.
     logging.getLogger("hmmlearn").setLevel(logging.ERROR)
+    with threadpool_limits(limits=1):
+        yield
 
 
 @pytest.mark.parametrize("trial", TRIALS, ids=[t.label for t in TRIALS])

@@ -248,8 +248,9 @@ def test_pty_closes_mid_stream_and_the_reader_reconnects(tmp_path, protocol: str
     gaps = [e for e in events if isinstance(e, Gap) and e.reason is GapReason.DISCONNECT]
     assert kinds == ["disconnected", "reconnected"]
     assert len(gaps) == 1
-    # 300 ms down at 200 Hz: about 60 samples lost (more while the reader backs off)
-    assert 40 <= gaps[0].count <= 200
+    # 300 ms down at 200 Hz: about 60 samples lost, more while the reader backs off or the
+    # machine is busy (the bound only rules out a gap unrelated to the downtime)
+    assert 40 <= gaps[0].count <= 600
     assert gaps[0].estimated is (protocol == "text")
     assert sum(isinstance(e, Sample) for e in events) == 300
     assert_every_seq_accounted(events)

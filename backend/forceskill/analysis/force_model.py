@@ -649,9 +649,17 @@ def fit_force_model(
     dwell = dt / leave
 
     messages = _degeneracy_messages(variances, occupancy, floor, n_samples)
-    degenerate = bool(messages)
     if not healthy.any():
         messages.insert(0, "every start ended degenerate; the least bad one is reported")
+    elif np.any(outcome.loglik[~healthy] > best_ll):
+        messages.append(
+            "starts with a higher likelihood collapsed onto repeated identical samples "
+            "(e.g. exact zeros) and were set aside"
+        )
+    spread = np.concatenate([means, np.log(variances)])
+    if n_states > 1 and np.ptp(means) <= 1e-6 * max(np.abs(spread).max(), 1.0):
+        messages.append("the regimes coincide: the data show no switching to model")
+    degenerate = bool(messages)
     names = _regime_names(n_states)
     for j, name in enumerate(names):
         if dwell[j] > n_t * dt:

@@ -203,9 +203,9 @@ def spearman_critical_value(n: int, alpha: float = 0.05, tails: int = 1) -> floa
         rng = np.random.default_rng(n)
         perms = rng.permuted(np.tile(ranks, (_SPEARMAN_DRAWS, 1)), axis=1)
     d2 = ((perms - ranks) ** 2).sum(axis=1)
-    rho = np.sort(1.0 - 6.0 * d2 / (n * (n * n - 1)))
-    upper_tail = 1.0 - np.arange(rho.size) / rho.size  # P(rho_null >= rho[i])
-    candidates = rho[upper_tail <= level + 1e-12]
+    values, counts = np.unique(np.round(1.0 - 6.0 * d2 / (n * (n * n - 1)), 12), return_counts=True)
+    upper_tail = np.cumsum(counts[::-1])[::-1] / d2.size  # P(rho_null >= values[i])
+    candidates = values[upper_tail <= level + 1e-12]
     return float(candidates[0]) if candidates.size else 1.0
 
 

@@ -1,5 +1,8 @@
 """Scalpel wire protocols: incremental, never-raising parsers and command encoders.
 
+The scalpel of thesis section 5.2 streams two LDC1612 channels (active and reference coil);
+force is proportional to their drift-compensated difference (about 3,752 counts per newton).
+
 Two device -> host formats are understood (``firmware/PROTOCOL.md`` is the specification):
 
 * **framed** -- ``COBS(type | payload | CRC-16/CCITT-FALSE big-endian) 0x00``; little-endian

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.stats import binomtest
-from sklearn.linear_model import LogisticRegression, LogisticRegressionCV
-from sklearn.model_selection import GroupKFold, cross_val_predict
+from sklearn.linear_model import LogisticRegression
+from sklearn.model_selection import GridSearchCV, GroupKFold, cross_val_predict
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
 
@@ -110,13 +110,13 @@ class MediumClassifier:
         y = np.repeat(labels.astype(int), n_steps)
         groups = np.repeat(np.arange(n_traces), n_steps)
         folds = list(GroupKFold(n_splits=self.n_folds).split(x, y, groups))
-        search = make_pipeline(
-            StandardScaler(),
-            LogisticRegressionCV(
-                Cs=np.logspace(-4, 4, self.n_strengths), cv=folds, scoring="neg_log_loss"
-            ),
+        search = GridSearchCV(
+            make_pipeline(StandardScaler(), LogisticRegression()),
+            {"logisticregression__C": np.logspace(-4, 4, self.n_strengths)},
+            cv=folds,
+            scoring="neg_log_loss",
         ).fit(x, y)
-        self.C_ = float(search[-1].C_[0])
+        self.C_ = float(search.best_params_["logisticregression__C"])
         self.model_: Pipeline = make_pipeline(StandardScaler(), LogisticRegression(C=self.C_))
         predicted = cross_val_predict(self.model_, x, y, cv=folds)
         self.validation_confusion_ = np.array(
@@ -173,26 +173,29 @@ def corrected_position(nominal: np.ndarray, gain: np.ndarray, probability: np.nd
 class SimulatorSettings:
     """Geometry (metres), mechanics (newtons) and noise of the two-medium SIMULATOR.
 
-    The cut runs along the lower half circle around the fruit centre, from angle pi to 0.
-    The true boundary radius is ``radius + b0 + b1 cos(theta) + b2 sin(2 theta)`` with
-    ``b_i ~ N(0, boundary_sd[i])`` per trial; outside it is the stiffer medium.
+    The cut runs along the lower half circle around the fruit centre, from angle pi to 0 (path
+    phase ``s = 1 - theta / pi`` from 0 to 1). The true boundary radius is
+    ``radius + b0 s + b1 sin(pi s) + b2 sin(2 pi s)`` with ``b_i ~ N(0, boundary_sd[i])`` per
+    trial: the cut starts on the boundary (the knife is placed at the interface, 3.4.4) and the
+    boundary's course after that is uncertain. Outside it is the stiffer medium. The arm's
+    compliance low-passes the commanded correction (fraction ``compliance`` per step).
     """
 
     radius: float = 0.05
-    nominal_inset: float = 0.001
-    boundary_sd: tuple[float, float, float] = (0.002, 0.0015, 0.001)
-    stuck_depth: float = 0.0015
-    max_mean_gap: float = 0.004
+    nominal_inset: float = 0.0
+    boundary_sd: tuple[float, float, float] = (0.004, 0.003, 0.002)
+    stuck_depth: float = 0.003
+    max_mean_gap: float = 0.006
     n_steps: int = 24
     n_joints: int = 7
     soft_drag: float = 2.0
     stiff_drag: float = 6.0
-    stiff_stiffness: float = 1500.0
-    transition_width: float = 0.0005
+    stiff_stiffness: float = 4000.0
+    transition_width: float = 0.0015
     stiffness_sd: float = 0.2
     torque_noise: float = 0.3
     gain: float = 0.01
-    compliance: float = 0.3
+    compliance: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -232,7 +235,9 @@ class TwoMediumSimulator:
         self.settings = settings or SimulatorSettings()
         rng = np.random.default_rng(random_state)
         joints = self.settings.n_joints
-        self._jacobian_terms = rng.normal(scale=0.3, size=(3, 2, joints))
+        self._jacobian_terms = rng.normal(scale=0.3, size=(3, 2, joints)) * np.array(
+            [1.0, 0.3, 0.3]
+        )[:, None, None]
         self._gravity = rng.normal(scale=2.0, size=(2, joints))
         self.phase = np.linspace(0.0, 1.0, self.settings.n_steps)
         self.theta = np.pi * (1.0 - self.phase)
@@ -255,7 +260,13 @@ class TwoMediumSimulator:
     def boundary_radius(self, coefficients: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """True boundary radius of each trial at its angle ``theta``, shape (n_trials,)."""
         b = np.asarray(coefficients)
-        return self.settings.radius + b[:, 0] + b[:, 1] * np.cos(theta) + b[:, 2] * np.sin(2 * theta)
+        s = 1.0 - theta / np.pi
+        return (
+            self.settings.radius
+            + b[:, 0] * s
+            + b[:, 1] * np.sin(np.pi * s)
+            + b[:, 2] * np.sin(2.0 * np.pi * s)
+        )
 
     def correction_gain(self) -> np.ndarray:
         """``K_t``: towards the centre (away from the stiff medium), shape (n_steps, 2)."""

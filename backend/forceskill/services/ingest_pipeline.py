@@ -32,6 +32,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from forceskill.analysis.metrics import force_metrics
+from forceskill.analysis.segmentation import Incision as DetectedIncision
 from forceskill.analysis.segmentation import (
     IncisionFinished,
     IncisionSegmenter,
@@ -39,7 +40,6 @@ from forceskill.analysis.segmentation import (
     SegmenterSettings,
     TrialComplete,
 )
-from forceskill.analysis.segmentation import Incision as DetectedIncision
 from forceskill.instrument.calibration import Calibration
 from forceskill.instrument.drift import DriftCompensator, DriftSettings, InstrumentWarning
 from forceskill.services.live import LiveHub
@@ -262,9 +262,7 @@ class StreamPipeline:
         for warning in chunk.warnings:
             self._warn(warning, int(seq[min(warning.sample_index, seq.size - 1)]))
         if self._live and self.hub is not None:
-            t = [
-                r[1] / 1e6 if r[1] is not None else r[0] / self.sample_rate_hz for r in good
-            ]
+            t = [r[1] / 1e6 if r[1] is not None else r[0] / self.sample_rate_hz for r in good]
             self.hub.publish_samples(self.trial_id, seq.tolist(), t, chunk.newtons.tolist())
         if self.complete:
             return
@@ -272,7 +270,12 @@ class StreamPipeline:
             self._on_segmentation(event)
 
     def _warn(self, warning: InstrumentWarning, seq: int) -> None:
-        entry = {"kind": warning.kind, "seq": seq, "value": warning.value, "message": warning.message}
+        entry = {
+            "kind": warning.kind,
+            "seq": seq,
+            "value": warning.value,
+            "message": warning.message,
+        }
         self._pending.warnings.append(entry)
         self.publish({"type": "warning", **entry})
 

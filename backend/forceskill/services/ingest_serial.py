@@ -17,7 +17,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from forceskill.instrument.protocol import Ack, DeviceInfo, Protocol
+from forceskill.instrument.protocol import Ack, DeviceInfo
 from forceskill.instrument.reader import (
     ConnectionEvent,
     Gap,
@@ -50,40 +50,34 @@ class SerialIngest:
         Opens the short transactions of each flush.
     pipeline : StreamPipeline
         The stream's processing state.
-    port : str
-        Device path or pyserial URL.
-    protocol : Protocol or None
-        ``None`` detects it.
+    reader : ScalpelReader
+        The open reader; the thread closes it when it ends.
     on_complete : callable
         Called with the trial id once the completing flush is committed (fits the trial).
+    on_close : callable
+        Called after the reader is closed (stops an emulator started for the session).
     flush_interval_s, flush_samples : float, int
         Durability cadence: commit at least this often / every this many samples.
-    reader_factory : callable
-        Builds the reader (``ScalpelReader`` by default).
     """
 
     def __init__(
         self,
         session_factory: sessionmaker[Session],
         pipeline: StreamPipeline,
-        port: str,
-        protocol: Protocol | None,
-        on_complete: Callable[[int], None],
+        reader: ScalpelReader,
         *,
+        on_complete: Callable[[int], None],
+        on_close: Callable[[], object] = lambda: None,
         flush_interval_s: float = 0.1,
         flush_samples: int = 500,
-        reader_factory: ReaderFactory = ScalpelReader,
     ) -> None:
         self.session_factory = session_factory
         self.pipeline = pipeline
-        self.port = port
-        self.protocol = protocol
         self.on_complete = on_complete
+        self.on_close = on_close
         self.flush_interval_s = flush_interval_s
         self.flush_samples = flush_samples
-        self._reader = reader_factory(
-            port, protocol=protocol, nominal_rate_hz=pipeline.sample_rate_hz
-        )
+        self._reader = reader
         self._stop = threading.Event()
         self._tare = threading.Event()
         self._thread = threading.Thread(
@@ -100,8 +94,7 @@ class SerialIngest:
         return self._thread.is_alive()
 
     def start(self) -> None:
-        """Open the port (raises ScalpelConnectionError if it cannot) and start the thread."""
-        self._reader.open()
+        """Start the thread (the reader is open already)."""
         self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
@@ -121,10 +114,11 @@ class SerialIngest:
             self._identify()
             state = self._loop()
         except Exception as exc:  # the thread must record why it ended
-            logger.exception("serial ingest of %s failed", self.port)
+            logger.exception("serial ingest of %s failed", self._reader.port)
             state, error = IngestState.FAILED, f"{type(exc).__name__}: {exc}"
         finally:
             self._reader.close()
+            self.on_close()
             self._finish(state, error)
         if state is IngestState.COMPLETE:
             self.on_complete(self.pipeline.trial_id)
@@ -134,9 +128,14 @@ class SerialIngest:
         try:
             info = self._reader.request_info(timeout=1.0)
         except ScalpelConnectionError:
-            logger.info("no info reply from %s; continuing without device details", self.port)
+            logger.info(
+                "no info reply from %s; continuing without device details", self._reader.port
+            )
             return
-        self._device = {"device_serial": info.serial_number, "firmware_version": info.firmware_version}
+        self._device = {
+            "device_serial": info.serial_number,
+            "firmware_version": info.firmware_version,
+        }
 
     def _loop(self) -> IngestState:
         last_flush = time.monotonic()
@@ -173,7 +172,9 @@ class SerialIngest:
                 event.first_missing, event.count, event.reason.value, event.estimated
             )
         elif isinstance(event, ConnectionEvent):
-            self.pipeline.publish({"type": "connection", "kind": event.kind, "detail": event.detail})
+            self.pipeline.publish(
+                {"type": "connection", "kind": event.kind, "detail": event.detail}
+            )
         elif isinstance(event, DeviceInfo):
             self._device = {
                 "device_serial": event.serial_number,

@@ -99,11 +99,15 @@ class Subscription:
             self.queue.get_nowait()
             self.dropped += 1
             if self.dropped == 1 or self.dropped % 1000 == 0:
-                logger.info("live client of trial %d is slow: %d dropped", self.trial_id, self.dropped)
+                logger.info(
+                    "live client of trial %d is slow: %d dropped", self.trial_id, self.dropped
+                )
         message = dict(message, dropped=self.dropped) if message["type"] == "samples" else message
         self.queue.put_nowait(message)
 
-    def _offer_samples(self, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]) -> None:
+    def _offer_samples(
+        self, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
+    ) -> None:
         self._buffer.extend(seq, t, force_n)
         wait = self._last_flush + 1.0 / self.hub.message_rate_hz - time.monotonic()
         if wait <= 0:
@@ -175,7 +179,9 @@ class LiveHub:
     def unsubscribe(self, subscription: Subscription) -> None:
         """Stop delivering to ``subscription`` (idempotent)."""
         with self._lock:
-            rest = tuple(s for s in self._subscribers.get(subscription.trial_id, ()) if s is not subscription)
+            rest = tuple(
+                s for s in self._subscribers.get(subscription.trial_id, ()) if s is not subscription
+            )
             if rest:
                 self._subscribers[subscription.trial_id] = rest
             else:

@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from datetime import datetime
+from typing import Any, Literal
 
-from pydantic import Field
+from pydantic import BaseModel, Field, model_validator
 
 from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
+from forceskill.instrument.calibration import THESIS_MASSES_KG
+from forceskill.services.calibration import source_of
+from forceskill.storage.models import Calibration as CalibrationRow
 from forceskill.storage.models import SubjectRole
 
 CODE_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
@@ -125,6 +130,19 @@ class CalibrationRead(ORMModel):
     accuracy_pct_fs: float | None
     full_scale_n: float | None
     created_at: datetime
+    source: Literal["operator", "simulated", "manual"] = Field(
+        default="manual",
+        description="Where the numbers came from: an operator's load test, a simulated load "
+        "test (demo, no scalpel attached) or values typed in",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _source_from_load_test(cls, data: Any) -> Any:
+        if isinstance(data, CalibrationRow):
+            columns = {f: getattr(data, f) for f in cls.model_fields if hasattr(data, f)}
+            return columns | {"source": source_of(data)}
+        return data
 
 
 class InstrumentRead(ORMModel):
@@ -134,3 +152,82 @@ class InstrumentRead(ORMModel):
     description: str
     created_at: datetime
     calibrations: list[CalibrationRead]
+
+
+class LoadStepReadings(StrictInput):
+    """The readings taken at one step of the plan, in counts."""
+
+    mass_kg: float = Field(ge=0, le=1000, allow_inf_nan=False)
+    direction: Literal["loading", "unloading"]
+    readings: list[float] = Field(min_length=2, max_length=1000)
+
+    @model_validator(mode="after")
+    def _finite(self) -> LoadStepReadings:
+        if not all(math.isfinite(r) for r in self.readings):
+            raise ValueError("readings must be finite numbers of counts")
+        return self
+
+
+class LoadTestSettings(StrictInput):
+    """The plan of a load test: cumulative masses on the blade and readings per step."""
+
+    masses_kg: list[float] = Field(
+        default_factory=lambda: list(THESIS_MASSES_KG), min_length=2, max_length=50
+    )
+    readings_per_step: int = Field(default=10, ge=2, le=1000)
+    unload: bool = True
+
+    @model_validator(mode="after")
+    def _finite_masses(self) -> LoadTestSettings:
+        if not all(math.isfinite(m) and 0 <= m <= 1000 for m in self.masses_kg):
+            raise ValueError("masses must be finite numbers of kilograms between 0 and 1000")
+        return self
+
+
+class LoadTestCreate(LoadTestSettings):
+    """A finished load test: the plan it followed and the readings of every step in order."""
+
+    steps: list[LoadStepReadings] = Field(min_length=2, max_length=100)
+    source: Literal["operator", "simulated"] = "operator"
+    note: str = Field(default="", max_length=2000)
+
+
+class PlannedStepRead(BaseModel):
+    number: int
+    mass_kg: float
+    load_n: float
+    direction: Literal["loading", "unloading"]
+    readings_needed: int
+
+
+class LoadTestPlanRead(BaseModel):
+    masses_kg: list[float]
+    readings_per_step: int
+    unload: bool
+    steps: list[PlannedStepRead]
+
+
+class SimulatedLoadTestRead(LoadTestPlanRead):
+    """Readings of a simulated unit for every planned step (demo only: no scalpel attached)."""
+
+    simulated: Literal[True] = True
+    readings: list[LoadStepReadings]
+
+
+class CalibrationReportRead(BaseModel):
+    """The unit's characterisation from its load test, percentages of full-scale output."""
+
+    full_scale_n: float
+    nonlinearity_pct_fs: float
+    hysteresis_pct_fs: float | None
+    accuracy_pct_fs: float
+    rms_error_n: float
+    loads_n: list[float]
+    residuals_counts: list[float]
+    n_readings: int
+
+
+class LoadTestRead(CalibrationRead):
+    """The calibration fitted from a load test, with its report."""
+
+    report: CalibrationReportRead

@@ -1,0 +1,217 @@
+"""Live ingest: local serial ports, ingest sessions (start, status, tare, stop), bridge socket."""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import threading
+from dataclasses import asdict
+from collections.abc import AsyncIterator
+from urllib.parse import urlsplit
+
+from fastapi import APIRouter, FastAPI, Query, Request, WebSocket
+from pydantic import ValidationError
+from starlette.concurrency import run_in_threadpool
+
+from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal
+from forceskill.api.schemas.ingest import (
+    BridgeAck,
+    BridgeBatch,
+    IngestSessionCreate,
+    IngestSessionRead,
+    SerialPortRead,
+    SocketError,
+)
+from forceskill.instrument.protocol import Protocol
+from forceskill.services import accounts, ingest
+from forceskill.services.access import Principal
+from forceskill.services.errors import DomainError, InvalidInput, NotAuthenticated
+from forceskill.services.ingest_pipeline import PipelineSettings
+from forceskill.services.live import LiveHub
+from forceskill.storage.engine import transaction
+
+logger = logging.getLogger(__name__)
+
+_STATE_LOCK = threading.Lock()
+
+
+def live_hub(app: FastAPI) -> LiveHub:
+    """The app's live hub, created on first use."""
+    with _STATE_LOCK:
+        if not hasattr(app.state, "live_hub"):
+            app.state.live_hub = LiveHub()
+        return app.state.live_hub
+
+
+def ingest_registry(app: FastAPI) -> ingest.IngestRegistry:
+    """The app's ingest registry, created on first use."""
+    hub = live_hub(app)
+    with _STATE_LOCK:
+        if not hasattr(app.state, "ingest_registry"):
+            app.state.ingest_registry = ingest.IngestRegistry(app.state.session_factory, hub)
+        return app.state.ingest_registry
+
+
+@contextlib.asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    yield
+    registry = getattr(app.state, "ingest_registry", None)
+    if registry is not None:
+        await run_in_threadpool(registry.close)
+
+
+router = APIRouter(prefix="/ingest", tags=["ingest"], lifespan=_lifespan)
+
+
+# -- WebSocket authentication (shared with the live router) ----------------------------------
+
+
+def _same_origin(websocket: WebSocket) -> bool:
+    origin = websocket.headers.get("origin")
+    return origin is None or urlsplit(origin).netloc == websocket.headers.get("host")
+
+
+def websocket_principal(websocket: WebSocket, *, allow_cookie: bool) -> Principal:
+    """Bearer token (header or ``token`` query parameter), else the session cookie.
+
+    Cookie logins must come from the same origin (a WebSocket has no CSRF header).
+    """
+    app = websocket.app
+    token = websocket.query_params.get("token")
+    authorization = websocket.headers.get("authorization", "")
+    if authorization:
+        scheme, _, value = authorization.partition(" ")
+        if scheme.lower() != "bearer" or not value.strip():
+            raise NotAuthenticated("use 'Authorization: Bearer <token>'")
+        token = value.strip()
+    with transaction(app.state.session_factory) as session:
+        if token:
+            return accounts.resolve_token(session, app.state.secret_key, token)
+        cookie = websocket.cookies.get(SESSION_COOKIE)
+        if not allow_cookie or not cookie:
+            raise NotAuthenticated("send an API token (Authorization header or ?token=)")
+        if not _same_origin(websocket):
+            raise NotAuthenticated("cross-origin WebSocket logins are refused; use a token")
+        principal, _ = accounts.resolve_session(session, app.state.secret_key, cookie)
+        return principal
+
+
+async def refuse(websocket: WebSocket, error: DomainError, first_seq: int | None = None) -> None:
+    """Tell the client why, then close with 4000 + the HTTP status of the error."""
+    body = SocketError(code=error.code, message=error.message, first_seq=first_seq)
+    with contextlib.suppress(RuntimeError, OSError):
+        await websocket.send_text(body.model_dump_json())
+        await websocket.close(code=4000 + error.status_code, reason=error.code)
+
+
+# -- REST ------------------------------------------------------------------------------------
+
+
+@router.get("/ports", response_model=list[SerialPortRead])
+def list_ports(principal: CurrentPrincipal) -> list[SerialPortRead]:
+    return [
+        SerialPortRead(**asdict(p), looks_like_scalpel=p.looks_like_scalpel)
+        for p in ingest.list_ports(principal)
+    ]
+
+
+@router.post("/sessions", response_model=IngestSessionRead, status_code=201)
+def start_session(
+    body: IngestSessionCreate, request: Request, principal: CurrentPrincipal
+) -> IngestSessionRead:
+    registry = ingest_registry(request.app)
+    stream = ingest.start_serial(
+        registry,
+        principal,
+        trial_id=body.trial_id,
+        port=body.port,
+        protocol=None if body.protocol == "auto" else Protocol(body.protocol),
+        settings=PipelineSettings(body.incisions_per_trial, body.window_samples),
+    )
+    return IngestSessionRead.of(ingest.get_status(registry, principal, stream.id))
+
+
+@router.get("/sessions", response_model=list[IngestSessionRead])
+def list_sessions(
+    request: Request,
+    principal: CurrentPrincipal,
+    trial_id: int | None = Query(None),
+) -> list[IngestSessionRead]:
+    registry = ingest_registry(request.app)
+    rows = ingest.list_streams(registry, principal, trial_id=trial_id)
+    return [IngestSessionRead.of(s) for s in rows]
+
+
+@router.get("/sessions/{session_id}", response_model=IngestSessionRead)
+def read_session(
+    session_id: int, request: Request, principal: CurrentPrincipal
+) -> IngestSessionRead:
+    registry = ingest_registry(request.app)
+    return IngestSessionRead.of(ingest.get_status(registry, principal, session_id))
+
+
+@router.post("/sessions/{session_id}/tare", response_model=IngestSessionRead)
+def tare_session(
+    session_id: int, request: Request, principal: CurrentPrincipal
+) -> IngestSessionRead:
+    registry = ingest_registry(request.app)
+    return IngestSessionRead.of(ingest.tare(registry, principal, session_id))
+
+
+@router.post("/sessions/{session_id}/stop", response_model=IngestSessionRead)
+def stop_session(
+    session_id: int, request: Request, principal: CurrentPrincipal
+) -> IngestSessionRead:
+    registry = ingest_registry(request.app)
+    return IngestSessionRead.of(ingest.stop(registry, principal, session_id))
+
+
+# -- bridge ----------------------------------------------------------------------------------
+
+
+@router.websocket("/bridge")
+async def bridge_socket(websocket: WebSocket) -> None:
+    """Batches in, acknowledgements out; each ack is sent only after its batch is committed."""
+    await websocket.accept()
+    try:
+        principal = await run_in_threadpool(websocket_principal, websocket, allow_cookie=False)
+        ingest.authorise_bridge(principal)
+    except DomainError as exc:
+        await refuse(websocket, exc)
+        return
+    registry = ingest_registry(websocket.app)
+    while True:
+        message = await websocket.receive()
+        if message["type"] == "websocket.disconnect":
+            return
+        raw = message.get("text") or message.get("bytes") or b""
+        try:
+            batch = BridgeBatch.model_validate_json(raw)
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where = ".".join(str(p) for p in first.get("loc", ()))
+            await refuse(websocket, InvalidInput(f"invalid batch: {where}: {first.get('msg')}"))
+            return
+        try:
+            ack = await run_in_threadpool(
+                ingest.accept_batch,
+                registry,
+                principal,
+                stream_id=batch.stream_id,
+                trial_id=batch.trial_id,
+                first_seq=batch.first_seq,
+                samples=batch.samples,
+                gaps=[g.model_dump() for g in batch.gaps],
+                device=batch.device.model_dump() if batch.device else None,
+                counters=batch.counters.model_dump() if batch.counters else None,
+            )
+        except DomainError as exc:
+            await refuse(websocket, exc, first_seq=batch.first_seq)
+            return
+        reply = BridgeAck(
+            stream_id=ack.stream_id,
+            first_seq=ack.first_seq,
+            n_samples=ack.n_samples,
+            duplicate=ack.duplicate,
+        )
+        await websocket.send_text(reply.model_dump_json())

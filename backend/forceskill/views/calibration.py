@@ -1,0 +1,147 @@
+"""The load-test figure: readings against load with the fitted line, hysteresis and residuals.
+
+Top panel: every reading (small markers), the mean reading per step while loading and while
+unloading (the gap between the two curves is the hysteresis) and the least-squares line
+``counts = sensitivity * load + offset`` fitted to the loading readings (thesis section 5.2).
+Bottom panel: mean reading minus the fitted line per step, in counts, whose largest loading
+value over the full-scale output is the non-linearity.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from forceskill.instrument.calibration import Calibration, LoadStep, LoadTest
+
+BLUE = "#0072b2"
+ORANGE = "#e69f00"
+INK = "#1d232b"
+MUTED = "#5b6572"
+"""Okabe-Ito colours of frontend/static/css/app.css: loading, unloading, fit, readings."""
+
+
+def _means(steps: tuple[LoadStep, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Loads (N) and mean readings (counts) per step, ascending in load; shapes (n_steps,)."""
+    ordered = sorted(steps, key=lambda s: s.load_n)
+    return (
+        np.array([s.load_n for s in ordered]),
+        np.array([float(np.mean(s.readings)) for s in ordered]),
+    )
+
+
+def load_test_figure(
+    test: LoadTest, calibration: Calibration, *, simulated: bool = False
+) -> dict[str, Any]:
+    """Plotly figure (JSON-safe dict with ``data`` and ``layout``) of one load test.
+
+    Parameters
+    ----------
+    test : LoadTest
+        The recorded steps, loading and optionally unloading.
+    calibration : Calibration
+        The line fitted to ``test`` (its report gives the percentages in the title).
+    simulated : bool
+        Whether the readings came from a simulated unit; said in the title.
+    """
+    figure = make_subplots(
+        rows=2,
+        cols=1,
+        shared_xaxes=True,
+        row_heights=[0.68, 0.32],
+        vertical_spacing=0.08,
+    )
+    loads = np.concatenate([np.full(s.readings.size, s.load_n) for s in test.steps])
+    readings = np.concatenate([s.readings for s in test.steps])
+    figure.add_trace(
+        go.Scatter(
+            x=loads,
+            y=readings,
+            mode="markers",
+            name="Readings",
+            marker={"size": 4, "color": MUTED, "opacity": 0.45},
+            hovertemplate="%{x:.3f} N: %{y:.0f} counts<extra>reading</extra>",
+        ),
+        row=1,
+        col=1,
+    )
+    span = np.array([0.0, float(loads.max())])
+    figure.add_trace(
+        go.Scatter(
+            x=span,
+            y=calibration.newtons_to_counts(span),
+            mode="lines",
+            name=f"Fit: {calibration.sensitivity_counts_per_n:,.0f} counts/N",
+            line={"color": INK, "dash": "dash", "width": 1.5},
+            hoverinfo="skip",
+        ),
+        row=1,
+        col=1,
+    )
+    for steps, name, colour, symbol in (
+        (test.loading, "Loading", BLUE, "circle"),
+        (test.unloading, "Unloading", ORANGE, "diamond"),
+    ):
+        if not steps:
+            continue
+        x, y = _means(steps)
+        figure.add_trace(
+            go.Scatter(
+                x=x,
+                y=y,
+                mode="lines+markers",
+                name=f"{name} (mean)",
+                line={"color": colour, "width": 2},
+                marker={"symbol": symbol, "size": 8, "color": colour},
+                legendgroup=name,
+                hovertemplate="%{x:.3f} N: %{y:.0f} counts<extra>" + name.lower() + "</extra>",
+            ),
+            row=1,
+            col=1,
+        )
+        figure.add_trace(
+            go.Scatter(
+                x=x,
+                y=y - calibration.newtons_to_counts(x),
+                mode="lines+markers",
+                name=f"{name} residual",
+                line={"color": colour, "width": 2},
+                marker={"symbol": symbol, "size": 7, "color": colour},
+                legendgroup=name,
+                showlegend=False,
+                hovertemplate="%{x:.3f} N: %{y:+.1f} counts<extra>" + name.lower() + "</extra>",
+            ),
+            row=2,
+            col=1,
+        )
+    figure.add_hline(y=0, line={"color": MUTED, "width": 1}, row=2, col=1)
+    figure.update_xaxes(title_text="Load (N)", row=2, col=1, rangemode="tozero")
+    figure.update_xaxes(rangemode="tozero", row=1, col=1)
+    figure.update_yaxes(title_text="Reading (counts)", row=1, col=1)
+    figure.update_yaxes(title_text="Residual (counts)", row=2, col=1, zeroline=False)
+    figure.update_layout(
+        title={"text": _title(calibration, simulated), "font": {"size": 14}, "x": 0.01},
+        template="simple_white",
+        margin={"l": 70, "r": 20, "t": 60, "b": 50},
+        legend={"orientation": "h", "yanchor": "bottom", "y": 1.0, "x": 1, "xanchor": "right"},
+        hovermode="closest",
+        font={"family": "system-ui, sans-serif", "size": 12, "color": INK},
+    )
+    return json.loads(figure.to_json())
+
+
+def _title(calibration: Calibration, simulated: bool) -> str:
+    """One line of the fitted numbers, with the simulated label when it applies."""
+    parts = [f"{calibration.sensitivity_counts_per_n:,.0f} counts/N"]
+    report = calibration.report
+    if report is not None:
+        parts.append(f"non-linearity {report.nonlinearity_pct_fs:.2f} % FS")
+        if report.hysteresis_pct_fs is not None:
+            parts.append(f"hysteresis {report.hysteresis_pct_fs:.2f} % FS")
+        parts.append(f"accuracy {report.accuracy_pct_fs:.2f} % FS")
+    prefix = "Simulated load test: " if simulated else "Load test: "
+    return prefix + " · ".join(parts)

@@ -1,0 +1,118 @@
+"""Rater agreement against pingouin, and score predictors with leave-one-out errors."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pingouin
+import pytest
+
+from forceskill.analysis.experts import (
+    ICC_FORMS,
+    INTERPOLATION,
+    KNN,
+    NEAREST,
+    RIDGE,
+    RatingsError,
+    ScorePredictor,
+    intraclass_correlations,
+    train_expert_predictors,
+    train_predictor,
+)
+from forceskill.reference_data import EXPERTS, load_trials
+
+PINGOUIN_NAMES = dict(
+    zip(ICC_FORMS, ["ICC(1,1)", "ICC(A,1)", "ICC(C,1)", "ICC(1,k)", "ICC(A,k)", "ICC(C,k)"], strict=True)
+)
+
+
+@pytest.fixture(scope="module")
+def rated():
+    trials = [t for t in load_trials() if all(t.scores[e] is not None for e in EXPERTS)]
+    return np.array([[t.scores[e] for e in EXPERTS] for t in trials], dtype=float)
+
+
+def test_fifteen_trials_were_rated_by_all_four_experts(rated):
+    assert rated.shape == (15, 4)
+
+
+def test_every_icc_form_matches_pingouin(rated):
+    long = pd.DataFrame(
+        [(i, e, rated[i, j]) for i in range(rated.shape[0]) for j, e in enumerate(EXPERTS)],
+        columns=["trial", "expert", "score"],
+    )
+    oracle = pingouin.intraclass_corr(long, targets="trial", raters="expert", ratings="score")
+    oracle = oracle.set_index("Type")
+    for icc in intraclass_correlations(rated):
+        row = oracle.loc[PINGOUIN_NAMES[icc.form]]
+        assert icc.icc == pytest.approx(row["ICC"], abs=1e-12)
+        assert icc.f_statistic == pytest.approx(row["F"], rel=1e-12)
+        assert (icc.df1, icc.df2) == (row["df1"], row["df2"])
+        assert icc.p_value == pytest.approx(row["pval"], rel=1e-9, abs=1e-15)
+        # pingouin rounds its intervals to two decimals
+        np.testing.assert_allclose([icc.ci_low, icc.ci_high], row["CI95"], atol=0.005 + 1e-12)
+
+
+def test_agreement_is_poor_as_the_thesis_reports(rated):
+    icc2 = next(i for i in intraclass_correlations(rated) if i.form == "ICC2")
+    assert icc2.icc == pytest.approx(0.45, abs=0.02)
+    assert icc2.ci_low < icc2.icc < icc2.ci_high
+
+
+def test_incomplete_or_flat_ratings_are_refused():
+    with pytest.raises(RatingsError, match="missing"):
+        intraclass_correlations(np.array([[1.0, np.nan], [2.0, 1.0]]))
+    with pytest.raises(RatingsError):
+        intraclass_correlations(np.ones((5, 3)))
+
+
+def _grid():
+    labels = [f"t{i}" for i in range(9)]
+    coordinates = [{"amplitude": float(i % 3), "consistency": float(i // 3)} for i in range(9)]
+    scores = [float(i % 3) for i in range(9)]  # score = amplitude
+    return labels, coordinates, scores
+
+
+def test_leave_one_out_of_nearest_neighbour_is_computed_honestly():
+    labels, coordinates, scores = _grid()
+    predictor = train_predictor("A", NEAREST, ("amplitude", "consistency"), labels, coordinates, scores)
+    points = np.array([[c["amplitude"], c["consistency"]] for c in coordinates])
+    for i, loo in enumerate(predictor.loo_predictions):
+        others = [j for j in range(9) if j != i]
+        distance = np.linalg.norm(points[others] - points[i], axis=1)
+        assert loo == scores[others[int(np.argmin(distance))]]
+    assert predictor.loo_mae == pytest.approx(np.mean(np.abs(np.array(predictor.loo_predictions) - scores)))
+    assert predictor.predict_left_out("t4").value == predictor.loo_predictions[4]
+
+
+def test_interpolation_is_exact_inside_and_flags_extrapolation_outside():
+    labels, coordinates, scores = _grid()
+    predictor = train_predictor("A", INTERPOLATION, ("amplitude", "consistency"), labels, coordinates, scores)
+    inside = predictor.predict({"amplitude": 1.5, "consistency": 0.7})
+    assert inside.value == pytest.approx(1.5) and not inside.extrapolated
+    outside = predictor.predict({"amplitude": 9.0, "consistency": 0.5})
+    assert outside.extrapolated and outside.value == 2.0
+    assert outside.loo_mae == predictor.loo_mae
+
+
+def test_alternatives_are_offered_only_where_they_beat_nearest_neighbour():
+    rng = np.random.default_rng(2)
+    labels = [f"t{i}" for i in range(15)]
+    coordinates = [
+        {name: float(v) for name, v in zip(
+            ("abruptness", "energy", "confidence", "amplitude", "consistency", "pc1", "pc2",
+             "pc3", "v_L", "v_U"), rng.normal(size=10), strict=True)}
+        for _ in labels
+    ]  # fmt: skip
+    scores = [float(np.clip(round(1.5 + c["amplitude"]), 0, 3)) for c in coordinates]
+    predictors = train_expert_predictors("B", labels, coordinates, scores)
+    nearest = predictors[0]
+    assert nearest.method == NEAREST and nearest.improvement_over_nearest is None
+    assert [p.method for p in predictors[1:4]] == [INTERPOLATION] * 3
+    assert predictors[4:], "ridge should beat 1-NN when the score is linear in a feature"
+    for extra in predictors[4:]:
+        assert extra.method in (KNN, RIDGE)
+        assert extra.loo_mae < nearest.loo_mae
+        assert extra.improvement_over_nearest == pytest.approx(nearest.loo_mae - extra.loo_mae)
+    json.dumps([p.to_dict() for p in predictors], allow_nan=False)
+    assert [ScorePredictor.from_dict(p.to_dict()) for p in predictors] == predictors
