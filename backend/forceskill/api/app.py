@@ -51,6 +51,7 @@ def api_router() -> APIRouter:
     router = APIRouter(prefix=API_PREFIX)
     for module in (
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
+        ingest, live,
         analysis,
     ):  # fmt: skip
         router.include_router(module.router)

@@ -245,7 +245,9 @@ def stored_load_test(
     instrument = instruments.get_instrument(session, principal, instrument_id)
     row = session.get(CalibrationRow, calibration_id)
     if row is None or row.instrument_id != instrument.id:
-        raise NotFound(f"instrument {instrument.serial} has no calibration with id {calibration_id}")
+        raise NotFound(
+            f"instrument {instrument.serial} has no calibration with id {calibration_id}"
+        )
     document = row.load_test or {}
     if document.get("format") != LOAD_TEST_FORMAT:
         raise NotFound(
@@ -261,7 +263,9 @@ def stored_load_test(
         )
         fitted = Calibration.from_dict(document["calibration"])
     except (KeyError, TypeError, CalibrationError) as exc:
-        raise InvalidInput(f"calibration {calibration_id} holds a damaged load test: {exc}") from exc
+        raise InvalidInput(
+            f"calibration {calibration_id} holds a damaged load test: {exc}"
+        ) from exc
     return StoredLoadTest(row=row, test=test, calibration=fitted, source=document["source"])
 
 

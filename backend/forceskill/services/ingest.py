@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 from uuid import uuid4
 
+import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -48,6 +49,7 @@ from forceskill.services.ingest_pipeline import (
 )
 from forceskill.services.ingest_serial import ReaderFactory, SerialIngest
 from forceskill.services.live import LiveHub
+from forceskill.services.trials import get_trial
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import Calibration as CalibrationRow
@@ -573,3 +575,48 @@ def _check_stream(
         ensure_can_ingest(session, principal, stream.trial)
     if stream.state in (IngestState.STOPPED, IngestState.FAILED):
         raise Conflict(f"stream {stream.stream_id} was {stream.state.value}; start a new one")
+
+
+# -- live -----------------------------------------------------------------------------------
+
+
+def live_snapshot(
+    session_factory: sessionmaker[Session], principal: Principal, trial_id: int
+) -> dict[str, Any]:
+    """The ``hello`` message of a live socket: the trial and its incisions so far.
+
+    Peak and mean are taken over each stored profile up to its last non-zero sample (the
+    segmenter pads after the end of a cut with zeros).
+    """
+    with transaction(session_factory) as session:
+        trial = get_trial(session, principal, trial_id)
+        incisions = []
+        for incision in trial.incisions:
+            force = np.asarray(incision.force_n or incision.force_normalised, dtype=float)
+            nonzero = np.flatnonzero(force)
+            cut = force[: nonzero[-1] + 1] if nonzero.size else force[:1]
+            incisions.append(
+                {
+                    "index": incision.index,
+                    "side": incision.side.value,
+                    "excision": incision.excision_number,
+                    "onset_seq": incision.first_seq,
+                    "peak_n": float(cut.max()) if incision.force_n else None,
+                    "mean_n": float(cut.mean()) if incision.force_n else None,
+                }
+            )
+        running = session.scalars(
+            select(IngestStream.id).where(
+                IngestStream.trial_id == trial.id, IngestStream.state == IngestState.RUNNING
+            )
+        )
+        return {
+            "type": "hello",
+            "trial_id": trial.id,
+            "label": trial.label,
+            "status": trial.status.value,
+            "sample_rate_hz": trial.sample_rate_hz,
+            "reference_force_n": trial.reference_force_n,
+            "incisions": incisions,
+            "running_sessions": list(running),
+        }
