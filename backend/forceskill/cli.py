@@ -177,6 +177,143 @@ def cmd_user_password(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_bridge(args: argparse.Namespace) -> int:
+    """Stream a local scalpel to a server until Ctrl-C (unacknowledged batches are resent)."""
+    from forceskill.bridge import BridgeClient, BridgeError, BridgeOptionsError, recording_trial
+    from forceskill.instrument.protocol import Protocol
+
+    try:
+        trial_id = args.trial or recording_trial(args.server, args.token)
+        client = BridgeClient(
+            port=args.port,
+            server=args.server,
+            token=args.token,
+            trial_id=trial_id,
+            protocol=None if args.protocol == "auto" else Protocol(args.protocol),
+            stream_id=args.stream_id,
+            batch_samples=args.batch_samples,
+            nominal_rate_hz=args.rate,
+        )
+        print(f"bridging {args.port} -> {client.url} (trial {trial_id}, {client.stream_id})")
+        stats = client.run(duration=args.duration)
+    except (BridgeError, BridgeOptionsError, ConnectionError) as exc:
+        print(f"bridge: {exc}", file=sys.stderr)
+        return 1
+    print(
+        f"read {stats.samples_read} samples; {stats.acked_samples} acknowledged; "
+        f"{stats.unacked_at_exit} batches unacknowledged; {stats.resent} resent"
+    )
+    return 0 if stats.unacked_at_exit == 0 else 1
+
+
+def cmd_emulate(args: argparse.Namespace) -> int:
+    """Build and run scalpel-emu; print its pseudo-terminal path; run until Ctrl-C."""
+    import contextlib
+    from pathlib import Path
+
+    from forceskill.instrument.emulator import EmulatorError, EmulatorOptions, run_emulator
+
+    try:
+        options = EmulatorOptions(
+            protocol=args.protocol,
+            rate_hz=args.rate,
+            script=Path(args.script) if args.script else None,
+            trial=args.trial,
+            force_scale=args.force_scale,
+            script_rate_hz=args.script_rate,
+            incisions=args.incisions,
+            pause_s=args.pause,
+            seed=args.seed,
+            link=Path(args.link) if args.link else None,
+            garbage_rate=args.garbage_rate,
+            corrupt_rate=args.corrupt_rate,
+        )
+        with run_emulator(options) as emulator:
+            print(emulator.path, flush=True)
+            with contextlib.suppress(KeyboardInterrupt):
+                emulator.process.wait()
+    except (EmulatorError, ValueError) as exc:
+        print(f"emulate: {exc}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_robot_dmp(args: argparse.Namespace) -> int:
+    """Fit the non-holonomic DMP to DEMO.csv, roll out once, print the summary."""
+    import json
+
+    from forceskill.services.errors import InvalidInput
+    from forceskill.services.robot_dmp import run_dmp_file
+
+    try:
+        summary = run_dmp_file(args.demo, args.constraint, args.optimise)
+    except InvalidInput as exc:
+        print(f"robot dmp: {exc.message}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(
+            f"{summary['mode']} rollout of {summary['samples']} samples: position RMSE "
+            f"{summary['position_rmse']:.3g} m, max |c^T p_dot| "
+            f"{summary['max_constraint_residual']:.3g} m/s, {summary['rollout_seconds']:.3f} s"
+        )
+    return 0
+
+
+def cmd_robot_study(args: argparse.Namespace) -> int:
+    """Run a rho study against the SIMULATED phantom in memory and print the best rho."""
+    import json
+
+    from forceskill.services.errors import InvalidInput
+    from forceskill.services.fitting import shipped_reference
+    from forceskill.services.robot_objectives import expert_codes
+    from forceskill.services.studies import offline_study
+
+    if not args.simulated:
+        print(
+            "robot study: only --simulated studies run here; a robot uses the REST API "
+            "(/api/v1/robot/studies, ask and tell)",
+            file=sys.stderr,
+        )
+        return 2
+    reference = shipped_reference()
+    if args.objective == "expert":
+        runs = [
+            ("expert", code) for code in ([args.expert] if args.expert else expert_codes(reference))
+        ]
+    else:
+        runs = [("feature", args.objective)]
+    try:
+        results = [
+            offline_study(
+                kind,
+                target,
+                iterations=args.iterations,
+                seed=args.seed,
+                phantom_seeds=args.phantom_seeds,
+                reference=reference,
+            )
+            for kind, target in runs
+        ]
+    except InvalidInput as exc:
+        print(f"robot study: {exc.message}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(results if len(results) > 1 else results[0], indent=2))
+        return 0
+    print(results[0]["label"])
+    for result in results:
+        for o in result["observations"]:
+            print(
+                f"  {result['target']} #{o['iteration']}: rho {o['rho']:.2f} -> {o['value']:+.3f}"
+            )
+        print(
+            f"{result['target']}: best rho {result['best_rho']:.2f} ({result['best_value']:+.3f})"
+        )
+    return 0
+
+
 def _add_database(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--database",
@@ -231,6 +368,53 @@ def build_parser() -> argparse.ArgumentParser:
     user.add_argument("email")
     _add_database(user)
     user.set_defaults(func=cmd_user_password)
+    bridge = commands.add_parser("bridge", help="stream a local scalpel to a server")
+    bridge.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
+    bridge.add_argument("--server", required=True, help="server URL, e.g. http://host:8000")
+    bridge.add_argument("--token", required=True, help="API token with the 'ingest' scope")
+    bridge.add_argument("--trial", type=int, help="trial id (default: newest recording trial)")
+    bridge.add_argument("--protocol", choices=["auto", "framed", "text"], default="auto")
+    bridge.add_argument("--stream-id", help="continue an earlier stream")
+    bridge.add_argument("--batch-samples", type=int, default=250, help="samples per batch")
+    bridge.add_argument("--rate", type=float, default=30.0, help="nominal sample rate, Hz")
+    bridge.add_argument("--duration", type=float, help="stop after this many seconds")
+    bridge.set_defaults(func=cmd_bridge)
+
+    emulate = commands.add_parser("emulate", help="run the scalpel emulator on a pseudo-terminal")
+    emulate.add_argument("--protocol", choices=["framed", "text"], default="framed")
+    emulate.add_argument("--rate", type=int, default=30, help="sample rate, Hz (1-2000)")
+    emulate.add_argument("--script", help="CSV force script: incision, sample, force [N]")
+    emulate.add_argument("--trial", help="keep only this trial of the script")
+    emulate.add_argument("--force-scale", type=float, default=1.0, help="multiply script forces")
+    emulate.add_argument("--script-rate", type=float, default=30.0, help="script sample rate, Hz")
+    emulate.add_argument("--incisions", type=int, default=12, help="synthetic trial size")
+    emulate.add_argument("--pause", type=float, default=2.0, help="rest between incisions, s")
+    emulate.add_argument("--seed", type=int, default=1)
+    emulate.add_argument("--link", help="keep a symlink at this path to the current pty")
+    emulate.add_argument("--garbage-rate", type=float, default=0.0)
+    emulate.add_argument("--corrupt-rate", type=float, default=0.0)
+    emulate.set_defaults(func=cmd_emulate)
+    robot = commands.add_parser("robot", help="robot learning: DMP rollouts, rho studies")
+    robot_commands = robot.add_subparsers(dest="robot_command", required=True)
+    dmp = robot_commands.add_parser("dmp", help="fit a DMP to DEMO.csv and summarise a rollout")
+    dmp.add_argument("demo", help="CSV with columns t, x, y, z, qx, qy, qz, qw (s, m)")
+    dmp.add_argument("--constraint", choices=["nonholonomic"], help="no lateral blade motion")
+    dmp.add_argument("--optimise", action="store_true", help="adjust orientation: f_con = 0")
+    dmp.add_argument("--json", action="store_true", help="print JSON")
+    dmp.set_defaults(func=cmd_robot_dmp)
+    study = robot_commands.add_parser("study", help="Bayesian optimisation of rho (sawing)")
+    study.add_argument("--simulated", action="store_true", help="cut with the SIMULATED phantom")
+    study.add_argument(
+        "--objective",
+        choices=["smoothness", "amplitude", "consistency", "energy", "confidence", "expert"],
+        default="smoothness",
+    )
+    study.add_argument("--expert", help="expert code for --objective expert (default: each)")
+    study.add_argument("--iterations", type=int, default=6)
+    study.add_argument("--seed", type=int, default=0, help="seed of the initial design")
+    study.add_argument("--phantom-seeds", type=int, default=3, help="trials per evaluation")
+    study.add_argument("--json", action="store_true", help="print JSON")
+    study.set_defaults(func=cmd_robot_study)
     return parser
 
 

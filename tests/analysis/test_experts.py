@@ -22,7 +22,11 @@ from forceskill.analysis.experts import (
 from forceskill.reference_data import EXPERTS, load_trials
 
 PINGOUIN_NAMES = dict(
-    zip(ICC_FORMS, ["ICC(1,1)", "ICC(A,1)", "ICC(C,1)", "ICC(1,k)", "ICC(A,k)", "ICC(C,k)"], strict=True)
+    zip(
+        ICC_FORMS,
+        ["ICC(1,1)", "ICC(A,1)", "ICC(C,1)", "ICC(1,k)", "ICC(A,k)", "ICC(C,k)"],
+        strict=True,
+    )
 )
 
 
@@ -75,19 +79,25 @@ def _grid():
 
 def test_leave_one_out_of_nearest_neighbour_is_computed_honestly():
     labels, coordinates, scores = _grid()
-    predictor = train_predictor("A", NEAREST, ("amplitude", "consistency"), labels, coordinates, scores)
+    predictor = train_predictor(
+        "A", NEAREST, ("amplitude", "consistency"), labels, coordinates, scores
+    )
     points = np.array([[c["amplitude"], c["consistency"]] for c in coordinates])
     for i, loo in enumerate(predictor.loo_predictions):
         others = [j for j in range(9) if j != i]
         distance = np.linalg.norm(points[others] - points[i], axis=1)
         assert loo == scores[others[int(np.argmin(distance))]]
-    assert predictor.loo_mae == pytest.approx(np.mean(np.abs(np.array(predictor.loo_predictions) - scores)))
+    assert predictor.loo_mae == pytest.approx(
+        np.mean(np.abs(np.array(predictor.loo_predictions) - scores))
+    )
     assert predictor.predict_left_out("t4").value == predictor.loo_predictions[4]
 
 
 def test_interpolation_is_exact_inside_and_flags_extrapolation_outside():
     labels, coordinates, scores = _grid()
-    predictor = train_predictor("A", INTERPOLATION, ("amplitude", "consistency"), labels, coordinates, scores)
+    predictor = train_predictor(
+        "A", INTERPOLATION, ("amplitude", "consistency"), labels, coordinates, scores
+    )
     inside = predictor.predict({"amplitude": 1.5, "consistency": 0.7})
     assert inside.value == pytest.approx(1.5) and not inside.extrapolated
     outside = predictor.predict({"amplitude": 9.0, "consistency": 0.5})
@@ -99,12 +109,30 @@ def test_alternatives_are_offered_only_where_they_beat_nearest_neighbour():
     rng = np.random.default_rng(2)
     labels = [f"t{i}" for i in range(15)]
     coordinates = [
-        {name: float(v) for name, v in zip(
-            ("abruptness", "energy", "confidence", "amplitude", "consistency", "pc1", "pc2",
-             "pc3", "v_L", "v_U"), rng.normal(size=10), strict=True)}
+        {
+            name: float(v)
+            for name, v in zip(
+                (
+                    "abruptness",
+                    "energy",
+                    "confidence",
+                    "amplitude",
+                    "consistency",
+                    "pc1",
+                    "pc2",
+                    "pc3",
+                    "v_L",
+                    "v_U",
+                ),
+                rng.normal(size=10),
+                strict=True,
+            )
+        }
         for _ in labels
-    ]  # fmt: skip
-    scores = [float(np.clip(round(1.5 + c["amplitude"]), 0, 3)) for c in coordinates]
+    ]
+    for c in coordinates:  # a wide irrelevant axis misleads nearest neighbours
+        c["consistency"] *= 3.0
+    scores = [float(np.clip(1.5 + 0.5 * c["amplitude"], 0, 3)) for c in coordinates]
     predictors = train_expert_predictors("B", labels, coordinates, scores)
     nearest = predictors[0]
     assert nearest.method == NEAREST and nearest.improvement_over_nearest is None
@@ -116,3 +144,20 @@ def test_alternatives_are_offered_only_where_they_beat_nearest_neighbour():
         assert extra.improvement_over_nearest == pytest.approx(nearest.loo_mae - extra.loo_mae)
     json.dumps([p.to_dict() for p in predictors], allow_nan=False)
     assert [ScorePredictor.from_dict(p.to_dict()) for p in predictors] == predictors
+
+
+def test_interpolation_agrees_with_scipy_linear_nd_interpolator():
+    from scipy.interpolate import LinearNDInterpolator
+
+    rng = np.random.default_rng(0)
+    points, values = rng.random((15, 2)), rng.random(15)
+    oracle = LinearNDInterpolator(points, values)
+    labels = [f"t{i}" for i in range(15)]
+    coordinates = [{"pc1": float(a), "pc3": float(b)} for a, b in points]
+    predictor = train_predictor("C", INTERPOLATION, ("pc1", "pc3"), labels, coordinates, values)
+    for query in rng.random((100, 2)) * 1.4 - 0.2:
+        expected = oracle(query[None, :])[0]
+        got = predictor.predict({"pc1": query[0], "pc3": query[1]})
+        assert got.extrapolated == bool(np.isnan(expected))
+        if not got.extrapolated:
+            assert got.value == pytest.approx(expected, abs=1e-9)

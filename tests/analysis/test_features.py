@@ -72,7 +72,9 @@ def test_reference_round_trips_through_json(reference):
     again = ReferenceModel.from_dict(json.loads(text))
     assert again == reference
     params = np.array(reference.parameters[0])
-    np.testing.assert_array_equal(again.transform.features(params), reference.transform.features(params))
+    np.testing.assert_array_equal(
+        again.transform.features(params), reference.transform.features(params)
+    )
 
 
 def test_version_changes_with_the_reference(reference):

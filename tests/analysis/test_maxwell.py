@@ -2,6 +2,9 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from forceskill.analysis.maxwell import (
     MaxwellParameterError,
@@ -71,3 +74,16 @@ def test_constant_velocity_gives_the_step_like_force_of_a_ramp():
 def test_bad_coefficients_raise_a_clear_error(kwargs):
     with pytest.raises(MaxwellParameterError):
         virtual_velocity(np.ones(5), **kwargs)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    force=arrays(np.float64, (3, 50), elements=st.floats(-5, 5)),
+    stiffness=st.floats(0.1, 10),
+    damping=st.floats(0.1, 10),
+    dt=st.floats(1e-3, 0.1),
+)
+def test_round_trip_holds_for_any_profile_and_coefficients(force, stiffness, damping, dt):
+    velocity = virtual_velocity(force, dt, stiffness, damping)
+    back = simulate_force(velocity, dt, stiffness, damping, initial_force=force[:, 0]).force
+    np.testing.assert_allclose(back, force, atol=1e-8 * (1 + np.abs(force).max()) / dt)

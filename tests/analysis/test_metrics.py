@@ -54,7 +54,9 @@ def test_group_tests_need_two_groups():
         group_tests([1.0, 2.0, 3.0], ["a", "a", "a"])
 
 
-@pytest.mark.parametrize("n, expected", [(5, 0.900), (6, 0.829), (7, 0.714), (8, 0.643), (9, 0.600)])
+@pytest.mark.parametrize(
+    "n, expected", [(5, 0.900), (6, 0.829), (7, 0.714), (8, 0.643), (9, 0.600)]
+)
 def test_exact_spearman_critical_values_match_the_tables(n, expected):
     assert spearman_critical_value(n) == pytest.approx(expected, abs=1e-3)
 

@@ -11,6 +11,7 @@ from forceskill.analysis.pipeline import (
     analyse_trial,
     build_reference,
     expert_agreement,
+    profiles_from_long,
     reference_report,
 )
 from forceskill.reference_data import load_trials
@@ -32,8 +33,14 @@ def test_analysis_of_a_trial_is_complete_and_json_safe(reference):
     analysis = analyse_trial(TRIALS[0].profiles, reference)
     data = json.loads(json.dumps(analysis.to_dict(), allow_nan=False))
     assert data["reference_version"] == reference.version
-    assert set(data["features"]) == {"abruptness", "smoothness", "energy", "confidence",
-                                     "amplitude", "consistency"}  # fmt: skip
+    assert set(data["features"]) == {
+        "abruptness",
+        "smoothness",
+        "energy",
+        "confidence",
+        "amplitude",
+        "consistency",
+    }
     assert {p["expert"] for p in data["predictions"]} == {"A", "B", "C", "D"}
     assert all(p["loo_mae"] >= 0 for p in data["predictions"])
     assert 0 <= data["predictive_check"]["band_coverage"] <= 1
@@ -77,7 +84,9 @@ def test_bad_profiles_raise_a_value_error_and_leave_the_reference_alone(referenc
 def test_reference_report_covers_every_trial_with_leave_one_out_predictions(report, reference):
     assert [row["label"] for row in report] == sorted(t.label for t in TRIALS)
     json.dumps(report, allow_nan=False)
-    nearest = {e: next(p for p in ps if p.method == NEAREST) for e, ps in reference.predictors.items()}
+    nearest = {
+        e: next(p for p in ps if p.method == NEAREST) for e, ps in reference.predictors.items()
+    }
     for row in report:
         assert 0 < row["stability"] <= 1 and row["reference_version"] == reference.version
         for prediction in row["predictions"]:
@@ -92,3 +101,21 @@ def test_reference_report_covers_every_trial_with_leave_one_out_predictions(repo
 def test_expert_agreement_uses_the_fully_rated_trials(reference):
     forms = {icc.form: icc for icc in expert_agreement(reference)}
     assert forms["ICC2"].icc == pytest.approx(0.45, abs=0.02)
+
+
+def test_long_rows_become_profiles_and_bad_rows_are_refused():
+    trial = TRIALS[0]
+    n, m = trial.profiles.shape
+    incisions = np.repeat(np.arange(1, n + 1), m)
+    samples = np.tile(np.arange(m), n)
+    order = np.random.default_rng(0).permutation(n * m)  # row order must not matter
+    profiles = profiles_from_long(
+        incisions[order].tolist(), samples[order].tolist(), trial.profiles.ravel()[order].tolist()
+    )
+    np.testing.assert_array_equal(profiles, trial.profiles)
+    with pytest.raises(InvalidProfilesError, match="twice"):
+        profiles_from_long([1, 1, 2, 2], [0, 0, 0, 1], [0.1, 0.2, 0.3, 0.4])
+    with pytest.raises(InvalidProfilesError, match="gaps"):
+        profiles_from_long([1, 1, 2, 2], [0, 2, 0, 1], [0.1, 0.2, 0.3, 0.4])
+    with pytest.raises(InvalidProfilesError, match="unequal"):
+        profiles_from_long([1, 1, 1, 2, 2], [0, 1, 2, 0, 1], [0.1, 0.2, 0.5, 0.3, 0.4])

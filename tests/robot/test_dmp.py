@@ -18,10 +18,10 @@ def dmp() -> DiscreteDMP:
 
 
 def test_canonical_system_solves_2_16():
-    t = np.linspace(0.0, 2.0, 5)
+    t = np.linspace(0.0, 2.0, 2001)
     x = canonical_phase(t, tau=2.0, alpha_s=3.0)
     assert x[0] == 1.0
-    assert np.allclose(np.gradient(x, t, edge_order=2) * 2.0, -3.0 * x, rtol=0.05)
+    assert np.allclose(np.gradient(x, t, edge_order=2) * 2.0, -3.0 * x, rtol=1e-5)
 
 
 def test_rollout_reproduces_the_demonstration(dmp):

@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 from scipy import stats
-from scipy.interpolate import LinearNDInterpolator
 from scipy.spatial import Delaunay, QhullError
 
 ICC_FORMS = ("ICC1", "ICC2", "ICC3", "ICC1k", "ICC2k", "ICC3k")
@@ -49,7 +48,9 @@ class IntraclassCorrelation:
         return asdict(self)
 
 
-def intraclass_correlations(ratings: np.ndarray, alpha: float = 0.05) -> list[IntraclassCorrelation]:
+def intraclass_correlations(
+    ratings: np.ndarray, alpha: float = 0.05
+) -> list[IntraclassCorrelation]:
     """All six Shrout-Fleiss ICC forms of a complete targets x raters table.
 
     Parameters
@@ -115,24 +116,12 @@ def intraclass_correlations(ratings: np.ndarray, alpha: float = 0.05) -> list[In
     def average(single: float) -> float:
         return single * k / (1.0 + single * (k - 1))
 
-    p1 = float(stats.f.sf(f1, df_targets, df_within))
-    p3 = float(stats.f.sf(f3, df_targets, df_error))
-    rows = [
-        ("ICC1", "one-way random, single", icc1, f1, df_within, p1, one(f1_low), one(f1_high)),
-        ("ICC2", "two-way random, absolute agreement, single", icc2, f3, df_error, p3,
-         icc2_low, icc2_high),
-        ("ICC3", "two-way mixed, consistency, single", icc3, f3, df_error, p3,
-         one(f3_low), one(f3_high)),
-        ("ICC1k", "one-way random, average", (ms_targets - ms_within) / ms_targets, f1,
-         df_within, p1, 1 - 1 / f1_low, 1 - 1 / f1_high),
-        ("ICC2k", "two-way random, absolute agreement, average",
-         (ms_targets - ms_error) / (ms_targets + (ms_raters - ms_error) / n), f3, df_error, p3,
-         average(icc2_low), average(icc2_high)),
-        ("ICC3k", "two-way mixed, consistency, average", (ms_targets - ms_error) / ms_targets,
-         f3, df_error, p3, 1 - 1 / f3_low, 1 - 1 / f3_high),
-    ]  # fmt: skip
-    return [
-        IntraclassCorrelation(
+    one_way = (f1, df_within, float(stats.f.sf(f1, df_targets, df_within)))
+    two_way = (f3, df_error, float(stats.f.sf(f3, df_targets, df_error)))
+
+    def row(form: str, text: str, value: float, test: tuple, low: float, high: float):
+        f_value, df2, p_value = test
+        return IntraclassCorrelation(
             form=form,
             description=text,
             icc=float(value),
@@ -143,7 +132,31 @@ def intraclass_correlations(ratings: np.ndarray, alpha: float = 0.05) -> list[In
             ci_low=float(low),
             ci_high=float(high),
         )
-        for form, text, value, f_value, df2, p_value, low, high in rows
+
+    icc1k = (ms_targets - ms_within) / ms_targets
+    icc2k = (ms_targets - ms_error) / (ms_targets + (ms_raters - ms_error) / n)
+    icc3k = (ms_targets - ms_error) / ms_targets
+    return [
+        row("ICC1", "one-way random, single", icc1, one_way, one(f1_low), one(f1_high)),
+        row("ICC2", "two-way random, absolute, single", icc2, two_way, icc2_low, icc2_high),
+        row("ICC3", "two-way mixed, consistency, single", icc3, two_way, one(f3_low), one(f3_high)),
+        row("ICC1k", "one-way random, average", icc1k, one_way, 1 - 1 / f1_low, 1 - 1 / f1_high),
+        row(
+            "ICC2k",
+            "two-way random, absolute, average",
+            icc2k,
+            two_way,
+            average(icc2_low),
+            average(icc2_high),
+        ),
+        row(
+            "ICC3k",
+            "two-way mixed, consistency, average",
+            icc3k,
+            two_way,
+            1 - 1 / f3_low,
+            1 - 1 / f3_high,
+        ),
     ]
 
 
@@ -191,7 +204,34 @@ def _nearest(x: np.ndarray, query: np.ndarray, k: int) -> np.ndarray:
     return np.argsort(distance, kind="stable")[:k]
 
 
-def _raw_predict(method: str, x: np.ndarray, y: np.ndarray, query: np.ndarray) -> tuple[float, bool]:
+def _linear_interpolation(x: np.ndarray, y: np.ndarray, query: np.ndarray) -> float | None:
+    """Piecewise-linear interpolation on the Delaunay triangulation of ``x`` (n, d).
+
+    Returns None outside the convex hull or when the points span no simplex (the same
+    result as scipy's ``LinearNDInterpolator``, without its slow first point location).
+    """
+    try:
+        simplices = Delaunay(x).simplices
+    except QhullError:
+        return None
+    corners = x[simplices]  # (m, d + 1, d)
+    edges = np.swapaxes(corners[:, 1:] - corners[:, :1], 1, 2)  # (m, d, d)
+    solvable = np.abs(np.linalg.det(edges)) > 1e-12
+    if not solvable.any():
+        return None
+    offsets = (query - corners[solvable, 0])[..., None]
+    weights = np.linalg.solve(edges[solvable], offsets)[..., 0]  # barycentric, minus the first
+    barycentric = np.concatenate([1.0 - weights.sum(axis=1, keepdims=True), weights], axis=1)
+    inside = np.flatnonzero(np.all(barycentric >= -1e-10, axis=1))
+    if inside.size == 0:
+        return None
+    first = inside[0]
+    return float(barycentric[first] @ y[simplices[solvable][first]])
+
+
+def _raw_predict(
+    method: str, x: np.ndarray, y: np.ndarray, query: np.ndarray
+) -> tuple[float, bool]:
     """Predict one score from training points; returns (value, extrapolated)."""
     outside_box = bool(np.any(query < x.min(axis=0)) or np.any(query > x.max(axis=0)))
     if method == NEAREST:
@@ -203,11 +243,8 @@ def _raw_predict(method: str, x: np.ndarray, y: np.ndarray, query: np.ndarray) -
         value = float(weights[0] + query @ weights[1:])
         return float(np.clip(value, *SCORE_RANGE)), outside_box
     if method == INTERPOLATION:
-        try:  # NaN outside the convex hull of the training points
-            value = float(LinearNDInterpolator(Delaunay(x), y)(query[None, :])[0])
-        except QhullError:  # degenerate (e.g. collinear) training points
-            value = math.nan
-        if math.isfinite(value):
+        value = _linear_interpolation(x, y, query)
+        if value is not None:
             return value, False
         return float(y[_nearest(x, query, 1)[0]]), True
     raise ValueError(f"unknown predictor method {method!r}")
@@ -257,9 +294,14 @@ class ScorePredictor:
             self.method, x[rest], np.array(self.scores)[rest], x[index]
         )
         return ScorePrediction(
-            self.expert, self.method, self.space, value, self.loo_mae, self.loo_spearman,
+            self.expert,
+            self.method,
+            self.space,
+            value,
+            self.loo_mae,
+            self.loo_spearman,
             extrapolated,
-        )  # fmt: skip
+        )
 
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
@@ -357,10 +399,9 @@ def train_expert_predictors(
     nearest = train_predictor(expert, NEAREST, THESIS_SPACE, labels, coordinates, scores)
     predictors = [nearest]
     predictors += [
-        train_predictor(expert, INTERPOLATION, plane, labels, coordinates, scores,
-                        nearest.loo_mae)
+        train_predictor(expert, INTERPOLATION, plane, labels, coordinates, scores, nearest.loo_mae)
         for plane in INTERPOLATION_PLANES
-    ]  # fmt: skip
+    ]
     for method, space in ((KNN, THESIS_SPACE), (RIDGE, RIDGE_SPACE)):
         candidate = train_predictor(
             expert, method, space, labels, coordinates, scores, nearest.loo_mae

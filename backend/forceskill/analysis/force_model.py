@@ -6,11 +6,15 @@ Each trial's incision forces are turned into virtual velocities by the Maxwell m
 (one sequence per incision, Fig. 5.4b-c).
 
 A single EM run from a random start finds local optima and differs from run to run, so the fit
-here is deterministic multi-start EM: a k-means start, a quantile start and seeded random
-starts, all iterated to convergence together; the best log-likelihood of a non-degenerate start
-is kept and regimes are ordered by mean (``L`` lowest, ``U`` highest). The forward-backward
-recursions are hmmlearn's compiled kernels (the ones ``GaussianHMM`` uses), driven directly so
-that all starts share one emission evaluation and one vectorised M-step per iteration.
+here is deterministic multi-start EM: a k-means start, a quantile start, two narrow/wide starts
+and seeded random starts, iterated together; the best log-likelihood of a non-degenerate start
+is kept and regimes are ordered by mean (``L`` lowest, ``U`` highest). To spend no more time
+than one published hmmlearn fit, starts that meet are followed once, starts trailing far behind
+after a few iterations are stopped (both reported), and the forward-backward recursions are
+hmmlearn's compiled kernels (those ``GaussianHMM`` uses) driven directly, so that all starts
+share one emission evaluation and one vectorised M-step per iteration. The M-step is plain
+maximum likelihood (hmmlearn adds a small variance prior), with a variance floor that flags
+collapsing regimes.
 
 Sequences are put in a canonical order before fitting, so the result does not depend on the
 order in which incisions are given.
@@ -76,7 +80,11 @@ def prepare_profiles(profiles: Any, window: int | None) -> np.ndarray:
         Fewer than 2 incisions, profiles of unequal length, non-finite samples, a window longer
         than the profiles, or a constant profile (which has no dynamics to fit).
     """
-    if isinstance(profiles, np.ndarray) and profiles.ndim == 2:
+    if isinstance(profiles, np.ndarray):
+        if profiles.ndim != 2:
+            raise InvalidProfilesError(
+                f"profiles must be an (n_incisions, n_samples) array, got shape {profiles.shape}"
+            )
         rows = list(profiles)
     else:
         try:
@@ -182,22 +190,22 @@ class ForceModelFit:
             )
 
     @property
-    def v_L(self) -> float:  # noqa: N802 - thesis notation
+    def v_L(self) -> float:
         self._require_two_regimes()
         return self.means[0]
 
     @property
-    def v_U(self) -> float:  # noqa: N802 - thesis notation
+    def v_U(self) -> float:
         self._require_two_regimes()
         return self.means[1]
 
     @property
-    def sigma2_L(self) -> float:  # noqa: N802 - thesis notation
+    def sigma2_L(self) -> float:
         self._require_two_regimes()
         return self.variances[0]
 
     @property
-    def sigma2_U(self) -> float:  # noqa: N802 - thesis notation
+    def sigma2_U(self) -> float:
         self._require_two_regimes()
         return self.variances[1]
 
@@ -362,31 +370,49 @@ def _expectation(x: np.ndarray, n_t: int, starts: _Starts, active: np.ndarray) -
     ``x`` holds the sequences concatenated, shape (N * T,), each of length ``n_t``.
     """
     frameprob, offset = _emission_scaled(x, starts.means[active], starts.variances[active])
-    n_active, n_total, k = frameprob.shape
+    n_total, k = frameprob.shape[1:]
     loglik = offset.copy()
-    posteriors = np.empty_like(frameprob)
-    xi_sum = np.zeros((n_active, k, k))
+    forward = np.empty_like(frameprob)
+    backward = np.empty_like(frameprob)
     for a, s in enumerate(active):
         startprob, transmat = starts.startprob[s], starts.transmat[s]
         for begin in range(0, n_total, n_t):
             fp = frameprob[a, begin : begin + n_t]
             logprob, fwd, scaling = _hmmc.forward_scaling(startprob, transmat, fp)
-            bwd = _hmmc.backward_scaling(startprob, transmat, fp, scaling)
-            xi_sum[a] += _hmmc.compute_scaling_xi_sum(fwd, transmat, bwd, fp)
+            backward[a, begin : begin + n_t] = _hmmc.backward_scaling(
+                startprob, transmat, fp, scaling
+            )
+            forward[a, begin : begin + n_t] = fwd
             loglik[a] += logprob
-            np.multiply(fwd, bwd, out=posteriors[a, begin : begin + n_t])
+    # Expected transitions, xi_t(i, j) = fwd_t(i) Q(i, j) b_{t+1}(j) bwd_{t+1}(j) with the
+    # scaled lattices (hmmlearn's compute_scaling_xi_sum), summed within sequences at once.
+    n_seq = n_total // n_t
+    ahead = (frameprob * backward).reshape(-1, n_seq, n_t, k)[:, :, 1:]
+    behind = forward.reshape(-1, n_seq, n_t, k)[:, :, :-1]
+    xi_sum = np.empty((len(active), k, k))
+    for i in range(k):
+        for j in range(k):
+            xi_sum[:, i, j] = _sum_frames(behind[..., i] * ahead[..., j])
+    xi_sum *= starts.transmat[active]
+    posteriors = forward * backward
     total = posteriors[..., 0].copy()
     for j in range(1, k):
         total += posteriors[..., j]
     posteriors /= total[..., None]
+    columns = [posteriors[..., j] for j in range(k)]
     return _Expectation(
         loglik=loglik,
-        occupancy=np.einsum("snk->sk", posteriors),
+        occupancy=np.stack([_sum_frames(c) for c in columns], axis=1),
         first=posteriors[:, ::n_t, :].sum(axis=1),
-        weighted_sum=np.einsum("snk,n->sk", posteriors, x),
-        weighted_square=np.einsum("snk,n->sk", posteriors, x * x),
+        weighted_sum=np.stack([_sum_frames(c * x) for c in columns], axis=1),
+        weighted_square=np.stack([_sum_frames(c * (x * x)) for c in columns], axis=1),
         xi_sum=xi_sum,
     )
+
+
+def _sum_frames(values: np.ndarray) -> np.ndarray:
+    """Sum over every axis but the first (starts); per-regime slices keep this fast."""
+    return values.reshape(values.shape[0], -1).sum(axis=1)
 
 
 def _maximisation(stats: _Expectation, floor: float) -> _Starts:
@@ -618,9 +644,7 @@ def fit_force_model(
     data_var = float(sequences.var())
     floor = _VARIANCE_FLOOR_RATIO * data_var
     starts = _initial_starts(sequences, n_states, n_starts, random_state, floor)
-    outcome = _multistart_em(
-        sequences, starts, n_iter, tol, floor, screen_iter, screen_margin
-    )
+    outcome = _multistart_em(sequences, starts, n_iter, tol, floor, screen_iter, screen_margin)
 
     leaders = outcome.merged_into
     start_flags = [
@@ -671,7 +695,8 @@ def fit_force_model(
     if not converged:
         messages.append(f"EM did not converge within n_iter={n_iter} (tol={tol}); raise n_iter")
     for message in messages:
-        logger.warning("force model fit: %s", message)
+        level = logging.WARNING if degenerate or not converged else logging.INFO
+        logger.log(level, "force model fit: %s", message)
 
     n_params = n_states * 2 + n_states * (n_states - 1) + (n_states - 1)
     return ForceModelFit(
@@ -828,7 +853,9 @@ def predictive_check(
     synthetic = sample_profiles(fit, n_synthetic, observed.shape[1], random_state).force
     obs_mean, obs_sd = observed.mean(axis=0), observed.std(axis=0)
     syn_mean, syn_sd = synthetic.mean(axis=0), synthetic.std(axis=0)
-    band = _overlap_share(syn_mean - syn_sd, syn_mean + syn_sd, obs_mean - obs_sd, obs_mean + obs_sd)
+    band = _overlap_share(
+        syn_mean - syn_sd, syn_mean + syn_sd, obs_mean - obs_sd, obs_mean + obs_sd
+    )
     envelope = _overlap_share(
         synthetic.min(axis=0), synthetic.max(axis=0), observed.min(axis=0), observed.max(axis=0)
     )

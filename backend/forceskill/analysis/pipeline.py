@@ -40,6 +40,7 @@ from forceskill.analysis.features import (
 )
 from forceskill.analysis.force_model import (
     ForceModelFit,
+    InvalidProfilesError,
     PredictiveCheck,
     fit_force_model,
     predictive_check,
@@ -80,9 +81,7 @@ def _as_cohort_trial(trial: Any) -> CohortTrial:
     return CohortTrial(str(label), str(role), np.asarray(profiles), dict(scores))
 
 
-def _coordinates(
-    transform: ReferenceTransform, parameters: np.ndarray
-) -> dict[str, float]:
+def _coordinates(transform: ReferenceTransform, parameters: np.ndarray) -> dict[str, float]:
     """Every named position of a trial: PCs, features and the raw parameters."""
     pcs = transform.project(parameters)
     features = transform.features(parameters)
@@ -359,6 +358,41 @@ def reference_report(trials: Iterable[Any], **fit_settings: Any) -> list[dict[st
             }
         )
     return report
+
+
+def profiles_from_long(
+    incisions: Sequence[int], samples: Sequence[int], forces: Sequence[float]
+) -> np.ndarray:
+    """Profiles from long-format rows ``(incision, sample, force)`` such as a CSV file's.
+
+    Returns
+    -------
+    ndarray, shape (n_incisions, n_samples)
+        Incisions in ascending number, samples in ascending index.
+
+    Raises
+    ------
+    InvalidProfilesError
+        Repeated (incision, sample) pairs, or an incision whose sample indices are not
+        0, 1, ..., n-1 (gaps), or incisions of unequal length.
+    """
+    if not (len(incisions) == len(samples) == len(forces)) or not incisions:
+        raise InvalidProfilesError("incision, sample and force columns must be equally long")
+    rows: dict[int, dict[int, float]] = {}
+    for incision, sample, force in zip(incisions, samples, forces, strict=True):
+        by_sample = rows.setdefault(int(incision), {})
+        if int(sample) in by_sample:
+            raise InvalidProfilesError(f"incision {incision}: sample {sample} appears twice")
+        by_sample[int(sample)] = float(force)
+    profiles = []
+    for incision in sorted(rows):
+        indices = sorted(rows[incision])
+        if indices != list(range(len(indices))):
+            raise InvalidProfilesError(
+                f"incision {incision}: sample indices must run 0..n-1 without gaps"
+            )
+        profiles.append([rows[incision][i] for i in indices])
+    return prepare_profiles(profiles, window=None)
 
 
 def expert_agreement(reference: ReferenceModel) -> list[IntraclassCorrelation]:

@@ -11,12 +11,17 @@ from forceskill.api.errors import error_response, install_error_handlers
 from forceskill.api.ratelimit import FailureLimiter
 from forceskill.api.routers import (
     analysis,
+    audit,
     auth,
     cohorts,
     exchange,
     experts,
+    figures,
     health,
+    ingest,
     instruments,
+    live,
+    robot,
     subjects,
     tokens,
     trials,
@@ -52,7 +57,7 @@ def api_router() -> APIRouter:
     for module in (
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis,
+        analysis, audit, figures, robot,
     ):  # fmt: skip
         router.include_router(module.router)
     return router

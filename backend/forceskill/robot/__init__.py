@@ -7,7 +7,7 @@ Notation (shapes in brackets; SI units, angles in radians)
 ``t`` (n,)              sample times, s
 ``x`` (n,)              phase of the canonical system (2.16), from 1 decaying at rate ``alpha_s``
 ``tau``                 temporal scaling; the demonstrated duration unless given
-``alpha, beta``         spring-damper gains ``alpha_z, beta_z`` of (2.14) / ``alpha_x, beta_x`` of (4.19)
+``alpha, beta``         spring-damper gains (alpha_z, beta_z in 2.14; alpha_x, beta_x in 4.19)
 ``Psi_i, c_i, h_i``     Gaussian basis, centres and widths of the forcing term (2.15)
 ``w`` (N, d)            forcing weights, fitted by ridge regression
 ``y, p`` (n, d), (n, 3) position trajectory; ``p_dot`` its velocity, m/s

@@ -25,7 +25,6 @@ from forceskill.robot.dmp import (
     forcing_features,
     forcing_targets,
     ridge_weights,
-    transformation_acceleration,
     validate_demonstration,
 )
 
@@ -34,8 +33,10 @@ from forceskill.robot.dmp import (
 class CartesianStepState(StepState):
     """Step state of a Cartesian DMP, as seen by its hooks.
 
-    Attributes (besides those of :class:`StepState`, all for the position part)
-    -----------------------------------------------------------------------------
+    The fields of :class:`StepState` describe the position part; in addition:
+
+    Attributes
+    ----------
     rotation : ndarray, shape (3, 3)
         Current orientation ``R_k``.
     angular_velocity : ndarray, shape (3,)
@@ -102,20 +103,6 @@ def orientation_forcing_targets(
     """
     error = so3.log_map(goal @ np.swapaxes(rotations, -1, -2))
     return tau**2 * angular_acceleration - alpha * (beta * error - tau * angular_velocity)
-
-
-def orientation_acceleration(
-    rotation: np.ndarray,
-    angular_velocity: np.ndarray,
-    goal: np.ndarray,
-    forcing: np.ndarray,
-    tau: float,
-    alpha: float,
-    beta: float,
-) -> np.ndarray:
-    """Angular acceleration of (4.1), ``(alpha (beta log(R_g R^T) - tau w) + f_q) / tau^2``."""
-    error = so3.log_map(goal @ rotation.T)
-    return (alpha * (beta * error - tau * angular_velocity) + forcing) / tau**2
 
 
 class CartesianDMP:
@@ -215,11 +202,12 @@ class CartesianDMP:
         start_rotation: np.ndarray | None = None,
         goal_rotation: np.ndarray | None = None,
         tau: float | None = None,
+        duration: float | None = None,
         start_velocity: np.ndarray | None = None,
         position_coupling: PositionCoupling | None = None,
         orientation_adjustment: OrientationAdjustment | None = None,
     ) -> CartesianRollout:
-        """Integrate position (2.14) and orientation (4.1) together for ``tau`` seconds.
+        """Integrate position (2.14) and orientation (4.1) together.
 
         Each step first advances the orientation (4.2), then lets ``orientation_adjustment``
         replace the proposed next rotation (the angular velocity is recomputed from the
@@ -235,6 +223,8 @@ class CartesianDMP:
         start_rotation, goal_rotation : ndarray, shape (3, 3), optional
         tau : float, optional
             Temporal scaling; defaults to the demonstrated duration.
+        duration : float, optional
+            Length of the rollout in seconds; defaults to ``tau``.
         start_velocity : ndarray, shape (3,), optional
         position_coupling, orientation_adjustment : callable, optional
 
@@ -248,46 +238,49 @@ class CartesianDMP:
             raise DMPError(f"dt and tau must be positive, got dt={dt}, tau={tau}")
         goal = self.goal_ if goal is None else np.asarray(goal, dtype=float)
         goal_rotation = self.goal_rotation_ if goal_rotation is None else goal_rotation
-        n_steps = int(round(tau / dt)) + 1
+        n_steps = round((tau if duration is None else duration) / dt) + 1
         t = np.arange(n_steps) * dt
-        features = forcing_features(canonical_phase(t, tau, self.alpha_s), self.centres_, self.widths_)
-        position_forcing = features @ self.position_weights_
-        orientation_forcing = features @ self.orientation_weights_
+        features = forcing_features(
+            canonical_phase(t, tau, self.alpha_s), self.centres_, self.widths_
+        )
+        # (2.14) and (4.1) divided by tau^2: acc = k (g - y) - d y_dot + f / tau^2; the angular
+        # update w + dt acc is folded into w_next = (1 - dt d) w + dt k log(R_g R^T) + dt f / tau^2
+        stiffness, damping = self.alpha * self.beta / tau**2, self.alpha / tau
+        position_forcing = features @ self.position_weights_ / tau**2
+        angular_increment = dt * (features @ self.orientation_weights_) / tau**2
+        angular_decay, angular_gain = 1.0 - dt * damping, dt * stiffness
 
         position = np.empty((n_steps, 3))
         velocity = np.empty((n_steps, 3))
         rotation = np.empty((n_steps, 3, 3))
         omega = np.empty((n_steps, 3))
         coupling = np.zeros((n_steps, 3))
-        position[0] = self.start_ if start is None else start
-        velocity[0] = (
-            self.scaled_start_velocity_ / tau if start_velocity is None else start_velocity
+        p = self.start_ if start is None else np.asarray(start, dtype=float)
+        v = (
+            self.scaled_start_velocity_ / tau
+            if start_velocity is None
+            else np.asarray(start_velocity, dtype=float)
         )
-        rotation[0] = self.start_rotation_ if start_rotation is None else start_rotation
-        omega[0] = self.scaled_start_angular_velocity_ / tau
-        alpha, beta = self.alpha, self.beta
+        r = self.start_rotation_ if start_rotation is None else np.asarray(start_rotation)
+        w = self.scaled_start_angular_velocity_ / tau
+        position[0], velocity[0], rotation[0], omega[0] = p, v, r, w
+        hooked = orientation_adjustment is not None or position_coupling is not None
         for k in range(n_steps - 1):
-            omega_next = omega[k] + dt * orientation_acceleration(
-                rotation[k], omega[k], goal_rotation, orientation_forcing[k], tau, alpha, beta
-            )
-            rotation_next = so3.exp_map(omega_next * dt) @ rotation[k]
-            acc = transformation_acceleration(
-                position[k], velocity[k], goal, position_forcing[k], tau, alpha, beta
-            )
-            if orientation_adjustment is not None or position_coupling is not None:
-                state = CartesianStepState(
-                    t[k], dt, position[k], velocity[k], acc, rotation[k], omega[k], rotation_next
-                )
+            error = so3.log_map(goal_rotation @ r.T)
+            w_next = angular_decay * w + angular_gain * error + angular_increment[k]
+            r_next = so3.exp_map(w_next * dt) @ r
+            acc = stiffness * (goal - p) - damping * v + position_forcing[k]
+            if hooked:
+                state = CartesianStepState(t[k], dt, p, v, acc, r, w, r_next)
                 if orientation_adjustment is not None:
-                    rotation_next = orientation_adjustment(state)
-                    omega_next = so3.log_map(rotation_next @ rotation[k].T) / dt
-                    state = CartesianStepState(
-                        t[k], dt, position[k], velocity[k], acc, rotation[k], omega[k], rotation_next
-                    )
+                    r_next = orientation_adjustment(state)
+                    w_next = so3.log_map(r_next @ r.T) / dt
+                    state = CartesianStepState(t[k], dt, p, v, acc, r, w, r_next)
                 if position_coupling is not None:
-                    coupling[k] = position_coupling(state)
-            rotation[k + 1] = rotation_next
-            omega[k + 1] = omega_next
-            velocity[k + 1] = velocity[k] + (acc + coupling[k]) * dt
-            position[k + 1] = position[k] + velocity[k + 1] * dt
+                    coupling[k] = push = position_coupling(state)
+                    acc = acc + push
+            v = v + acc * dt
+            p = p + v * dt
+            r, w = r_next, w_next
+            position[k + 1], velocity[k + 1], rotation[k + 1], omega[k + 1] = p, v, r, w
         return CartesianRollout(t, position, velocity, rotation, omega, coupling)

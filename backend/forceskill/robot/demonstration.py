@@ -54,10 +54,15 @@ class PoseTrajectory:
         t = np.asarray(self.t, dtype=float)
         positions = np.asarray(self.positions, dtype=float)
         rotations = np.asarray(self.rotations, dtype=float)
-        if t.ndim != 1 or positions.shape != (t.shape[0], 3) or rotations.shape != (
-            t.shape[0],
-            3,
-            3,
+        if (
+            t.ndim != 1
+            or positions.shape != (t.shape[0], 3)
+            or rotations.shape
+            != (
+                t.shape[0],
+                3,
+                3,
+            )
         ):
             raise DemonstrationError(
                 "expected t (n,), positions (n, 3), rotations (n, 3, 3); got "
@@ -186,7 +191,9 @@ def resample_uniform(trajectory: PoseTrajectory, rate: float | None = None) -> P
 def is_uniformly_sampled(t: np.ndarray) -> bool:
     """Whether all sampling intervals are within 1 % of their median."""
     steps = np.diff(t)
-    return bool(np.all(np.abs(steps - np.median(steps)) <= UNIFORM_RATE_TOLERANCE * np.median(steps)))
+    return bool(
+        np.all(np.abs(steps - np.median(steps)) <= UNIFORM_RATE_TOLERANCE * np.median(steps))
+    )
 
 
 def lowpass(
@@ -204,13 +211,15 @@ def lowpass(
     if not is_uniformly_sampled(trajectory.t):
         trajectory = resample_uniform(trajectory)
     b, a = butter(order, 2.0 * cutoff_fraction)
-    positions = filtfilt(b, a, trajectory.positions, axis=0)
+    # A long odd extension keeps ramps (a start at the origin, a steady cut) free of edge error.
+    padlen = min(trajectory.t.shape[0] - 1, round(30.0 / cutoff_fraction))
+    positions = filtfilt(b, a, trajectory.positions, axis=0, padlen=padlen)
     quaternions = trajectory.quaternions
     flips = np.cumprod(
         np.where(np.einsum("ni,ni->n", quaternions[1:], quaternions[:-1]) < 0.0, -1.0, 1.0)
     )
     quaternions[1:] *= flips[:, None]
-    quaternions = filtfilt(b, a, quaternions, axis=0)
+    quaternions = filtfilt(b, a, quaternions, axis=0, padlen=padlen)
     quaternions /= np.linalg.norm(quaternions, axis=1, keepdims=True)
     return PoseTrajectory(trajectory.t, positions, so3.quaternions_to_matrices(quaternions))
 

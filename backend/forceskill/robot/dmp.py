@@ -328,7 +328,7 @@ class DiscreteDMP:
             if start_velocity is None
             else np.asarray(start_velocity, dtype=float)
         )
-        n_steps = int(round((tau if duration is None else duration) / dt)) + 1
+        n_steps = round((tau if duration is None else duration) / dt) + 1
         t = np.arange(n_steps) * dt
         forcing = self.forcing(canonical_phase(t, tau, self.alpha_s))
         position = np.empty((n_steps, start.shape[0]))

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import binomtest
 from sklearn.linear_model import LogisticRegression
-from sklearn.model_selection import GridSearchCV, GroupKFold, cross_val_predict
+from sklearn.model_selection import GridSearchCV, StratifiedGroupKFold, cross_val_predict
 from sklearn.pipeline import Pipeline, make_pipeline
 from sklearn.preprocessing import StandardScaler
 
@@ -104,20 +104,21 @@ class MediumClassifier:
         if min(np.bincount(labels.astype(int))) < self.n_folds:
             raise MediumError(f"each class needs at least n_folds={self.n_folds} traces")
         n_traces, n_steps, n_joints = torques.shape
-        x = snapshot_features(
-            torques.reshape(-1, n_joints), np.tile(np.arange(n_steps), n_traces)
-        )
+        x = snapshot_features(torques.reshape(-1, n_joints), np.tile(np.arange(n_steps), n_traces))
         y = np.repeat(labels.astype(int), n_steps)
         groups = np.repeat(np.arange(n_traces), n_steps)
-        folds = list(GroupKFold(n_splits=self.n_folds).split(x, y, groups))
+        splitter = StratifiedGroupKFold(n_splits=self.n_folds, shuffle=True, random_state=0)
+        folds = list(splitter.split(x, y, groups))
         search = GridSearchCV(
-            make_pipeline(StandardScaler(), LogisticRegression()),
+            make_pipeline(StandardScaler(), LogisticRegression(solver="newton-cholesky")),
             {"logisticregression__C": np.logspace(-4, 4, self.n_strengths)},
             cv=folds,
             scoring="neg_log_loss",
         ).fit(x, y)
         self.C_ = float(search.best_params_["logisticregression__C"])
-        self.model_: Pipeline = make_pipeline(StandardScaler(), LogisticRegression(C=self.C_))
+        self.model_: Pipeline = make_pipeline(
+            StandardScaler(), LogisticRegression(C=self.C_, solver="newton-cholesky")
+        )
         predicted = cross_val_predict(self.model_, x, y, cv=folds)
         self.validation_confusion_ = np.array(
             [[np.sum((y == a) & (predicted == p)) for p in (0, 1)] for a in (0, 1)]
@@ -142,31 +143,36 @@ class MediumClassifier:
             raise MediumError("the classifier is not fitted yet; call fit first")
         torques = np.atleast_2d(np.asarray(torques, dtype=float))
         if torques.shape[1] != self.n_joints_:
-            raise MediumError(f"expected {self.n_joints_} torques per snapshot, got {torques.shape[1]}")
+            raise MediumError(
+                f"expected {self.n_joints_} torques per snapshot, got {torques.shape[1]}"
+            )
         time_index = np.broadcast_to(np.asarray(time_index, dtype=float), (torques.shape[0],))
         return self.model_.predict_proba(snapshot_features(torques, time_index))[:, 1]
 
 
-def corrected_position(nominal: np.ndarray, gain: np.ndarray, probability: np.ndarray) -> np.ndarray:
+def corrected_position(
+    nominal: np.ndarray, gain: np.ndarray, probability: np.ndarray
+) -> np.ndarray:
     """Correction law ``y'_t = y_t + K_t (Pr(m, t) - 0.5)`` (3.1, 3.2).
+
+    ``Pr - 0.5`` is a scalar, so ``K_t`` acts as a vector: the correction direction scaled by
+    the gain (0.01 m in the thesis, pointing away from the stiff medium).
 
     Parameters
     ----------
     nominal : ndarray, shape (..., d)
         Nominal DMP positions ``y_t``.
-    gain : ndarray, shape (..., d) or (..., d, d)
-        ``K_t``; a vector is a gain along one direction (the thesis' single-axis scheme).
+    gain : ndarray, shape (..., d)
+        ``K_t``.
     probability : ndarray, shape (...)
+        ``Pr(m, t)``.
 
     Returns
     -------
     ndarray, shape (..., d)
     """
-    gain = np.asarray(gain, dtype=float)
     error = np.asarray(probability, dtype=float)[..., None] - 0.5
-    if gain.ndim >= 2 and gain.shape[-1] == gain.shape[-2] == np.shape(nominal)[-1]:
-        return nominal + np.einsum("...ij,...j->...i", gain, np.broadcast_to(error, np.shape(nominal)))
-    return nominal + gain * error
+    return np.asarray(nominal, dtype=float) + np.asarray(gain, dtype=float) * error
 
 
 @dataclass(frozen=True)
@@ -235,9 +241,9 @@ class TwoMediumSimulator:
         self.settings = settings or SimulatorSettings()
         rng = np.random.default_rng(random_state)
         joints = self.settings.n_joints
-        self._jacobian_terms = rng.normal(scale=0.3, size=(3, 2, joints)) * np.array(
-            [1.0, 0.3, 0.3]
-        )[:, None, None]
+        self._jacobian_terms = (
+            rng.normal(scale=0.3, size=(3, 2, joints)) * np.array([1.0, 0.3, 0.3])[:, None, None]
+        )
         self._gravity = rng.normal(scale=2.0, size=(2, joints))
         self.phase = np.linspace(0.0, 1.0, self.settings.n_steps)
         self.theta = np.pi * (1.0 - self.phase)
@@ -251,7 +257,9 @@ class TwoMediumSimulator:
         radius = s.radius - s.nominal_inset
         demo = radius * np.column_stack([np.cos(theta), -np.sin(theta)])
         rollout = DiscreteDMP(n_basis=30).fit([(t, demo)]).rollout(dt=0.001)
-        return np.stack([np.interp(self.phase, rollout.t, rollout.position[:, i]) for i in range(2)], axis=1)
+        return np.stack(
+            [np.interp(self.phase, rollout.t, rollout.position[:, i]) for i in range(2)], axis=1
+        )
 
     def sample_boundaries(self, n_trials: int, rng: np.random.Generator) -> np.ndarray:
         """Boundary coefficients ``(b0, b1, b2)`` per trial, shape (n_trials, 3)."""
@@ -274,7 +282,11 @@ class TwoMediumSimulator:
         return self.settings.gain * inward
 
     def sense(
-        self, positions: np.ndarray, step: int, coefficients: np.ndarray, stiffness: np.ndarray,
+        self,
+        positions: np.ndarray,
+        step: int,
+        coefficients: np.ndarray,
+        stiffness: np.ndarray,
         rng: np.random.Generator,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Depth into the stiff medium and joint torques at one step.
@@ -295,12 +307,19 @@ class TwoMediumSimulator:
         s = self.settings
         radius = np.linalg.norm(positions, axis=1)
         theta = np.arctan2(-positions[:, 1], positions[:, 0])
+        # the cut lies below the centre; points a hair above it belong to its ends
+        theta = np.clip(np.where(theta < -0.5 * np.pi, theta + 2.0 * np.pi, theta), 0.0, np.pi)
         depth = radius - self.boundary_radius(coefficients, theta)
         blend = 1.0 / (1.0 + np.exp(-depth / s.transition_width))
         outward = positions / radius[:, None]
         motion = np.column_stack([-outward[:, 1], outward[:, 0]])
         drag = s.soft_drag + (s.stiff_drag - s.soft_drag) * blend * stiffness
-        push = s.stiff_stiffness * s.transition_width * np.logaddexp(0.0, depth / s.transition_width) * stiffness
+        push = (
+            s.stiff_stiffness
+            * s.transition_width
+            * np.logaddexp(0.0, depth / s.transition_width)
+            * stiffness
+        )
         force = -drag[:, None] * motion - push[:, None] * outward
         angle = self.theta[step]
         jacobian = (
@@ -309,7 +328,11 @@ class TwoMediumSimulator:
             + np.sin(angle) * self._jacobian_terms[2]
         )
         gravity = np.cos(angle) * self._gravity[0] + np.sin(angle) * self._gravity[1]
-        torques = force @ jacobian + gravity + rng.normal(scale=s.torque_noise, size=(len(depth), s.n_joints))
+        torques = (
+            force @ jacobian
+            + gravity
+            + rng.normal(scale=s.torque_noise, size=(len(depth), s.n_joints))
+        )
         return depth, torques
 
     def cut(
@@ -320,8 +343,9 @@ class TwoMediumSimulator:
     ) -> CutOutcome:
         """Run one trial per boundary, open loop or closed loop.
 
-        Open loop follows the nominal DMP path. Closed loop applies (3.2) at every step with the
-        probability from the previous step's torques (the first step is uncorrected).
+        Open loop follows the nominal DMP path. Closed loop commands (3.2) at every step with the
+        probability from the previous step's torques (the first step is uncorrected); the arm's
+        compliance lets the blade follow the commanded offset by ``compliance`` per step.
 
         Parameters
         ----------
@@ -435,8 +459,11 @@ def run_medium_experiment(
     discordant = only_closed + only_open
     p_value = float(binomtest(only_closed, discordant).pvalue) if discordant else 1.0
     logger.info(
-        "medium experiment: open %d/%d, closed %d/%d", open_loop.sum(), n_boundaries,
-        closed_loop.sum(), n_boundaries,
+        "medium experiment: open %d/%d, closed %d/%d",
+        open_loop.sum(),
+        n_boundaries,
+        closed_loop.sum(),
+        n_boundaries,
     )
     return MediumExperimentResult(
         n_boundaries=n_boundaries,

@@ -15,8 +15,9 @@ The blade may not move sideways: ``c^T p_dot = 0`` with ``c = R y_b`` (4.16). Th
     rotated by the smallest rotation that makes ``c_{k+1}`` orthogonal to the unconstrained
     velocity (closed form, :func:`align_blade_with_velocity`). The position then follows the
     position DMP untouched. ``solver="bfgs"`` solves the same problem the way the thesis does,
-    minimising ``|f_con(w_dot)|^2`` over the angular acceleration with scipy's BFGS, and serves as
-    the baseline of ``benchmarks/nonholonomic_dmp.py``.
+    minimising ``|f_con(w_dot)|`` over the angular acceleration with scipy's BFGS
+    (``"bfgs-squared"``: its smooth square); these are the baselines of
+    ``benchmarks/nonholonomic_dmp.py``.
 
 Initial velocities are projected onto the blade's XZ plane (4.21), as UK requires a consistent
 initial condition.
@@ -39,7 +40,8 @@ from forceskill.robot.dmp import DMPError
 logger = logging.getLogger(__name__)
 
 RolloutMode = Literal["regular", "constrained", "optimised"]
-OrientationSolver = Literal["analytic", "bfgs"]
+OrientationSolver = Literal["analytic", "bfgs", "bfgs-squared"]
+BfgsObjective = Literal["norm", "squared"]
 
 MIN_ALIGNMENT_SPEED = 1e-12
 """Below this speed (m/s) the blade is not re-oriented; the UK force alone keeps c^T v = 0."""
@@ -144,7 +146,11 @@ def discrete_nonholonomic_force(
     """
     c = constraint_vector(rotation_next)
     # (4.15) with M = I and the single row A = dt c^T: A^+ = c / (dt |c|^2).
-    return -c * ((c @ (velocity + dt * acceleration)) / (dt * (c @ c)))
+    cx, cy, cz = c.tolist()
+    vx, vy, vz = velocity.tolist()
+    ax, ay, az = acceleration.tolist()
+    lateral = cx * (vx + dt * ax) + cy * (vy + dt * ay) + cz * (vz + dt * az)
+    return c * (-lateral / (dt * (cx * cx + cy * cy + cz * cz)))
 
 
 def project_onto_blade_plane(rotation: np.ndarray, velocity: np.ndarray) -> np.ndarray:
@@ -201,12 +207,15 @@ def align_blade_with_velocity(
     return so3.exp_map(np.array([scale * ax, scale * ay, scale * az])) @ rotation
 
 
-def bfgs_orientation_adjustment(state: CartesianStepState) -> np.ndarray:
-    """Baseline: minimise ``|f_con|^2`` over the angular acceleration with scipy BFGS.
+def bfgs_orientation_adjustment(
+    state: CartesianStepState, objective: BfgsObjective = "norm"
+) -> np.ndarray:
+    """Baseline: solve ``f_con = 0`` for the orientation with scipy's BFGS.
 
     The unknown is this step's angular acceleration, started from the orientation DMP's own
     (the formulation of the thesis' reference code); the returned rotation is
-    ``exp([w_k + dt w_dot] dt) R_k``.
+    ``exp([w_k + dt w_dot] dt) R_k``. ``objective="norm"`` minimises the thesis' loss
+    ``L(w) = |f_con(w)|_2`` (4.3.2), ``"squared"`` its smooth square ``|f_con|^2``.
     """
     dt = state.dt
     proposed = so3.log_map(state.rotation_next @ state.rotation.T) / dt
@@ -220,7 +229,8 @@ def bfgs_orientation_adjustment(state: CartesianStepState) -> np.ndarray:
         force = discrete_nonholonomic_force(
             rotation_for(angular_acceleration), state.velocity, state.acceleration, dt
         )
-        return float(force @ force)
+        squared = float(force @ force)
+        return squared if objective == "squared" else math.sqrt(squared)
 
     result = minimize(loss, start, method="BFGS")
     return rotation_for(result.x)
@@ -283,7 +293,9 @@ class NonholonomicDMP:
         positions = np.asarray(positions, dtype=float)
         rotations = np.asarray(rotations, dtype=float)
         if t.shape[0] < 3 or positions.shape != (t.shape[0], 3):
-            raise DMPError(f"expected t (n >= 3,) and positions (n, 3), got {t.shape}, {positions.shape}")
+            raise DMPError(
+                f"expected t (n >= 3,) and positions (n, 3), got {t.shape}, {positions.shape}"
+            )
         initial_velocity = np.gradient(positions[:3], t[:3], axis=0, edge_order=2)[0]
         self.cartesian_dmp_ = CartesianDMP(
             self.n_basis, self.alpha, self.beta, self.alpha_s, self.regularization
@@ -316,8 +328,9 @@ class NonholonomicDMP:
         start, goal : ndarray, shape (3,), optional
         start_rotation, goal_rotation : ndarray, shape (3, 3), optional
         tau : float, optional
-        solver : {"analytic", "bfgs"}
-            How the optimised mode solves ``f_con = 0`` for the orientation.
+        solver : {"analytic", "bfgs", "bfgs-squared"}
+            How the optimised mode solves ``f_con = 0`` for the orientation: closed form, or
+            BFGS on ``|f_con|`` (the thesis) or on ``|f_con|^2``.
 
         Returns
         -------
@@ -327,8 +340,8 @@ class NonholonomicDMP:
             raise DMPError("this non-holonomic DMP is not fitted yet; call fit first")
         if mode not in ("regular", "constrained", "optimised"):
             raise DMPError(f"mode must be regular, constrained or optimised, got {mode!r}")
-        if solver not in ("analytic", "bfgs"):
-            raise DMPError(f"solver must be analytic or bfgs, got {solver!r}")
+        if solver not in ("analytic", "bfgs", "bfgs-squared"):
+            raise DMPError(f"solver must be analytic, bfgs or bfgs-squared, got {solver!r}")
         dmp = self.cartesian_dmp_
         tau_used = dmp.tau_ if tau is None else float(tau)
         rotation0 = dmp.start_rotation_ if start_rotation is None else np.asarray(start_rotation)
@@ -337,9 +350,11 @@ class NonholonomicDMP:
         adjustment = None
         coupling = None
         if mode == "optimised":
-            adjustment = (
-                bfgs_orientation_adjustment if solver == "bfgs" else _analytic_adjustment
-            )
+            adjustment = {
+                "analytic": _analytic_adjustment,
+                "bfgs": bfgs_orientation_adjustment,
+                "bfgs-squared": _squared_bfgs_adjustment,
+            }[solver]
         if mode != "regular":
             coupling = _uk_coupling
         trajectory = dmp.rollout(
@@ -358,7 +373,13 @@ class NonholonomicDMP:
 
 
 def _uk_coupling(state: CartesianStepState) -> np.ndarray:
-    return discrete_nonholonomic_force(state.rotation_next, state.velocity, state.acceleration, state.dt)
+    return discrete_nonholonomic_force(
+        state.rotation_next, state.velocity, state.acceleration, state.dt
+    )
+
+
+def _squared_bfgs_adjustment(state: CartesianStepState) -> np.ndarray:
+    return bfgs_orientation_adjustment(state, objective="squared")
 
 
 def _analytic_adjustment(state: CartesianStepState) -> np.ndarray:
@@ -379,7 +400,7 @@ def numerical_example(dt: float = 0.001) -> tuple[np.ndarray, np.ndarray, np.nda
     positions : ndarray, shape (n, 3)
     rotations : ndarray, shape (n, 3, 3)
     """
-    t = np.linspace(0.0, 1.0, int(round(1.0 / dt)) + 1)
+    t = np.linspace(0.0, 1.0, round(1.0 / dt) + 1)
     x = np.sin(np.pi * t) ** 2
     y = np.sin(0.5 * np.pi * t) ** 3
     positions = np.stack([x, y, np.zeros_like(t)], axis=1)
@@ -387,7 +408,9 @@ def numerical_example(dt: float = 0.001) -> tuple[np.ndarray, np.ndarray, np.nda
     return t, positions, so3.euler_xyz_to_matrices(angles)
 
 
-def position_rmse(rollout_t: np.ndarray, rollout_positions: np.ndarray, t: np.ndarray, positions: np.ndarray) -> float:
+def position_rmse(
+    rollout_t: np.ndarray, rollout_positions: np.ndarray, t: np.ndarray, positions: np.ndarray
+) -> float:
     """Root mean squared Euclidean distance to the demonstration at the rollout times.
 
     Parameters

@@ -46,6 +46,7 @@ from forceskill.services.ingest_pipeline import (
     SampleRowError,
     StreamPipeline,
     validate_rows,
+    write_transaction,
 )
 from forceskill.services.ingest_serial import ReaderFactory, SerialIngest
 from forceskill.services.live import LiveHub
@@ -197,8 +198,8 @@ def fit_completed_trial(
 ) -> None:
     """Fit a complete trial with ``services.fitting`` if that service is installed.
 
-    The active reference is ensured in its own short transaction first, so the long fit never
-    holds the database's write lock while it computes.
+    The reference model is computed before any transaction and stored in its own short one,
+    so the database's write lock is held only for the fit of this trial.
     """
     try:
         from forceskill.services import fitting
@@ -208,9 +209,10 @@ def fit_completed_trial(
         )
         return
     try:
-        with transaction(session_factory) as session:
+        fitting.shipped_reference()  # computed (and cached) before any lock is taken
+        with write_transaction(session_factory) as session:
             fitting.active_reference(session)
-        with transaction(session_factory) as session:
+        with write_transaction(session_factory) as session:
             trial = session.get(Trial, trial_id)
             if trial is None or trial.status is not TrialStatus.COMPLETE:
                 return
@@ -383,7 +385,7 @@ def start_serial(
         resources.close()
         raise InvalidInput(f"{exc}; pick another port from /api/v1/ingest/ports") from None
     try:
-        with transaction(registry.session_factory) as session:
+        with write_transaction(registry.session_factory) as session:
             trial = _trial_for_ingest(session, principal, trial_id)
             stream = _new_stream(
                 session,
@@ -445,14 +447,16 @@ def list_streams(
         stmt = stmt.where(IngestStream.trial_id == trial_id)
     with transaction(registry.session_factory) as session:
         visible = [
-            s for s in session.scalars(stmt) if can_read_subject(session, principal, s.trial.subject)
+            s
+            for s in session.scalars(stmt)
+            if can_read_subject(session, principal, s.trial.subject)
         ]
         return [_status(registry, session, s) for s in visible]
 
 
 def tare(registry: IngestRegistry, principal: Principal, stream_pk: int) -> StreamStatus:
     """Re-tare a running stream from its next sample."""
-    with transaction(registry.session_factory) as session:
+    with write_transaction(registry.session_factory) as session:
         stream = _stream_for(session, principal, stream_pk)
         serial = registry.serial_session(stream.id)
         if serial is not None:
@@ -471,7 +475,7 @@ def tare(registry: IngestRegistry, principal: Principal, stream_pk: int) -> Stre
 
 def stop(registry: IngestRegistry, principal: Principal, stream_pk: int) -> StreamStatus:
     """Stop a stream: a serial session commits and closes its port; a bridge is refused further."""
-    with transaction(registry.session_factory) as session:
+    with write_transaction(registry.session_factory) as session:
         stream = _stream_for(session, principal, stream_pk)
         serial = registry.serial_session(stream.id)
         if serial is None:
@@ -523,7 +527,7 @@ def accept_batch(
     completed = False
     with registry.stream_lock(stream_id):
         try:
-            with transaction(registry.session_factory) as session:
+            with write_transaction(registry.session_factory) as session:
                 stream = session.scalar(
                     select(IngestStream).where(IngestStream.stream_id == stream_id)
                 )

@@ -17,17 +17,15 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from forceskill.instrument.protocol import Ack, DeviceInfo
+from forceskill.instrument.protocol import Ack, DeviceInfo, encode_info_request
 from forceskill.instrument.reader import (
     ConnectionEvent,
     Gap,
     Sample,
-    ScalpelConnectionError,
     ScalpelReader,
 )
-from forceskill.services.ingest_pipeline import Row, StreamPipeline
+from forceskill.services.ingest_pipeline import Row, StreamPipeline, write_transaction
 from forceskill.storage.base import utcnow
-from forceskill.storage.engine import transaction
 from forceskill.storage.models import IngestState, IngestStream
 
 logger = logging.getLogger(__name__)
@@ -124,18 +122,12 @@ class SerialIngest:
             self.on_complete(self.pipeline.trial_id)
 
     def _identify(self) -> None:
-        """Ask the device for its serial number and firmware (the original scalpel may not say)."""
-        try:
-            info = self._reader.request_info(timeout=1.0)
-        except ScalpelConnectionError:
-            logger.info(
-                "no info reply from %s; continuing without device details", self._reader.port
-            )
-            return
-        self._device = {
-            "device_serial": info.serial_number,
-            "firmware_version": info.firmware_version,
-        }
+        """Ask for serial number and firmware; the reply arrives as a DeviceInfo event.
+
+        (Not ``request_info``: it drops the events that arrive in the same read after the
+        reply.) The original scalpel does not answer; the stream then has no device details.
+        """
+        self._reader.send(encode_info_request())
 
     def _loop(self) -> IngestState:
         last_flush = time.monotonic()
@@ -193,12 +185,12 @@ class SerialIngest:
         }
 
     def _flush(self) -> None:
-        with transaction(self.session_factory) as session:
+        with write_transaction(self.session_factory) as session:
             self.pipeline.flush(session, self._counters())
 
     def _finish(self, state: IngestState, error: str | None) -> None:
         try:
-            with transaction(self.session_factory) as session:
+            with write_transaction(self.session_factory) as session:
                 stream = session.get(IngestStream, self.stream_pk)
                 assert stream is not None
                 for name, value in self._counters().items():

@@ -37,7 +37,7 @@ def _means(steps: tuple[LoadStep, ...]) -> tuple[np.ndarray, np.ndarray]:
 def load_test_figure(
     test: LoadTest, calibration: Calibration, *, simulated: bool = False
 ) -> dict[str, Any]:
-    """Plotly figure (JSON-safe dict with ``data`` and ``layout``) of one load test.
+    """Plotly figure (JSON-safe dict with ``data`` and ``layout``, plain number lists) of a test.
 
     Parameters
     ----------
@@ -59,8 +59,8 @@ def load_test_figure(
     readings = np.concatenate([s.readings for s in test.steps])
     figure.add_trace(
         go.Scatter(
-            x=loads,
-            y=readings,
+            x=loads.tolist(),
+            y=readings.tolist(),
             mode="markers",
             name="Readings",
             marker={"size": 4, "color": MUTED, "opacity": 0.45},
@@ -72,8 +72,8 @@ def load_test_figure(
     span = np.array([0.0, float(loads.max())])
     figure.add_trace(
         go.Scatter(
-            x=span,
-            y=calibration.newtons_to_counts(span),
+            x=span.tolist(),
+            y=calibration.newtons_to_counts(span).tolist(),
             mode="lines",
             name=f"Fit: {calibration.sensitivity_counts_per_n:,.0f} counts/N",
             line={"color": INK, "dash": "dash", "width": 1.5},
@@ -91,8 +91,8 @@ def load_test_figure(
         x, y = _means(steps)
         figure.add_trace(
             go.Scatter(
-                x=x,
-                y=y,
+                x=x.tolist(),
+                y=y.tolist(),
                 mode="lines+markers",
                 name=f"{name} (mean)",
                 line={"color": colour, "width": 2},
@@ -105,8 +105,8 @@ def load_test_figure(
         )
         figure.add_trace(
             go.Scatter(
-                x=x,
-                y=y - calibration.newtons_to_counts(x),
+                x=x.tolist(),
+                y=(y - calibration.newtons_to_counts(x)).tolist(),
                 mode="lines+markers",
                 name=f"{name} residual",
                 line={"color": colour, "width": 2},

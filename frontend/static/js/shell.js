@@ -3,6 +3,11 @@ import { api } from "./api.js";
 
 const LINKS = [
   { href: "/trials", label: "Trials", roles: ["admin", "instructor", "trainee"] },
+  { href: "/cohort", label: "Cohort", roles: ["admin", "instructor"] },
+  { href: "/subject", label: "My progress", roles: ["trainee"] },
+  { href: "/instruments", label: "Instruments", roles: ["admin", "instructor"] },
+  { href: "/robot", label: "Robot lab", roles: ["admin", "instructor"] },
+  { href: "/admin", label: "Admin", roles: ["admin"] },
 ];
 
 export function renderHeader(me) {

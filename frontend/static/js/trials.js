@@ -25,7 +25,7 @@ async function load() {
     const result = await api(`/trials?${query()}`);
     const rows = result.items.map((t) => `
       <tr data-trial="${t.id}">
-        <td>${escapeHtml(t.label)}</td>
+        <td><a href="/trial?id=${t.id}">${escapeHtml(t.label)}</a></td>
         <td>${escapeHtml(t.subject_code)}</td>
         <td>${t.attempt}</td>
         <td>${t.performed_on ?? "—"}</td>

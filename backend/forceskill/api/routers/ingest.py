@@ -5,8 +5,8 @@ from __future__ import annotations
 import contextlib
 import logging
 import threading
-from dataclasses import asdict
 from collections.abc import AsyncIterator
+from dataclasses import asdict
 from urllib.parse import urlsplit
 
 from fastapi import APIRouter, FastAPI, Query, Request, WebSocket
@@ -26,9 +26,8 @@ from forceskill.instrument.protocol import Protocol
 from forceskill.services import accounts, ingest
 from forceskill.services.access import Principal
 from forceskill.services.errors import DomainError, InvalidInput, NotAuthenticated
-from forceskill.services.ingest_pipeline import PipelineSettings
+from forceskill.services.ingest_pipeline import PipelineSettings, write_transaction
 from forceskill.services.live import LiveHub
-from forceskill.storage.engine import transaction
 
 logger = logging.getLogger(__name__)
 
@@ -57,7 +56,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     yield
     registry = getattr(app.state, "ingest_registry", None)
     if registry is not None:
-        await run_in_threadpool(registry.close)
+        await run_in_threadpool(registry.close, 30.0)
 
 
 router = APIRouter(prefix="/ingest", tags=["ingest"], lifespan=_lifespan)
@@ -84,7 +83,8 @@ def websocket_principal(websocket: WebSocket, *, allow_cookie: bool) -> Principa
         if scheme.lower() != "bearer" or not value.strip():
             raise NotAuthenticated("use 'Authorization: Bearer <token>'")
         token = value.strip()
-    with transaction(app.state.session_factory) as session:
+    # resolving a token records its use (a write): take the write lock first
+    with write_transaction(app.state.session_factory) as session:
         if token:
             return accounts.resolve_token(session, app.state.secret_key, token)
         cookie = websocket.cookies.get(SESSION_COOKIE)

@@ -28,7 +28,7 @@ from forceskill.views.calibration import load_test_figure
 router = APIRouter(prefix="/instruments", tags=["instruments"])
 
 MassesQuery = Annotated[
-    list[float],
+    list[float] | None,
     Query(
         min_length=2,
         max_length=50,
@@ -67,26 +67,28 @@ def _load_test_read(stored: calibration.StoredLoadTest) -> LoadTestRead:
 @router.get("/load-test/plan", response_model=LoadTestPlanRead)
 def load_test_plan(
     principal: CurrentPrincipal,
-    masses_kg: MassesQuery = list(THESIS_MASSES_KG),  # noqa: B006 (FastAPI copies defaults)
+    masses_kg: MassesQuery = None,
     readings_per_step: Annotated[int, Query(ge=2, le=1000)] = 10,
     unload: bool = True,
 ) -> LoadTestPlanRead:
     """The steps an operator follows: masses ascending (loading), then descending (unloading)."""
     principal.require_scope("read")
-    return LoadTestPlanRead(**_plan_read(calibration.plan(masses_kg, readings_per_step, unload)))
+    return LoadTestPlanRead(
+        **_plan_read(calibration.plan(masses_kg or THESIS_MASSES_KG, readings_per_step, unload))
+    )
 
 
 @router.get("/load-test/simulated", response_model=SimulatedLoadTestRead)
 def simulated_load_test(
     principal: CurrentPrincipal,
-    masses_kg: MassesQuery = list(THESIS_MASSES_KG),  # noqa: B006 (FastAPI copies defaults)
+    masses_kg: MassesQuery = None,
     readings_per_step: Annotated[int, Query(ge=2, le=1000)] = 10,
     unload: bool = True,
     seed: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
 ) -> SimulatedLoadTestRead:
     """Readings of a simulated scalpel for every planned step (for demos without hardware)."""
     principal.require_scope("read")
-    test_plan = calibration.plan(masses_kg, readings_per_step, unload)
+    test_plan = calibration.plan(masses_kg or THESIS_MASSES_KG, readings_per_step, unload)
     readings = calibration.simulated_readings(test_plan, seed)
     return SimulatedLoadTestRead(
         **_plan_read(test_plan),

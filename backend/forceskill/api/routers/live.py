@@ -48,7 +48,10 @@ async def live_trial(websocket: WebSocket, trial_id: int) -> None:
             await refuse(websocket, exc)
             return
         await websocket.send_json(hello)
-        tasks = {asyncio.create_task(_pump(subscription, websocket)), asyncio.create_task(_drain(websocket))}
+        tasks = {
+            asyncio.create_task(_pump(subscription, websocket)),
+            asyncio.create_task(_drain(websocket)),
+        }
         done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         for task in pending:
             task.cancel()

@@ -1,0 +1,109 @@
+"""Report figures over REST: a trial's, a subject's and the cohort's plotly figure JSON."""
+
+from __future__ import annotations
+
+from datetime import date
+
+from fastapi import APIRouter
+
+from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.schemas.figures import (
+    CohortFiguresRead,
+    CohortTrialSummary,
+    MetricRead,
+    SubjectFiguresRead,
+    SubjectTrialSummary,
+    TrialFiguresRead,
+)
+from forceskill.services import reports
+from forceskill.views import cohort as cohort_views
+from forceskill.views import reading
+from forceskill.views import subject as subject_views
+from forceskill.views import trial as trial_views
+
+router = APIRouter(prefix="/figures", tags=["figures"])
+
+
+@router.get("/trials/{trial_id}", response_model=TrialFiguresRead)
+def trial_figures(
+    trial_id: int, principal: CurrentPrincipal, session: DbSession
+) -> TrialFiguresRead:
+    """The trial report: force, virtual motion, model, synthetic envelope, features, scores."""
+    report = reports.trial_report(session, principal, trial_id)
+    analysis = report.analysis
+    damping = float(report.fit["settings"]["damping"])
+    sentences = reading.model_reading(
+        report.fit, damping=damping, force_scale=report.force_scale, unit=report.unit
+    )
+    return TrialFiguresRead(
+        trial_id=report.trial_id,
+        label=report.label,
+        subject_id=report.subject_id,
+        subject_code=report.subject_code,
+        calibrated=report.calibrated,
+        unit=report.unit,
+        reference_version=analysis["reference_version"],
+        reading=[*sentences, reading.coverage_reading(analysis["predictive_check"])],
+        metrics=[MetricRead(**m) for m in reading.metric_rows(analysis["metrics"], report.unit)],
+        positions=analysis["positions"],
+        predictions=analysis["predictions"],
+        messages=analysis["messages"],
+        figures=trial_views.trial_figures(report),
+    )
+
+
+@router.get("/subjects/{subject_id}", response_model=SubjectFiguresRead)
+def subject_figures(
+    subject_id: int, principal: CurrentPrincipal, session: DbSession
+) -> SubjectFiguresRead:
+    """The subject report: learning curves against the surgeons, first against latest trial."""
+    report = reports.subject_report(session, principal, subject_id)
+    return SubjectFiguresRead(
+        subject_id=report.subject_id,
+        code=report.code,
+        role=report.role,
+        trials=[
+            SubjectTrialSummary(
+                trial_id=t.trial_id,
+                label=t.label,
+                attempt=t.attempt,
+                performed_on=t.performed_on,
+                calibrated=t.calibrated,
+                features=t.features,
+            )
+            for t in report.trials
+        ],
+        skipped=report.skipped,
+        feature_benchmarks={k: b.to_dict() for k, b in report.feature_benchmarks.items()},
+        score_predictors=report.score_predictors,
+        score_benchmarks={k: b.to_dict() for k, b in report.score_benchmarks.items()},
+        figures=subject_views.subject_figures(report),
+    )
+
+
+@router.get("/cohort", response_model=CohortFiguresRead)
+def cohort_figures(
+    principal: CurrentPrincipal,
+    session: DbSession,
+    cohort_id: int | None = None,
+    date_from: date | None = None,
+    date_to: date | None = None,
+) -> CohortFiguresRead:
+    """The cohort view (instructors and admins): planes with score contours, force by score,
+    agreement, correlations and group tests of the visible trials."""
+    analytics = reports.cohort_report(
+        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
+    )
+    points = analytics["points"]
+    return CohortFiguresRead(
+        reference_version=analytics["reference_version"],
+        n_trials=len(points),
+        trials=[
+            CohortTrialSummary(**{k: p[k] for k in CohortTrialSummary.model_fields}) for p in points
+        ],
+        experts=sorted({e for p in points for e, s in p["scores"].items() if s is not None}),
+        agreement=analytics["agreement"],
+        correlations=analytics["correlations"],
+        group_tests={e: v["tests"] for e, v in analytics["force_by_score"].items()},
+        figures=cohort_views.cohort_figures(analytics),
+    )

@@ -1,0 +1,361 @@
+"""The Robot lab over REST: rho studies (ask / tell, simulated runs, history, figures), DMP
+demonstrations and rollouts, and the simulated medium-classifier experiment. Instructors and
+admins with the 'robot' scope only."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Request
+from pydantic import ValidationError
+
+from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.schemas.common import Page
+from forceskill.api.schemas.robot import (
+    DemonstrationCreate,
+    DemonstrationDetail,
+    DemonstrationRead,
+    ExpertOptimumRead,
+    ExpertSweepCreate,
+    ExpertSweepRead,
+    FigureRead,
+    HistoryRead,
+    MediumCreate,
+    MediumRead,
+    ObservationDetail,
+    ObservationRead,
+    RolloutCreate,
+    RolloutRead,
+    RolloutSummary,
+    RolloutTrajectory,
+    RunCreate,
+    RunRead,
+    StudyCreate,
+    StudyFiguresRead,
+    StudyRead,
+    SuggestionRead,
+    TellCreate,
+    posterior_read,
+    study_read,
+)
+from forceskill.services import robot_lab, robot_objectives, studies
+from forceskill.services.errors import InvalidInput, NotFound, PayloadTooLarge
+from forceskill.services.robot_objectives import ObjectiveSpec
+from forceskill.storage.models import StudyMode
+from forceskill.views import robot as figures
+
+router = APIRouter(prefix="/robot", tags=["robot"])
+DEFAULT_RHOS = (1.0, 5.5, 10.0)
+
+DEMONSTRATION_BODY = {
+    "requestBody": {
+        "required": True,
+        "content": {
+            "application/json": {"schema": DemonstrationCreate.model_json_schema()},
+            "text/csv": {"schema": {"type": "string", "description": "t,x,y,z,qx,qy,qz,qw"}},
+        },
+    }
+}
+
+
+@router.get("/studies", response_model=Page[StudyRead])
+def list_studies(
+    principal: CurrentPrincipal,
+    session: DbSession,
+    page: int = Query(1, ge=1, le=10**6),
+    page_size: int = Query(50, ge=1, le=500),
+) -> Page[StudyRead]:
+    result = studies.list_studies(session, principal, page, page_size)
+    return Page[StudyRead](
+        items=[study_read(s) for s in result.items],
+        total=result.total,
+        page=result.page,
+        page_size=result.page_size,
+    )
+
+
+@router.post("/studies", response_model=StudyRead, status_code=201)
+def create_study(body: StudyCreate, principal: CurrentPrincipal, session: DbSession) -> StudyRead:
+    """A new rho study on the active reference (thesis 6.3.3)."""
+    return study_read(studies.create_study(session, principal, **body.model_dump()))
+
+
+@router.post("/studies/expert-sweep", response_model=ExpertSweepRead, status_code=201)
+def expert_sweep(
+    body: ExpertSweepCreate, principal: CurrentPrincipal, session: DbSession
+) -> ExpertSweepRead:
+    """One SIMULATED study per expert's predicted 1-NN score, each run to the end: the optimal
+    rho per expert (thesis 6.3.2, Fig. 6.5)."""
+    optima = studies.expert_sweep(session, principal, **body.model_dump())
+    return ExpertSweepRead(
+        simulated_label=studies.SIMULATED_LABEL,
+        items=[ExpertOptimumRead(**vars(o)) for o in optima],
+    )
+
+
+@router.get("/studies/{study_id}", response_model=StudyRead)
+def read_study(study_id: int, principal: CurrentPrincipal, session: DbSession) -> StudyRead:
+    return study_read(studies.get_study(session, principal, study_id))
+
+
+@router.post("/studies/{study_id}/ask", response_model=SuggestionRead)
+def ask(study_id: int, principal: CurrentPrincipal, session: DbSession) -> SuggestionRead:
+    """The next rho to run; the same rho until a result is told."""
+    study = studies.get_study(session, principal, study_id)
+    return SuggestionRead(**vars(studies.ask(session, study)))
+
+
+@router.post("/studies/{study_id}/tell", response_model=ObservationRead, status_code=201)
+def tell(
+    study_id: int, body: TellCreate, principal: CurrentPrincipal, session: DbSession
+) -> ObservationRead:
+    """Record the objective value or the force profiles of the trial run at rho."""
+    study = studies.get_study(session, principal, study_id)
+    observation = studies.tell(
+        session,
+        principal,
+        study,
+        rho=body.rho,
+        value=body.value,
+        force_profiles=body.profiles,
+        unit=body.unit,
+        reference_force_n=body.reference_force_n,
+        sample_rate_hz=body.sample_rate_hz,
+    )
+    return ObservationRead.model_validate(observation)
+
+
+@router.post("/studies/{study_id}/run", response_model=RunRead)
+def run_simulated(
+    study_id: int, body: RunCreate, principal: CurrentPrincipal, session: DbSession
+) -> RunRead:
+    """Run a SIMULATED study against the phantom for some iterations."""
+    study = studies.get_study(session, principal, study_id)
+    observations = studies.run_simulated(session, principal, study, body.iterations)
+    return RunRead(
+        study=study_read(study),
+        observations=[ObservationRead.model_validate(o) for o in observations],
+    )
+
+
+@router.get("/studies/{study_id}/history", response_model=HistoryRead)
+def history(study_id: int, principal: CurrentPrincipal, session: DbSession) -> HistoryRead:
+    """GP posterior, EI and choice after every observation (thesis Figs. 6.4 / 6.5)."""
+    study = studies.get_study(session, principal, study_id)
+    spec = ObjectiveSpec.from_dict(study.objective_spec)
+    return HistoryRead(
+        study_id=study.id,
+        objective_label=spec.label,
+        objective_unit=spec.unit,
+        simulated=study.mode is StudyMode.SIMULATED,
+        iterations=[posterior_read(p) for p in studies.history(study)],
+        observations=[ObservationRead.model_validate(o) for o in study.observations],
+    )
+
+
+@router.get("/studies/{study_id}/figures", response_model=StudyFiguresRead)
+def study_figures(
+    study_id: int,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    iteration: int | None = Query(None, ge=0, le=studies.MAX_ITERATIONS),
+) -> StudyFiguresRead:
+    """The GP figure after ``iteration`` observations (default all) and features against rho."""
+    study = studies.get_study(session, principal, study_id)
+    optimiser = studies.optimiser_of(study)
+    count = optimiser.iteration if iteration is None else iteration
+    if count > optimiser.iteration:
+        raise InvalidInput(f"the study has {optimiser.iteration} observations, not {count}")
+    snapshots = studies.history(study)
+    posterior = snapshots[count - 1] if count else optimiser.posterior()
+    spec = ObjectiveSpec.from_dict(study.objective_spec)
+    simulated = study.mode is StudyMode.SIMULATED
+    with_coordinates = [o for o in study.observations[:count] if o.coordinates]
+    return StudyFiguresRead(
+        study_id=study.id,
+        iteration=count,
+        posterior=figures.posterior_figure(posterior, spec.label, spec.unit, simulated=simulated),
+        features=figures.rho_features_figure(
+            [o.rho for o in with_coordinates],
+            [o.coordinates for o in with_coordinates],
+            simulated=simulated,
+        )
+        if with_coordinates
+        else None,
+    )
+
+
+@router.get("/studies/{study_id}/observations/{iteration}", response_model=ObservationDetail)
+def read_observation(
+    study_id: int, iteration: int, principal: CurrentPrincipal, session: DbSession
+) -> ObservationDetail:
+    """One observation with the force profiles it was computed from."""
+    study = studies.get_study(session, principal, study_id)
+    match = next((o for o in study.observations if o.iteration == iteration), None)
+    if match is None:
+        raise NotFound(f"study {study_id} has no observation {iteration}")
+    return ObservationDetail.model_validate(match)
+
+
+@router.get("/sawing/trajectories", response_model=FigureRead)
+def sawing_trajectories(
+    principal: CurrentPrincipal,
+    rho: Annotated[list[float] | None, Query(max_length=8)] = None,
+    seed: int = Query(0, ge=0, le=2**31 - 1),
+) -> FigureRead:
+    """SIMULATED excision trajectories generated for several rho (thesis 6.1-6.4)."""
+    studies.require_robot_access(principal)
+    try:
+        generated = robot_objectives.simulated_trajectories(rho or DEFAULT_RHOS, seed)
+    except ValueError as error:
+        raise InvalidInput(str(error)) from None
+    return FigureRead(simulated=True, figure=figures.sawing_trajectories_figure(generated))
+
+
+async def _read_demonstration(
+    request: Request, name: str | None
+) -> tuple[str, robot_lab.PoseTrajectory]:
+    body = await request.body()
+    limit = request.app.state.settings.max_upload_bytes
+    if len(body) > limit:
+        raise PayloadTooLarge(f"the upload exceeds {limit} bytes; send fewer samples")
+    media = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if media == "text/csv":
+        try:
+            text = body.decode("utf-8")
+        except UnicodeDecodeError:
+            raise InvalidInput("the CSV is not UTF-8 text") from None
+        return name or "Uploaded demonstration", robot_lab.parse_demonstration_csv(text)
+    if media != "application/json":
+        raise InvalidInput("send the demonstration as application/json or text/csv")
+    try:
+        upload = DemonstrationCreate.model_validate(json.loads(body))
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(f"malformed JSON: {exc.msg} at line {exc.lineno}") from None
+    except ValidationError as exc:
+        raise InvalidInput(
+            "the JSON does not match the demonstration schema",
+            details=[{"location": list(e["loc"]), "message": e["msg"]} for e in exc.errors()],
+        ) from None
+    trajectory = robot_lab.trajectory_from_json(upload.t, upload.positions, upload.quaternions)
+    return upload.name, trajectory
+
+
+@router.post(
+    "/demonstrations",
+    response_model=DemonstrationRead,
+    status_code=201,
+    openapi_extra=DEMONSTRATION_BODY,
+)
+async def upload_demonstration(
+    request: Request,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    name: str | None = Query(None, min_length=1, max_length=120),
+) -> DemonstrationRead:
+    """Store a demonstration: JSON (DemonstrationCreate) or CSV t,x,y,z,qx,qy,qz,qw (``name``
+    as a query parameter)."""
+    studies.require_robot_access(principal)
+    label, trajectory = await _read_demonstration(request, name)
+    row = robot_lab.create_demonstration(session, principal, label, trajectory)
+    return DemonstrationRead.model_validate(row)
+
+
+@router.post("/demonstrations/example", response_model=DemonstrationRead, status_code=201)
+def create_example(principal: CurrentPrincipal, session: DbSession) -> DemonstrationRead:
+    """Store the numerical example's demonstration (thesis 4.4.1)."""
+    return DemonstrationRead.model_validate(robot_lab.create_numerical_example(session, principal))
+
+
+@router.get("/demonstrations", response_model=Page[DemonstrationRead])
+def list_demonstrations(
+    principal: CurrentPrincipal,
+    session: DbSession,
+    page: int = Query(1, ge=1, le=10**6),
+    page_size: int = Query(50, ge=1, le=500),
+) -> Page[DemonstrationRead]:
+    result = robot_lab.list_demonstrations(session, principal, page, page_size)
+    return Page[DemonstrationRead](
+        items=[DemonstrationRead.model_validate(d) for d in result.items],
+        total=result.total,
+        page=result.page,
+        page_size=result.page_size,
+    )
+
+
+@router.get("/demonstrations/{demonstration_id}", response_model=DemonstrationDetail)
+def read_demonstration(
+    demonstration_id: int, principal: CurrentPrincipal, session: DbSession
+) -> DemonstrationDetail:
+    row = robot_lab.get_demonstration(session, principal, demonstration_id)
+    return DemonstrationDetail(**DemonstrationRead.model_validate(row).model_dump(), **row.samples)
+
+
+@router.post("/demonstrations/{demonstration_id}/rollouts", response_model=RolloutRead)
+def rollouts(
+    demonstration_id: int, body: RolloutCreate, principal: CurrentPrincipal, session: DbSession
+) -> RolloutRead:
+    """Fit the DMP and roll it out regular / constrained / optimised (thesis 4.3, 4.4.1)."""
+    row = robot_lab.get_demonstration(session, principal, demonstration_id)
+    experiment = robot_lab.run_rollouts(
+        row, body.kinds, start=body.start, goal=body.goal, tau=body.tau, dt=body.dt
+    )
+    demo = experiment.demonstration
+    demo_t = demo.t - demo.t[0]
+    paths = [("demonstration", demo_t, demo.positions, demo.rotations)] + [
+        (r.kind, r.t, r.positions, r.rotations) for r in experiment.rollouts
+    ]
+    residuals = [("demonstration", demo_t, experiment.demonstration_residual)] + [
+        (r.kind, r.t, r.residual) for r in experiment.rollouts
+    ]
+    return RolloutRead(
+        demonstration_id=row.id,
+        demonstration_max_residual_m_per_s=float(abs(experiment.demonstration_residual).max()),
+        summaries=[RolloutSummary(**r.summary()) for r in experiment.rollouts],
+        trajectories=[
+            RolloutTrajectory(
+                kind=r.kind,  # type: ignore[arg-type]
+                t=r.t.tolist(),
+                positions=r.positions.tolist(),
+                quaternions=robot_lab.quaternions_of(r.rotations).tolist(),
+                residual=r.residual.tolist(),
+            )
+            for r in experiment.rollouts
+        ]
+        if body.trajectories
+        else None,
+        figures={
+            "path_3d": figures.dmp_3d_figure(paths),
+            "traces": figures.dmp_traces_figure(paths),
+            "residual": figures.residual_figure(residuals),
+        }
+        if body.figures
+        else None,
+    )
+
+
+@router.post("/medium/experiments", response_model=MediumRead)
+def medium_experiment(body: MediumCreate, principal: CurrentPrincipal) -> MediumRead:
+    """The SIMULATED two-medium cut (chapter 3): open- against closed-loop success with CIs."""
+    studies.require_robot_access(principal)
+    result = robot_lab.medium_experiment(body.seed, body.n_boundaries, body.n_training_traces)
+    return MediumRead(
+        simulated_label=robot_lab.MEDIUM_LABEL,
+        seed=body.seed,
+        n_boundaries=result.n_boundaries,
+        open_loop_successes=result.open_loop_successes,
+        closed_loop_successes=result.closed_loop_successes,
+        open_loop_rate=result.open_loop_rate,
+        closed_loop_rate=result.closed_loop_rate,
+        open_loop_ci=list(result.open_loop_ci),
+        closed_loop_ci=list(result.closed_loop_ci),
+        only_closed_succeeded=result.only_closed_succeeded,
+        only_open_succeeded=result.only_open_succeeded,
+        paired_p_value=result.paired_p_value,
+        n_training_traces=result.n_training_traces,
+        training_stuck_fraction=result.training_stuck_fraction,
+        classifier_C=result.classifier_C,
+        validation_confusion=result.validation_confusion.tolist(),
+        figure=figures.medium_figure(result),
+    )

@@ -1,0 +1,80 @@
+"""Schemas of the report endpoints: plotly figure JSON plus the numbers the pages print."""
+
+from __future__ import annotations
+
+from datetime import date
+from typing import Any
+
+from pydantic import BaseModel
+
+Figure = dict[str, Any]
+
+
+class MetricRead(BaseModel):
+    name: str
+    label: str
+    value: float
+    unit: str
+
+
+class TrialFiguresRead(BaseModel):
+    """A trial report: its figures, the plain-language reading of the fit and the tables."""
+
+    trial_id: int
+    label: str
+    subject_id: int
+    subject_code: str
+    calibrated: bool
+    unit: str
+    reference_version: str
+    reading: list[str]
+    metrics: list[MetricRead]
+    positions: list[dict[str, Any]]
+    predictions: list[dict[str, Any]]
+    messages: list[str]
+    figures: dict[str, Figure]
+
+
+class SubjectTrialSummary(BaseModel):
+    trial_id: int
+    label: str
+    attempt: int
+    performed_on: date | None
+    calibrated: bool
+    features: dict[str, float]
+
+
+class SubjectFiguresRead(BaseModel):
+    """A subject report: the analysed trials in order, benchmarks and figures."""
+
+    subject_id: int
+    code: str
+    role: str
+    trials: list[SubjectTrialSummary]
+    skipped: list[str]
+    feature_benchmarks: dict[str, dict[str, float]]
+    score_predictors: dict[str, dict[str, Any]]
+    score_benchmarks: dict[str, dict[str, float]]
+    figures: dict[str, Figure]
+
+
+class CohortTrialSummary(BaseModel):
+    trial_id: int
+    label: str
+    subject: str
+    role: str
+    performed_on: date | None
+    scores: dict[str, float | None]
+
+
+class CohortFiguresRead(BaseModel):
+    """The cohort view: figures, agreement, correlations and group tests of the chosen trials."""
+
+    reference_version: str
+    n_trials: int
+    trials: list[CohortTrialSummary]
+    experts: list[str]
+    agreement: dict[str, Any]
+    correlations: dict[str, list[dict[str, Any]]]
+    group_tests: dict[str, dict[str, Any]]
+    figures: dict[str, Figure]

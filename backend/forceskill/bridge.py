@@ -1,0 +1,436 @@
+"""``forceskill bridge``: read a scalpel on this computer and stream it to a forceskill server.
+
+A reader thread polls the serial port (:class:`~forceskill.instrument.reader.ScalpelReader`:
+protocol detection, gaps, reconnect) and cuts the samples into batches, rows
+``[seq, t_us, active, reference, errors]``. A batch is sealed when it holds ``batch_samples``
+samples or its first sample is ``max_delay_s`` old, and never changes after that, so it is
+identified by ``(stream_id, first_seq)``. Sealed batches stay in a bounded buffer until the
+server acknowledges them (it acknowledges only after committing); after a disconnect they are
+all sent again, oldest first, and the server stores each exactly once. If the server stays
+away so long that the buffer is full, the oldest batch is dropped and reported to the server
+as a gap (reason ``bridge_overflow``), never silently.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import threading
+import time
+import urllib.error
+import urllib.request
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+from urllib.parse import urlsplit, urlunsplit
+from uuid import uuid4
+
+from websockets.asyncio.client import ClientConnection, connect
+from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
+
+from forceskill.instrument.protocol import Protocol
+from forceskill.instrument.reader import Gap, Sample, ScalpelReader
+
+logger = logging.getLogger(__name__)
+
+BRIDGE_PATH = "/api/v1/ingest/bridge"
+
+ReaderFactory = Callable[..., ScalpelReader]
+
+
+class BridgeError(RuntimeError):
+    """The server refused the bridge (bad token, foreign trial, invalid batch): do not retry."""
+
+
+class BridgeOptionsError(ValueError):
+    """A bridge option is unusable, with what to pass instead."""
+
+
+def bridge_url(server: str) -> str:
+    """The WebSocket URL of the bridge endpoint for a server's base URL (http(s) or ws(s))."""
+    parts = urlsplit(server)
+    scheme = {"http": "ws", "https": "wss", "ws": "ws", "wss": "wss"}.get(parts.scheme)
+    if scheme is None or not parts.netloc:
+        raise BridgeOptionsError(f"--server must look like http://host:8000, not {server!r}")
+    return urlunsplit((scheme, parts.netloc, parts.path.rstrip("/") + BRIDGE_PATH, "", ""))
+
+
+def recording_trial(server: str, token: str, timeout: float = 10.0) -> int:
+    """The newest trial in status ``recording`` visible to the token (needs the read scope)."""
+    base = server.rstrip("/").replace("ws://", "http://", 1).replace("wss://", "https://", 1)
+    request = urllib.request.Request(
+        f"{base}/api/v1/trials?status=recording&page_size=500",
+        headers={"Authorization": f"Bearer {token}"},
+    )
+    try:
+        with urllib.request.urlopen(request, timeout=timeout) as response:
+            items = json.load(response)["items"]
+    except (urllib.error.URLError, OSError, ValueError, KeyError) as exc:
+        raise BridgeOptionsError(f"could not list recording trials ({exc}); pass --trial") from exc
+    if not items:
+        raise BridgeOptionsError(
+            "no trial is recording for this account; create one or pass --trial"
+        )
+    return max(item["id"] for item in items)
+
+
+@dataclass
+class Batch:
+    """Consecutive samples sent and acknowledged as one unit; immutable once sealed."""
+
+    first_seq: int
+    opened_at: float
+    rows: list[list[Any]] = field(default_factory=list)
+    gaps: list[dict[str, Any]] = field(default_factory=list)
+
+
+@dataclass
+class BridgeStats:
+    """What a bridge run did."""
+
+    samples_read: int = 0
+    batches_sealed: int = 0
+    batches_sent: int = 0
+    batches_acked: int = 0
+    duplicates: int = 0
+    resent: int = 0
+    connects: int = 0
+    overflow_samples: int = 0
+    unacked_at_exit: int = 0
+    acked_samples: int = 0
+
+
+class BatchBuffer:
+    """Sealed, unacknowledged batches (oldest first) plus the batch being filled; thread-safe.
+
+    Parameters
+    ----------
+    batch_samples : int
+        Samples per batch.
+    max_delay_s : float
+        Longest time a sample waits in the open batch.
+    max_buffered_samples : int
+        Bound on unacknowledged samples; beyond it the oldest batch is dropped (as a gap).
+    """
+
+    def __init__(self, batch_samples: int, max_delay_s: float, max_buffered_samples: int) -> None:
+        if batch_samples < 1 or max_delay_s <= 0 or max_buffered_samples < batch_samples:
+            raise BridgeOptionsError(
+                "need batch_samples >= 1, max_delay_s > 0, max_buffered_samples >= batch_samples"
+            )
+        self.batch_samples = batch_samples
+        self.max_delay_s = max_delay_s
+        self.max_buffered_samples = max_buffered_samples
+        self.stats = BridgeStats()
+        self._lock = threading.Lock()
+        self._sealed: deque[Batch] = deque()
+        self._open: Batch | None = None
+        self._pending_gaps: list[dict[str, Any]] = []
+        self._buffered = 0
+
+    def add(self, rows: list[list[Any]], gaps: list[dict[str, Any]], now: float) -> bool:
+        """Append samples and gaps (in reading order); returns whether a batch was sealed."""
+        sealed = False
+        with self._lock:
+            self._pending_gaps.extend(gaps)
+            for row in rows:
+                if self._open is None:
+                    self._open = Batch(row[0], now, gaps=self._pending_gaps)
+                    self._pending_gaps = []
+                self._open.rows.append(row)
+                if len(self._open.rows) >= self.batch_samples:
+                    self._seal()
+                    sealed = True
+            self.stats.samples_read += len(rows)
+        return sealed
+
+    def seal_due(self, now: float, force: bool = False) -> bool:
+        """Seal the open batch if its first sample waited ``max_delay_s`` (or ``force``)."""
+        with self._lock:
+            if self._open is None or not (force or now - self._open.opened_at >= self.max_delay_s):
+                return False
+            self._seal()
+            return True
+
+    def _seal(self) -> None:
+        assert self._open is not None
+        self._sealed.append(self._open)
+        self._buffered += len(self._open.rows)
+        self._open = None
+        self.stats.batches_sealed += 1
+        while self._buffered > self.max_buffered_samples and len(self._sealed) > 1:
+            lost = self._sealed.popleft()
+            self._buffered -= len(lost.rows)
+            self.stats.overflow_samples += len(lost.rows)
+            count = lost.rows[-1][0] - lost.first_seq + 1
+            gap = {"first_missing": lost.first_seq, "count": count, "reason": "bridge_overflow"}
+            self._pending_gaps.extend([*lost.gaps, gap])
+            logger.warning(
+                "bridge buffer full: dropped %d samples from seq %d", count, lost.first_seq
+            )
+
+    def unacked(self) -> list[Batch]:
+        """Sealed batches not yet acknowledged, oldest first."""
+        with self._lock:
+            return list(self._sealed)
+
+    def ack(self, first_seq: int, duplicate: bool) -> Batch | None:
+        """Forget an acknowledged batch; returns it (None if it was not buffered)."""
+        with self._lock:
+            for batch in self._sealed:
+                if batch.first_seq == first_seq:
+                    self._sealed.remove(batch)
+                    self._buffered -= len(batch.rows)
+                    self.stats.batches_acked += 1
+                    self.stats.acked_samples += len(batch.rows)
+                    self.stats.duplicates += duplicate
+                    return batch
+        return None
+
+    def empty(self) -> bool:
+        with self._lock:
+            return not self._sealed and self._open is None
+
+
+class BridgeClient:
+    """Stream a serial port to a server's ``/api/v1/ingest/bridge`` (see the module docstring).
+
+    Parameters
+    ----------
+    port : str
+        Serial device or pyserial URL of the scalpel.
+    server : str
+        Base URL of the server, e.g. ``http://127.0.0.1:8000``.
+    token : str
+        API token with the ``ingest`` scope.
+    trial_id : int
+        The recording trial to stream into.
+    protocol : Protocol or None
+        Wire format; ``None`` detects it.
+    stream_id : str, optional
+        Continue an earlier stream; a new one by default.
+    batch_samples, max_delay_s, max_buffered_samples
+        Batching and the bound of the unacknowledged buffer (see :class:`BatchBuffer`).
+    window : int
+        Batches sent ahead of their acknowledgement.
+    nominal_rate_hz : float
+        Sample rate the reader assumes to estimate gaps in the text protocol.
+    reader_factory : callable
+        Builds the reader (``ScalpelReader``).
+    on_ack : callable, optional
+        Called with each acknowledged batch (on the sending thread).
+    """
+
+    def __init__(
+        self,
+        *,
+        port: str,
+        server: str,
+        token: str,
+        trial_id: int,
+        protocol: Protocol | None = None,
+        stream_id: str | None = None,
+        batch_samples: int = 250,
+        max_delay_s: float = 0.05,
+        max_buffered_samples: int = 2_000_000,
+        window: int = 16,
+        nominal_rate_hz: float = 30.0,
+        reader_factory: ReaderFactory = ScalpelReader,
+        on_ack: Callable[[Batch], None] | None = None,
+    ) -> None:
+        if not token:
+            raise BridgeOptionsError("--token is required: create one with the 'ingest' scope")
+        if window < 1:
+            raise BridgeOptionsError("window must be at least 1")
+        self.url = bridge_url(server)
+        self.token = token
+        self.trial_id = trial_id
+        self.stream_id = stream_id or f"bridge-{uuid4().hex[:16]}"
+        self.window = window
+        self.on_ack = on_ack
+        self.buffer = BatchBuffer(batch_samples, max_delay_s, max_buffered_samples)
+        self._reader = reader_factory(port, protocol=protocol, nominal_rate_hz=nominal_rate_hz)
+        self._stop = threading.Event()
+        self._reading_done = threading.Event()
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._wake: asyncio.Event | None = None
+
+    @property
+    def stats(self) -> BridgeStats:
+        return self.buffer.stats
+
+    def stop(self) -> None:
+        """Stop reading; :meth:`run` then sends what is left and returns."""
+        self._stop.set()
+
+    def run(self, duration: float | None = None, drain_timeout: float = 10.0) -> BridgeStats:
+        """Stream until :meth:`stop`, ``duration`` seconds or Ctrl-C; then drain the buffer.
+
+        Raises
+        ------
+        BridgeError
+            The server refused the token, the trial or a batch.
+        """
+        self._reader.open()
+        reader = threading.Thread(target=self._read, args=(duration,), daemon=True)
+        reader.start()
+        try:
+            asyncio.run(self._send(drain_timeout))
+        except KeyboardInterrupt:
+            logger.info("interrupted; %d batches unacknowledged", len(self.buffer.unacked()))
+        finally:
+            self._stop.set()
+            reader.join(5.0)
+        self.stats.unacked_at_exit = len(self.buffer.unacked())
+        return self.stats
+
+    # -- reading (thread) ----------------------------------------------------------------
+
+    def _read(self, duration: float | None) -> None:
+        deadline = None if duration is None else time.monotonic() + duration
+        try:
+            while not self._stop.is_set() and (deadline is None or time.monotonic() < deadline):
+                rows, gaps = [], []
+                for event in self._reader.poll(0.02):
+                    if isinstance(event, Sample):
+                        errors = int(event.active_errors) | int(event.reference_errors) << 4
+                        rows.append(
+                            [event.seq, event.device_time_us, event.active, event.reference, errors]
+                        )
+                    elif isinstance(event, Gap):
+                        gaps.append(
+                            {
+                                "first_missing": event.first_missing,
+                                "count": event.count,
+                                "reason": event.reason.value,
+                                "estimated": event.estimated,
+                            }
+                        )
+                now = time.monotonic()
+                sealed = self.buffer.add(rows, gaps, now)
+                if self.buffer.seal_due(now) or sealed:
+                    self._notify()
+        finally:
+            self._reader.close()
+            self.buffer.seal_due(time.monotonic(), force=True)
+            self._reading_done.set()
+            self._notify()
+
+    def _notify(self) -> None:
+        loop, wake = self._loop, self._wake
+        if loop is not None and wake is not None:
+            with contextlib.suppress(RuntimeError):  # the sender has finished
+                loop.call_soon_threadsafe(wake.set)
+
+    # -- sending (event loop) ------------------------------------------------------------
+
+    def _finished(self) -> bool:
+        return self._reading_done.is_set() and self.buffer.empty()
+
+    async def _send(self, drain_timeout: float) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._wake = asyncio.Event()
+        backoff = 0.1
+        drain_deadline: float | None = None
+        while not self._finished():
+            if self._reading_done.is_set():
+                drain_deadline = drain_deadline or time.monotonic() + drain_timeout
+                if time.monotonic() > drain_deadline:
+                    logger.warning(
+                        "giving up with %d batches unacknowledged", len(self.buffer.unacked())
+                    )
+                    return
+            try:
+                async with connect(
+                    self.url,
+                    additional_headers={"Authorization": f"Bearer {self.token}"},
+                    open_timeout=5,
+                    max_size=2**22,
+                ) as socket:
+                    self.stats.connects += 1
+                    backoff = 0.1
+                    await self._exchange(socket, drain_deadline)
+            except BridgeError:
+                raise
+            except (OSError, ConnectionClosed, InvalidHandshake, TimeoutError) as exc:
+                logger.info("server unreachable (%s); retrying in %.1f s", exc, backoff)
+                await asyncio.sleep(backoff)
+                backoff = min(backoff * 2, 5.0)
+            except InvalidURI as exc:
+                raise BridgeOptionsError(str(exc)) from exc
+
+    async def _exchange(self, socket: ClientConnection, drain_deadline: float | None) -> None:
+        """One connection: send unacknowledged batches (all again), take acks, until done."""
+        in_flight: dict[int, Batch] = {}
+        sent_before = {b.first_seq for b in self.buffer.unacked()}
+        receiver = asyncio.create_task(self._receive(socket, in_flight))
+        first = True
+        try:
+            while not self._finished():
+                if receiver.done():
+                    receiver.result()
+                    return
+                if drain_deadline is not None and time.monotonic() > drain_deadline:
+                    return
+                assert self._wake is not None
+                self._wake.clear()
+                for batch in self.buffer.unacked():
+                    if len(in_flight) >= self.window:
+                        break
+                    if batch.first_seq in in_flight:
+                        continue
+                    await socket.send(json.dumps(self._message(batch, first)))
+                    first = False
+                    in_flight[batch.first_seq] = batch
+                    self.stats.batches_sent += 1
+                    self.stats.resent += batch.first_seq in sent_before
+                with_timeout = asyncio.wait_for(self._wake.wait(), timeout=0.1)
+                with contextlib.suppress(TimeoutError):
+                    await with_timeout
+        finally:
+            receiver.cancel()
+            with contextlib.suppress(asyncio.CancelledError, ConnectionClosed):
+                await receiver
+
+    async def _receive(self, socket: ClientConnection, in_flight: dict[int, Batch]) -> None:
+        async for raw in socket:
+            reply = json.loads(raw)
+            if reply.get("type") == "error":
+                raise BridgeError(f"server refused: {reply.get('code')}: {reply.get('message')}")
+            if reply.get("type") == "ack" and reply.get("stream_id") == self.stream_id:
+                first_seq = int(reply["first_seq"])
+                in_flight.pop(first_seq, None)
+                batch = self.buffer.ack(first_seq, bool(reply.get("duplicate")))
+                if batch is not None and self.on_ack is not None:
+                    self.on_ack(batch)
+                assert self._wake is not None
+                self._wake.set()
+
+    def _message(self, batch: Batch, with_device: bool) -> dict[str, Any]:
+        stats = self._reader.stats
+        message: dict[str, Any] = {
+            "type": "batch",
+            "stream_id": self.stream_id,
+            "trial_id": self.trial_id,
+            "first_seq": batch.first_seq,
+            "samples": batch.rows,
+            "gaps": batch.gaps,
+            "counters": {
+                "crc_errors": stats.crc_errors,
+                "malformed": stats.malformed,
+                "garbage_bytes": stats.garbage_bytes,
+                "reconnects": stats.reconnects,
+            },
+        }
+        if with_device:
+            info = self._reader.info
+            message["device"] = {
+                "port": self._reader.port,
+                "protocol": stats.protocol.value if stats.protocol else None,
+                "serial_number": info.serial_number if info else None,
+                "firmware_version": info.firmware_version if info else None,
+            }
+        return message

@@ -1,0 +1,251 @@
+"""Report data assembled from trials, fits, the reference and ratings, for the report figures.
+
+Each report is a frozen dataclass of plain values (lists, dicts, numbers): the figure builders in
+``forceskill.views`` draw them without touching the database.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import date
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from forceskill.analysis.features import FEATURE_NAMES
+from forceskill.analysis.force_model import prepare_profiles
+from forceskill.analysis.pipeline import SURGEON_ROLE, ReferenceModel
+from forceskill.services import analytics, fitting, subjects, trials
+from forceskill.services.access import Principal
+from forceskill.services.errors import InvalidInput
+from forceskill.storage.models import Trial, UserRole
+
+log = logging.getLogger(__name__)
+
+SYNTHETIC_DRAWS = 100
+
+
+@dataclass(frozen=True)
+class TrialReport:
+    """One trial with its fit: the inputs of ``views.trial.trial_figures``.
+
+    Profiles are (n_incisions, n_samples_i) lists; ``fitted_*`` are the equal-length profiles
+    the model saw (cropped to the fit's window), normalised and in the report's unit.
+    """
+
+    trial_id: int
+    label: str
+    subject_id: int
+    subject_code: str
+    calibrated: bool
+    reference_force_n: float
+    dt: float
+    sides: list[str]
+    profiles_newton: list[list[float]] | None
+    profiles_normalised: list[list[float]]
+    fitted_normalised: list[list[float]]
+    fitted_observed: list[list[float]]
+    fit: dict[str, Any]
+    analysis: dict[str, Any]
+    synthetic_force: list[list[float]]
+    reference_features: list[list[float]]
+    reference_roles: list[str]
+    reference_labels: list[str]
+
+    @property
+    def unit(self) -> str:
+        return "newton" if self.calibrated else "normalised"
+
+    @property
+    def force_scale(self) -> float:
+        return self.reference_force_n if self.calibrated else 1.0
+
+
+def _is_calibrated(trial: Trial) -> bool:
+    return trial.calibrated and all(i.force_n is not None for i in trial.incisions)
+
+
+def trial_report(session: Session, principal: Principal, trial_id: int) -> TrialReport:
+    """The report data of a trial the caller may see (fitted now if it has no fit)."""
+    trial = trials.get_trial(session, principal, trial_id)
+    outcome = fitting.ensure_fitted(session, trial, principal.user)
+    reference = fitting.reference_of(fitting.active_reference(session))
+    profiles, scale = fitting.trial_profiles(trial)
+    window = outcome.fit.parameters["settings"]["window"]
+    cropped = prepare_profiles(profiles, window)
+    calibrated = _is_calibrated(trial)
+    synthetic = analytics.synthetic_profiles(session, trial, SYNTHETIC_DRAWS, 0)
+    return TrialReport(
+        trial_id=trial.id,
+        label=trial.label,
+        subject_id=trial.subject_id,
+        subject_code=trial.subject.code,
+        calibrated=calibrated,
+        reference_force_n=trial.reference_force_n,
+        dt=1.0 / trial.sample_rate_hz,
+        sides=[i.side.value for i in trial.incisions],
+        profiles_newton=[list(i.force_n) for i in trial.incisions] if calibrated else None,  # type: ignore[arg-type]
+        profiles_normalised=[list(i.force_normalised) for i in trial.incisions],
+        fitted_normalised=(cropped / scale).tolist(),
+        fitted_observed=cropped.tolist(),
+        fit=outcome.fit.parameters,
+        analysis=outcome.analysis,
+        synthetic_force=synthetic["force"],
+        reference_features=[list(f) for f in reference.features],
+        reference_roles=list(reference.roles),
+        reference_labels=list(reference.labels),
+    )
+
+
+@dataclass(frozen=True)
+class SubjectTrial:
+    """One analysed trial of a subject, in the order performed."""
+
+    trial_id: int
+    label: str
+    attempt: int
+    performed_on: date | None
+    calibrated: bool
+    features: dict[str, float]
+    predictions: list[dict[str, Any]]
+    metrics: dict[str, float]
+    profiles_normalised: list[list[float]]
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """The surgeons' spread of one quantity: range and mean +- SD."""
+
+    minimum: float
+    maximum: float
+    mean: float
+    sd: float
+
+    def to_dict(self) -> dict[str, float]:
+        return {"min": self.minimum, "max": self.maximum, "mean": self.mean, "sd": self.sd}
+
+
+@dataclass(frozen=True)
+class SubjectReport:
+    """A subject's analysed trials with the reference surgeons' benchmarks.
+
+    ``score_predictors`` names, per expert, the predictor with the lowest leave-one-out error
+    (the one drawn on the learning curve); ``skipped`` lists trials that could not be analysed.
+    """
+
+    subject_id: int
+    code: str
+    role: str
+    dt: float
+    trials: list[SubjectTrial]
+    feature_benchmarks: dict[str, Benchmark]
+    score_predictors: dict[str, dict[str, Any]]
+    score_benchmarks: dict[str, Benchmark]
+    skipped: list[str] = field(default_factory=list)
+
+
+def _benchmark(values: Sequence[float]) -> Benchmark | None:
+    if not values:
+        return None
+    array = np.asarray(values, dtype=float)
+    return Benchmark(
+        float(array.min()), float(array.max()), float(array.mean()), float(array.std())
+    )
+
+
+def _best_predictors(reference: ReferenceModel) -> dict[str, Any]:
+    return {
+        expert: min(predictors, key=lambda p: p.loo_mae)
+        for expert, predictors in reference.predictors.items()
+        if predictors
+    }
+
+
+def _surgeon_benchmarks(
+    reference: ReferenceModel, best: dict[str, Any]
+) -> tuple[dict[str, Benchmark], dict[str, Benchmark]]:
+    surgeons = [i for i, role in enumerate(reference.roles) if role == SURGEON_ROLE]
+    features = np.asarray(reference.features, dtype=float)
+    feature_marks = {
+        name: mark
+        for j, name in enumerate(FEATURE_NAMES)
+        if (mark := _benchmark([features[i, j] for i in surgeons])) is not None
+    }
+    coordinates = [reference.coordinates(np.array(reference.parameters[i])) for i in surgeons]
+    score_marks = {
+        expert: mark
+        for expert, predictor in best.items()
+        if (mark := _benchmark([predictor.predict(c).value for c in coordinates])) is not None
+    }
+    return feature_marks, score_marks
+
+
+def subject_report(session: Session, principal: Principal, subject_id: int) -> SubjectReport:
+    """Every analysable trial of a subject the caller may see, fitted where needed."""
+    subject = subjects.get_subject(session, principal, subject_id)
+    page = trials.list_trials(session, principal, subject_id=subject.id, page_size=10**6)
+    reference = fitting.reference_of(fitting.active_reference(session))
+    points, skipped = [], []
+    for trial in page.items:
+        if not trial.incisions:
+            skipped.append(f"{trial.label}: no incisions recorded yet")
+            continue
+        try:
+            analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
+        except InvalidInput as exc:
+            log.info("subject report skips %s: %s", trial.label, exc.message)
+            skipped.append(f"{trial.label}: {exc.message}")
+            continue
+        profiles, scale = fitting.trial_profiles(trial)
+        window = int(reference.fit_settings["window"])
+        points.append(
+            SubjectTrial(
+                trial_id=trial.id,
+                label=trial.label,
+                attempt=trial.attempt,
+                performed_on=trial.performed_on,
+                calibrated=_is_calibrated(trial),
+                features=analysis["features"],
+                predictions=analysis["predictions"],
+                metrics=analysis["metrics"],
+                profiles_normalised=(prepare_profiles(profiles, window) / scale).tolist(),
+            )
+        )
+    points.sort(key=lambda p: (p.performed_on is None, p.performed_on or date.min, p.attempt))
+    best = _best_predictors(reference)
+    feature_marks, score_marks = _surgeon_benchmarks(reference, best)
+    return SubjectReport(
+        subject_id=subject.id,
+        code=subject.code,
+        role=subject.role.value,
+        dt=float(reference.fit_settings["dt"]),
+        trials=points,
+        feature_benchmarks=feature_marks,
+        score_predictors={
+            e: {"method": p.method, "space": list(p.space), "loo_mae": p.loo_mae}
+            for e, p in best.items()
+        },
+        score_benchmarks=score_marks,
+        skipped=skipped,
+    )
+
+
+def cohort_report(
+    session: Session,
+    principal: Principal,
+    *,
+    cohort_id: int | None,
+    date_from: date | None,
+    date_to: date | None,
+) -> dict[str, Any]:
+    """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only."""
+    principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
+    if date_from and date_to and date_from > date_to:
+        raise InvalidInput(f"date_from {date_from} is after date_to {date_to}")
+    rows = analytics.cohort_trials(
+        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
+    )
+    return analytics.cohort_analytics(session, rows)

@@ -1,0 +1,204 @@
+"""What a rho study maximises, and the SIMULATED robot that feeds it in simulated mode.
+
+An objective is fixed when a study is created (thesis 6.3.3): one force feature of the force
+model (Smoothness, Amplitude, Consistency, Energy, Confidence), an expert's score predicted by
+1-NN on the reference (6.3.2), or the closeness of the features to a subject's mean features.
+Force profiles told by a robot (or produced by the phantom) become the objective through the
+same path: force model fit with the reference's settings, projection on the reference axes,
+then the objective of those coordinates.
+
+The simulated robot reproduces ``benchmarks/bayesopt.py``: a sawing model learnt from the
+generated demonstration set, six excisions (upper and lower arc each, 12 incisions) per trial,
+the phantom's newtons compared with normalised reference forces through
+:data:`PHANTOM_REFERENCE_FORCE_N`; phantom seed ``k`` fixes the trajectory innovations and the
+phantom's events and noise, so every rho of a study sees the same random numbers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from forceskill.analysis import pipeline
+from forceskill.analysis.experts import NEAREST
+from forceskill.analysis.force_model import fit_force_model, prepare_profiles
+from forceskill.robot.phantom import simulate_trial
+from forceskill.robot.sawing import SawingModel, elliptical_arc, make_demonstrations
+from forceskill.services.errors import InvalidInput
+
+OBJECTIVE_FEATURES = ("smoothness", "amplitude", "consistency", "energy", "confidence")
+OBJECTIVE_KINDS = ("feature", "expert", "similarity")
+PHANTOM_REFERENCE_FORCE_N = 1.0
+"""The phantom is calibrated so its mean force in newtons matches the cohort's mean normalised
+force; this is the fixed reference force that normalises its profiles."""
+PHANTOM_SAMPLE_RATE_HZ = 30.0
+N_EXCISIONS = 6
+
+
+@dataclass(frozen=True)
+class ObjectiveSpec:
+    """A study's objective, JSON-safe through :meth:`to_dict`.
+
+    Attributes
+    ----------
+    kind : {"feature", "expert", "similarity"}
+    target : str
+        Feature name, expert code, or the subject code whose features are the target.
+    features : dict of str to float
+        The similarity target (mean features of the subject); empty otherwise.
+    """
+
+    kind: str
+    target: str
+    features: Mapping[str, float]
+
+    @property
+    def label(self) -> str:
+        """A human label of the objective, e.g. ``Smoothness`` or ``Expert B 1-NN score``."""
+        if self.kind == "feature":
+            return self.target.capitalize()
+        if self.kind == "expert":
+            return f"Expert {self.target} predicted score (1-NN)"
+        return f"Similarity to subject {self.target} (-distance)"
+
+    @property
+    def unit(self) -> str:
+        """Unit of the objective's values, for axis titles."""
+        if self.kind == "expert":
+            return "points, 0-3"
+        return "standardised units"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, "target": self.target, "features": dict(self.features)}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> ObjectiveSpec:
+        return cls(str(data["kind"]), str(data["target"]), dict(data.get("features", {})))
+
+
+def check_objective(
+    kind: str, target: str | None, reference: pipeline.ReferenceModel
+) -> tuple[str, str]:
+    """Validate a feature or expert objective against the reference; returns (kind, target).
+
+    Raises
+    ------
+    InvalidInput
+        Unknown kind, unknown feature, or an expert without a 1-NN predictor.
+    """
+    if kind not in OBJECTIVE_KINDS:
+        raise InvalidInput(
+            f"unknown objective {kind!r}; choose one of {', '.join(OBJECTIVE_KINDS)}"
+        )
+    if kind == "feature":
+        name = (target or "").strip().lower()
+        if name not in OBJECTIVE_FEATURES:
+            raise InvalidInput(
+                f"unknown feature {target!r}; choose one of {', '.join(OBJECTIVE_FEATURES)}"
+            )
+        return kind, name
+    if kind == "expert":
+        code = (target or "").strip().upper()
+        if code not in expert_codes(reference):
+            raise InvalidInput(
+                f"unknown expert {target!r}; the reference has 1-NN predictors for "
+                f"{', '.join(expert_codes(reference))}"
+            )
+        return kind, code
+    return kind, target or ""
+
+
+def expert_codes(reference: pipeline.ReferenceModel) -> list[str]:
+    """Experts with a 1-NN score predictor on the reference, sorted."""
+    return sorted(
+        e for e, ps in reference.predictors.items() if any(p.method == NEAREST for p in ps)
+    )
+
+
+def objective_value(
+    spec: ObjectiveSpec, coordinates: Mapping[str, float], reference: pipeline.ReferenceModel
+) -> float:
+    """The objective of one trial's coordinates (PCs, features, parameters) on ``reference``."""
+    if spec.kind == "feature":
+        return float(coordinates[spec.target])
+    if spec.kind == "expert":
+        nearest = next(p for p in reference.predictors[spec.target] if p.method == NEAREST)
+        return float(nearest.predict(coordinates).value)
+    names = list(spec.features)
+    target = np.array([spec.features[n] for n in names])
+    return -float(np.linalg.norm(np.array([coordinates[n] for n in names]) - target))
+
+
+def profile_coordinates(
+    profiles: Sequence[Sequence[float]] | np.ndarray,
+    reference: pipeline.ReferenceModel,
+    force_scale: float,
+    sample_rate_hz: float,
+) -> dict[str, float]:
+    """Coordinates of one trial's incision profiles on the reference (force model, 5.3).
+
+    Parameters
+    ----------
+    profiles : array-like, shape (n_incisions, n_samples)
+        Onset-aligned forces in newtons (``force_scale`` = the reference force) or normalised
+        (``force_scale`` = 1); at least the reference's window (120 samples at 30 Hz).
+    reference : ReferenceModel
+    force_scale : float
+        The fixed force dividing the profiles into the reference's normalised units.
+    sample_rate_hz : float
+        Must match the reference's rate: transition probabilities are per sample.
+
+    Raises
+    ------
+    InvalidInput
+        Profiles the force model refuses, or a sampling rate other than the reference's.
+    """
+    settings = dict(reference.fit_settings)
+    if not np.isclose(1.0 / sample_rate_hz, settings["dt"], rtol=1e-3):
+        raise InvalidInput(
+            f"profiles sampled at {sample_rate_hz:g} Hz; the reference needs "
+            f"{1.0 / settings['dt']:g} Hz (resample before telling)"
+        )
+    try:
+        cropped = prepare_profiles(profiles, settings["window"])
+        fit = fit_force_model(cropped / force_scale, **settings)
+    except ValueError as error:
+        raise InvalidInput(f"the force profiles cannot be fitted: {error}") from None
+    return reference.coordinates(fit.parameter_vector())
+
+
+def mean_coordinates(runs: Sequence[Mapping[str, float]]) -> dict[str, float]:
+    """Coordinates averaged over trials (same keys in every run)."""
+    return {key: float(np.mean([run[key] for run in runs])) for key in runs[0]}
+
+
+@cache
+def _sawing_model() -> SawingModel:
+    """The sawing generator learnt from the generated demonstration set (deterministic)."""
+    return SawingModel().fit(make_demonstrations(random_state=0))
+
+
+def simulated_trial(rho: float, phantom_seed: int) -> np.ndarray:
+    """SIMULATED force profiles (12, 120) in newtons of a robot excision trial at ``rho``.
+
+    Six excisions, upper and lower arc each, generated by the sawing model (6.1-6.4) and cut
+    through the phantom; ``phantom_seed`` fixes every random number involved.
+    """
+    nominals = [elliptical_arc(arc) for _ in range(N_EXCISIONS) for arc in ("upper", "lower")]
+    seeds = np.random.SeedSequence([phantom_seed, 1]).spawn(len(nominals))
+    model = _sawing_model()
+    trajectories = [
+        model.generate(rho, nominal, np.random.default_rng(seed))
+        for nominal, seed in zip(nominals, seeds, strict=True)
+    ]
+    return simulate_trial(trajectories, random_state=phantom_seed)
+
+
+def simulated_trajectories(rhos: Sequence[float], seed: int) -> dict[float, Any]:
+    """Upper-arc trajectories generated at each rho with the same innovations seed."""
+    model, nominal = _sawing_model(), elliptical_arc("upper")
+    return {float(rho): model.generate(rho, nominal, seed) for rho in rhos}

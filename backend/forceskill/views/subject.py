@@ -1,0 +1,340 @@
+"""Figures of a subject's report: features and predicted scores over trials (a learning curve)
+against the surgeons' range and the proficiency benchmark (surgeons' mean +- 2 SD), and the first
+and latest trial side by side."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from forceskill.analysis.features import FEATURE_NAMES
+from forceskill.views import style
+from forceskill.views.style import FigureInputError
+from forceskill.views.trial import FEATURE_LABELS, METHOD_LABELS
+
+TRIAL_AXIS = "trial (in the order performed)"
+BENCHMARK_SDS = 2.0
+
+
+def _legend_entry(name: str, line: Mapping[str, Any]) -> go.Scatter:
+    """A legend-only trace (shapes such as bands and lines have no legend of their own)."""
+    return go.Scatter(x=[None], y=[None], mode="lines", line=dict(line), name=name)
+
+
+def _benchmark_shapes(mark: Mapping[str, float], panel: int) -> list[dict[str, Any]]:
+    """The surgeons' range (band) and mean +- 2 SD (dashed lines) on subplot number `panel`.
+
+    Shapes are built as plain dicts: plotly's ``add_hrect`` re-scans the figure per call.
+    """
+    suffix = "" if panel == 1 else str(panel)
+    where = {"xref": f"x{suffix} domain", "yref": f"y{suffix}", "x0": 0, "x1": 1}
+    band = where | {
+        "type": "rect",
+        "y0": mark["min"],
+        "y1": mark["max"],
+        "fillcolor": style.GREEN,
+        "opacity": 0.14,
+        "line": {"width": 0},
+        "layer": "below",
+    }
+    lines = [
+        where
+        | {
+            "type": "line",
+            "y0": bound,
+            "y1": bound,
+            "line": {"color": style.GREEN, "dash": "dash", "width": 1.5},
+        }
+        for bound in (
+            mark["mean"] - BENCHMARK_SDS * mark["sd"],
+            mark["mean"] + BENCHMARK_SDS * mark["sd"],
+        )
+    ]
+    return [band, *lines]
+
+
+def learning_curve_figure(
+    labels: Sequence[str],
+    values: Mapping[str, Sequence[float]],
+    benchmarks: Mapping[str, Mapping[str, float]],
+    *,
+    title: str,
+    y_title: str,
+    errors: Mapping[str, Sequence[float]] | None = None,
+    panel_titles: Mapping[str, str] | None = None,
+    y_range: Sequence[float] | None = None,
+) -> dict[str, Any]:
+    """One panel per quantity: its value per trial, the surgeons' range (band) and the
+    proficiency benchmark, surgeons' mean +- 2 SD (dashed lines).
+
+    Parameters
+    ----------
+    labels : (n_trials,) trial labels in the order performed
+    values : name -> (n_trials,) values
+    benchmarks : name -> {"min", "max", "mean", "sd"} of the reference surgeons (may lack names)
+    errors : name -> (n_trials,) symmetric error bars, optional
+    """
+    if not labels or not values:
+        raise FigureInputError("a learning curve needs at least one analysed trial")
+    names = list(values)
+    cols = 3 if len(names) > 4 else 2
+    rows = math.ceil(len(names) / cols)
+    titles = [(panel_titles or {}).get(n, n) for n in names]
+    fig = make_subplots(
+        rows=rows,
+        cols=cols,
+        subplot_titles=titles,
+        shared_xaxes=True,
+        vertical_spacing=0.16,
+        horizontal_spacing=0.08,
+    )
+    shapes: list[dict[str, Any]] = []
+    for k, name in enumerate(names):
+        row, col = k // cols + 1, k % cols + 1
+        series = list(values[name])
+        if len(series) != len(labels):
+            raise FigureInputError(f"{name} has {len(series)} values for {len(labels)} trials")
+        error = None
+        if errors and name in errors:
+            error = {"type": "data", "array": list(errors[name]), "thickness": 1.2, "width": 4}
+        fig.add_trace(
+            go.Scatter(
+                x=list(labels),
+                y=series,
+                mode="lines+markers",
+                name=name,
+                error_y=error,
+                customdata=list(labels),
+                meta="trials",
+                line={"color": style.BLUE, "width": 2.5},
+                marker={"size": 9},
+                showlegend=False,
+                hovertemplate="%{x}: %{y:.2f}<extra>" + titles[k] + "</extra>",
+            ),
+            row=row,
+            col=col,
+        )
+        mark = benchmarks.get(name)
+        if mark:
+            shapes += _benchmark_shapes(mark, k + 1)
+    fig.add_trace(_legend_entry("subject", {"color": style.BLUE, "width": 2.5}))
+    fig.add_trace(
+        _legend_entry("surgeons' range", {"color": style.rgba(style.GREEN, 0.3), "width": 10})
+    )
+    fig.add_trace(
+        _legend_entry(
+            "proficiency benchmark (surgeons' mean +- 2 SD)", {"color": style.GREEN, "dash": "dash"}
+        )
+    )
+    height = 300 * rows + 120
+    legend = {"orientation": "h", "x": 0, "y": -90 / height, "yanchor": "top"}
+    fig.update_layout(
+        style.base_layout(title, TRIAL_AXIS, y_title)
+        | {"height": height, "shapes": shapes, "legend": legend}
+    )
+    style.style_subplot_axes(fig, TRIAL_AXIS, y_title)
+    fig.update_xaxes(type="category")
+    for row in range(1, rows):  # one x title under the bottom row, one y title per row
+        fig.update_xaxes(title_text="", row=row)
+    for col in range(2, cols + 1):
+        fig.update_yaxes(title_text="", col=col)
+    if y_range is not None:
+        fig.update_yaxes(range=list(y_range))
+    return style.to_dict(fig)
+
+
+def first_latest_profiles_figure(
+    first_label: str,
+    first: Sequence[Sequence[float]],
+    latest_label: str,
+    latest: Sequence[Sequence[float]],
+    dt: float,
+) -> dict[str, Any]:
+    """Normalised force (mean +- SD and each incision) of the first and latest trial side by side.
+
+    Parameters
+    ----------
+    first, latest : (n_incisions, n_samples) normalised profiles
+    dt : float
+        Sampling step (s).
+    """
+    fig = make_subplots(
+        rows=1,
+        cols=2,
+        shared_yaxes=True,
+        horizontal_spacing=0.06,
+        subplot_titles=(f"first: {first_label}", f"latest: {latest_label}"),
+    )
+    for col, profiles, colour in ((1, first, style.ORANGE), (2, latest, style.BLUE)):
+        data = style.as_profiles(profiles)
+        x = [j * dt for j in range(data.shape[1])]
+        for i, row in enumerate(data):
+            fig.add_trace(
+                go.Scatter(
+                    x=x,
+                    y=row,
+                    mode="lines",
+                    showlegend=False,
+                    name=f"incision {i + 1}",
+                    line={"color": style.rgba(colour, 0.3), "width": 1},
+                ),
+                row=1,
+                col=col,
+            )
+        mean, sd = style.mean_sd(data)
+        label = first_label if col == 1 else latest_label
+        for trace in style.band_traces(np.asarray(x), mean, sd, colour, f"{label} mean", label):
+            fig.add_trace(trace, row=1, col=col)
+    y_title = style.force_title("normalised")
+    fig.update_layout(style.base_layout("First and latest trial", style.TIME_TITLE, y_title))
+    style.style_subplot_axes(fig, style.TIME_TITLE, y_title)
+    fig.update_yaxes(title_text="", row=1, col=2)
+    return style.to_dict(fig)
+
+
+def first_latest_features_figure(
+    first_label: str,
+    first: Mapping[str, float],
+    latest_label: str,
+    latest: Mapping[str, float],
+    benchmarks: Mapping[str, Mapping[str, float]],
+) -> dict[str, Any]:
+    """Each feature of the first and latest trial, joined, over the surgeons' range."""
+    names = [n for n in FEATURE_NAMES if n in first and n in latest]
+    if not names:
+        raise FigureInputError("the first and latest trial share no features")
+    labels = [FEATURE_LABELS[n] for n in names]
+    fig = go.Figure()
+    ranged = [n for n in names if n in benchmarks]
+    for k, name in enumerate(ranged):
+        mark = benchmarks[name]
+        fig.add_trace(
+            go.Scatter(
+                x=[mark["min"], mark["max"]],
+                y=[FEATURE_LABELS[name]] * 2,
+                mode="lines",
+                line={"color": style.rgba(style.GREEN, 0.35), "width": 14},
+                name="surgeons' range",
+                legendgroup="surgeons",
+                showlegend=k == 0,
+                hoverinfo="skip",
+            )
+        )
+    for k, name in enumerate(names):
+        fig.add_trace(
+            go.Scatter(
+                x=[first[name], latest[name]],
+                y=[labels[k]] * 2,
+                mode="lines",
+                line={"color": style.GREY, "width": 2},
+                showlegend=False,
+                hoverinfo="skip",
+            )
+        )
+    for label, series, colour, symbol in (
+        (f"first ({first_label})", first, style.ORANGE, "circle-open"),
+        (f"latest ({latest_label})", latest, style.BLUE, "circle"),
+    ):
+        fig.add_trace(
+            go.Scatter(
+                x=[series[n] for n in names],
+                y=labels,
+                mode="markers",
+                name=label,
+                marker={"color": colour, "size": 13, "symbol": symbol, "line": {"width": 2.5}},
+                hovertemplate="%{y}: %{x:.2f}<extra>" + label + "</extra>",
+            )
+        )
+    layout = style.base_layout(
+        "Features: first against latest trial",
+        f"feature value ({style.FEATURE_UNIT})",
+        "feature",
+    )
+    layout["yaxis"] |= {"autorange": "reversed", "categoryorder": "array", "categoryarray": labels}
+    fig.update_layout(layout | {"height": 400})
+    return style.to_dict(fig)
+
+
+class SubjectTrialData(Protocol):
+    label: str
+    features: dict[str, float]
+    predictions: list[dict[str, Any]]
+    profiles_normalised: list[list[float]]
+
+
+class SubjectReportData(Protocol):
+    """What :func:`subject_figures` needs (``services.reports.SubjectReport`` provides it)."""
+
+    dt: float
+    trials: Sequence[SubjectTrialData]
+    feature_benchmarks: Mapping[str, Any]
+    score_predictors: Mapping[str, Mapping[str, Any]]
+    score_benchmarks: Mapping[str, Any]
+
+
+def _predicted(trial: SubjectTrialData, expert: str, predictor: Mapping[str, Any]) -> float:
+    for p in trial.predictions:
+        if (
+            p["expert"] == expert
+            and p["method"] == predictor["method"]
+            and list(p["space"]) == list(predictor["space"])
+        ):
+            return float(p["value"])
+    raise FigureInputError(f"trial {trial.label} has no {predictor['method']} prediction")
+
+
+def subject_figures(report: SubjectReportData) -> dict[str, dict[str, Any]]:
+    """Every figure of the subject report, keyed by name; empty when no trial is analysed."""
+    if not report.trials:
+        return {}
+    labels = [t.label for t in report.trials]
+    features = {n: [t.features[n] for t in report.trials] for n in FEATURE_NAMES}
+    marks = {n: m.to_dict() for n, m in report.feature_benchmarks.items()}
+    figures = {
+        "feature_curve": learning_curve_figure(
+            labels,
+            features,
+            marks,
+            title="Features over trials",
+            y_title=f"feature ({style.FEATURE_UNIT})",
+            panel_titles=FEATURE_LABELS,
+        )
+    }
+    experts = sorted(report.score_predictors)
+    if experts:
+        scores = {
+            e: [_predicted(t, e, report.score_predictors[e]) for t in report.trials]
+            for e in experts
+        }
+        errors = {e: [report.score_predictors[e]["loo_mae"]] * len(labels) for e in experts}
+        titles = {
+            e: f"expert {e} ({METHOD_LABELS.get(report.score_predictors[e]['method'], '')})"
+            for e in experts
+        }
+        figures["score_curve"] = learning_curve_figure(
+            labels,
+            scores,
+            {e: m.to_dict() for e, m in report.score_benchmarks.items()},
+            title="Predicted expert scores over trials (error bars: leave-one-out error)",
+            y_title="predicted " + style.SCORE_TITLE,
+            errors=errors,
+            panel_titles=titles,
+            y_range=(-0.6, 3.6),
+        )
+    first, latest = report.trials[0], report.trials[-1]
+    figures["first_latest_profiles"] = first_latest_profiles_figure(
+        first.label,
+        first.profiles_normalised,
+        latest.label,
+        latest.profiles_normalised,
+        report.dt,
+    )
+    figures["first_latest_features"] = first_latest_features_figure(
+        first.label, first.features, latest.label, latest.features, marks
+    )
+    return figures

@@ -1,0 +1,165 @@
+// The cohort view (instructors, admins): planes with score contours, force by score,
+// agreement, correlations and group tests, filtered by cohort and date.
+import { api, requireUser } from "./api.js";
+import { escapeHtml, renderHeader } from "./shell.js";
+import {
+  emptyFigure, explainError, formatNumber, keepFiguresFitted, renderFigure, setStatus,
+} from "./plots.js";
+
+const PLANES = { "fig-velocity": "velocity_plane", "fig-pc12": "pc12_plane", "fig-pc13": "pc13_plane" };
+const status = document.getElementById("report-status");
+const expertSelect = document.getElementById("filter-expert");
+let loading = 0;
+
+function query() {
+  const params = new URLSearchParams();
+  const cohort = document.getElementById("filter-cohort").value;
+  const from = document.getElementById("filter-from").value;
+  const to = document.getElementById("filter-to").value;
+  if (cohort) params.set("cohort_id", cohort);
+  if (from) params.set("date_from", from);
+  if (to) params.set("date_to", to);
+  return params;
+}
+
+function pValue(p) {
+  if (p === null || p === undefined) return "—";
+  return p < 0.001 ? "< 0.001" : formatNumber(p, 3);
+}
+
+function showExperts(experts) {
+  const previous = expertSelect.value;
+  expertSelect.innerHTML = experts.length
+    ? experts.map((e) => `<option value="${escapeHtml(e)}">expert ${escapeHtml(e)}</option>`).join("")
+    : '<option value="">no ratings</option>';
+  expertSelect.disabled = experts.length === 0;
+  if (experts.includes(previous)) expertSelect.value = previous;
+}
+
+// Show only the chosen expert's contour layer on each plane (traces carry meta.expert).
+function showContours() {
+  const expert = expertSelect.value;
+  for (const id of Object.keys(PLANES)) {
+    const element = document.getElementById(id);
+    if (!element.data) continue;
+    const indices = [];
+    const visible = [];
+    element.data.forEach((trace, i) => {
+      if (trace.type === "contour") {
+        indices.push(i);
+        visible.push(trace.meta && trace.meta.expert === expert);
+      }
+    });
+    if (indices.length) window.Plotly.restyle(element, { visible }, indices);
+  }
+}
+
+function showAgreement(agreement) {
+  const hint = document.getElementById("agreement-hint");
+  hint.textContent = agreement.message
+    ? agreement.message
+    : `Experts ${agreement.experts.join(", ")} on the ${agreement.n_trials} trials every one of them rated.`;
+  document.querySelector("#icc-table tbody").innerHTML = (agreement.icc || []).map((f) => `
+    <tr><th scope="row">${escapeHtml(f.form)} <span class="legend-note">${escapeHtml(f.description)}</span></th>
+      <td class="num">${formatNumber(f.icc)}</td><td>${formatNumber(f.ci_low)} to ${formatNumber(f.ci_high)}</td>
+      <td class="num">${formatNumber(f.f_statistic)}</td><td class="num">${pValue(f.p_value)}</td></tr>`).join("");
+  document.getElementById("icc-table").hidden = !(agreement.icc || []).length;
+}
+
+function showGroupTests(tests) {
+  const blocks = Object.entries(tests).map(([expert, t]) => {
+    if (t.message) {
+      return `<div class="panel"><h3>Expert ${escapeHtml(expert)}</h3><p class="empty-state">${escapeHtml(t.message)}</p></div>`;
+    }
+    const pairs = t.pairwise.map((p) => `
+      <tr><td>${formatNumber(p.group_a, 0)} vs ${formatNumber(p.group_b, 0)}</td>
+        <td class="num">${formatNumber(p.mean_difference, 3)}</td><td class="num">${pValue(p.p_value)}</td>
+        <td>${p.significant ? "yes" : "no"}</td></tr>`).join("");
+    return `<div class="panel"><h3>Expert ${escapeHtml(expert)}</h3>
+      <p>Levene W = ${formatNumber(t.levene_statistic, 1)}, p ${pValue(t.levene_p)}<br>
+         Welch F = ${formatNumber(t.welch_statistic, 1)}, p ${pValue(t.welch_p)}</p>
+      <div class="table-scroll"><table class="data-table compact"><caption>Games-Howell, scores compared</caption>
+        <thead><tr><th scope="col">Scores</th><th scope="col" class="num">Mean diff. (F_ref)</th>
+          <th scope="col" class="num">p</th><th scope="col">Significant</th></tr></thead>
+        <tbody>${pairs}</tbody></table></div></div>`;
+  });
+  document.getElementById("group-tests").innerHTML = blocks.join("")
+    || '<p class="empty-state">No expert ratings among these trials, so there is nothing to test.</p>';
+}
+
+function criticalValues(correlations) {
+  const values = new Set();
+  for (const rows of Object.values(correlations)) {
+    for (const r of rows) values.add(`${formatNumber(r.critical_value)} for n = ${r.n}`);
+  }
+  return [...values].join("; ");
+}
+
+async function load() {
+  const token = ++loading;
+  setStatus(status, "Loading the cohort (fitting trials that have no fit yet)…", "busy");
+  let report;
+  try {
+    report = await api(`/figures/cohort?${query()}`);
+  } catch (error) {
+    if (token !== loading) return;
+    setStatus(status, explainError(error, "cohort view"), "error");
+    document.getElementById("report-body").hidden = true;
+    return;
+  }
+  if (token !== loading) return;
+  document.getElementById("report-body").hidden = false;
+  const empty = report.n_trials === 0;
+  document.getElementById("no-trials").hidden = !empty;
+  document.getElementById("cohort-sections").hidden = empty;
+  const n = report.n_trials;
+  document.getElementById("report-meta").textContent =
+    `${n} trial${n === 1 ? "" : "s"} · ${report.experts.length} experts · reference ${report.reference_version}`;
+  showExperts(report.experts);
+  if (empty) {
+    setStatus(status, "");
+    return;
+  }
+  showAgreement(report.agreement);
+  showGroupTests(report.group_tests);
+  const critical = criticalValues(report.correlations);
+  document.getElementById("correlation-hint").textContent =
+    `Model parameters and features against each expert's scores; * marks ρ beyond the one-tailed critical value (α = 0.05)${critical ? `: ${critical}` : ""}.`;
+  const figures = report.figures;
+  const missing = {
+    "fig-force-score": "No expert ratings among these trials.",
+    "fig-agreement": report.agreement.message || "Not enough ratings for agreement.",
+    "fig-correlations": "Each expert needs four or more rated trials for correlations.",
+  };
+  const slots = { ...PLANES, "fig-force-score": "force_by_score", "fig-agreement": "agreement",
+    "fig-correlations": "correlations" };
+  await Promise.all(Object.entries(slots).map(([id, name]) => (figures[name]
+    ? renderFigure(id, figures[name])
+    : emptyFigure(id, missing[id] || "No data for this figure."))));
+  showContours();
+  document.getElementById("provenance").textContent =
+    `Trials: ${report.trials.map((t) => t.label).join(", ")}`;
+  setStatus(status, "");
+}
+
+async function main() {
+  const me = await requireUser();
+  renderHeader(me);
+  keepFiguresFitted();
+  if (!["admin", "instructor"].includes(me.role)) {
+    setStatus(status, "The cohort view is for instructors and admins. Your own progress is on the My progress page.", "error");
+    return;
+  }
+  const cohorts = await api("/cohorts");
+  const select = document.getElementById("filter-cohort");
+  for (const c of cohorts) select.add(new Option(c.name, c.id));
+  const reference = cohorts.find((c) => c.is_reference);
+  if (reference) select.value = String(reference.id);
+  document.getElementById("filter-cohort").addEventListener("change", load);
+  document.getElementById("filter-from").addEventListener("change", load);
+  document.getElementById("filter-to").addEventListener("change", load);
+  expertSelect.addEventListener("change", showContours);
+  await load();
+}
+
+main();

@@ -1,0 +1,67 @@
+// The subject report: learning curves from /figures/subjects/{id}, first against latest trial.
+// Trainees opening /subject without an id see their own subject.
+import { api, requireUser } from "./api.js";
+import { escapeHtml, renderHeader } from "./shell.js";
+import {
+  explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
+} from "./plots.js";
+
+const FEATURES = ["abruptness", "energy", "confidence", "amplitude", "consistency"];
+const status = document.getElementById("report-status");
+
+function fillTrials(report) {
+  document.querySelector("#subject-trials tbody").innerHTML = report.trials.map((t) => `
+    <tr><th scope="row"><a href="/trial?id=${t.trial_id}">${escapeHtml(t.label)}</a></th>
+      <td>${t.attempt}</td><td>${t.performed_on ?? "—"}</td>
+      <td>${t.calibrated ? "newtons" : "normalised"}</td>
+      ${FEATURES.map((f) => `<td class="num">${formatNumber(t.features[f])}</td>`).join("")}</tr>`).join("");
+}
+
+async function main() {
+  const me = await requireUser();
+  renderHeader(me);
+  keepFiguresFitted();
+  document.getElementById("print-report").addEventListener("click", () => window.print());
+  const id = queryId() ?? (me.role === "trainee" ? me.subject_id : null);
+  if (id === null || id === undefined) {
+    const message = me.role === "trainee"
+      ? "Your account is not linked to a subject yet; ask your instructor to link it."
+      : "No subject chosen: open a trial from the trials list and follow its subject link.";
+    setStatus(status, message, "error");
+    return;
+  }
+  let report;
+  try {
+    report = await api(`/figures/subjects/${id}`);
+  } catch (error) {
+    setStatus(status, explainError(error, "subject report"), "error");
+    return;
+  }
+  document.title = `Subject ${report.code} · forceskill`;
+  document.getElementById("report-title").textContent = `Subject ${report.code}`;
+  const n = report.trials.length;
+  document.getElementById("report-meta").textContent =
+    `${report.role} · ${n} analysed trial${n === 1 ? "" : "s"}`;
+  document.getElementById("report-actions").hidden = false;
+  document.getElementById("report-body").hidden = false;
+  const skipped = document.getElementById("skipped");
+  skipped.innerHTML = report.skipped.map((s) => `<li>Not analysed: ${escapeHtml(s)}</li>`).join("");
+  skipped.hidden = report.skipped.length === 0;
+  if (n === 0) {
+    document.getElementById("no-trials").hidden = false;
+    document.getElementById("trial-sections").hidden = true;
+    setStatus(status, "");
+    return;
+  }
+  fillTrials(report);
+  const figures = report.figures;
+  await Promise.all([
+    renderFigure("fig-feature-curve", figures.feature_curve),
+    renderFigure("fig-score-curve", figures.score_curve),
+    renderFigure("fig-first-latest-profiles", figures.first_latest_profiles),
+    renderFigure("fig-first-latest-features", figures.first_latest_features),
+  ]);
+  setStatus(status, "");
+}
+
+main();

@@ -1,0 +1,120 @@
+// The trial report: figures from /figures/trials/{id}, ratings, downloads, print.
+import { api, requireUser } from "./api.js";
+import { escapeHtml, renderHeader } from "./shell.js";
+import {
+  emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
+} from "./plots.js";
+
+const FEATURES = {
+  abruptness: "Abruptness", smoothness: "Smoothness", energy: "Energy",
+  confidence: "Confidence", amplitude: "Amplitude", consistency: "Consistency",
+};
+const METHODS = {
+  nearest_neighbour: "nearest neighbour", linear_interpolation: "linear interpolation",
+  k_nearest_neighbours: "3 nearest neighbours", ridge: "ridge regression",
+};
+const status = document.getElementById("report-status");
+
+function fillList(id, items) {
+  const list = document.getElementById(id);
+  list.innerHTML = items.map((s) => `<li>${escapeHtml(s)}</li>`).join("");
+  list.hidden = items.length === 0;
+}
+
+function fillTables(report) {
+  document.querySelector("#features-table tbody").innerHTML = report.positions.map((p) => `
+    <tr><th scope="row">${FEATURES[p.name] ?? escapeHtml(p.name)}</th>
+      <td>${formatNumber(p.value)}</td><td>${formatNumber(p.percentile, 0)}</td>
+      <td>${p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`}</td>
+      <td>${p.within_surgeon_range === null ? "—" : p.within_surgeon_range ? "yes" : "no"}</td></tr>`).join("");
+  document.querySelector("#predictions-table tbody").innerHTML = report.predictions.map((p) => `
+    <tr><th scope="row">${escapeHtml(p.expert)}</th><td>${METHODS[p.method] ?? escapeHtml(p.method)}</td>
+      <td>${escapeHtml(p.space.join(" × "))}</td><td>${formatNumber(p.value)}</td>
+      <td>${formatNumber(p.loo_mae)}</td>
+      <td>${p.extrapolated ? '<span class="badge badge-warn">extrapolated</span>' : ""}</td></tr>`).join("");
+  document.querySelector("#metrics-table tbody").innerHTML = report.metrics.map((m) => `
+    <tr><th scope="row">${escapeHtml(m.label)}</th><td>${formatNumber(m.value, 3)}</td>
+      <td>${escapeHtml(m.unit)}</td></tr>`).join("");
+}
+
+async function showRatings(trialId) {
+  const [ratings, experts] = await Promise.all([
+    api(`/ratings?trial_id=${trialId}`), api("/experts"),
+  ]);
+  const names = Object.fromEntries(experts.map((e) => [e.id, e.name]));
+  const rated = ratings.filter((r) => r.score !== null || r.comment);
+  document.getElementById("ratings-empty").hidden = rated.length > 0;
+  document.getElementById("ratings").innerHTML = rated.map((r) => `
+    <li><div class="rating-head"><strong>${escapeHtml(names[r.expert_id] ?? `expert ${r.expert_id}`)}</strong>
+      <span class="score">${r.score === null ? "not scored" : `${formatNumber(r.score, 0)} / ${formatNumber(r.scale_max, 0)}`}</span></div>
+      ${r.comment ? `<blockquote>${escapeHtml(r.comment)}</blockquote>` : ""}</li>`).join("");
+}
+
+function showHeader(trial, report) {
+  document.title = `Trial ${trial.label} · forceskill`;
+  document.getElementById("report-title").textContent = `Trial ${trial.label}`;
+  const when = trial.performed_on ?? "date not recorded";
+  const units = report.calibrated ? "calibrated, newtons" : "normalised forces only";
+  document.getElementById("report-meta").textContent =
+    `Subject ${trial.subject_code} · attempt ${trial.attempt} · ${when} · ${trial.incision_count} incisions · ${units}`;
+  const subject = document.getElementById("subject-link");
+  subject.href = `/subject?id=${trial.subject_id}`;
+  subject.textContent = `Subject ${trial.subject_code}`;
+  document.getElementById("download-csv").href = `/api/v1/trials/${trial.id}/export?format=csv`;
+  document.getElementById("download-csv").download = `trial-${trial.label}.csv`;
+  document.getElementById("download-json").href = `/api/v1/trials/${trial.id}/export?format=json`;
+  document.getElementById("download-json").download = `trial-${trial.label}.json`;
+  document.getElementById("report-actions").hidden = false;
+  const note = document.getElementById("calibration-note");
+  if (!report.calibrated) {
+    note.textContent = "This trial is not calibrated: forces are shown normalised to the trial's reference force, so there are no figures in newtons.";
+    note.hidden = false;
+  }
+  document.getElementById("provenance").textContent =
+    `Reference ${report.reference_version} · fitted forces in ${report.unit === "newton" ? "newtons" : "normalised units"}`;
+}
+
+async function main() {
+  const me = await requireUser();
+  renderHeader(me);
+  keepFiguresFitted();
+  document.getElementById("print-report").addEventListener("click", () => window.print());
+  const id = queryId();
+  if (id === null) {
+    setStatus(status, "No trial chosen: open a trial from the trials list.", "error");
+    return;
+  }
+  let trial, report;
+  try {
+    [trial, report] = await Promise.all([api(`/trials/${id}`), api(`/figures/trials/${id}`)]);
+  } catch (error) {
+    setStatus(status, explainError(error, "trial report"), "error");
+    return;
+  }
+  showHeader(trial, report);
+  document.getElementById("report-body").hidden = false;
+  fillList("reading", report.reading);
+  fillList("fit-messages", report.messages);
+  fillTables(report);
+  const figures = report.figures;
+  await Promise.all([
+    renderFigure("fig-force-newton", figures.force_newton),
+    renderFigure("fig-force-normalised", figures.force_normalised),
+    renderFigure("fig-virtual", figures.virtual_motion),
+    renderFigure("fig-model", figures.model),
+    renderFigure("fig-synthetic", figures.synthetic),
+    renderFigure("fig-features", figures.features),
+    figures.predictions
+      ? renderFigure("fig-predictions", figures.predictions)
+      : emptyFigure("fig-predictions", "No predictions: the reference has no rated trials."),
+  ]);
+  setStatus(status, "");
+  try {
+    await showRatings(id);
+  } catch (error) {
+    document.getElementById("ratings-empty").textContent = explainError(error, "ratings");
+    document.getElementById("ratings-empty").hidden = false;
+  }
+}
+
+main();

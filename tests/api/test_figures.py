@@ -1,0 +1,164 @@
+"""The report figure endpoints on the reference cohort: data in every figure, units on every
+axis, and who may see what."""
+
+from __future__ import annotations
+
+from datetime import date
+
+import pytest
+from sqlalchemy import select
+
+from forceskill import reference_data
+from forceskill.services.reference_cohort import import_reference
+from forceskill.storage.models import CohortInstructor, Trial
+
+
+@pytest.fixture
+def reference(session, world):  # type: ignore[no-untyped-def]
+    summary = import_reference(session, None, reference_force_n=10.0)
+    session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
+    session.commit()
+    return {t.label: t for t in session.scalars(select(Trial))}
+
+
+def _points(figure: dict) -> int:
+    """Plotted values that are not null (x of scatters and histograms, box quartiles, cells)."""
+    values = [t.get("x") or t.get("q1") or t.get("z") or [] for t in figure["data"]]
+    return sum(1 for trace in values for v in trace if v is not None)
+
+
+def _trial_labels(figure: dict) -> set[str]:
+    return {label for t in figure["data"] if t.get("meta") == "trials" for label in t["customdata"]}
+
+
+def _axis_titles(figure: dict) -> list[str]:
+    layout = figure["layout"]
+    return [
+        layout[key]["title"]["text"]
+        for key in layout
+        if key.startswith(("xaxis", "yaxis")) and layout[key].get("title", {}).get("text")
+    ]
+
+
+def test_reference_trial_report_has_every_figure_but_newtons(as_instructor, reference):
+    response = as_instructor.get(f"/api/v1/figures/trials/{reference['B'].id}")
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["calibrated"] is False and body["unit"] == "normalised"
+    expected = {
+        "force_normalised",
+        "virtual_motion",
+        "model",
+        "synthetic",
+        "features",
+        "predictions",
+    }
+    assert set(body["figures"]) == expected
+    for name, figure in body["figures"].items():
+        assert _points(figure) > 0, name
+        assert _axis_titles(figure), name
+    assert "% of the time" in body["reading"][0]
+    assert {m["unit"] for m in body["metrics"]} >= {"F_ref", "F_ref/s", "1"}
+
+
+def test_calibrated_trial_report_shows_newtons(as_trainee, world):
+    profiles = [[10.0 * f for f in p] for p in reference_data.load_trials()[1].profiles]
+    trial = as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
+    upload = as_trainee.put(
+        f"/api/v1/trials/{trial['id']}/incisions",
+        json={"unit": "newton", "sample_rate_hz": 30.0, "profiles": profiles},
+    )
+    assert upload.status_code == 200, upload.text
+    body = as_trainee.get(f"/api/v1/figures/trials/{trial['id']}").json()
+    assert body["calibrated"] is True
+    newtons = body["figures"]["force_newton"]
+    assert newtons["layout"]["yaxis"]["title"]["text"] == "force (N)"
+    assert _points(newtons) > 0
+    synthetic = body["figures"]["synthetic"]
+    assert synthetic["layout"]["yaxis"]["title"]["text"] == "force (N)"
+    assert " N)" in body["reading"][0]
+    assert {m["unit"] for m in body["metrics"]} >= {"N", "N/s", "N s"}
+
+
+def test_trainee_cannot_get_another_subjects_figures(as_trainee, world):
+    trial = as_trainee.get(f"/api/v1/figures/trials/{world.other_trial.id}")
+    assert trial.status_code == 403
+    subject = as_trainee.get(f"/api/v1/figures/subjects/{world.other_subject.id}")
+    assert subject.status_code == 403
+    assert "S02" in subject.json()["error"]["message"]
+
+
+def test_missing_trial_is_404(as_instructor, world):
+    assert as_instructor.get("/api/v1/figures/trials/999999").status_code == 404
+
+
+def test_subject_report_follows_the_trials(as_instructor, reference):
+    subject_id = reference["A1"].subject_id
+    response = as_instructor.get(f"/api/v1/figures/subjects/{subject_id}")
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert [t["label"] for t in body["trials"]] == ["A1", "A2"]
+    curve = body["figures"]["feature_curve"]
+    assert _trial_labels(curve) == {"A1", "A2"}
+    assert len([t for t in curve["data"] if t.get("meta") == "trials"]) == 6
+    assert set(body["figures"]) == {
+        "feature_curve",
+        "score_curve",
+        "first_latest_profiles",
+        "first_latest_features",
+    }
+    assert body["feature_benchmarks"]["abruptness"]["sd"] > 0
+    for figure in body["figures"].values():
+        assert _axis_titles(figure)
+
+
+def test_subject_without_analysable_trials_says_why(as_trainee, world):
+    as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id})
+    body = as_trainee.get(f"/api/v1/figures/subjects/{world.subject.id}").json()
+    assert body["trials"] == [] and body["figures"] == {}
+    assert len(body["skipped"]) == 2
+    assert "analysis window" in body["skipped"][0]
+    assert "no incisions" in body["skipped"][1]
+
+
+DATED = ("A1", "B", "C1", "D1", "E", "F", "SA")
+
+
+def test_cohort_figures_cover_the_chosen_trials(as_instructor, session, reference):
+    for label in DATED:
+        reference[label].performed_on = date(2021, 5, 4)
+    session.commit()
+    cohort_id = reference["A1"].subject.cohort_id
+    response = as_instructor.get(
+        f"/api/v1/figures/cohort?cohort_id={cohort_id}&date_from=2021-05-01&date_to=2021-05-31"
+    )
+    assert response.status_code == 200, response.text
+    body = response.json()
+    assert body["n_trials"] == len(DATED)
+    assert body["experts"] == ["A", "B", "C", "D"]
+    figures = body["figures"]
+    for name in ("velocity_plane", "pc12_plane", "pc13_plane"):
+        assert _trial_labels(figures[name]) == set(DATED), name
+        contours = [t for t in figures[name]["data"] if t["type"] == "contour"]
+        assert [t["meta"]["expert"] for t in contours] == ["A", "B", "C", "D"]
+        assert [t["visible"] for t in contours] == [True, False, False, False]
+        assert any(v is not None for row in contours[0]["z"] for v in row)
+    boxes = [t for t in figures["force_by_score"]["data"] if t["meta"]["expert"] == "A"]
+    assert sum(t["meta"]["n_trials"] for t in boxes) == len(DATED) - 1  # surgeons are unrated
+    assert body["agreement"]["n_trials"] == len(DATED) - 1
+    assert "welch_p" in body["group_tests"]["A"]
+    experts = figures["correlations"]["data"][0]["x"]
+    assert experts == ["expert A", "expert B", "expert C", "expert D"]
+    for figure in figures.values():
+        assert _axis_titles(figure)
+
+
+def test_cohort_view_is_for_instructors(as_trainee, world):
+    response = as_trainee.get("/api/v1/figures/cohort")
+    assert response.status_code == 403
+
+
+def test_cohort_dates_must_be_ordered(as_instructor, world):
+    response = as_instructor.get("/api/v1/figures/cohort?date_from=2026-02-01&date_to=2026-01-01")
+    assert response.status_code == 422
+    assert "after" in response.json()["error"]["message"]

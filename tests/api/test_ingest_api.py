@@ -1,0 +1,265 @@
+"""REST and bridge WebSocket of live ingest, on a real SQLite file (background threads write
+to it, so the rolled-back test transaction of the shared fixtures cannot be used)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from datetime import date
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, sessionmaker
+from starlette.websockets import WebSocketDisconnect
+from tests import factories
+
+from forceskill.api.app import create_app
+from forceskill.settings import Settings
+from forceskill.storage.migrate import upgrade
+from forceskill.storage.models import StreamChunk, Trial, TrialStatus
+
+pytestmark = pytest.mark.timeout(120)
+
+BRIDGE = "/api/v1/ingest/bridge"
+
+
+@dataclass
+class Site:
+    client: TestClient
+    db: sessionmaker[Session]
+    world: factories.World
+    trial_id: int
+    other_trial_id: int
+
+
+def recording(session: Session, subject_id: int, label: str) -> Trial:
+    trial = Trial(
+        label=label,
+        subject_id=subject_id,
+        attempt=2,
+        performed_on=date(2026, 3, 1),
+        status=TrialStatus.RECORDING,
+        sample_rate_hz=30.0,
+        reference_force_n=10.0,
+    )
+    session.add(trial)
+    session.flush()
+    return trial
+
+
+@pytest.fixture
+def site(tmp_path: Path) -> Iterator[Site]:
+    url = f"sqlite:///{tmp_path / 'site.db'}"
+    upgrade(url)
+    app = create_app(Settings(database_url=url, secret_key="k" * 48))
+    db = app.state.session_factory
+    with db() as session:
+        world = factories.build_world(session)
+        trial = recording(session, world.subject.id, "S01-live")
+        other = recording(session, world.other_subject.id, "S02-live")
+        session.commit()
+    with TestClient(app, raise_server_exceptions=False) as client:
+        yield Site(client, db, world, trial.id, other.id)
+    app.state.engine.dispose()
+
+
+def login(site: Site, email: str) -> dict[str, str]:
+    response = site.client.post(
+        "/api/v1/auth/login", json={"email": email, "password": factories.PASSWORD}
+    )
+    assert response.status_code == 200, response.text
+    return {"X-CSRF-Token": response.json()["csrf_token"]}
+
+
+def token(site: Site, scopes: list[str]) -> str:
+    headers = login(site, site.world.trainee.email)
+    response = site.client.post(
+        "/api/v1/tokens", json={"name": "bridge", "scopes": scopes}, headers=headers
+    )
+    assert response.status_code == 201, response.text
+    site.client.cookies.clear()
+    return response.json()["token"]
+
+
+def rows(first: int, n: int) -> list[list[int]]:
+    return [[k, k * 1000, 10_000_000, 5_000_000, 0] for k in range(first, first + n)]
+
+
+def batch(site: Site, first: int, n: int, stream: str = "bridge-a", trial: int | None = None):
+    return {
+        "type": "batch",
+        "stream_id": stream,
+        "trial_id": trial or site.trial_id,
+        "first_seq": first,
+        "samples": rows(first, n),
+    }
+
+
+def refused(socket) -> tuple[dict, int]:  # type: ignore[no-untyped-def]
+    """The error message and the close code of a refused socket."""
+    error = socket.receive_json()
+    with pytest.raises(WebSocketDisconnect) as closed:
+        socket.receive_json()
+    return error, closed.value.code
+
+
+def wait_for(site: Site, session_id: int, headers: dict[str, str], condition) -> dict:  # type: ignore[no-untyped-def]
+    deadline = time.monotonic() + 30
+    while True:
+        body = site.client.get(f"/api/v1/ingest/sessions/{session_id}", headers=headers).json()
+        if condition(body):
+            return body
+        assert time.monotonic() < deadline, body
+        time.sleep(0.1)
+
+
+def test_ports_list_the_emulator_and_need_the_ingest_scope(site: Site) -> None:
+    headers = login(site, site.world.trainee.email)
+    ports = site.client.get("/api/v1/ingest/ports", headers=headers)
+    assert ports.status_code == 200
+    assert "emulator" in [p["device"] for p in ports.json()]
+    read_only = token(site, ["read"])
+    refused_ = site.client.get(
+        "/api/v1/ingest/ports", headers={"Authorization": f"Bearer {read_only}"}
+    )
+    assert refused_.status_code == 403 and "ingest" in refused_.json()["error"]["message"]
+
+
+def test_a_trainee_records_from_the_emulator_tares_and_stops(site: Site) -> None:
+    headers = login(site, site.world.trainee.email)
+    started = site.client.post(
+        "/api/v1/ingest/sessions",
+        json={"trial_id": site.trial_id, "port": "emulator"},
+        headers=headers,
+    )
+    assert started.status_code == 201, started.text
+    body = started.json()
+    assert body["state"] == "running" and body["live"] and body["source"] == "serial"
+    assert body["nominal_calibration"] and body["warnings"][0]["kind"] == "nominal_calibration"
+    session_id = body["id"]
+    body = wait_for(site, session_id, headers, lambda b: b["samples"] >= 30)
+    assert body["rate_hz"] and 20 < body["rate_hz"] < 40  # the emulator streams at 30 Hz
+    tared = site.client.post(f"/api/v1/ingest/sessions/{session_id}/tare", headers=headers)
+    assert tared.status_code == 200
+    again = site.client.post(
+        "/api/v1/ingest/sessions",
+        json={"trial_id": site.trial_id, "port": "emulator"},
+        headers=headers,
+    )
+    assert again.status_code == 409  # one serial session per trial
+    stopped = site.client.post(f"/api/v1/ingest/sessions/{session_id}/stop", headers=headers)
+    assert stopped.status_code == 200
+    assert stopped.json()["state"] == "stopped" and not stopped.json()["live"]
+    listed = site.client.get(f"/api/v1/ingest/sessions?trial_id={site.trial_id}", headers=headers)
+    assert [s["id"] for s in listed.json()] == [session_id]
+    with site.db() as session:
+        stored = session.scalar(select(func.sum(StreamChunk.n_samples)))
+    assert stored == stopped.json()["samples"] >= 30
+
+
+@pytest.mark.parametrize(
+    ("port", "trial", "protocol", "status"),
+    [
+        ("/dev/no-such-scalpel", "own", "auto", 422),
+        ("emulator", "other", "auto", 403),
+        ("emulator", "complete", "auto", 409),
+        ("emulator", "missing", "auto", 404),
+        ("emulator", "own", "morse", 422),
+    ],
+)
+def test_bad_starts_are_refused_and_create_nothing(
+    site: Site, port: str, trial: str, protocol: str, status: int
+) -> None:
+    headers = login(site, site.world.trainee.email)
+    trial_id = {
+        "own": site.trial_id,
+        "other": site.other_trial_id,
+        "complete": site.world.trial.id,
+        "missing": 999_999,
+    }[trial]
+    response = site.client.post(
+        "/api/v1/ingest/sessions",
+        json={"trial_id": trial_id, "port": port, "protocol": protocol},
+        headers=headers,
+    )
+    assert response.status_code == status, response.text
+    assert site.client.get("/api/v1/ingest/sessions", headers=headers).json() == []
+
+
+def test_bridge_batches_are_acknowledged_once_stored_and_deduplicated(site: Site) -> None:
+    bearer = {"Authorization": f"Bearer {token(site, ['ingest'])}"}
+    sent = [(0, False), (100, False), (0, True), (100, True), (200, False)]
+    with site.client.websocket_connect(BRIDGE, headers=bearer) as socket:
+        for first, duplicate in sent:
+            socket.send_json(batch(site, first, 100))
+            ack = socket.receive_json()
+            assert ack == {
+                "type": "ack",
+                "stream_id": "bridge-a",
+                "first_seq": first,
+                "n_samples": 100,
+                "duplicate": duplicate,
+            }
+    with site.db() as session:
+        firsts = list(
+            session.scalars(select(StreamChunk.first_seq).order_by(StreamChunk.first_seq))
+        )
+    assert firsts == [0, 100, 200]
+
+
+def test_a_bridge_session_has_a_status_and_can_be_stopped(site: Site) -> None:
+    bearer = {"Authorization": f"Bearer {token(site, ['ingest', 'read'])}"}
+    with site.client.websocket_connect(f"{BRIDGE}?token={bearer['Authorization'][7:]}") as socket:
+        socket.send_json(
+            {**batch(site, 0, 50), "device": {"port": "/dev/ttyACM0", "protocol": "framed"}}
+        )
+        assert socket.receive_json()["type"] == "ack"
+        socket.send_json(
+            {
+                **batch(site, 60, 50),
+                "gaps": [{"first_missing": 50, "count": 10, "reason": "dropped"}],
+            }
+        )
+        assert socket.receive_json()["type"] == "ack"
+        (status,) = site.client.get("/api/v1/ingest/sessions", headers=bearer).json()
+        assert status["source"] == "bridge" and status["port"] == "/dev/ttyACM0"
+        assert status["samples"] == 100 and status["last_seq"] == 109 and status["live"]
+        assert status["gaps"] == [
+            {"first_missing": 50, "count": 10, "reason": "dropped", "estimated": False}
+        ]
+        assert status["dropped_samples"] == 10
+        stop = site.client.post(f"/api/v1/ingest/sessions/{status['id']}/stop", headers=bearer)
+        assert stop.json()["state"] == "stopped"
+        socket.send_json(batch(site, 110, 50))
+        error, code = refused(socket)
+    assert code == 4409 and error["code"] == "conflict" and error["first_seq"] == 110
+
+
+@pytest.mark.parametrize(
+    ("credential", "payload", "code"),
+    [
+        (None, None, 4401),
+        (["read"], None, 4403),
+        (["ingest"], "other-trial", 4403),
+        (["ingest"], "not-json", 4422),
+        (["ingest"], "seq-mismatch", 4422),
+    ],
+)
+def test_bridge_refusals_say_why_and_store_nothing(
+    site: Site, credential: list[str] | None, payload: str | None, code: int
+) -> None:
+    headers = {"Authorization": f"Bearer {token(site, credential)}"} if credential else {}
+    with site.client.websocket_connect(BRIDGE, headers=headers) as socket:
+        if payload == "other-trial":
+            socket.send_json(batch(site, 0, 10, trial=site.other_trial_id))
+        elif payload == "not-json":
+            socket.send_text("{not json")
+        elif payload == "seq-mismatch":
+            socket.send_json({**batch(site, 0, 10), "first_seq": 5})
+        error, closed = refused(socket)
+    assert closed == code and error["type"] == "error" and error["message"]
+    with site.db() as session:
+        assert session.scalar(select(func.count(StreamChunk.id))) == 0

@@ -1,0 +1,293 @@
+"""The ingest pipeline on raw rows: calibration, segmentation, storage, replay after restart."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, sessionmaker
+from tests import factories
+
+from forceskill.reference_data import load_trials
+from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.errors import Conflict, Forbidden, InvalidInput
+from forceskill.services.ingest import IngestRegistry, accept_batch
+from forceskill.services.ingest_pipeline import PipelineSettings, SampleRowError, validate_rows
+from forceskill.services.live import LiveHub
+from forceskill.storage.engine import make_engine, make_session_factory
+from forceskill.storage.migrate import upgrade
+from forceskill.storage.models import (
+    Calibration,
+    Incision,
+    IngestStream,
+    Instrument,
+    StreamChunk,
+    Trial,
+    TrialStatus,
+    UserRole,
+)
+
+SCALE_N = 4.0
+PAUSE = 100
+BASE = 10_000_000
+
+
+@pytest.fixture
+def db(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
+    url = f"sqlite:///{tmp_path / 'ingest.db'}"
+    upgrade(url)
+    engine = make_engine(url)
+    yield make_session_factory(engine)
+    engine.dispose()
+
+
+@pytest.fixture
+def world(db: sessionmaker[Session]) -> factories.World:
+    with db() as session:
+        world = factories.build_world(session)
+        session.commit()
+    return world
+
+
+def recording_trial(db: sessionmaker[Session], world: factories.World, calibrated: bool) -> Trial:
+    with db() as session:
+        trial = Trial(
+            label="S01-live",
+            subject_id=world.subject.id,
+            attempt=2,
+            performed_on=date(2026, 2, 1),
+            status=TrialStatus.RECORDING,
+            sample_rate_hz=30.0,
+            reference_force_n=10.0,
+        )
+        if calibrated:
+            instrument = Instrument(serial="SC-1", name="scalpel")
+            instrument.calibrations.append(
+                Calibration(sensitivity_counts_per_n=3000.0, offset_counts=50.0)
+            )
+            session.add(instrument)
+            session.flush()
+            trial.instrument_id = instrument.id
+            trial.calibration_id = instrument.calibrations[0].id
+        session.add(trial)
+        session.commit()
+        return trial
+
+
+@pytest.fixture
+def registries(db: sessionmaker[Session]) -> Iterator[Callable[..., IngestRegistry]]:
+    """New registries (one per simulated server process), closed after the test."""
+    made: list[IngestRegistry] = []
+
+    def make(**kwargs: object) -> IngestRegistry:
+        made.append(IngestRegistry(db, LiveHub(), **kwargs))
+        return made[-1]
+
+    yield make
+    for registry in made:
+        registry.close(timeout=60)
+
+
+def trainee(world: factories.World) -> Principal:
+    return Principal(world.trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
+
+
+def timeline(profiles: np.ndarray) -> np.ndarray:
+    """Force replayed: rest, then each profile followed by rest; shape (PAUSE + 12 * 280,)."""
+    pieces = [np.zeros(PAUSE)] + [np.concatenate([p, np.zeros(PAUSE)]) for p in profiles]
+    return np.concatenate(pieces)
+
+
+def reference_rows(sensitivity: float, seed: int = 0) -> tuple[list[list[int]], np.ndarray]:
+    """Raw rows replaying reference trial B scaled to newtons, and the replayed force."""
+    profiles = next(t for t in load_trials() if t.label == "B").profiles * SCALE_N
+    force = timeline(profiles)
+    rng = np.random.default_rng(seed)
+    active = BASE + np.rint(force * sensitivity + rng.normal(0, 8, force.size)).astype(int)
+    reference = BASE // 2 + np.rint(rng.normal(0, 8, force.size)).astype(int)
+    rows = [
+        [k, k * 33_333, int(a), int(r), 0]
+        for k, (a, r) in enumerate(zip(active, reference, strict=True))
+    ]
+    return rows, force
+
+
+def assert_profiles_match(
+    stored: list[tuple[int, list[float]]], force: np.ndarray, tolerance_n: float
+) -> None:
+    """Each stored profile equals the replayed force from its onset, within ``tolerance_n``.
+
+    Samples after a confirmed end are zero by design; the replayed force there is at rest.
+    """
+    starts = PAUSE + np.arange(12) * (180 + PAUSE)
+    assert len(stored) == 12
+    for (onset, profile), start in zip(stored, starts, strict=True):
+        got = np.asarray(profile)
+        want = force[onset : onset + got.size]
+        kept = got != 0.0
+        # the segmenter aligns at the foot of the rise minus 0.2 s; cut 1 of trial B has a
+        # 0.16 N bump 11 samples before its rise
+        assert abs(onset - start) <= 12
+        assert np.max(np.abs(got - want)[kept]) < tolerance_n
+        assert np.all(np.abs(want[~kept]) < 0.15 + tolerance_n)
+
+
+def post(registry: IngestRegistry, principal: Principal, trial_id: int, rows, size: int = 250):
+    acks = []
+    for start in range(0, len(rows), size):
+        batch = rows[start : start + size]
+        acks.append(
+            accept_batch(
+                registry,
+                principal,
+                stream_id="bridge-test",
+                trial_id=trial_id,
+                first_seq=batch[0][0],
+                samples=batch,
+            )
+        )
+    return acks
+
+
+def stored_profiles(db: sessionmaker[Session], trial_id: int) -> list[tuple[int, list[float]]]:
+    """(onset seq, force_n) of the trial's incisions in order."""
+    with db() as session:
+        rows = session.scalars(
+            select(Incision).where(Incision.trial_id == trial_id).order_by(Incision.index)
+        )
+        return [(r.first_seq, r.force_n) for r in rows]
+
+
+def test_bridge_rows_give_the_twelve_reference_incisions(db, world, registries) -> None:
+    trial = recording_trial(db, world, calibrated=True)
+    registry = registries(default_settings=PipelineSettings(12, 180))
+    rows, force = reference_rows(sensitivity=3000.0)
+    acks = post(registry, trainee(world), trial.id, rows)
+    assert not any(a.duplicate for a in acks)
+    stored = stored_profiles(db, trial.id)
+    assert {len(p) for _, p in stored} == {180}
+    # noise: 8 counts per channel, 11 counts differential = 0.004 N, 4 sigma 0.015 N; the drift
+    # compensator also follows rests inside a cut (|f| < 0.15 N for 0.5 s, tau 1 s), which
+    # moves the zero by up to 0.04 N within one of trial B's cuts.
+    assert_profiles_match(stored, force, tolerance_n=0.06)
+    with db() as session:
+        trial_row = session.get(Trial, trial.id)
+        stream = session.scalar(select(IngestStream))
+        assert trial_row.status in (TrialStatus.COMPLETE, TrialStatus.FITTED)
+        assert stream.samples == len(rows) and stream.incisions == 12
+        assert stream.sensitivity_counts_per_n == 3000.0 and not stream.nominal_calibration
+        assert session.scalar(select(func.count(StreamChunk.id))) == len(acks)
+
+
+def test_resent_batches_are_acknowledged_without_a_second_insert(db, world, registries) -> None:
+    trial = recording_trial(db, world, calibrated=False)
+    registry = registries()
+    rows, _ = reference_rows(sensitivity=3752.0)
+    first = post(registry, trainee(world), trial.id, rows[:1000])
+    again = post(registry, trainee(world), trial.id, rows[:1000])
+    assert all(a.duplicate for a in again) and not any(a.duplicate for a in first)
+    with db() as session:
+        assert session.scalar(select(func.sum(StreamChunk.n_samples))) == 1000
+        stream = session.scalar(select(IngestStream))
+        assert stream.samples == 1000 and stream.nominal_calibration
+        assert "nominal calibration" in session.get(Trial, trial.id).notes
+
+
+def test_a_restarted_server_rebuilds_the_stream_and_finds_the_same_incisions(
+    db, world, registries
+) -> None:
+    rows, _ = reference_rows(sensitivity=3752.0)
+    trial = recording_trial(db, world, calibrated=False)
+    cut = len(rows) // 2 + 37  # mid-trial, inside whatever state the segmenter is in
+    post(
+        registry=registries(),
+        principal=trainee(world),
+        trial_id=trial.id,
+        rows=rows[:cut],
+    )
+    restarted = registries()  # a new process: no pipeline in memory
+    post(restarted, trainee(world), trial.id, rows[cut:])
+    interrupted = np.array([p for _, p in stored_profiles(db, trial.id)])
+
+    other = world.other_subject
+    with db() as session:
+        trial2 = Trial(
+            label="S02-live",
+            subject_id=other.id,
+            attempt=2,
+            status=TrialStatus.RECORDING,
+            sample_rate_hz=30.0,
+            reference_force_n=10.0,
+        )
+        session.add(trial2)
+        session.commit()
+    principal = Principal(world.other_trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
+    registry = registries()
+    for start in range(0, len(rows), 250):
+        batch = rows[start : start + 250]
+        accept_batch(
+            registry,
+            principal,
+            stream_id="bridge-other",
+            trial_id=trial2.id,
+            first_seq=batch[0][0],
+            samples=batch,
+        )
+    uninterrupted = np.array([p for _, p in stored_profiles(db, trial2.id)])
+    assert interrupted.shape == (12, 120)
+    np.testing.assert_array_equal(interrupted, uninterrupted)
+
+
+def test_access_and_bad_batches_are_refused_and_change_nothing(db, world, registries) -> None:
+    trial = recording_trial(db, world, calibrated=False)
+    registry = registries()
+    rows, _ = reference_rows(sensitivity=3752.0)
+    other = Principal(world.other_trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
+    with pytest.raises(Forbidden):
+        accept_batch(
+            registry, other, stream_id="x", trial_id=trial.id, first_seq=0, samples=rows[:5]
+        )
+    read_only = Principal(world.trainee, frozenset({"read"}), "token")
+    with pytest.raises(Forbidden, match="ingest"):
+        accept_batch(
+            registry, read_only, stream_id="x", trial_id=trial.id, first_seq=0, samples=rows[:5]
+        )
+    bad = [row[:] for row in rows[:5]]
+    bad[3][0] = 1  # sequence goes back
+    with pytest.raises(InvalidInput, match="does not increase"):
+        accept_batch(
+            registry, trainee(world), stream_id="x", trial_id=trial.id, first_seq=0, samples=bad
+        )
+    accept_batch(
+        registry, trainee(world), stream_id="x", trial_id=trial.id, first_seq=0, samples=rows[:5]
+    )
+    with pytest.raises(Conflict, match="records trial"):
+        accept_batch(
+            registry,
+            trainee(world),
+            stream_id="x",
+            trial_id=world.trial.id,
+            first_seq=5,
+            samples=rows[5:9],
+        )
+    with db() as session:
+        assert session.scalar(select(func.sum(StreamChunk.n_samples))) == 5
+
+
+@pytest.mark.parametrize(
+    ("row", "message"),
+    [
+        ([0, 0, 1, 2], "fields"),
+        ([0, 0, 1.5, 2, 0], "integers"),
+        ([0, "x", 1, 2, 0], "t_us"),
+        ([0, 0, 2**28, 2, 0], "28-bit"),
+        ([-1, 0, 1, 2, 0], "does not increase"),
+    ],
+)
+def test_malformed_rows_are_named(row: list, message: str) -> None:
+    with pytest.raises(SampleRowError, match=message):
+        validate_rows([row], None)

@@ -1,0 +1,306 @@
+"""The bridge: batching and its bounded buffer; streaming an emulated scalpel to a real server
+(uvicorn in a subprocess) that is killed with SIGKILL and restarted; a stalled live client."""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from datetime import date
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, sessionmaker
+from websockets.sync.client import connect
+
+from forceskill.bridge import Batch, BatchBuffer, BridgeClient, BridgeOptionsError, bridge_url
+from forceskill.instrument.emulator import EmulatorOptions, run_emulator
+from forceskill.reference_data import data_dir
+from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts import create_token
+from forceskill.storage.engine import make_engine, make_session_factory
+from forceskill.storage.migrate import upgrade
+from forceskill.storage.models import (
+    Incision,
+    IngestStream,
+    StreamChunk,
+    Trial,
+    TrialStatus,
+    UserRole,
+)
+from tests import factories
+
+SECRET = "bridge-test-secret-" + "x" * 32
+
+
+# -- batching --------------------------------------------------------------------------------
+
+
+def rows(first: int, n: int) -> list[list[int]]:
+    return [[k, k, 1, 2, 0] for k in range(first, first + n)]
+
+
+def test_batches_are_sealed_by_size_or_age_and_never_change() -> None:
+    buffer = BatchBuffer(batch_samples=10, max_delay_s=0.05, max_buffered_samples=1000)
+    assert buffer.add(rows(0, 25), [], now=0.0)
+    assert [(b.first_seq, len(b.rows)) for b in buffer.unacked()] == [(0, 10), (10, 10)]
+    assert not buffer.seal_due(now=0.01)
+    assert buffer.seal_due(now=0.06)  # the open batch (20..24) is old enough
+    assert [(b.first_seq, len(b.rows)) for b in buffer.unacked()][-1] == (20, 5)
+    buffer.add(rows(25, 3), [{"first_missing": 28, "count": 2, "reason": "dropped"}], now=0.1)
+    buffer.add(rows(30, 2), [], now=0.1)
+    buffer.seal_due(now=1.0)
+    last = buffer.unacked()[-1]
+    assert last.first_seq == 25 and last.gaps[0]["first_missing"] == 28
+    assert buffer.ack(10, duplicate=False).first_seq == 10
+    assert buffer.ack(10, duplicate=False) is None  # acknowledged twice: nothing left to drop
+    assert [b.first_seq for b in buffer.unacked()] == [0, 20, 25]
+    assert buffer.stats.acked_samples == 10
+
+
+def test_a_full_buffer_drops_the_oldest_batch_as_a_reported_gap() -> None:
+    buffer = BatchBuffer(batch_samples=10, max_delay_s=1.0, max_buffered_samples=30)
+    buffer.add(rows(0, 50), [], now=0.0)
+    assert [b.first_seq for b in buffer.unacked()] == [20, 30, 40]
+    assert buffer.stats.overflow_samples == 20
+    buffer.add(rows(50, 10), [], now=0.0)
+    reported = {
+        b.first_seq: [(g["first_missing"], g["count"], g["reason"]) for g in b.gaps]
+        for b in buffer.unacked()
+    }
+    # each loss travels with the next batch formed after it
+    assert reported == {
+        30: [],
+        40: [(0, 10, "bridge_overflow")],
+        50: [(10, 10, "bridge_overflow")],
+    }
+
+
+def test_bridge_options_are_checked() -> None:
+    assert bridge_url("http://h:8000") == "ws://h:8000/api/v1/ingest/bridge"
+    assert bridge_url("https://h/base/") == "wss://h/base/api/v1/ingest/bridge"
+    with pytest.raises(BridgeOptionsError, match="--server"):
+        bridge_url("h:8000")
+    with pytest.raises(BridgeOptionsError):
+        BatchBuffer(batch_samples=0, max_delay_s=0.1, max_buffered_samples=10)
+    with pytest.raises(BridgeOptionsError, match="token"):
+        BridgeClient(port="loop://", server="http://h", token="", trial_id=1)
+
+
+# -- a real server ---------------------------------------------------------------------------
+
+
+@dataclass
+class Server:
+    db_path: Path
+    port: int
+    process: subprocess.Popen[bytes] | None = None
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def start(self) -> None:
+        env = {**os.environ, "FORCESKILL_SECRET_KEY": SECRET}
+        log = (self.db_path.parent / "server.log").open("ab")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "forceskill.cli", "serve", "--database", str(self.db_path),
+             "--port", str(self.port)],
+            env=env,
+            stdout=log,
+            stderr=log,
+        )  # fmt: skip
+        log.close()
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                with urllib.request.urlopen(f"{self.url}/api/v1/health", timeout=1):
+                    return
+            except OSError:
+                if time.monotonic() > deadline or self.process.poll() is not None:
+                    raise AssertionError("the server did not come up") from None
+                time.sleep(0.1)
+
+    def kill(self, sig: int = signal.SIGKILL) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.send_signal(sig)
+            self.process.wait(timeout=30)
+
+
+def free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+@dataclass
+class Site:
+    server: Server
+    db: sessionmaker[Session]
+    trial_id: int
+    token: str
+
+
+@pytest.fixture
+def site(tmp_path: Path) -> Iterator[Site]:
+    path = tmp_path / "server.db"
+    upgrade(f"sqlite:///{path}")
+    engine = make_engine(f"sqlite:///{path}")
+    db = make_session_factory(engine)
+    with db() as session:
+        world = factories.build_world(session)
+        trial = Trial(
+            label="S01-live",
+            subject_id=world.subject.id,
+            attempt=2,
+            performed_on=date(2026, 4, 1),
+            status=TrialStatus.RECORDING,
+            sample_rate_hz=30.0,
+            reference_force_n=10.0,
+        )
+        session.add(trial)
+        principal = Principal(world.trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
+        token = create_token(session, SECRET, principal, name="b", scopes=["ingest", "read"])
+        session.commit()
+    server = Server(path, free_port())
+    server.start()
+    yield Site(server, db, trial.id, token.token)
+    server.kill()
+    engine.dispose()
+
+
+def reference_replay(rate_hz: int, pause_s: float) -> EmulatorOptions:
+    return EmulatorOptions(
+        rate_hz=rate_hz,
+        script=data_dir() / "forces.csv",
+        trial="B",
+        force_scale=4.0,
+        script_rate_hz=rate_hz,
+        pause_s=pause_s,
+    )
+
+
+def wait_until(condition: Callable[[], bool], timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def trial_status(site: Site) -> TrialStatus:
+    with site.db() as session:
+        return session.get(Trial, site.trial_id).status
+
+
+@pytest.mark.timeout(120)
+def test_a_bridged_emulator_trial_is_segmented_on_the_server(site: Site) -> None:
+    with run_emulator(reference_replay(1000, 0.1)) as emulator:
+        bridge = BridgeClient(
+            port=emulator.path, server=site.server.url, token=site.token, trial_id=site.trial_id
+        )
+        runner = threading.Thread(target=bridge.run, daemon=True)
+        runner.start()
+        wait_until(lambda: trial_status(site) is not TrialStatus.RECORDING, 60, "completion")
+        bridge.stop()
+        runner.join(30)
+    assert bridge.stats.unacked_at_exit == 0 and bridge.stats.connects == 1
+    with site.db() as session:
+        incisions = session.scalars(select(Incision).where(Incision.trial_id == site.trial_id))
+        assert [i.index for i in incisions] == list(range(1, 13))
+        stream = session.scalar(select(IngestStream))
+        assert stream.source.value == "bridge" and stream.device_serial is None
+        assert stream.samples == bridge.stats.acked_samples
+
+
+@pytest.mark.timeout(180)
+def test_samples_acknowledged_before_a_sigkill_are_stored_exactly_once(site: Site) -> None:
+    acked: list[tuple[float, Batch]] = []
+    with run_emulator(EmulatorOptions(rate_hz=1000, incisions=50)) as emulator:
+        bridge = BridgeClient(
+            port=emulator.path,
+            server=site.server.url,
+            token=site.token,
+            trial_id=site.trial_id,
+            batch_samples=100,
+            on_ack=lambda batch: acked.append((time.monotonic(), batch)),
+        )
+        runner = threading.Thread(target=bridge.run, daemon=True)
+        runner.start()
+        wait_until(lambda: len(acked) >= 20, 30, "acknowledgements")
+        site.server.kill(signal.SIGKILL)
+        killed_at = time.monotonic()
+        before_kill = [b for t, b in acked if t <= killed_at]
+        time.sleep(1.0)  # the bridge keeps reading and buffering while the server is gone
+        site.server.start()
+        wait_until(lambda: len(acked) >= len(before_kill) + 30, 60, "acks after the restart")
+        bridge.stop()
+        runner.join(60)
+    stats = bridge.stats
+    assert stats.connects >= 2 and stats.unacked_at_exit == 0 and stats.overflow_samples == 0
+    with site.db() as session:
+        chunks = {
+            c.first_seq: [row[0] for row in c.samples["rows"]]
+            for c in session.scalars(select(StreamChunk))
+        }
+        stream = session.scalar(select(IngestStream))
+        assert stream.samples == sum(len(v) for v in chunks.values())  # counters survived
+        assert session.scalar(select(func.count(StreamChunk.id))) == len(chunks)
+    for batch in before_kill:
+        assert chunks[batch.first_seq] == [row[0] for row in batch.rows]
+    seqs = [s for v in chunks.values() for s in v]
+    assert len(seqs) == len(set(seqs))  # exactly once
+    assert len(seqs) == stats.acked_samples - sum(len(b.rows) for _, b in acked if False)
+
+
+def ws_handshake(port: int, path: str) -> socket.socket:
+    """A raw WebSocket client that upgrades and then never reads (a stalled browser tab)."""
+    raw = socket.create_connection(("127.0.0.1", port))
+    raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    key = base64.b64encode(os.urandom(16)).decode()
+    raw.sendall(
+        (
+            f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
+    assert raw.recv(12).startswith(b"HTTP/1.1 101")
+    return raw
+
+
+@pytest.mark.timeout(120)
+def test_a_client_that_stops_reading_slows_neither_ingest_nor_other_clients(site: Site) -> None:
+    path = f"/api/v1/live/trials/{site.trial_id}?token={site.token}"
+    stalled = ws_handshake(site.server.port, path)
+    messages: list[dict] = []
+
+    def follow() -> None:
+        with connect(f"ws://127.0.0.1:{site.server.port}{path}") as live:
+            while not messages or messages[-1]["type"] != "trial_complete":
+                messages.append(json.loads(live.recv(timeout=60)))
+
+    follower = threading.Thread(target=follow, daemon=True)
+    follower.start()
+    with run_emulator(reference_replay(1000, 0.1)) as emulator:
+        bridge = BridgeClient(
+            port=emulator.path, server=site.server.url, token=site.token, trial_id=site.trial_id
+        )
+        runner = threading.Thread(target=bridge.run, daemon=True)
+        runner.start()
+        follower.join(60)
+        bridge.stop()
+        runner.join(30)
+    stalled.close()
+    assert messages and messages[-1]["type"] == "trial_complete"
+    assert [m["index"] for m in messages if m["type"] == "incision"] == list(range(1, 13))
+    assert bridge.stats.unacked_at_exit == 0
+    assert trial_status(site) is not TrialStatus.RECORDING
