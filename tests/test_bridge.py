@@ -151,32 +151,47 @@ class Site:
     token: str
 
 
-@pytest.fixture
-def site(tmp_path: Path) -> Iterator[Site]:
-    path = tmp_path / "server.db"
+@pytest.fixture(scope="module")
+def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Server, sessionmaker, str]]:
+    """One server for the module (its start-up imports take seconds), its database and a
+    trainee's token with the ingest and read scopes."""
+    path = tmp_path_factory.mktemp("server") / "server.db"
     upgrade(f"sqlite:///{path}")
     engine = make_engine(f"sqlite:///{path}")
     db = make_session_factory(engine)
     with db() as session:
         world = factories.build_world(session)
+        principal = Principal(world.trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
+        token = create_token(session, SECRET, principal, name="b", scopes=["ingest", "read"])
+        session.commit()
+    server = Server(path, free_port())
+    server.start()
+    yield server, db, token.token
+    server.kill()
+    engine.dispose()
+
+
+@pytest.fixture
+def site(running: tuple[Server, sessionmaker, str]) -> Site:
+    """A new recording trial of the trainee's subject on the running server."""
+    server, db, token = running
+    if server.process is None or server.process.poll() is not None:
+        server.start()
+    with db() as session:
+        attempt = session.scalar(select(func.count(Trial.id))) + 10
+        subject_id = session.scalar(select(Trial.subject_id).order_by(Trial.id))
         trial = Trial(
-            label="S01-live",
-            subject_id=world.subject.id,
-            attempt=2,
+            label=f"S01-live-{attempt}",
+            subject_id=subject_id,
+            attempt=attempt,
             performed_on=date(2026, 4, 1),
             status=TrialStatus.RECORDING,
             sample_rate_hz=30.0,
             reference_force_n=10.0,
         )
         session.add(trial)
-        principal = Principal(world.trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
-        token = create_token(session, SECRET, principal, name="b", scopes=["ingest", "read"])
         session.commit()
-    server = Server(path, free_port())
-    server.start()
-    yield Site(server, db, trial.id, token.token)
-    server.kill()
-    engine.dispose()
+    return Site(server, db, trial.id, token)
 
 
 def reference_replay(rate_hz: int, pause_s: float) -> EmulatorOptions:
@@ -217,8 +232,8 @@ def test_a_bridged_emulator_trial_is_segmented_on_the_server(site: Site) -> None
     with site.db() as session:
         incisions = session.scalars(select(Incision).where(Incision.trial_id == site.trial_id))
         assert [i.index for i in incisions] == list(range(1, 13))
-        stream = session.scalar(select(IngestStream))
-        assert stream.source.value == "bridge" and stream.device_serial is None
+        stream = session.scalar(select(IngestStream).where(IngestStream.trial_id == site.trial_id))
+        assert stream.source.value == "bridge" and stream.stream_id == bridge.stream_id
         assert stream.samples == bridge.stats.acked_samples
 
 
@@ -246,15 +261,19 @@ def test_samples_acknowledged_before_a_sigkill_are_stored_exactly_once(site: Sit
         bridge.stop()
         runner.join(60)
     stats = bridge.stats
+    print(stats, len(before_kill))
     assert stats.connects >= 2 and stats.unacked_at_exit == 0 and stats.overflow_samples == 0
     with site.db() as session:
+        mine = StreamChunk.stream_id == bridge.stream_id
         chunks = {
             c.first_seq: [row[0] for row in c.samples["rows"]]
-            for c in session.scalars(select(StreamChunk))
+            for c in session.scalars(select(StreamChunk).where(mine))
         }
-        stream = session.scalar(select(IngestStream))
+        stream = session.scalar(
+            select(IngestStream).where(IngestStream.stream_id == bridge.stream_id)
+        )
         assert stream.samples == sum(len(v) for v in chunks.values())  # counters survived
-        assert session.scalar(select(func.count(StreamChunk.id))) == len(chunks)
+        assert session.scalar(select(func.count(StreamChunk.id)).where(mine)) == len(chunks)
     for batch in before_kill:
         assert chunks[batch.first_seq] == [row[0] for row in batch.rows]
     seqs = [s for v in chunks.values() for s in v]

@@ -11,6 +11,8 @@ from tests.e2e.conftest import screenshot
 pytestmark = pytest.mark.e2e
 
 AXIS_TITLES = "text.xtitle, text.x2title, text.ytitle, text.y2title"
+FITS_820 = """document.documentElement.scrollWidth <= 820
+  && document.querySelector('#calibration-plot .main-svg').getBoundingClientRect().right <= 820"""
 
 
 def login(page, server, email: str, path: str) -> None:  # type: ignore[no-untyped-def]
@@ -80,6 +82,7 @@ def test_instructor_runs_simulated_load_test(page, demo_server):
     screenshot(page, "instruments-load-test-fitted")
 
     page.set_viewport_size({"width": 820, "height": 1180})
+    page.wait_for_function(FITS_820)
     screenshot(page, "instruments-tablet")
 
 
