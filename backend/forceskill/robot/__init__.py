@@ -1,6 +1,7 @@
-"""Robot learning of cutting skills: DMPs on SO(3), non-holonomic DMPs, medium classification.
+"""Robot learning of cutting skills: DMPs on SO(3), non-holonomic DMPs, medium classification,
+the sawing-parameter excision generator, a simulated phantom and Bayesian optimisation.
 
-Thesis chapters 2.4.2, 3 and 4. Pure array code on numpy, scipy and scikit-learn only.
+Thesis chapters 2.4.2, 3, 4 and 6. Pure array code on numpy, scipy and scikit-learn only.
 
 Notation (shapes in brackets; SI units, angles in radians)
 -----------------------------------------------------------
@@ -29,4 +30,7 @@ Modules
 :mod:`.nonholonomic`    UK coupling term, blade-plane projection, optimised orientation (4.15-4.21)
 :mod:`.demonstration`   tracker poses to blade demonstrations (4.4.2, 4.20)
 :mod:`.medium`          torque-based medium classifier, correction law, two-medium simulator (ch. 3)
+:mod:`.sawing`          nominal/behaviour split, AR(2) behaviour model, rho-driven generator (6.1-6.4)
+:mod:`.phantom`         SIMULATED phantom: blade trajectory to excision force (Maxwell, slice/push)
+:mod:`.bayesopt`        GP (Matern 5/2) with expected improvement over rho, ask/tell state (6.6-6.8)
 """
