@@ -30,7 +30,7 @@ Modules
 :mod:`.nonholonomic`    UK coupling term, blade-plane projection, optimised orientation (4.15-4.21)
 :mod:`.demonstration`   tracker poses to blade demonstrations (4.4.2, 4.20)
 :mod:`.medium`          torque-based medium classifier, correction law, two-medium simulator (ch. 3)
-:mod:`.sawing`          nominal/behaviour split, AR(2) behaviour model, rho-driven generator (6.1-6.4)
+:mod:`.sawing`          nominal/behaviour split, AR(2) behaviour, rho-driven generator (6.1-6.4)
 :mod:`.phantom`         SIMULATED phantom: blade trajectory to excision force (Maxwell, slice/push)
 :mod:`.bayesopt`        GP (Matern 5/2) with expected improvement over rho, ask/tell state (6.6-6.8)
 """
