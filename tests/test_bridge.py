@@ -261,7 +261,6 @@ def test_samples_acknowledged_before_a_sigkill_are_stored_exactly_once(site: Sit
         bridge.stop()
         runner.join(60)
     stats = bridge.stats
-    print(stats, len(before_kill))
     assert stats.connects >= 2 and stats.unacked_at_exit == 0 and stats.overflow_samples == 0
     with site.db() as session:
         mine = StreamChunk.stream_id == bridge.stream_id

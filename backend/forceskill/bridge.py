@@ -85,6 +85,7 @@ class Batch:
     opened_at: float
     rows: list[list[Any]] = field(default_factory=list)
     gaps: list[dict[str, Any]] = field(default_factory=list)
+    sends: int = 0
 
 
 @dataclass
@@ -365,7 +366,6 @@ class BridgeClient:
     async def _exchange(self, socket: ClientConnection, drain_deadline: float | None) -> None:
         """One connection: send unacknowledged batches (all again), take acks, until done."""
         in_flight: dict[int, Batch] = {}
-        sent_before = {b.first_seq for b in self.buffer.unacked()}
         receiver = asyncio.create_task(self._receive(socket, in_flight))
         first = True
         try:
@@ -385,8 +385,9 @@ class BridgeClient:
                     await socket.send(json.dumps(self._message(batch, first)))
                     first = False
                     in_flight[batch.first_seq] = batch
+                    batch.sends += 1
                     self.stats.batches_sent += 1
-                    self.stats.resent += batch.first_seq in sent_before
+                    self.stats.resent += batch.sends > 1
                 with_timeout = asyncio.wait_for(self._wake.wait(), timeout=0.1)
                 with contextlib.suppress(TimeoutError):
                     await with_timeout

@@ -59,6 +59,7 @@ def upgrade() -> None:
         sa.Column("settings", sa.JSON(), nullable=False),
         sa.Column("samples", sa.Integer(), nullable=False),
         sa.Column("last_seq", sa.Integer(), nullable=True),
+        sa.Column("processed_seq", sa.Integer(), nullable=True),
         sa.Column("dropped_samples", sa.Integer(), nullable=False),
         sa.Column("crc_errors", sa.Integer(), nullable=False),
         sa.Column("malformed", sa.Integer(), nullable=False),

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -84,6 +84,9 @@ def test_bad_coefficients_raise_a_clear_error(kwargs):
     dt=st.floats(1e-3, 0.1),
 )
 def test_round_trip_holds_for_any_profile_and_coefficients(force, stiffness, damping, dt):
+    # Explicit Euler amplifies rounding by |1 - E dt / eta| per step: only the stable, non-
+    # oscillating region (E dt / eta < 1, which the published 1 * 0.033 / 0.5 is in) can round trip.
+    assume(stiffness * dt / damping < 1.0)
     velocity = virtual_velocity(force, dt, stiffness, damping)
     back = simulate_force(velocity, dt, stiffness, damping, initial_force=force[:, 0]).force
     np.testing.assert_allclose(back, force, atol=1e-8 * (1 + np.abs(force).max()) / dt)

@@ -162,3 +162,12 @@ def test_cohort_dates_must_be_ordered(as_instructor, world):
     response = as_instructor.get("/api/v1/figures/cohort?date_from=2026-02-01&date_to=2026-01-01")
     assert response.status_code == 422
     assert "after" in response.json()["error"]["message"]
+
+
+def test_cohort_leaves_out_trials_that_cannot_be_fitted(as_admin, world):
+    body = as_admin.get(f"/api/v1/figures/cohort?cohort_id={world.cohort.id}").json()
+    assert body["n_trials"] == 0 and body["figures"] == {}
+    assert body["skipped"] == [
+        "S01-1: trial S01-1 cannot be fitted: profiles have 40 samples but the analysis window "
+        "is 120; pass a shorter window"
+    ]

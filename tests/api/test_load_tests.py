@@ -3,8 +3,20 @@
 from __future__ import annotations
 
 import pytest
+from sqlalchemy import func, select
+
+from forceskill.storage.models import AuditEntry, Calibration
 
 MASSES = [0.1, 0.2, 0.3, 0.4]
+
+
+def rows(session) -> tuple[int, int]:  # type: ignore[no-untyped-def]
+    """Calibrations and audit entries stored so far."""
+    count = select(func.count())
+    return (
+        session.scalar(count.select_from(Calibration)),
+        session.scalar(count.select_from(AuditEntry)),
+    )
 
 
 @pytest.fixture
@@ -69,7 +81,7 @@ def test_simulated_load_test_is_fitted_stored_and_plotted(as_instructor, scalpel
     base = f"/api/v1/instruments/{scalpel['id']}/calibrations/{fitted['id']}"
     again = as_instructor.get(f"{base}/load-test").json()
     assert {**again, "created_at": None} == {**fitted, "created_at": None}
-    figure = as_instructor.get(f"{base}/figure").json()
+    figure = fitted["figure"]
     names = [t["name"] for t in figure["data"]]
     assert names[0] == "Readings" and "Loading (mean)" in names and "Unloading (mean)" in names
     assert len(figure["data"][0]["x"]) == 28
@@ -95,15 +107,17 @@ def test_simulated_load_test_is_fitted_stored_and_plotted(as_instructor, scalpel
         (lambda b: b.update(extra=1), "invalid request"),
     ],
 )
-def test_bad_load_test_gets_error_body_and_changes_nothing(as_instructor, scalpel, change, message):
+def test_bad_load_test_gets_error_body_and_changes_nothing(
+    as_instructor, session, scalpel, change, message
+):
     body = body_of(simulated(as_instructor))
     change(body)
-    before = as_instructor.get("/api/v1/audit")
+    before = rows(session)
     response = as_instructor.post(f"/api/v1/instruments/{scalpel['id']}/load-tests", json=body)
     assert response.status_code == 422, response.text
     assert message in response.json()["error"]["message"]
+    assert rows(session) == before
     assert as_instructor.get(f"/api/v1/instruments/{scalpel['id']}").json()["calibrations"] == []
-    assert before.status_code == 403
 
 
 def test_trainee_cannot_run_a_load_test(as_trainee, as_instructor, scalpel):
@@ -122,7 +136,7 @@ def test_unknown_instrument_and_calibration_are_404(as_instructor, scalpel):
     ).json()
     assert manual["source"] == "manual"
     response = as_instructor.get(
-        f"/api/v1/instruments/{scalpel['id']}/calibrations/{manual['id']}/figure"
+        f"/api/v1/instruments/{scalpel['id']}/calibrations/{manual['id']}/load-test"
     )
     assert response.status_code == 404
     assert "without a load test" in response.json()["error"]["message"]

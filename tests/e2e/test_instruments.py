@@ -81,6 +81,14 @@ def test_instructor_runs_simulated_load_test(page, demo_server):
     assert "in use" in rows.first.inner_text()
     screenshot(page, "instruments-load-test-fitted")
 
+    page.get_by_role("button", name="Close").last.click()
+    expect(page.locator("#plot-panel")).to_be_hidden()
+    rows.first.get_by_role("button", name=re.compile("^Plot the load test")).click()
+    expect(page.locator("#plot-status")).to_be_hidden()
+    expect(page.locator("#calibration-plot")).to_be_visible()
+    points = page.locator("#calibration-plot .scatterlayer .trace").first.locator(".point")
+    expect(points).to_have_count(19 * 5)
+
     page.set_viewport_size({"width": 820, "height": 1180})
     page.wait_for_function(FITS_820)
     screenshot(page, "instruments-tablet")

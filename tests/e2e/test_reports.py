@@ -9,6 +9,7 @@ from tests.e2e.conftest import screenshot
 pytestmark = pytest.mark.e2e
 
 REFERENCE_TRIALS = 18
+PAPER_WIDTH = 794  # A4 at 96 dpi, px
 READY = "document.querySelector('#report-status').hidden"
 FAILED = "document.querySelector('#report-status').classList.contains('error')"
 
@@ -115,8 +116,16 @@ def test_trial_report_figures_hold_data(page, demo_server):
     csv = page.request.get(demo_server.url + page.locator("#download-csv").get_attribute("href"))
     assert csv.ok and csv.headers["content-type"].startswith("text/csv")
     screenshot(page, "trial-report")
+    page.set_viewport_size({"width": PAPER_WIDTH, "height": 1123})
     page.emulate_media(media="print")
+    page.evaluate("window.dispatchEvent(new Event('beforeprint'))")
+    page.wait_for_timeout(800)
     assert page.locator("#report-actions").is_hidden()
+    widest = page.evaluate(
+        """Math.max(...[...document.querySelectorAll('.figure .main-svg')]
+             .map((svg) => svg.getBoundingClientRect().right))"""
+    )
+    assert widest <= PAPER_WIDTH
     screenshot(page, "trial-report-print")
 
 

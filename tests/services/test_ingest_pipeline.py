@@ -150,6 +150,7 @@ def post(registry: IngestRegistry, principal: Principal, trial_id: int, rows, si
                 samples=batch,
             )
         )
+    assert registry.drain(timeout=60)
     return acks
 
 
@@ -174,10 +175,11 @@ def test_bridge_rows_give_the_twelve_reference_incisions(db, world, registries) 
     # compensator also follows rests inside a cut (|f| < 0.15 N for 0.5 s, tau 1 s), which
     # moves the zero by up to 0.04 N within one of trial B's cuts.
     assert_profiles_match(stored, force, tolerance_n=0.06)
+    registry.close(timeout=60)  # waits for the fit started on completion
     with db() as session:
         trial_row = session.get(Trial, trial.id)
         stream = session.scalar(select(IngestStream))
-        assert trial_row.status in (TrialStatus.COMPLETE, TrialStatus.FITTED)
+        assert trial_row.status is TrialStatus.FITTED
         assert stream.samples == len(rows) and stream.incisions == 12
         assert stream.sensitivity_counts_per_n == 3000.0 and not stream.nominal_calibration
         assert session.scalar(select(func.count(StreamChunk.id))) == len(acks)
@@ -201,23 +203,26 @@ def test_a_restarted_server_rebuilds_the_stream_and_finds_the_same_incisions(
     db, world, registries
 ) -> None:
     rows, _ = reference_rows(sensitivity=3752.0)
+    first, second, third = len(rows) // 3 + 37, 2 * len(rows) // 3 + 11, len(rows)
     trial = recording_trial(db, world, calibrated=False)
-    cut = len(rows) // 2 + 37  # mid-trial, inside whatever state the segmenter is in
-    post(
-        registry=registries(),
-        principal=trainee(world),
-        trial_id=trial.id,
-        rows=rows[:cut],
-    )
-    restarted = registries()  # a new process: no pipeline in memory
-    post(restarted, trainee(world), trial.id, rows[cut:])
+    post(registries(), trainee(world), trial.id, rows[:first])  # stored and processed
+    stopped = registries()
+    stopped.close()  # a server that stores but stops before processing
+    for start in range(first, second, 250):
+        batch = rows[start : min(start + 250, second)]
+        accept_batch(stopped, trainee(world), stream_id="bridge-test", trial_id=trial.id,
+                     first_seq=batch[0][0], samples=batch)  # fmt: skip
+    with db() as session:
+        stream = session.scalar(select(IngestStream))
+        assert stream.last_seq == second - 1 and stream.processed_seq < first
+    restarted = registries()  # a new process: rebuilds from the processed chunks, goes on
+    post(restarted, trainee(world), trial.id, rows[second:third])
     interrupted = np.array([p for _, p in stored_profiles(db, trial.id)])
 
-    other = world.other_subject
     with db() as session:
         trial2 = Trial(
             label="S02-live",
-            subject_id=other.id,
+            subject_id=world.other_subject.id,
             attempt=2,
             status=TrialStatus.RECORDING,
             sample_rate_hz=30.0,
@@ -229,14 +234,9 @@ def test_a_restarted_server_rebuilds_the_stream_and_finds_the_same_incisions(
     registry = registries()
     for start in range(0, len(rows), 250):
         batch = rows[start : start + 250]
-        accept_batch(
-            registry,
-            principal,
-            stream_id="bridge-other",
-            trial_id=trial2.id,
-            first_seq=batch[0][0],
-            samples=batch,
-        )
+        accept_batch(registry, principal, stream_id="bridge-other", trial_id=trial2.id,
+                     first_seq=batch[0][0], samples=batch)  # fmt: skip
+    assert registry.drain(60)
     uninterrupted = np.array([p for _, p in stored_profiles(db, trial2.id)])
     assert interrupted.shape == (12, 120)
     np.testing.assert_array_equal(interrupted, uninterrupted)

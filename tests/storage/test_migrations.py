@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import pytest
 from alembic.autogenerate import compare_metadata
+from alembic.script import ScriptDirectory
 from alembic.migration import MigrationContext
 from sqlalchemy import inspect, text
 from tests.conftest import new_database_url
 
 from forceskill.storage.base import Base
 from forceskill.storage.engine import make_engine
-from forceskill.storage.migrate import current, upgrade
+from forceskill.storage.migrate import alembic_config, current, upgrade
 
 
 @pytest.mark.parametrize("kind", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
@@ -19,7 +20,7 @@ def test_empty_database_upgrades_to_head_matching_models(kind, tmp_path):
     try:
         assert current(url) is None
         upgrade(url)
-        assert current(url) == "0001"
+        assert current(url) == ScriptDirectory.from_config(alembic_config(url)).get_current_head()
         engine = make_engine(url)
         with engine.connect() as connection:
             context = MigrationContext.configure(connection, opts={"compare_type": True})
@@ -39,6 +40,6 @@ def test_sqlite_runs_with_wal_foreign_keys_and_full_sync(tmp_path):
     with engine.connect() as connection:
         assert connection.execute(text("PRAGMA journal_mode")).scalar() == "wal"
         assert connection.execute(text("PRAGMA foreign_keys")).scalar() == 1
-        assert connection.execute(text("PRAGMA busy_timeout")).scalar() == 5000
+        assert connection.execute(text("PRAGMA busy_timeout")).scalar() == 15000
         assert connection.execute(text("PRAGMA synchronous")).scalar() == 2  # FULL
     engine.dispose()

@@ -30,7 +30,8 @@ def get_session(request: Request) -> Iterator[Session]:
         yield session
 
 
-DbSession = Annotated[Session, Depends(get_session)]
+# scope="function": commit before the response is sent, so an acknowledged write is durable.
+DbSession = Annotated[Session, Depends(get_session, scope="function")]
 
 
 def get_principal(request: Request, session: DbSession) -> Principal:

@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import threading
+import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -41,6 +42,7 @@ from forceskill.services import audit
 from forceskill.services.access import Principal, can_read_subject
 from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from forceskill.services.ingest_pipeline import (
+    ROW_COLUMNS,
     PipelineSettings,
     Row,
     SampleRowError,
@@ -55,6 +57,7 @@ from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import Calibration as CalibrationRow
 from forceskill.storage.models import (
+    IngestGap,
     IngestSource,
     IngestState,
     IngestStream,
@@ -95,7 +98,12 @@ class StreamStatus:
 
 
 class IngestRegistry:
-    """Running serial sessions and bridge pipelines of one server process.
+    """Running serial sessions, bridge pipelines and their processing worker (one a process).
+
+    Bridge batches are acknowledged once stored; a single worker thread then processes the
+    stored chunks of each stream in order (calibration, drift, segmentation, incisions), with
+    the database as its queue: memory stays bounded however far processing falls behind, and
+    a restart resumes after the stream's ``processed_seq``.
 
     Parameters
     ----------
@@ -107,6 +115,8 @@ class IngestRegistry:
         Builds serial readers (``ScalpelReader``).
     default_settings : PipelineSettings
         Segmentation settings of bridge streams.
+    chunks_per_step : int
+        Stored chunks the worker processes in one transaction.
     """
 
     def __init__(
@@ -116,20 +126,27 @@ class IngestRegistry:
         *,
         reader_factory: ReaderFactory = ScalpelReader,
         default_settings: PipelineSettings | None = None,
+        chunks_per_step: int = 5,
     ) -> None:
         self.session_factory = session_factory
         self.hub = hub
         self.reader_factory = reader_factory
         self.default_settings = default_settings or PipelineSettings()
+        self.chunks_per_step = chunks_per_step
         self._lock = threading.Lock()
         self._serial: dict[int, SerialIngest] = {}
         self._pipelines: dict[str, StreamPipeline] = {}
         self._stream_locks: dict[str, threading.Lock] = {}
         self._workers: list[threading.Thread] = []
+        self._dirty: set[str] = set()
+        self._wake = threading.Condition(self._lock)
+        self._busy = False
+        self._closed = False
+        self._processor: threading.Thread | None = None
 
     @contextlib.contextmanager
     def stream_lock(self, stream_id: str) -> Iterator[None]:
-        """Serialise the batches of one stream."""
+        """Serialise the stored batches of one stream."""
         with self._lock:
             lock = self._stream_locks.setdefault(stream_id, threading.Lock())
         with lock:
@@ -148,19 +165,6 @@ class IngestRegistry:
         with self._lock:
             return self._pipelines.get(stream_id)
 
-    def bridge_pipeline(self, session: Session, stream: IngestStream) -> StreamPipeline:
-        """The stream's pipeline, rebuilt from its stored chunks if this process has none."""
-        with self._lock:
-            pipeline = self._pipelines.get(stream.stream_id)
-        if pipeline is None:
-            pipeline = StreamPipeline(stream, stream.trial, self.hub)
-            replayed = pipeline.replay(session)
-            if replayed:
-                logger.info("stream %s: state rebuilt from %d samples", stream.stream_id, replayed)
-            with self._lock:
-                self._pipelines[stream.stream_id] = pipeline
-        return pipeline
-
     def drop_pipeline(self, stream_id: str) -> None:
         with self._lock:
             self._pipelines.pop(stream_id, None)
@@ -169,6 +173,92 @@ class IngestRegistry:
         with self._lock:
             self._serial = {k: v for k, v in self._serial.items() if v.running}
             self._serial[ingest.stream_pk] = ingest
+
+    # -- bridge processing -----------------------------------------------------------------
+
+    def process_soon(self, stream_id: str) -> None:
+        """Have the worker process the stream's stored, unprocessed chunks."""
+        with self._lock:
+            if self._closed:
+                return
+            self._dirty.add(stream_id)
+            if self._processor is None:
+                self._processor = threading.Thread(
+                    target=self._process_loop, name="ingest-processor", daemon=True
+                )
+                self._processor.start()
+            self._wake.notify()
+
+    def drain(self, timeout: float) -> bool:
+        """Wait until every stored chunk is processed; False if ``timeout`` passed first."""
+        deadline = time.monotonic() + timeout
+        with self._lock:
+            while self._dirty or self._busy:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._wake.wait(min(remaining, 0.1))
+        return True
+
+    def _process_loop(self) -> None:
+        while True:
+            with self._lock:
+                while not self._dirty and not self._closed:
+                    self._wake.wait()
+                if self._closed:
+                    return
+                stream_id = self._dirty.pop()
+                self._busy = True
+            try:
+                more = self._process_step(stream_id)
+            except Exception:
+                logger.exception("processing stream %s failed; it is rebuilt next time", stream_id)
+                self.drop_pipeline(stream_id)
+                more = False
+            with self._lock:
+                if more:
+                    self._dirty.add(stream_id)
+                self._busy = False
+                self._wake.notify_all()
+
+    def _process_step(self, stream_id: str) -> bool:
+        """Process up to ``chunks_per_step`` chunks; returns whether more are waiting.
+
+        Chunks are read in a read-only transaction and processed outside any transaction;
+        only the flush takes the write lock, so storing new batches never waits for analysis.
+        """
+        with transaction(self.session_factory) as session:
+            stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
+            if stream is None:
+                return False
+            pipeline = self.pipeline(stream_id)
+            if pipeline is None:
+                pipeline = StreamPipeline(stream, stream.trial, self.hub)
+                replayed = pipeline.replay(session)
+                if replayed:
+                    logger.info("stream %s: state rebuilt from %d samples", stream_id, replayed)
+                with self._lock:
+                    self._pipelines[stream_id] = pipeline
+            after = -1 if pipeline.last_seq is None else pipeline.last_seq
+            batches = list(
+                session.scalars(
+                    select(StreamChunk.samples)
+                    .where(StreamChunk.stream_id == stream_id, StreamChunk.first_seq > after)
+                    .order_by(StreamChunk.first_seq)
+                    .limit(self.chunks_per_step + 1)
+                )
+            )
+        if not batches:
+            return False
+        for samples in batches[: self.chunks_per_step]:
+            pipeline.feed(samples["rows"], store=False)
+        with write_transaction(self.session_factory) as session:
+            completed = pipeline.flush(session).completed
+        if completed:
+            self.fit_in_background(pipeline.trial_id)
+        return len(batches) > self.chunks_per_step
+
+    # -- lifetime --------------------------------------------------------------------------
 
     def fit_in_background(self, trial_id: int) -> None:
         """Fit a completed trial on a worker thread (ingest and acknowledgements go on)."""
@@ -183,12 +273,19 @@ class IngestRegistry:
         worker.start()
 
     def close(self, timeout: float = 5.0) -> None:
-        """Stop every serial session (each commits what it has) and wait for fits."""
+        """Stop serial sessions (each commits what it has), finish processing, wait for fits."""
         with self._lock:
             sessions = list(self._serial.values())
-            workers = list(self._workers)
         for ingest in sessions:
             ingest.stop(timeout)
+        self.drain(timeout)
+        with self._lock:
+            self._closed = True
+            self._wake.notify_all()
+            processor = self._processor
+            workers = list(self._workers)
+        if processor is not None:
+            processor.join(timeout)
         for worker in workers:
             worker.join(timeout)
 
@@ -462,13 +559,16 @@ def tare(registry: IngestRegistry, principal: Principal, stream_pk: int) -> Stre
         if serial is not None:
             serial.tare()
         else:
+            if stream.state is not IngestState.RUNNING:
+                raise Conflict(f"ingest session {stream.id} is {stream.state.value}")
             with registry.stream_lock(stream.stream_id):
+                at = 0 if stream.last_seq is None else stream.last_seq + 1
+                tares = [*stream.settings.get("tare_seqs", []), at]
+                stream.settings = {**stream.settings, "tare_seqs": tares}
                 pipeline = registry.pipeline(stream.stream_id)
-                if pipeline is None or stream.state is not IngestState.RUNNING:
-                    raise Conflict(f"ingest session {stream.id} is not running in this server")
-                at = pipeline.request_tare()
-                stream.settings = {**stream.settings, "tare_seqs": list(pipeline.tare_seqs)}
-                logger.info("stream %s re-tared from seq %d", stream.stream_id, at)
+                if pipeline is not None:
+                    pipeline.tare_seqs.append(at)
+            logger.info("stream %s re-tared from seq %d", stream.stream_id, at)
         audit.record(session, principal.user, "tare", "ingest_stream", stream.id)
     return get_status(registry, principal, stream_pk)
 
@@ -510,7 +610,7 @@ def accept_batch(
     device: dict[str, Any] | None = None,
     counters: dict[str, int] | None = None,
 ) -> BatchAck:
-    """Store one bridge batch exactly once and process it; returns after the commit.
+    """Store one bridge batch exactly once; returns after the commit (then it is processed).
 
     A batch whose (stream_id, first_seq) is stored already is acknowledged as a duplicate
     without touching anything.
@@ -524,50 +624,65 @@ def accept_batch(
     """
     if not samples or samples[0][0] != first_seq:
         raise InvalidInput("a batch needs samples, the first one at first_seq")
-    completed = False
-    with registry.stream_lock(stream_id):
+    with registry.stream_lock(stream_id), write_transaction(registry.session_factory) as session:
+        stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
+        if stream is None:
+            trial = _trial_for_ingest(session, principal, trial_id)
+            stream = _new_stream(
+                session,
+                principal,
+                trial,
+                stream_id=stream_id,
+                source=IngestSource.BRIDGE,
+                settings=registry.default_settings,
+                port=(device or {}).get("port"),
+                protocol=(device or {}).get("protocol"),
+                device=device,
+            )
+        else:
+            _check_stream(session, principal, stream, trial_id)
+        stored = session.scalar(
+            select(StreamChunk.id).where(
+                StreamChunk.stream_id == stream_id, StreamChunk.first_seq == first_seq
+            )
+        )
+        if stored is not None:
+            return BatchAck(stream_id, first_seq, len(samples), duplicate=True)
         try:
-            with write_transaction(registry.session_factory) as session:
-                stream = session.scalar(
-                    select(IngestStream).where(IngestStream.stream_id == stream_id)
-                )
-                if stream is None:
-                    trial = _trial_for_ingest(session, principal, trial_id)
-                    stream = _new_stream(
-                        session,
-                        principal,
-                        trial,
-                        stream_id=stream_id,
-                        source=IngestSource.BRIDGE,
-                        settings=registry.default_settings,
-                        port=(device or {}).get("port"),
-                        protocol=(device or {}).get("protocol"),
-                        device=device,
-                    )
-                else:
-                    _check_stream(session, principal, stream, trial_id)
-                stored = session.scalar(
-                    select(StreamChunk.id).where(
-                        StreamChunk.stream_id == stream_id, StreamChunk.first_seq == first_seq
-                    )
-                )
-                if stored is not None:
-                    return BatchAck(stream_id, first_seq, len(samples), duplicate=True)
-                pipeline = registry.bridge_pipeline(session, stream)
-                try:
-                    validate_rows(samples, pipeline.last_seq)
-                except SampleRowError as exc:
-                    raise InvalidInput(f"batch at seq {first_seq}: {exc}") from None
-                for gap in gaps:
-                    pipeline.add_gap(**gap)
-                pipeline.feed(samples)
-                completed = pipeline.flush(session, counters).completed
-        except BaseException:
-            registry.drop_pipeline(stream_id)
-            raise
-    if completed:
-        registry.fit_in_background(trial_id)
+            validate_rows(samples, stream.last_seq)
+        except SampleRowError as exc:
+            raise InvalidInput(f"batch at seq {first_seq}: {exc}") from None
+        _store_batch(session, stream, samples, gaps, counters)
+    for gap in gaps:
+        registry.hub.publish(stream.trial_id, {"type": "gap", "trial_id": stream.trial_id, **gap})
+    registry.process_soon(stream_id)
     return BatchAck(stream_id, first_seq, len(samples), duplicate=False)
+
+
+def _store_batch(
+    session: Session,
+    stream: IngestStream,
+    samples: Sequence[Row],
+    gaps: Sequence[dict[str, Any]],
+    counters: dict[str, int] | None,
+) -> None:
+    session.add(
+        StreamChunk(
+            trial_id=stream.trial_id,
+            stream_id=stream.stream_id,
+            first_seq=samples[0][0],
+            n_samples=len(samples),
+            samples={"columns": list(ROW_COLUMNS), "rows": list(samples)},
+        )
+    )
+    for gap in gaps:
+        session.add(IngestGap(stream_pk=stream.id, **gap))
+    stream.samples += len(samples)
+    stream.last_seq = samples[-1][0]
+    stream.dropped_samples += sum(g["count"] for g in gaps)
+    for name, value in (counters or {}).items():
+        setattr(stream, name, value)
+    stream.updated_at = utcnow()
 
 
 def _check_stream(

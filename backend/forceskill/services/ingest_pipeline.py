@@ -10,12 +10,14 @@ codes and their error bits (``active | reference << 4``). The pipeline
    stream's start and compensates drift between incisions (``instrument.drift``);
 2. segments incisions online (``analysis.segmentation``); samples with sensor errors are left
    out of the force and bridged by the segmenter's interpolation like a gap;
-3. on :meth:`StreamPipeline.flush`, writes the raw rows as one ``stream_chunk``, each finished
-   incision as an ``incision`` row (``force_n`` and ``force_n / trial.reference_force_n``),
-   the stream's gaps and counters, and marks the trial complete after the last incision.
+3. on :meth:`StreamPipeline.flush`, writes the raw rows as one ``stream_chunk`` (serial path;
+   the bridge path stores rows before processing them), each finished incision as an
+   ``incision`` row (``force_n`` and ``force_n / trial.reference_force_n``), the stream's
+   gaps, counters and ``processed_seq``, and marks the trial complete after the last incision.
 
 The processing state is a function of the stored rows (and the recorded tare points), so a
-pipeline rebuilt after a server restart replays the stream's chunks and carries on exactly.
+pipeline rebuilt after a server restart replays the chunks up to ``processed_seq`` and
+carries on exactly.
 """
 
 from __future__ import annotations
@@ -207,11 +209,16 @@ class StreamPipeline:
 
     # -- processing ----------------------------------------------------------------------
 
-    def feed(self, rows: Sequence[Row]) -> None:
-        """Process raw rows (already validated, increasing seq) and queue them for storage."""
+    def feed(self, rows: Sequence[Row], *, store: bool = True) -> None:
+        """Process raw rows (validated, increasing seq); queue them for storage if ``store``.
+
+        The bridge path stores (and acknowledges) rows before they are processed, so it
+        feeds them with ``store=False``.
+        """
         if not rows:
             return
-        self._pending.rows.extend(rows)
+        if store:
+            self._pending.rows.extend(rows)
         self.last_seq = rows[-1][0]
         self._note_rate(len(rows))
         start = 0
@@ -344,21 +351,30 @@ class StreamPipeline:
     # -- storage -------------------------------------------------------------------------
 
     def replay(self, session: Session) -> int:
-        """Rebuild the state from the stream's stored chunks (no output); returns samples."""
+        """Rebuild the state from the stream's processed chunks (no output); returns samples.
+
+        Chunks stored after ``processed_seq`` are left for :meth:`feed` (bridge streams
+        store before they process).
+        """
         stream = session.get(IngestStream, self.stream_pk)
         assert stream is not None
         self._stored_incisions = stream.incisions
+        if stream.processed_seq is None:
+            return 0
         self._live = False
         replayed = 0
         try:
             chunks = session.scalars(
                 select(StreamChunk)
-                .where(StreamChunk.stream_id == self.stream_id)
+                .where(
+                    StreamChunk.stream_id == self.stream_id,
+                    StreamChunk.first_seq <= stream.processed_seq,
+                )
                 .order_by(StreamChunk.first_seq)
             )
             for chunk in chunks:
                 rows = chunk.samples["rows"]
-                self.feed(rows)
+                self.feed(rows, store=False)
                 replayed += len(rows)
         finally:
             self._live = True
@@ -400,8 +416,10 @@ class StreamPipeline:
             self._store_incision(session, incision)
         for gap in pending.gaps:
             session.add(IngestGap(stream_pk=self.stream_pk, **gap))
-        stream.samples += len(pending.rows)
-        stream.last_seq = self.last_seq
+        if pending.rows:
+            stream.samples += len(pending.rows)
+            stream.last_seq = pending.rows[-1][0]
+        stream.processed_seq = self.last_seq
         stream.incisions = self._stored_incisions
         stream.dropped_samples += sum(g["count"] for g in pending.gaps)
         if pending.warnings:

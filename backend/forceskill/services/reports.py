@@ -241,11 +241,23 @@ def cohort_report(
     date_from: date | None,
     date_to: date | None,
 ) -> dict[str, Any]:
-    """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only."""
+    """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only.
+
+    Trials that cannot be fitted (too short, one incision) are left out and listed under
+    ``skipped`` with the reason, so one bad recording does not hide the cohort.
+    """
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     if date_from and date_to and date_from > date_to:
         raise InvalidInput(f"date_from {date_from} is after date_to {date_to}")
     rows = analytics.cohort_trials(
         session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
     )
-    return analytics.cohort_analytics(session, rows)
+    fitted, skipped = [], []
+    for trial in rows:
+        try:
+            fitting.ensure_fitted(session, trial, principal.user)
+        except InvalidInput as exc:
+            skipped.append(f"{trial.label}: {exc.message}")
+            continue
+        fitted.append(trial)
+    return analytics.cohort_analytics(session, fitted) | {"skipped": skipped}

@@ -341,12 +341,12 @@ def medium_experiment(
     Raises
     ------
     InvalidInput
-        Counts out of range (20-1000 boundaries, 20-500 training traces).
+        Counts out of range (20-1000 boundaries, 20-300 training traces).
     """
     if not 20 <= n_boundaries <= 1000:
         raise InvalidInput(f"n_boundaries must be between 20 and 1000, got {n_boundaries}")
-    if not 20 <= n_training_traces <= 500:
-        raise InvalidInput(f"n_training_traces must be between 20 and 500, got {n_training_traces}")
+    if not 20 <= n_training_traces <= 300:
+        raise InvalidInput(f"n_training_traces must be between 20 and 300, got {n_training_traces}")
     try:
         return run_medium_experiment(n_training_traces, n_boundaries, random_state=seed)
     except MediumError as error:

@@ -203,10 +203,16 @@ def list_studies(
     return paginate(session, stmt, page, page_size)
 
 
-def get_study(session: Session, principal: Principal, study_id: int) -> RobotStudy:
-    """A study the caller owns (any study for admins); 404 if missing, 403 if someone else's."""
+def get_study(
+    session: Session, principal: Principal, study_id: int, *, for_update: bool = False
+) -> RobotStudy:
+    """A study the caller owns (any study for admins); 404 if missing, 403 if someone else's.
+
+    ``for_update`` locks the row (PostgreSQL) so concurrent asks and tells of one study run one
+    after the other instead of overwriting each other's optimiser state.
+    """
     require_robot_access(principal)
-    study = session.get(RobotStudy, study_id)
+    study = session.get(RobotStudy, study_id, with_for_update=for_update)
     if study is None:
         raise NotFound(f"study {study_id} does not exist")
     if not _visible(principal, study):

@@ -1,8 +1,12 @@
 """Engine and session factory for SQLite (embedded default) and PostgreSQL, same code for both.
 
-SQLite runs in WAL mode with foreign keys on, a 5 s busy timeout and ``synchronous=FULL``: a
+SQLite runs in WAL mode with foreign keys on, a 15 s busy timeout and ``synchronous=FULL``: a
 commit is fsynced to the WAL before it returns, so an acknowledged write survives a crash of the
-process and of the machine (NORMAL would survive only a process crash).
+process and of the machine (NORMAL would survive only a process crash). Every SQLite transaction
+starts with ``BEGIN IMMEDIATE``: in WAL mode a deferred transaction that reads and then writes
+fails at once ("database is locked") when another connection committed in between, whereas an
+immediate one waits for the write lock. Ingest threads and requests write concurrently, and even
+reads record things (token use, cached fits), so all transactions take the lock up front.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from sqlalchemy.orm import Session, sessionmaker
 SQLITE_PRAGMAS = (
     "PRAGMA journal_mode=WAL",
     "PRAGMA foreign_keys=ON",
-    "PRAGMA busy_timeout=5000",
+    "PRAGMA busy_timeout=15000",
     "PRAGMA synchronous=FULL",
 )
 
@@ -41,7 +45,7 @@ def _apply_sqlite_pragmas(dbapi_connection, _record) -> None:  # type: ignore[no
 
 
 def _begin_sqlite(connection) -> None:  # type: ignore[no-untyped-def]
-    connection.exec_driver_sql("BEGIN")
+    connection.exec_driver_sql("BEGIN IMMEDIATE")
 
 
 def make_engine(url: str) -> Engine:
@@ -51,7 +55,7 @@ def make_engine(url: str) -> Engine:
     if parsed.get_backend_name() == "sqlite":
         if parsed.database and parsed.database != ":memory:":
             Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 5})
+        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 15})
         event.listen(engine, "connect", _apply_sqlite_pragmas)
         event.listen(engine, "begin", _begin_sqlite)
         return engine

@@ -365,6 +365,7 @@ class IngestStream(Base):
     settings: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
     samples: Mapped[int] = mapped_column(Integer, default=0)
     last_seq: Mapped[int | None] = mapped_column(Integer)
+    processed_seq: Mapped[int | None] = mapped_column(Integer)
     dropped_samples: Mapped[int] = mapped_column(Integer, default=0)
     crc_errors: Mapped[int] = mapped_column(Integer, default=0)
     malformed: Mapped[int] = mapped_column(Integer, default=0)

@@ -124,10 +124,16 @@ def load_test_figure(
     figure.update_yaxes(title_text="Reading (counts)", row=1, col=1)
     figure.update_yaxes(title_text="Residual (counts)", row=2, col=1, zeroline=False)
     figure.update_layout(
-        title={"text": _title(calibration, simulated), "font": {"size": 14}, "x": 0.01},
+        title={
+            "text": _title(calibration, simulated),
+            "font": {"size": 14},
+            "x": 0.01,
+            "y": 0.955,
+            "yanchor": "top",
+        },
         template="simple_white",
-        margin={"l": 70, "r": 20, "t": 60, "b": 50},
-        legend={"orientation": "h", "yanchor": "bottom", "y": 1.0, "x": 1, "xanchor": "right"},
+        margin={"l": 70, "r": 20, "t": 100, "b": 50},
+        legend={"orientation": "h", "yanchor": "bottom", "y": 1.02, "x": 0, "xanchor": "left"},
         hovermode="closest",
         font={"family": "system-ui, sans-serif", "size": 12, "color": INK},
     )
@@ -135,13 +141,15 @@ def load_test_figure(
 
 
 def _title(calibration: Calibration, simulated: bool) -> str:
-    """One line of the fitted numbers, with the simulated label when it applies."""
-    parts = [f"{calibration.sensitivity_counts_per_n:,.0f} counts/N"]
+    """Sensitivity on the first line, the report's percentages below (short enough for tablets)."""
+    prefix = "Simulated load test" if simulated else "Load test"
+    title = f"{prefix}: {calibration.sensitivity_counts_per_n:,.0f} counts/N"
     report = calibration.report
-    if report is not None:
-        parts.append(f"non-linearity {report.nonlinearity_pct_fs:.2f} % FS")
-        if report.hysteresis_pct_fs is not None:
-            parts.append(f"hysteresis {report.hysteresis_pct_fs:.2f} % FS")
-        parts.append(f"accuracy {report.accuracy_pct_fs:.2f} % FS")
-    prefix = "Simulated load test: " if simulated else "Load test: "
-    return prefix + " · ".join(parts)
+    if report is None:
+        return title
+    parts = [f"non-linearity {report.nonlinearity_pct_fs:.2f} % FS"]
+    if report.hysteresis_pct_fs is not None:
+        parts.append(f"hysteresis {report.hysteresis_pct_fs:.2f} % FS")
+    parts.append(f"accuracy {report.accuracy_pct_fs:.2f} % FS")
+    details = " · ".join(parts)
+    return f'{title}<br><span style="font-size:12px;color:{MUTED}">{details}</span>'

@@ -18,6 +18,7 @@ from forceskill.views.style import FigureInputError
 from forceskill.views.trial import FEATURE_LABELS
 
 GRID_SIZE = 40
+ARROW_LENGTH = 1.6  # standardised units along a feature direction
 CONTOUR_MIN_POINTS = 3
 PC_TITLE = "{} (standardised units)"
 VELOCITY_TITLE = "{} (virtual velocity, a.u./s)"
@@ -140,16 +141,17 @@ def plane_figure(
         )
     annotations = [
         {
-            "x": 1.6 * dx,
-            "y": 1.6 * dy,
-            "ax": 0,
-            "ay": 0,
+            "x": 0,  # the arrow starts at the origin; its head and label sit at (ax, ay)
+            "y": 0,
+            "ax": ARROW_LENGTH * dx,
+            "ay": ARROW_LENGTH * dy,
             "xref": "x",
             "yref": "y",
             "axref": "x",
             "ayref": "y",
             "text": f"<b>{name}</b>",
             "showarrow": True,
+            "arrowside": "start",
             "arrowhead": 3,
             "arrowwidth": 2,
             "arrowcolor": style.VERMILLION,

@@ -15,7 +15,7 @@ from forceskill.views.style import FigureInputError
 
 
 def _force(value: float, unit: str) -> str:
-    return f"{value:.2f} N" if unit == "newton" else f"{value:.2f} (normalised)"
+    return f"{value:.2f} N" if unit == "newton" else f"{value:.2f} F_ref"
 
 
 def model_reading(

@@ -325,7 +325,8 @@ def dmp_traces_figure(paths: Sequence[Path]) -> dict[str, Any]:
     for kind, t, positions, rotations in paths:
         index = _thin(len(t))
         angles = np.rad2deg(np.unwrap(matrices_to_euler_xyz(rotations[index]), axis=0))
-        columns = np.column_stack([positions[index] * 1000.0, angles])
+        # Rounded to 1e-6 mm / deg so a constant angle is not autoscaled onto float noise.
+        columns = np.round(np.column_stack([positions[index] * 1000.0, angles]), 6)
         colour = KIND_COLOURS.get(kind, PURPLE)
         for j in range(6):
             row, col = divmod(j, 3)

@@ -93,7 +93,11 @@ def _plain(value: Any) -> Any:
     if isinstance(value, dict):
         if "bdata" in value and "dtype" in value:
             array = np.frombuffer(base64.b64decode(value["bdata"]), dtype=value["dtype"])
-            return array.reshape(value["shape"]) if "shape" in value else array
+            if "shape" not in value:
+                return array
+            shape = value["shape"]  # "rows, cols" (a string) or a sequence of ints
+            dims = shape.split(",") if isinstance(shape, str) else shape
+            return array.reshape(tuple(int(d) for d in dims))
         return {key: _plain(item) for key, item in value.items()}
     if isinstance(value, list | tuple):
         return [_plain(item) for item in value]

@@ -36,7 +36,11 @@ def _time(n_samples: int, dt: float) -> np.ndarray:
 
 
 def force_profiles_figure(
-    profiles: Sequence[Sequence[float]], dt: float, unit: str, sides: Sequence[str] = ()
+    profiles: Sequence[Sequence[float]],
+    dt: float,
+    unit: str,
+    sides: Sequence[str] = (),
+    window_s: float | None = None,
 ) -> dict[str, Any]:
     """Every incision's force and their mean +- SD.
 
@@ -50,6 +54,8 @@ def force_profiles_figure(
         "newton" or "normalised".
     sides : sequence of str, optional
         "upper"/"lower" per incision, to colour the cuts.
+    window_s : float, optional
+        End of the analysis window (s), marked when the profiles run past it.
     """
     data = style.as_profiles(profiles)
     x = _time(data.shape[1], dt)
@@ -76,11 +82,34 @@ def force_profiles_figure(
     for trace in style.band_traces(x, mean, sd, style.INK, "mean", "mean"):
         fig.add_trace(trace)
     title = "Force profiles (newtons)" if unit == "newton" else "Force profiles (normalised)"
-    fig.update_layout(
-        style.base_layout(
-            f"{title}: {len(data)} incisions", style.TIME_TITLE, style.force_title(unit)
-        )
+    layout = style.base_layout(
+        f"{title}: {len(data)} incisions", style.TIME_TITLE, style.force_title(unit)
     )
+    if window_s is not None and window_s < x[-1]:
+        layout["shapes"] = [
+            {
+                "type": "line",
+                "x0": window_s,
+                "x1": window_s,
+                "yref": "paper",
+                "y0": 0,
+                "y1": 1,
+                "line": {"color": style.GREY, "dash": "dash", "width": 1.5},
+            }
+        ]
+        layout["annotations"] = [
+            {
+                "x": window_s,
+                "y": 1,
+                "yref": "paper",
+                "text": "end of the model's window",
+                "showarrow": False,
+                "xanchor": "left",
+                "yanchor": "bottom",
+                "font": {"color": style.GREY, "size": 12},
+            }
+        ]
+    fig.update_layout(layout)
     return style.to_dict(fig)
 
 
@@ -418,13 +447,14 @@ def trial_figures(report: TrialReportData) -> dict[str, dict[str, Any]]:
     settings = report.fit["settings"]
     dt = float(settings["dt"])
     unit = "newton" if report.calibrated else "normalised"
+    window_s = (len(report.fitted_normalised[0]) - 1) * dt
     figures: dict[str, dict[str, Any]] = {}
     if report.calibrated and report.profiles_newton is not None:
         figures["force_newton"] = force_profiles_figure(
-            report.profiles_newton, report.dt, "newton", report.sides
+            report.profiles_newton, report.dt, "newton", report.sides, window_s
         )
     figures["force_normalised"] = force_profiles_figure(
-        report.profiles_normalised, report.dt, "normalised", report.sides
+        report.profiles_normalised, report.dt, "normalised", report.sides, window_s
     )
     stiffness, damping = float(settings["stiffness"]), float(settings["damping"])
     figures["virtual_motion"] = virtual_motion_figure(

@@ -116,6 +116,9 @@ async function load() {
   document.getElementById("report-meta").textContent =
     `${n} trial${n === 1 ? "" : "s"} · ${report.experts.length} experts · reference ${report.reference_version}`;
   showExperts(report.experts);
+  const skipped = document.getElementById("skipped");
+  skipped.innerHTML = report.skipped.map((s) => `<li>Left out: ${escapeHtml(s)}</li>`).join("");
+  skipped.hidden = report.skipped.length === 0;
   if (empty) {
     setStatus(status, "");
     return;

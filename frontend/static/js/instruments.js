@@ -150,29 +150,34 @@ async function createInstrument(event) {
 
 // ---- plots -----------------------------------------------------------------------------
 
-async function renderFigure(container, status, path) {
-  setStatus(status, "Loading the plot…", { busy: true });
-  container.hidden = true;
-  try {
-    const figure = await api(path);
-    container.hidden = false;
-    setStatus(status, "");
-    await window.Plotly.react(container, figure.data, figure.layout, {
-      responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"],
-    });
-  } catch (error) {
-    setStatus(status, `Could not load the plot: ${message(error)}`, { error: true });
-  }
+async function drawFigure(container, figure) {
+  container.hidden = false;
+  await window.Plotly.react(container, figure.data, figure.layout, {
+    responsive: true, displaylogo: false, modeBarButtonsToRemove: ["lasso2d", "select2d"],
+  });
 }
 
-function showPlot(instrumentId, calibrationId) {
-  const instrument = instruments.find((i) => i.id === instrumentId);
+function openPlotPanel(instrument) {
   const panel = $("plot-panel");
   panel.hidden = false;
   $("plot-title").textContent = `${instrument.name}: sensitivity, non-linearity and hysteresis`;
   panel.scrollIntoView({ block: "start" });
-  renderFigure($("calibration-plot"), $("plot-status"),
-    `/instruments/${instrumentId}/calibrations/${calibrationId}/figure`);
+}
+
+async function showStoredPlot(instrumentId, calibrationId) {
+  const instrument = instruments.find((i) => i.id === instrumentId);
+  const status = $("plot-status");
+  const container = $("calibration-plot");
+  openPlotPanel(instrument);
+  container.hidden = true;
+  setStatus(status, "Loading the plot…", { busy: true });
+  try {
+    const stored = await api(`/instruments/${instrumentId}/calibrations/${calibrationId}/load-test`);
+    setStatus(status, "");
+    await drawFigure(container, stored.figure);
+  } catch (error) {
+    setStatus(status, `Could not load the plot: ${message(error)}`, { error: true });
+  }
 }
 
 // ---- the guided load test --------------------------------------------------------------
@@ -410,11 +415,13 @@ async function fit() {
     ].join("");
     $("result").hidden = false;
     $("stepper").hidden = true;
-    // The response is the stored row: show it without reading the list again.
-    const { report: _, ...row } = result;
+    // The response is the stored row with its plot: show both without another request.
+    const { report: _report, figure, ...row } = result;
     run.instrument.calibrations = [...run.instrument.calibrations, row];
     renderInstruments();
-    showPlot(run.instrument.id, result.id);
+    openPlotPanel(run.instrument);
+    setStatus($("plot-status"), "");
+    await drawFigure($("calibration-plot"), figure);
   } catch (err) {
     setStatus(status, `Could not fit: ${message(err)}`, { error: true });
     button.disabled = false;
@@ -432,7 +439,7 @@ async function main() {
     const start = event.target.closest("[data-load-test]");
     if (start) openLoadTest(Number(start.dataset.loadTest));
     const plot = event.target.closest("[data-plot]");
-    if (plot) showPlot(Number(plot.closest("[data-instrument]").dataset.instrument), Number(plot.dataset.plot));
+    if (plot) showStoredPlot(Number(plot.closest("[data-instrument]").dataset.instrument), Number(plot.dataset.plot));
   });
   $("load-test-close").addEventListener("click", closeLoadTest);
   $("plot-close").addEventListener("click", () => { $("plot-panel").hidden = true; });

@@ -43,7 +43,8 @@ export function emptyFigure(id, message) {
 // A message a person can act on for a failed report request.
 export function explainError(error, what) {
   if (error instanceof ApiError) {
-    if (error.status === 403) return `You do not have access to this ${what}. ${error.message}.`;
+    if (error.status === 401) return `Your session has ended: log in again to see this ${what}.`;
+    if (error.status === 403) return `You do not have access to this ${what} (${error.message}).`;
     if (error.status === 404) return `This ${what} does not exist (${error.message}).`;
     if (error.status === 422) return `This ${what} cannot be shown: ${error.message}.`;
     return `Could not load the ${what}: ${error.message}.`;

@@ -86,7 +86,13 @@ async function main() {
   }
   let trial, report;
   try {
-    [trial, report] = await Promise.all([api(`/trials/${id}`), api(`/figures/trials/${id}`)]);
+    trial = await api(`/trials/${id}`);
+    if (trial.incision_count === 0) {
+      document.getElementById("report-title").textContent = `Trial ${trial.label}`;
+      setStatus(status, "This trial has no incisions yet: its report appears once incisions are recorded.");
+      return;
+    }
+    report = await api(`/figures/trials/${id}`);
   } catch (error) {
     setStatus(status, explainError(error, "trial report"), "error");
     return;

@@ -105,5 +105,6 @@ def cohort_figures(
         agreement=analytics["agreement"],
         correlations=analytics["correlations"],
         group_tests={e: v["tests"] for e, v in analytics["force_by_score"].items()},
+        skipped=analytics["skipped"],
         figures=cohort_views.cohort_figures(analytics),
     )

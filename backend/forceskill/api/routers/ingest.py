@@ -7,13 +7,14 @@ import logging
 import threading
 from collections.abc import AsyncIterator
 from dataclasses import asdict
+from typing import Annotated
 from urllib.parse import urlsplit
 
-from fastapi import APIRouter, FastAPI, Query, Request, WebSocket
+from fastapi import APIRouter, Depends, FastAPI, Query, Request, WebSocket
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal
+from forceskill.api.deps import SESSION_COOKIE, get_principal
 from forceskill.api.schemas.ingest import (
     BridgeAck,
     BridgeBatch,
@@ -60,6 +61,20 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
 
 
 router = APIRouter(prefix="/ingest", tags=["ingest"], lifespan=_lifespan)
+
+
+def ingest_principal(request: Request) -> Principal:
+    """The caller, resolved in a transaction of its own that takes the write lock first.
+
+    Resolving a token records its use; in the request's deferred transaction that write would
+    fail ("database is locked") whenever an ingest thread committed meanwhile, which is
+    exactly when these routes are called.
+    """
+    with write_transaction(request.app.state.session_factory) as session:
+        return get_principal(request, session)
+
+
+CurrentPrincipal = Annotated[Principal, Depends(ingest_principal)]
 
 
 # -- WebSocket authentication (shared with the live router) ----------------------------------

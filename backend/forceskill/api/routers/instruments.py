@@ -60,6 +60,9 @@ def _load_test_read(stored: calibration.StoredLoadTest) -> LoadTestRead:
     return LoadTestRead(
         **CalibrationRead.model_validate(stored.row).model_dump(),
         report=CalibrationReportRead.model_validate(report),
+        figure=load_test_figure(
+            stored.test, stored.calibration, simulated=stored.source == "simulated"
+        ),
     )
 
 
@@ -145,7 +148,11 @@ def add_calibration(
 def run_load_test(
     instrument_id: int, body: LoadTestCreate, principal: CurrentPrincipal, session: DbSession
 ) -> LoadTestRead:
-    """Fit a finished load test and store it as the instrument's newest calibration."""
+    """Fit a finished load test and store it as the instrument's newest calibration.
+
+    The response holds the fitted numbers, the report and the plot, so a page needs no second
+    request to show them.
+    """
     test_plan = calibration.plan(body.masses_kg, body.readings_per_step, body.unload)
     steps = [
         calibration.StepReadings(s.mass_kg, s.direction, tuple(s.readings)) for s in body.steps
@@ -166,15 +173,6 @@ def run_load_test(
 def read_load_test(
     instrument_id: int, calibration_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> LoadTestRead:
-    """A calibration fitted from a load test, with its report."""
+    """A calibration fitted from a load test, with its report and its plot."""
     stored = calibration.stored_load_test(session, principal, instrument_id, calibration_id)
     return _load_test_read(stored)
-
-
-@router.get("/{instrument_id}/calibrations/{calibration_id}/figure")
-def load_test_plot(
-    instrument_id: int, calibration_id: int, principal: CurrentPrincipal, session: DbSession
-) -> dict[str, Any]:
-    """Plotly figure JSON: readings against load, fit line, hysteresis, residuals."""
-    stored = calibration.stored_load_test(session, principal, instrument_id, calibration_id)
-    return load_test_figure(stored.test, stored.calibration, simulated=stored.source == "simulated")

@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Path, Query, Request
 from pydantic import ValidationError
 
 from forceskill.api.deps import CurrentPrincipal, DbSession
@@ -47,6 +47,8 @@ from forceskill.views import robot as figures
 
 router = APIRouter(prefix="/robot", tags=["robot"])
 DEFAULT_RHOS = (1.0, 5.5, 10.0)
+RowId = Annotated[int, Path(ge=1, le=2**63 - 1, description="database id")]
+IterationNumber = Annotated[int, Path(ge=1, le=studies.MAX_ITERATIONS)]
 
 DEMONSTRATION_BODY = {
     "requestBody": {
@@ -95,23 +97,23 @@ def expert_sweep(
 
 
 @router.get("/studies/{study_id}", response_model=StudyRead)
-def read_study(study_id: int, principal: CurrentPrincipal, session: DbSession) -> StudyRead:
+def read_study(study_id: RowId, principal: CurrentPrincipal, session: DbSession) -> StudyRead:
     return study_read(studies.get_study(session, principal, study_id))
 
 
 @router.post("/studies/{study_id}/ask", response_model=SuggestionRead)
-def ask(study_id: int, principal: CurrentPrincipal, session: DbSession) -> SuggestionRead:
+def ask(study_id: RowId, principal: CurrentPrincipal, session: DbSession) -> SuggestionRead:
     """The next rho to run; the same rho until a result is told."""
-    study = studies.get_study(session, principal, study_id)
+    study = studies.get_study(session, principal, study_id, for_update=True)
     return SuggestionRead(**vars(studies.ask(session, study)))
 
 
 @router.post("/studies/{study_id}/tell", response_model=ObservationRead, status_code=201)
 def tell(
-    study_id: int, body: TellCreate, principal: CurrentPrincipal, session: DbSession
+    study_id: RowId, body: TellCreate, principal: CurrentPrincipal, session: DbSession
 ) -> ObservationRead:
     """Record the objective value or the force profiles of the trial run at rho."""
-    study = studies.get_study(session, principal, study_id)
+    study = studies.get_study(session, principal, study_id, for_update=True)
     observation = studies.tell(
         session,
         principal,
@@ -128,10 +130,10 @@ def tell(
 
 @router.post("/studies/{study_id}/run", response_model=RunRead)
 def run_simulated(
-    study_id: int, body: RunCreate, principal: CurrentPrincipal, session: DbSession
+    study_id: RowId, body: RunCreate, principal: CurrentPrincipal, session: DbSession
 ) -> RunRead:
     """Run a SIMULATED study against the phantom for some iterations."""
-    study = studies.get_study(session, principal, study_id)
+    study = studies.get_study(session, principal, study_id, for_update=True)
     observations = studies.run_simulated(session, principal, study, body.iterations)
     return RunRead(
         study=study_read(study),
@@ -140,7 +142,7 @@ def run_simulated(
 
 
 @router.get("/studies/{study_id}/history", response_model=HistoryRead)
-def history(study_id: int, principal: CurrentPrincipal, session: DbSession) -> HistoryRead:
+def history(study_id: RowId, principal: CurrentPrincipal, session: DbSession) -> HistoryRead:
     """GP posterior, EI and choice after every observation (thesis Figs. 6.4 / 6.5)."""
     study = studies.get_study(session, principal, study_id)
     spec = ObjectiveSpec.from_dict(study.objective_spec)
@@ -156,7 +158,7 @@ def history(study_id: int, principal: CurrentPrincipal, session: DbSession) -> H
 
 @router.get("/studies/{study_id}/figures", response_model=StudyFiguresRead)
 def study_figures(
-    study_id: int,
+    study_id: RowId,
     principal: CurrentPrincipal,
     session: DbSession,
     iteration: int | None = Query(None, ge=0, le=studies.MAX_ITERATIONS),
@@ -188,7 +190,7 @@ def study_figures(
 
 @router.get("/studies/{study_id}/observations/{iteration}", response_model=ObservationDetail)
 def read_observation(
-    study_id: int, iteration: int, principal: CurrentPrincipal, session: DbSession
+    study_id: RowId, iteration: IterationNumber, principal: CurrentPrincipal, session: DbSession
 ) -> ObservationDetail:
     """One observation with the force profiles it was computed from."""
     study = studies.get_study(session, principal, study_id)
@@ -286,7 +288,7 @@ def list_demonstrations(
 
 @router.get("/demonstrations/{demonstration_id}", response_model=DemonstrationDetail)
 def read_demonstration(
-    demonstration_id: int, principal: CurrentPrincipal, session: DbSession
+    demonstration_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> DemonstrationDetail:
     row = robot_lab.get_demonstration(session, principal, demonstration_id)
     return DemonstrationDetail(**DemonstrationRead.model_validate(row).model_dump(), **row.samples)
@@ -294,7 +296,7 @@ def read_demonstration(
 
 @router.post("/demonstrations/{demonstration_id}/rollouts", response_model=RolloutRead)
 def rollouts(
-    demonstration_id: int, body: RolloutCreate, principal: CurrentPrincipal, session: DbSession
+    demonstration_id: RowId, body: RolloutCreate, principal: CurrentPrincipal, session: DbSession
 ) -> RolloutRead:
     """Fit the DMP and roll it out regular / constrained / optimised (thesis 4.3, 4.4.1)."""
     row = robot_lab.get_demonstration(session, principal, demonstration_id)

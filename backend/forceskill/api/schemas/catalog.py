@@ -228,6 +228,10 @@ class CalibrationReportRead(BaseModel):
 
 
 class LoadTestRead(CalibrationRead):
-    """The calibration fitted from a load test, with its report."""
+    """The calibration fitted from a load test, with its report and its plot."""
 
     report: CalibrationReportRead
+    figure: dict[str, Any] = Field(
+        description="Plotly figure JSON: readings against load (N), the fitted line, loading "
+        "and unloading means (hysteresis) and residuals (counts)"
+    )

@@ -77,4 +77,5 @@ class CohortFiguresRead(BaseModel):
     agreement: dict[str, Any]
     correlations: dict[str, list[dict[str, Any]]]
     group_tests: dict[str, dict[str, Any]]
+    skipped: list[str]
     figures: dict[str, Figure]

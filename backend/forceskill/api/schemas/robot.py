@@ -278,7 +278,7 @@ class RolloutRead(BaseModel):
 class MediumCreate(StrictInput):
     seed: int = Field(0, ge=0, le=2**31 - 1)
     n_boundaries: int = Field(200, ge=20, le=1000)
-    n_training_traces: int = Field(111, ge=20, le=500)
+    n_training_traces: int = Field(111, ge=20, le=300)
 
 
 class MediumRead(BaseModel):
