@@ -75,11 +75,11 @@ def test_instructor_cohort_figures_hold_every_trial(page, demo_server):
     assert figure_points(page, "fig-correlations") > 0
     assert page.locator("#group-tests .panel").count() == 4
     page.get_by_label("Score contours of").select_option("B")
-    visible = page.evaluate(
+    page.wait_for_function(
         """() => document.getElementById('fig-pc12').data
-             .filter((t) => t.type === 'contour' && t.visible === true).map((t) => t.meta.expert)"""
+             .filter((t) => t.type === 'contour' && t.visible === true)
+             .map((t) => t.meta.expert).join() === 'B'"""
     )
-    assert visible == ["B"]
     screenshot(page, "cohort")
     page.set_viewport_size({"width": 768, "height": 1024})
     page.wait_for_timeout(500)
@@ -119,13 +119,12 @@ def test_trial_report_figures_hold_data(page, demo_server):
     page.set_viewport_size({"width": PAPER_WIDTH, "height": 1123})
     page.emulate_media(media="print")
     page.evaluate("window.dispatchEvent(new Event('beforeprint'))")
-    page.wait_for_timeout(800)
     assert page.locator("#report-actions").is_hidden()
-    widest = page.evaluate(
-        """Math.max(...[...document.querySelectorAll('.figure .main-svg')]
-             .map((svg) => svg.getBoundingClientRect().right))"""
+    page.wait_for_function(  # the figures are redrawn at paper width
+        """(width) => [...document.querySelectorAll('.figure .main-svg')]
+             .every((svg) => svg.getBoundingClientRect().right <= width)""",
+        arg=PAPER_WIDTH,
     )
-    assert widest <= PAPER_WIDTH
     screenshot(page, "trial-report-print")
 
 

@@ -7,13 +7,17 @@ from dataclasses import dataclass, field
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from forceskill.services import calibration
+from forceskill.services.access import ROLE_SCOPES, Principal
 from forceskill.services.accounts import create_user
 from forceskill.services.cohorts import assign_instructor
+from forceskill.services.instruments import create_instrument
 from forceskill.services.reference_cohort import import_reference
 from forceskill.services.security import new_password
-from forceskill.storage.models import Cohort, Subject, SubjectRole, User, UserRole
+from forceskill.storage.models import Cohort, Instrument, Subject, SubjectRole, User, UserRole
 
 DEMO_COHORT = "Demo cohort"
+DEMO_INSTRUMENT = "EMU-0001"  # the serial number scalpel-emu reports
 DEMO_SUBJECT = "DEMO-01"
 DEMO_ACCOUNTS = (
     ("admin@forceskill.local", "Demo admin", UserRole.ADMIN),
@@ -62,5 +66,29 @@ def ensure_demo(session: Session, reference_force_n: float) -> DemoSetup:
                 user_id=users[UserRole.TRAINEE].id,
             )
         )
+    if session.scalar(select(Instrument).where(Instrument.serial == DEMO_INSTRUMENT)) is None:
+        _add_demo_instrument(session, users[UserRole.ADMIN])
     session.flush()
     return setup
+
+
+def _add_demo_instrument(session: Session, admin: User) -> None:
+    """The emulated scalpel, calibrated by a simulated load test (marked simulated)."""
+    principal = Principal(user=admin, scopes=ROLE_SCOPES[UserRole.ADMIN], via="session")
+    instrument = create_instrument(
+        session,
+        principal,
+        serial=DEMO_INSTRUMENT,
+        name="Emulated scalpel",
+        description="scalpel-emu, the firmware core running on this computer (no hardware).",
+    )
+    test_plan = calibration.plan()
+    calibration.run_load_test(
+        session,
+        principal,
+        instrument.id,
+        test_plan=test_plan,
+        steps=calibration.simulated_readings(test_plan, seed=0),
+        source="simulated",
+        note="Demo: simulated load test of the emulated scalpel.",
+    )
