@@ -242,8 +242,13 @@ def throughput(site: Site, batch_samples: int, seconds: float) -> tuple[float, f
 
 
 def collect_latencies(site: Site, trial_id: int, t0: float, seconds: float) -> np.ndarray:
-    """Latency (s) of every sample the live socket delivers during ``seconds``."""
-    latencies: list[float] = []
+    """Latency (s) of every sample the live socket delivers during ``seconds``.
+
+    ``t0`` (when the emulator printed its pty path) can only be late, never early, if this
+    process was slow to see that line; it is then moved back to the earliest arrival minus
+    device time, so a late ``t0`` cannot produce negative latencies.
+    """
+    arrivals: list[tuple[float, float]] = []
     url = f"ws://127.0.0.1:{site.port}/api/v1/live/trials/{trial_id}?token={site.token}"
     with connect(url) as live:
         json.loads(live.recv(timeout=10))  # hello
@@ -255,8 +260,10 @@ def collect_latencies(site: Site, trial_id: int, t0: float, seconds: float) -> n
                 continue
             now = time.monotonic()
             if message["type"] == "samples":
-                latencies += [now - (t0 + t) for t in message["t"]]
-    return np.asarray(latencies)
+                arrivals += [(now, t) for t in message["t"]]
+    received, device = np.asarray(arrivals[1:]).T  # the first may predate the socket
+    start = min(t0, float(np.min(received - device)))
+    return received - (start + device)
 
 
 def serial_latency(site: Site, rate_hz: int, seconds: float) -> np.ndarray:
@@ -268,7 +275,7 @@ def serial_latency(site: Site, rate_hz: int, seconds: float) -> np.ndarray:
         )
         latencies = collect_latencies(site, trial_id, t0, seconds)
         site.request("POST", f"/api/v1/ingest/sessions/{session['id']}/stop")
-    return latencies[1:]  # the first message may hold samples from before the socket opened
+    return latencies
 
 
 def bridge_latency(site: Site, rate_hz: int, seconds: float, max_delay_s: float) -> np.ndarray:
@@ -288,7 +295,7 @@ def bridge_latency(site: Site, rate_hz: int, seconds: float, max_delay_s: float)
         latencies = collect_latencies(site, trial_id, t0, seconds)
         client.stop()
         runner.join(30)
-    return latencies[1:]
+    return latencies
 
 
 def describe(name: str, latencies: np.ndarray, goal_ms: float | None) -> None:

@@ -47,3 +47,36 @@ def test_analyse_bad_csv_is_a_clear_error(tmp_path):
     assert result.returncode == 1
     assert "not a finite number" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_robot_dmp_on_the_numerical_example(tmp_path):
+    from forceskill.services.robot_dmp import write_numerical_example_csv
+
+    demo = tmp_path / "DEMO.csv"
+    write_numerical_example_csv(demo)
+    result = run("robot", "dmp", str(demo), "--constraint", "nonholonomic", "--optimise", "--json")
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["position_rmse"] <= 0.002
+    assert summary["max_constraint_residual"] <= 1e-9
+    assert summary["rollout_seconds"] > 0
+
+
+def test_robot_dmp_bad_file_is_a_clear_error(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x\n0,1\n")
+    result = run("robot", "dmp", str(bad), "--json")
+    assert result.returncode != 0
+    assert "lacks the column" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_robot_study_simulated_is_seeded_and_labelled():
+    args = ("robot", "study", "--simulated", "--objective", "smoothness", "--iterations", "4")
+    first = json.loads(run(*args, "--seed", "1", "--json").stdout)
+    again = json.loads(run(*args, "--seed", "1", "--json").stdout)
+    assert first["simulated"] is True
+    assert "SIMULATED" in first["label"]
+    assert len(first["observations"]) == 4
+    assert 1.0 <= first["best_rho"] <= 10.0
+    assert first["observations"] == again["observations"]

@@ -30,7 +30,7 @@ def test_bad_files_raise_invalid_input(tmp_path, demo_csv):
         run_dmp_file(demo_csv, "holonomic", optimise=False)
     missing = tmp_path / "missing.csv"
     missing.write_text("t,x,y,z,qx,qy,qz\n0,0,0,0,0,0,0\n")
-    with pytest.raises(InvalidInput, match=r"missing column.*qw"):
+    with pytest.raises(InvalidInput, match=r"lacks the column.*qw"):
         run_dmp_file(missing, None, optimise=False)
     lines = demo_csv.read_text().splitlines()
     nan = tmp_path / "nan.csv"

@@ -278,6 +278,10 @@ def test_access_and_bad_batches_are_refused_and_change_nothing(db, world, regist
         assert session.scalar(select(func.sum(StreamChunk.n_samples))) == 5
 
 
+def test_rows_without_device_time_are_valid() -> None:
+    validate_rows([[4, None, 1, 2, 0], [6, None, 1, 2, 0x10]], after_seq=3)
+
+
 @pytest.mark.parametrize(
     ("row", "message"),
     [
@@ -286,6 +290,7 @@ def test_access_and_bad_batches_are_refused_and_change_nothing(db, world, regist
         ([0, "x", 1, 2, 0], "t_us"),
         ([0, 0, 2**28, 2, 0], "28-bit"),
         ([-1, 0, 1, 2, 0], "does not increase"),
+        ([0, 0, True, 2, 0], "integers"),
     ],
 )
 def test_malformed_rows_are_named(row: list, message: str) -> None:

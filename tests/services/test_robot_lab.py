@@ -86,6 +86,7 @@ def test_rollouts_generalise_goal_and_tau(session, world, example_csv):
         ({"goal": [0.0, float("nan"), 0.0]}, "goal"),
         ({"tau": -1.0}, "tau"),
         ({"tau": 1000.0}, "steps"),
+        ({"tau": 5e-324}, "shorter than 10 steps"),
         ({"dt": 1.0}, "dt"),
     ],
 )

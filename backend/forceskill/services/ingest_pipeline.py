@@ -89,11 +89,46 @@ class SampleRowError(ValueError):
 def validate_rows(rows: Sequence[Row], after_seq: int | None) -> None:
     """Check raw rows: five fields, integer codes, strictly increasing sequence numbers.
 
+    A column-wise check (C-speed builtins) passes good batches; only a failing batch is
+    walked row by row to name the first bad row.
+
     Raises
     ------
     SampleRowError
         Naming the first offending row.
     """
+    if not (rows and _columns_ok(rows, after_seq)):
+        _check_row_by_row(rows, after_seq)
+
+
+_INT = {int}
+_OPTIONAL_INT = {int, type(None)}
+
+
+def _columns_ok(rows: Sequence[Row], after_seq: int | None) -> bool:
+    try:
+        seq, t_us, active, reference, errors = zip(*rows, strict=True)
+    except (ValueError, TypeError):
+        return False
+    if not (
+        set(map(type, seq)) <= _INT
+        and set(map(type, active)) <= _INT
+        and set(map(type, reference)) <= _INT
+        and set(map(type, errors)) <= _INT
+        and set(map(type, t_us)) <= _OPTIONAL_INT
+    ):
+        return False
+    codes_ok = min(active) >= 0 and min(reference) >= 0 and max(active) < 2**28
+    if not (codes_ok and max(reference) < 2**28 and min(errors) >= 0 and max(errors) < 256):
+        return False
+    order = np.fromiter(seq, dtype=np.int64, count=len(seq))
+    first_ok = order[0] >= 0 and (after_seq is None or order[0] > after_seq)
+    return bool(first_ok and np.all(np.diff(order) > 0))
+
+
+def _check_row_by_row(rows: Sequence[Row], after_seq: int | None) -> None:
+    if not rows:
+        raise SampleRowError("a batch needs at least one sample")
     previous = after_seq
     for i, row in enumerate(rows):
         if len(row) != len(ROW_COLUMNS):
@@ -132,13 +167,16 @@ class PipelineSettings:
 
 
 @dataclass
-class _Pending:
-    """What the next flush writes."""
+class Pending:
+    """What the next flush writes, with the processing state it reflects."""
 
     rows: list[Row] = field(default_factory=list)
     incisions: list[DetectedIncision] = field(default_factory=list)
     gaps: list[dict[str, Any]] = field(default_factory=list)
     warnings: list[dict[str, Any]] = field(default_factory=list)
+    last_seq: int | None = None
+    complete: bool = False
+    tare_seqs: list[int] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -201,7 +239,7 @@ class StreamPipeline:
         self.last_seq: int | None = None
         self.complete = False
         self.sensor_errors = 0
-        self._pending = _Pending()
+        self._pending = Pending()
         self._stored_incisions = 0
         self._applied_tares = 0
         self._live = True
@@ -378,7 +416,7 @@ class StreamPipeline:
                 replayed += len(rows)
         finally:
             self._live = True
-            self._pending = _Pending()
+            self._pending = Pending()
         self._rate_window.clear()
         return replayed
 
@@ -387,18 +425,33 @@ class StreamPipeline:
         p = self._pending
         return bool(p.rows or p.incisions or p.gaps or p.warnings)
 
+    def take_pending(self) -> Pending:
+        """Hand over what is pending (for :meth:`write`, possibly on another thread)."""
+        pending, self._pending = self._pending, Pending()
+        pending.last_seq = self.last_seq
+        pending.complete = self.complete
+        pending.tare_seqs = list(self.tare_seqs)
+        return pending
+
     def flush(self, session: Session, counters: dict[str, int] | None = None) -> FlushResult:
-        """Write what is pending into ``session`` (the caller commits); returns what it wrote.
+        """Write what is pending into ``session``; see :meth:`write`."""
+        return self.write(session, self.take_pending(), counters)
+
+    def write(
+        self, session: Session, pending: Pending, counters: dict[str, int] | None = None
+    ) -> FlushResult:
+        """Write ``pending`` into ``session`` (the caller commits); returns what it wrote.
 
         Parameters
         ----------
         session : Session
             An open session; the caller commits it, and must discard this pipeline if the
             commit fails (its state is then ahead of the database).
+        pending : Pending
+            From :meth:`take_pending`.
         counters : dict, optional
             Reader counters to store on the stream (``crc_errors``, ``garbage_bytes``, ...).
         """
-        pending, self._pending = self._pending, _Pending()
         stream = session.get(IngestStream, self.stream_pk)
         trial = session.get(Trial, self.trial_id)
         assert stream is not None and trial is not None
@@ -412,24 +465,23 @@ class StreamPipeline:
                     samples={"columns": list(ROW_COLUMNS), "rows": pending.rows},
                 )
             )
-        for incision in pending.incisions:
-            self._store_incision(session, incision)
-        for gap in pending.gaps:
-            session.add(IngestGap(stream_pk=self.stream_pk, **gap))
-        if pending.rows:
             stream.samples += len(pending.rows)
             stream.last_seq = pending.rows[-1][0]
-        stream.processed_seq = self.last_seq
-        stream.incisions = self._stored_incisions
+        for incision in pending.incisions:
+            self._store_incision(session, incision)
+            stream.incisions = incision.number
+        for gap in pending.gaps:
+            session.add(IngestGap(stream_pk=self.stream_pk, **gap))
+        stream.processed_seq = pending.last_seq
         stream.dropped_samples += sum(g["count"] for g in pending.gaps)
         if pending.warnings:
             stream.warnings = [*stream.warnings, *pending.warnings][-MAX_STORED_WARNINGS:]
         for name, value in (counters or {}).items():
             setattr(stream, name, value)
-        if self.tare_seqs != stream.settings.get("tare_seqs", []):
-            stream.settings = {**stream.settings, "tare_seqs": list(self.tare_seqs)}
+        if pending.tare_seqs != stream.settings.get("tare_seqs", []):
+            stream.settings = {**stream.settings, "tare_seqs": pending.tare_seqs}
         stream.updated_at = utcnow()
-        completed = self.complete and stream.state is not IngestState.COMPLETE
+        completed = pending.complete and stream.state is not IngestState.COMPLETE
         if completed:
             stream.state = IngestState.COMPLETE
             stream.ended_at = utcnow()

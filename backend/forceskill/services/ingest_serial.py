@@ -1,10 +1,11 @@
 """Server-side serial ingest: one background thread reads one port into one trial's stream.
 
-The thread polls :class:`~forceskill.instrument.reader.ScalpelReader` (pyserial, protocol
-detection, gap detection, reconnect), feeds every sample to the stream's pipeline at once
-(live output), and commits the raw samples, finished incisions, gaps and counters every
-``flush_interval_s`` or ``flush_samples`` samples, whichever comes first. After the trial's
-last incision it commits, closes the port and fits the trial.
+The reading thread polls :class:`~forceskill.instrument.reader.ScalpelReader` (pyserial,
+protocol detection, gap detection, reconnect) and feeds every sample to the stream's pipeline
+at once (live output). A committer thread stores the raw samples, finished incisions, gaps and
+counters every ``flush_interval_s`` or ``flush_samples`` samples, whichever comes first, so a
+slow disk (fsync) never delays reading or the live display. After the trial's last incision
+both commit, the port is closed and the trial is fitted.
 """
 
 from __future__ import annotations
@@ -78,9 +79,16 @@ class SerialIngest:
         self._reader = reader
         self._stop = threading.Event()
         self._tare = threading.Event()
+        self._reading_done = threading.Event()
+        self._flush_now = threading.Event()
+        self._pipeline_lock = threading.Lock()
         self._thread = threading.Thread(
             target=self._run, name=f"ingest-{pipeline.stream_id}", daemon=True
         )
+        self._committer = threading.Thread(
+            target=self._commit_loop, name=f"commit-{pipeline.stream_id}", daemon=True
+        )
+        self._commit_error: BaseException | None = None
         self._device: dict[str, Any] = {}
 
     @property
@@ -92,7 +100,8 @@ class SerialIngest:
         return self._thread.is_alive()
 
     def start(self) -> None:
-        """Start the thread (the reader is open already)."""
+        """Start the threads (the reader is open already)."""
+        self._committer.start()
         self._thread.start()
 
     def stop(self, timeout: float = 5.0) -> None:
@@ -117,6 +126,12 @@ class SerialIngest:
         finally:
             self._reader.close()
             self.on_close()
+            self._reading_done.set()
+            self._flush_now.set()
+            self._committer.join()
+            if self._commit_error is not None and error is None:
+                state = IngestState.FAILED
+                error = f"{type(self._commit_error).__name__}: {self._commit_error}"
             self._finish(state, error)
         if state is IngestState.COMPLETE:
             self.on_complete(self.pipeline.trial_id)
@@ -130,33 +145,56 @@ class SerialIngest:
         self._reader.send(encode_info_request())
 
     def _loop(self) -> IngestState:
-        last_flush = time.monotonic()
-        unflushed = 0
+        """Read and process until stopped or complete; the committer stores behind."""
+        last_signal = time.monotonic()
+        unsignalled = 0
         while not self._stop.is_set():
             if self._tare.is_set():
                 self._tare.clear()
-                self.pipeline.request_tare()
+                with self._pipeline_lock:
+                    self.pipeline.request_tare()
                 self._reader.tare()
-            rows: list[Row] = []
-            for event in self._reader.poll(0.02):
-                if isinstance(event, Sample):
-                    rows.append(sample_row(event))
-                    continue
+            events = self._reader.poll(0.02)
+            with self._pipeline_lock:
+                rows: list[Row] = []
+                for event in events:
+                    if isinstance(event, Sample):
+                        rows.append(sample_row(event))
+                        continue
+                    self.pipeline.feed(rows)
+                    unsignalled += len(rows)
+                    rows = []
+                    self._on_event(event)
                 self.pipeline.feed(rows)
-                unflushed += len(rows)
-                rows = []
-                self._on_event(event)
-            self.pipeline.feed(rows)
-            unflushed += len(rows)
+                unsignalled += len(rows)
+                complete = self.pipeline.complete
             now = time.monotonic()
-            due = now - last_flush >= self.flush_interval_s or unflushed >= self.flush_samples
-            if self.pipeline.complete or (due and self.pipeline.has_pending()):
-                self._flush()
-                last_flush, unflushed = now, 0
-            if self.pipeline.complete:
+            if now - last_signal >= self.flush_interval_s or unsignalled >= self.flush_samples:
+                self._flush_now.set()
+                last_signal, unsignalled = now, 0
+            if complete:
                 return IngestState.COMPLETE
-        self._flush()
+            if self._commit_error is not None:
+                raise RuntimeError("storing the stream failed; see the log") from self._commit_error
         return IngestState.STOPPED
+
+    def _commit_loop(self) -> None:
+        """Store what the reading thread processed, until it is done and all is stored."""
+        try:
+            while True:
+                self._flush_now.wait(self.flush_interval_s)
+                self._flush_now.clear()
+                done = self._reading_done.is_set()
+                with self._pipeline_lock:
+                    pending = self.pipeline.take_pending()
+                    counters = self._counters()
+                with write_transaction(self.session_factory) as session:
+                    self.pipeline.write(session, pending, counters)
+                if done:
+                    return
+        except Exception as exc:  # reported by the reading thread and in the stream's error
+            logger.exception("storing stream %s failed", self.pipeline.stream_id)
+            self._commit_error = exc
 
     def _on_event(self, event: Gap | ConnectionEvent | DeviceInfo | Ack) -> None:
         if isinstance(event, Gap):
@@ -183,10 +221,6 @@ class SerialIngest:
             "reconnects": stats.reconnects,
             **self._device,
         }
-
-    def _flush(self) -> None:
-        with write_transaction(self.session_factory) as session:
-            self.pipeline.flush(session, self._counters())
 
     def _finish(self, state: IngestState, error: str | None) -> None:
         try:

@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 
 from forceskill.robot.demonstration import (
-    DemonstrationError,
     PoseTrajectory,
     demonstration_constraint_violation,
 )
@@ -21,43 +20,30 @@ from forceskill.robot.dmp import DMPError
 from forceskill.robot.nonholonomic import NonholonomicDMP, numerical_example, position_rmse
 from forceskill.robot.so3 import matrices_to_quaternions
 from forceskill.services.errors import InvalidInput
+from forceskill.services.robot_lab import parse_demonstration_csv
 
 DEMO_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 CONSTRAINTS = ("nonholonomic",)
 
 
 def read_demo_csv(path: str | Path) -> PoseTrajectory:
-    """Parse and validate a DEMO.csv file.
+    """Parse and validate a DEMO.csv file (the same format the REST upload takes).
 
     Raises
     ------
     InvalidInput
-        Missing columns, unparsable numbers, or a demonstration that fails validation.
+        An unreadable file, missing columns, unparsable numbers, or a demonstration that fails
+        validation.
     """
     path = Path(path)
     try:
-        with path.open(newline="") as handle:
-            reader = csv.DictReader(handle)
-            header = [name.strip() for name in reader.fieldnames or []]
-            missing = [name for name in DEMO_COLUMNS if name not in header]
-            if missing:
-                raise InvalidInput(
-                    f"{path.name}: missing column(s) {', '.join(missing)}; "
-                    f"expected {','.join(DEMO_COLUMNS)}"
-                )
-            rows = [{key.strip(): value for key, value in row.items()} for row in reader]
-    except OSError as error:
-        raise InvalidInput(f"cannot read {path}: {error.strerror}") from error
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise InvalidInput(f"cannot read {path}: {error}") from error
     try:
-        table = np.array([[float(row[name]) for name in DEMO_COLUMNS] for row in rows])
-    except (TypeError, ValueError) as error:
-        raise InvalidInput(f"{path.name}: every cell must be a number ({error})") from error
-    if table.ndim != 2 or table.shape[0] == 0:
-        raise InvalidInput(f"{path.name}: no samples")
-    try:
-        return PoseTrajectory.from_quaternions(table[:, 0], table[:, 1:4], table[:, 4:8])
-    except DemonstrationError as error:
-        raise InvalidInput(f"{path.name}: {error}") from error
+        return parse_demonstration_csv(text)
+    except InvalidInput as error:
+        raise InvalidInput(f"{path.name}: {error.message}", details=error.details) from error
 
 
 def run_dmp_file(path: str | Path, constraint: str | None, optimise: bool) -> dict:

@@ -44,6 +44,7 @@ CSV_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 ROLLOUT_KINDS = ("regular", "constrained", "optimised")
 MAX_SAMPLES = 20_000
 MAX_ROLLOUT_STEPS = 20_000
+MIN_ROLLOUT_STEPS = 10
 EXAMPLE_NAME = "Numerical example (thesis 4.4.1)"
 MEDIUM_LABEL = "SIMULATED two-medium cut (forceskill.robot.medium), not a measurement"
 _CACHE_SIZE = 8
@@ -295,6 +296,10 @@ def run_rollouts(
         raise InvalidInput(f"dt must be between 1e-05 and 0.1 s, got {step}")
     if not (np.isfinite(tau_used) and tau_used > 0):
         raise InvalidInput(f"tau must be a positive number of seconds, got {tau}")
+    if tau_used < MIN_ROLLOUT_STEPS * step:
+        raise InvalidInput(
+            f"tau = {tau_used:g} s is shorter than {MIN_ROLLOUT_STEPS} steps of {step:g} s"
+        )
     if tau_used / step > MAX_ROLLOUT_STEPS:
         raise InvalidInput(
             f"tau / dt gives {tau_used / step:.0f} steps; at most {MAX_ROLLOUT_STEPS} per rollout"

@@ -27,7 +27,12 @@ from forceskill.analysis import pipeline
 from forceskill.analysis.experts import NEAREST
 from forceskill.analysis.force_model import fit_force_model, prepare_profiles
 from forceskill.robot.phantom import simulate_trial
-from forceskill.robot.sawing import SawingModel, elliptical_arc, make_demonstrations
+from forceskill.robot.sawing import (
+    PoseTrajectory,
+    SawingModel,
+    elliptical_arc,
+    make_demonstrations,
+)
 from forceskill.services.errors import InvalidInput
 
 OBJECTIVE_FEATURES = ("smoothness", "amplitude", "consistency", "energy", "confidence")
@@ -198,7 +203,7 @@ def simulated_trial(rho: float, phantom_seed: int) -> np.ndarray:
     return simulate_trial(trajectories, random_state=phantom_seed)
 
 
-def simulated_trajectories(rhos: Sequence[float], seed: int) -> dict[float, Any]:
+def simulated_trajectories(rhos: Sequence[float], seed: int) -> dict[float, PoseTrajectory]:
     """Upper-arc trajectories generated at each rho with the same innovations seed."""
     model, nominal = _sawing_model(), elliptical_arc("upper")
     return {float(rho): model.generate(rho, nominal, seed) for rho in rhos}

@@ -11,6 +11,7 @@ next rho; the objective and the reference model are fixed when the study is crea
 from __future__ import annotations
 
 import logging
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -345,46 +346,55 @@ def tell(
     return observation
 
 
-Memo = dict[tuple[float, int], tuple[list[list[list[float]]], dict[str, float]]]
-"""Simulated trials and mean coordinates per (rho, phantom seeds) of one reference."""
+_RUNS: OrderedDict[tuple[str, float, int], tuple[np.ndarray, dict[str, float]]] = OrderedDict()
+_RUN_CACHE_SIZE = 1024
+
+
+def simulated_run(
+    rho: float, phantom_seed: int, reference: pipeline.ReferenceModel
+) -> tuple[np.ndarray, dict[str, float]]:
+    """One SIMULATED trial at rho and its coordinates on ``reference``.
+
+    The phantom and the fit are deterministic, so runs are cached per (reference version, rho,
+    phantom seed): studies on the same grid of rho reuse them instead of recomputing.
+
+    Returns
+    -------
+    trial : ndarray, shape (12, 120)
+        Phantom forces in newtons.
+    coordinates : dict
+    """
+    key = (reference.version, float(rho), int(phantom_seed))
+    if key not in _RUNS:
+        trial = robot_objectives.simulated_trial(rho, phantom_seed)
+        coordinates = robot_objectives.profile_coordinates(
+            trial, reference, PHANTOM_REFERENCE_FORCE_N, PHANTOM_SAMPLE_RATE_HZ
+        )
+        _RUNS[key] = (trial, coordinates)
+        while len(_RUNS) > _RUN_CACHE_SIZE:
+            _RUNS.popitem(last=False)
+    _RUNS.move_to_end(key)
+    return _RUNS[key]
 
 
 def simulated_evaluation(
-    rho: float,
-    spec: ObjectiveSpec,
-    reference: pipeline.ReferenceModel,
-    phantom_seeds: int,
-    memo: Memo | None = None,
+    rho: float, spec: ObjectiveSpec, reference: pipeline.ReferenceModel, phantom_seeds: int
 ) -> tuple[float, list[list[list[float]]], dict[str, float]]:
-    """SIMULATED trials at rho, their mean coordinates and the objective of those.
-
-    ``memo`` shares the phantom runs between studies on the same reference (the trials do not
-    depend on the objective).
+    """SIMULATED trials at rho (phantom seeds 0 .. phantom_seeds - 1) and their objective.
 
     Returns
     -------
     value : float
+        The objective of the trials' mean coordinates.
     trials : list, shape (phantom_seeds, 12, 120)
         Phantom forces in newtons.
     coordinates : dict
         Mean over the trials of the force-model coordinates.
     """
-    key = (float(rho), phantom_seeds)
-    if memo is None or key not in memo:
-        trials = [robot_objectives.simulated_trial(rho, seed) for seed in range(phantom_seeds)]
-        runs = [
-            robot_objectives.profile_coordinates(
-                trial, reference, PHANTOM_REFERENCE_FORCE_N, PHANTOM_SAMPLE_RATE_HZ
-            )
-            for trial in trials
-        ]
-        result = ([trial.tolist() for trial in trials], robot_objectives.mean_coordinates(runs))
-        if memo is None:
-            memo = {}
-        memo[key] = result
-    trials_list, coordinates = memo[key]
+    runs = [simulated_run(rho, seed, reference) for seed in range(phantom_seeds)]
+    coordinates = robot_objectives.mean_coordinates([c for _, c in runs])
     value = robot_objectives.objective_value(spec, coordinates, reference)
-    return value, trials_list, coordinates
+    return value, [trial.tolist() for trial, _ in runs], coordinates
 
 
 def run_simulated(
@@ -392,7 +402,6 @@ def run_simulated(
     principal: Principal,
     study: RobotStudy,
     iterations: int,
-    memo: Memo | None = None,
 ) -> list[RobotObservation]:
     """Run ``iterations`` ask / simulate / tell rounds of a simulated study (or until complete).
 
@@ -411,7 +420,7 @@ def run_simulated(
             break
         optimiser = optimiser_of(study)
         rho = optimiser.ask()
-        value, trials, coordinates = simulated_evaluation(rho, spec, reference, phantom_seeds, memo)
+        value, trials, coordinates = simulated_evaluation(rho, spec, reference, phantom_seeds)
         observations.append(
             _record(
                 session,
@@ -452,7 +461,6 @@ def expert_sweep(
     require_robot_access(principal)
     reference = fitting.reference_of(fitting.active_reference(session))
     optima = []
-    memo: Memo = {}
     for expert in robot_objectives.expert_codes(reference):
         study = create_study(
             session,
@@ -465,7 +473,7 @@ def expert_sweep(
             phantom_seeds=phantom_seeds,
             max_iterations=iterations,
         )
-        run_simulated(session, principal, study, iterations, memo)
+        run_simulated(session, principal, study, iterations)
         best_rho, best_value = optimiser_of(study).best
         optima.append(ExpertOptimum(expert, study.id, best_rho, best_value))
     return optima
@@ -497,12 +505,11 @@ def offline_study(
         raise InvalidInput("the similarity objective needs a stored subject; use the REST API")
     spec = ObjectiveSpec(kind, checked, {})
     optimiser = BayesianOptimiser(BayesOptSettings(), seed)
-    memo: Memo = {}
     observations = []
     for iteration in range(1, iterations + 1):
         chosen_by = optimiser.posterior().chosen_by
         rho = optimiser.ask()
-        value, _, _ = simulated_evaluation(rho, spec, reference, phantom_seeds, memo)
+        value, _, _ = simulated_evaluation(rho, spec, reference, phantom_seeds)
         optimiser.tell(rho, value)
         observations.append(
             {"iteration": iteration, "rho": rho, "value": value, "chosen_by": chosen_by}

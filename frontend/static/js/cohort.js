@@ -61,7 +61,7 @@ function showAgreement(agreement) {
     : `Experts ${agreement.experts.join(", ")} on the ${agreement.n_trials} trials every one of them rated.`;
   document.querySelector("#icc-table tbody").innerHTML = (agreement.icc || []).map((f) => `
     <tr><th scope="row">${escapeHtml(f.form)} <span class="legend-note">${escapeHtml(f.description)}</span></th>
-      <td class="num">${formatNumber(f.icc)}</td><td>${formatNumber(f.ci_low)} to ${formatNumber(f.ci_high)}</td>
+      <td class="num">${formatNumber(f.icc)}</td><td class="nowrap">${formatNumber(f.ci_low)} to ${formatNumber(f.ci_high)}</td>
       <td class="num">${formatNumber(f.f_statistic)}</td><td class="num">${pValue(f.p_value)}</td></tr>`).join("");
   document.getElementById("icc-table").hidden = !(agreement.icc || []).length;
 }
@@ -72,7 +72,7 @@ function showGroupTests(tests) {
       return `<div class="panel"><h3>Expert ${escapeHtml(expert)}</h3><p class="empty-state">${escapeHtml(t.message)}</p></div>`;
     }
     const pairs = t.pairwise.map((p) => `
-      <tr><td>${formatNumber(p.group_a, 0)} vs ${formatNumber(p.group_b, 0)}</td>
+      <tr><td class="nowrap">${formatNumber(p.group_a, 0)} vs ${formatNumber(p.group_b, 0)}</td>
         <td class="num">${formatNumber(p.mean_difference, 3)}</td><td class="num">${pValue(p.p_value)}</td>
         <td>${p.significant ? "yes" : "no"}</td></tr>`).join("");
     return `<div class="panel"><h3>Expert ${escapeHtml(expert)}</h3>

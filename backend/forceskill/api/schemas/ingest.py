@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, Field, StrictInt
 
 from forceskill.api.schemas.common import ORMModel, StrictInput
 from forceskill.services.ingest import StreamStatus
@@ -136,6 +136,10 @@ class BridgeCounters(StrictInput):
     reconnects: int = Field(default=0, ge=0)
 
 
+SampleRow = tuple[StrictInt, StrictInt | None, StrictInt, StrictInt, StrictInt]
+"""``[seq, t_us, active, reference, errors]``; strict: JSON integers only (no floats, bools)."""
+
+
 class BridgeBatch(StrictInput):
     """One batch from a bridge: rows ``[seq, t_us, active, reference, errors]``, seq rising.
 
@@ -148,7 +152,7 @@ class BridgeBatch(StrictInput):
     stream_id: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._:-]+$")
     trial_id: int
     first_seq: int = Field(ge=0)
-    samples: list[list[Any]] = Field(min_length=1, max_length=20_000)
+    samples: list[SampleRow] = Field(min_length=1, max_length=20_000)
     gaps: list[BridgeGap] = Field(default_factory=list, max_length=1000)
     device: BridgeDevice | None = None
     counters: BridgeCounters | None = None

@@ -244,8 +244,8 @@ class RolloutCreate(StrictInput):
     )
     start: list[float] | None = Field(None, description="new start position (x, y, z) in m")
     goal: list[float] | None = Field(None, description="new goal position (x, y, z) in m")
-    tau: float | None = Field(None, gt=0, le=100, allow_inf_nan=False, description="seconds")
-    dt: float | None = Field(None, gt=0, le=0.1, allow_inf_nan=False, description="seconds")
+    tau: float | None = Field(None, ge=0.001, le=100, allow_inf_nan=False, description="seconds")
+    dt: float | None = Field(None, ge=1e-5, le=0.1, allow_inf_nan=False, description="seconds")
     figures: bool = True
     trajectories: bool = True
 
