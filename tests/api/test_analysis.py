@@ -66,7 +66,8 @@ def test_cohort_analytics_cover_every_visible_trial(as_instructor, reference):
 def test_trial_with_one_incision_gets_a_clear_error(as_trainee, world):
     trial = as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
     as_trainee.put(
-        f"/api/v1/trials/{trial['id']}/incisions", json={"profiles": [[0.1 * k for k in range(130)]]}
+        f"/api/v1/trials/{trial['id']}/incisions",
+        json={"profiles": [[0.1 * k for k in range(130)]]},
     )
     response = as_trainee.get(f"/api/v1/trials/{trial['id']}/fit")
     assert response.status_code == 422
