@@ -76,3 +76,26 @@ def test_trial_with_one_incision_gets_a_clear_error(as_trainee, world):
 
 def test_trainee_cannot_read_another_subjects_fit(as_trainee, world):
     assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}/fit").status_code == 403
+
+
+def test_incision_feedback_places_incisions_on_the_reference(as_instructor, reference, world):
+    rows = as_instructor.get(f"/api/v1/trials/{reference['B'].id}/incisions/feedback").json()
+    assert len(rows) == 12
+    assert all(0 <= r["steadiness_percentile"] <= 100 for r in rows)
+    assert all(r["peak_n"] is None for r in rows)  # the reference is uncalibrated
+    steady = [0.0] + [2.0] * 100 + [0.0]
+    jerky = [0.0] + [2.0 + (3.0 if k % 2 else -1.5) for k in range(100)] + [0.0]
+    trial = as_instructor.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
+    as_instructor.put(f"/api/v1/trials/{trial['id']}/incisions", json={"profiles": [steady, jerky]})
+    mine = as_instructor.get(f"/api/v1/trials/{trial['id']}/incisions/feedback").json()
+    assert mine[0]["peak_n"] == 2.0
+    assert mine[0]["steadiness_percentile"] > mine[1]["steadiness_percentile"]
+
+
+def test_only_instructors_set_the_force_alarm(as_instructor, as_trainee, world):
+    url = f"/api/v1/subjects/{world.subject.id}"
+    assert as_trainee.patch(url, json={"force_alarm_n": 3.0}).status_code == 403
+    response = as_instructor.patch(url, json={"force_alarm_n": 3.5})
+    assert response.status_code == 200
+    assert as_trainee.get(url).json()["force_alarm_n"] == 3.5
+    assert as_instructor.patch(url, json={"force_alarm_n": -1}).status_code == 422

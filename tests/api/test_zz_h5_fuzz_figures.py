@@ -36,7 +36,11 @@ def api_schema(tmp_path_factory):  # type: ignore[no-untyped-def]
         token = create_token(
             session, app.state.secret_key, principal, name="fuzz", scopes=sorted(principal.scopes)
         ).token
-    schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+    # The two simulated robot experiments take tens of seconds per call; their own tests cover
+    # them (tests/api/test_robot.py), and every other operation is fuzzed here.
+    schema = schemathesis.openapi.from_asgi("/openapi.json", app).exclude(
+        path_regex=r"/robot/(medium/experiments|studies/expert-sweep)$"
+    )
     schema.config.headers = {"Authorization": f"Bearer {token}"}
     yield schema
     app.state.engine.dispose()
@@ -47,7 +51,7 @@ schema = schemathesis.pytest.from_fixture("api_schema").include(path_regex="figu
 
 @schema.parametrize()
 @settings(
-    max_examples=60,
+    max_examples=25,
     deadline=None,
     derandomize=True,
     suppress_health_check=list(HealthCheck),

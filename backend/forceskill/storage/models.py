@@ -128,6 +128,7 @@ class Subject(Base):
     user_id: Mapped[int | None] = mapped_column(
         ForeignKey("user_account.id", ondelete="SET NULL"), unique=True
     )
+    force_alarm_n: Mapped[float | None] = mapped_column(Float)  # set by instructors
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     cohort: Mapped[Cohort] = relationship(back_populates="subjects")

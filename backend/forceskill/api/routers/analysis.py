@@ -11,6 +11,7 @@ from forceskill.api.deps import CurrentPrincipal, DbSession
 from forceskill.api.schemas.analysis import (
     CohortAnalyticsRead,
     FeaturesRead,
+    IncisionFeedbackRead,
     PredictionsRead,
     ReferenceRead,
     SubjectFitCreate,
@@ -18,7 +19,7 @@ from forceskill.api.schemas.analysis import (
     SyntheticRead,
     TrialFitRead,
 )
-from forceskill.services import analytics, fitting, trials
+from forceskill.services import analytics, feedback, fitting, trials
 from forceskill.services.fitting import FitOutcome
 
 router = APIRouter(tags=["analysis"])
@@ -81,6 +82,15 @@ def read_predictions(
         reference_version=analysis["reference_version"],
         predictions=analysis["predictions"],
     )
+
+
+@router.get("/trials/{trial_id}/incisions/feedback", response_model=list[IncisionFeedbackRead])
+def read_incision_feedback(
+    trial_id: int, principal: CurrentPrincipal, session: DbSession
+) -> list[IncisionFeedbackRead]:
+    """Per incision: peak and mean force and steadiness against the reference incisions."""
+    rows = feedback.trial_feedback(session, principal, trial_id)
+    return [IncisionFeedbackRead(**row) for row in rows]
 
 
 @router.get("/trials/{trial_id}/synthetic", response_model=SyntheticRead)

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from datetime import date
+from typing import Annotated
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Path, Query
 
 from forceskill.api.deps import CurrentPrincipal, DbSession
 from forceskill.api.schemas.figures import (
@@ -22,6 +23,9 @@ from forceskill.views import subject as subject_views
 from forceskill.views import trial as trial_views
 
 router = APIRouter(prefix="/figures", tags=["figures"])
+
+MAX_ID = 2**63 - 1  # database ids are signed 64-bit integers
+RowId = Annotated[int, Path(ge=1, le=MAX_ID, description="database id")]
 
 
 @router.get("/trials/{trial_id}", response_model=TrialFiguresRead)
@@ -54,7 +58,7 @@ def trial_figures(
 
 @router.get("/subjects/{subject_id}", response_model=SubjectFiguresRead)
 def subject_figures(
-    subject_id: int, principal: CurrentPrincipal, session: DbSession
+    subject_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> SubjectFiguresRead:
     """The subject report: learning curves against the surgeons, first against latest trial."""
     report = reports.subject_report(session, principal, subject_id)
@@ -85,7 +89,7 @@ def subject_figures(
 def cohort_figures(
     principal: CurrentPrincipal,
     session: DbSession,
-    cohort_id: int | None = None,
+    cohort_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     date_from: date | None = None,
     date_to: date | None = None,
 ) -> CohortFiguresRead:

@@ -88,3 +88,17 @@ class ReferenceRead(BaseModel):
     roles: list[str]
     fit_settings: dict[str, Any]
     predictors: list[dict[str, Any]]
+
+
+class IncisionFeedbackRead(BaseModel):
+    """Peak and mean force (N, null when uncalibrated) and steadiness percentile (0-100)."""
+
+    index: int
+    side: str
+    excision_number: int
+    duration_s: float
+    peak_n: float | None
+    mean_n: float | None
+    peak_normalised: float
+    mean_abs_derivative_normalised_per_s: float
+    steadiness_percentile: float

@@ -38,12 +38,15 @@ class SubjectCreate(StrictInput):
 
 
 class SubjectUpdate(PartialUpdate):
-    NULLABLE = frozenset({"user_id"})
+    NULLABLE = frozenset({"user_id", "force_alarm_n"})
 
     code: str | None = Field(default=None, min_length=1, max_length=64, pattern=CODE_PATTERN)
     cohort_id: int | None = None
     role: SubjectRole | None = None
     user_id: int | None = None
+    force_alarm_n: float | None = Field(
+        default=None, gt=0, le=100, allow_inf_nan=False, description="live force alarm, N"
+    )
 
 
 class SubjectRead(ORMModel):
@@ -52,6 +55,7 @@ class SubjectRead(ORMModel):
     cohort_id: int
     role: SubjectRole
     user_id: int | None
+    force_alarm_n: float | None
     created_at: datetime
 
 
