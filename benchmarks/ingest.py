@@ -146,6 +146,12 @@ class Site:
             )
             return -1 if seq is None else seq + 1
 
+    def backlog(self) -> int:
+        """Stored samples not yet processed, over all streams."""
+        with self.db() as session:
+            rows = session.execute(select(IngestStream.last_seq, IngestStream.processed_seq))
+            return sum((last or -1) - (done or -1) for last, done in rows)
+
     def request(self, method: str, path: str, body: dict[str, Any] | None = None) -> Any:
         data = None if body is None else json.dumps(body).encode()
         request = urllib.request.Request(
@@ -325,6 +331,13 @@ def main() -> None:
                     f"  vs naive: x{rate / naive:.0f}  (stored {stored} of {acked} acked;"
                     f" processed meanwhile {processed:.0f} samples/s)"
                 )
+            start, backlog = time.monotonic(), site.backlog()
+            while site.backlog() > 0:
+                time.sleep(0.5)
+            print(
+                f"  processing caught up with a backlog of {backlog} samples in"
+                f" {time.monotonic() - start:.1f} s (processing runs behind the acks)"
+            )
             print("latency, emulator write -> live WebSocket client receive")
             for rate_hz, seconds in ((30, max(args.seconds, 10.0)), (1000, args.seconds)):
                 goal = GOAL_P99_MS_30HZ if rate_hz == 30 else None

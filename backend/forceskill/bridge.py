@@ -79,7 +79,8 @@ def recording_trial(server: str, token: str, timeout: float = 10.0) -> int:
 
 @dataclass
 class Batch:
-    """Consecutive samples sent and acknowledged as one unit; immutable once sealed."""
+    """Consecutive samples sent and acknowledged as one unit; its samples never change once
+    sealed (``sends`` counts transmissions)."""
 
     first_seq: int
     opened_at: float

@@ -95,3 +95,7 @@ def test_validation_error_names_the_field(as_admin):
 
 def test_unknown_route_uses_error_body(as_admin):
     assert_error(as_admin.get("/api/v1/nowhere"), 404, "not_found")
+
+
+def test_ids_beyond_64_bits_are_refused_not_a_crash(as_admin):
+    assert_error(as_admin.get(f"/api/v1/trials/{2**70}"), 422, "validation_error")

@@ -68,7 +68,7 @@ def test_samples_go_out_at_display_rate_with_the_samples_since_the_last_message(
         return messages, elapsed
 
     messages, elapsed = asyncio.run(scenario())
-    assert len(messages) <= 2 + elapsed * 30.0
+    assert len(messages) <= 3 + elapsed * 30.0  # a burst of 3, then 30 a second
     assert [s for m in messages for s in m["seq"]] == list(range(3000))
     assert all(m["type"] == "samples" and m["stride"] == 1 for m in messages)
 

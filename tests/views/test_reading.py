@@ -27,11 +27,12 @@ def test_reading_states_time_at_upper_level_and_drop_interval():
 
 
 def test_reading_flags_unstable_fits_and_other_regime_counts():
-    unstable = FIT | {"n_best": 3}
-    assert (
-        "check the fit's stability"
-        in model_reading(unstable, damping=0.5, force_scale=1.0, unit="normalised")[3]
-    )
+    def stability(n_best: int) -> str:
+        fit = FIT | {"n_best": n_best}
+        return model_reading(fit, damping=0.5, force_scale=1.0, unit="normalised")[3]
+
+    assert stability(4).endswith("(a stable fit).")
+    assert "an unstable fit" in stability(3)
     with pytest.raises(FigureInputError, match="two-regime"):
         model_reading(FIT | {"means": [0.1, 0.5, 1.0]}, damping=0.5, force_scale=1, unit="newton")
 

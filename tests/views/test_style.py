@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import plotly.graph_objects as go
 
@@ -25,3 +27,10 @@ def test_mean_sd_ignore_padding():
 def test_palette_is_okabe_ito():
     assert style.SEQUENCE[:4] == ("#0072B2", "#E69F00", "#009E73", "#D55E00")
     assert style.rgba(style.BLUE, 0.5) == "rgba(0,114,178,0.5)"
+
+
+def test_figure_json_is_strict_json():
+    fig = go.Figure(go.Scatter(x=[0.0, 1.0], y=[np.float64("nan"), np.int64(3)]))
+    data = style.to_dict(fig)
+    assert data["data"][0]["y"] == [None, 3]
+    json.dumps(data, allow_nan=False)

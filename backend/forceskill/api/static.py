@@ -11,7 +11,7 @@ from fastapi.staticfiles import StaticFiles
 
 import forceskill
 
-PAGES = ("login", "trials", "instruments", "admin", "robot", "trial", "subject", "cohort")
+PAGES = ("login", "trials", "live", "instruments", "admin", "robot", "trial", "subject", "cohort")
 
 
 def frontend_dir() -> Path:

@@ -4,9 +4,11 @@ Ingest threads (serial readers, bridge batches) call :meth:`LiveHub.publish` and
 :meth:`LiveHub.publish_samples` from any thread; each subscriber lives on the event loop of
 its WebSocket and receives:
 
-* ``samples`` messages at display rate: at most ``message_rate_hz`` a second, each holding
-  the samples since the previous one (decimated by a stride when there are more than
-  ``max_samples_per_message``), so a 1 kHz stream costs a browser 30 messages a second;
+* ``samples`` messages at display rate: at most ``message_rate_hz`` a second on average (a
+  token bucket of ``burst`` messages absorbs arrival jitter, so a 30 Hz stream goes out sample
+  by sample without waiting), each holding the samples since the previous one (decimated by a
+  stride when there are more than ``max_samples_per_message``); a 1 kHz stream costs a browser
+  30 messages a second;
 * every other event (incision, warning, gap, trial_complete, ...) as it happens, after the
   samples that precede it.
 
@@ -83,7 +85,8 @@ class Subscription:
         self.dropped = 0
         self.closed = False
         self._buffer = _SampleBuffer(limit=hub.max_buffered_samples)
-        self._last_flush = 0.0
+        self._tokens = float(hub.burst)
+        self._refilled = time.monotonic()
         self._timer: asyncio.TimerHandle | None = None
 
     async def get(self) -> Message:
@@ -109,11 +112,15 @@ class Subscription:
         self, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
     ) -> None:
         self._buffer.extend(seq, t, force_n)
-        wait = self._last_flush + 1.0 / self.hub.message_rate_hz - time.monotonic()
-        if wait <= 0:
+        if self._timer is not None:
+            return
+        now = time.monotonic()
+        rate = self.hub.message_rate_hz
+        tokens = min(self.hub.burst, self._tokens + (now - self._refilled) * rate)
+        if tokens >= 1.0:
             self._flush()
-        elif self._timer is None:
-            self._timer = self.loop.call_later(wait, self._flush)
+        else:
+            self._timer = self.loop.call_later((1.0 - tokens) / rate, self._flush)
 
     def _offer(self, message: Message) -> None:
         self._flush()
@@ -125,7 +132,10 @@ class Subscription:
             self._timer = None
         if not self._buffer.seq:
             return
-        self._last_flush = time.monotonic()
+        now = time.monotonic()
+        rate = self.hub.message_rate_hz
+        self._tokens = min(self.hub.burst, self._tokens + (now - self._refilled) * rate) - 1.0
+        self._refilled = now
         self._put(self._buffer.take(self.trial_id, self.hub.max_samples_per_message))
 
     def _close(self) -> None:
@@ -143,7 +153,9 @@ class LiveHub:
     queue_size : int
         Messages held per client before the oldest is dropped.
     message_rate_hz : float
-        Most ``samples`` messages per second and client (display rate).
+        Most ``samples`` messages per second and client, on average (display rate).
+    burst : int
+        Messages that may go out back to back (absorbs jitter of the arriving samples).
     max_samples_per_message : int
         Samples per message beyond which they are decimated by a stride.
     max_buffered_samples : int
@@ -155,15 +167,17 @@ class LiveHub:
         *,
         queue_size: int = 256,
         message_rate_hz: float = 30.0,
+        burst: int = 3,
         max_samples_per_message: int = 100,
         max_buffered_samples: int = 20_000,
     ) -> None:
-        if queue_size < 1 or max_samples_per_message < 1 or max_buffered_samples < 1:
-            raise LiveSettingsError("queue_size and the sample limits must be at least 1")
+        if min(queue_size, burst, max_samples_per_message, max_buffered_samples) < 1:
+            raise LiveSettingsError("queue_size, burst and the sample limits must be at least 1")
         if not 0 < message_rate_hz <= 1000:
             raise LiveSettingsError(f"message_rate_hz must be in (0, 1000], got {message_rate_hz}")
         self.queue_size = queue_size
         self.message_rate_hz = message_rate_hz
+        self.burst = burst
         self.max_samples_per_message = max_samples_per_message
         self.max_buffered_samples = max_buffered_samples
         self._lock = threading.Lock()

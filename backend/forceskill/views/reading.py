@@ -13,6 +13,8 @@ from typing import Any
 
 from forceskill.views.style import FigureInputError
 
+STABLE_SHARE = 0.5  # a fit is stable when at least half of the starts reach its optimum
+
 
 def _force(value: float, unit: str) -> str:
     return f"{value:.2f} N" if unit == "newton" else f"{value:.2f} F_ref"
@@ -57,7 +59,8 @@ def model_reading(
         f"{100 * q[0][1]:.1f} %.",
     ]
     n_best, n_starts = int(fit["n_best"]), int(fit["n_starts"])
-    agreement = "a stable fit" if n_best == n_starts else "check the fit's stability"
+    stable = n_best >= STABLE_SHARE * n_starts
+    agreement = "a stable fit" if stable else "an unstable fit: check the data before trusting it"
     sentences.append(f"{n_best} of {n_starts} starts reached the best optimum ({agreement}).")
     return sentences
 

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import base64
+import math
 from typing import Any
 
 import numpy as np
-import orjson
 import plotly.graph_objects as go
 
 # Okabe & Ito (2008): distinguishable with every common colour-vision deficiency.
@@ -88,26 +88,34 @@ def style_subplot_axes(fig: go.Figure, x_title: str, y_title: str) -> None:
 
 
 def _plain(value: Any) -> Any:
-    """Plotly 6 stores numpy arrays as base64 typed arrays (``{"dtype", "bdata"}``); turn them
-    back into arrays so the JSON holds plain lists that any client can read."""
+    """JSON-safe plain values: Plotly 6 stores numpy arrays as base64 typed arrays
+    (``{"dtype", "bdata"}``), which become lists again; numpy scalars become Python numbers and
+    NaN or infinity become None (null), so any client can read the figure."""
     if isinstance(value, dict):
         if "bdata" in value and "dtype" in value:
             array = np.frombuffer(base64.b64decode(value["bdata"]), dtype=value["dtype"])
-            if "shape" not in value:
-                return array
-            shape = value["shape"]  # "rows, cols" (a string) or a sequence of ints
-            dims = shape.split(",") if isinstance(shape, str) else shape
-            return array.reshape(tuple(int(d) for d in dims))
+            shape = value.get("shape")  # "rows, cols" (a string) or a sequence of ints
+            if shape is not None:
+                dims = shape.split(",") if isinstance(shape, str) else shape
+                array = array.reshape(tuple(int(d) for d in dims))
+            return _plain(array.tolist())
         return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
     if isinstance(value, list | tuple):
         return [_plain(item) for item in value]
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
     return value
 
 
 def to_dict(fig: go.Figure) -> dict[str, Any]:
     """Plain JSON-safe figure dict: arrays become lists, NaN becomes null."""
-    plain = _plain(fig.to_plotly_json())
-    return orjson.loads(orjson.dumps(plain, option=orjson.OPT_SERIALIZE_NUMPY))
+    return _plain(fig.to_plotly_json())
 
 
 def as_profiles(profiles: Any, name: str = "profiles") -> np.ndarray:

@@ -2,6 +2,7 @@
 import { api } from "./api.js";
 
 const LINKS = [
+  { href: "/live", label: "Live", roles: ["admin", "instructor", "trainee"] },
   { href: "/trials", label: "Trials", roles: ["admin", "instructor", "trainee"] },
   { href: "/cohort", label: "Cohort", roles: ["admin", "instructor"] },
   { href: "/subject", label: "My progress", roles: ["trainee"] },

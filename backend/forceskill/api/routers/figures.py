@@ -30,7 +30,7 @@ RowId = Annotated[int, Path(ge=1, le=MAX_ID, description="database id")]
 
 @router.get("/trials/{trial_id}", response_model=TrialFiguresRead)
 def trial_figures(
-    trial_id: int, principal: CurrentPrincipal, session: DbSession
+    trial_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> TrialFiguresRead:
     """The trial report: force, virtual motion, model, synthetic envelope, features, scores."""
     report = reports.trial_report(session, principal, trial_id)

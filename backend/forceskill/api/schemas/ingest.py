@@ -66,7 +66,8 @@ class IngestSessionRead(BaseModel):
     nominal_calibration: bool
     samples: int
     rate_hz: float | None
-    last_seq: int | None
+    last_seq: int | None = Field(description="last stored (acknowledged) sequence number")
+    processed_seq: int | None = Field(description="last sequence number segmented so far")
     dropped_samples: int
     gaps: list[GapRead]
     crc_errors: int
@@ -100,6 +101,7 @@ class IngestSessionRead(BaseModel):
             samples=s.samples,
             rate_hz=status.rate_hz,
             last_seq=s.last_seq,
+            processed_seq=s.processed_seq,
             dropped_samples=s.dropped_samples,
             gaps=[GapRead.model_validate(g) for g in s.gaps],
             crc_errors=s.crc_errors,
