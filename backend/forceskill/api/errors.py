@@ -7,6 +7,7 @@ import logging
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from sqlalchemy.exc import DataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from forceskill.services.errors import DomainError
@@ -47,8 +48,10 @@ def install_error_handlers(app: FastAPI) -> None:
         return error_response(exc.status_code, code, str(exc.detail))
 
     @app.exception_handler(OverflowError)
-    async def _overflow(_: Request, exc: OverflowError) -> JSONResponse:
-        # SQLite stores 64-bit integers; a larger id or number in a request cannot name a row.
+    @app.exception_handler(DataError)
+    async def _out_of_range(_: Request, exc: Exception) -> JSONResponse:
+        # An id or number too large for the database's integers (64-bit on SQLite, 32-bit ids
+        # on PostgreSQL) cannot name a row; the transaction has been rolled back.
         return error_response(422, "validation_error", "a number in the request is out of range")
 
     @app.exception_handler(Exception)
