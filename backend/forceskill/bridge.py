@@ -236,7 +236,7 @@ class BridgeClient:
         protocol: Protocol | None = None,
         stream_id: str | None = None,
         batch_samples: int = 250,
-        max_delay_s: float = 0.05,
+        max_delay_s: float = 0.01,
         max_buffered_samples: int = 2_000_000,
         window: int = 16,
         nominal_rate_hz: float = 30.0,
