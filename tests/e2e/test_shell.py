@@ -30,7 +30,8 @@ def test_instructor_sees_all_reference_trials(page, demo_server):
     screenshot(page, "login")
     login(page, demo_server, "instructor@forceskill.local")
     page.wait_for_selector("#trials-table tbody tr")
-    assert "18 trials" in page.locator("#page-info").inner_text()
+    page.select_option("#filter-cohort", label="Reference cohort (Straizys 2022)")
+    page.wait_for_function("document.querySelector('#page-info').textContent.includes('18 trials')")
     screenshot(page, "trials-instructor")
 
 

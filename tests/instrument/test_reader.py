@@ -179,6 +179,16 @@ def test_request_info_keeps_other_events() -> None:
     assert reader.info == info
 
 
+def test_request_info_keeps_events_that_follow_the_reply() -> None:
+    info = DeviceInfo(1, "1.0.0", "SN-9", 30, Protocol.FRAMED)
+    chunk = [
+        encode_info_frame(info) + encode_sample_frame(record(0)) + encode_sample_frame(record(1))
+    ]
+    with reader_for(FakeFactory([chunk]), start_streaming=False) as reader:
+        assert reader.request_info(timeout=2.0) == info
+        assert [e.seq for e in reader.poll(0.01) if isinstance(e, Sample)] == [0, 1]
+
+
 def test_request_info_times_out_with_a_clear_error() -> None:
     with reader_for(FakeFactory([[]])) as reader, pytest.raises(ScalpelConnectionError):
         reader.request_info(timeout=0.05)

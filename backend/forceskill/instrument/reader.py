@@ -321,8 +321,10 @@ class ScalpelReader:
         self.send(encode_info_request())
         try:
             while (remaining := deadline - time.monotonic()) > 0:
-                for event in self.poll(min(remaining, 0.1)):
+                events = self.poll(min(remaining, 0.1))
+                for position, event in enumerate(events):
                     if isinstance(event, DeviceInfo):
+                        held.extend(events[position + 1 :])  # keep what came after the reply
                         return event
                     held.append(event)
         finally:

@@ -28,6 +28,7 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from forceskill import reference_data
 from forceskill.instrument.calibration import NOMINAL_SENSITIVITY
 from forceskill.instrument.emulator import (
     EmulatorError,
@@ -48,7 +49,6 @@ from forceskill.services.ingest_pipeline import (
     SampleRowError,
     StreamPipeline,
     validate_rows,
-    write_transaction,
 )
 from forceskill.services.ingest_serial import ReaderFactory, SerialIngest
 from forceskill.services.live import LiveHub
@@ -69,6 +69,7 @@ from forceskill.storage.models import (
 logger = logging.getLogger(__name__)
 
 EMULATOR_PORT = "emulator"
+EMULATOR_REPLAY_TRIAL = "E"  # a reference trial with 12 incisions
 """The pseudo-port that makes the server start ``scalpel-emu`` and read its pty."""
 
 NOMINAL_NOTE = (
@@ -252,7 +253,7 @@ class IngestRegistry:
             return False
         for samples in batches[: self.chunks_per_step]:
             pipeline.feed(samples["rows"], store=False)
-        with write_transaction(self.session_factory) as session:
+        with transaction(self.session_factory) as session:
             completed = pipeline.flush(session).completed
         if completed:
             self.fit_in_background(pipeline.trial_id)
@@ -307,9 +308,9 @@ def fit_completed_trial(
         return
     try:
         fitting.shipped_reference()  # computed (and cached) before any lock is taken
-        with write_transaction(session_factory) as session:
+        with transaction(session_factory) as session:
             fitting.active_reference(session)
-        with write_transaction(session_factory) as session:
+        with transaction(session_factory) as session:
             trial = session.get(Trial, trial_id)
             if trial is None or trial.status is not TrialStatus.COMPLETE:
                 return
@@ -467,10 +468,19 @@ def start_serial(
         if len(trial.incisions) >= settings.incisions_per_trial:
             raise Conflict(f"trial {trial.label} already has {len(trial.incisions)} incisions")
         rate = trial.sample_rate_hz
+        reference_force_n = trial.reference_force_n
     resources = contextlib.ExitStack()
     device_port = port
     if port == EMULATOR_PORT:
-        options = EmulatorOptions(protocol=(protocol or Protocol.FRAMED).value, rate_hz=round(rate))
+        # The emulated scalpel replays a real reference trial, scaled by the trial's reference
+        # force so that its normalised forces are the published ones.
+        options = EmulatorOptions(
+            protocol=(protocol or Protocol.FRAMED).value,
+            rate_hz=round(rate),
+            script=reference_data.data_dir() / "forces.csv",
+            trial=EMULATOR_REPLAY_TRIAL,
+            force_scale=reference_force_n,
+        )
         try:
             device_port = resources.enter_context(run_emulator(options)).path
         except EmulatorError as exc:
@@ -482,7 +492,7 @@ def start_serial(
         resources.close()
         raise InvalidInput(f"{exc}; pick another port from /api/v1/ingest/ports") from None
     try:
-        with write_transaction(registry.session_factory) as session:
+        with transaction(registry.session_factory) as session:
             trial = _trial_for_ingest(session, principal, trial_id)
             stream = _new_stream(
                 session,
@@ -553,7 +563,7 @@ def list_streams(
 
 def tare(registry: IngestRegistry, principal: Principal, stream_pk: int) -> StreamStatus:
     """Re-tare a running stream from its next sample."""
-    with write_transaction(registry.session_factory) as session:
+    with transaction(registry.session_factory) as session:
         stream = _stream_for(session, principal, stream_pk)
         serial = registry.serial_session(stream.id)
         if serial is not None:
@@ -575,7 +585,7 @@ def tare(registry: IngestRegistry, principal: Principal, stream_pk: int) -> Stre
 
 def stop(registry: IngestRegistry, principal: Principal, stream_pk: int) -> StreamStatus:
     """Stop a stream: a serial session commits and closes its port; a bridge is refused further."""
-    with write_transaction(registry.session_factory) as session:
+    with transaction(registry.session_factory) as session:
         stream = _stream_for(session, principal, stream_pk)
         serial = registry.serial_session(stream.id)
         if serial is None:
@@ -624,7 +634,7 @@ def accept_batch(
     """
     if not samples or samples[0][0] != first_seq:
         raise InvalidInput("a batch needs samples, the first one at first_seq")
-    with registry.stream_lock(stream_id), write_transaction(registry.session_factory) as session:
+    with registry.stream_lock(stream_id), transaction(registry.session_factory) as session:
         stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
         if stream is None:
             trial = _trial_for_ingest(session, principal, trial_id)

@@ -25,14 +25,13 @@ from __future__ import annotations
 import logging
 import time
 from collections import deque
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select, text
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy import select
+from sqlalchemy.orm import Session
 
 from forceskill.analysis.metrics import force_metrics
 from forceskill.analysis.segmentation import Incision as DetectedIncision
@@ -48,7 +47,6 @@ from forceskill.instrument.drift import DriftCompensator, DriftSettings, Instrum
 from forceskill.services.live import LiveHub
 from forceskill.services.trials import excision_of, side_of
 from forceskill.storage.base import utcnow
-from forceskill.storage.engine import transaction
 from forceskill.storage.models import (
     Incision,
     IngestGap,
@@ -64,22 +62,6 @@ logger = logging.getLogger(__name__)
 ROW_COLUMNS = ("seq", "t_us", "active", "reference", "errors")
 MAX_STORED_WARNINGS = 50
 Row = Sequence[Any]
-
-
-@contextmanager
-def write_transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
-    """A transaction that takes SQLite's write lock before it reads anything.
-
-    In WAL mode a deferred transaction that reads and then writes fails at once with
-    "database is locked" when another connection committed in between (its snapshot is
-    stale), without waiting. Ingest writes from several threads (serial sessions, bridge
-    batches, fits, REST calls), so each write transaction starts with a no-op UPDATE, which
-    takes the lock or waits for it (busy_timeout). Other databases need nothing.
-    """
-    with transaction(factory) as session:
-        if session.get_bind().dialect.name == "sqlite":
-            session.execute(text("UPDATE ingest_stream SET id = id WHERE 0 = 1"))
-        yield session
 
 
 class SampleRowError(ValueError):

@@ -25,8 +25,9 @@ from forceskill.instrument.reader import (
     Sample,
     ScalpelReader,
 )
-from forceskill.services.ingest_pipeline import Row, StreamPipeline, write_transaction
+from forceskill.services.ingest_pipeline import Row, StreamPipeline
 from forceskill.storage.base import utcnow
+from forceskill.storage.engine import transaction
 from forceskill.storage.models import IngestState, IngestStream
 
 logger = logging.getLogger(__name__)
@@ -188,7 +189,7 @@ class SerialIngest:
                 with self._pipeline_lock:
                     pending = self.pipeline.take_pending()
                     counters = self._counters()
-                with write_transaction(self.session_factory) as session:
+                with transaction(self.session_factory) as session:
                     self.pipeline.write(session, pending, counters)
                 if done:
                     return
@@ -224,7 +225,7 @@ class SerialIngest:
 
     def _finish(self, state: IngestState, error: str | None) -> None:
         try:
-            with write_transaction(self.session_factory) as session:
+            with transaction(self.session_factory) as session:
                 stream = session.get(IngestStream, self.stream_pk)
                 assert stream is not None
                 for name, value in self._counters().items():

@@ -330,9 +330,39 @@ async function stop() {
   }
 }
 
+// /live?trial=ID watches a trial that is already recording (an instructor beside a trainee,
+// or a bridged scalpel): no setup, the same trace, indicators and incision cards.
+async function watch(trialId) {
+  state.trial = await api(`/trials/${trialId}`);
+  const sessions = await api(`/ingest/sessions?trial_id=${trialId}`);
+  state.session = sessions.find((s) => s.live) || sessions[sessions.length - 1] || null;
+  const subject = await api(`/subjects/${state.trial.subject_id}`);
+  state.alarm = subject.force_alarm_n;
+  $("trial-label").textContent = `· trial ${state.trial.label}`;
+  if (state.session) $("incision-target").textContent = state.session.incisions_per_trial;
+  $("tare").disabled = $("stop").disabled = !state.session;
+  $("setup").hidden = true;
+  $("live").hidden = false;
+  $("incisions-card").hidden = false;
+  drawTrace(true);
+  connect();
+  pollStatus();
+}
+
 async function main() {
   state.me = await requireUser();
   renderHeader(state.me);
+  const watched = new URLSearchParams(location.search).get("trial");
+  if (watched) {
+    try {
+      await watch(Number(watched));
+    } catch (error) {
+      say($("setup-status"), `Cannot show trial ${watched}: ${explain(error)}.`, "error");
+    }
+    $("tare").addEventListener("click", tare);
+    $("stop").addEventListener("click", stop);
+    return;
+  }
   try {
     await loadChoices();
   } catch (error) {

@@ -27,8 +27,9 @@ from forceskill.instrument.protocol import Protocol
 from forceskill.services import accounts, ingest
 from forceskill.services.access import Principal
 from forceskill.services.errors import DomainError, InvalidInput, NotAuthenticated
-from forceskill.services.ingest_pipeline import PipelineSettings, write_transaction
+from forceskill.services.ingest_pipeline import PipelineSettings
 from forceskill.services.live import LiveHub
+from forceskill.storage.engine import transaction
 
 logger = logging.getLogger(__name__)
 
@@ -64,13 +65,13 @@ router = APIRouter(prefix="/ingest", tags=["ingest"], lifespan=_lifespan)
 
 
 def ingest_principal(request: Request) -> Principal:
-    """The caller, resolved in a transaction of its own that takes the write lock first.
+    """The caller, resolved in a short transaction of its own.
 
-    Resolving a token records its use; in the request's deferred transaction that write would
-    fail ("database is locked") whenever an ingest thread committed meanwhile, which is
-    exactly when these routes are called.
+    The ingest use cases open their own transactions through the registry (they also run on
+    background threads); a request transaction held open around them would hold SQLite's write
+    lock and block them.
     """
-    with write_transaction(request.app.state.session_factory) as session:
+    with transaction(request.app.state.session_factory) as session:
         return get_principal(request, session)
 
 
@@ -98,8 +99,7 @@ def websocket_principal(websocket: WebSocket, *, allow_cookie: bool) -> Principa
         if scheme.lower() != "bearer" or not value.strip():
             raise NotAuthenticated("use 'Authorization: Bearer <token>'")
         token = value.strip()
-    # resolving a token records its use (a write): take the write lock first
-    with write_transaction(app.state.session_factory) as session:
+    with transaction(app.state.session_factory) as session:
         if token:
             return accounts.resolve_token(session, app.state.secret_key, token)
         cookie = websocket.cookies.get(SESSION_COOKIE)
