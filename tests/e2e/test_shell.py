@@ -35,12 +35,15 @@ def test_instructor_sees_all_reference_trials(page, demo_server):
     screenshot(page, "trials-instructor")
 
 
-def test_trainee_sees_own_empty_list(page, demo_server):
+def test_trainee_sees_only_own_trials(page, demo_server):
+    """The demo trainee starts with no trials; other tests may have recorded some for them."""
     login(page, demo_server, "trainee@forceskill.local")
     page.wait_for_function(
-        "document.querySelector('#trials-status').textContent.includes('No trials')"
+        "document.querySelector('#trials-status').hidden"
+        " || document.querySelector('#trials-status').textContent.includes('No trials')"
     )
-    assert page.locator("#trials-table").is_hidden()
+    subjects = page.locator("#trials-table tbody tr td:nth-child(2)").all_inner_texts()
+    assert set(subjects) <= {"DEMO-01"}
     screenshot(page, "trials-trainee")
 
 
