@@ -427,16 +427,17 @@ def _maximisation(stats: _Expectation, floor: float) -> _Starts:
     return _Starts(startprob, transmat, means, variances)
 
 
-def _signature(starts: _Starts, s: int) -> np.ndarray:
-    """Label-free parameter vector of one start (regimes sorted by mean)."""
-    order = np.argsort(starts.means[s], kind="stable")
-    return np.concatenate(
-        [
-            starts.means[s][order],
-            np.log(starts.variances[s][order]),
-            starts.transmat[s][np.ix_(order, order)].ravel(),
-        ]
-    )
+def _signatures(starts: _Starts, active: np.ndarray) -> np.ndarray:
+    """Label-free parameter vectors of the active starts, shape (A, 2K + K^2).
+
+    Regimes are sorted by mean, so two starts on one optimum with swapped labels agree.
+    """
+    order = np.argsort(starts.means[active], axis=1, kind="stable")
+    means = np.take_along_axis(starts.means[active], order, axis=1)
+    log_variances = np.log(np.take_along_axis(starts.variances[active], order, axis=1))
+    transmat = np.take_along_axis(starts.transmat[active], order[:, :, None], axis=1)
+    transmat = np.take_along_axis(transmat, order[:, None, :], axis=2)
+    return np.concatenate([means, log_variances, transmat.reshape(active.size, -1)], axis=1)
 
 
 @dataclass(frozen=True)
@@ -527,12 +528,11 @@ def _multistart_em(
 
 def _merge_duplicates(starts: _Starts, active: np.ndarray, merged_into: np.ndarray) -> np.ndarray:
     """Drop running starts that coincide with an earlier running start; returns the rest."""
-    signatures = [_signature(starts, s) for s in active]
-    keep = []
+    signatures = _signatures(starts, active)
+    distance = np.abs(signatures[:, None, :] - signatures[None, :, :]).max(axis=2)
+    keep: list[int] = []
     for i, s in enumerate(active):
-        twin = next(
-            (j for j in keep if np.max(np.abs(signatures[j] - signatures[i])) < _MERGE_TOL), None
-        )
+        twin = next((j for j in keep if distance[j, i] < _MERGE_TOL), None)
         if twin is None:
             keep.append(i)
         else:
