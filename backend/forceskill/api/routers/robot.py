@@ -4,11 +4,9 @@ admins with the 'robot' scope only."""
 
 from __future__ import annotations
 
-import json
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Request
-from pydantic import ValidationError
 
 from forceskill.api.deps import CurrentPrincipal, DbSession
 from forceskill.api.schemas.common import Page
@@ -39,8 +37,9 @@ from forceskill.api.schemas.robot import (
     posterior_read,
     study_read,
 )
+from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services import robot_lab, robot_objectives, studies
-from forceskill.services.errors import InvalidInput, NotFound, PayloadTooLarge
+from forceskill.services.errors import InvalidInput, NotFound
 from forceskill.services.robot_objectives import ObjectiveSpec
 from forceskill.storage.models import StudyMode
 from forceskill.views import robot as figures
@@ -50,15 +49,7 @@ DEFAULT_RHOS = (1.0, 5.5, 10.0)
 RowId = Annotated[int, Path(ge=1, le=2**63 - 1, description="database id")]
 IterationNumber = Annotated[int, Path(ge=1, le=studies.MAX_ITERATIONS)]
 
-DEMONSTRATION_BODY = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "application/json": {"schema": DemonstrationCreate.model_json_schema()},
-            "text/csv": {"schema": {"type": "string", "description": "t,x,y,z,qx,qy,qz,qw"}},
-        },
-    }
-}
+DEMONSTRATION_BODY = json_or_csv_body(DemonstrationCreate, "t,x,y,z,qx,qy,qz,qw")
 
 
 @router.get("/studies", response_model=Page[StudyRead])
@@ -218,30 +209,10 @@ def sawing_trajectories(
 async def _read_demonstration(
     request: Request, name: str | None
 ) -> tuple[str, robot_lab.PoseTrajectory]:
-    body = await request.body()
-    limit = request.app.state.settings.max_upload_bytes
-    if len(body) > limit:
-        raise PayloadTooLarge(f"the upload exceeds {limit} bytes; send fewer samples")
-    media = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if media == "text/csv":
-        try:
-            text = body.decode("utf-8")
-        except UnicodeDecodeError:
-            raise InvalidInput("the CSV is not UTF-8 text") from None
-        return name or "Uploaded demonstration", robot_lab.parse_demonstration_csv(text)
-    if media != "application/json":
-        raise InvalidInput("send the demonstration as application/json or text/csv")
-    try:
-        upload = DemonstrationCreate.model_validate(json.loads(body))
-    except json.JSONDecodeError as exc:
-        raise InvalidInput(f"malformed JSON: {exc.msg} at line {exc.lineno}") from None
-    except ValidationError as exc:
-        raise InvalidInput(
-            "the JSON does not match the demonstration schema",
-            details=[{"location": list(e["loc"]), "message": e["msg"]} for e in exc.errors()],
-        ) from None
-    trajectory = robot_lab.trajectory_from_json(upload.t, upload.positions, upload.quaternions)
-    return upload.name, trajectory
+    body = await read_json_or_csv(request, DemonstrationCreate)
+    if isinstance(body, str):
+        return name or "Uploaded demonstration", robot_lab.parse_demonstration_csv(body)
+    return body.name, robot_lab.trajectory_from_json(body.t, body.positions, body.quaternions)
 
 
 @router.post(

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from datetime import date
 from typing import Literal
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import PlainTextResponse
-from pydantic import ValidationError
 
 from forceskill.api.deps import CurrentPrincipal, DbSession
 from forceskill.api.schemas.common import Page
@@ -21,21 +19,13 @@ from forceskill.api.schemas.trials import (
     TrialUpdate,
     trial_read,
 )
+from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services import exchange, profiles, trials
-from forceskill.services.errors import InvalidInput, PayloadTooLarge
 from forceskill.storage.models import TrialStatus
 
 router = APIRouter(prefix="/trials", tags=["trials"])
 
-UPLOAD_BODY = {
-    "requestBody": {
-        "required": True,
-        "content": {
-            "application/json": {"schema": ProfilesUpload.model_json_schema()},
-            "text/csv": {"schema": {"type": "string", "description": "incision,sample,force"}},
-        },
-    }
-}
+UPLOAD_BODY = json_or_csv_body(ProfilesUpload, "incision,sample,force")
 
 
 @router.get("", response_model=Page[TrialRead])
@@ -107,29 +97,10 @@ async def _read_upload(
     request: Request, unit: str, rate: float | None
 ) -> tuple[profiles.UploadedProfiles, float | None]:
     """The upload's profiles and sample rate, from a CSV or a ProfilesUpload JSON body."""
-    body = await request.body()
-    limit = request.app.state.settings.max_upload_bytes
-    if len(body) > limit:
-        raise PayloadTooLarge(f"the upload exceeds {limit} bytes; split it")
-    media = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if media == "text/csv":
-        try:
-            text = body.decode("utf-8")
-        except UnicodeDecodeError:
-            raise InvalidInput("the CSV is not UTF-8 text") from None
-        return profiles.parse_profiles_csv(text, unit), rate
-    if media != "application/json":
-        raise InvalidInput("send the profiles as application/json or text/csv")
-    try:
-        upload = ProfilesUpload.model_validate(json.loads(body))
-    except json.JSONDecodeError as exc:
-        raise InvalidInput(f"malformed JSON: {exc.msg} at line {exc.lineno}") from None
-    except ValidationError as exc:
-        raise InvalidInput(
-            "the JSON does not match the upload schema",
-            details=[{"location": list(e["loc"]), "message": e["msg"]} for e in exc.errors()],
-        ) from None
-    return profiles.validate_profiles(upload.profiles, upload.unit), upload.sample_rate_hz or rate
+    body = await read_json_or_csv(request, ProfilesUpload)
+    if isinstance(body, str):
+        return profiles.parse_profiles_csv(body, unit), rate
+    return profiles.validate_profiles(body.profiles, body.unit), body.sample_rate_hz or rate
 
 
 @router.put("/{trial_id}/incisions", response_model=TrialRead, openapi_extra=UPLOAD_BODY)
