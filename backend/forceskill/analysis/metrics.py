@@ -16,6 +16,7 @@ import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
@@ -171,6 +172,7 @@ def group_tests(
     )
 
 
+@cache  # deterministic in (n, alpha, tails) and ~0.1 s above n = 9: computed once
 def spearman_critical_value(n: int, alpha: float = 0.05, tails: int = 1) -> float:
     """Critical |rho| of Spearman's rank correlation under the null of no association.
 
