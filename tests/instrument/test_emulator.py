@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
 
 from forceskill.instrument.emulator import (
+    EmulatorBuildError,
     EmulatorOptions,
     EmulatorOptionsError,
     build_emulator,
+    emulator_binary,
     firmware_dir,
     run_emulator,
 )
@@ -22,6 +25,58 @@ pytestmark = pytest.mark.timeout(120)
 def test_firmware_dir_is_the_checkout_folder() -> None:
     assert (firmware_dir() / "Makefile").is_file()
     assert (firmware_dir() / "src" / "core" / "scalpel.c").is_file()
+    assert emulator_binary() == firmware_dir() / "build" / "scalpel-emu"
+
+
+def _packaged_copy(folder: Path) -> Path:
+    """The firmware files the wheel ships (pyproject's force-include), copied to ``folder``."""
+    for part in ("Makefile", "src/core", "host"):
+        source, target = firmware_dir() / part, folder / part
+        if source.is_dir():
+            shutil.copytree(source, target)
+        else:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(source, target)
+    return folder
+
+
+def test_installed_sources_build_once_into_the_cache_keyed_by_their_hash(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    sources = _packaged_copy(tmp_path / "site-packages" / "_firmware")
+
+    binary = build_emulator(sources)
+    assert binary.parent.parent == tmp_path / "cache" / "forceskill"
+    assert binary.parent.name.startswith("scalpel-emu-")
+    assert os.access(binary, os.X_OK)
+    built = binary.stat().st_mtime_ns
+    assert build_emulator(sources) == binary
+    assert binary.stat().st_mtime_ns == built  # the second call reuses it
+    assert list(binary.parent.iterdir()) == [binary]  # no scratch folder left behind
+    assert not (sources / "build").exists()  # the installed package is never written to
+    result = subprocess.run([str(binary), "--rate=0"], capture_output=True, text=True, timeout=10)
+    assert result.returncode == 2  # a real scalpel-emu answering its own argument check
+
+    with (sources / "host" / "emu_main.c").open("a") as source:
+        source.write("/* a new release */\n")
+    assert emulator_binary(sources) != binary  # an upgrade builds anew
+
+
+def test_missing_compiler_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    monkeypatch.delenv("CC", raising=False)
+    tools = tmp_path / "bin"
+    tools.mkdir()
+    (tools / "make").symlink_to(shutil.which("make") or "/usr/bin/make")
+    monkeypatch.setenv("PATH", str(tools))
+    sources = _packaged_copy(tmp_path / "_firmware")
+    with pytest.raises(EmulatorBuildError, match=r"cc or gcc \(a C compiler\) is not installed"):
+        build_emulator(sources)
+    (tools / "make").unlink()
+    with pytest.raises(EmulatorBuildError, match=r"cc or gcc .* and make are not installed"):
+        build_emulator(sources)
+    assert not (tmp_path / "cache").exists()
 
 
 @pytest.mark.parametrize(

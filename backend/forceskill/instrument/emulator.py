@@ -1,18 +1,23 @@
-"""Run the scalpel emulator (``firmware/build/scalpel-emu``) from a source checkout.
+"""Build and run the scalpel emulator ``scalpel-emu``: the firmware core on a pseudo-terminal.
 
 The emulator is the firmware's portable core on Linux behind a pseudo-terminal; the server
-reads it with pyserial exactly as it reads the real device. This module finds ``firmware/``
-next to the package, builds the emulator with ``make`` when needed and runs it as a
-subprocess whose first stdout line is the path to open.
+reads it with pyserial exactly as it reads the real device. Its C sources ship inside the
+wheel (``forceskill/_firmware``) and sit at ``firmware/`` in a source checkout. A checkout
+builds with ``make -C firmware emulator`` into ``firmware/build/``; an installed package
+builds on first use into the per-user cache (``$XDG_CACHE_HOME/forceskill`` or
+``~/.cache/forceskill``), in a folder named after a hash of the sources so that an upgrade
+rebuilds. The emulator runs as a subprocess whose first stdout line is the path to open.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import queue
 import shutil
 import subprocess
+import tempfile
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -27,13 +32,21 @@ __all__ = [
     "EmulatorOptionsError",
     "RunningEmulator",
     "build_emulator",
+    "cache_dir",
+    "emulator_binary",
     "firmware_dir",
     "run_emulator",
+    "sources_digest",
 ]
 
 logger = logging.getLogger(__name__)
 
-_BINARY = Path("build") / "scalpel-emu"
+_BINARY_NAME = "scalpel-emu"
+_PACKAGE = Path(__file__).resolve().parents[1]
+_CHECKOUT_FIRMWARE = _PACKAGE.parents[1] / "firmware"
+# What the emulator is built from (the Makefile's emulator target): hashed for the cache key.
+_EMULATOR_SOURCES = ("Makefile", "src/core/*.c", "src/core/*.h", "host/*.c", "host/*.h")
+_INSTALL_HINT = "install them (Debian/Ubuntu: sudo apt-get install gcc make) and try again"
 
 
 class EmulatorError(RuntimeError):
@@ -41,7 +54,7 @@ class EmulatorError(RuntimeError):
 
 
 class EmulatorBuildError(EmulatorError):
-    """``make -C firmware emulator`` failed; the message holds make's output."""
+    """The build tools are missing or the build failed; the message says which."""
 
 
 class EmulatorOptionsError(ValueError):
@@ -129,43 +142,105 @@ class EmulatorOptions:
 
 
 def firmware_dir() -> Path:
-    """``firmware/`` of the source checkout this package runs from.
+    """The firmware sources: inside the wheel (``_firmware``) or the checkout's ``firmware/``.
 
     Raises
     ------
     EmulatorError
-        If the package is not running from a checkout (e.g. an installed wheel).
+        If neither is present (a wheel built without them).
     """
-    candidate = Path(__file__).resolve().parents[3] / "firmware"
-    if not (candidate / "Makefile").is_file():
-        raise EmulatorError(
-            f"firmware sources not found at {candidate}; the emulator needs a source checkout"
+    for candidate in (_PACKAGE / "_firmware", _CHECKOUT_FIRMWARE):
+        if (candidate / "Makefile").is_file():
+            return candidate
+    raise EmulatorError(
+        f"firmware sources not found in {_PACKAGE / '_firmware'} or {_CHECKOUT_FIRMWARE}"
+    )
+
+
+def cache_dir() -> Path:
+    """The per-user cache folder (``$XDG_CACHE_HOME/forceskill`` or ``~/.cache/forceskill``)."""
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    base = Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache"
+    return base / "forceskill"
+
+
+def sources_digest(firmware: Path) -> str:
+    """SHA-256 (first 16 hex digits) of the files the emulator is built from, with their names."""
+    digest = hashlib.sha256()
+    files = sorted({path for pattern in _EMULATOR_SOURCES for path in firmware.glob(pattern)})
+    for path in files:
+        digest.update(path.relative_to(firmware).as_posix().encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
+def emulator_binary(firmware: Path | None = None) -> Path:
+    """Where ``scalpel-emu`` is (or will be) built for these sources.
+
+    ``firmware/build/`` in a source checkout; otherwise the per-user cache, in a folder keyed
+    by :func:`sources_digest` (the installed sources are never written to).
+    """
+    firmware = firmware or firmware_dir()
+    if firmware.resolve() == _CHECKOUT_FIRMWARE.resolve():
+        return firmware / "build" / _BINARY_NAME
+    return cache_dir() / f"{_BINARY_NAME}-{sources_digest(firmware)}" / _BINARY_NAME
+
+
+def _build_tools() -> tuple[str, str]:
+    """``make`` and the C compiler (``$CC``, else cc, else gcc), or a message naming the missing."""
+    make = shutil.which("make")
+    wanted = os.environ.get("CC", "").split()
+    names = wanted[:1] or ["cc", "gcc"]
+    compiler = next((found for name in names if (found := shutil.which(name))), None)
+    missing = [
+        *([] if compiler else [" or ".join(names) + " (a C compiler)"]),
+        *([] if make else ["make"]),
+    ]
+    if missing:
+        raise EmulatorBuildError(
+            "the emulated scalpel is compiled from the firmware sources on first use, but "
+            f"{' and '.join(missing)} {'is' if len(missing) == 1 else 'are'} not installed; "
+            + _INSTALL_HINT
         )
-    return candidate
+    return make, " ".join([compiler, *wanted[1:]])  # type: ignore[list-item]
 
 
 def build_emulator(firmware: Path | None = None) -> Path:
-    """Run ``make -C firmware emulator`` (incremental) and return the binary's path.
+    """Build ``scalpel-emu`` if needed with the firmware's Makefile; return the binary's path.
+
+    A checkout runs ``make -C firmware emulator`` (incremental). An installed package builds
+    once per source hash into a fresh folder of the cache and moves the finished binary into
+    place, so a build cut short or two servers building at once never leave a broken binary.
 
     Raises
     ------
     EmulatorBuildError
-        If make is missing or the build fails.
+        If make or the C compiler is missing, or the build fails.
     """
     firmware = firmware or firmware_dir()
-    make = shutil.which("make")
-    if make is None:
-        raise EmulatorBuildError("'make' is not installed; it is needed to build scalpel-emu")
-    result = subprocess.run(
-        [make, "-C", str(firmware), "emulator"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
+    binary = emulator_binary(firmware)
+    in_checkout = binary.parent == firmware / "build"
+    if not in_checkout and os.access(binary, os.X_OK):
+        return binary
+    make, compiler = _build_tools()
+    if in_checkout:
+        _make(make, firmware, compiler, None)
+        return binary
+    binary.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="build-", dir=binary.parent) as scratch:
+        _make(make, firmware, compiler, Path(scratch))
+        os.replace(Path(scratch) / _BINARY_NAME, binary)
+    logger.info("built %s from %s", binary, firmware)
+    return binary
+
+
+def _make(make: str, firmware: Path, compiler: str, build_dir: Path | None) -> None:
+    command = [make, "-C", str(firmware), f"CC={compiler}", "emulator"]
+    if build_dir is not None:
+        command.insert(-1, f"BUILD={build_dir}")
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
     if result.returncode != 0:
         raise EmulatorBuildError(f"building scalpel-emu failed:\n{result.stdout}{result.stderr}")
-    return firmware / _BINARY
 
 
 class RunningEmulator:
@@ -226,14 +301,14 @@ def run_emulator(
     options : EmulatorOptions, optional
         Emulator settings; defaults to a synthetic 12-incision trial at 30 Hz, framed.
     build : bool
-        Run make first (a no-op when the binary is up to date).
+        Build first when needed (a no-op when the binary is up to date).
     startup_timeout : float
         Seconds to wait for the first stdout line (the pty path).
     """
     options = options or EmulatorOptions()
-    binary = build_emulator() if build else firmware_dir() / _BINARY
+    binary = build_emulator() if build else emulator_binary()
     if not os.access(binary, os.X_OK):
-        raise EmulatorError(f"{binary} is missing; run `make -C firmware emulator`")
+        raise EmulatorError(f"{binary} is missing; build it with build_emulator()")
     process = subprocess.Popen(
         [str(binary), *options.to_args()], stdout=subprocess.PIPE, text=True, bufsize=1
     )
