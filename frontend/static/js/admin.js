@@ -1,7 +1,8 @@
 // Admin: users (create, role, deactivate, reset password shown once), API tokens (create shown
 // once, list, revoke) and the audit log, page by page.
 import { api, ApiError, requireUser } from "./api.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el, fill } from "./dom.js";
+import { renderHeader } from "./shell.js";
 
 const $ = (id) => document.getElementById(id);
 const ROLES = ["trainee", "instructor", "admin"];
@@ -62,26 +63,30 @@ async function copy(button) {
 
 function userRow(user) {
   const self = user.id === me.id;
-  const options = ROLES.map((r) => `<option value="${r}"${r === user.role ? " selected" : ""}>${r}</option>`).join("");
-  const name = escapeHtml(user.display_name);
-  return `
-    <tr data-user="${user.id}">
-      <td>${name}${self ? ' <span class="badge">you</span>' : ""}</td>
-      <td>${escapeHtml(user.email)}</td>
-      <td><select data-role aria-label="Role of ${name}"${self ? " disabled title=\"You cannot change your own role\"" : ""}>${options}</select></td>
-      <td><span class="badge badge-${user.is_active ? "active" : "inactive"}">${user.is_active ? "active" : "deactivated"}</span></td>
-      <td class="date">${when(user.created_at)}</td>
-      <td class="row-actions">
-        <button type="button" class="secondary small" data-reset aria-label="Reset the password of ${name}">Reset password</button>
-        ${self ? "" : `<button type="button" class="${user.is_active ? "danger" : "secondary"} small" data-active
-            aria-label="${user.is_active ? "Deactivate" : "Reactivate"} ${name}">${user.is_active ? "Deactivate" : "Reactivate"}</button>`}
-      </td>
-    </tr>`;
+  const name = user.display_name;
+  const options = ROLES.map((r) => el("option", { value: r, selected: r === user.role }, r));
+  return el("tr", { "data-user": user.id },
+    el("td", {}, name, self ? [" ", el("span", { class: "badge" }, "you")] : null),
+    el("td", {}, user.email),
+    el("td", {}, el("select", {
+      "data-role": true, "aria-label": `Role of ${name}`, disabled: self,
+      title: self ? "You cannot change your own role" : null,
+    }, options)),
+    el("td", {}, el("span", { class: `badge badge-${user.is_active ? "active" : "inactive"}` },
+      user.is_active ? "active" : "deactivated")),
+    el("td", { class: "date" }, when(user.created_at)),
+    el("td", { class: "row-actions" },
+      el("button", { type: "button", class: "secondary small", "data-reset": true,
+        "aria-label": `Reset the password of ${name}` }, "Reset password"),
+      self ? null : [" ", el("button", {
+        type: "button", class: `${user.is_active ? "danger" : "secondary"} small`, "data-active": true,
+        "aria-label": `${user.is_active ? "Deactivate" : "Reactivate"} ${name}`,
+      }, user.is_active ? "Deactivate" : "Reactivate")]));
 }
 
 function renderUsers() {
   const table = $("users-table");
-  table.querySelector("tbody").innerHTML = users.map(userRow).join("");
+  fill(table.querySelector("tbody"), users.map(userRow));
   table.hidden = users.length === 0;
   show($("users-status"), users.length ? "" : "No users yet.");
 }
@@ -183,25 +188,25 @@ async function onRoleChange(event) {
 function tokenRow(token) {
   const owner = users.find((u) => u.id === token.user_id);
   const revoked = token.revoked_at !== null;
-  const name = escapeHtml(token.name);
-  return `
-    <tr data-token="${token.id}">
-      <td>${name}</td>
-      <td>${escapeHtml(owner ? owner.email : `user ${token.user_id}`)}</td>
-      <td><code>${escapeHtml(token.prefix)}…</code></td>
-      <td><span class="scopes">${token.scopes.map((s) => `<span class="badge">${escapeHtml(s)}</span>`).join("")}</span></td>
-      <td class="date">${when(token.created_at)}</td>
-      <td class="date">${when(token.last_used_at)}</td>
-      <td><span class="badge badge-${revoked ? "revoked" : "active"}">${revoked ? `revoked ${when(token.revoked_at)}` : "active"}</span></td>
-      <td>${revoked ? "" : `<button type="button" class="danger small" data-revoke aria-label="Revoke token ${name}">Revoke</button>`}</td>
-    </tr>`;
+  return el("tr", { "data-token": token.id },
+    el("td", {}, token.name),
+    el("td", {}, owner ? owner.email : `user ${token.user_id}`),
+    el("td", {}, el("code", {}, `${token.prefix}…`)),
+    el("td", {}, el("span", { class: "scopes" }, token.scopes.map((s) => el("span", { class: "badge" }, s)))),
+    el("td", { class: "date" }, when(token.created_at)),
+    el("td", { class: "date" }, when(token.last_used_at)),
+    el("td", {}, el("span", { class: `badge badge-${revoked ? "revoked" : "active"}` },
+      revoked ? `revoked ${when(token.revoked_at)}` : "active")),
+    el("td", {}, revoked ? null : el("button", {
+      type: "button", class: "danger small", "data-revoke": true, "aria-label": `Revoke token ${token.name}`,
+    }, "Revoke")));
 }
 
 let tokens = [];
 
 function renderTokens() {
   const table = $("tokens-table");
-  table.querySelector("tbody").innerHTML = [...tokens].reverse().map(tokenRow).join("");
+  fill(table.querySelector("tbody"), [...tokens].reverse().map(tokenRow));
   table.hidden = tokens.length === 0;
   show($("tokens-status"), tokens.length ? "" : "No API tokens yet. Create one above for a bridge, robot or script.");
 }
@@ -263,9 +268,8 @@ async function onTokensClick(event) {
 // ---- audit log -------------------------------------------------------------------------
 
 function details(entry) {
-  const text = Object.entries(entry.details || {})
+  return Object.entries(entry.details || {})
     .map(([k, v]) => `${k}=${typeof v === "object" ? JSON.stringify(v) : v}`).join(" ");
-  return escapeHtml(text);
 }
 
 async function loadAudit() {
@@ -277,11 +281,12 @@ async function loadAudit() {
   try {
     const result = await api(`/audit?${params}`);
     const table = $("audit-table");
-    table.querySelector("tbody").innerHTML = result.items.map((e) => `
-      <tr><td class="date">${when(e.at)}</td><td>${escapeHtml(e.user_email ?? "system")}</td>
-        <td>${escapeHtml(e.action)}</td>
-        <td>${escapeHtml(e.entity)}${e.entity_id === null ? "" : ` #${e.entity_id}`}</td>
-        <td class="details">${details(e)}</td></tr>`).join("");
+    fill(table.querySelector("tbody"), result.items.map((e) => el("tr", {},
+      el("td", { class: "date" }, when(e.at)),
+      el("td", {}, e.user_email ?? "system"),
+      el("td", {}, e.action),
+      el("td", {}, e.entity, e.entity_id === null ? null : ` #${e.entity_id}`),
+      el("td", { class: "details" }, details(e)))));
     table.hidden = result.items.length === 0;
     show(status, result.total ? "" : "Nothing recorded yet for this filter.");
     const pages = Math.max(1, Math.ceil(result.total / AUDIT_PAGE_SIZE));

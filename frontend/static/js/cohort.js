@@ -1,7 +1,8 @@
 // The cohort view (instructors, admins): planes with score contours, force by score,
 // agreement, correlations and group tests, filtered by cohort and date.
 import { api, requireUser } from "./api.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el, fill } from "./dom.js";
+import { renderHeader } from "./shell.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, renderFigure, setStatus,
 } from "./plots.js";
@@ -29,9 +30,9 @@ function pValue(p) {
 
 function showExperts(experts) {
   const previous = expertSelect.value;
-  expertSelect.innerHTML = experts.length
-    ? experts.map((e) => `<option value="${escapeHtml(e)}">expert ${escapeHtml(e)}</option>`).join("")
-    : '<option value="">no ratings</option>';
+  fill(expertSelect, experts.length
+    ? experts.map((e) => el("option", { value: e }, `expert ${e}`))
+    : el("option", { value: "" }, "no ratings"));
   expertSelect.disabled = experts.length === 0;
   if (experts.includes(previous)) expertSelect.value = previous;
 }
@@ -59,32 +60,41 @@ function showAgreement(agreement) {
   hint.textContent = agreement.message
     ? agreement.message
     : `Experts ${agreement.experts.join(", ")} on the ${agreement.n_trials} trials every one of them rated.`;
-  document.querySelector("#icc-table tbody").innerHTML = (agreement.icc || []).map((f) => `
-    <tr><th scope="row">${escapeHtml(f.form)} <span class="legend-note">${escapeHtml(f.description)}</span></th>
-      <td class="num">${formatNumber(f.icc)}</td><td class="nowrap">${formatNumber(f.ci_low)} to ${formatNumber(f.ci_high)}</td>
-      <td class="num">${formatNumber(f.f_statistic)}</td><td class="num">${pValue(f.p_value)}</td></tr>`).join("");
+  fill(document.querySelector("#icc-table tbody"), (agreement.icc || []).map((f) => el("tr", {},
+    el("th", { scope: "row" }, f.form, " ", el("span", { class: "legend-note" }, f.description)),
+    el("td", { class: "num" }, formatNumber(f.icc)),
+    el("td", { class: "nowrap" }, `${formatNumber(f.ci_low)} to ${formatNumber(f.ci_high)}`),
+    el("td", { class: "num" }, formatNumber(f.f_statistic)),
+    el("td", { class: "num" }, pValue(f.p_value)))));
   document.getElementById("icc-table").hidden = !(agreement.icc || []).length;
 }
 
+function groupTestBlock(expert, t) {
+  const title = el("h3", {}, `Expert ${expert}`);
+  if (t.message) return el("div", { class: "panel" }, title, el("p", { class: "empty-state" }, t.message));
+  const pairs = t.pairwise.map((p) => el("tr", {},
+    el("td", { class: "nowrap" }, `${formatNumber(p.group_a, 0)} vs ${formatNumber(p.group_b, 0)}`),
+    el("td", { class: "num" }, formatNumber(p.mean_difference, 3)),
+    el("td", { class: "num" }, pValue(p.p_value)),
+    el("td", {}, p.significant ? "yes" : "no")));
+  return el("div", { class: "panel" }, title,
+    el("p", {},
+      `Levene W = ${formatNumber(t.levene_statistic, 1)}, p ${pValue(t.levene_p)}`, el("br"),
+      `Welch F = ${formatNumber(t.welch_statistic, 1)}, p ${pValue(t.welch_p)}`),
+    el("div", { class: "table-scroll" }, el("table", { class: "data-table compact" },
+      el("caption", {}, "Games-Howell, scores compared"),
+      el("thead", {}, el("tr", {},
+        el("th", { scope: "col" }, "Scores"),
+        el("th", { scope: "col", class: "num" }, "Mean diff. (F_ref)"),
+        el("th", { scope: "col", class: "num" }, "p"),
+        el("th", { scope: "col" }, "Significant"))),
+      el("tbody", {}, pairs))));
+}
+
 function showGroupTests(tests) {
-  const blocks = Object.entries(tests).map(([expert, t]) => {
-    if (t.message) {
-      return `<div class="panel"><h3>Expert ${escapeHtml(expert)}</h3><p class="empty-state">${escapeHtml(t.message)}</p></div>`;
-    }
-    const pairs = t.pairwise.map((p) => `
-      <tr><td class="nowrap">${formatNumber(p.group_a, 0)} vs ${formatNumber(p.group_b, 0)}</td>
-        <td class="num">${formatNumber(p.mean_difference, 3)}</td><td class="num">${pValue(p.p_value)}</td>
-        <td>${p.significant ? "yes" : "no"}</td></tr>`).join("");
-    return `<div class="panel"><h3>Expert ${escapeHtml(expert)}</h3>
-      <p>Levene W = ${formatNumber(t.levene_statistic, 1)}, p ${pValue(t.levene_p)}<br>
-         Welch F = ${formatNumber(t.welch_statistic, 1)}, p ${pValue(t.welch_p)}</p>
-      <div class="table-scroll"><table class="data-table compact"><caption>Games-Howell, scores compared</caption>
-        <thead><tr><th scope="col">Scores</th><th scope="col" class="num">Mean diff. (F_ref)</th>
-          <th scope="col" class="num">p</th><th scope="col">Significant</th></tr></thead>
-        <tbody>${pairs}</tbody></table></div></div>`;
-  });
-  document.getElementById("group-tests").innerHTML = blocks.join("")
-    || '<p class="empty-state">No expert ratings among these trials, so there is nothing to test.</p>';
+  const blocks = Object.entries(tests).map(([expert, t]) => groupTestBlock(expert, t));
+  fill(document.getElementById("group-tests"), blocks.length ? blocks
+    : el("p", { class: "empty-state" }, "No expert ratings among these trials, so there is nothing to test."));
 }
 
 function criticalValues(correlations) {
@@ -117,7 +127,7 @@ async function load() {
     `${n} trial${n === 1 ? "" : "s"} · ${report.experts.length} experts · reference ${report.reference_version}`;
   showExperts(report.experts);
   const skipped = document.getElementById("skipped");
-  skipped.innerHTML = report.skipped.map((s) => `<li>Left out: ${escapeHtml(s)}</li>`).join("");
+  fill(skipped, report.skipped.map((s) => el("li", {}, `Left out: ${s}`)));
   skipped.hidden = report.skipped.length === 0;
   if (empty) {
     setStatus(status, "");

@@ -1,7 +1,8 @@
 // Instruments: each scalpel with its calibrations, a new instrument, and the guided load test
 // (plan -> readings step by step, typed or simulated -> fit -> plot).
 import { api, ApiError, requireUser } from "./api.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el, fill } from "./dom.js";
+import { renderHeader } from "./shell.js";
 
 const $ = (id) => document.getElementById(id);
 const SOURCE_LABEL = { operator: "Load test", simulated: "Simulated", manual: "Typed in" };
@@ -44,47 +45,56 @@ function setStatus(element, text, { error = false, busy = false } = {}) {
 
 function calibrationRows(instrument) {
   const newest = instrument.calibrations.at(-1);
-  return [...instrument.calibrations].reverse().map((c) => `
-    <tr>
-      <td class="date">${when(c.created_at)}${c === newest ? ' <span class="badge badge-fitted">in use</span>' : ""}</td>
-      <td><span class="badge source-${c.source}">${SOURCE_LABEL[c.source]}</span></td>
-      <td class="num">${fmt(c.sensitivity_counts_per_n, 1)}</td>
-      <td class="num">${fmt(c.offset_counts, 1)}</td>
-      <td class="num">${fmt(c.nonlinearity_pct_fs)}</td>
-      <td class="num">${fmt(c.hysteresis_pct_fs)}</td>
-      <td class="num">${fmt(c.accuracy_pct_fs)}</td>
-      <td class="num">${fmt(c.full_scale_n)}</td>
-      <td>${c.source === "manual" ? "" : `<button type="button" class="link-button" data-plot="${c.id}"
-            aria-label="Plot the load test of ${escapeHtml(when(c.created_at))}">Plot</button>`}</td>
-    </tr>`).join("");
+  return [...instrument.calibrations].reverse().map((c) => el("tr", {},
+    el("td", { class: "date" }, when(c.created_at),
+      c === newest ? [" ", el("span", { class: "badge badge-fitted" }, "in use")] : null),
+    el("td", {}, el("span", { class: `badge source-${c.source}` }, SOURCE_LABEL[c.source])),
+    el("td", { class: "num" }, fmt(c.sensitivity_counts_per_n, 1)),
+    el("td", { class: "num" }, fmt(c.offset_counts, 1)),
+    el("td", { class: "num" }, fmt(c.nonlinearity_pct_fs)),
+    el("td", { class: "num" }, fmt(c.hysteresis_pct_fs)),
+    el("td", { class: "num" }, fmt(c.accuracy_pct_fs)),
+    el("td", { class: "num" }, fmt(c.full_scale_n)),
+    el("td", {}, c.source === "manual" ? null : el("button", {
+      type: "button", class: "link-button", "data-plot": c.id,
+      "aria-label": `Plot the load test of ${when(c.created_at)}`,
+    }, "Plot"))));
+}
+
+function columnHead(label, unit) {
+  return el("th", { scope: "col", class: "num" }, `${label} `, el("span", { class: "unit" }, unit));
+}
+
+function calibrationTable(instrument) {
+  return el("div", { class: "table-scroll" }, el("table", { class: "data-table calibrations" },
+    el("caption", { class: "visually-hidden" }, `Calibrations of ${instrument.name}`),
+    el("thead", {}, el("tr", {},
+      el("th", { scope: "col" }, "Date"), el("th", { scope: "col" }, "Source"),
+      columnHead("Sensitivity", "counts/N"), columnHead("Offset", "counts"),
+      columnHead("Non-linearity", "% FS"), columnHead("Hysteresis", "% FS"),
+      columnHead("Accuracy", "% FS"), columnHead("Full scale", "N"),
+      el("th", { scope: "col" }, el("span", { class: "visually-hidden" }, "Plot")))),
+    el("tbody", {}, calibrationRows(instrument))));
 }
 
 function instrumentCard(instrument) {
   const canCalibrate = me.role !== "trainee";
   const body = instrument.calibrations.length
-    ? `<div class="table-scroll"><table class="data-table calibrations">
-        <caption class="visually-hidden">Calibrations of ${escapeHtml(instrument.name)}</caption>
-        <thead><tr><th scope="col">Date</th><th scope="col">Source</th>
-          <th scope="col" class="num">Sensitivity <span class="unit">counts/N</span></th>
-          <th scope="col" class="num">Offset <span class="unit">counts</span></th>
-          <th scope="col" class="num">Non-linearity <span class="unit">% FS</span></th>
-          <th scope="col" class="num">Hysteresis <span class="unit">% FS</span></th>
-          <th scope="col" class="num">Accuracy <span class="unit">% FS</span></th>
-          <th scope="col" class="num">Full scale <span class="unit">N</span></th>
-          <th scope="col"><span class="visually-hidden">Plot</span></th></tr></thead>
-        <tbody>${calibrationRows(instrument)}</tbody></table></div>`
-    : `<p class="empty">No calibration yet. ${canCalibrate ? "Run a load test to convert this scalpel's counts to newtons." : ""}</p>`;
-  return `
-    <article class="card" data-instrument="${instrument.id}" aria-labelledby="instrument-${instrument.id}">
-      <div class="card-head">
-        <div>
-          <h2 id="instrument-${instrument.id}">${escapeHtml(instrument.name)}</h2>
-          <p class="meta">Serial <strong>${escapeHtml(instrument.serial)}</strong>${instrument.description ? ` · ${escapeHtml(instrument.description)}` : ""}</p>
-        </div>
-        ${canCalibrate ? `<button type="button" class="primary" data-load-test="${instrument.id}">Run load test</button>` : ""}
-      </div>
-      ${body}
-    </article>`;
+    ? calibrationTable(instrument)
+    : el("p", { class: "empty" }, "No calibration yet. ",
+      canCalibrate ? "Run a load test to convert this scalpel's counts to newtons." : null);
+  return el("article", {
+    class: "card", "data-instrument": instrument.id, "aria-labelledby": `instrument-${instrument.id}`,
+  },
+  el("div", { class: "card-head" },
+    el("div", {},
+      el("h2", { id: `instrument-${instrument.id}` }, instrument.name),
+      el("p", { class: "meta" }, "Serial ", el("strong", {}, instrument.serial),
+        instrument.description ? ` · ${instrument.description}` : null)),
+    canCalibrate
+      ? el("button", { type: "button", class: "primary", "data-load-test": instrument.id }, "Run load test")
+      : null),
+  body);
 }
 
 async function loadInstruments() {
@@ -100,7 +110,7 @@ async function loadInstruments() {
 }
 
 function renderInstruments() {
-  $("instrument-list").innerHTML = instruments.map(instrumentCard).join("");
+  fill($("instrument-list"), instruments.map(instrumentCard));
   setStatus($("instruments-status"), instruments.length ? "" : me.role === "trainee"
     ? "No instruments yet."
     : "No instruments yet. Create one with “New instrument”, then run its load test.");
@@ -296,7 +306,7 @@ function showStep() {
 function updateCount() {
   const step = run.plan.steps[run.index];
   if (!step) return;
-  let count = 0;
+  let count;
   try {
     count = parseReadings($("step-readings").value).length;
   } catch {
@@ -307,19 +317,21 @@ function updateCount() {
     : `${count} of ${step.readings_needed} readings`;
 }
 
+function recordedRow(r, i) {
+  const step = run.plan.steps[i];
+  const mean = r.readings.reduce((a, b) => a + b, 0) / r.readings.length;
+  const sd = Math.sqrt(r.readings.reduce((a, b) => a + (b - mean) ** 2, 0) / (r.readings.length - 1));
+  return el("tr", { class: i === run.index ? "current" : null },
+    el("td", {}, String(i + 1)), el("td", {}, step.direction),
+    el("td", { class: "num" }, grams(step.mass_kg)), el("td", { class: "num" }, fmt(step.load_n, 3)),
+    el("td", { class: "num" }, fmt(mean, 1)), el("td", { class: "num" }, fmt(sd, 1)),
+    el("td", {}, r.simulated ? el("span", { class: "badge source-simulated" }, "Simulated") : "Typed in"));
+}
+
 function renderRecorded() {
-  const rows = run.recorded.map((r, i) => {
-    if (!r) return "";
-    const step = run.plan.steps[i];
-    const mean = r.readings.reduce((a, b) => a + b, 0) / r.readings.length;
-    const sd = Math.sqrt(r.readings.reduce((a, b) => a + (b - mean) ** 2, 0) / (r.readings.length - 1));
-    return `<tr${i === run.index ? ' class="current"' : ""}><td>${i + 1}</td><td>${step.direction}</td>
-      <td class="num">${grams(step.mass_kg)}</td><td class="num">${fmt(step.load_n, 3)}</td>
-      <td class="num">${fmt(mean, 1)}</td><td class="num">${fmt(sd, 1)}</td>
-      <td>${r.simulated ? '<span class="badge source-simulated">Simulated</span>' : "Typed in"}</td></tr>`;
-  }).join("");
-  $("steps-table").querySelector("tbody").innerHTML = rows;
-  $("steps-table").hidden = !rows;
+  const rows = run.recorded.map((r, i) => (r ? recordedRow(r, i) : null)).filter(Boolean);
+  fill($("steps-table").querySelector("tbody"), rows);
+  $("steps-table").hidden = rows.length === 0;
   $("simulated-banner").hidden = !run.recorded.some((r) => r?.simulated);
 }
 
@@ -381,7 +393,8 @@ async function simulate(all) {
 }
 
 function metric(label, value, unit) {
-  return `<div><dt>${label}</dt><dd><span class="value">${value}</span> <span class="unit">${unit}</span></dd></div>`;
+  return el("div", {}, el("dt", {}, label),
+    el("dd", {}, el("span", { class: "value" }, value), " ", el("span", { class: "unit" }, unit)));
 }
 
 async function fit() {
@@ -403,7 +416,7 @@ async function fit() {
     const result = await api(`/instruments/${run.instrument.id}/load-tests`, { method: "POST", body });
     setStatus(status, simulated ? "Stored as a simulated calibration." : "Stored: later trials on this scalpel use it.");
     const report = result.report;
-    $("result-metrics").innerHTML = [
+    fill($("result-metrics"),
       metric("Sensitivity", fmt(result.sensitivity_counts_per_n, 1), "counts/N"),
       metric("Offset", fmt(result.offset_counts, 1), "counts"),
       metric("Non-linearity", fmt(report.nonlinearity_pct_fs), "% FS"),
@@ -412,7 +425,7 @@ async function fit() {
       metric("RMS error", fmt(report.rms_error_n, 3), "N"),
       metric("Full scale", fmt(report.full_scale_n, 2), "N"),
       metric("Readings", String(report.n_readings), ""),
-    ].join("");
+    );
     $("result").hidden = false;
     $("stepper").hidden = true;
     // The response is the stored row with its plot: show both without another request.

@@ -1,7 +1,7 @@
 // Rendering the server's plotly figures (window.Plotly from /vendor/plotly.min.js, offline),
 // with loading, empty and error states shared by the report pages.
 import { ApiError } from "./api.js";
-import { escapeHtml } from "./shell.js";
+import { el, fill } from "./dom.js";
 
 const CONFIG = {
   responsive: true,
@@ -16,13 +16,13 @@ export async function renderFigure(id, figure) {
   if (!element) return null;
   const card = element.closest(".figure-card");
   if (!figure) {
-    element.innerHTML = "";
+    element.replaceChildren();
     if (card) card.hidden = true;
     return null;
   }
   if (card) card.hidden = false;
   element.classList.remove("loading");
-  element.innerHTML = "";
+  element.replaceChildren();
   // The card's heading names the figure on the page; the figure JSON keeps its own title
   // for use elsewhere (exports, the API).
   const layout = { ...figure.layout, title: { text: "" } };
@@ -37,7 +37,7 @@ export function emptyFigure(id, message) {
   const element = document.getElementById(id);
   if (!element) return;
   element.classList.remove("loading");
-  element.innerHTML = `<p class="empty-state">${escapeHtml(message)}</p>`;
+  fill(element, el("p", { class: "empty-state" }, message));
 }
 
 // A message a person can act on for a failed report request.

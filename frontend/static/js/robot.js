@@ -2,7 +2,8 @@
 // iteration), the optimal rho per expert, generated trajectories and the medium experiment.
 import { api, ApiError, requireUser } from "./api.js";
 import { renderFigure } from "./plots.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el, fill } from "./dom.js";
+import { renderHeader } from "./shell.js";
 
 const $ = (id) => document.getElementById(id);
 const KIND_LABEL = { regular: "Regular", constrained: "Constrained", optimised: "Optimised" };
@@ -57,7 +58,7 @@ async function postCsv(path, text) {
 async function loadDemonstrations(selectId = null) {
   const select = $("demo-select");
   const page = await api("/robot/demonstrations?page_size=100");
-  select.innerHTML = "";
+  select.replaceChildren();
   if (page.items.length === 0) {
     select.add(new Option("No demonstration yet: add the numerical example or upload a CSV", ""));
   }
@@ -147,17 +148,17 @@ async function rollOut(event) {
   setStatus($("dmp-status"), "Fitting the DMP and integrating the rollouts…", { busy: true });
   try {
     const result = await api(`/robot/demonstrations/${id}/rollouts`, { method: "POST", body });
-    const rows = result.summaries.map((s) => `
-      <tr data-kind="${s.kind}">
-        <th scope="row">${KIND_LABEL[s.kind]}</th>
-        <td class="num">${fmt(s.position_rmse_m * 1000, 3)}</td>
-        <td class="num">${sci(s.max_residual_m_per_s)}</td>
-        <td class="num">${fmt(s.rollout_seconds, 3)}</td>
-        <td class="num">${s.samples}</td>
-      </tr>`);
-    rows.unshift(`<tr data-kind="demonstration"><th scope="row">Demonstration</th><td class="num">—</td>
-      <td class="num">${sci(result.demonstration_max_residual_m_per_s)}</td><td class="num">—</td><td class="num">—</td></tr>`);
-    $("dmp-table").querySelector("tbody").innerHTML = rows.join("");
+    const rows = result.summaries.map((s) => el("tr", { "data-kind": s.kind },
+      el("th", { scope: "row" }, KIND_LABEL[s.kind]),
+      el("td", { class: "num" }, fmt(s.position_rmse_m * 1000, 3)),
+      el("td", { class: "num" }, sci(s.max_residual_m_per_s)),
+      el("td", { class: "num" }, fmt(s.rollout_seconds, 3)),
+      el("td", { class: "num" }, String(s.samples))));
+    rows.unshift(el("tr", { "data-kind": "demonstration" },
+      el("th", { scope: "row" }, "Demonstration"), el("td", { class: "num" }, "—"),
+      el("td", { class: "num" }, sci(result.demonstration_max_residual_m_per_s)),
+      el("td", { class: "num" }, "—"), el("td", { class: "num" }, "—")));
+    fill($("dmp-table").querySelector("tbody"), rows);
     $("dmp-results").hidden = false;
     await renderFigure("dmp-path", result.figures.path_3d);
     await renderFigure("dmp-traces", result.figures.traces);
@@ -173,29 +174,28 @@ async function rollOut(event) {
 // ---- sawing-parameter studies ---------------------------------------------------------
 
 function studyRow(study) {
-  return `<tr>
-    <td>${escapeHtml(study.name)}</td>
-    <td>${escapeHtml(study.objective_label)}</td>
-    <td>${study.simulated ? '<span class="badge source-simulated">simulated</span>' : "robot"}</td>
-    <td class="num">${study.iteration}</td>
-    <td class="num">${fmt(study.best_rho, 1)}</td>
-    <td><button type="button" class="link-button" data-study="${study.id}"
-          aria-label="Open study ${escapeHtml(study.name)}">Open</button></td>
-  </tr>`;
+  return el("tr", {},
+    el("td", {}, study.name),
+    el("td", {}, study.objective_label),
+    el("td", {}, study.simulated ? el("span", { class: "badge source-simulated" }, "simulated") : "robot"),
+    el("td", { class: "num" }, String(study.iteration)),
+    el("td", { class: "num" }, fmt(study.best_rho, 1)),
+    el("td", {}, el("button", {
+      type: "button", class: "link-button", "data-study": study.id, "aria-label": `Open study ${study.name}`,
+    }, "Open")));
 }
 
 async function loadStudies() {
   const page = await api("/robot/studies?page_size=20");
-  $("studies-table").querySelector("tbody").innerHTML = page.items.map(studyRow).join("");
+  fill($("studies-table").querySelector("tbody"), page.items.map(studyRow));
   $("studies-table").hidden = page.items.length === 0;
   $("studies-empty").hidden = page.items.length > 0;
 }
 
 function observationRows(observations) {
-  return observations.map((o) => `<tr>
-    <td class="num">${o.iteration}</td><td class="num">${fmt(o.rho, 2)}</td>
-    <td class="num">${fmt(o.value, 3)}</td><td>${o.simulated ? "SIMULATED phantom" : escapeHtml(o.source)}</td>
-  </tr>`).join("");
+  return observations.map((o) => el("tr", {},
+    el("td", { class: "num" }, String(o.iteration)), el("td", { class: "num" }, fmt(o.rho, 2)),
+    el("td", { class: "num" }, fmt(o.value, 3)), el("td", {}, o.simulated ? "SIMULATED phantom" : o.source)));
 }
 
 async function showIteration(iteration) {
@@ -212,11 +212,12 @@ async function showStudy(study, observations) {
   $("study-banner").textContent = study.simulated
     ? `${study.simulated_label}. Study “${study.name}”, reference ${study.reference_version}.`
     : `Robot study “${study.name}”: results told by the robot over the REST API.`;
-  $("study-summary").innerHTML = study.iteration
-    ? `<strong>${escapeHtml(study.objective_label)}</strong>: best ρ = <strong>${fmt(study.best_rho, 2)}</strong>
-       (objective ${fmt(study.best_value, 3)} ${escapeHtml(study.objective_unit)}) after ${study.iteration} iteration(s).`
-    : `<strong>${escapeHtml(study.objective_label)}</strong>: no observations yet.`;
-  $("study-table").querySelector("tbody").innerHTML = observationRows(observations);
+  const objective = el("strong", {}, study.objective_label);
+  fill($("study-summary"), study.iteration
+    ? [objective, ": best ρ = ", el("strong", {}, fmt(study.best_rho, 2)),
+      ` (objective ${fmt(study.best_value, 3)} ${study.objective_unit}) after ${study.iteration} iteration(s).`]
+    : [objective, ": no observations yet."]);
+  fill($("study-table").querySelector("tbody"), observationRows(observations));
   const slider = $("study-iteration");
   slider.max = String(Math.max(1, study.iteration));
   slider.value = slider.max;
@@ -300,11 +301,13 @@ async function expertSweep() {
     const sweep = await api("/robot/studies/expert-sweep", {
       method: "POST", body: { iterations: Math.min(inputs.iterations, 20), seed: inputs.seed },
     });
-    $("sweep-table").querySelector("tbody").innerHTML = sweep.items.map((item) => `<tr>
-      <th scope="row">Expert ${escapeHtml(item.expert)}</th><td class="num">${fmt(item.best_rho, 2)}</td>
-      <td class="num">${fmt(item.best_value, 2)}</td>
-      <td><button type="button" class="link-button" data-study="${item.study_id}"
-            aria-label="Open the study of expert ${escapeHtml(item.expert)}">Open</button></td></tr>`).join("");
+    fill($("sweep-table").querySelector("tbody"), sweep.items.map((item) => el("tr", {},
+      el("th", { scope: "row" }, `Expert ${item.expert}`), el("td", { class: "num" }, fmt(item.best_rho, 2)),
+      el("td", { class: "num" }, fmt(item.best_value, 2)),
+      el("td", {}, el("button", {
+        type: "button", class: "link-button", "data-study": item.study_id,
+        "aria-label": `Open the study of expert ${item.expert}`,
+      }, "Open")))));
     $("sweep-view").hidden = false;
     setStatus($("study-status"), "Optimal ρ per expert found (SIMULATED phantom).");
     await loadStudies();
@@ -353,10 +356,10 @@ async function runMedium(event) {
       method: "POST", body: { seed, n_boundaries: boundaries },
     });
     const ci = ([low, high]) => `${fmt(low * 100, 1)}-${fmt(high * 100, 1)} %`;
-    $("medium-summary").innerHTML = `${escapeHtml(result.simulated_label)}.
-      Open loop <strong>${fmt(result.open_loop_rate * 100, 1)} %</strong> (95 % CI ${ci(result.open_loop_ci)}),
-      closed loop <strong>${fmt(result.closed_loop_rate * 100, 1)} %</strong> (95 % CI ${ci(result.closed_loop_ci)})
-      over ${result.n_boundaries} boundaries; McNemar p = ${sci(result.paired_p_value)}.`;
+    fill($("medium-summary"), `${result.simulated_label}. Open loop `,
+      el("strong", {}, `${fmt(result.open_loop_rate * 100, 1)} %`), ` (95 % CI ${ci(result.open_loop_ci)}), closed loop `,
+      el("strong", {}, `${fmt(result.closed_loop_rate * 100, 1)} %`), ` (95 % CI ${ci(result.closed_loop_ci)})`,
+      ` over ${result.n_boundaries} boundaries; McNemar p = ${sci(result.paired_p_value)}.`);
     $("medium-results").hidden = false;
     await renderFigure("medium-figure", result.figure);
     setStatus($("medium-status"), "");

@@ -1,7 +1,8 @@
 // The subject report: learning curves from /figures/subjects/{id}, first against latest trial.
 // Trainees opening /subject without an id see their own subject.
 import { api, requireUser } from "./api.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el, fill } from "./dom.js";
+import { renderHeader } from "./shell.js";
 import {
   explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
@@ -10,11 +11,11 @@ const FEATURES = ["abruptness", "energy", "confidence", "amplitude", "consistenc
 const status = document.getElementById("report-status");
 
 function fillTrials(report) {
-  document.querySelector("#subject-trials tbody").innerHTML = report.trials.map((t) => `
-    <tr><th scope="row"><a href="/trial?id=${t.trial_id}">${escapeHtml(t.label)}</a></th>
-      <td>${t.attempt}</td><td>${t.performed_on ?? "—"}</td>
-      <td>${t.calibrated ? "newtons" : "normalised"}</td>
-      ${FEATURES.map((f) => `<td class="num">${formatNumber(t.features[f])}</td>`).join("")}</tr>`).join("");
+  fill(document.querySelector("#subject-trials tbody"), report.trials.map((t) => el("tr", {},
+    el("th", { scope: "row" }, el("a", { href: `/trial?id=${t.trial_id}` }, t.label)),
+    el("td", {}, String(t.attempt)), el("td", {}, t.performed_on ?? "—"),
+    el("td", {}, t.calibrated ? "newtons" : "normalised"),
+    FEATURES.map((f) => el("td", { class: "num" }, formatNumber(t.features[f]))))));
 }
 
 async function main() {
@@ -45,7 +46,7 @@ async function main() {
   document.getElementById("report-actions").hidden = false;
   document.getElementById("report-body").hidden = false;
   const skipped = document.getElementById("skipped");
-  skipped.innerHTML = report.skipped.map((s) => `<li>Not analysed: ${escapeHtml(s)}</li>`).join("");
+  fill(skipped, report.skipped.map((s) => el("li", {}, `Not analysed: ${s}`)));
   skipped.hidden = report.skipped.length === 0;
   if (n === 0) {
     document.getElementById("no-trials").hidden = false;

@@ -1,6 +1,7 @@
 // The trial report: figures from /figures/trials/{id}, ratings, downloads, print.
 import { api, requireUser } from "./api.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el, fill } from "./dom.js";
+import { renderHeader } from "./shell.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
@@ -17,24 +18,23 @@ const status = document.getElementById("report-status");
 
 function fillList(id, items) {
   const list = document.getElementById(id);
-  list.innerHTML = items.map((s) => `<li>${escapeHtml(s)}</li>`).join("");
+  fill(list, items.map((s) => el("li", {}, s)));
   list.hidden = items.length === 0;
 }
 
 function fillTables(report) {
-  document.querySelector("#features-table tbody").innerHTML = report.positions.map((p) => `
-    <tr><th scope="row">${FEATURES[p.name] ?? escapeHtml(p.name)}</th>
-      <td>${formatNumber(p.value)}</td><td>${formatNumber(p.percentile, 0)}</td>
-      <td>${p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`}</td>
-      <td>${p.within_surgeon_range === null ? "—" : p.within_surgeon_range ? "yes" : "no"}</td></tr>`).join("");
-  document.querySelector("#predictions-table tbody").innerHTML = report.predictions.map((p) => `
-    <tr><th scope="row">${escapeHtml(p.expert)}</th><td>${METHODS[p.method] ?? escapeHtml(p.method)}</td>
-      <td>${escapeHtml(p.space.join(" × "))}</td><td>${formatNumber(p.value)}</td>
-      <td>${formatNumber(p.loo_mae)}</td>
-      <td>${p.extrapolated ? '<span class="badge badge-warn">extrapolated</span>' : ""}</td></tr>`).join("");
-  document.querySelector("#metrics-table tbody").innerHTML = report.metrics.map((m) => `
-    <tr><th scope="row">${escapeHtml(m.label)}</th><td>${formatNumber(m.value, 3)}</td>
-      <td>${escapeHtml(m.unit)}</td></tr>`).join("");
+  fill(document.querySelector("#features-table tbody"), report.positions.map((p) => el("tr", {},
+    el("th", { scope: "row" }, FEATURES[p.name] ?? p.name),
+    el("td", {}, formatNumber(p.value)), el("td", {}, formatNumber(p.percentile, 0)),
+    el("td", {}, p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`),
+    el("td", {}, p.within_surgeon_range === null ? "—" : p.within_surgeon_range ? "yes" : "no"))));
+  fill(document.querySelector("#predictions-table tbody"), report.predictions.map((p) => el("tr", {},
+    el("th", { scope: "row" }, p.expert), el("td", {}, METHODS[p.method] ?? p.method),
+    el("td", {}, p.space.join(" × ")), el("td", {}, formatNumber(p.value)),
+    el("td", {}, formatNumber(p.loo_mae)),
+    el("td", {}, p.extrapolated ? el("span", { class: "badge badge-warn" }, "extrapolated") : null))));
+  fill(document.querySelector("#metrics-table tbody"), report.metrics.map((m) => el("tr", {},
+    el("th", { scope: "row" }, m.label), el("td", {}, formatNumber(m.value, 3)), el("td", {}, m.unit))));
 }
 
 async function showRatings(trialId) {
@@ -44,10 +44,12 @@ async function showRatings(trialId) {
   const names = Object.fromEntries(experts.map((e) => [e.id, e.name]));
   const rated = ratings.filter((r) => r.score !== null || r.comment);
   document.getElementById("ratings-empty").hidden = rated.length > 0;
-  document.getElementById("ratings").innerHTML = rated.map((r) => `
-    <li><div class="rating-head"><strong>${escapeHtml(names[r.expert_id] ?? `expert ${r.expert_id}`)}</strong>
-      <span class="score">${r.score === null ? "not scored" : `${formatNumber(r.score, 0)} / ${formatNumber(r.scale_max, 0)}`}</span></div>
-      ${r.comment ? `<blockquote>${escapeHtml(r.comment)}</blockquote>` : ""}</li>`).join("");
+  fill(document.getElementById("ratings"), rated.map((r) => el("li", {},
+    el("div", { class: "rating-head" },
+      el("strong", {}, names[r.expert_id] ?? `expert ${r.expert_id}`), " ",
+      el("span", { class: "score" },
+        r.score === null ? "not scored" : `${formatNumber(r.score, 0)} / ${formatNumber(r.scale_max, 0)}`)),
+    r.comment ? el("blockquote", {}, r.comment) : null)));
 }
 
 function showHeader(trial, report) {

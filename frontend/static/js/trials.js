@@ -1,6 +1,7 @@
 // The trials list: what the user may see, filtered by cohort and date, page by page.
 import { api, requireUser } from "./api.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el, fill } from "./dom.js";
+import { renderHeader } from "./shell.js";
 
 const PAGE_SIZE = 25;
 let page = 1;
@@ -23,17 +24,15 @@ async function load() {
   status.hidden = false;
   try {
     const result = await api(`/trials?${query()}`);
-    const rows = result.items.map((t) => `
-      <tr data-trial="${t.id}">
-        <td><a href="/trial?id=${t.id}">${escapeHtml(t.label)}</a></td>
-        <td>${escapeHtml(t.subject_code)}</td>
-        <td>${t.attempt}</td>
-        <td>${t.performed_on ?? "—"}</td>
-        <td>${t.incision_count}</td>
-        <td><span class="badge badge-${t.status}">${t.status}</span></td>
-        <td>${t.calibrated ? "newtons" : "normalised"}</td>
-      </tr>`);
-    table.querySelector("tbody").innerHTML = rows.join("");
+    const rows = result.items.map((t) => el("tr", { "data-trial": t.id },
+      el("td", {}, el("a", { href: `/trial?id=${t.id}` }, t.label)),
+      el("td", {}, t.subject_code),
+      el("td", {}, String(t.attempt)),
+      el("td", {}, t.performed_on ?? "—"),
+      el("td", {}, String(t.incision_count)),
+      el("td", {}, el("span", { class: `badge badge-${t.status}` }, t.status)),
+      el("td", {}, t.calibrated ? "newtons" : "normalised")));
+    fill(table.querySelector("tbody"), rows);
     table.hidden = result.items.length === 0;
     if (result.total === 0) {
       status.textContent = "No trials yet. Trials you record or are given access to appear here.";
