@@ -5,9 +5,11 @@ scalpel (server-side serial ingest), opens /live?trial=ID in Debian chromium and
 --minutes, samples the page's JavaScript heap (Chrome DevTools metrics), the points held by the
 trace and the live messages received. Prints the series and the heap (after a full
 collection) at the end against the heap after the warm-up (the baseline of this run): bounded
-memory means a ratio near 1 while messages keep arriving.
+memory means a ratio near 1 while messages keep arriving. The emulator replays the demo trial's
+12 incisions, then rests (zeros at the same rate) until the end, so the page keeps receiving.
 
     python3 benchmarks/live_page.py [--minutes 5] [--rate 1000]
+    python3 benchmarks/live_page.py --minutes 30    # the half-hour session of a trainee
 """
 
 from __future__ import annotations
@@ -101,12 +103,14 @@ def main() -> None:
             )
             cdp = page.context.new_cdp_session(page)
             cdp.send("Performance.enable")
+            at_start = heap_mb(page, cdp)
             time.sleep(args.warmup)
             baseline = heap_mb(page, cdp)
             started = time.monotonic()
             first_messages = page.evaluate("() => window.forceskillLive.messages")
-            print(f"live page at {args.rate:g} Hz for {args.minutes:g} min; baseline heap after "
-                  f"{args.warmup:g} s warm-up: {baseline:.2f} MB")  # fmt: skip
+            print(f"live page at {args.rate:g} Hz for {args.minutes:g} min; heap at start "
+                  f"{at_start:.2f} MB, baseline after {args.warmup:g} s warm-up: "
+                  f"{baseline:.2f} MB")  # fmt: skip
             columns = ("t (s)", "heap (MB)", "ratio", "points", "msg/s", "rate Hz")
             print(" ".join(f"{c:>9}" for c in columns))
             last_messages, last_time = first_messages, started
@@ -129,7 +133,10 @@ def main() -> None:
             print(f"heap: baseline {baseline:.2f} MB, max {max(heaps):.2f} MB, "
                   f"end {heaps[-1]:.2f} MB, end/baseline {heaps[-1] / baseline:.2f}, "
                   f"max of second half / baseline {max(second_half) / baseline:.2f}")  # fmt: skip
-            print(f"messages: {last_messages - first_messages} in {elapsed:.0f} s")
+            print(f"messages: {last_messages - first_messages} in {elapsed:.0f} s; heap at start "
+                  f"{at_start:.2f} MB, at end {heaps[-1]:.2f} MB; incision cards "
+                  f"{page.locator('.incision').count()}; socket reconnects "
+                  f"{page.evaluate('() => window.forceskillLive.socket.reconnects')}")  # fmt: skip
             browser.close()
     finally:
         server.terminate()

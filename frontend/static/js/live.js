@@ -1,30 +1,46 @@
 // The live cutting page: start a trial on a scalpel, watch the force, get feedback per incision.
 // Samples arrive over /api/v1/live/trials/{id} at display rate; the trace keeps only the last
-// WINDOW_S seconds, so memory stays bounded however long the trial runs.
+// WINDOW_S seconds, so memory stays bounded however long the trial runs. Nothing fails silently:
+// "Live" turns green only once samples arrive, a silent or wrong port is named in a warning, and
+// an empty trial can be discarded or resumed on another port.
 import { api, ApiError, requireUser } from "./api.js";
-import { escapeHtml, renderHeader } from "./shell.js";
+import { el } from "./dom.js";
+import { IncisionCards } from "./live-cards.js";
+import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.js";
+import { ForceMeter } from "./live-meter.js";
+import { LiveSocket } from "./live-socket.js";
+import { renderHeader } from "./shell.js";
 
 const WINDOW_S = 10;
-const COLORS = { force: "#0072b2", alarm: "#d55e00", incision: "#009e73" };
+const COLORS = { force: "#0072b2", alarm: "#d55e00", band: "rgba(0, 158, 115, 0.16)", gap: "rgba(91, 101, 114, 0.18)" };
 const PLOT_CONFIG = { responsive: true, displaylogo: false, displayModeBar: false };
+const TICK_FONT = { size: 18 };
+const RECEIVED = { nothing: "nothing at all", garbage: "bytes that are not scalpel frames", wrong_protocol: "data in another protocol" };
 
 const state = {
   me: null,
   trial: null,
   session: null,
   socket: null,
-  alarm: null,
+  alarm: null, // the subject's alarm (N) or null
+  band: null, // the surgeons' range of peak force { low, high, source } or null
   t: [],
   force: [],
   t0: null,
+  gaps: [], // [{ x0, x1 }] shaded on the trace, pruned with the window
+  breakAt: null, // time of the last sample before a drop: the next samples start a new line
+  pendingPeak: -Infinity,
   dirty: false,
   finished: false,
-  incisionsShown: new Set(),
+  receiving: false,
+  incisionCount: 0,
+  generation: 0, // bumps on every (re)start so an old status poll ends
+  messages: 0,
 };
 window.forceskillLive = state; // read by the browser tests (points plotted, messages)
-state.messages = 0;
 
 const $ = (id) => document.getElementById(id);
+const view = {}; // elements built once by buildLiveView()
 
 function say(element, message, kind = "") {
   element.hidden = !message;
@@ -35,6 +51,78 @@ function say(element, message, kind = "") {
 function explain(error) {
   return error instanceof ApiError ? error.message : "the server cannot be reached";
 }
+
+// -- the live view ------------------------------------------------------------------------
+
+// The meter beside the trace, the sound toggle, the instrument line and the problem banner.
+function buildLiveView() {
+  $("now-force")?.remove(); // the large meter replaces the small indicator
+  const meter = el("section", { id: "force-meter", "aria-label": "Current force" });
+  view.meter = new ForceMeter(meter);
+  const plot = $("live-plot");
+  const body = el("div", { class: "live-body" }, meter);
+  plot.before(body);
+  body.append(plot);
+  view.sound = new AlarmSound(el("button", { type: "button", id: "sound-toggle", "aria-pressed": "false" }));
+  document.querySelector(".live-actions").prepend(view.sound.button);
+  view.instrument = el("p", { id: "instrument-info", class: "instrument-info muted", hidden: true });
+  $("live").querySelector(".live-head").after(view.instrument);
+  view.problemText = el("p", { class: "problem-text" });
+  view.problemTitle = el("h3", {});
+  view.discard = el("button", { type: "button", id: "discard-trial", class: "primary" }, "Discard this empty trial");
+  view.resume = el("button", { type: "button", id: "resume-trial" }, "Try again on another port");
+  view.problem = el(
+    "div",
+    { id: "problem", class: "problem", role: "alert", hidden: true },
+    view.problemTitle, view.problemText, el("div", { class: "problem-actions" }, view.discard, view.resume),
+  );
+  body.before(view.problem);
+  view.discard.addEventListener("click", discard);
+  view.resume.addEventListener("click", showResume);
+}
+
+function setConnection(kind, text) {
+  const element = $("connection");
+  element.classList.toggle("ok", kind === "ok");
+  element.classList.toggle("bad", kind === "bad");
+  element.classList.toggle("wait", kind === "wait");
+  element.querySelector(".text").textContent = text;
+}
+
+// Plain words for a stopped or silent session, with what the trainee can do about it.
+function showProblem(title, text) {
+  view.problemTitle.textContent = title;
+  view.problemText.textContent = text;
+  const empty = state.incisionCount === 0;
+  view.discard.hidden = !empty;
+  view.resume.hidden = !state.session || state.session.source === "bridge";
+  view.problem.hidden = false;
+}
+
+function showInstrument(message) {
+  if (!("instrument" in message)) return;
+  const instrument = message.instrument;
+  const calibration = message.calibration;
+  const parts = [instrument ? `Scalpel ${instrument.serial} · ${instrument.name}` : "Scalpel not identified"];
+  if (calibration) {
+    const when = calibration.calibrated_at || calibration.created_at;
+    parts.push(`calibration #${calibration.id}${when ? ` of ${String(when).slice(0, 10)}` : ""}`);
+  } else {
+    parts.push("no calibration: nominal 3,752 counts/N");
+  }
+  view.instrument.textContent = parts.join(" · ");
+  view.instrument.hidden = false;
+}
+
+function configureGuides() {
+  const strength = cueStrength(state.trial.attempt ?? 1, fadeAfterOf(state.trial.subject_id));
+  view.meter.configure(state.band, state.alarm, strength);
+  view.cards.setGuides(state.band, state.alarm);
+  state.dirty = true;
+  requestAnimationFrame(() => drawTrace(false));
+}
+
+// -- setup ----------------------------------------------------------------------------------
 
 async function loadChoices() {
   const subjects = $("subject");
@@ -51,9 +139,15 @@ async function loadChoices() {
     const page = await api("/subjects?page_size=500");
     for (const s of page.items) subjects.add(new Option(s.code, s.id));
     $("alarm-setting").hidden = false;
+    buildFadeSetting();
     subjects.addEventListener("change", showAlarmOf);
     await showAlarmOf();
   }
+  await loadPorts();
+}
+
+// The serial ports (scalpels first, then the emulator, then any other) and the instruments.
+async function loadPorts() {
   // Scalpels first, then the emulator, then any other serial port.
   const ports = await api("/ingest/ports");
   const rank = (p) => (p.looks_like_scalpel ? 0 : p.device === "emulator" ? 1 : 2);
@@ -63,96 +157,186 @@ async function loadChoices() {
   }
   if (!ports.length) say($("setup-status"), "No serial port found: plug in the scalpel and reload.", "error");
   const instruments = await api("/instruments");
-  for (const i of instruments) {
-    const option = new Option(`${i.serial} · ${i.name}`, i.id);
-    $("instrument").add(option);
-    if (i.serial === "EMU-0001") option.selected = true;
-  }
+  for (const i of instruments) $("instrument").add(new Option(`${i.serial} · ${i.name}`, i.id));
+  $("port").addEventListener("change", instrumentFollowsPort);
+  instrumentFollowsPort();
+}
+
+// The emulator is the emulated instrument; a real port's instrument is named by its firmware,
+// so nothing is pre-selected for it (never a default calibration for an unknown device).
+function instrumentFollowsPort() {
+  const emulated = [...$("instrument").options].find((o) => o.textContent.startsWith("EMU-0001 "));
+  $("instrument").value = $("port").value === "emulator" && emulated ? emulated.value : "";
+}
+
+function buildFadeSetting() {
+  const input = el("input", { id: "cue-fade", type: "number", min: "1", max: "50", step: "1", placeholder: "never" });
+  const setting = el(
+    "div",
+    { id: "cue-fade-setting" },
+    el("label", { for: "cue-fade" }, "Fade the alarm cue after trial"),
+    input,
+    el("p", { class: "hint muted" }, "Full cue up to that trial, colour only for as many again, then none (kept in this browser)."),
+  );
+  $("alarm-setting").after(setting);
 }
 
 async function showAlarmOf() {
   const subject = await api(`/subjects/${$("subject").value}`);
   state.alarm = subject.force_alarm_n;
   $("alarm").value = subject.force_alarm_n ?? "";
+  const fade = $("cue-fade");
+  if (fade) fade.value = fadeAfterOf(subject.id) ?? "";
 }
 
-async function saveAlarm() {
+async function saveSettings() {
   if (state.me.role === "trainee") return;
+  const subjectId = Number($("subject").value);
+  const fade = $("cue-fade").value;
+  setFadeAfter(subjectId, fade === "" ? null : Math.round(Number(fade)));
   const value = $("alarm").value === "" ? null : Number($("alarm").value);
   if (value === state.alarm) return;
-  const subject = await api(`/subjects/${$("subject").value}`, { method: "PATCH", body: { force_alarm_n: value } });
+  const subject = await api(`/subjects/${subjectId}`, { method: "PATCH", body: { force_alarm_n: value } });
   state.alarm = subject.force_alarm_n;
 }
 
+// Start a new trial, or (resuming) a new session on the trial already shown.
 async function start(event) {
   event.preventDefault();
   const button = $("start");
   button.disabled = true;
-  say($("setup-status"), "Starting the trial and opening the scalpel…");
+  say($("setup-status"), "Opening the scalpel…");
+  const resuming = state.trial !== null;
+  let created = null;
   try {
-    await saveAlarm();
-    const instrument = $("instrument").value ? Number($("instrument").value) : null;
-    state.trial = await api("/trials", {
-      method: "POST",
-      body: { subject_id: Number($("subject").value), instrument_id: instrument },
-    });
+    if (!resuming) {
+      await saveSettings();
+      const instrument = $("instrument").value ? Number($("instrument").value) : null;
+      created = await api("/trials", {
+        method: "POST",
+        body: { subject_id: Number($("subject").value), instrument_id: instrument },
+      });
+      state.trial = created;
+    }
     state.session = await api("/ingest/sessions", {
       method: "POST",
       body: { trial_id: state.trial.id, port: $("port").value, protocol: $("protocol").value },
     });
-    $("incision-target").textContent = state.session.incisions_per_trial;
-    $("trial-label").textContent = `· trial ${state.trial.label}`;
-    $("setup").hidden = true;
-    $("live").hidden = false;
-    $("incisions-card").hidden = false;
-    drawTrace(true);
-    connect();
-    pollStatus();
-    say($("setup-status"), "");
   } catch (error) {
+    if (created) await discardQuietly(created);
     say($("setup-status"), `Could not start: ${explain(error)}.`, "error");
     button.disabled = false;
+    return;
   }
+  say($("setup-status"), "");
+  $("incision-target").textContent = state.session.incisions_per_trial;
+  enterLive();
 }
 
-function setConnection(kind, text) {
-  const element = $("connection");
-  element.classList.toggle("ok", kind === "ok");
-  element.classList.toggle("bad", kind === "bad");
-  element.querySelector(".text").textContent = text;
+// The trial was created a moment ago for a session that could not open: leave no empty trial.
+async function discardQuietly(trial) {
+  try {
+    await api(`/trials/${trial.id}/discard`, { method: "POST" });
+  } catch {
+    // the trial stays recording; the trials page lists it and it can be discarded there
+  }
+  state.trial = null;
 }
 
-function connect() {
-  const scheme = location.protocol === "https:" ? "wss" : "ws";
-  const socket = new WebSocket(`${scheme}://${location.host}/api/v1/live/trials/${state.trial.id}`);
-  state.socket = socket;
-  socket.addEventListener("open", () => setConnection("ok", "Live"));
-  socket.addEventListener("message", (event) => onMessage(JSON.parse(event.data)));
-  socket.addEventListener("close", () => {
-    if (state.finished) return;
-    setConnection("bad", "Reconnecting…");
-    setTimeout(connect, 1000);
-  });
+function enterLive() {
+  state.generation += 1;
+  state.finished = false;
+  state.receiving = false;
+  state.breakAt = state.t.length ? state.t[state.t.length - 1] : null;
+  $("trial-label").textContent = `· trial ${state.trial.label}`;
+  $("setup").hidden = true;
+  $("live").hidden = false;
+  $("incisions-card").hidden = false;
+  $("tare").disabled = $("stop").disabled = !state.session;
+  view.problem.hidden = true;
+  if (!view.cards) view.cards = new IncisionCards($("incisions"), state.trial.id);
+  configureGuides();
+  drawTrace(true);
+  if (state.socket) state.socket.close();
+  setConnection("wait", "Connecting…");
+  state.socket = new LiveSocket(state.trial.id, { open: onOpen, message: onMessage, drop: onDrop });
+  state.socket.connect();
+  pollStatus(state.generation);
+}
+
+// After a failure: the same trial, a new session on a port of the trainee's choice.
+async function showResume() {
+  if (!$("port").options.length) await loadPorts().catch(() => null);
+  view.problem.hidden = true;
+  if (state.socket) state.socket.close();
+  state.finished = true;
+  $("live").hidden = true;
+  $("setup").hidden = false;
+  $("subject").disabled = true;
+  $("instrument").disabled = true;
+  $("start").disabled = false;
+  $("start").textContent = `Resume trial ${state.trial.label}`;
+  say($("setup-status"), "Choose the scalpel's port and resume: the trial keeps its number and incisions.");
+}
+
+async function discard() {
+  view.discard.disabled = true;
+  try {
+    if (state.session && state.session.live !== false) {
+      await api(`/ingest/sessions/${state.session.id}/stop`, { method: "POST" }).catch(() => null);
+    }
+    await api(`/trials/${state.trial.id}/discard`, { method: "POST" });
+  } catch (error) {
+    view.problemText.textContent = `Could not discard: ${explain(error)}.`;
+    view.discard.disabled = false;
+    return;
+  }
+  const label = state.trial.label;
+  state.finished = true;
+  if (state.socket) state.socket.close();
+  location.assign(`/live?discarded=${encodeURIComponent(label)}`);
+}
+
+// -- the socket ------------------------------------------------------------------------------
+
+function onOpen(reconnected) {
+  state.receiving = false;
+  setConnection("wait", reconnected ? "Reconnected: waiting for data" : "Connected: waiting for data");
+}
+
+function onDrop(delayMs) {
+  if (state.finished) return;
+  state.receiving = false;
+  if (state.t.length) state.breakAt = state.t[state.t.length - 1];
+  setConnection("bad", `Connection lost: retrying in ${Math.round(delayMs / 100) / 10} s`);
 }
 
 function onMessage(message) {
   state.messages += 1;
   switch (message.type) {
     case "hello":
-      if (message.incisions.length) showIncisions(message.incisions.length);
+      onHello(message);
       break;
     case "samples":
+      if (!state.receiving) {
+        state.receiving = true;
+        setConnection("ok", state.socket.reconnects ? "Live (reconnected)" : "Live");
+        if (view.problem.dataset.kind === "no_data") view.problem.hidden = true;
+      }
       addSamples(message.t, message.force_n);
       break;
     case "incision":
-      $("incision-count").textContent = message.index;
-      showIncisions(message.index);
+      state.incisionCount = Math.max(state.incisionCount, message.index);
+      $("incision-count").textContent = state.incisionCount;
+      view.cards.add(message);
       break;
     case "warning":
-      warn(message.message);
+      if (message.code === "no_data") noData(message);
+      else warn(message.message);
       break;
     case "gap":
       warn(`${message.count} samples lost (${message.reason}); recorded as a gap.`);
+      if (state.t.length) state.breakAt = state.t[state.t.length - 1];
       break;
     case "connection":
       setConnection(message.kind === "reconnected" ? "ok" : "bad",
@@ -168,19 +352,57 @@ function onMessage(message) {
       say($("live-status"), `The trial is recorded but could not be fitted: ${message.message}`, "error");
       break;
     case "ingest_ended":
-      if (message.error) say($("live-status"), `Recording stopped: ${message.error}`, "error");
+      if (message.state === "failed" || message.error) sessionFailed(message.error || "the recording failed");
       break;
     default:
       break;
   }
 }
 
+function onHello(message) {
+  if ("target_band_n" in message) state.band = message.target_band_n;
+  if ("force_alarm_n" in message) state.alarm = message.force_alarm_n;
+  showInstrument(message);
+  for (const incision of message.incisions) view.cards.add(incision);
+  state.incisionCount = Math.max(state.incisionCount, ...message.incisions.map((i) => i.index), 0);
+  $("incision-count").textContent = state.incisionCount;
+  configureGuides();
+}
+
+function noData(message) {
+  const received = RECEIVED[message.received] || message.received;
+  setConnection("bad", `No data from ${message.port}`);
+  showProblem(`No data from ${message.port}`, `${message.message} Received: ${received}.`);
+  view.problem.dataset.kind = "no_data";
+}
+
+function sessionFailed(error) {
+  if (state.finished) return;
+  state.finished = true;
+  if (state.socket) state.socket.close();
+  setConnection("bad", "Recording stopped");
+  showProblem("Recording stopped", /[.!?]$/.test(error) ? error : `${error}.`);
+  view.problem.dataset.kind = "stopped";
+}
+
+// -- the trace -------------------------------------------------------------------------------
+
 function addSamples(times, forces) {
   if (!times.length) return;
   if (state.t0 === null) state.t0 = times[0];
+  if (state.breakAt !== null) {
+    const resumed = times[0] - state.t0;
+    if (resumed > state.breakAt) {
+      state.gaps.push({ x0: state.breakAt, x1: resumed });
+      state.t.push(state.breakAt); // a null point ends the line: the gap shows as a gap
+      state.force.push(null);
+    }
+    state.breakAt = null;
+  }
   for (let i = 0; i < times.length; i += 1) {
     state.t.push(times[i] - state.t0);
     state.force.push(forces[i]);
+    if (forces[i] > state.pendingPeak) state.pendingPeak = forces[i];
   }
   const cutoff = state.t[state.t.length - 1] - WINDOW_S;
   let drop = 0;
@@ -189,46 +411,59 @@ function addSamples(times, forces) {
     state.t.splice(0, drop);
     state.force.splice(0, drop);
   }
-  const now = forces[forces.length - 1];
-  $("now-force").textContent = `${now.toFixed(2)} N`;
-  const over = state.alarm !== null && Math.max(...forces) > state.alarm;
-  const banner = $("alarm-banner");
-  if (over) {
-    banner.textContent = `Force above the alarm of ${state.alarm} N: ease off.`;
-    banner.hidden = false;
-  } else if (!banner.hidden && now < state.alarm * 0.9) {
-    banner.hidden = true;
-  }
+  state.gaps = state.gaps.filter((g) => g.x1 >= cutoff);
   if (!state.dirty) {
     state.dirty = true;
     requestAnimationFrame(() => drawTrace(false));
   }
 }
 
-// A steady vertical scale: at least -0.5 to 3 N, wider when the force or the alarm needs it.
+// A steady vertical scale: at least 0 to 3 N, wider when the force, the band or the alarm needs it.
 function forceRange() {
-  let low = -0.5;
-  let high = Math.max(3, state.alarm === null ? 0 : state.alarm * 1.15);
+  let low = -0.3;
+  let high = Math.max(3, (state.alarm ?? 0) * 1.15, state.band ? state.band.high * 1.15 : 0);
   for (const f of state.force) {
+    if (f === null) continue;
     if (f < low) low = f;
     if (f * 1.1 > high) high = f * 1.1;
   }
-  return [low, high];
+  return [low, Math.ceil(high * 2) / 2];
+}
+
+function traceShapes() {
+  const shapes = [];
+  if (state.band) {
+    shapes.push({ type: "rect", xref: "paper", x0: 0, x1: 1, y0: state.band.low, y1: state.band.high, fillcolor: COLORS.band, line: { width: 0 }, layer: "below" });
+  }
+  if (state.alarm !== null) {
+    shapes.push({ type: "line", xref: "paper", x0: 0, x1: 1, y0: state.alarm, y1: state.alarm, line: { color: COLORS.alarm, dash: "dash", width: 3 } });
+  }
+  for (const gap of state.gaps) {
+    shapes.push({ type: "rect", yref: "paper", x0: gap.x0, x1: gap.x1, y0: 0, y1: 1, fillcolor: COLORS.gap, line: { width: 0 }, layer: "below" });
+  }
+  return shapes;
 }
 
 function drawTrace(first) {
   state.dirty = false;
+  const range = forceRange();
+  if (state.t.length) {
+    let now = state.force[state.force.length - 1];
+    if (now === null) now = 0;
+    view.meter.scale(range[1]);
+    if (view.meter.update(now, state.pendingPeak) && view.meter.strength === "full") view.sound.beep();
+    state.pendingPeak = -Infinity;
+  } else {
+    view.meter.scale(range[1]);
+  }
   const end = state.t.length ? state.t[state.t.length - 1] : WINDOW_S;
-  const traces = [{ x: state.t, y: state.force, mode: "lines", name: "force", line: { color: COLORS.force, width: 2 } }];
-  const shapes = state.alarm === null ? [] : [{
-    type: "line", xref: "paper", x0: 0, x1: 1, y0: state.alarm, y1: state.alarm,
-    line: { color: COLORS.alarm, dash: "dash", width: 2 },
-  }];
+  const traces = [{ x: state.t, y: state.force, mode: "lines", name: "force", connectgaps: false, line: { color: COLORS.force, width: 3 } }];
   const layout = {
-    margin: { l: 60, r: 20, t: 10, b: 50 },
-    xaxis: { title: { text: "time (s)" }, range: [Math.max(0, end - WINDOW_S), Math.max(WINDOW_S, end)] },
-    yaxis: { title: { text: "force (N)" }, range: forceRange() },
-    shapes,
+    margin: { l: 80, r: 20, t: 10, b: 70 },
+    font: { size: 16 },
+    xaxis: { title: { text: "time (s)", font: TICK_FONT }, tickfont: TICK_FONT, range: [Math.max(0, end - WINDOW_S), Math.max(WINDOW_S, end)] },
+    yaxis: { title: { text: "force (N)", font: TICK_FONT }, tickfont: TICK_FONT, range },
+    shapes: traceShapes(),
     showlegend: false,
     uirevision: "live",
     datarevision: state.messages, // the arrays are updated in place: tell Plotly they changed
@@ -239,65 +474,26 @@ function drawTrace(first) {
 
 function warn(text) {
   const list = $("warnings");
-  const item = document.createElement("li");
-  item.textContent = text;
-  list.prepend(item);
+  list.prepend(el("li", {}, text));
   while (list.children.length > 5) list.lastChild.remove();
 }
 
-// Add a card for every stored incision up to `upTo` that has none yet, in order.
-async function showIncisions(upTo) {
-  const [incisions, feedback] = await Promise.all([
-    api(`/trials/${state.trial.id}/incisions`),
-    api(`/trials/${state.trial.id}/incisions/feedback`),
-  ]);
-  for (const incision of incisions) {
-    const fb = feedback.find((f) => f.index === incision.index);
-    if (incision.index > upTo || !fb || state.incisionsShown.has(incision.index)) continue;
-    state.incisionsShown.add(incision.index);
-    addIncisionCard(incision, fb);
-  }
-}
+// -- session status and controls -------------------------------------------------------------
 
-function addIncisionCard(incision, fb) {
-  const index = incision.index;
-  const card = document.createElement("article");
-  card.className = "incision";
-  card.dataset.index = index;
-  const id = `incision-plot-${index}`;
-  card.innerHTML = `
-    <h3>Incision ${index} · ${escapeHtml(incision.side)} cut of excision ${incision.excision_number}</h3>
-    <div id="${id}" class="mini-plot" aria-label="force of incision ${index}"></div>
-    <dl>
-      <dt>Peak</dt><dd>${fb.peak_n === null ? "–" : `${fb.peak_n.toFixed(2)} N`}</dd>
-      <dt>Mean</dt><dd>${fb.mean_n === null ? "–" : `${fb.mean_n.toFixed(2)} N`}</dd>
-      <dt>Steadiness</dt><dd>${Math.round(fb.steadiness_percentile)}th percentile</dd>
-    </dl>`;
-  $("incisions").append(card);
-  const y = incision.force_n ?? incision.force_normalised;
-  const x = y.map((_, k) => k / incision.sample_rate_hz);
-  window.Plotly.newPlot(id, [{ x, y, mode: "lines", line: { color: COLORS.incision } }], {
-    margin: { l: 40, r: 8, t: 4, b: 32 },
-    xaxis: { title: { text: "time (s)", font: { size: 10 } } },
-    yaxis: { title: { text: incision.force_n ? "force (N)" : "force (norm.)", font: { size: 10 } } },
-    showlegend: false,
-  }, PLOT_CONFIG);
-}
-
-async function pollStatus() {
-  while (!state.finished && state.session) {
+async function pollStatus(generation) {
+  while (!state.finished && state.session && generation === state.generation) {
     try {
       const status = await api(`/ingest/sessions/${state.session.id}`);
+      state.session = status;
       $("rate").textContent = status.rate_hz ? status.rate_hz.toFixed(0) : "–";
       if (status.nominal_calibration) {
         $("live-subtitle").textContent = "Uncalibrated instrument: forces use the nominal 3,752 counts/N.";
       }
-      if (!status.live && status.state !== "running" && !state.finished) {
-        setConnection("bad", `Recording ${status.state}`);
-        if (status.error) say($("live-status"), `Recording stopped: ${status.error}`, "error");
+      if (!status.live && (status.state === "failed" || status.state === "stopped")) {
+        sessionFailed(status.error || `the recording is ${status.state}`);
       }
-    } catch (error) {
-      setConnection("bad", "Server unreachable");
+    } catch {
+      if (!state.receiving) setConnection("bad", "Server unreachable");
     }
     await new Promise((resolve) => setTimeout(resolve, 1000));
   }
@@ -325,6 +521,7 @@ async function stop() {
     if (state.socket) state.socket.close();
     setConnection("bad", "Stopped");
     say($("live-status"), "Recording stopped. The incisions so far are stored with the trial.");
+    if (state.incisionCount === 0) showProblem("Stopped before the first incision", "This trial has no incisions yet.");
   } catch (error) {
     say($("live-status"), `Could not stop: ${explain(error)}.`, "error");
   }
@@ -338,39 +535,33 @@ async function watch(trialId) {
   state.session = sessions.find((s) => s.live) || sessions[sessions.length - 1] || null;
   const subject = await api(`/subjects/${state.trial.subject_id}`);
   state.alarm = subject.force_alarm_n;
-  $("trial-label").textContent = `· trial ${state.trial.label}`;
   if (state.session) $("incision-target").textContent = state.session.incisions_per_trial;
-  $("tare").disabled = $("stop").disabled = !state.session;
-  $("setup").hidden = true;
-  $("live").hidden = false;
-  $("incisions-card").hidden = false;
-  drawTrace(true);
-  connect();
-  pollStatus();
+  enterLive();
 }
 
 async function main() {
   state.me = await requireUser();
   renderHeader(state.me);
-  const watched = new URLSearchParams(location.search).get("trial");
+  buildLiveView();
+  $("tare").addEventListener("click", tare);
+  $("stop").addEventListener("click", stop);
+  $("setup-form").addEventListener("submit", start);
+  const query = new URLSearchParams(location.search);
+  const watched = query.get("trial");
   if (watched) {
     try {
       await watch(Number(watched));
     } catch (error) {
       say($("setup-status"), `Cannot show trial ${watched}: ${explain(error)}.`, "error");
     }
-    $("tare").addEventListener("click", tare);
-    $("stop").addEventListener("click", stop);
     return;
   }
+  if (query.get("discarded")) say($("setup-status"), `Trial ${query.get("discarded")} discarded: it does not count as an attempt.`);
   try {
     await loadChoices();
   } catch (error) {
     say($("setup-status"), `Could not load the setup: ${explain(error)}.`, "error");
   }
-  $("setup-form").addEventListener("submit", start);
-  $("tare").addEventListener("click", tare);
-  $("stop").addEventListener("click", stop);
 }
 
 main();
