@@ -8,9 +8,11 @@ import shutil
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
@@ -28,6 +30,7 @@ class DemoServer:
     url: str
     passwords: dict[str, str]
     process: subprocess.Popen[str]
+    output: list[str] = field(default_factory=list)  # everything it printed, for diagnosis
 
 
 def _free_port() -> int:
@@ -36,14 +39,15 @@ def _free_port() -> int:
         return sock.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
-def demo_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    """`forceskill demo` exactly as the README runs it, in its own folder and port."""
-    folder = tmp_path_factory.mktemp("demo")
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
+@contextmanager
+def serving_demo(forceskill: list[str], folder: Path, env: dict[str, str]) -> Iterator[DemoServer]:
+    """Run ``<forceskill> demo`` in ``folder`` on a free port until it serves; stop it on exit.
+
+    Reads the printed demo passwords and keeps draining its output (so it never blocks on a full
+    pipe) into ``DemoServer.output``.
+    """
     process = subprocess.Popen(
-        [sys.executable, "-m", "forceskill.cli", "demo", "--port", str(port)],
+        [*forceskill, "demo", "--port", str(_free_port())],
         cwd=folder,
         env=env,
         stdout=subprocess.PIPE,
@@ -51,6 +55,7 @@ def demo_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer
         text=True,
     )
     passwords: dict[str, str] = {}
+    output: list[str] = []
     url = None
     deadline = time.monotonic() + 120
     assert process.stdout is not None
@@ -58,6 +63,7 @@ def demo_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer
         line = process.stdout.readline()
         if not line:
             break
+        output.append(line)
         match = re.match(r"\s+(\S+@\S+)\s+(\S+)$", line)
         if match:
             passwords[match.group(1)] = match.group(2)
@@ -67,10 +73,22 @@ def demo_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer
             break
     if url is None:
         process.kill()
-        pytest.fail("forceskill demo did not start")
-    yield DemoServer(url=url, passwords=passwords, process=process)
-    process.terminate()
-    process.wait(timeout=20)
+        pytest.fail("forceskill demo did not start:\n" + "".join(output))
+    threading.Thread(target=lambda: output.extend(process.stdout), daemon=True).start()
+    try:
+        yield DemoServer(url=url, passwords=passwords, process=process, output=output)
+    finally:
+        process.terminate()
+        process.wait(timeout=20)
+
+
+@pytest.fixture(scope="session")
+def demo_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
+    """`forceskill demo` exactly as the README runs it, in its own folder and port."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
+    forceskill = [sys.executable, "-m", "forceskill.cli"]
+    with serving_demo(forceskill, tmp_path_factory.mktemp("demo"), env) as server:
+        yield server
 
 
 @pytest.fixture(scope="session")
