@@ -41,10 +41,17 @@ def _serve(settings: Settings) -> None:
     import uvicorn
 
     from forceskill.api.app import create_app
+    from forceskill.services.ingest_bridge import MAX_MESSAGE_BYTES
 
     app = create_app(settings)
     print(f"forceskill is serving on http://{settings.host}:{settings.port}", flush=True)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        ws_max_size=MAX_MESSAGE_BYTES,  # WebSocket messages beyond it are refused (1009)
+    )
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
