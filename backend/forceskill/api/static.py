@@ -1,13 +1,15 @@
-"""The browser pages: the frontend folder and plotly.js from the installed plotly package."""
+"""The browser pages: Jinja2 templates on one base layout, static assets, plotly.js (offline)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import plotly
-from fastapi import FastAPI
-from fastapi.responses import FileResponse, RedirectResponse
+from fastapi import FastAPI, Request
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 from fastapi.staticfiles import StaticFiles
+from fastapi.templating import Jinja2Templates
 
 import forceskill
 
@@ -18,7 +20,7 @@ def frontend_dir() -> Path:
     """The pages: inside the wheel (``_frontend``) or at the checkout's top level."""
     package = Path(forceskill.__file__).resolve().parent
     for candidate in (package / "_frontend", package.parents[1] / "frontend"):
-        if (candidate / "login.html").exists():
+        if (candidate / "templates" / "base.html").exists():
             return candidate
     raise FileNotFoundError("forceskill's frontend folder is missing from this installation")
 
@@ -30,6 +32,7 @@ def plotly_js() -> Path:
 def mount_frontend(app: FastAPI) -> None:
     """Serve the pages at / and /<page>, assets at /static, plotly.js at /vendor (offline)."""
     root = frontend_dir()
+    templates = Jinja2Templates(directory=root / "templates")
     app.mount("/static", StaticFiles(directory=root / "static"), name="static")
 
     @app.get("/vendor/plotly.min.js", include_in_schema=False)
@@ -41,9 +44,15 @@ def mount_frontend(app: FastAPI) -> None:
         return RedirectResponse("/trials")
 
     for page in PAGES:
-        path = root / f"{page}.html"
+        app.add_api_route(
+            f"/{page}", _page(templates, page), include_in_schema=False, methods=["GET"]
+        )
 
-        def _serve(path: Path = path) -> FileResponse:
-            return FileResponse(path, media_type="text/html")
 
-        app.add_api_route(f"/{page}", _serve, include_in_schema=False, methods=["GET"])
+def _page(templates: Jinja2Templates, page: str) -> Callable[[Request], HTMLResponse]:
+    """The route of one page (a closure, so the page name is not a query parameter)."""
+
+    def serve(request: Request) -> HTMLResponse:
+        return templates.TemplateResponse(request, f"{page}.html")
+
+    return serve
