@@ -8,7 +8,12 @@ identified by ``(stream_id, first_seq)``. Sealed batches stay in a bounded buffe
 server acknowledges them (it acknowledges only after committing); after a disconnect they are
 all sent again, oldest first, and the server stores each exactly once. If the server stays
 away so long that the buffer is full, the oldest batch is dropped and reported to the server
-as a gap (reason ``bridge_overflow``), never silently.
+as a gap (reason ``bridge_overflow``), never silently. A gap the reader reports seals the open
+batch, so each gap travels with the batch that follows it.
+
+The token goes in the ``Authorization`` header, never in the URL. When the server refuses the
+bridge (an ``error`` message, or a close code 4400-4499: e.g. 4401 "token revoked" when the
+token is revoked while streaming) the bridge reports why and stops; it never resends then.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 
 from forceskill.instrument.protocol import Protocol
 from forceskill.instrument.reader import Gap, Sample, ScalpelReader
+from forceskill.services.ingest_bridge import MAX_BATCH_SAMPLES, MAX_MESSAGE_BYTES
 
 logger = logging.getLogger(__name__)
 
@@ -43,6 +49,13 @@ ReaderFactory = Callable[..., ScalpelReader]
 
 class BridgeError(RuntimeError):
     """The server refused the bridge (bad token, foreign trial, invalid batch): do not retry."""
+
+
+def _raise_if_refused(closed: ConnectionClosed) -> None:
+    """A close code 4400-4499 is the server's refusal (e.g. 4401 "token revoked"): final."""
+    frame = closed.rcvd
+    if frame is not None and 4400 <= frame.code < 4500:
+        raise BridgeError(f"server refused: {frame.reason or frame.code}") from closed
 
 
 class BridgeOptionsError(ValueError):
@@ -119,9 +132,11 @@ class BatchBuffer:
     """
 
     def __init__(self, batch_samples: int, max_delay_s: float, max_buffered_samples: int) -> None:
-        if batch_samples < 1 or max_delay_s <= 0 or max_buffered_samples < batch_samples:
+        if not 1 <= batch_samples <= MAX_BATCH_SAMPLES:
+            raise BridgeOptionsError(f"batch_samples must be between 1 and {MAX_BATCH_SAMPLES}")
+        if max_delay_s <= 0 or max_buffered_samples < batch_samples:
             raise BridgeOptionsError(
-                "need batch_samples >= 1, max_delay_s > 0, max_buffered_samples >= batch_samples"
+                "need max_delay_s > 0 and max_buffered_samples >= batch_samples"
             )
         self.batch_samples = batch_samples
         self.max_delay_s = max_delay_s
@@ -137,6 +152,9 @@ class BatchBuffer:
         """Append samples and gaps (in reading order); returns whether a batch was sealed."""
         sealed = False
         with self._lock:
+            if gaps and self._open is not None:
+                self._seal()  # the gap lies after the open batch's samples
+                sealed = True
             self._pending_gaps.extend(gaps)
             for row in rows:
                 if self._open is None:
@@ -350,14 +368,19 @@ class BridgeClient:
                     self.url,
                     additional_headers={"Authorization": f"Bearer {self.token}"},
                     open_timeout=5,
-                    max_size=2**22,
+                    max_size=MAX_MESSAGE_BYTES,
                 ) as socket:
                     self.stats.connects += 1
                     backoff = 0.1
                     await self._exchange(socket, drain_deadline)
             except BridgeError:
                 raise
-            except (OSError, ConnectionClosed, InvalidHandshake, TimeoutError) as exc:
+            except ConnectionClosed as exc:
+                _raise_if_refused(exc)
+                logger.info("connection lost (%s); retrying in %.1f s", exc, backoff)
+                await asyncio.sleep(backoff)
+                backoff = min(backoff * 2, 5.0)
+            except (OSError, InvalidHandshake, TimeoutError) as exc:
                 logger.info("server unreachable (%s); retrying in %.1f s", exc, backoff)
                 await asyncio.sleep(backoff)
                 backoff = min(backoff * 2, 5.0)

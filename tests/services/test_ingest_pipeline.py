@@ -136,7 +136,14 @@ def assert_profiles_match(
         assert np.all(np.abs(want[~kept]) < 0.15 + tolerance_n)
 
 
-def post(registry: IngestRegistry, principal: Principal, trial_id: int, rows, size: int = 250):
+def post(
+    registry: IngestRegistry,
+    principal: Principal,
+    trial_id: int,
+    rows,
+    size: int = 250,
+    device: dict[str, str] | None = None,
+):
     acks = []
     for start in range(0, len(rows), size):
         batch = rows[start : start + size]
@@ -148,6 +155,7 @@ def post(registry: IngestRegistry, principal: Principal, trial_id: int, rows, si
                 trial_id=trial_id,
                 first_seq=batch[0][0],
                 samples=batch,
+                device=device,
             )
         )
     assert registry.drain(timeout=60)
@@ -167,7 +175,7 @@ def test_bridge_rows_give_the_twelve_reference_incisions(db, world, registries) 
     trial = recording_trial(db, world, calibrated=True)
     registry = registries(default_settings=PipelineSettings(12, 180))
     rows, force = reference_rows(sensitivity=3000.0)
-    acks = post(registry, trainee(world), trial.id, rows)
+    acks = post(registry, trainee(world), trial.id, rows, device={"serial_number": "SC-1"})
     assert not any(a.duplicate for a in acks)
     stored = stored_profiles(db, trial.id)
     assert {len(p) for _, p in stored} == {180}

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from tests import factories
 
@@ -29,6 +29,7 @@ from forceskill.storage.models import (
     IngestState,
     IngestStream,
     ModelFit,
+    StreamChunk,
     Trial,
     TrialFeatures,
     TrialStatus,
@@ -71,8 +72,8 @@ def trainee_trial(db: sessionmaker[Session]) -> tuple[Principal, int]:
 
 
 @pytest.fixture
-def registry(db: sessionmaker[Session]) -> Iterator[IngestRegistry]:
-    registry = IngestRegistry(db, LiveHub())
+def registry(db: sessionmaker[Session], tmp_path: Path) -> Iterator[IngestRegistry]:
+    registry = IngestRegistry(db, LiveHub(), extra_ports=["/dev/pts/*", str(tmp_path / "*")])
     yield registry
     registry.close(timeout=60)
 
@@ -211,26 +212,37 @@ def analysis_reference() -> analysis.ReferenceModel:
 def test_the_pty_closing_mid_trial_is_a_recorded_gap_and_the_trial_goes_on(
     db, registry, trainee_trial, tmp_path: Path
 ) -> None:
+    """What the design guarantees at any machine load: every lost sample is a recorded gap
+    (a reader too slow for the pty also makes the emulator drop samples), what was read is
+    stored, and the trial goes on after the reconnect to its 12th incision."""
     principal, trial_id = trainee_trial
-    pause = 500
+    pause = 1000
     link = tmp_path / "scalpel"
-    close_after = pause + 180 + 100  # in the rest after the first cut
+    close_after = pause + 180 + 500  # in the rest after the first cut
     options = replay_options(pause / RATE_HZ, link=link, close_after=close_after, reopen_ms=100)
     with run_emulator(options) as emu:
         stream = start_serial(
             registry, principal, trial_id=trial_id, port=str(link), protocol=Protocol.FRAMED
         )
         emu.wait_for_event("reopened", timeout=30)
-        done = finished_stream(db, stream.id, timeout=60)
+        done = finished_stream(db, stream.id, timeout=120)
     assert done.state is IngestState.COMPLETE
     assert done.reconnects == 1
-    assert [g.reason for g in done.gaps] == ["disconnect"]
-    gap = done.gaps[0]
-    # samples still in the pty's buffer when it closed are lost with it
-    assert close_after - 50 <= gap.first_missing <= close_after
-    assert gap.count == done.dropped_samples > 0
-    assert not gap.estimated  # the framed protocol's sequence numbers count the loss exactly
     assert len(stored(db, trial_id)) == 12
+    disconnects = [g for g in done.gaps if g.reason == "disconnect"]
+    assert len(disconnects) == 1 and {g.reason for g in done.gaps} <= {"disconnect", "dropped"}
+    # the samples still in the pty's buffer when it closed are lost with it, and those made
+    # while it was closed: the gap spans the close
+    gap = disconnects[0]
+    assert gap.first_missing <= close_after < gap.first_missing + gap.count
+    assert not any(g.estimated for g in done.gaps)  # framed sequence numbers count exactly
+    assert sum(g.count for g in done.gaps) == done.dropped_samples
+    assert done.samples + done.dropped_samples == done.last_seq + 1  # none unaccounted
+    with db() as session:
+        chunks = session.scalar(
+            select(func.sum(StreamChunk.n_samples)).where(StreamChunk.stream_id == done.stream_id)
+        )
+    assert chunks == done.samples
 
 
 def test_garbage_and_corrupted_frames_are_counted_and_good_frames_still_read(

@@ -43,6 +43,23 @@ NOMINAL_SENSITIVITY = 3752.0
 THESIS_MASSES_KG = tuple(round(0.1 * k, 1) for k in range(1, 11))
 """Cumulative masses of the thesis load test: ten 100 g weights (0.98-9.8 N)."""
 
+SENSITIVITY_MIN = 100.0
+SENSITIVITY_MAX = 150_000.0
+"""Physically plausible sensitivities of an LDC1612 scalpel, counts per newton.
+
+The coil rests at 2.985 MHz (about 10,016,000 counts) and the flexure's whole 1.6 mm travel
+moves it by 40 kHz, about 134,000 counts (thesis 5.2, firmware/PROTOCOL.md); the thesis unit
+gives 3,752 counts/N. Above 150,000 counts/N the whole travel would be used up by less than
+1 N, below the 1.5-3.5 N peaks of a normal cut, so such a unit cannot record an incision.
+Below 100 counts/N the travel would span over 1,300 N (no hand-held scalpel flexure is built
+for that) and the LDC's 14-15 effective bits over the travel (4-8 counts) would resolve only
+0.04-0.08 N. The sign is positive: force moves the target towards the active coil, raising
+``active - reference``.
+"""
+
+OFFSET_LIMIT = float(2**28)
+"""Largest magnitude of a calibration offset: the LDC1612's 28-bit code range."""
+
 CALIBRATION_FORMAT = 1
 """Version of the dictionary layout written by :meth:`Calibration.to_dict`."""
 
@@ -52,6 +69,26 @@ _DIRECTIONS: tuple[Direction, ...] = ("loading", "unloading")
 
 class CalibrationError(ValueError):
     """A load test or a stored calibration that cannot be used, with the reason."""
+
+
+def check_plausible(sensitivity_counts_per_n: float, offset_counts: float) -> None:
+    """Refuse a calibration outside :data:`SENSITIVITY_MIN`..:data:`SENSITIVITY_MAX` counts/N.
+
+    Raises
+    ------
+    CalibrationError
+        Non-finite numbers, a sensitivity outside the plausible range, or an offset beyond
+        the 28-bit code range.
+    """
+    s, offset = sensitivity_counts_per_n, offset_counts
+    if not (math.isfinite(s) and SENSITIVITY_MIN <= s <= SENSITIVITY_MAX):
+        raise CalibrationError(
+            f"sensitivity {s!r} counts/N is not plausible for this scalpel: it must be "
+            f"between {SENSITIVITY_MIN:g} and {SENSITIVITY_MAX:g} counts/N "
+            f"(the thesis unit: {NOMINAL_SENSITIVITY:g})"
+        )
+    if not (math.isfinite(offset) and abs(offset) < OFFSET_LIMIT):
+        raise CalibrationError(f"offset {offset!r} counts must be finite and below 2^28")
 
 
 @dataclass(frozen=True, eq=False)

@@ -48,6 +48,7 @@ logger = logging.getLogger(__name__)
 
 _SEQ_MODULUS = 1 << 32
 _READ_CHUNK = 4096
+_UNMATCHED_TAIL = 512
 
 
 class ScalpelConnectionError(ConnectionError):
@@ -145,7 +146,7 @@ class ScalpelReader:
     Parameters
     ----------
     port : str
-        Device path or pyserial URL (``/dev/ttyACM0``, a pty path, ``loop://``).
+        Device path (``/dev/ttyACM0``, a pty path); opened with ``serial.Serial``.
     protocol : Protocol or None
         Wire format; ``None`` detects it from the first valid record.
     baudrate : int
@@ -160,7 +161,8 @@ class ScalpelReader:
     backoff_initial, backoff_max : float
         First and longest wait between reopen attempts, seconds (doubling in between).
     serial_factory : callable
-        Opens the port; ``serial.serial_for_url`` by default (tests may substitute).
+        Opens the port; ``serial.Serial`` (a device path, never a pyserial URL such as
+        ``socket://``) by default; tests may substitute.
     """
 
     def __init__(
@@ -174,7 +176,7 @@ class ScalpelReader:
         reconnect: bool = True,
         backoff_initial: float = 0.05,
         backoff_max: float = 2.0,
-        serial_factory: SerialFactory = serial.serial_for_url,
+        serial_factory: SerialFactory | None = None,
     ) -> None:
         if not port:
             raise ValueError("port must name a serial device, e.g. /dev/ttyACM0")
@@ -203,6 +205,7 @@ class ScalpelReader:
         self._next_attempt = 0.0
         self._backoff = backoff_initial
         self._closed = True
+        self._unmatched = bytearray()
 
     # -- lifecycle -------------------------------------------------------------------------
 
@@ -248,6 +251,16 @@ class ScalpelReader:
     def info(self) -> DeviceInfo | None:
         """The last info reply received, if any."""
         return self._info
+
+    @property
+    def bytes_since_sample(self) -> bytes:
+        """The last bytes read since the last valid sample (at most 512): what came instead."""
+        return bytes(self._unmatched)
+
+    @property
+    def requested_protocol(self) -> Protocol | None:
+        """The protocol forced when the reader was made (``None``: detected)."""
+        return self._requested_protocol
 
     @property
     def protocol(self) -> Protocol | None:
@@ -375,7 +388,8 @@ class ScalpelReader:
     # -- internals -------------------------------------------------------------------------
 
     def _open_port(self) -> serial.SerialBase:
-        return self._serial_factory(self.port, baudrate=self.baudrate, timeout=0.1)
+        factory = self._serial_factory or serial.Serial
+        return factory(self.port, baudrate=self.baudrate, timeout=0.1)
 
     def _lost(self, detail: str) -> None:
         logger.warning("scalpel on %s disconnected: %s", self.port, detail)
@@ -420,14 +434,17 @@ class ScalpelReader:
     def _handle_bytes(self, data: bytes, now: float) -> list[ReaderEvent]:
         self._stats.bytes_read += len(data)
         events: list[ReaderEvent] = []
+        self._unmatched += data
         for record in self._parser.feed(data):
             if isinstance(record, SampleRecord):
+                self._unmatched.clear()
                 events.extend(self._sequence(record, now))
             else:
                 if isinstance(record, DeviceInfo):
                     self._info = record
                     self.nominal_rate_hz = float(record.rate_hz) or self.nominal_rate_hz
                 events.append(record)
+        del self._unmatched[:-_UNMATCHED_TAIL]
         return events
 
     def _estimated_missing(self, now: float) -> int:

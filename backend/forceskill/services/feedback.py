@@ -66,3 +66,46 @@ def trial_feedback(session: Session, principal: Principal, trial_id: int) -> lis
     """Feedback on every incision of a trial the caller may read."""
     trial = get_trial(session, principal, trial_id)
     return [incision_feedback(i) for i in trial.incisions]
+
+
+SURGEON_ROLE = "surgeon"
+BAND_PERCENTILES = (10.0, 90.0)
+
+
+@cache
+def surgeon_peak_band_normalised() -> tuple[float, float, int, tuple[str, ...]]:
+    """(low, high, incisions, trials): the middle 80 % of the reference surgeons' peaks.
+
+    Each incision's peak normalised force, over every incision of the reference cohort's
+    surgeon trials; the 10th and 90th percentiles bound the band (robust to one odd cut).
+    """
+    trials = [t for t in reference_data.load_trials() if t.role == SURGEON_ROLE]
+    peaks = np.concatenate([t.profiles.max(axis=1) for t in trials])
+    low, high = np.percentile(peaks, BAND_PERCENTILES)
+    return float(low), float(high), int(peaks.size), tuple(t.label for t in trials)
+
+
+def target_band_n(reference_force_n: float) -> dict[str, Any]:
+    """The surgeons' peak-force band in newtons for a trial with this reference force.
+
+    Reference forces are normalised; a trial's newtons are ``normalised * reference_force_n``
+    (the fixed force its profiles are normalised against), as everywhere else.
+    """
+    low, high, n, labels = surgeon_peak_band_normalised()
+    return {
+        "low": low * reference_force_n,
+        "high": high * reference_force_n,
+        "source": (
+            f"reference cohort surgeons {', '.join(labels)}: 10th-90th percentile of {n} "
+            f"incision peaks, times the trial's reference force {reference_force_n:g} N"
+        ),
+    }
+
+
+def decimate(values: Any, limit: int = 400) -> list[float]:
+    """At most ``limit`` points of a profile for display: each the maximum of its bin."""
+    force = np.asarray(values, dtype=float)
+    if force.size <= limit:
+        return [float(v) for v in force]
+    edges = np.linspace(0, force.size, limit + 1).astype(int)
+    return [float(v) for v in np.maximum.reduceat(force, edges[:-1])]

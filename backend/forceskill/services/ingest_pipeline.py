@@ -44,6 +44,7 @@ from forceskill.analysis.segmentation import (
 )
 from forceskill.instrument.calibration import Calibration
 from forceskill.instrument.drift import DriftCompensator, DriftSettings, InstrumentWarning
+from forceskill.services.feedback import decimate
 from forceskill.services.live import LiveHub
 from forceskill.services.trials import excision_of, side_of
 from forceskill.storage.base import utcnow
@@ -60,8 +61,16 @@ from forceskill.storage.models import (
 logger = logging.getLogger(__name__)
 
 ROW_COLUMNS = ("seq", "t_us", "active", "reference", "errors")
+MAX_SEQ = 2**31 - 1
+"""Largest sequence number (and counter) of a stream: the 32-bit INTEGER columns it is stored
+in on PostgreSQL. 2^31 samples are 12 days of continuous recording at 2 kHz."""
 MAX_STORED_WARNINGS = 50
 Row = Sequence[Any]
+
+
+def _recent_samples(sample_rate_hz: float) -> int:
+    """Samples kept to send a whole cut: one minute, within 1,000..200,000."""
+    return int(min(max(60 * sample_rate_hz, 1_000), 200_000))
 
 
 class SampleRowError(ValueError):
@@ -103,8 +112,10 @@ def _columns_ok(rows: Sequence[Row], after_seq: int | None) -> bool:
     codes_ok = min(active) >= 0 and min(reference) >= 0 and max(active) < 2**28
     if not (codes_ok and max(reference) < 2**28 and min(errors) >= 0 and max(errors) < 256):
         return False
+    if min(seq) < 0 or max(seq) > MAX_SEQ or min((t for t in t_us if t is not None), default=0) < 0:
+        return False
     order = np.fromiter(seq, dtype=np.int64, count=len(seq))
-    first_ok = order[0] >= 0 and (after_seq is None or order[0] > after_seq)
+    first_ok = after_seq is None or order[0] > after_seq
     return bool(first_ok and np.all(np.diff(order) > 0))
 
 
@@ -118,11 +129,13 @@ def _check_row_by_row(rows: Sequence[Row], after_seq: int | None) -> None:
         seq, t_us, active, reference, errors = row
         if not all(type(v) is int for v in (seq, active, reference, errors)):
             raise SampleRowError(f"sample {i}: seq, active, reference, errors must be integers")
-        if t_us is not None and type(t_us) is not int:
-            raise SampleRowError(f"sample {i}: t_us must be an integer or null")
+        if t_us is not None and (type(t_us) is not int or t_us < 0):
+            raise SampleRowError(f"sample {i}: t_us must be a non-negative integer or null")
         if not (0 <= active < 2**28 and 0 <= reference < 2**28 and 0 <= errors < 256):
             raise SampleRowError(f"sample {i}: channel codes must be 28-bit, errors 8-bit")
-        if seq < 0 or (previous is not None and seq <= previous):
+        if not 0 <= seq <= MAX_SEQ:
+            raise SampleRowError(f"sample {i}: sequence number {seq} is outside 0..{MAX_SEQ}")
+        if previous is not None and seq <= previous:
             raise SampleRowError(f"sample {i}: sequence number {seq} does not increase")
         previous = seq
 
@@ -226,6 +239,7 @@ class StreamPipeline:
         self._applied_tares = 0
         self._live = True
         self._rate_window: deque[tuple[float, int]] = deque()
+        self._recent: deque[tuple[int, float]] = deque(maxlen=_recent_samples(self.sample_rate_hz))
 
     # -- processing ----------------------------------------------------------------------
 
@@ -306,6 +320,7 @@ class StreamPipeline:
         chunk = self.compensator.push(codes[:, 0] - codes[:, 1], codes)
         for warning in chunk.warnings:
             self._warn(warning, int(seq[min(warning.sample_index, seq.size - 1)]))
+        self._recent.extend(zip(seq.tolist(), chunk.newtons.tolist(), strict=True))
         if self._live and self.hub is not None:
             t = [r[1] / 1e6 if r[1] is not None else r[0] / self.sample_rate_hz for r in good]
             self.hub.publish_samples(self.trial_id, seq.tolist(), t, chunk.newtons.tolist())
@@ -315,14 +330,16 @@ class StreamPipeline:
             self._on_segmentation(event)
 
     def _warn(self, warning: InstrumentWarning, seq: int) -> None:
-        entry = {
-            "kind": warning.kind,
-            "seq": seq,
-            "value": warning.value,
-            "message": warning.message,
-        }
+        self.warn(warning.kind, warning.message, seq=seq, value=warning.value)
+
+    def warn(
+        self, kind: str, message: str, *, seq: int | None = None, value: float = 0.0, **live: Any
+    ) -> None:
+        """Store a warning with the stream (on the next flush) and push it with ``live`` keys."""
+        at = seq if seq is not None else (self.last_seq if self.last_seq is not None else 0)
+        entry = {"kind": kind, "seq": at, "value": float(value), "message": message}
         self._pending.warnings.append(entry)
-        self.publish({"type": "warning", **entry})
+        self.publish({"type": "warning", **entry, **live})
 
     def _on_segmentation(self, event: IncisionStarted | IncisionFinished | TrialComplete) -> None:
         if isinstance(event, IncisionStarted):
@@ -352,6 +369,7 @@ class StreamPipeline:
                     "duration_s": incision.duration_s,
                     "truncated": incision.truncated,
                     "filled_samples": incision.filled_samples,
+                    "profile_n": self._whole_cut(incision),
                     **incision_metrics(incision, self.sample_rate_hz),
                 }
             )
@@ -363,6 +381,12 @@ class StreamPipeline:
                     "incisions": self.incision_offset + len(event.incisions),
                 }
             )
+
+    def _whole_cut(self, incision: DetectedIncision) -> list[float]:
+        """The force from onset to end (not only the stored window), at most 400 points."""
+        onset, end = incision.onset_sequence, incision.end_sequence
+        cut = [f for s, f in self._recent if onset <= s <= end]
+        return decimate(cut if cut else incision.profile)
 
     def publish(self, message: dict[str, Any]) -> None:
         if self._live and self.hub is not None:

@@ -5,7 +5,9 @@ protocol detection, gap detection, reconnect) and feeds every sample to the stre
 at once (live output). A committer thread stores the raw samples, finished incisions, gaps and
 counters every ``flush_interval_s`` or ``flush_samples`` samples, whichever comes first, so a
 slow disk (fsync) never delays reading or the live display. After the trial's last incision
-both commit, the port is closed and the trial is fitted.
+both commit, the port is closed and the trial is fitted. A port that sends no valid samples is
+reported by the no-data watchdog (:mod:`forceskill.services.ingest_watchdog`) and, if it stays
+silent, ends the session as ``failed``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
-from forceskill.instrument.protocol import Ack, DeviceInfo, encode_info_request
+from forceskill.instrument.protocol import Ack, DeviceInfo
 from forceskill.instrument.reader import (
     ConnectionEvent,
     Gap,
@@ -26,6 +28,7 @@ from forceskill.instrument.reader import (
     ScalpelReader,
 )
 from forceskill.services.ingest_pipeline import Row, StreamPipeline
+from forceskill.services.ingest_watchdog import NoDataWatchdog, WatchdogSettings
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import IngestState, IngestStream
@@ -58,6 +61,8 @@ class SerialIngest:
         Called after the reader is closed (stops an emulator started for the session).
     flush_interval_s, flush_samples : float, int
         Durability cadence: commit at least this often / every this many samples.
+    watchdog : WatchdogSettings
+        When a port without valid samples is warned about and given up on.
     """
 
     def __init__(
@@ -70,6 +75,7 @@ class SerialIngest:
         on_close: Callable[[], object] = lambda: None,
         flush_interval_s: float = 0.1,
         flush_samples: int = 500,
+        watchdog: WatchdogSettings | None = None,
     ) -> None:
         self.session_factory = session_factory
         self.pipeline = pipeline
@@ -78,6 +84,7 @@ class SerialIngest:
         self.flush_interval_s = flush_interval_s
         self.flush_samples = flush_samples
         self._reader = reader
+        self._watchdog = NoDataWatchdog(reader.port, watchdog)
         self._stop = threading.Event()
         self._tare = threading.Event()
         self._reading_done = threading.Event()
@@ -119,8 +126,7 @@ class SerialIngest:
         state = IngestState.STOPPED
         error: str | None = None
         try:
-            self._identify()
-            state = self._loop()
+            state, error = self._loop()
         except Exception as exc:  # the thread must record why it ended
             logger.exception("serial ingest of %s failed", self._reader.port)
             state, error = IngestState.FAILED, f"{type(exc).__name__}: {exc}"
@@ -137,16 +143,8 @@ class SerialIngest:
         if state is IngestState.COMPLETE:
             self.on_complete(self.pipeline.trial_id)
 
-    def _identify(self) -> None:
-        """Ask for serial number and firmware; the reply arrives as a DeviceInfo event.
-
-        (Not ``request_info``: it drops the events that arrive in the same read after the
-        reply.) The original scalpel does not answer; the stream then has no device details.
-        """
-        self._reader.send(encode_info_request())
-
-    def _loop(self) -> IngestState:
-        """Read and process until stopped or complete; the committer stores behind."""
+    def _loop(self) -> tuple[IngestState, str | None]:
+        """Read and process until stopped, complete or given up; the committer stores behind."""
         last_signal = time.monotonic()
         unsignalled = 0
         while not self._stop.is_set():
@@ -156,6 +154,16 @@ class SerialIngest:
                     self.pipeline.request_tare()
                 self._reader.tare()
             events = self._reader.poll(0.02)
+            if any(isinstance(event, Sample) for event in events):
+                self._watchdog.valid_samples()
+            else:
+                verdict = self._watchdog.check(
+                    self._reader.bytes_since_sample, self._reader.requested_protocol
+                )
+                if verdict is not None:
+                    self._no_data(verdict.received, verdict.message)
+                    if verdict.fail:
+                        return IngestState.FAILED, verdict.message
             with self._pipeline_lock:
                 rows: list[Row] = []
                 for event in events:
@@ -174,10 +182,21 @@ class SerialIngest:
                 self._flush_now.set()
                 last_signal, unsignalled = now, 0
             if complete:
-                return IngestState.COMPLETE
+                return IngestState.COMPLETE, None
             if self._commit_error is not None:
                 raise RuntimeError("storing the stream failed; see the log") from self._commit_error
-        return IngestState.STOPPED
+        return IngestState.STOPPED, None
+
+    def _no_data(self, received: str, message: str) -> None:
+        """Store and push the watchdog's warning (live: ``code``, ``port``, ``received``)."""
+        with self._pipeline_lock:
+            self.pipeline.warn(
+                "no_data",
+                message,
+                code="no_data",
+                port=self._reader.port,
+                received=received,
+            )
 
     def _commit_loop(self) -> None:
         """Store what the reading thread processed, until it is done and all is stored."""

@@ -3,13 +3,18 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, Field, StrictInt
+from pydantic import BaseModel, Field, model_validator
 
 from forceskill.api.schemas.common import ORMModel, StrictInput
 from forceskill.services.ingest import StreamStatus
+from forceskill.services.ingest_bridge import MAX_BATCH_SAMPLES
+from forceskill.services.ingest_pipeline import MAX_SEQ
 from forceskill.storage.models import IngestSource, IngestState
+
+Seq = Annotated[int, Field(strict=True, ge=0, le=MAX_SEQ)]
+"""A sequence number or counter: what the stream's INTEGER columns hold (see ``MAX_SEQ``)."""
 
 
 class SerialPortRead(BaseModel):
@@ -27,7 +32,7 @@ class SerialPortRead(BaseModel):
 class IngestSessionCreate(StrictInput):
     """Start reading a local serial port (or ``"emulator"``) into a recording trial."""
 
-    trial_id: int
+    trial_id: int = Field(ge=1, le=MAX_SEQ)
     port: str = Field(min_length=1, max_length=255)
     protocol: Literal["auto", "framed", "text"] = "auto"
     incisions_per_trial: int = Field(default=12, ge=1, le=100)
@@ -48,6 +53,21 @@ class WarningRead(BaseModel):
     message: str
 
 
+class InstrumentRef(BaseModel):
+    id: int
+    name: str | None
+    serial: str | None
+
+
+class CalibrationUsed(BaseModel):
+    """The calibration a stream converts counts with; ``nominal`` when no load test is used."""
+
+    id: int | None
+    sensitivity_counts_per_n: float
+    offset_counts: float
+    nominal: bool
+
+
 class IngestSessionRead(BaseModel):
     """An ingest session (stream) with its counters; ``live`` if this server runs it now."""
 
@@ -61,6 +81,10 @@ class IngestSessionRead(BaseModel):
     protocol: str | None
     device_serial: str | None
     firmware_version: str | None
+    instrument: InstrumentRef | None = Field(
+        description="the instrument registered under the connected device's serial number"
+    )
+    calibration: CalibrationUsed
     calibration_id: int | None
     sensitivity_counts_per_n: float
     nominal_calibration: bool
@@ -95,6 +119,8 @@ class IngestSessionRead(BaseModel):
             protocol=s.protocol,
             device_serial=s.device_serial,
             firmware_version=s.firmware_version,
+            instrument=status.device["instrument"],
+            calibration=status.device["calibration"],
             calibration_id=s.calibration_id,
             sensitivity_counts_per_n=s.sensitivity_counts_per_n,
             nominal_calibration=s.nominal_calibration,
@@ -118,10 +144,16 @@ class IngestSessionRead(BaseModel):
 
 
 class BridgeGap(StrictInput):
-    first_missing: int = Field(ge=0)
-    count: int = Field(ge=1)
-    reason: str = Field(min_length=1, max_length=32)
+    first_missing: Seq
+    count: int = Field(strict=True, ge=1, le=MAX_SEQ)
+    reason: str = Field(min_length=1, max_length=32, pattern=r"^[a-z_]+$")
     estimated: bool = False
+
+    @model_validator(mode="after")
+    def _within_range(self) -> BridgeGap:
+        if self.first_missing + self.count - 1 > MAX_SEQ:
+            raise ValueError(f"a gap must end at a sequence number <= {MAX_SEQ}")
+        return self
 
 
 class BridgeDevice(StrictInput):
@@ -132,14 +164,22 @@ class BridgeDevice(StrictInput):
 
 
 class BridgeCounters(StrictInput):
-    crc_errors: int = Field(default=0, ge=0)
-    malformed: int = Field(default=0, ge=0)
-    garbage_bytes: int = Field(default=0, ge=0)
-    reconnects: int = Field(default=0, ge=0)
+    crc_errors: Seq = 0
+    malformed: Seq = 0
+    garbage_bytes: Seq = 0
+    reconnects: Seq = 0
 
 
-SampleRow = tuple[StrictInt, StrictInt | None, StrictInt, StrictInt, StrictInt]
-"""``[seq, t_us, active, reference, errors]``; strict: JSON integers only (no floats, bools)."""
+Code = Annotated[int, Field(strict=True, ge=0, lt=2**28)]
+SampleRow = tuple[
+    Seq,
+    Annotated[int, Field(strict=True, ge=0, lt=2**63)] | None,
+    Code,
+    Code,
+    Annotated[int, Field(strict=True, ge=0, lt=256)],
+]
+"""``[seq, t_us, active, reference, errors]``: JSON integers only (no floats, bools), each in
+its range (28-bit LDC1612 codes, 8 error bits, device time in microseconds)."""
 
 
 class BridgeBatch(StrictInput):
@@ -152,9 +192,9 @@ class BridgeBatch(StrictInput):
 
     type: Literal["batch"] = "batch"
     stream_id: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._:-]+$")
-    trial_id: int
-    first_seq: int = Field(ge=0)
-    samples: list[SampleRow] = Field(min_length=1, max_length=20_000)
+    trial_id: int = Field(strict=True, ge=1, le=MAX_SEQ)
+    first_seq: Seq
+    samples: list[SampleRow] = Field(min_length=1, max_length=MAX_BATCH_SAMPLES)
     gaps: list[BridgeGap] = Field(default_factory=list, max_length=1000)
     device: BridgeDevice | None = None
     counters: BridgeCounters | None = None

@@ -1,0 +1,181 @@
+"""What the bridge and live WebSockets share: authentication, revocation, bounded messages.
+
+* Authentication (:func:`authenticate`): a bearer token in the ``Authorization`` header, or, for
+  browsers, the session cookie from the same origin (:mod:`forceskill.services.socket_auth`).
+* Revocation (:func:`run_guarded`): while a socket is open its credential is re-checked every
+  0.5 s; when the token is revoked, the session ends (logout, password change, expiry) or the
+  account is deactivated, the socket gets an ``error`` message and is closed with code 4401
+  and the reason (``token revoked`` / ``session ended`` / ``account deactivated``).
+* Refusals (:func:`refuse`): an ``error`` message, then close code 4000 + the HTTP status of the
+  error (4401, 4403, 4404, 4409, 4413, 4422); a crash is 1011. The HTTP error handlers never run
+  for sockets: every failure is answered here.
+* Messages out are strict JSON (:func:`send`, ``allow_nan=False``): a message that would hold a
+  non-finite number is not sent (it is logged); messages in are bounded (:func:`receive_text`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from collections.abc import Awaitable
+from typing import Any
+
+from fastapi import WebSocket
+from starlette.concurrency import run_in_threadpool
+
+from forceskill.api.deps import SESSION_COOKIE
+from forceskill.services.access import Principal
+from forceskill.services.errors import (
+    DomainError,
+    InvalidInput,
+    NotAuthenticated,
+    PayloadTooLarge,
+)
+from forceskill.services.socket_auth import (
+    RECHECK_S,
+    SocketCredential,
+    authenticate_socket,
+    credential_ended,
+)
+from forceskill.storage.engine import transaction
+
+logger = logging.getLogger(__name__)
+
+INTERNAL_ERROR = 1011
+
+
+class SocketClosed(Exception):
+    """The client went away."""
+
+
+def _authenticate(websocket: WebSocket, allow_cookie: bool) -> tuple[Principal, SocketCredential]:
+    app = websocket.app
+    with transaction(app.state.session_factory) as session:
+        return authenticate_socket(
+            session,
+            app.state.secret_key,
+            authorization=websocket.headers.get("authorization", ""),
+            cookie=websocket.cookies.get(SESSION_COOKIE),
+            origin=websocket.headers.get("origin"),
+            host=websocket.headers.get("host"),
+            allow_cookie=allow_cookie,
+        )
+
+
+async def authenticate(
+    websocket: WebSocket, *, allow_cookie: bool
+) -> tuple[Principal, SocketCredential]:
+    """The socket's principal and credential (raises :class:`NotAuthenticated`)."""
+    return await run_in_threadpool(_authenticate, websocket, allow_cookie)
+
+
+def _ended(websocket: WebSocket, credential: SocketCredential) -> str | None:
+    with transaction(websocket.app.state.session_factory) as session:
+        return credential_ended(session, credential)
+
+
+async def _watch(websocket: WebSocket, credential: SocketCredential) -> str:
+    """Return the reason once the credential has ended (checks every ``RECHECK_S``)."""
+    while True:
+        await asyncio.sleep(RECHECK_S)
+        reason = await run_in_threadpool(_ended, websocket, credential)
+        if reason is not None:
+            return reason
+
+
+async def run_guarded(
+    websocket: WebSocket, credential: SocketCredential, work: Awaitable[None]
+) -> None:
+    """Run ``work`` until it ends or the credential does (then close with 4401 and why).
+
+    Errors of ``work`` are answered on the socket (see :func:`refuse`), never re-raised.
+    """
+    task = asyncio.ensure_future(work)
+    watcher = asyncio.ensure_future(_watch(websocket, credential))
+    try:
+        await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        for pending in (task, watcher):
+            pending.cancel()
+    if watcher.done() and not watcher.cancelled() and watcher.exception() is None:
+        await refuse(websocket, NotAuthenticated(watcher.result()))
+        return
+    if task.cancelled():
+        return
+    error = task.exception()
+    if error is None or isinstance(error, SocketClosed):
+        return
+    if isinstance(error, DomainError):
+        await refuse(websocket, error)
+        return
+    logger.error("WebSocket handler failed", exc_info=error)
+    await close(websocket, INTERNAL_ERROR, "internal error")
+
+
+async def refuse(websocket: WebSocket, error: DomainError, first_seq: int | None = None) -> None:
+    """Tell the client why, then close with 4000 + the HTTP status of the error.
+
+    A 401 closes with the error's message as the reason (``token revoked`` ...), so a client
+    that only sees the close frame still learns it.
+    """
+    body = {"type": "error", "code": error.code, "message": error.message, "first_seq": first_seq}
+    reason = error.message if error.status_code == 401 else error.code
+    with contextlib.suppress(SocketClosed):
+        await send(websocket, body)
+    await close(websocket, 4000 + error.status_code, reason[:120])
+
+
+async def close(websocket: WebSocket, code: int, reason: str) -> None:
+    """Close the socket (nothing if it is closed already)."""
+    with contextlib.suppress(RuntimeError, OSError):
+        await websocket.close(code=code, reason=reason)
+
+
+async def send(websocket: WebSocket, message: dict[str, Any]) -> bool:
+    """Send strict JSON; a message with a non-finite number is dropped (and logged): False.
+
+    Raises
+    ------
+    SocketClosed
+        The client has gone.
+    """
+    try:
+        text = json.dumps(message, allow_nan=False, separators=(",", ":"))
+    except ValueError:
+        logger.error("not sent: a %r message holds a non-finite number", message.get("type"))
+        return False
+    try:
+        await websocket.send_text(text)
+    except (RuntimeError, OSError) as exc:
+        raise SocketClosed from exc
+    return True
+
+
+async def receive_text(websocket: WebSocket, max_bytes: int) -> str:
+    """The next text (or UTF-8 bytes) message, at most ``max_bytes`` long.
+
+    Raises
+    ------
+    SocketClosed
+        The client closed the socket.
+    PayloadTooLarge, InvalidInput
+        A longer message, or bytes that are not UTF-8.
+    """
+    try:
+        message = await websocket.receive()
+    except RuntimeError as exc:  # received after the disconnect
+        raise SocketClosed from exc
+    if message["type"] == "websocket.disconnect":
+        raise SocketClosed
+    raw: str | bytes = message.get("text") or message.get("bytes") or ""
+    size = len(raw) if isinstance(raw, bytes) or raw.isascii() else len(raw.encode())
+    if size > max_bytes:
+        raise PayloadTooLarge(f"a message may hold at most {max_bytes} bytes")
+    if isinstance(raw, bytes):
+        try:
+            return raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise InvalidInput("messages must be UTF-8 JSON text") from None
+    return raw
