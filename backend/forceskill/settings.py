@@ -32,6 +32,15 @@ class Settings(BaseSettings):
     login_attempts_per_minute: int = Field(default=10, gt=0)
     session_hours: float = Field(default=12.0, gt=0)
     cookie_secure: bool = False
+    serial_ports: str = Field(
+        default="",
+        description="Comma-separated serial device paths (glob patterns allowed) that ingest "
+        "sessions may open besides the machine's listed serial ports.",
+    )
+
+    def serial_port_patterns(self) -> list[str]:
+        """The entries of ``serial_ports``."""
+        return [p.strip() for p in self.serial_ports.split(",") if p.strip()]
 
     @model_validator(mode="after")
     def _require_secret_in_production(self) -> Settings:
