@@ -2,7 +2,7 @@
 // vertical bar against the surgeons' band of peak force and the instructor's alarm. The bar's
 // colour and the words under the number say where the force is (not colour alone); crossing the
 // alarm turns it vermillion until the force falls below 90 % of the alarm (no flicker).
-import { el } from "./dom.js";
+import { el, fill } from "./dom.js";
 
 const HYSTERESIS = 0.9;
 const WORDS = {
@@ -36,7 +36,7 @@ export class ForceMeter {
     this.legend = el("p", { class: "meter-legend muted" });
     this.root = container;
     container.classList.add("meter");
-    container.replaceChildren(
+    fill(container,
       el("div", { class: "meter-number", "aria-live": "off" }, this.number, el("span", { class: "meter-unit" }, "N")),
       this.words, this.bar, this.legend,
     );
@@ -57,12 +57,15 @@ export class ForceMeter {
     this.alarm = alarm;
     this.strength = strength;
     this.root.dataset.cue = strength;
-    const parts = [];
-    if (band) parts.push(`Green band: surgeons' peak force ${fmt(band.low)}–${fmt(band.high)} N (${band.source}).`);
+    const main = [];
+    if (band) main.push(`Green band: the surgeons' peak force, ${fmt(band.low)}–${fmt(band.high)} N.`);
     if (alarm !== null) {
-      parts.push(strength === "off" ? `Alarm ${fmt(alarm)} N: cue faded out for this trial.` : `Alarm at ${fmt(alarm)} N.`);
+      main.push(strength === "off" ? `Alarm ${fmt(alarm)} N: cue faded out for this trial.` : `Alarm at ${fmt(alarm)} N.`);
     }
-    this.legend.textContent = parts.join(" ");
+    fill(this.legend,
+      el("span", {}, main.join(" ")),
+      band ? el("span", { class: "meter-source" }, band.source) : "",
+    );
     this.top = null;
   }
 
@@ -78,7 +81,7 @@ export class ForceMeter {
       tick.style.bottom = `${(100 * v) / top}%`;
       ticks.push(tick);
     }
-    this.ticks.replaceChildren(...ticks);
+    fill(this.ticks, ticks);
     this.band.hidden = !this.target;
     if (this.target) {
       this.band.style.bottom = `${(100 * Math.min(this.target.low, top)) / top}%`;

@@ -54,29 +54,16 @@ function explain(error) {
 
 // -- the live view ------------------------------------------------------------------------
 
-// The meter beside the trace, the sound toggle, the instrument line and the problem banner.
+// The meter, the sound toggle and the problem banner of the markup, wired once.
 function buildLiveView() {
-  $("now-force")?.remove(); // the large meter replaces the small indicator
-  const meter = el("section", { id: "force-meter", "aria-label": "Current force" });
-  view.meter = new ForceMeter(meter);
-  const plot = $("live-plot");
-  const body = el("div", { class: "live-body" }, meter);
-  plot.before(body);
-  body.append(plot);
-  view.sound = new AlarmSound(el("button", { type: "button", id: "sound-toggle", "aria-pressed": "false" }));
-  document.querySelector(".live-actions").prepend(view.sound.button);
-  view.instrument = el("p", { id: "instrument-info", class: "instrument-info muted", hidden: true });
-  $("live").querySelector(".live-head").after(view.instrument);
-  view.problemText = el("p", { class: "problem-text" });
-  view.problemTitle = el("h3", {});
-  view.discard = el("button", { type: "button", id: "discard-trial", class: "primary" }, "Discard this empty trial");
-  view.resume = el("button", { type: "button", id: "resume-trial" }, "Try again on another port");
-  view.problem = el(
-    "div",
-    { id: "problem", class: "problem", role: "alert", hidden: true },
-    view.problemTitle, view.problemText, el("div", { class: "problem-actions" }, view.discard, view.resume),
-  );
-  body.before(view.problem);
+  view.meter = new ForceMeter($("force-meter"));
+  view.sound = new AlarmSound($("sound-toggle"));
+  view.instrument = $("instrument-info");
+  view.problem = $("problem");
+  view.problemTitle = $("problem-title");
+  view.problemText = $("problem-text");
+  view.discard = $("discard-trial");
+  view.resume = $("resume-trial");
   view.discard.addEventListener("click", discard);
   view.resume.addEventListener("click", showResume);
 }
@@ -101,12 +88,10 @@ function showProblem(title, text) {
 
 function showInstrument(message) {
   if (!("instrument" in message)) return;
-  const instrument = message.instrument;
-  const calibration = message.calibration;
+  const { instrument, calibration } = message;
   const parts = [instrument ? `Scalpel ${instrument.serial} · ${instrument.name}` : "Scalpel not identified"];
-  if (calibration) {
-    const when = calibration.calibrated_at || calibration.created_at;
-    parts.push(`calibration #${calibration.id}${when ? ` of ${String(when).slice(0, 10)}` : ""}`);
+  if (calibration && !calibration.nominal && calibration.id !== null) {
+    parts.push(`calibration #${calibration.id}: ${calibration.sensitivity_counts_per_n.toFixed(1)} counts/N`);
   } else {
     parts.push("no calibration: nominal 3,752 counts/N");
   }
@@ -139,7 +124,7 @@ async function loadChoices() {
     const page = await api("/subjects?page_size=500");
     for (const s of page.items) subjects.add(new Option(s.code, s.id));
     $("alarm-setting").hidden = false;
-    buildFadeSetting();
+    $("cue-fade-setting").hidden = false;
     subjects.addEventListener("change", showAlarmOf);
     await showAlarmOf();
   }
@@ -158,35 +143,13 @@ async function loadPorts() {
   if (!ports.length) say($("setup-status"), "No serial port found: plug in the scalpel and reload.", "error");
   const instruments = await api("/instruments");
   for (const i of instruments) $("instrument").add(new Option(`${i.serial} · ${i.name}`, i.id));
-  $("port").addEventListener("change", instrumentFollowsPort);
-  instrumentFollowsPort();
-}
-
-// The emulator is the emulated instrument; a real port's instrument is named by its firmware,
-// so nothing is pre-selected for it (never a default calibration for an unknown device).
-function instrumentFollowsPort() {
-  const emulated = [...$("instrument").options].find((o) => o.textContent.startsWith("EMU-0001 "));
-  $("instrument").value = $("port").value === "emulator" && emulated ? emulated.value : "";
-}
-
-function buildFadeSetting() {
-  const input = el("input", { id: "cue-fade", type: "number", min: "1", max: "50", step: "1", placeholder: "never" });
-  const setting = el(
-    "div",
-    { id: "cue-fade-setting" },
-    el("label", { for: "cue-fade" }, "Fade the alarm cue after trial"),
-    input,
-    el("p", { class: "hint muted" }, "Full cue up to that trial, colour only for as many again, then none (kept in this browser)."),
-  );
-  $("alarm-setting").after(setting);
 }
 
 async function showAlarmOf() {
   const subject = await api(`/subjects/${$("subject").value}`);
   state.alarm = subject.force_alarm_n;
   $("alarm").value = subject.force_alarm_n ?? "";
-  const fade = $("cue-fade");
-  if (fade) fade.value = fadeAfterOf(subject.id) ?? "";
+  $("cue-fade").value = fadeAfterOf(subject.id) ?? "";
 }
 
 async function saveSettings() {

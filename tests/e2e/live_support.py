@@ -1,0 +1,39 @@
+"""Helpers of the live page's browser tests: a pseudo-terminal that never writes, and the REST
+calls tests use to set up and clean up."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+
+@contextmanager
+def silent_pty() -> Iterator[str]:
+    """A real pseudo-terminal whose other end never writes: a scalpel port with nothing on it."""
+    master, slave = os.openpty()
+    try:
+        yield os.ttyname(slave)
+    finally:
+        os.close(slave)
+        os.close(master)
+
+
+def api(page, method: str, path: str, body: dict | None = None):  # type: ignore[no-untyped-def]
+    """A REST call with the page's session cookie and CSRF token; returns the response."""
+    origin = page.evaluate("() => location.origin")
+    me = page.request.get(origin + "/api/v1/auth/status").json()["user"]
+    return page.request.fetch(
+        f"{origin}/api/v1{path}",
+        method=method,
+        data=body,
+        headers={"X-CSRF-Token": me["csrf_token"]},
+    )
+
+
+def stop_live_sessions(page, trial_id: int) -> None:  # type: ignore[no-untyped-def]
+    """Stop whatever still records into the trial (a test's cleanup; errors are ignored)."""
+    sessions = api(page, "GET", f"/ingest/sessions?trial_id={trial_id}")
+    for session in sessions.json() if sessions.ok else []:
+        if session["live"]:
+            api(page, "POST", f"/ingest/sessions/{session['id']}/stop")
