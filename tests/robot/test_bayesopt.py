@@ -152,3 +152,28 @@ def test_objective_helpers_compose_feature_functions() -> None:
     assert run_study(similar, n_iter=8, seed=0).best_rho == pytest.approx(3.0, abs=0.5)
     with pytest.raises(BayesOptError, match="lacks"):
         similarity_objective(features_of, {"Smoothness": 0.3}, names=["Energy"])
+
+
+def test_thesis_settings_start_at_one_with_a_raw_epsilon_of_two() -> None:
+    thesis = BayesOptSettings.thesis()
+    assert (thesis.initial_rhos, thesis.epsilon, thesis.epsilon_units) == ((1.0,), 2.0, "raw")
+    optimiser = BayesianOptimiser(thesis, seed=0)
+    assert optimiser.ask() == 1.0
+    for rho in (1.0, 4.0, 8.0):
+        optimiser.tell(rho, 10 * bumpy(rho))
+    posterior = optimiser.posterior()
+    std = (posterior.upper - posterior.mean) / 1.96
+    raw = expected_improvement(posterior.mean, std, posterior.best_value, 2.0)
+    np.testing.assert_allclose(posterior.acquisition, raw, atol=1e-12)
+    # forceskill's default scales epsilon by the observations' spread instead
+    scaled = BayesianOptimiser(BayesOptSettings(initial_rhos=(1.0,), epsilon=2.0), seed=0)
+    for rho in (1.0, 4.0, 8.0):
+        scaled.tell(rho, 10 * bumpy(rho))
+    assert not np.allclose(scaled.posterior().acquisition, raw)
+    restored = BayesianOptimiser.from_state(json.loads(json.dumps(optimiser.state())))
+    assert restored.settings == thesis and restored.ask() == optimiser.ask()
+    old = optimiser.state()
+    del old["settings"]["epsilon_units"]  # a state stored before the setting existed
+    assert BayesianOptimiser.from_state(old).settings.epsilon_units == "standardised"
+    with pytest.raises(BayesOptError, match="epsilon_units"):
+        BayesOptSettings(epsilon_units="percent")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from forceskill.robot.phantom import (
+    FITTED,
     MIN_SAMPLES,
     SAMPLE_RATE_HZ,
     SIMULATED_LABEL,
@@ -47,39 +48,53 @@ def test_same_seed_same_profile_different_seed_different_profile(model: SawingMo
     assert not np.array_equal(trial[0], trial[1])  # incisions get independent seeds
 
 
-def test_more_sawing_lowers_mean_force_and_raises_slice_push_ratio(model: SawingModel) -> None:
+def test_more_sawing_raises_the_slice_push_ratio_and_modulates_the_force(
+    model: SawingModel,
+) -> None:
     nominal = elliptical_arc()
     sawing = [simulate_excision(model.generate(1.0, nominal, s), s) for s in range(15)]
     smooth = [simulate_excision(model.generate(10.0, nominal, s), s) for s in range(15)]
-    mean_sawing = np.mean([r.force[30:].mean() for r in sawing])
-    mean_smooth = np.mean([r.force[30:].mean() for r in smooth])
-    assert mean_sawing < 0.85 * mean_smooth
     assert np.mean([r.slice_push_ratio.mean() for r in sawing]) > 2 * np.mean(
         [r.slice_push_ratio.mean() for r in smooth]
     )
-
-
-def test_pushing_without_slicing_ruptures_more(model: SawingModel) -> None:
-    nominal = elliptical_arc()
-    count = {
-        rho: sum(
-            len(simulate_excision(model.generate(rho, nominal, s), s).rupture_times)
-            for s in range(15)
-        )
-        for rho in (1.0, 10.0)
+    # each stroke presses and unloads the edge: the force swings more from sample to sample
+    swing = {
+        name: np.mean([np.std(np.diff(r.force[30:])) for r in runs])
+        for name, runs in (("sawing", sawing), ("smooth", smooth))
     }
-    assert count[10.0] > 1.5 * count[1.0]
+    assert swing["sawing"] > 2 * swing["smooth"]
+
+
+def test_sinking_loads_and_rising_unloads_the_edge() -> None:
+    """With indentation gain g the drive is push - g dz/dt (never negative), slice aside."""
+    quiet = PhantomParameters(retension_rate_hz=0, noise_n=0, slice_gain=0, indentation_gain=0.5)
+    t = np.arange(151) / SAMPLE_RATE_HZ
+    bob = -4.0 + 2.0 * np.sin(2 * np.pi * t)
+    push = PoseTrajectory(t=t, x=10.0 * t, y=0 * t, z=bob, pitch=0 * t + 45)
+    result = simulate_excision(push, 0, quiet)
+    dz_cm_s = np.gradient(bob, 1 / SAMPLE_RATE_HZ) * 0.1
+    expected = quiet.cutting_gain * (-bob / 8.0) * np.maximum(1.0 - 0.5 * dz_cm_s, 0.0)
+    np.testing.assert_allclose(result.cutting_velocity[1:-1], expected[1:-1], rtol=1e-9)
+
+
+def test_default_parameters_are_the_fitted_ones() -> None:
+    defaults = PhantomParameters()
+    for name, value in FITTED.items():
+        assert getattr(defaults, name) == value
+    assert defaults.to_dict()["retension_drop"] == list(defaults.retension_drop)
 
 
 def test_maxwell_step_response_without_events_or_noise() -> None:
     """A straight push at 1 cm/s, fully engaged: f(t) = eta v (1 - exp(-t E / eta)) (5.1)."""
-    quiet = PhantomParameters(rupture_rate_hz=0, retension_rate_hz=0, noise_n=0)
+    quiet = PhantomParameters(
+        retension_rate_hz=0, noise_n=0, cutting_gain=1.0, reference_depth_mm=4.0
+    )
     t = np.arange(151) / SAMPLE_RATE_HZ
     push = PoseTrajectory(t=t, x=10.0 * t, y=0 * t, z=np.full_like(t, -4.0), pitch=0 * t + 45)
     result = simulate_excision(push, 0, quiet)
     np.testing.assert_allclose(result.cutting_velocity[1:-1], 1.0)
     np.testing.assert_allclose(result.force, 0.5 * (1 - np.exp(-t / 0.5)), atol=1e-12)
-    assert result.rupture_times.size == 0 and result.retension_times.size == 0
+    assert result.retension_times.size == 0
 
 
 def test_bad_input_is_rejected(model: SawingModel) -> None:
@@ -90,6 +105,8 @@ def test_bad_input_is_rejected(model: SawingModel) -> None:
     with pytest.raises(ValueError, match="damping_n_s_per_cm"):
         PhantomParameters(damping_n_s_per_cm=0.0)
     with pytest.raises(ValueError, match="fractions"):
-        PhantomParameters(rupture_drop=1.5)
+        PhantomParameters(retension_drop=(0.2, 1.5))
+    with pytest.raises(ValueError, match="indentation_gain"):
+        PhantomParameters(indentation_gain=-1.0)
     with pytest.raises(TrajectoryError, match="at least one"):
         simulate_trial([])

@@ -170,3 +170,37 @@ def test_csv_loader_reports_bad_files(tmp_path) -> None:
     path.write_text("demo,t,x,y,z,pitch,label\n1,0,0,0,oops,0,3\n", encoding="utf-8")
     with pytest.raises(TrajectoryError, match="non-numeric"):
         load_demonstrations_csv(path)
+
+
+def test_thesis_split_is_one_pass_of_the_first_order_filter() -> None:
+    """Thesis 6.2.1: one first-order 0.6 Hz Butterworth pass (lags), not forward-backward."""
+    from scipy.signal import butter, filtfilt, lfilter, lfilter_zi
+
+    t = np.arange(0, 10, 1 / 30)
+    signal = 2.0 + np.sin(2 * np.pi * 0.3 * t) + 0.3 * np.sin(2 * np.pi * 4.0 * t)
+    b, a = butter(1, 0.6, fs=30.0)
+    assert len(a) == 2  # first order
+    nominal, behaviour = split_nominal(signal, 30.0, zero_phase=False)
+    np.testing.assert_allclose(nominal, lfilter(b, a, signal, zi=lfilter_zi(b, a) * signal[0])[0])
+    np.testing.assert_allclose(nominal + behaviour, signal)
+    assert not np.allclose(nominal, filtfilt(b, a, signal), atol=1e-3)
+    np.testing.assert_allclose(split_nominal(signal, 30.0)[0], filtfilt(b, a, signal))
+
+
+def test_thesis_model_maps_rho_to_a1_a2_only() -> None:
+    demos = make_demonstrations(random_state=0)
+    thesis = SawingModel.thesis().fit(demos)
+    assert (thesis.zero_phase, thesis.regress_scale) == (False, False)
+    labels = np.array([d.label for d in demos])
+    codes = np.array([[k.a1, k.a2, k.c, np.log(k.sigma)] for k in thesis.codes_])
+    slopes = np.polyfit(labels, codes[:, :2], 1)[0]
+    np.testing.assert_allclose(thesis.label_model_[1, :2], slopes, atol=1e-10)
+    np.testing.assert_array_equal(thesis.label_model_[1, 2:], [0.0, 0.0])
+    np.testing.assert_allclose(thesis.label_model_[0, 2:], codes[:, 2:].mean(axis=0))
+    low, high = thesis.behaviour_parameters(1.0), thesis.behaviour_parameters(7.0)
+    assert (low.c, low.sigma) == (high.c, high.sigma)
+    assert (low.a1, low.a2) != (high.a1, high.a2)
+    # the default (forceskill) model regresses the bias and scale too: a documented departure
+    default = SawingModel().fit(demos)
+    assert default.label_model_[1, 3] != 0.0
+    assert not np.allclose(default.codes_[0].a2, thesis.codes_[0].a2)  # filters differ

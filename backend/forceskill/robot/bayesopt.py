@@ -24,6 +24,7 @@ from scipy.special import gamma, kv
 from scipy.stats import norm
 
 STATE_FORMAT = "forceskill.robot.bayesopt/1"
+EPSILON_UNITS = ("standardised", "raw")
 
 Objective = Callable[[float], float]
 FeatureFunction = Callable[[float], Mapping[str, float]]
@@ -107,11 +108,17 @@ class BayesOptSettings:
     nu, length_scale : float
         Matern kernel hyperparameters (thesis: 2.5 and 1).
     epsilon : float
-        Exploration margin of (6.7) in units of the observations' standard deviation (the GP
-        works on standardised observations so one setting fits every objective; the thesis'
-        epsilon = 2 was in its own objective's units).
+        Exploration margin of (6.7), in the unit ``epsilon_units`` names.
+    epsilon_units : {"standardised", "raw"}
+        "standardised" (forceskill's default, a departure): epsilon is in units of the
+        observations' standard deviation, so one setting fits every objective; "raw" (the
+        thesis): epsilon is in the objective's own units (the thesis used epsilon = 2).
     noise_variance : float
         Observation noise of the GP on the standardised scale (the objective is noisy).
+
+    :meth:`thesis` gives the thesis' settings (start at rho = 1, epsilon = 2 raw); the defaults
+    are forceskill's documented departures (a 3-point Latin hypercube start, epsilon = 0.01
+    standardised: with the thesis' margin the objective's units decide how greedy BO is).
     """
 
     bounds: tuple[float, float] = (1.0, 10.0)
@@ -121,7 +128,14 @@ class BayesOptSettings:
     nu: float = 2.5
     length_scale: float = 1.0
     epsilon: float = 0.01
+    epsilon_units: str = "standardised"
     noise_variance: float = 1e-3
+
+    @classmethod
+    def thesis(cls, **overrides: Any) -> BayesOptSettings:
+        """The thesis' settings (6.3.3, 6.4): start at rho = 1 alone, epsilon = 2 in raw units."""
+        values = {"n_initial": 1, "initial_rhos": (1.0,), "epsilon": 2.0, "epsilon_units": "raw"}
+        return cls(**(values | overrides))
 
     def __post_init__(self) -> None:
         low, high = (float(v) for v in self.bounds)
@@ -141,6 +155,10 @@ class BayesOptSettings:
             raise BayesOptError("nu and length_scale must be positive")
         if not (self.epsilon >= 0 and self.noise_variance > 0):
             raise BayesOptError("epsilon must be >= 0 and noise_variance > 0")
+        if self.epsilon_units not in EPSILON_UNITS:
+            raise BayesOptError(
+                f"epsilon_units must be one of {EPSILON_UNITS}, got {self.epsilon_units!r}"
+            )
 
     @property
     def grid(self) -> np.ndarray:
@@ -281,7 +299,10 @@ class BayesianOptimiser:
             mean, std, scale = _gp_posterior(rhos, values, grid, self.settings)
             best_index = int(np.argmax(values))
             best_rho, best_value = float(rhos[best_index]), float(values[best_index])
-            acquisition = expected_improvement(mean, std, best_value, self.settings.epsilon * scale)
+            margin = self.settings.epsilon
+            if self.settings.epsilon_units == "standardised":
+                margin *= scale
+            acquisition = expected_improvement(mean, std, best_value, margin)
         else:
             mean, std = np.zeros_like(grid), np.ones_like(grid)
             acquisition = np.zeros_like(grid)

@@ -29,11 +29,11 @@ from one seeded generator, so the same seed gives the same uniform draws for eve
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.signal import lfilter
-from scipy.special import expit, ndtri
+from scipy.special import ndtri
 
 from forceskill.robot.sawing import PoseTrajectory, TrajectoryError
 
@@ -41,54 +41,66 @@ SIMULATED_LABEL = "SIMULATED phantom (forceskill.robot.phantom), not a measureme
 SAMPLE_RATE_HZ = 30.0
 MIN_SAMPLES = 120
 
+# Fitted to the thesis' published chapter 6 numbers (Pearson r of rho against each feature,
+# Fig. 6.4/6.6, and the experts' optima, Fig. 6.5) by scripts/fit_phantom.py; rerun
+# `python3 scripts/fit_phantom.py --write` to refit. Do not edit by hand.
+# BEGIN FITTED
+FITTED: dict[str, float] = {
+    "cutting_gain": 2.0,
+    "slice_gain": 0.5,
+    "indentation_gain": 1.5,
+    "retension_rate_hz": 0.2,
+}
+# END FITTED
+
 
 @dataclass(frozen=True)
 class PhantomParameters:
     """Material, contact and event parameters of the simulated phantom.
 
+    The defaults are :data:`FITTED` where a parameter is fitted (see there), the thesis'
+    Maxwell constants and fixed event shapes otherwise.
+
     Attributes
     ----------
     stiffness_n_per_cm, damping_n_s_per_cm : float
         Maxwell spring ``E`` and damper ``eta`` (thesis 5.1: 1 N/cm and 0.5 N s/cm).
+    cutting_gain : float
+        Tissue resistance relative to the damper: the effective cutting velocity is this times
+        the engaged, slice-reduced push speed (sets the force level; fitted).
     reference_depth_mm : float
-        Insertion depth at which the whole cutting edge is engaged.
+        Insertion depth at which the whole cutting edge would be engaged: twice the nominal
+        4 mm, so the nominal cut engages half the edge and sawing excursions of the depth stay
+        in the range where the engaged fraction, and the force, follow ``z`` linearly.
     slice_gain : float
-        ``k`` in the slice/push resistance factor ``1 / sqrt(1 + (k xi)^2)``.
+        ``k`` in the slice/push resistance factor ``1 / sqrt(1 + (k xi)^2)`` (fitted).
+    indentation_gain : float
+        Share of the blade's vertical speed that loads the edge: sinking presses it into the
+        tissue (adds to the drive), rising unloads it (subtracts, never below zero), so each
+        sawing stroke alternates high and low force (fitted).
     edge_lever_cm : float
         Distance from the pivot to the cutting edge; pitch rate times this is edge sliding.
-    rupture_rate_hz : float
-        Rupture hazard when pushing without slicing (``xi = 0``) at full engagement.
-    rupture_xi_critical, rupture_xi_width : float
-        The rupture hazard is ``rupture_rate_hz / (1 + exp((xi_m - critical) / width))``: it
-        switches on when the strain-averaged slice/push ratio ``xi_m`` falls below a critical
-        value (slicing reaches the critical stress with less push, 2.2.3).
-    rupture_memory_s : float
-        Time constant of the average ``xi_m`` (strain builds up over time).
-    rupture_drop : float
-        Fraction of the force released by a rupture.
     retension_rate_hz : float
-        Rate of random tissue re-tensioning events (Poisson).
+        Rate of random tissue re-tensioning events (Poisson; fitted): trial-to-trial variation
+        that does not depend on the blade trajectory.
     retension_drop : tuple of float
         Range of the fraction of force lost at a re-tensioning event (uniform).
     retension_recovery_s : float
         Time constant of the tension recovering after an event.
     event_duration_s : float
-        Time over which a rupture or re-tensioning releases its share of the force.
+        Time over which a re-tensioning releases its share of the force.
     noise_n : float
         Standard deviation of the additive sensor noise, newtons.
     """
 
     stiffness_n_per_cm: float = 1.0
     damping_n_s_per_cm: float = 0.5
-    reference_depth_mm: float = 4.0
-    slice_gain: float = 1.0
+    cutting_gain: float = FITTED["cutting_gain"]
+    reference_depth_mm: float = 8.0
+    slice_gain: float = FITTED["slice_gain"]
+    indentation_gain: float = FITTED["indentation_gain"]
     edge_lever_cm: float = 1.0
-    rupture_rate_hz: float = 4.0
-    rupture_xi_critical: float = 0.3
-    rupture_xi_width: float = 0.04
-    rupture_memory_s: float = 1.0
-    rupture_drop: float = 0.35
-    retension_rate_hz: float = 0.2
+    retension_rate_hz: float = FITTED["retension_rate_hz"]
     retension_drop: tuple[float, float] = (0.2, 0.5)
     retension_recovery_s: float = 0.4
     event_duration_s: float = 0.15
@@ -98,9 +110,8 @@ class PhantomParameters:
         positive = {
             "stiffness_n_per_cm": self.stiffness_n_per_cm,
             "damping_n_s_per_cm": self.damping_n_s_per_cm,
+            "cutting_gain": self.cutting_gain,
             "reference_depth_mm": self.reference_depth_mm,
-            "rupture_xi_width": self.rupture_xi_width,
-            "rupture_memory_s": self.rupture_memory_s,
             "retension_recovery_s": self.retension_recovery_s,
             "event_duration_s": self.event_duration_s,
         }
@@ -109,9 +120,8 @@ class PhantomParameters:
                 raise ValueError(f"phantom parameter {name} must be positive, got {value}")
         non_negative = {
             "slice_gain": self.slice_gain,
+            "indentation_gain": self.indentation_gain,
             "edge_lever_cm": self.edge_lever_cm,
-            "rupture_rate_hz": self.rupture_rate_hz,
-            "rupture_xi_critical": self.rupture_xi_critical,
             "retension_rate_hz": self.retension_rate_hz,
             "noise_n": self.noise_n,
         }
@@ -119,8 +129,14 @@ class PhantomParameters:
             if not value >= 0:
                 raise ValueError(f"phantom parameter {name} must be non-negative, got {value}")
         low, high = self.retension_drop
-        if not (0 <= self.rupture_drop < 1 and 0 <= low <= high < 1):
-            raise ValueError("rupture_drop and retension_drop must be fractions in [0, 1)")
+        if not 0 <= low <= high < 1:
+            raise ValueError("retension_drop must be fractions in [0, 1)")
+
+    def to_dict(self) -> dict[str, float | list[float]]:
+        """JSON-safe representation (the tuple as a list)."""
+        data: dict[str, float | list[float]] = dict(asdict(self))
+        data["retension_drop"] = list(self.retension_drop)
+        return data
 
 
 @dataclass(frozen=True)
@@ -137,15 +153,14 @@ class PhantomExcision:
         Effective cutting velocity driving the Maxwell body, cm/s.
     slice_push_ratio : ndarray, shape (n,)
         ``xi = v_s / v_p`` per sample.
-    rupture_times, retension_times : ndarray, shape (k,)
-        Times (s) of rupture and re-tensioning events.
+    retension_times : ndarray, shape (k,)
+        Times (s) of re-tensioning events.
     """
 
     t: np.ndarray
     force: np.ndarray
     cutting_velocity: np.ndarray
     slice_push_ratio: np.ndarray
-    rupture_times: np.ndarray
     retension_times: np.ndarray
     simulated: bool = field(default=True, init=False)
     label: str = field(default=SIMULATED_LABEL, init=False)
@@ -197,7 +212,7 @@ def simulate_excision(
     n = len(t)
     dt = 1.0 / SAMPLE_RATE_HZ
     rng = np.random.default_rng(random_state)
-    rupture_draw, retension_draw, retension_size, noise = rng.random((4, n))
+    retension_draw, retension_size, noise = rng.random((3, n))
 
     mm_to_cm = 0.1
     push = np.hypot(np.gradient(x, dt), np.gradient(y, dt)) * mm_to_cm
@@ -205,49 +220,35 @@ def simulate_excision(
     slide += p.edge_lever_cm * np.abs(np.gradient(np.deg2rad(pitch), dt))
     ratio = slide / np.maximum(push, 1e-3)
     engaged = np.clip(-z / p.reference_depth_mm, 0.0, 1.0)
-    velocity = engaged * push / np.sqrt(1.0 + (p.slice_gain * ratio) ** 2)
+    drive = np.maximum(push - p.indentation_gain * np.gradient(z, dt) * mm_to_cm, 0.0)
+    velocity = p.cutting_gain * engaged * drive / np.sqrt(1.0 + (p.slice_gain * ratio) ** 2)
 
-    memory = np.exp(-dt / p.rupture_memory_s)
-    strain_ratio = lfilter([1.0 - memory], [1.0, -memory], ratio, zi=[memory * ratio[0]])[0]
-    rupture_hazard = (
-        p.rupture_rate_hz
-        * engaged
-        * expit((p.rupture_xi_critical - strain_ratio) / p.rupture_xi_width)
-    )
-    ruptures = rupture_draw < rupture_hazard * dt
     retensions = (retension_draw < p.retension_rate_hz * dt) & (engaged > 0)
     low, high = p.retension_drop
     drops = low + (high - low) * retension_size
 
     decay = np.exp(-dt * p.stiffness_n_per_cm / p.damping_n_s_per_cm)
+    level = lfilter([0.0, (1.0 - decay) * p.damping_n_s_per_cm], [1.0, -decay], velocity, zi=[0.0])[
+        0
+    ]
     recovery = np.exp(-dt / p.retension_recovery_s)
     steps = max(1, round(p.event_duration_s * SAMPLE_RATE_HZ))
-    rupture_step = (1.0 - p.rupture_drop) ** (1.0 / steps)
-    force = np.zeros(n)
-    tension, level = 1.0, 0.0
-    rupture_left = retension_left = 0
-    retension_step = 1.0
+    tension = np.ones(n)
+    current, left, step = 1.0, 0, 1.0
     for i in range(1, n):
-        level = decay * level + (1.0 - decay) * p.damping_n_s_per_cm * velocity[i - 1]
-        if ruptures[i]:
-            rupture_left = steps
-        if rupture_left:
-            level *= rupture_step
-            rupture_left -= 1
-        tension = 1.0 - recovery * (1.0 - tension)
+        current = 1.0 - recovery * (1.0 - current)
         if retensions[i]:
-            retension_left, retension_step = steps, (1.0 - drops[i]) ** (1.0 / steps)
-        if retension_left:
-            tension *= retension_step
-            retension_left -= 1
-        force[i] = tension * level
+            left, step = steps, (1.0 - drops[i]) ** (1.0 / steps)
+        if left:
+            current *= step
+            left -= 1
+        tension[i] = current
     sensor_noise = p.noise_n * ndtri(np.clip(noise, 1e-12, 1 - 1e-12))
     return PhantomExcision(
         t=t,
-        force=force + sensor_noise,
+        force=tension * level + sensor_noise,
         cutting_velocity=velocity,
         slice_push_ratio=ratio,
-        rupture_times=t[ruptures],
         retension_times=t[retensions],
     )
 

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.signal import butter, filtfilt, lfilter
+from scipy.signal import butter, filtfilt, lfilter, lfilter_zi
 from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
@@ -132,12 +132,14 @@ def check_rho(rho: float) -> float:
 
 
 def split_nominal(
-    signal: np.ndarray, sample_rate_hz: float, cutoff_hz: float = 0.6
+    signal: np.ndarray, sample_rate_hz: float, cutoff_hz: float = 0.6, zero_phase: bool = True
 ) -> tuple[np.ndarray, np.ndarray]:
     """Split a measured trace into nominal and behaviour components (6.1).
 
-    The nominal part is a zero-phase first-order Butterworth low-pass (``filtfilt``), the
-    behaviour part the residual ``z_b = z_m - z_n``.
+    The nominal part is a first-order Butterworth low-pass, the behaviour part the residual
+    ``z_b = z_m - z_n``. The thesis filters once (``zero_phase=False``: causal, lagging the
+    trace); the forceskill default filters forward and backward (``filtfilt``: no lag, but the
+    response is that of a second-order filter), a documented departure.
 
     Parameters
     ----------
@@ -147,6 +149,8 @@ def split_nominal(
         Sampling rate; ``cutoff_hz`` must be below its Nyquist frequency.
     cutoff_hz : float
         Low-pass cutoff (the thesis uses 0.6 Hz).
+    zero_phase : bool
+        Forward-backward (True, forceskill) or a single forward pass (False, thesis).
 
     Returns
     -------
@@ -159,13 +163,18 @@ def split_nominal(
             f"{sample_rate_hz / 2:g} Hz"
         )
     b, a = butter(1, cutoff_hz, fs=sample_rate_hz)
-    nominal = filtfilt(b, a, signal)
+    if zero_phase:
+        nominal = filtfilt(b, a, signal)
+    else:
+        nominal = lfilter(b, a, signal, zi=lfilter_zi(b, a) * signal[0])[0]
     return nominal, signal - nominal
 
 
-def behaviour_power(trajectory: PoseTrajectory, cutoff_hz: float = 0.6) -> float:
+def behaviour_power(
+    trajectory: PoseTrajectory, cutoff_hz: float = 0.6, zero_phase: bool = True
+) -> float:
     """Mean squared behaviour component ``z_b`` of a trajectory in mm^2 (low = smooth)."""
-    _, behaviour = split_nominal(trajectory.z, trajectory.sample_rate_hz, cutoff_hz)
+    _, behaviour = split_nominal(trajectory.z, trajectory.sample_rate_hz, cutoff_hz, zero_phase)
     return float(np.mean(behaviour**2))
 
 
@@ -280,7 +289,9 @@ class SawingModel(BaseEstimator):
     """Learn the label -> AR(2) mapping from demonstrations and generate trajectories (6.1-6.4).
 
     Follows the scikit-learn contract: hyperparameters stored untouched, validated in
-    :meth:`fit`, fitted state in trailing-underscore attributes.
+    :meth:`fit`, fitted state in trailing-underscore attributes. :meth:`thesis` builds the
+    model with the thesis' choices; the defaults are forceskill's, which depart from it in two
+    documented ways (``zero_phase`` and ``regress_scale``).
 
     Parameters
     ----------
@@ -291,6 +302,14 @@ class SawingModel(BaseEstimator):
         dynamics of the weights keep their meaning in time for any trajectory length.
     coefficients : CouplingCoefficients, optional
         Coupling of ``z_b`` into x, y and pitch (thesis: 0.2, 0.13, -1.2).
+    zero_phase : bool
+        Nominal by forward-backward filtering (True, forceskill: no lag, effectively a
+        second-order response) or by one pass of the first-order filter (False, thesis).
+    regress_scale : bool
+        Regress ``(a1, a2, c, log sigma)`` on the label (True, forceskill: the amplitude of
+        ``z_b`` follows the label directly) or only ``(a1, a2)`` as the thesis does (False: the
+        bias and innovation scale are the demonstrations' means, ``c`` averaged and ``sigma``
+        the geometric mean, so the amplitude follows the label only through the AR dynamics).
 
     Attributes
     ----------
@@ -298,9 +317,9 @@ class SawingModel(BaseEstimator):
         Per-demonstration AR(2) fit.
     label_model_ : ndarray, shape (2, 4)
         Intercept (row 0) and slope (row 1) of the linear map from label to
-        ``(a1, a2, c, log sigma)``. The thesis regresses ``(a1, a2)``; the bias and the log
-        innovation scale are regressed too, so the amplitude of ``z_b`` also follows the label
-        (the bias holds the mean residual the low-pass leaves at insertion and withdrawal).
+        ``(a1, a2, c, log sigma)`` (slopes of ``c`` and ``log sigma`` are 0 when
+        ``regress_scale`` is False; the bias holds the mean residual the low-pass leaves at
+        insertion and withdrawal).
     """
 
     def __init__(
@@ -308,17 +327,28 @@ class SawingModel(BaseEstimator):
         cutoff_hz: float = 0.6,
         basis_per_second: float = 8.0,
         coefficients: CouplingCoefficients | None = None,
+        zero_phase: bool = True,
+        regress_scale: bool = True,
     ) -> None:
         self.cutoff_hz = cutoff_hz
         self.basis_per_second = basis_per_second
         self.coefficients = coefficients
+        self.zero_phase = zero_phase
+        self.regress_scale = regress_scale
+
+    @classmethod
+    def thesis(cls, **overrides: object) -> SawingModel:
+        """The thesis' generator: single-pass 0.6 Hz filter, label -> (a1, a2) only (6.2)."""
+        return cls(**({"zero_phase": False, "regress_scale": False} | overrides))
 
     def _n_basis(self, duration_s: float) -> int:
         return max(5, round(duration_s * self.basis_per_second))
 
     def encode(self, trajectory: PoseTrajectory) -> np.ndarray:
         """Basis weights ``theta`` of a trajectory's behaviour component (6.3), shape (N,)."""
-        _, behaviour = split_nominal(trajectory.z, trajectory.sample_rate_hz, self.cutoff_hz)
+        _, behaviour = split_nominal(
+            trajectory.z, trajectory.sample_rate_hz, self.cutoff_hz, self.zero_phase
+        )
         phi = basis_matrix(trajectory.t, self._n_basis(trajectory.duration_s))
         weights, *_ = np.linalg.lstsq(phi, behaviour, rcond=None)
         return weights
@@ -342,6 +372,8 @@ class SawingModel(BaseEstimator):
         targets = np.array([[k.a1, k.a2, k.c, np.log(k.sigma)] for k in codes])
         design = np.column_stack([np.ones_like(labels), labels])
         self.label_model_, *_ = np.linalg.lstsq(design, targets, rcond=None)
+        if not self.regress_scale:
+            self.label_model_[:, 2:] = [targets[:, 2:].mean(axis=0), [0.0, 0.0]]
         self.codes_ = codes
         return self
 

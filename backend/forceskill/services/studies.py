@@ -116,8 +116,9 @@ def create_study(
     epsilon: float = 0.01,
     phantom_seeds: int = 3,
     max_iterations: int = 30,
+    settings_mode: str = robot_objectives.FORCESKILL,
 ) -> RobotStudy:
-    """Create a study on the active reference with a fresh optimiser (thesis settings).
+    """Create a study on the active reference with a fresh optimiser.
 
     Parameters
     ----------
@@ -130,7 +131,11 @@ def create_study(
     seed : int
         Seed of the initial design (and nothing else: later asks are deterministic).
     n_initial, epsilon
-        Initial design size and exploration margin of expected improvement (6.7).
+        Initial design size and exploration margin of expected improvement (6.7), in
+        standardised units (forceskill settings; ignored in thesis settings).
+    settings_mode : {"forceskill", "thesis"}
+        "thesis": start at rho = 1, epsilon = 2 in the objective's units, and (simulated
+        mode) the thesis' sawing generator; "forceskill": the documented departures.
     phantom_seeds : int
         Simulated mode: trials per evaluation (common random numbers 0 .. phantom_seeds - 1).
     max_iterations : int
@@ -160,8 +165,12 @@ def create_study(
     if kind == "similarity":
         subject, features = _similarity_target(session, principal, subject_id)
         checked = subject.code
+    robot_objectives.check_settings_mode(settings_mode)
     try:
-        settings = BayesOptSettings(n_initial=n_initial, epsilon=epsilon)
+        if settings_mode == robot_objectives.THESIS:
+            settings = BayesOptSettings.thesis()
+        else:
+            settings = BayesOptSettings(n_initial=n_initial, epsilon=epsilon)
     except BayesOptError as error:
         raise InvalidInput(str(error)) from None
     optimiser = BayesianOptimiser(settings, seed)
@@ -176,6 +185,7 @@ def create_study(
             "bayesopt": settings.to_dict(),
             "phantom_seeds": phantom_seeds,
             "max_iterations": max_iterations,
+            "settings_mode": settings_mode,
         },
         state=optimiser.state(),
         seed=seed,
@@ -346,17 +356,25 @@ def tell(
     return observation
 
 
-_RUNS: OrderedDict[tuple[str, float, int], tuple[np.ndarray, dict[str, float]]] = OrderedDict()
+_RUNS: OrderedDict[tuple[str, str, float, int], tuple[np.ndarray, dict[str, float]]] = OrderedDict()
 _RUN_CACHE_SIZE = 1024
 
 
+def study_settings_mode(study: RobotStudy) -> str:
+    """The study's settings mode (studies created before modes existed are "forceskill")."""
+    return str(study.settings.get("settings_mode", robot_objectives.FORCESKILL))
+
+
 def simulated_run(
-    rho: float, phantom_seed: int, reference: pipeline.ReferenceModel
+    rho: float,
+    phantom_seed: int,
+    reference: pipeline.ReferenceModel,
+    settings_mode: str = robot_objectives.FORCESKILL,
 ) -> tuple[np.ndarray, dict[str, float]]:
     """One SIMULATED trial at rho and its coordinates on ``reference``.
 
-    The phantom and the fit are deterministic, so runs are cached per (reference version, rho,
-    phantom seed): studies on the same grid of rho reuse them instead of recomputing.
+    The phantom and the fit are deterministic, so runs are cached per (reference version,
+    settings mode, rho, phantom seed): studies on the same grid of rho reuse them.
 
     Returns
     -------
@@ -364,9 +382,9 @@ def simulated_run(
         Phantom forces in newtons.
     coordinates : dict
     """
-    key = (reference.version, float(rho), int(phantom_seed))
+    key = (reference.version, settings_mode, float(rho), int(phantom_seed))
     if key not in _RUNS:
-        trial = robot_objectives.simulated_trial(rho, phantom_seed)
+        trial = robot_objectives.simulated_trial(rho, phantom_seed, settings_mode)
         coordinates = robot_objectives.profile_coordinates(
             trial, reference, PHANTOM_REFERENCE_FORCE_N, PHANTOM_SAMPLE_RATE_HZ
         )
@@ -378,7 +396,11 @@ def simulated_run(
 
 
 def simulated_evaluation(
-    rho: float, spec: ObjectiveSpec, reference: pipeline.ReferenceModel, phantom_seeds: int
+    rho: float,
+    spec: ObjectiveSpec,
+    reference: pipeline.ReferenceModel,
+    phantom_seeds: int,
+    settings_mode: str = robot_objectives.FORCESKILL,
 ) -> tuple[float, list[list[list[float]]], dict[str, float]]:
     """SIMULATED trials at rho (phantom seeds 0 .. phantom_seeds - 1) and their objective.
 
@@ -391,7 +413,7 @@ def simulated_evaluation(
     coordinates : dict
         Mean over the trials of the force-model coordinates.
     """
-    runs = [simulated_run(rho, seed, reference) for seed in range(phantom_seeds)]
+    runs = [simulated_run(rho, seed, reference, settings_mode) for seed in range(phantom_seeds)]
     coordinates = robot_objectives.mean_coordinates([c for _, c in runs])
     value = robot_objectives.objective_value(spec, coordinates, reference)
     return value, [trial.tolist() for trial, _ in runs], coordinates
@@ -420,7 +442,9 @@ def run_simulated(
             break
         optimiser = optimiser_of(study)
         rho = optimiser.ask()
-        value, trials, coordinates = simulated_evaluation(rho, spec, reference, phantom_seeds)
+        value, trials, coordinates = simulated_evaluation(
+            rho, spec, reference, phantom_seeds, study_settings_mode(study)
+        )
         observations.append(
             _record(
                 session,
@@ -487,8 +511,11 @@ def offline_study(
     seed: int = 0,
     phantom_seeds: int = 3,
     reference: pipeline.ReferenceModel | None = None,
+    settings_mode: str = robot_objectives.FORCESKILL,
 ) -> dict[str, Any]:
     """A simulated study in memory (nothing stored), for the command line.
+
+    ``settings_mode`` "thesis" uses the thesis' generator and optimiser settings.
 
     Returns
     -------
@@ -504,12 +531,14 @@ def offline_study(
     if kind == "similarity":
         raise InvalidInput("the similarity objective needs a stored subject; use the REST API")
     spec = ObjectiveSpec(kind, checked, {})
-    optimiser = BayesianOptimiser(BayesOptSettings(), seed)
+    robot_objectives.check_settings_mode(settings_mode)
+    thesis = settings_mode == robot_objectives.THESIS
+    optimiser = BayesianOptimiser(BayesOptSettings.thesis() if thesis else BayesOptSettings(), seed)
     observations = []
     for iteration in range(1, iterations + 1):
         chosen_by = optimiser.posterior().chosen_by
         rho = optimiser.ask()
-        value, _, _ = simulated_evaluation(rho, spec, reference, phantom_seeds)
+        value, _, _ = simulated_evaluation(rho, spec, reference, phantom_seeds, settings_mode)
         optimiser.tell(rho, value)
         observations.append(
             {"iteration": iteration, "rho": rho, "value": value, "chosen_by": chosen_by}
@@ -518,6 +547,7 @@ def offline_study(
     return {
         "objective": kind,
         "target": checked,
+        "settings_mode": settings_mode,
         "simulated": True,
         "label": SIMULATED_LABEL,
         "reference_version": reference.version,
