@@ -104,6 +104,11 @@ class SerialIngest:
         return self.pipeline.stream_pk
 
     @property
+    def bytes_read(self) -> int:
+        """Bytes read from the port so far."""
+        return self._reader.stats.bytes_read
+
+    @property
     def running(self) -> bool:
         return self._thread.is_alive()
 
@@ -160,10 +165,10 @@ class SerialIngest:
                 verdict = self._watchdog.check(
                     self._reader.bytes_since_sample, self._reader.requested_protocol
                 )
+                if verdict is not None and verdict.fail:
+                    return IngestState.FAILED, verdict.message
                 if verdict is not None:
                     self._no_data(verdict.received, verdict.message)
-                    if verdict.fail:
-                        return IngestState.FAILED, verdict.message
             with self._pipeline_lock:
                 rows: list[Row] = []
                 for event in events:
