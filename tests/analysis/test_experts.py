@@ -13,10 +13,11 @@ from forceskill.analysis.experts import (
     KNN,
     NEAREST,
     RIDGE,
+    RIDGE_ALPHA,
     RatingsError,
     ScorePredictor,
     intraclass_correlations,
-    train_expert_predictors,
+    smoother_weights,
     train_predictor,
 )
 from forceskill.reference_data import EXPERTS, load_trials
@@ -90,7 +91,6 @@ def test_leave_one_out_of_nearest_neighbour_is_computed_honestly():
     assert predictor.loo_mae == pytest.approx(
         np.mean(np.abs(np.array(predictor.loo_predictions) - scores))
     )
-    assert predictor.predict_left_out("t4").value == predictor.loo_predictions[4]
 
 
 def test_interpolation_is_exact_inside_and_flags_extrapolation_outside():
@@ -105,45 +105,32 @@ def test_interpolation_is_exact_inside_and_flags_extrapolation_outside():
     assert outside.loo_mae == predictor.loo_mae
 
 
-def test_alternatives_are_offered_only_where_they_beat_nearest_neighbour():
+def test_every_predictor_is_a_linear_smoother_and_ridge_matches_its_closed_form():
     rng = np.random.default_rng(2)
-    labels = [f"t{i}" for i in range(15)]
-    coordinates = [
-        {
-            name: float(v)
-            for name, v in zip(
-                (
-                    "abruptness",
-                    "energy",
-                    "confidence",
-                    "amplitude",
-                    "consistency",
-                    "pc1",
-                    "pc2",
-                    "pc3",
-                    "v_L",
-                    "v_U",
-                ),
-                rng.normal(size=10),
-                strict=True,
-            )
-        }
-        for _ in labels
-    ]
-    for c in coordinates:  # a wide irrelevant axis misleads nearest neighbours
-        c["consistency"] *= 3.0
-    scores = [float(np.clip(1.5 + 0.5 * c["amplitude"], 0, 3)) for c in coordinates]
-    predictors = train_expert_predictors("B", labels, coordinates, scores)
-    nearest = predictors[0]
-    assert nearest.method == NEAREST and nearest.improvement_over_nearest is None
-    assert [p.method for p in predictors[1:4]] == [INTERPOLATION] * 3
-    assert predictors[4:], "ridge should beat 1-NN when the score is linear in a feature"
-    for extra in predictors[4:]:
-        assert extra.method in (KNN, RIDGE)
-        assert extra.loo_mae < nearest.loo_mae
-        assert extra.improvement_over_nearest == pytest.approx(nearest.loo_mae - extra.loo_mae)
-    json.dumps([p.to_dict() for p in predictors], allow_nan=False)
-    assert [ScorePredictor.from_dict(p.to_dict()) for p in predictors] == predictors
+    x = rng.normal(size=(15, 5))
+    y = np.clip(1.5 + 0.5 * x[:, 3] + rng.normal(scale=0.1, size=15), 0, 3)
+    query = rng.normal(size=5) * 0.3
+    centre = x.mean(axis=0)
+    xc = x - centre
+    coef = np.linalg.solve(xc.T @ xc + RIDGE_ALPHA * np.eye(5), xc.T @ (y - y.mean()))
+    weights, _ = smoother_weights(RIDGE, x, query)
+    assert weights @ y == pytest.approx(y.mean() + (query - centre) @ coef, abs=1e-12)
+    for method in (NEAREST, KNN):
+        weights, _ = smoother_weights(method, x[:, :2], query[:2])
+        assert weights.sum() == pytest.approx(1.0) and np.all(weights >= 0)
+
+
+def test_strict_leave_one_out_values_given_by_the_caller_are_recorded():
+    labels, coordinates, scores = _grid()
+    strict = [1.0] * 9
+    predictor = train_predictor(
+        "B", KNN, ("amplitude", "consistency"), labels, coordinates, scores, 0.5, strict
+    )
+    assert predictor.loo_predictions == tuple(strict)
+    assert predictor.loo_mae == pytest.approx(np.mean(np.abs(np.array(scores) - 1.0)))
+    assert predictor.improvement_over_nearest == pytest.approx(0.5 - predictor.loo_mae)
+    json.dumps(predictor.to_dict(), allow_nan=False)
+    assert ScorePredictor.from_dict(predictor.to_dict()) == predictor
 
 
 def test_interpolation_agrees_with_scipy_linear_nd_interpolator():

@@ -41,8 +41,14 @@ def test_analysis_of_a_trial_is_complete_and_json_safe(reference):
         "amplitude",
         "consistency",
     }
-    assert {p["expert"] for p in data["predictions"]} == {"A", "B", "C", "D"}
-    assert all(p["loo_mae"] >= 0 for p in data["predictions"])
+    assert set(data["predictions"]) == {"A", "B", "C", "D", "consensus"}
+    for answer in data["predictions"].values():
+        assert 0 <= answer["low"] <= answer["score"] <= answer["high"] <= 3
+        assert answer["loo_mae"] >= 0 and answer["baseline_mae"] > 0
+    assert data["predictions"]["consensus"]["details"] == []
+    for expert in "ABCD":
+        details = data["predictions"][expert]["details"]
+        assert {p["expert"] for p in details} == {expert} and len(details) == 6
     assert 0 <= data["predictive_check"]["band_coverage"] <= 1
     assert data["metrics"]["peak_force"] <= 1.0
 
@@ -71,7 +77,10 @@ def test_a_different_sampling_step_is_flagged(reference):
 def test_far_away_trials_are_marked_extrapolated(reference):
     analysis = analyse_trial(TRIALS[5].profiles * 5.0, reference)
     assert any(p.extrapolated for p in analysis.predictions)
-    assert any("outside the reference" in m for m in analysis.messages)
+    assert analysis.outside, "the features outside the reference are named"
+    named = next(m for m in analysis.messages if "outside the reference" in m)
+    assert all(mark["name"] in named for mark in analysis.outside)
+    assert not any(a["reliable"] for a in analysis.answers.values() if a["outside"])
 
 
 def test_bad_profiles_raise_a_value_error_and_leave_the_reference_alone(reference):
@@ -89,13 +98,15 @@ def test_reference_report_covers_every_trial_with_leave_one_out_predictions(repo
     }
     for row in report:
         assert 0 < row["stability"] <= 1 and row["reference_version"] == reference.version
-        for prediction in row["predictions"]:
+        for prediction in row["predictor_details"]:
             if prediction["method"] != NEAREST:
                 continue
             predictor = nearest[prediction["expert"]]
             if row["label"] in predictor.labels:
                 i = predictor.labels.index(row["label"])
                 assert prediction["value"] == predictor.loo_predictions[i]
+        loo = reference.assessment.loo[row["label"]]
+        assert row["predictions"] == {t: vars(i) for t, i in loo.items()}
 
 
 def test_expert_agreement_uses_the_fully_rated_trials(reference):

@@ -35,11 +35,18 @@ def test_trial_fit_is_stored_and_stable(as_instructor, reference):
     assert as_instructor.get(f"/api/v1/trials/{trial.id}").json()["status"] == "fitted"
 
 
-def test_predictions_carry_their_error(as_instructor, reference):
+def test_predictions_are_one_answer_per_expert_with_interval_and_baseline(
+    as_instructor, reference
+):
     response = as_instructor.get(f"/api/v1/trials/{reference['F'].id}/predictions")
     predictions = response.json()["predictions"]
-    assert {p["expert"] for p in predictions} == {"A", "B", "C", "D"}
-    assert all(p["loo_mae"] >= 0 for p in predictions)
+    assert set(predictions) == {"A", "B", "C", "D", "consensus"}
+    for target, answer in predictions.items():
+        assert 0 <= answer["low"] <= answer["score"] <= answer["high"] <= 3, target
+        assert answer["loo_mae"] >= 0 and answer["baseline_mae"] > 0
+        assert answer["beats_baseline"] == (answer["loo_mae"] < answer["baseline_mae"])
+        assert (answer["statement"] is None) == answer["beats_baseline"]
+        assert all(d["loo_mae"] >= 0 for d in answer["details"])
 
 
 def test_synthetic_profiles_have_requested_shape(as_instructor, reference):

@@ -67,11 +67,11 @@ class _Report:
 
 
 def _trial(label: str, shift: float) -> _Trial:
-    prediction = {"expert": "A", "method": "ridge", "space": ["energy"], "value": 1.0 + shift}
+    prediction = {"score": 1.0 + shift, "low": 0.5 + shift, "high": 1.5 + shift}
     return _Trial(
         label,
         {n: shift + k for k, n in enumerate(FEATURE_NAMES)},
-        [prediction],
+        {"A": prediction},
         [[0.0, 0.2 + shift, 0.4], [0.0, 0.3, 0.5 + shift]],
     )
 

@@ -106,32 +106,41 @@ def test_features_place_the_trial_on_the_reference():
     assert sum(len(t["x"]) for t in cohort) == 18 * 6
 
 
-def test_predictions_mark_extrapolation_and_carry_their_error():
-    predictions = [
-        {
-            "expert": "A",
-            "method": "ridge",
-            "space": ["energy"],
-            "value": 2.0,
-            "loo_mae": 0.4,
-            "extrapolated": False,
-        },
-        {
-            "expert": "B",
-            "method": "ridge",
-            "space": ["energy"],
-            "value": 1.0,
-            "loo_mae": 0.7,
-            "extrapolated": True,
-        },
-    ]
+def _answer(score, low, high, beats=True, reliable=True):
+    return {
+        "score": score,
+        "low": low,
+        "high": high,
+        "level": 0.8,
+        "reliable": reliable,
+        "beats_baseline": beats,
+        "loo_mae": 0.8,
+        "baseline_mae": 1.0 if beats else 0.7,
+        "statement": None if beats else "force does not predict this expert's score on ...",
+        "outside": [],
+    }
+
+
+def test_one_answer_per_expert_with_its_interval_or_no_marker_and_the_sentence():
+    predictions = {
+        "A": _answer(2.0, 1.0, 3.0),
+        "B": _answer(1.0, 0.2, 1.5, reliable=False),
+        "C": _answer(1.2, 0.0, 3.0, beats=False, reliable=False),
+    }
     figure = trial.predictions_figure(predictions)
     assert_units_on_axes(figure)
     (trace,) = figure["data"]
+    assert trace["x"] == ["expert A", "expert B"]
+    assert trace["y"] == [2.0, 1.0]
+    assert trace["error_y"]["array"] == [1.0, 0.5]
+    assert trace["error_y"]["arrayminus"] == [1.0, pytest.approx(0.8)]
     assert trace["marker"]["symbol"] == ["circle", "circle-open"]
-    assert trace["error_y"]["array"] == [0.4, 0.7]
+    (note,) = figure["layout"]["annotations"]
+    assert note["x"] == "expert C" and "does not" in note["text"]
+    assert figure["layout"]["yaxis"]["range"] == [-0.15, 3.15]
+    assert "80 % prediction interval" in figure["layout"]["title"]["text"]
     with pytest.raises(FigureInputError, match="no rated trials"):
-        trial.predictions_figure([])
+        trial.predictions_figure({})
 
 
 def test_force_profiles_mark_the_end_of_the_model_window(profiles):

@@ -6,9 +6,9 @@ intervals (the thesis reports ICC(2,1) of 0.45 for four experts on 15 trials, 5.
 Predictors map a trial's position (features, principal components or ``v_L, v_U``) to one
 expert's 0-3 score: the thesis' 1-nearest-neighbour regression (6.3.2), its linear
 interpolation over the parameter planes (Fig. 5.13) and two alternatives (k-NN with k = 3 and
-ridge regression). Each is evaluated by leave-one-out on the rated reference trials; the error
-is stored with the predictor and carried by every prediction. Alternatives are offered only
-where they beat 1-NN in leave-one-out MAE.
+ridge regression), all in :data:`CANDIDATES`. Every one is linear in the scores
+(:func:`smoother_weights`). Their strict, nested leave-one-out evaluation and the choice of one
+headline predictor per expert live in :mod:`forceskill.analysis.assessment`.
 """
 
 from __future__ import annotations
@@ -171,6 +171,13 @@ RIDGE_ALPHA = 1.0
 THESIS_SPACE = ("amplitude", "consistency")  # the features evaluated in [2] (6.3.2)
 INTERPOLATION_PLANES = (("pc1", "pc2"), ("pc1", "pc3"), ("v_L", "v_U"))  # Fig. 5.13
 RIDGE_SPACE = ("abruptness", "energy", "confidence", "amplitude", "consistency")
+# Every predictor the reference trains per expert, in the order ties are broken.
+CANDIDATES: tuple[tuple[str, tuple[str, ...]], ...] = (
+    (NEAREST, THESIS_SPACE),
+    *((INTERPOLATION, plane) for plane in INTERPOLATION_PLANES),
+    (KNN, THESIS_SPACE),
+    (RIDGE, RIDGE_SPACE),
+)
 
 
 @dataclass(frozen=True)
@@ -191,21 +198,13 @@ class ScorePrediction:
         return data
 
 
-def _fit_ridge(x: np.ndarray, y: np.ndarray, alpha: float) -> np.ndarray:
-    """Closed-form ridge on centred data; returns (intercept, *coefficients)."""
-    centre = x.mean(axis=0)
-    xc = x - centre
-    coef = np.linalg.solve(xc.T @ xc + alpha * np.eye(x.shape[1]), xc.T @ (y - y.mean()))
-    return np.concatenate([[y.mean() - centre @ coef], coef])
-
-
 def _nearest(x: np.ndarray, query: np.ndarray, k: int) -> np.ndarray:
     distance = np.sqrt(((x - query) ** 2).sum(axis=1))
     return np.argsort(distance, kind="stable")[:k]
 
 
-def _linear_interpolation(x: np.ndarray, y: np.ndarray, query: np.ndarray) -> float | None:
-    """Piecewise-linear interpolation on the Delaunay triangulation of ``x`` (n, d).
+def interpolation_weights(x: np.ndarray, query: np.ndarray) -> np.ndarray | None:
+    """Barycentric weights (n,) of ``query`` on the Delaunay triangulation of ``x`` (n, d).
 
     Returns None outside the convex hull or when the points span no simplex (the same
     result as scipy's ``LinearNDInterpolator``, without its slow first point location).
@@ -226,28 +225,51 @@ def _linear_interpolation(x: np.ndarray, y: np.ndarray, query: np.ndarray) -> fl
     if inside.size == 0:
         return None
     first = inside[0]
-    return float(barycentric[first] @ y[simplices[solvable][first]])
+    result = np.zeros(len(x))
+    result[simplices[solvable][first]] = barycentric[first]
+    return result
+
+
+def _linear_interpolation(x: np.ndarray, y: np.ndarray, query: np.ndarray) -> float | None:
+    """Piecewise-linear interpolation on the Delaunay triangulation of ``x`` (n, d)."""
+    weights = interpolation_weights(x, query)
+    return None if weights is None else float(weights @ y)
+
+
+def smoother_weights(method: str, x: np.ndarray, query: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Every predictor here is linear in the scores: weights ``w`` (n,) with value ``w @ y``.
+
+    Returns ``(w, extrapolated)``; the value is clipped to :data:`SCORE_RANGE` by the caller
+    (only ridge can leave it). Computing the weights once serves every expert rated on the same
+    trials, which keeps the nested leave-one-out of :mod:`forceskill.analysis.assessment` fast.
+    """
+    n = len(x)
+    weights = np.zeros(n)
+    outside_box = bool(np.any(query < x.min(axis=0)) or np.any(query > x.max(axis=0)))
+    if method in (NEAREST, KNN):
+        chosen = _nearest(x, query, 1 if method == NEAREST else min(KNN_K, n))
+        weights[chosen] = 1.0 / len(chosen)
+        return weights, outside_box
+    if method == RIDGE:
+        centre = x.mean(axis=0)
+        xc = x - centre
+        gram = xc.T @ xc + RIDGE_ALPHA * np.eye(x.shape[1])
+        return 1.0 / n + xc @ np.linalg.solve(gram, query - centre), outside_box
+    if method == INTERPOLATION:
+        inside = interpolation_weights(x, query)
+        if inside is not None:
+            return inside, False
+        weights[_nearest(x, query, 1)[0]] = 1.0
+        return weights, True
+    raise ValueError(f"unknown predictor method {method!r}")
 
 
 def _raw_predict(
     method: str, x: np.ndarray, y: np.ndarray, query: np.ndarray
 ) -> tuple[float, bool]:
     """Predict one score from training points; returns (value, extrapolated)."""
-    outside_box = bool(np.any(query < x.min(axis=0)) or np.any(query > x.max(axis=0)))
-    if method == NEAREST:
-        return float(y[_nearest(x, query, 1)[0]]), outside_box
-    if method == KNN:
-        return float(y[_nearest(x, query, min(KNN_K, len(y)))].mean()), outside_box
-    if method == RIDGE:
-        weights = _fit_ridge(x, y, RIDGE_ALPHA)
-        value = float(weights[0] + query @ weights[1:])
-        return float(np.clip(value, *SCORE_RANGE)), outside_box
-    if method == INTERPOLATION:
-        value = _linear_interpolation(x, y, query)
-        if value is not None:
-            return value, False
-        return float(y[_nearest(x, query, 1)[0]]), True
-    raise ValueError(f"unknown predictor method {method!r}")
+    weights, extrapolated = smoother_weights(method, x, query)
+    return float(np.clip(weights @ y, *SCORE_RANGE)), extrapolated
 
 
 @dataclass(frozen=True)
@@ -285,24 +307,6 @@ class ScorePredictor:
             extrapolated=extrapolated,
         )
 
-    def predict_left_out(self, label: str) -> ScorePrediction:
-        """The leave-one-out prediction of a training trial (what it would get unseen)."""
-        index = self.labels.index(label)
-        rest = [i for i in range(len(self.labels)) if i != index]
-        x = np.array(self.points)
-        value, extrapolated = _raw_predict(
-            self.method, x[rest], np.array(self.scores)[rest], x[index]
-        )
-        return ScorePrediction(
-            self.expert,
-            self.method,
-            self.space,
-            value,
-            self.loo_mae,
-            self.loo_spearman,
-            extrapolated,
-        )
-
     def to_dict(self) -> dict[str, Any]:
         data = asdict(self)
         data["points"] = [list(p) for p in self.points]
@@ -328,7 +332,7 @@ class ScorePredictor:
         )
 
 
-def _spearman_or_none(a: np.ndarray, b: np.ndarray) -> float | None:
+def spearman_or_none(a: np.ndarray, b: np.ndarray) -> float | None:
     if np.ptp(a) == 0 or np.ptp(b) == 0:
         return None
     rho = float(stats.spearmanr(a, b).statistic)
@@ -343,8 +347,9 @@ def train_predictor(
     coordinates: Sequence[Mapping[str, float]],
     scores: Sequence[float],
     nearest_mae: float | None = None,
+    loo_predictions: Sequence[float] | None = None,
 ) -> ScorePredictor:
-    """Build one predictor and evaluate it by leave-one-out.
+    """Build one predictor and record its leave-one-out predictions.
 
     Parameters
     ----------
@@ -355,6 +360,10 @@ def train_predictor(
     scores : the expert's scores, length n
     nearest_mae : float, optional
         1-NN's LOO MAE for the same expert, to record the improvement.
+    loo_predictions : sequence of float, optional
+        Strict leave-one-out predictions computed by the caller (the reference pipeline refits
+        the feature axes in every fold, :mod:`forceskill.analysis.assessment`); without them
+        each trial is left out of the predictor only, on coordinates fixed beforehand.
 
     Returns
     -------
@@ -364,12 +373,15 @@ def train_predictor(
         raise RatingsError(f"expert {expert}: need at least 3 rated trials, got {len(labels)}")
     x = np.array([[float(c[name]) for name in space] for c in coordinates])
     y = np.asarray(scores, dtype=float)
-    loo = np.array(
-        [
-            _raw_predict(method, np.delete(x, i, axis=0), np.delete(y, i), x[i])[0]
-            for i in range(len(y))
-        ]
-    )
+    if loo_predictions is not None:
+        loo = np.asarray(loo_predictions, dtype=float)
+    else:
+        loo = np.array(
+            [
+                _raw_predict(method, np.delete(x, i, axis=0), np.delete(y, i), x[i])[0]
+                for i in range(len(y))
+            ]
+        )
     mae = float(np.mean(np.abs(loo - y)))
     return ScorePredictor(
         expert=expert,
@@ -380,32 +392,6 @@ def train_predictor(
         scores=tuple(float(v) for v in y),
         loo_predictions=tuple(float(v) for v in loo),
         loo_mae=mae,
-        loo_spearman=_spearman_or_none(loo, y),
+        loo_spearman=spearman_or_none(loo, y),
         improvement_over_nearest=None if nearest_mae is None else nearest_mae - mae,
     )
-
-
-def train_expert_predictors(
-    expert: str,
-    labels: Sequence[str],
-    coordinates: Sequence[Mapping[str, float]],
-    scores: Sequence[float],
-) -> list[ScorePredictor]:
-    """The thesis' predictors for one expert plus the alternatives that beat 1-NN.
-
-    Returns 1-NN on (Amplitude, Consistency) first, then linear interpolation on each plane
-    of Fig. 5.13, then k-NN (k = 3) and ridge if their LOO MAE is lower than 1-NN's.
-    """
-    nearest = train_predictor(expert, NEAREST, THESIS_SPACE, labels, coordinates, scores)
-    predictors = [nearest]
-    predictors += [
-        train_predictor(expert, INTERPOLATION, plane, labels, coordinates, scores, nearest.loo_mae)
-        for plane in INTERPOLATION_PLANES
-    ]
-    for method, space in ((KNN, THESIS_SPACE), (RIDGE, RIDGE_SPACE)):
-        candidate = train_predictor(
-            expert, method, space, labels, coordinates, scores, nearest.loo_mae
-        )
-        if candidate.loo_mae < nearest.loo_mae:
-            predictors.append(candidate)
-    return predictors

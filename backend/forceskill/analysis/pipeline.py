@@ -1,8 +1,11 @@
 """Pure entry points the services and the CLI call: build a reference, analyse a trial.
 
 :func:`build_reference` fits every reference trial, learns the feature axes
-(:mod:`forceskill.analysis.features`) and trains each expert's score predictors
-(:mod:`forceskill.analysis.experts`) into a frozen, versioned :class:`ReferenceModel`.
+(:mod:`forceskill.analysis.features`), trains each expert's candidate score predictors
+(:mod:`forceskill.analysis.experts`) and assesses them by strict, nested leave-one-out with
+one headline answer per expert and for the consensus (:mod:`forceskill.analysis.assessment`)
+into a frozen, versioned :class:`ReferenceModel`; :func:`reference_from_parameters` does the
+learning alone from fitted parameters.
 :func:`analyse_trial` fits one new trial and places it on that reference without changing it.
 :func:`reference_report` gives, per reference trial, what ``forceskill analyse --reference
 --json`` prints. Everything returned has a JSON-safe ``to_dict()``.
@@ -17,17 +20,27 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from forceskill.analysis.assessment import (
+    CONSENSUS,
+    DEFAULT_LEVEL,
+    ReferenceAssessment,
+    assess_reference,
+    candidate_name,
+    consensus_scores,
+    outside_reference,
+)
 from forceskill.analysis.experts import (
+    CANDIDATES,
     IntraclassCorrelation,
     ScorePrediction,
     ScorePredictor,
     intraclass_correlations,
-    train_expert_predictors,
+    train_predictor,
 )
 from forceskill.analysis.features import (
     FEATURE_NAMES,
@@ -104,6 +117,7 @@ class ReferenceModel:
     features: tuple[tuple[float, ...], ...]
     scores: dict[str, tuple[int | None, ...]]
     predictors: dict[str, tuple[ScorePredictor, ...]]
+    assessment: ReferenceAssessment
 
     def coordinates(self, parameters: np.ndarray) -> dict[str, float]:
         """PCs, features and parameters of a parameter vector, shape (8,)."""
@@ -115,8 +129,17 @@ class ReferenceModel:
         return feature_positions(features, np.array(self.features), surgeons)
 
     def predict(self, coordinates: Mapping[str, float]) -> list[ScorePrediction]:
-        """Every stored predictor's prediction for a trial's coordinates."""
+        """Every stored predictor's prediction for a trial's coordinates (the details)."""
         return [p.predict(coordinates) for ps in self.predictors.values() for p in ps]
+
+    def answers(self, coordinates: Mapping[str, float]) -> dict[str, dict[str, Any]]:
+        """One answer per expert and the consensus: score, interval, reliability, statement."""
+        return self.assessment.predict(coordinates)
+
+    def outside(self, coordinates: Mapping[str, float]) -> list[dict[str, Any]]:
+        """The features of a trial that lie outside every reference trial's."""
+        ranges = self.assessment.ranges
+        return outside_reference(coordinates, {n: ranges[n] for n in FEATURE_NAMES})
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -129,10 +152,21 @@ class ReferenceModel:
             "features": [list(f) for f in self.features],
             "scores": {e: list(s) for e, s in self.scores.items()},
             "predictors": {e: [p.to_dict() for p in ps] for e, ps in self.predictors.items()},
+            "assessment": self.assessment.to_dict(),
         }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ReferenceModel:
+        """Load a stored reference; one stored before assessments existed is re-learnt from
+        its parameters and scores (deterministic, a few seconds)."""
+        if "assessment" not in data:
+            return reference_from_parameters(
+                data["labels"],
+                data["roles"],
+                np.array(data["parameters"], dtype=float),
+                data["scores"],
+                data["fit_settings"],
+            )
         return cls(
             version=str(data["version"]),
             transform=ReferenceTransform.from_dict(data["transform"]),
@@ -146,6 +180,7 @@ class ReferenceModel:
                 e: tuple(ScorePredictor.from_dict(p) for p in ps)
                 for e, ps in data["predictors"].items()
             },
+            assessment=ReferenceAssessment.from_dict(data["assessment"]),
         )
 
 
@@ -157,36 +192,70 @@ def _fit_settings(overrides: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _fit_cohort(
-    trials: Iterable[Any], settings: Mapping[str, Any]
+    trials: Iterable[Any], settings: Mapping[str, Any], progress: Any = None
 ) -> list[tuple[CohortTrial, ForceModelFit]]:
     cohort = sorted((_as_cohort_trial(t) for t in trials), key=lambda t: t.label)
     labels = [t.label for t in cohort]
     if len(set(labels)) != len(labels):
         raise ReferenceSetError("reference trial labels must be unique")
-    return [(t, fit_force_model(t.profiles, **settings)) for t in cohort]
+    fitted = []
+    for number, trial in enumerate(cohort, start=1):
+        fitted.append((trial, fit_force_model(trial.profiles, **settings)))
+        if progress is not None:
+            progress(f"fitted trial {trial.label} ({number}/{len(cohort)})")
+    return fitted
 
 
-def _reference_from_fits(
-    fitted: Sequence[tuple[CohortTrial, ForceModelFit]], settings: Mapping[str, Any]
+def _targets(scores: Mapping[str, Sequence[int | None]]) -> dict[str, np.ndarray]:
+    """Each expert's scores (NaN where unrated) and their consensus (mean of those given)."""
+    experts = {
+        e: np.array([np.nan if v is None else float(v) for v in s]) for e, s in scores.items()
+    }
+    return experts | ({CONSENSUS: consensus_scores(experts)} if experts else {})
+
+
+def reference_from_parameters(
+    labels: Sequence[str],
+    roles: Sequence[str],
+    parameters: np.ndarray,
+    scores: Mapping[str, Sequence[int | None]],
+    settings: Mapping[str, Any],
+    *,
+    level: float = DEFAULT_LEVEL,
+    progress: Any = None,
 ) -> ReferenceModel:
-    parameters = np.array([fit.parameter_vector() for _, fit in fitted])
+    """Everything a reference learns from its trials' fitted parameters (no HMM fit here).
+
+    Feature axes, per-expert candidate predictors with their strict leave-one-out record and
+    the nested assessment (:func:`~forceskill.analysis.assessment.assess_reference`).
+    ``progress(done, total)`` is called after each outer fold.
+    """
+    parameters = np.asarray(parameters, dtype=float)
     transform = fit_reference_transform(parameters)
     coordinates = [_coordinates(transform, p) for p in parameters]
-    labels = tuple(t.label for t, _ in fitted)
-    experts = sorted({e for t, _ in fitted for e in t.scores})
-    scores = {e: tuple(t.scores.get(e) for t, _ in fitted) for e in experts}
+    labels = tuple(labels)
+    scores = {e: tuple(None if v is None else int(v) for v in s) for e, s in sorted(scores.items())}
+    assessment = assess_reference(labels, parameters, _targets(scores), level, progress)
     predictors = {}
-    for expert in experts:
-        rated = [i for i, s in enumerate(scores[expert]) if s is not None]
-        if len(rated) >= 3:
-            predictors[expert] = tuple(
-                train_expert_predictors(
-                    expert,
-                    [labels[i] for i in rated],
-                    [coordinates[i] for i in rated],
-                    [scores[expert][i] for i in rated],
-                )
+    for expert in scores:
+        headline = assessment.headlines.get(expert)
+        if headline is None:
+            continue
+        rated = np.flatnonzero(headline.rated)
+        nearest = candidate_name(CANDIDATES[0])
+        predictors[expert] = tuple(
+            train_predictor(
+                expert,
+                method,
+                space,
+                [labels[i] for i in rated],
+                [coordinates[i] for i in rated],
+                [scores[expert][i] for i in rated],
+                None if k == 0 else headline.inner_mae[nearest],
+                loo_predictions=headline.inner_loo[candidate_name((method, space))],
             )
+            for k, (method, space) in enumerate(CANDIDATES)
+        )
     content = {
         "transform": transform.version,
         "settings": dict(settings),
@@ -200,20 +269,41 @@ def _reference_from_fits(
         transform=transform,
         fit_settings=dict(settings),
         labels=labels,
-        roles=tuple(t.role for t, _ in fitted),
+        roles=tuple(roles),
         parameters=tuple(tuple(float(v) for v in p) for p in parameters),
         features=tuple(tuple(float(c[name]) for name in FEATURE_NAMES) for c in coordinates),
         scores=scores,
         predictors=predictors,
+        assessment=assessment,
     )
 
 
-def build_reference(trials: Iterable[Any], **fit_settings: Any) -> ReferenceModel:
+def _reference_from_fits(
+    fitted: Sequence[tuple[CohortTrial, ForceModelFit]],
+    settings: Mapping[str, Any],
+    progress: Any = None,
+) -> ReferenceModel:
+    experts = sorted({e for t, _ in fitted for e in t.scores})
+    return reference_from_parameters(
+        [t.label for t, _ in fitted],
+        [t.role for t, _ in fitted],
+        np.array([fit.parameter_vector() for _, fit in fitted]),
+        {e: [t.scores.get(e) for t, _ in fitted] for e in experts},
+        settings,
+        progress=progress,
+    )
+
+
+def build_reference(
+    trials: Iterable[Any], *, progress: Any = None, **fit_settings: Any
+) -> ReferenceModel:
     """Fit the reference trials and freeze the feature axes and score predictors.
 
     Parameters
     ----------
     trials : iterable of reference trials (see the module docstring)
+    progress : callable(str), optional
+        Told after each trial's fit and each outer leave-one-out fold.
     **fit_settings
         Overrides of :data:`DEFAULT_FIT_SETTINGS` (the published analysis by default).
 
@@ -222,21 +312,29 @@ def build_reference(trials: Iterable[Any], **fit_settings: Any) -> ReferenceMode
     ReferenceModel
     """
     settings = _fit_settings(fit_settings)
-    return _reference_from_fits(_fit_cohort(trials, settings), settings)
+    folds = None if progress is None else lambda i, n: progress(f"leave-one-out fold {i}/{n}")
+    return _reference_from_fits(_fit_cohort(trials, settings, progress), settings, folds)
 
 
 @dataclass(frozen=True)
 class TrialAnalysis:
-    """Everything computed for one trial against a reference."""
+    """Everything computed for one trial against a reference.
+
+    ``answers``: one per expert and the consensus (``ReferenceAssessment.predict``);
+    ``predictions``: every candidate predictor's value. ``to_dict()["predictions"]`` is the
+    answers, each with its expert's candidates under ``"details"`` (the details table).
+    """
 
     reference_version: str
     fit: ForceModelFit
     coordinates: dict[str, float]
     positions: tuple[FeaturePosition, ...]
+    answers: dict[str, dict[str, Any]]
     predictions: tuple[ScorePrediction, ...]
     metrics: ForceMetrics
     check: PredictiveCheck
     messages: tuple[str, ...]
+    outside: tuple[dict[str, Any], ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -248,7 +346,11 @@ class TrialAnalysis:
             },
             "features": {name: self.coordinates[name] for name in FEATURE_NAMES},
             "positions": [asdict(p) for p in self.positions],
-            "predictions": [p.to_dict() for p in self.predictions],
+            "predictions": {
+                t: dict(a) | {"details": [p.to_dict() for p in self.predictions if p.expert == t]}
+                for t, a in self.answers.items()
+            },
+            "outside_reference": [dict(m) for m in self.outside],
             "metrics": self.metrics.to_dict(),
             "predictive_check": self.check.to_dict(),
             "messages": list(self.messages),
@@ -301,15 +403,18 @@ def analyse_trial(
     messages += list(fit.messages)
     coordinates = reference.coordinates(fit.parameter_vector())
     features = [coordinates[name] for name in FEATURE_NAMES]
-    predictions = tuple(reference.predict(coordinates))
-    if any(p.extrapolated for p in predictions):
-        messages.append("the trial lies outside the reference range for some predictors")
+    outside = reference.outside(coordinates)
+    if outside:
+        named = ", ".join(f"{m['name']} ({m['side']} every reference trial)" for m in outside)
+        messages.append(f"the trial lies outside the reference on {named}")
     return TrialAnalysis(
         reference_version=reference.version,
         fit=fit,
         coordinates=coordinates,
         positions=tuple(reference.positions(features)),
-        predictions=predictions,
+        answers=reference.answers(coordinates),
+        predictions=tuple(reference.predict(coordinates)),
+        outside=tuple(outside),
         metrics=force_metrics(cropped, settings["dt"]),
         check=predictive_check(fit, cropped / force_scale, n_synthetic, random_state),
         messages=tuple(messages),
@@ -319,8 +424,9 @@ def analyse_trial(
 def reference_report(trials: Iterable[Any], **fit_settings: Any) -> list[dict[str, Any]]:
     """Per reference trial: fit, log-likelihood, stability, features and predictions.
 
-    Rated trials get their leave-one-out predictions (the score each predictor gives when the
-    trial is left out), so the report never shows a trial predicting itself.
+    ``predictions`` are each trial's answers from the reference learnt without it (the nested
+    leave-one-out); ``predictor_details`` every candidate's strict leave-one-out value for the
+    rated trials and its plain prediction for the unrated ones. No trial predicts itself.
 
     Returns
     -------
@@ -332,11 +438,14 @@ def reference_report(trials: Iterable[Any], **fit_settings: Any) -> list[dict[st
     report = []
     for trial, fit in fitted:
         coordinates = reference.coordinates(fit.parameter_vector())
-        predictions = [
-            p.predict_left_out(trial.label) if trial.label in p.labels else p.predict(coordinates)
-            for ps in reference.predictors.values()
-            for p in ps
-        ]
+        details = []
+        for ps in reference.predictors.values():
+            for p in ps:
+                prediction = p.predict(coordinates)
+                if trial.label in p.labels:
+                    left_out = p.loo_predictions[p.labels.index(trial.label)]
+                    prediction = replace(prediction, value=left_out)
+                details.append(prediction.to_dict())
         report.append(
             {
                 "label": trial.label,
@@ -353,7 +462,10 @@ def reference_report(trials: Iterable[Any], **fit_settings: Any) -> list[dict[st
                 "degenerate": fit.degenerate,
                 "features": {name: coordinates[name] for name in FEATURE_NAMES},
                 "principal_components": {f"pc{j}": coordinates[f"pc{j}"] for j in (1, 2, 3)},
-                "predictions": [p.to_dict() for p in predictions],
+                "predictions": {
+                    t: vars(i).copy() for t, i in reference.assessment.loo[trial.label].items()
+                },
+                "predictor_details": details,
                 "fit": fit.to_dict(),
             }
         )

@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 
 
 _LOADED: dict[str, pipeline.ReferenceModel] = {}
+# Stored predictions: one answer per expert and the consensus, each with interval and details.
+PREDICTIONS_FORMAT = "answers-v1"
 
 
 def reference_of(row: ReferenceModel) -> pipeline.ReferenceModel:
@@ -134,7 +136,7 @@ def fit_trial(session: Session, trial: Trial, actor: User | None = None) -> FitO
         model_fit_id=row.id,
         reference_model_id=reference_row.id,
         features={k: v for k, v in result.items() if k not in ("fit", "predictions")},
-        predictions={"predictions": result["predictions"]},
+        predictions={"predictions": result["predictions"], "format": PREDICTIONS_FORMAT},
     )
     session.add(features)
     trial.status = TrialStatus.FITTED
@@ -155,6 +157,8 @@ def latest_fit(session: Session, trial: Trial) -> FitOutcome | None:
     if pair is None:
         return None
     fit, features = pair
+    if features.predictions.get("format") != PREDICTIONS_FORMAT:
+        return None  # stored before one answer per expert existed: fit again
     analysis = dict(features.features) | {
         "fit": fit.parameters,
         "predictions": features.predictions["predictions"],

@@ -110,7 +110,7 @@ class SubjectTrial:
     performed_on: date | None
     calibrated: bool
     features: dict[str, float]
-    predictions: list[dict[str, Any]]
+    predictions: dict[str, dict[str, Any]]
     metrics: dict[str, float]
     profiles_normalised: list[list[float]]
 
@@ -132,8 +132,9 @@ class Benchmark:
 class SubjectReport:
     """A subject's analysed trials with the reference surgeons' benchmarks.
 
-    ``score_predictors`` names, per expert, the predictor with the lowest leave-one-out error
-    (the one drawn on the learning curve); ``skipped`` lists trials that could not be analysed.
+    ``score_predictors`` names, per expert (and the consensus), the headline predictor drawn on
+    the learning curve, only where it beats guessing the average; ``skipped`` lists trials that
+    could not be analysed.
     """
 
     subject_id: int
@@ -156,16 +157,24 @@ def _benchmark(values: Sequence[float]) -> Benchmark | None:
     )
 
 
-def _best_predictors(reference: ReferenceModel) -> dict[str, Any]:
+def _score_predictors(reference: ReferenceModel) -> dict[str, dict[str, Any]]:
+    """The headline predictor of each expert (and the consensus) that beats guessing the
+    average in the nested leave-one-out; the others predict nothing worth a curve."""
     return {
-        expert: min(predictors, key=lambda p: p.loo_mae)
-        for expert, predictors in reference.predictors.items()
-        if predictors
+        target: {
+            "method": record.method,
+            "space": list(record.space),
+            "predictor": record.predictor,
+            "loo_mae": record.loo_mae,
+            "baseline_mae": record.baseline_mae,
+        }
+        for target, record in reference.assessment.records.items()
+        if record.beats_baseline
     }
 
 
 def _surgeon_benchmarks(
-    reference: ReferenceModel, best: dict[str, Any]
+    reference: ReferenceModel, targets: Sequence[str]
 ) -> tuple[dict[str, Benchmark], dict[str, Benchmark]]:
     surgeons = [i for i, role in enumerate(reference.roles) if role == SURGEON_ROLE]
     features = np.asarray(reference.features, dtype=float)
@@ -174,11 +183,12 @@ def _surgeon_benchmarks(
         for j, name in enumerate(FEATURE_NAMES)
         if (mark := _benchmark([features[i, j] for i in surgeons])) is not None
     }
-    coordinates = [reference.coordinates(np.array(reference.parameters[i])) for i in surgeons]
+    loo = reference.assessment.loo  # each surgeon trial as predicted by a reference without it
     score_marks = {
-        expert: mark
-        for expert, predictor in best.items()
-        if (mark := _benchmark([predictor.predict(c).value for c in coordinates])) is not None
+        target: mark
+        for target in targets
+        if (mark := _benchmark([loo[reference.labels[i]][target].score for i in surgeons]))
+        is not None
     }
     return feature_marks, score_marks
 
@@ -215,8 +225,8 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
             )
         )
     points.sort(key=lambda p: (p.performed_on is None, p.performed_on or date.min, p.attempt))
-    best = _best_predictors(reference)
-    feature_marks, score_marks = _surgeon_benchmarks(reference, best)
+    predictors = _score_predictors(reference)
+    feature_marks, score_marks = _surgeon_benchmarks(reference, list(predictors))
     return SubjectReport(
         subject_id=subject.id,
         code=subject.code,
@@ -224,10 +234,7 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
         dt=float(reference.fit_settings["dt"]),
         trials=points,
         feature_benchmarks=feature_marks,
-        score_predictors={
-            e: {"method": p.method, "space": list(p.space), "loo_mae": p.loo_mae}
-            for e, p in best.items()
-        },
+        score_predictors=predictors,
         score_benchmarks=score_marks,
         skipped=skipped,
     )

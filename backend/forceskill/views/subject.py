@@ -263,7 +263,7 @@ def first_latest_features_figure(
 class SubjectTrialData(Protocol):
     label: str
     features: dict[str, float]
-    predictions: list[dict[str, Any]]
+    predictions: Mapping[str, Mapping[str, Any]]
     profiles_normalised: list[list[float]]
 
 
@@ -277,15 +277,11 @@ class SubjectReportData(Protocol):
     score_benchmarks: Mapping[str, Any]
 
 
-def _predicted(trial: SubjectTrialData, expert: str, predictor: Mapping[str, Any]) -> float:
-    for p in trial.predictions:
-        if (
-            p["expert"] == expert
-            and p["method"] == predictor["method"]
-            and list(p["space"]) == list(predictor["space"])
-        ):
-            return float(p["value"])
-    raise FigureInputError(f"trial {trial.label} has no {predictor['method']} prediction")
+def _predicted(trial: SubjectTrialData, target: str) -> float:
+    answer = trial.predictions.get(target)
+    if answer is None:
+        raise FigureInputError(f"trial {trial.label} has no answer for {target}")
+    return float(answer["score"])
 
 
 def subject_figures(report: SubjectReportData) -> dict[str, dict[str, Any]]:
@@ -307,13 +303,11 @@ def subject_figures(report: SubjectReportData) -> dict[str, dict[str, Any]]:
     }
     experts = sorted(report.score_predictors)
     if experts:
-        scores = {
-            e: [_predicted(t, e, report.score_predictors[e]) for t in report.trials]
-            for e in experts
-        }
+        scores = {e: [_predicted(t, e) for t in report.trials] for e in experts}
         errors = {e: [report.score_predictors[e]["loo_mae"]] * len(labels) for e in experts}
         titles = {
-            e: f"expert {e} ({METHOD_LABELS.get(report.score_predictors[e]['method'], '')})"
+            e: ("consensus" if e == "consensus" else f"expert {e}")
+            + f" ({METHOD_LABELS.get(report.score_predictors[e]['method'], '')})"
             for e in experts
         }
         figures["score_curve"] = learning_curve_figure(

@@ -361,65 +361,78 @@ def feature_positions_figure(
     return style.to_dict(fig)
 
 
-def predictions_figure(predictions: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Predicted expert scores with their leave-one-out mean absolute error as error bars.
+def _target_label(target: str) -> str:
+    return "consensus" if target == "consensus" else f"expert {target}"
+
+
+def predictions_figure(predictions: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """One answer per expert and the consensus: the score with its prediction interval.
 
     Parameters
     ----------
-    predictions : sequence of ``ScorePrediction`` dicts (expert, method, space, value, loo_mae,
-        extrapolated)
+    predictions : mapping of target to answer
+        ``ReferenceAssessment.predict`` answers (score, low, high, level, reliable,
+        beats_baseline, statement, outside, loo_mae, baseline_mae). A target whose predictor
+        does not beat always guessing the average gets no marker, only its sentence.
     """
     if not predictions:
         raise FigureInputError("no predictions to draw: the reference has no rated trials")
+    targets = list(predictions)
+    names = [_target_label(t) for t in targets]
+    shown = [t for t in targets if predictions[t]["beats_baseline"]]
     fig = go.Figure()
-    methods = list(dict.fromkeys(p["method"] for p in predictions))
-    for method in methods:
-        rows = [p for p in predictions if p["method"] == method]
-        spaces = list(dict.fromkeys(" x ".join(p["space"]) for p in rows))
-        for space in spaces:
-            chosen = [p for p in rows if " x ".join(p["space"]) == space]
-            label = METHOD_LABELS.get(method, method)
-            if len(spaces) > 1:
-                label += f" ({space})"
-            fig.add_trace(
-                go.Scatter(
-                    x=[p["expert"] for p in chosen],
-                    y=[p["value"] for p in chosen],
-                    error_y={
-                        "type": "data",
-                        "array": [p["loo_mae"] for p in chosen],
-                        "thickness": 1.2,
-                        "width": 4,
-                    },
-                    mode="markers",
-                    name=label,
-                    customdata=[
-                        ["extrapolated" if p["extrapolated"] else "within reference", p["loo_mae"]]
-                        for p in chosen
-                    ],
-                    marker={
-                        "size": 11,
-                        "color": style.SEQUENCE[len(fig.data) % 8],
-                        "symbol": [
-                            "circle-open" if p["extrapolated"] else "circle" for p in chosen
-                        ],
-                        "line": {"width": 2},
-                    },
-                    hovertemplate=(
-                        "expert %{x}: %{y:.2f} +- %{customdata[1]:.2f} "
-                        "(%{customdata[0]})<extra>" + label + "</extra>"
-                    ),
-                )
+    if shown:
+        answers = [predictions[t] for t in shown]
+        fig.add_trace(
+            go.Scatter(
+                x=[_target_label(t) for t in shown],
+                y=[a["score"] for a in answers],
+                error_y={
+                    "type": "data",
+                    "symmetric": False,
+                    "array": [a["high"] - a["score"] for a in answers],
+                    "arrayminus": [a["score"] - a["low"] for a in answers],
+                    "thickness": 1.5,
+                    "width": 6,
+                },
+                mode="markers",
+                name="predicted score (bar: prediction interval)",
+                customdata=[
+                    [a["low"], a["high"], "reliable" if a["reliable"] else "outside the reference"]
+                    for a in answers
+                ],
+                marker={
+                    "size": 13,
+                    "color": style.BLUE,
+                    "symbol": ["circle" if a["reliable"] else "circle-open" for a in answers],
+                    "line": {"width": 2},
+                },
+                hovertemplate="%{x}: %{y:.1f} (interval %{customdata[0]:.1f} to "
+                "%{customdata[1]:.1f}; %{customdata[2]})<extra></extra>",
             )
+        )
+    annotations = [
+        {
+            "x": _target_label(t),
+            "y": 1.5,
+            "text": "force does not<br>predict this score",
+            "showarrow": False,
+            "font": {"color": style.GREY, "size": 12},
+            "hovertext": predictions[t]["statement"],
+        }
+        for t in targets
+        if not predictions[t]["beats_baseline"]
+    ]
+    level = next(iter(predictions.values())).get("level", 0.8)
     layout = style.base_layout(
-        "Predicted expert scores (error bars: leave-one-out mean absolute error)",
+        f"Predicted expert scores (bars: {100 * level:.0f} % prediction interval)",
         "expert rater",
         "predicted " + style.SCORE_TITLE,
     )
-    layout["yaxis"] |= {"range": [-0.6, 3.6], "dtick": 1}
-    layout["xaxis"] |= {"type": "category"}
-    layout["scattermode"] = "group"
-    layout["height"] = 440
+    layout["yaxis"] |= {"range": [-0.15, 3.15], "dtick": 1}
+    layout["xaxis"] |= {"type": "category", "categoryorder": "array", "categoryarray": names}
+    layout["annotations"] = annotations
+    layout["height"] = 420
     fig.update_layout(layout)
     return style.to_dict(fig)
 

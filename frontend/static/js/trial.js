@@ -28,11 +28,18 @@ function fillTables(report) {
     el("td", {}, formatNumber(p.value)), el("td", {}, formatNumber(p.percentile, 0)),
     el("td", {}, p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`),
     el("td", {}, p.within_surgeon_range === null ? "—" : p.within_surgeon_range ? "yes" : "no"))));
-  fill(document.querySelector("#predictions-table tbody"), report.predictions.map((p) => el("tr", {},
-    el("th", { scope: "row" }, p.expert), el("td", {}, METHODS[p.method] ?? p.method),
-    el("td", {}, p.space.join(" × ")), el("td", {}, formatNumber(p.value)),
-    el("td", {}, formatNumber(p.loo_mae)),
-    el("td", {}, p.extrapolated ? el("span", { class: "badge badge-warn" }, "extrapolated") : null))));
+  fill(document.querySelector("#predictions-table tbody"), Object.entries(report.predictions).map(
+    ([target, a]) => el("tr", {},
+      el("th", { scope: "row" }, target === "consensus" ? "consensus" : target),
+      el("td", {}, METHODS[a.method] ?? a.method),
+      el("td", {}, a.space.join(" × ")),
+      el("td", {}, a.beats_baseline
+        ? `${formatNumber(a.score, 1)} (${formatNumber(100 * a.level, 0)} % interval ${formatNumber(a.low, 1)} to ${formatNumber(a.high, 1)})`
+        : a.statement),
+      el("td", {}, `${formatNumber(a.loo_mae)} (guessing the average: ${formatNumber(a.baseline_mae)})`),
+      el("td", {}, a.outside.length
+        ? el("span", { class: "badge badge-warn" }, `outside the reference on ${a.outside.map((m) => m.name).join(", ")}`)
+        : a.reliable ? null : el("span", { class: "badge badge-warn" }, "not reliable")))));
   fill(document.querySelector("#metrics-table tbody"), report.metrics.map((m) => el("tr", {},
     el("th", { scope: "row" }, m.label), el("td", {}, formatNumber(m.value, 3)), el("td", {}, m.unit))));
 }

@@ -27,7 +27,7 @@ class TrialFitRead(BaseModel):
     principal_components: dict[str, float]
     features: dict[str, float]
     positions: list[dict[str, Any]]
-    predictions: list[dict[str, Any]]
+    predictions: dict[str, dict[str, Any]]  # per expert and "consensus": one answer
     metrics: dict[str, float]
     predictive_check: dict[str, Any]
     messages: list[str]
@@ -44,7 +44,7 @@ class FeaturesRead(BaseModel):
 class PredictionsRead(BaseModel):
     trial_id: int
     reference_version: str
-    predictions: list[dict[str, Any]]
+    predictions: dict[str, dict[str, Any]]  # per expert and "consensus": one answer
 
 
 class SyntheticRead(BaseModel):
@@ -76,7 +76,7 @@ class SubjectFitRead(BaseModel):
     fit: dict[str, Any]
     parameters: dict[str, float]
     features: dict[str, float]
-    predictions: list[dict[str, Any]]
+    predictions: dict[str, dict[str, Any]]  # per expert and "consensus": one answer
     metrics: dict[str, float]
     messages: list[str]
 

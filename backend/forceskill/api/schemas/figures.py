@@ -30,7 +30,7 @@ class TrialFiguresRead(BaseModel):
     reading: list[str]
     metrics: list[MetricRead]
     positions: list[dict[str, Any]]
-    predictions: list[dict[str, Any]]
+    predictions: dict[str, dict[str, Any]]  # per expert and "consensus": one answer
     messages: list[str]
     figures: dict[str, Figure]
 
