@@ -7,6 +7,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from forceskill.instrument.calibration import CalibrationError, check_plausible
 from forceskill.services import audit
 from forceskill.services.access import Principal
 from forceskill.services.errors import Conflict, InvalidInput, NotFound
@@ -19,7 +20,6 @@ def list_instruments(session: Session, principal: Principal) -> list[Instrument]
 
 
 def get_instrument(session: Session, principal: Principal, instrument_id: int) -> Instrument:
-    principal.require_scope("read")
     instrument = session.get(Instrument, instrument_id)
     if instrument is None:
         raise NotFound(f"no instrument with id {instrument_id}")
@@ -66,12 +66,21 @@ def add_calibration(
     full_scale_n: float | None = None,
     load_test: dict[str, Any] | None = None,
 ) -> Calibration:
-    """Store a calibration; later trials on this instrument use the newest one."""
+    """Store a calibration; streams of this instrument use the newest one.
+
+    Raises
+    ------
+    InvalidInput
+        A sensitivity outside the physically plausible range
+        (:func:`~forceskill.instrument.calibration.check_plausible`) or a non-finite offset.
+    """
     principal.require_scope("write")
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     instrument = get_instrument(session, principal, instrument_id)
-    if sensitivity_counts_per_n == 0:
-        raise InvalidInput("the sensitivity must not be zero")
+    try:
+        check_plausible(sensitivity_counts_per_n, offset_counts)
+    except CalibrationError as exc:
+        raise InvalidInput(str(exc)) from None
     calibration = Calibration(
         instrument_id=instrument.id,
         sensitivity_counts_per_n=sensitivity_counts_per_n,
