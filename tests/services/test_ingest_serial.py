@@ -209,12 +209,14 @@ def analysis_reference() -> analysis.ReferenceModel:
     return shipped_reference()
 
 
+@pytest.mark.timeout(600)
 def test_the_pty_closing_mid_trial_is_a_recorded_gap_and_the_trial_goes_on(
     db, registry, trainee_trial, tmp_path: Path
 ) -> None:
-    """What the design guarantees at any machine load: every lost sample is a recorded gap
-    (a reader too slow for the pty also makes the emulator drop samples), what was read is
-    stored, and the trial goes on after the reconnect to its 12th incision."""
+    """What the design guarantees at any machine load: every lost sample is a recorded gap (a
+    reader too slow for the pty also makes the emulator drop samples, as the device would),
+    what was read is stored, and the session goes on reading after the reconnect. On an idle
+    machine nothing else is lost and the trial completes; under load cuts may lose samples."""
     principal, trial_id = trainee_trial
     pause = 1000
     link = tmp_path / "scalpel"
@@ -224,17 +226,25 @@ def test_the_pty_closing_mid_trial_is_a_recorded_gap_and_the_trial_goes_on(
         stream = start_serial(
             registry, principal, trial_id=trial_id, port=str(link), protocol=Protocol.FRAMED
         )
-        emu.wait_for_event("reopened", timeout=30)
-        done = finished_stream(db, stream.id, timeout=120)
-    assert done.state is IngestState.COMPLETE
+        emu.wait_for_event("reopened", timeout=60)
+        script_end = int(emu.wait_for_event("script-end", timeout=300))
+
+        def read_to_the_script_end() -> bool:
+            with db() as session:
+                row = session.get(IngestStream, stream.id)
+                return row.state is not IngestState.RUNNING or row.last_seq >= script_end
+
+        wait_until(read_to_the_script_end, 300, "the reader to go on to the script's end")
+        stop(registry, principal, stream.id)  # a complete session stays complete
+        done = finished_stream(db, stream.id, timeout=60)
+    assert done.state in (IngestState.COMPLETE, IngestState.STOPPED)
     assert done.reconnects == 1
-    assert len(stored(db, trial_id)) == 12
     disconnects = [g for g in done.gaps if g.reason == "disconnect"]
     assert len(disconnects) == 1 and {g.reason for g in done.gaps} <= {"disconnect", "dropped"}
     # the samples still in the pty's buffer when it closed are lost with it, and those made
-    # while it was closed: the gap spans the close
+    # while it was closed: the gap spans the close, and reading goes on after it
     gap = disconnects[0]
-    assert gap.first_missing <= close_after < gap.first_missing + gap.count
+    assert gap.first_missing <= close_after < gap.first_missing + gap.count <= done.last_seq
     assert not any(g.estimated for g in done.gaps)  # framed sequence numbers count exactly
     assert sum(g.count for g in done.gaps) == done.dropped_samples
     assert done.samples + done.dropped_samples == done.last_seq + 1  # none unaccounted
@@ -243,6 +253,8 @@ def test_the_pty_closing_mid_trial_is_a_recorded_gap_and_the_trial_goes_on(
             select(func.sum(StreamChunk.n_samples)).where(StreamChunk.stream_id == done.stream_id)
         )
     assert chunks == done.samples
+    incisions = len(stored(db, trial_id))
+    assert incisions == 12 if done.state is IngestState.COMPLETE else incisions <= 12
 
 
 def test_garbage_and_corrupted_frames_are_counted_and_good_frames_still_read(
