@@ -16,13 +16,19 @@ from forceskill.reference_data import load_trials
 from forceskill.services.access import ROLE_SCOPES, Principal
 from forceskill.services.errors import Conflict, Forbidden, InvalidInput
 from forceskill.services.ingest import IngestRegistry, accept_batch
-from forceskill.services.ingest_pipeline import PipelineSettings, SampleRowError, validate_rows
+from forceskill.services.ingest_pipeline import (
+    PipelineSettings,
+    SampleRowError,
+    StreamPipeline,
+    validate_rows,
+)
 from forceskill.services.live import LiveHub
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     Calibration,
     Incision,
+    IngestState,
     IngestStream,
     Instrument,
     StreamChunk,
@@ -304,3 +310,31 @@ def test_rows_without_device_time_are_valid() -> None:
 def test_malformed_rows_are_named(row: list, message: str) -> None:
     with pytest.raises(SampleRowError, match=message):
         validate_rows([row], None)
+
+
+def test_finding_9_a_stream_whose_processing_fails_says_why_and_stops(
+    db, world, registries, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    trial = recording_trial(db, world, calibrated=False)
+    registry = registries()
+    ended: list[dict] = []
+    monkeypatch.setattr(registry.hub, "publish", lambda trial_id, message: ended.append(message))
+
+    def broken(self: StreamPipeline, rows: object, *, store: bool = True) -> None:
+        raise FloatingPointError("a sample became infinite")
+
+    monkeypatch.setattr(StreamPipeline, "feed", broken)
+    rows, _ = reference_rows(sensitivity=3752.0)
+    post(registry, trainee(world), trial.id, rows[:250])  # stored and acknowledged
+    with db() as session:
+        stream = session.scalar(select(IngestStream))
+        assert stream.state is IngestState.FAILED
+        assert stream.error == "processing failed: FloatingPointError: a sample became infinite"
+    assert ended[-1] == {
+        "type": "ingest_ended",
+        "state": "failed",
+        "error": stream.error,
+        "trial_id": trial.id,
+    }
+    with pytest.raises(Conflict, match="failed"):  # not retried, not stalled: ended
+        post(registry, trainee(world), trial.id, rows[250:500])

@@ -71,6 +71,24 @@ async def authenticate(
     return await run_in_threadpool(_authenticate, websocket, allow_cookie)
 
 
+async def open_socket(
+    websocket: WebSocket, *, allow_cookie: bool, scope: str
+) -> tuple[Principal, SocketCredential] | None:
+    """Accept and authenticate a socket for ``scope``; None once it has been refused."""
+    await websocket.accept()
+    try:
+        principal, credential = await authenticate(websocket, allow_cookie=allow_cookie)
+        principal.require_scope(scope)  # a socket has no route declaration; its scope is here
+    except DomainError as exc:
+        await refuse(websocket, exc)
+        return None
+    except Exception:
+        logger.exception("WebSocket authentication failed")
+        await close(websocket, INTERNAL_ERROR, "internal error")
+        return None
+    return principal, credential
+
+
 def _ended(websocket: WebSocket, credential: SocketCredential) -> str | None:
     with transaction(websocket.app.state.session_factory) as session:
         return credential_ended(session, credential)
