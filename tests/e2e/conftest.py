@@ -57,7 +57,7 @@ def serving_demo(forceskill: list[str], folder: Path, env: dict[str, str]) -> It
     passwords: dict[str, str] = {}
     output: list[str] = []
     url = None
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300  # the demo fits 18 reference trials first: slow under load
     assert process.stdout is not None
     while time.monotonic() < deadline:
         line = process.stdout.readline()
@@ -103,11 +103,28 @@ def browser() -> Iterator[object]:
         browser.close()
 
 
+FUNCTION_SOURCE = re.compile(r"^\s*(async\s+)?(function\b|\([\w\s,{}=]*\)\s*=>|\w+\s*=>)")
+
+
+def csp_safe_wait_for_function(page) -> None:  # type: ignore[no-untyped-def]
+    """Playwright polls a bare-expression predicate with eval, which the pages' CSP refuses
+    (script-src 'self'); a function predicate is not eval'd, so wrap bare expressions."""
+    wait = page.wait_for_function
+
+    def wait_for_function(expression: str, **kwargs):  # type: ignore[no-untyped-def]
+        if not FUNCTION_SOURCE.match(expression):
+            expression = f"() => ({expression})"
+        return wait(expression, **kwargs)
+
+    page.wait_for_function = wait_for_function
+
+
 @pytest.fixture
 def page(browser):  # type: ignore[no-untyped-def]
     """A fresh page that fails the test on any console error or uncaught page error."""
     context = browser.new_context(viewport={"width": 1280, "height": 800})
     page = context.new_page()
+    csp_safe_wait_for_function(page)
     errors: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))

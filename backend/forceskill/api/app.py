@@ -27,6 +27,7 @@ from forceskill.api.routers import (
     trials,
     users,
 )
+from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
@@ -79,6 +80,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.secret_key = settings.resolved_secret_key()
     app.state.login_limiter = FailureLimiter(settings.login_attempts_per_minute)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    install_security_headers(app)
     install_error_handlers(app)
     app.include_router(api_router())
     mount_frontend(app)
