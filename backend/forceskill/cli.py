@@ -7,6 +7,7 @@ import logging
 import sys
 from collections.abc import Callable, Sequence
 
+from forceskill.cli_reference import add_reference_commands
 from forceskill.settings import Settings
 
 log = logging.getLogger("forceskill")
@@ -102,6 +103,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
     from forceskill.services.errors import InvalidInput
     from forceskill.services.fitting import shipped_reference
     from forceskill.services.profiles import parse_profiles_csv
+    from forceskill.services.reference_files import read_model
 
     if args.reference == (args.profiles is not None):
         print("give either --reference or a PROFILES.csv", file=sys.stderr)
@@ -114,7 +116,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
             upload = parse_profiles_csv(text, "newton")
             analysis = pipeline.analyse_trial(
                 upload.profiles,
-                shipped_reference(),
+                read_model(args.reference_model) if args.reference_model else shipped_reference(),
                 dt=1.0 / args.sample_rate,
                 force_scale=args.reference_force,
             )
@@ -368,7 +370,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=1.0,
         help="force (in the CSV's unit) that normalises it to the reference cohort (default 1)",
     )
+    analyse.add_argument(
+        "--reference-model", help="REF.json from `forceskill reference build` (default: shipped)"
+    )
     analyse.set_defaults(func=cmd_analyse)
+    add_reference_commands(commands)
 
     user = commands.add_parser("user", help="accounts")
     user.add_argument("action", choices=["password"], help="'password': set a new random one")

@@ -1,0 +1,95 @@
+"""`forceskill reference build | report` and `analyse --reference-model` on real files."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from forceskill import reference_data
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "forceskill.cli", *args], capture_output=True, text=True, timeout=600
+    )
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    cohort = tmp_path_factory.mktemp("cohort")
+    for name in ("forces.csv", "trials.csv"):
+        shutil.copy(reference_data.data_dir() / name, cohort / name)
+    out = cohort / "REF.json"
+    result = run("reference", "build", str(cohort), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+def test_build_shows_progress_and_writes_a_loadable_model(built):
+    out, result = built
+    assert "18 trials, experts A, B, C, D" in result.stderr
+    assert "fitted trial T (18/18)" in result.stderr
+    assert "leave-one-out fold 18/18" in result.stderr
+    model = json.loads(out.read_text())
+    assert sorted(model["labels"]) == sorted(t.label for t in reference_data.load_trials())
+    assert set(model["assessment"]["records"]) == {"A", "B", "C", "D", "consensus"}
+
+
+def test_report_json_has_exactly_the_agreed_structure(built):
+    out, _ = built
+    result = run("reference", "report", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout)
+    assert set(report) == {"experts", "trials"}
+    keys = {
+        "predictor",
+        "loo_mae",
+        "baseline_mae",
+        "beats_baseline",
+        "spearman",
+        "interval_coverage",
+    }
+    assert set(report["experts"]) == {"A", "B", "C", "D", "consensus"}
+    for record in report["experts"].values():
+        assert set(record) == keys
+        assert record["beats_baseline"] == (record["loo_mae"] < record["baseline_mae"])
+    stored = json.loads(out.read_text())["assessment"]["loo"]
+    for label, row in report["trials"].items():
+        assert row["loo_predictions"] == {t: i["score"] for t, i in stored[label].items()}
+
+
+def test_analyse_with_the_built_model_gives_one_answer_per_expert(built, tmp_path):
+    out, _ = built
+    trial = reference_data.load_trials()[4]
+    lines = ["incision,sample,force"]
+    for number, profile in enumerate(trial.profiles, start=1):
+        lines += [f"{number},{k},{float(v)!r}" for k, v in enumerate(profile)]
+    path = tmp_path / "E.csv"
+    path.write_text("\n".join(lines) + "\n")
+    result = run("analyse", str(path), "--reference-model", str(out), "--json")
+    assert result.returncode == 0, result.stderr
+    analysis = json.loads(result.stdout)
+    assert analysis["reference_version"] == json.loads(out.read_text())["version"]
+    assert set(analysis["predictions"]) == {"A", "B", "C", "D", "consensus"}
+    for answer in analysis["predictions"].values():
+        assert {"score", "low", "high", "reliable"} <= set(answer)
+        assert 0 <= answer["low"] <= answer["score"] <= answer["high"] <= 3
+
+
+def test_a_bad_cohort_directory_is_a_clear_error(tmp_path):
+    (tmp_path / "trials.csv").write_text("trial,role,expert_a\nX,student,7\n")
+    (tmp_path / "forces.csv").write_text("trial,incision,sample,force\nX,1,0,0.1\n")
+    result = run("reference", "build", str(tmp_path), "--out", str(tmp_path / "R.json"))
+    assert result.returncode == 1
+    assert "expert_a must be a whole score from 0 to 3" in result.stderr
+    assert "Traceback" not in result.stderr
+    missing = run("reference", "build", str(tmp_path / "nowhere"), "--out", "x.json")
+    assert missing.returncode == 1 and "does not exist" in missing.stderr
+    not_a_model = tmp_path / "R.json"
+    not_a_model.write_text("{}")
+    result = run("reference", "report", str(not_a_model), "--json")
+    assert result.returncode == 1 and "not a forceskill reference model" in result.stderr
