@@ -21,7 +21,9 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections import deque
 from pathlib import Path
 
 from playwright.sync_api import sync_playwright
@@ -52,6 +54,8 @@ def start_demo(folder: Path, port: int) -> tuple[subprocess.Popen[str], str]:
         if match := re.match(rf"\s+{re.escape(TRAINEE)}\s+(\S+)$", line):
             password = match.group(1)
         if "Uvicorn running" in line:
+            # keep reading what it logs: a full pipe would block the server after ~10 minutes
+            threading.Thread(target=lambda: deque(process.stdout, maxlen=0), daemon=True).start()
             return process, password
     raise SystemExit("forceskill demo did not start")
 
@@ -111,7 +115,7 @@ def main() -> None:
             print(f"live page at {args.rate:g} Hz for {args.minutes:g} min; heap at start "
                   f"{at_start:.2f} MB, baseline after {args.warmup:g} s warm-up: "
                   f"{baseline:.2f} MB")  # fmt: skip
-            columns = ("t (s)", "heap (MB)", "ratio", "points", "msg/s", "rate Hz")
+            columns = ("t (s)", "heap (MB)", "ratio", "points", "msg/s", "rate Hz", "state")
             print(" ".join(f"{c:>9}" for c in columns))
             last_messages, last_time = first_messages, started
             heaps = []
@@ -120,14 +124,15 @@ def main() -> None:
                 now = time.monotonic()
                 stats = page.evaluate(
                     "() => [window.forceskillLive.messages, window.forceskillLive.t.length,"
-                    " document.getElementById('rate').textContent]"
+                    " document.getElementById('rate').textContent,"
+                    " document.querySelector('#connection .text').textContent]"
                 )
                 heap = heap_mb(page, cdp)
                 heaps.append(heap)
                 rate = (stats[0] - last_messages) / (now - last_time)
                 last_messages, last_time = stats[0], now
                 row = (f"{now - started:.0f}", f"{heap:.2f}", f"{heap / baseline:.2f}",
-                       str(stats[1]), f"{rate:.1f}", stats[2])  # fmt: skip
+                       str(stats[1]), f"{rate:.1f}", stats[2], stats[3])  # fmt: skip
                 print(" ".join(f"{c:>9}" for c in row), flush=True)
             second_half = heaps[len(heaps) // 2 :]
             print(f"heap: baseline {baseline:.2f} MB, max {max(heaps):.2f} MB, "
