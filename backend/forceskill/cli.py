@@ -323,6 +323,44 @@ def cmd_robot_study(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_robot_phantom_report(args: argparse.Namespace) -> int:
+    """Print the SIMULATED phantom's rho -> feature r values and optima beside the thesis'."""
+    import json
+
+    from forceskill.services.errors import InvalidInput
+    from forceskill.services.fitting import shipped_reference
+    from forceskill.services.phantom_report import phantom_report
+    from forceskill.services.robot_objectives import SETTINGS_MODES
+
+    modes = SETTINGS_MODES if args.settings == "both" else (args.settings,)
+    try:
+        report = phantom_report(
+            shipped_reference(),
+            settings_modes=modes,
+            size=args.size,
+            rho_points=args.rhos,
+            seeds=args.seeds,
+        )
+    except InvalidInput as exc:
+        print(f"robot phantom-report: {exc.message}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(report["label"])
+    for mode, result in report["modes"].items():
+        print(f"{mode} settings, {result['trials']} simulated trials:")
+        for name, feature in result["features"].items():
+            thesis = feature["thesis_r"]
+            published = "not significant" if thesis is None else f"{thesis:+.2f}"
+            print(f"  {name:<12} r {feature['r']:+.2f} (p {feature['p']:.1e}); thesis {published}")
+        for expert, optimum in result["experts"].items():
+            print(f"  expert {expert}: optimum rho {optimum['optimum_rho']:.1f}")
+        failed = [name for name, ok in result["checks"].items() if not ok]
+        print(f"  not reproduced: {', '.join(failed) or 'none'}")
+    return 0
+
+
 def _add_database(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--database",
@@ -428,6 +466,15 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--phantom-seeds", type=int, default=3, help="trials per evaluation")
     study.add_argument("--json", action="store_true", help="print JSON")
     study.set_defaults(func=cmd_robot_study)
+    report = robot_commands.add_parser(
+        "phantom-report", help="SIMULATED phantom's rho -> feature r and optima vs the thesis"
+    )
+    report.add_argument("--size", choices=["small", "full"], default="small")
+    report.add_argument("--rhos", type=int, help="rho grid points over [1, 7] (3-25)")
+    report.add_argument("--seeds", type=int, help="phantom seeds per rho (1-10)")
+    report.add_argument("--settings", choices=["forceskill", "thesis", "both"], default="both")
+    report.add_argument("--json", action="store_true", help="print JSON")
+    report.set_defaults(func=cmd_robot_phantom_report)
     return parser
 
 

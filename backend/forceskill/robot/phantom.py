@@ -46,10 +46,10 @@ MIN_SAMPLES = 120
 # `python3 scripts/fit_phantom.py --write` to refit. Do not edit by hand.
 # BEGIN FITTED
 FITTED: dict[str, float] = {
-    "cutting_gain": 2.0,
-    "slice_gain": 0.5,
-    "indentation_gain": 1.5,
-    "retension_rate_hz": 0.2,
+    "cutting_gain": 2.084,
+    "slice_gain": 0.6811,
+    "indentation_gain": 1.495,
+    "retension_rate_hz": 0.1886,
 }
 # END FITTED
 

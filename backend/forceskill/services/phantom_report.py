@@ -23,10 +23,12 @@ from typing import Any
 
 import numpy as np
 from scipy import stats
+from sqlalchemy.orm import Session
 
 from forceskill.analysis import pipeline
 from forceskill.robot.phantom import SIMULATED_LABEL, PhantomParameters
-from forceskill.services import robot_objectives
+from forceskill.services import fitting, robot_objectives
+from forceskill.services.access import Principal
 from forceskill.services.errors import InvalidInput
 from forceskill.services.robot_objectives import (
     PHANTOM_REFERENCE_FORCE_N,
@@ -34,6 +36,7 @@ from forceskill.services.robot_objectives import (
     SETTINGS_MODES,
     ObjectiveSpec,
 )
+from forceskill.services.studies import require_robot_access
 
 REPORT_FEATURES = ("smoothness", "consistency", "confidence", "energy", "amplitude")
 THESIS_CORRELATIONS: dict[str, float | None] = {
@@ -280,3 +283,16 @@ def phantom_report(
         },
         "modes": {m: _cached_report(reference, m, points, count) for m in modes},
     }
+
+
+def active_phantom_report(
+    session: Session, principal: Principal, *, settings: str = "both", size: str = "small"
+) -> dict[str, Any]:
+    """The phantom report on the active reference, for the Robot lab (robot scope).
+
+    ``settings`` is "both" or one settings mode.
+    """
+    require_robot_access(principal)
+    modes = SETTINGS_MODES if settings == "both" else (settings,)
+    reference = fitting.reference_of(fitting.active_reference(session))
+    return phantom_report(reference, settings_modes=modes, size=size)

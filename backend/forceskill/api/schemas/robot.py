@@ -14,6 +14,7 @@ from forceskill.services.robot_objectives import ObjectiveSpec
 from forceskill.storage.models import RobotStudy, StudyMode
 
 RolloutKind = Literal["regular", "constrained", "optimised"]
+SettingsMode = Literal["forceskill", "thesis"]
 
 
 class StudyCreate(StrictInput):
@@ -30,6 +31,12 @@ class StudyCreate(StrictInput):
     epsilon: float = Field(0.01, ge=0, le=10, allow_inf_nan=False)
     phantom_seeds: int = Field(3, ge=1, le=studies.MAX_PHANTOM_SEEDS)
     max_iterations: int = Field(30, ge=1, le=studies.MAX_ITERATIONS)
+    settings_mode: SettingsMode = Field(
+        "forceskill",
+        description="thesis: start at rho = 1, epsilon = 2 in the objective's units and the "
+        "thesis' sawing generator (n_initial and epsilon are ignored); forceskill: the "
+        "documented departures",
+    )
 
 
 class StudyRead(BaseModel):
@@ -300,3 +307,42 @@ class MediumRead(BaseModel):
     classifier_C: float
     validation_confusion: list[list[float]]
     figure: dict[str, Any]
+
+
+class PhantomFeatureRead(BaseModel):
+    """Pearson r (and two-sided p) of rho against one feature, beside the thesis' r."""
+
+    r: float
+    p: float
+    thesis_r: float | None = Field(description="None: the thesis found no significant r")
+
+
+class PhantomExpertRead(BaseModel):
+    """One expert's 1-NN predicted score over the rho grid and where it is best."""
+
+    scores: list[float]
+    best_score: float
+    optimum_rho: float
+    plateau: list[list[float]]
+    score_at_lowest_rho: float
+
+
+class PhantomModeRead(BaseModel):
+    settings_mode: SettingsMode
+    rhos: list[float]
+    phantom_seeds: list[int]
+    trials: int
+    features: dict[str, PhantomFeatureRead]
+    experts: dict[str, PhantomExpertRead]
+    checks: dict[str, bool]
+
+
+class PhantomReportRead(BaseModel):
+    """The SIMULATED phantom's chapter 6 relationships beside the thesis' published values."""
+
+    simulated: bool
+    label: str
+    reference_version: str
+    phantom_parameters: dict[str, Any]
+    thesis: dict[str, Any]
+    modes: dict[str, PhantomModeRead]

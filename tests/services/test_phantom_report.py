@@ -1,0 +1,66 @@
+"""The SIMULATED phantom against the thesis' chapter 6 (Figs. 6.4-6.6), at a small size."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+
+from forceskill.services import phantom_report
+from forceskill.services.errors import InvalidInput
+from forceskill.services.fitting import shipped_reference
+
+FIG_6_4_POSITIVE = ("smoothness", "consistency", "confidence", "energy")
+
+
+@pytest.fixture(scope="module")
+def report() -> dict[str, Any]:
+    return phantom_report.phantom_report(shipped_reference(), size="small")
+
+
+@pytest.mark.parametrize("mode", ["thesis", "forceskill"])
+def test_small_report_reproduces_every_sign_of_fig_6_4(report: dict[str, Any], mode: str) -> None:
+    """Smoothness, Consistency, Confidence, Energy rise with rho; Amplitude is not significant."""
+    result = report["modes"][mode]
+    assert result["trials"] == 21  # 7 rhos over [1, 7] x 3 phantom seeds, one trial each
+    for name in FIG_6_4_POSITIVE:
+        assert result["features"][name]["r"] > 0, name
+        assert result["checks"][f"{name}_sign"]
+    amplitude = result["features"]["amplitude"]
+    assert amplitude["p"] >= phantom_report.THESIS_SIGNIFICANCE
+    assert result["checks"]["amplitude_not_significant"]
+
+
+def test_report_puts_the_thesis_values_beside_the_simulated_ones(report: dict[str, Any]) -> None:
+    assert report["simulated"] is True and "SIMULATED" in report["label"]
+    assert report["thesis"]["correlations"]["consistency"] == 0.82
+    assert report["phantom_parameters"]["indentation_gain"] > 0
+    for result in report["modes"].values():
+        for name, feature in result["features"].items():
+            assert feature["thesis_r"] == phantom_report.THESIS_CORRELATIONS[name]
+        for expert in result["experts"].values():
+            assert len(expert["scores"]) == len(result["rhos"])
+            assert expert["best_score"] == max(expert["scores"])
+
+
+def test_forceskill_settings_are_significant_and_put_the_optima_at_higher_rho(
+    report: dict[str, Any],
+) -> None:
+    """Fig. 6.5: predicted scores best at higher rho, A's near 6 (B's is flat: not reproduced)."""
+    result = report["modes"]["forceskill"]
+    for name in FIG_6_4_POSITIVE:
+        assert result["features"][name]["p"] < phantom_report.THESIS_SIGNIFICANCE, name
+    checks = result["checks"]
+    for expert in "ACD":
+        assert checks[f"expert_{expert}_higher_rho_better"], expert
+    assert checks["expert_A_near_6"]
+
+
+def test_sizes_and_modes_are_bounded() -> None:
+    reference = shipped_reference()
+    with pytest.raises(InvalidInput, match="size"):
+        phantom_report.phantom_report(reference, size="huge")
+    with pytest.raises(InvalidInput, match="phantom seeds"):
+        phantom_report.phantom_report(reference, seeds=11)
+    with pytest.raises(InvalidInput, match="settings mode"):
+        phantom_report.phantom_report(reference, settings_modes=["paper"])
