@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
+
 from fastapi import APIRouter, FastAPI, Request
+from fastapi.routing import APIRoute
 from starlette.middleware.base import BaseHTTPMiddleware, RequestResponseEndpoint
 from starlette.responses import Response
+from starlette.routing import BaseRoute
 
 from forceskill import __version__
+from forceskill.api.deps import declared_scope
 from forceskill.api.errors import error_response, install_error_handlers
 from forceskill.api.ratelimit import FailureLimiter
 from forceskill.api.routers import (
@@ -27,7 +32,6 @@ from forceskill.api.routers import (
     trials,
     users,
 )
-from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
@@ -64,6 +68,23 @@ def api_router() -> APIRouter:
     return router
 
 
+def api_routes(routes: Sequence[BaseRoute]) -> Iterator[APIRoute]:
+    """Every HTTP route, including those of included routers (kept nested by newer FastAPI)."""
+    for route in routes:
+        if isinstance(route, APIRoute):
+            yield route
+        included = getattr(route, "original_router", None)
+        if included is not None:
+            yield from api_routes(included.routes)
+
+
+def document_scopes(app: FastAPI) -> None:
+    """Copy each route's declared scope into its OpenAPI operation as ``x-required-scope``."""
+    for route in api_routes(app.routes):
+        if (scope := declared_scope(route)) is not None:
+            route.openapi_extra = {**(route.openapi_extra or {}), "x-required-scope": scope}
+
+
 def create_app(settings: Settings) -> FastAPI:
     """Build the app on `settings`; the database must already be migrated."""
     app = FastAPI(
@@ -80,8 +101,8 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.secret_key = settings.resolved_secret_key()
     app.state.login_limiter = FailureLimiter(settings.login_attempts_per_minute)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
-    install_security_headers(app)
     install_error_handlers(app)
     app.include_router(api_router())
+    document_scopes(app)
     mount_frontend(app)
     return app

@@ -1,16 +1,18 @@
-"""Request dependencies: one transaction per request, the authenticated principal, CSRF."""
+"""Request dependencies: one transaction per request, the authenticated principal, CSRF, and
+the scope every route declares (`require_scope`, `public`)."""
 
 from __future__ import annotations
 
 import hmac
-from collections.abc import Iterator
-from typing import Annotated
+from collections.abc import Callable, Iterator
+from typing import Annotated, Any
 
 from fastapi import Depends, Request
+from fastapi.routing import APIRoute
 from sqlalchemy.orm import Session
 
 from forceskill.services import accounts
-from forceskill.services.access import Principal
+from forceskill.services.access import SCOPES, Principal
 from forceskill.services.errors import Forbidden, NotAuthenticated
 from forceskill.settings import Settings
 from forceskill.storage.engine import transaction
@@ -55,3 +57,52 @@ def get_principal(request: Request, session: DbSession) -> Principal:
 
 
 CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
+
+
+PUBLIC = "public"
+"""Declared by routes anyone may call (login, health)."""
+ANY_SCOPE = "authenticated"
+"""Declared by routes any valid credential may call, whatever its scopes (who am I)."""
+
+_DECLARED: dict[Callable[..., Any], str] = {}
+
+
+def require_scope(scope: str | None, resolver: Callable[..., Principal] = get_principal) -> Any:
+    """A route dependency refusing (403) a credential without `scope`; None means any scope.
+
+    Put it in the route decorator's ``dependencies=``: it is the route's declared scope, read
+    back by `declared_scope` (for the OpenAPI ``x-required-scope`` and the scope tests).
+    `resolver` is how the route authenticates (ingest routes resolve in their own transaction);
+    FastAPI resolves it once per request, shared with the route's own principal parameter.
+    """
+    if scope is not None and scope not in SCOPES:
+        raise ValueError(f"unknown scope {scope!r}")
+
+    authenticated = Depends(resolver)
+
+    def check(principal: Principal = authenticated) -> None:
+        if scope is not None:
+            principal.require_scope(scope)
+
+    _DECLARED[check] = scope or ANY_SCOPE
+    return Depends(check)
+
+
+def _anyone() -> None:
+    """Marks a route as open to anonymous callers."""
+
+
+_DECLARED[_anyone] = PUBLIC
+
+
+def public() -> Any:
+    """The declaration of a route open to anonymous callers."""
+    return Depends(_anyone)
+
+
+def declared_scope(route: APIRoute) -> str | None:
+    """The scope `route` declares in its ``dependencies=`` (or PUBLIC / ANY_SCOPE), else None."""
+    for dependency in route.dependencies:
+        if dependency.dependency in _DECLARED:
+            return _DECLARED[dependency.dependency]
+    return None

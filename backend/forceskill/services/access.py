@@ -1,4 +1,8 @@
-"""Who is asking, and what they may see: the one place that decides visibility of subjects."""
+"""Who is asking, and what they may see: the one place that decides visibility of subjects.
+
+Scopes are checked where a request enters (each route declares its scope, `api.deps`); the
+helpers here decide visibility and role only.
+"""
 
 from __future__ import annotations
 
@@ -19,6 +23,12 @@ ROLE_SCOPES: dict[UserRole, frozenset[str]] = {
 }
 
 
+class InsufficientScope(Forbidden):
+    """The credential is valid but was not granted the scope this operation declares."""
+
+    message_start = "this credential lacks the"
+
+
 @dataclass(frozen=True)
 class Principal:
     """An authenticated caller: the user and the scopes of the credential used."""
@@ -33,7 +43,7 @@ class Principal:
 
     def require_scope(self, scope: str) -> None:
         if scope not in self.scopes:
-            raise Forbidden(f"this credential lacks the '{scope}' scope")
+            raise InsufficientScope(f"{InsufficientScope.message_start} '{scope}' scope")
 
     def require_role(self, *roles: UserRole) -> None:
         if self.user.role not in roles:
@@ -58,20 +68,17 @@ def can_read_subject(session: Session, principal: Principal, subject: Subject) -
 
 
 def ensure_can_read_subject(session: Session, principal: Principal, subject: Subject) -> None:
-    principal.require_scope("read")
     if not can_read_subject(session, principal, subject):
         raise Forbidden(f"you may not see subject {subject.code}")
 
 
 def ensure_can_write_subject(session: Session, principal: Principal, subject: Subject) -> None:
     """Trainees write only their own subject; instructors those of their cohorts."""
-    principal.require_scope("write")
     ensure_can_read_subject(session, principal, subject)
 
 
 def ensure_can_manage_cohort(session: Session, principal: Principal, cohort_id: int) -> None:
     """Admins manage every cohort, instructors those they teach, trainees none."""
-    principal.require_scope("write")
     if principal.role is UserRole.ADMIN:
         return
     if principal.role is UserRole.INSTRUCTOR:

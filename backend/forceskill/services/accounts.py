@@ -189,9 +189,15 @@ def create_token(
     return NewToken(token=token, row=row)
 
 
+def administers(principal: Principal) -> bool:
+    """An admin account using a credential with the ``admin`` scope (not just any admin token)."""
+    return principal.role is UserRole.ADMIN and "admin" in principal.scopes
+
+
 def list_tokens(session: Session, principal: Principal) -> list[ApiToken]:
+    """The caller's tokens; everyone's for an administering credential."""
     stmt = select(ApiToken).order_by(ApiToken.id)
-    if principal.role is not UserRole.ADMIN:
+    if not administers(principal):
         stmt = stmt.where(ApiToken.user_id == principal.user.id)
     return list(session.scalars(stmt))
 
@@ -199,7 +205,7 @@ def list_tokens(session: Session, principal: Principal) -> list[ApiToken]:
 def revoke_token(session: Session, principal: Principal, token_id: int) -> ApiToken:
     """Revoke at once: the next request with this token is refused."""
     row = session.get(ApiToken, token_id)
-    if row is None or (principal.role is not UserRole.ADMIN and row.user_id != principal.user.id):
+    if row is None or (not administers(principal) and row.user_id != principal.user.id):
         raise NotFound(f"no token with id {token_id}")
     if row.revoked_at is None:
         row.revoked_at = utcnow()

@@ -12,7 +12,6 @@ from forceskill.storage.models import Cohort, CohortInstructor, User, UserRole
 
 
 def visible_cohorts(session: Session, principal: Principal) -> list[Cohort]:
-    principal.require_scope("read")
     stmt = select(Cohort).order_by(Cohort.id)
     if principal.role is UserRole.INSTRUCTOR:
         stmt = stmt.join(CohortInstructor).where(CohortInstructor.user_id == principal.user.id)
@@ -42,7 +41,6 @@ def create_cohort(
     is_reference: bool = False,
 ) -> Cohort:
     """Admins and instructors create cohorts; an instructor teaches the cohort they create."""
-    principal.require_scope("write")
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     if session.scalar(select(Cohort.id).where(Cohort.name == name)) is not None:
         raise Conflict(f"a cohort named {name!r} already exists")

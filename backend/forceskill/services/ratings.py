@@ -17,7 +17,6 @@ def list_experts(session: Session, principal: Principal) -> list[Expert]:
 
 
 def get_expert(session: Session, principal: Principal, expert_id: int) -> Expert:
-    principal.require_scope("read")
     expert = session.get(Expert, expert_id)
     if expert is None:
         raise NotFound(f"no expert with id {expert_id}")

@@ -25,7 +25,6 @@ def list_subjects(
     page: int = 1,
     page_size: int = 50,
 ) -> Page[Subject]:
-    principal.require_scope("read")
     stmt = select(Subject).where(subject_visibility(principal)).order_by(Subject.code)
     if cohort_id is not None:
         stmt = stmt.where(Subject.cohort_id == cohort_id)

@@ -49,7 +49,6 @@ def list_trials(
     page: int = 1,
     page_size: int = 50,
 ) -> Page[Trial]:
-    principal.require_scope("read")
     stmt = (
         select(Trial)
         .join(Subject)

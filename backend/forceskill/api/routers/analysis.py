@@ -7,7 +7,7 @@ from datetime import date
 
 from fastapi import APIRouter, Query
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.analysis import (
     CohortAnalyticsRead,
     FeaturesRead,
@@ -41,7 +41,9 @@ def _fit_read(trial_id: int, outcome: FitOutcome) -> TrialFitRead:
     )
 
 
-@router.get("/trials/{trial_id}/fit", response_model=TrialFitRead)
+@router.get(
+    "/trials/{trial_id}/fit", response_model=TrialFitRead, dependencies=[require_scope("read")]
+)
 def read_fit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialFitRead:
     """The trial's fit on the active reference (fitted now if it has none; fits are
     deterministic, so this only fills a cache)."""
@@ -49,15 +51,21 @@ def read_fit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> 
     return _fit_read(trial.id, fitting.ensure_fitted(session, trial, principal.user))
 
 
-@router.post("/trials/{trial_id}/fit", response_model=TrialFitRead, status_code=201)
+@router.post(
+    "/trials/{trial_id}/fit",
+    response_model=TrialFitRead,
+    status_code=201,
+    dependencies=[require_scope("write")],
+)
 def refit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialFitRead:
     """Fit the trial again and store the new result."""
-    principal.require_scope("write")
     trial = trials.get_trial(session, principal, trial_id)
     return _fit_read(trial.id, fitting.fit_trial(session, trial, principal.user))
 
 
-@router.get("/trials/{trial_id}/features", response_model=FeaturesRead)
+@router.get(
+    "/trials/{trial_id}/features", response_model=FeaturesRead, dependencies=[require_scope("read")]
+)
 def read_features(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> FeaturesRead:
     trial = trials.get_trial(session, principal, trial_id)
     analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
@@ -70,7 +78,11 @@ def read_features(trial_id: int, principal: CurrentPrincipal, session: DbSession
     )
 
 
-@router.get("/trials/{trial_id}/predictions", response_model=PredictionsRead)
+@router.get(
+    "/trials/{trial_id}/predictions",
+    response_model=PredictionsRead,
+    dependencies=[require_scope("read")],
+)
 def read_predictions(
     trial_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> PredictionsRead:
@@ -84,7 +96,11 @@ def read_predictions(
     )
 
 
-@router.get("/trials/{trial_id}/incisions/feedback", response_model=list[IncisionFeedbackRead])
+@router.get(
+    "/trials/{trial_id}/incisions/feedback",
+    response_model=list[IncisionFeedbackRead],
+    dependencies=[require_scope("read")],
+)
 def read_incision_feedback(
     trial_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> list[IncisionFeedbackRead]:
@@ -93,7 +109,11 @@ def read_incision_feedback(
     return [IncisionFeedbackRead(**row) for row in rows]
 
 
-@router.get("/trials/{trial_id}/synthetic", response_model=SyntheticRead)
+@router.get(
+    "/trials/{trial_id}/synthetic",
+    response_model=SyntheticRead,
+    dependencies=[require_scope("read")],
+)
 def read_synthetic(
     trial_id: int,
     principal: CurrentPrincipal,
@@ -105,7 +125,11 @@ def read_synthetic(
     return SyntheticRead(**analytics.synthetic_profiles(session, trial, n, seed))
 
 
-@router.post("/subjects/{subject_id}/fit", response_model=SubjectFitRead)
+@router.post(
+    "/subjects/{subject_id}/fit",
+    response_model=SubjectFitRead,
+    dependencies=[require_scope("read")],
+)
 def fit_subject(
     subject_id: int, body: SubjectFitCreate, principal: CurrentPrincipal, session: DbSession
 ) -> SubjectFitRead:
@@ -114,7 +138,9 @@ def fit_subject(
     return SubjectFitRead(**{k: result[k] for k in SubjectFitRead.model_fields})
 
 
-@router.get("/analytics/cohort", response_model=CohortAnalyticsRead)
+@router.get(
+    "/analytics/cohort", response_model=CohortAnalyticsRead, dependencies=[require_scope("read")]
+)
 def cohort_analytics(
     principal: CurrentPrincipal,
     session: DbSession,
@@ -129,10 +155,9 @@ def cohort_analytics(
     return CohortAnalyticsRead(**analytics.cohort_analytics(session, rows))
 
 
-@router.get("/reference", response_model=ReferenceRead)
-def read_reference(principal: CurrentPrincipal, session: DbSession) -> ReferenceRead:
+@router.get("/reference", response_model=ReferenceRead, dependencies=[require_scope("read")])
+def read_reference(session: DbSession) -> ReferenceRead:
     """The active reference: its version, trials and score predictors with their LOO errors."""
-    principal.require_scope("read")
     row = fitting.active_reference(session)
     model = fitting.reference_of(row)
     return ReferenceRead(

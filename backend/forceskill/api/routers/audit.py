@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.audit import AuditRead
 from forceskill.api.schemas.common import Page
 from forceskill.services import audit_log
@@ -12,7 +12,7 @@ from forceskill.services import audit_log
 router = APIRouter(prefix="/audit", tags=["audit"])
 
 
-@router.get("", response_model=Page[AuditRead])
+@router.get("", response_model=Page[AuditRead], dependencies=[require_scope("admin")])
 def list_audit(
     principal: CurrentPrincipal,
     session: DbSession,

@@ -5,7 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 
-from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal, DbSession
+from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal, DbSession, public, require_scope
 from forceskill.api.schemas.accounts import LoginRequest, MeRead, UserRead
 from forceskill.services import accounts
 from forceskill.services.errors import TooManyRequests
@@ -19,7 +19,7 @@ def _me(principal_user, csrf: str | None) -> MeRead:  # type: ignore[no-untyped-
     return MeRead(**base, subject_id=subject.id if subject else None, csrf_token=csrf)
 
 
-@router.post("/login", response_model=MeRead)
+@router.post("/login", response_model=MeRead, dependencies=[public()])
 def login(body: LoginRequest, request: Request, response: Response, session: DbSession) -> MeRead:
     """Open a browser session. Failed attempts are limited per account and per address."""
     settings = request.app.state.settings
@@ -51,7 +51,7 @@ def login(body: LoginRequest, request: Request, response: Response, session: DbS
     return _me(opened.user, opened.csrf_token)
 
 
-@router.post("/logout", status_code=204)
+@router.post("/logout", status_code=204, dependencies=[public()])
 def logout(request: Request, response: Response, session: DbSession) -> None:
     cookie = request.cookies.get(SESSION_COOKIE)
     if cookie:
@@ -64,7 +64,7 @@ class SessionStatus(BaseModel):
     user: MeRead | None = None
 
 
-@router.get("/status", response_model=SessionStatus)
+@router.get("/status", response_model=SessionStatus, dependencies=[public()])
 def status(request: Request, session: DbSession) -> SessionStatus:
     """Whether the browser's cookie is a live session (200 either way, for page start-up)."""
     cookie = request.cookies.get(SESSION_COOKIE)
@@ -77,7 +77,7 @@ def status(request: Request, session: DbSession) -> SessionStatus:
     return SessionStatus(authenticated=True, user=_me(principal.user, csrf))
 
 
-@router.get("/me", response_model=MeRead)
+@router.get("/me", response_model=MeRead, dependencies=[require_scope(None)])
 def me(request: Request, principal: CurrentPrincipal, session: DbSession) -> MeRead:
     """The caller, with the CSRF token the page must send on state-changing requests."""
     csrf = None

@@ -7,7 +7,7 @@ from typing import Literal
 from fastapi import APIRouter
 from fastapi.responses import PlainTextResponse
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.catalog import CohortCreate, CohortRead
 from forceskill.api.schemas.trials import ExportDocument
 from forceskill.services import cohorts, exchange, trials
@@ -15,12 +15,12 @@ from forceskill.services import cohorts, exchange, trials
 router = APIRouter(prefix="/cohorts", tags=["cohorts"])
 
 
-@router.get("", response_model=list[CohortRead])
+@router.get("", response_model=list[CohortRead], dependencies=[require_scope("read")])
 def list_cohorts(principal: CurrentPrincipal, session: DbSession) -> list[CohortRead]:
     return [CohortRead.model_validate(c) for c in cohorts.visible_cohorts(session, principal)]
 
 
-@router.post("", response_model=CohortRead, status_code=201)
+@router.post("", response_model=CohortRead, status_code=201, dependencies=[require_scope("write")])
 def create_cohort(
     body: CohortCreate, principal: CurrentPrincipal, session: DbSession
 ) -> CohortRead:
@@ -28,7 +28,7 @@ def create_cohort(
     return CohortRead.model_validate(cohort)
 
 
-@router.get("/{cohort_id}", response_model=CohortRead)
+@router.get("/{cohort_id}", response_model=CohortRead, dependencies=[require_scope("read")])
 def read_cohort(cohort_id: int, principal: CurrentPrincipal, session: DbSession) -> CohortRead:
     return CohortRead.model_validate(cohorts.get_cohort(session, principal, cohort_id))
 
@@ -37,6 +37,7 @@ def read_cohort(cohort_id: int, principal: CurrentPrincipal, session: DbSession)
     "/{cohort_id}/export",
     response_model=ExportDocument,
     responses={200: {"content": {"text/csv": {}}}},
+    dependencies=[require_scope("read")],
 )
 def export_cohort(
     cohort_id: int,

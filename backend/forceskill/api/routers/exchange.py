@@ -4,14 +4,16 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.trials import ExportDocument, ImportResult, trial_read
 from forceskill.services import exchange
 
 router = APIRouter(tags=["exchange"])
 
 
-@router.post("/import", response_model=ImportResult, status_code=201)
+@router.post(
+    "/import", response_model=ImportResult, status_code=201, dependencies=[require_scope("write")]
+)
 def import_document(
     body: ExportDocument, principal: CurrentPrincipal, session: DbSession
 ) -> ImportResult:

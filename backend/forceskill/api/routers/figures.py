@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.figures import (
     CohortFiguresRead,
     CohortTrialSummary,
@@ -28,7 +28,9 @@ MAX_ID = 2**63 - 1  # database ids are signed 64-bit integers
 RowId = Annotated[int, Path(ge=1, le=MAX_ID, description="database id")]
 
 
-@router.get("/trials/{trial_id}", response_model=TrialFiguresRead)
+@router.get(
+    "/trials/{trial_id}", response_model=TrialFiguresRead, dependencies=[require_scope("read")]
+)
 def trial_figures(
     trial_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> TrialFiguresRead:
@@ -56,7 +58,11 @@ def trial_figures(
     )
 
 
-@router.get("/subjects/{subject_id}", response_model=SubjectFiguresRead)
+@router.get(
+    "/subjects/{subject_id}",
+    response_model=SubjectFiguresRead,
+    dependencies=[require_scope("read")],
+)
 def subject_figures(
     subject_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> SubjectFiguresRead:
@@ -85,7 +91,7 @@ def subject_figures(
     )
 
 
-@router.get("/cohort", response_model=CohortFiguresRead)
+@router.get("/cohort", response_model=CohortFiguresRead, dependencies=[require_scope("read")])
 def cohort_figures(
     principal: CurrentPrincipal,
     session: DbSession,

@@ -7,7 +7,7 @@ from pydantic import BaseModel
 from sqlalchemy import text
 
 from forceskill import __version__
-from forceskill.api.deps import DbSession
+from forceskill.api.deps import DbSession, public
 
 router = APIRouter(tags=["health"])
 
@@ -18,7 +18,7 @@ class Health(BaseModel):
     database: str
 
 
-@router.get("/health", response_model=Health)
+@router.get("/health", response_model=Health, dependencies=[public()])
 def health(session: DbSession) -> Health:
     session.execute(text("SELECT 1"))
     return Health(status="ok", version=__version__, database=session.get_bind().dialect.name)

@@ -14,7 +14,7 @@ from fastapi import APIRouter, Depends, FastAPI, Query, Request, WebSocket
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from forceskill.api.deps import SESSION_COOKIE, get_principal
+from forceskill.api.deps import SESSION_COOKIE, get_principal, require_scope
 from forceskill.api.schemas.ingest import (
     BridgeAck,
     BridgeBatch,
@@ -122,15 +122,24 @@ async def refuse(websocket: WebSocket, error: DomainError, first_seq: int | None
 # -- REST ------------------------------------------------------------------------------------
 
 
-@router.get("/ports", response_model=list[SerialPortRead])
-def list_ports(principal: CurrentPrincipal) -> list[SerialPortRead]:
+@router.get(
+    "/ports",
+    response_model=list[SerialPortRead],
+    dependencies=[require_scope("ingest", ingest_principal)],
+)
+def list_ports(request: Request, principal: CurrentPrincipal) -> list[SerialPortRead]:
     return [
         SerialPortRead(**asdict(p), looks_like_scalpel=p.looks_like_scalpel)
-        for p in ingest.list_ports(principal)
+        for p in ingest.list_ports(ingest_registry(request.app), principal)
     ]
 
 
-@router.post("/sessions", response_model=IngestSessionRead, status_code=201)
+@router.post(
+    "/sessions",
+    response_model=IngestSessionRead,
+    status_code=201,
+    dependencies=[require_scope("ingest", ingest_principal)],
+)
 def start_session(
     body: IngestSessionCreate, request: Request, principal: CurrentPrincipal
 ) -> IngestSessionRead:
@@ -146,7 +155,11 @@ def start_session(
     return IngestSessionRead.of(ingest.get_status(registry, principal, stream.id))
 
 
-@router.get("/sessions", response_model=list[IngestSessionRead])
+@router.get(
+    "/sessions",
+    response_model=list[IngestSessionRead],
+    dependencies=[require_scope("ingest", ingest_principal)],
+)
 def list_sessions(
     request: Request,
     principal: CurrentPrincipal,
@@ -157,7 +170,11 @@ def list_sessions(
     return [IngestSessionRead.of(s) for s in rows]
 
 
-@router.get("/sessions/{session_id}", response_model=IngestSessionRead)
+@router.get(
+    "/sessions/{session_id}",
+    response_model=IngestSessionRead,
+    dependencies=[require_scope("ingest", ingest_principal)],
+)
 def read_session(
     session_id: int, request: Request, principal: CurrentPrincipal
 ) -> IngestSessionRead:
@@ -165,7 +182,11 @@ def read_session(
     return IngestSessionRead.of(ingest.get_status(registry, principal, session_id))
 
 
-@router.post("/sessions/{session_id}/tare", response_model=IngestSessionRead)
+@router.post(
+    "/sessions/{session_id}/tare",
+    response_model=IngestSessionRead,
+    dependencies=[require_scope("ingest", ingest_principal)],
+)
 def tare_session(
     session_id: int, request: Request, principal: CurrentPrincipal
 ) -> IngestSessionRead:
@@ -173,7 +194,11 @@ def tare_session(
     return IngestSessionRead.of(ingest.tare(registry, principal, session_id))
 
 
-@router.post("/sessions/{session_id}/stop", response_model=IngestSessionRead)
+@router.post(
+    "/sessions/{session_id}/stop",
+    response_model=IngestSessionRead,
+    dependencies=[require_scope("ingest", ingest_principal)],
+)
 def stop_session(
     session_id: int, request: Request, principal: CurrentPrincipal
 ) -> IngestSessionRead:

@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.catalog import (
     CalibrationCreate,
     CalibrationRead,
@@ -67,30 +67,32 @@ def _load_test_read(stored: calibration.StoredLoadTest) -> LoadTestRead:
 
 
 # The load-test routes come before /{instrument_id} so "load-test" is not read as an id.
-@router.get("/load-test/plan", response_model=LoadTestPlanRead)
+@router.get(
+    "/load-test/plan", response_model=LoadTestPlanRead, dependencies=[require_scope("read")]
+)
 def load_test_plan(
-    principal: CurrentPrincipal,
     masses_kg: MassesQuery = None,
     readings_per_step: Annotated[int, Query(ge=2, le=1000)] = 10,
     unload: bool = True,
 ) -> LoadTestPlanRead:
     """The steps an operator follows: masses ascending (loading), then descending (unloading)."""
-    principal.require_scope("read")
     return LoadTestPlanRead(
         **_plan_read(calibration.plan(masses_kg or THESIS_MASSES_KG, readings_per_step, unload))
     )
 
 
-@router.get("/load-test/simulated", response_model=SimulatedLoadTestRead)
+@router.get(
+    "/load-test/simulated",
+    response_model=SimulatedLoadTestRead,
+    dependencies=[require_scope("read")],
+)
 def simulated_load_test(
-    principal: CurrentPrincipal,
     masses_kg: MassesQuery = None,
     readings_per_step: Annotated[int, Query(ge=2, le=1000)] = 10,
     unload: bool = True,
     seed: Annotated[int, Query(ge=0, le=2**31 - 1)] = 0,
 ) -> SimulatedLoadTestRead:
     """Readings of a simulated scalpel for every planned step (for demos without hardware)."""
-    principal.require_scope("read")
     test_plan = calibration.plan(masses_kg or THESIS_MASSES_KG, readings_per_step, unload)
     readings = calibration.simulated_readings(test_plan, seed)
     return SimulatedLoadTestRead(
@@ -102,13 +104,15 @@ def simulated_load_test(
     )
 
 
-@router.get("", response_model=list[InstrumentRead])
+@router.get("", response_model=list[InstrumentRead], dependencies=[require_scope("read")])
 def list_instruments(principal: CurrentPrincipal, session: DbSession) -> list[InstrumentRead]:
     rows = instruments.list_instruments(session, principal)
     return [InstrumentRead.model_validate(i) for i in rows]
 
 
-@router.post("", response_model=InstrumentRead, status_code=201)
+@router.post(
+    "", response_model=InstrumentRead, status_code=201, dependencies=[require_scope("write")]
+)
 def create_instrument(
     body: InstrumentCreate, principal: CurrentPrincipal, session: DbSession
 ) -> InstrumentRead:
@@ -116,7 +120,7 @@ def create_instrument(
     return InstrumentRead.model_validate(instrument)
 
 
-@router.get("/{instrument_id}", response_model=InstrumentRead)
+@router.get("/{instrument_id}", response_model=InstrumentRead, dependencies=[require_scope("read")])
 def read_instrument(
     instrument_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> InstrumentRead:
@@ -125,7 +129,9 @@ def read_instrument(
     )
 
 
-@router.patch("/{instrument_id}", response_model=InstrumentRead)
+@router.patch(
+    "/{instrument_id}", response_model=InstrumentRead, dependencies=[require_scope("write")]
+)
 def update_instrument(
     instrument_id: int, body: InstrumentUpdate, principal: CurrentPrincipal, session: DbSession
 ) -> InstrumentRead:
@@ -134,7 +140,12 @@ def update_instrument(
     return InstrumentRead.model_validate(instrument)
 
 
-@router.post("/{instrument_id}/calibrations", response_model=CalibrationRead, status_code=201)
+@router.post(
+    "/{instrument_id}/calibrations",
+    response_model=CalibrationRead,
+    status_code=201,
+    dependencies=[require_scope("write")],
+)
 def add_calibration(
     instrument_id: int, body: CalibrationCreate, principal: CurrentPrincipal, session: DbSession
 ) -> CalibrationRead:
@@ -144,7 +155,12 @@ def add_calibration(
     return CalibrationRead.model_validate(calibration)
 
 
-@router.post("/{instrument_id}/load-tests", response_model=LoadTestRead, status_code=201)
+@router.post(
+    "/{instrument_id}/load-tests",
+    response_model=LoadTestRead,
+    status_code=201,
+    dependencies=[require_scope("write")],
+)
 def run_load_test(
     instrument_id: int, body: LoadTestCreate, principal: CurrentPrincipal, session: DbSession
 ) -> LoadTestRead:
@@ -169,7 +185,11 @@ def run_load_test(
     return _load_test_read(stored)
 
 
-@router.get("/{instrument_id}/calibrations/{calibration_id}/load-test", response_model=LoadTestRead)
+@router.get(
+    "/{instrument_id}/calibrations/{calibration_id}/load-test",
+    response_model=LoadTestRead,
+    dependencies=[require_scope("read")],
+)
 def read_load_test(
     instrument_id: int, calibration_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> LoadTestRead:

@@ -18,6 +18,7 @@ router = APIRouter(prefix="/live", tags=["live"])
 
 def _hello(websocket: WebSocket, trial_id: int) -> dict[str, object]:
     principal = websocket_principal(websocket, allow_cookie=True)
+    principal.require_scope("read")  # a socket has no route declaration; its scope is here
     return ingest.live_snapshot(websocket.app.state.session_factory, principal, trial_id)
 
 

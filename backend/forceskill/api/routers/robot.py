@@ -8,7 +8,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path, Query, Request
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.common import Page
 from forceskill.api.schemas.robot import (
     DemonstrationCreate,
@@ -52,7 +52,7 @@ IterationNumber = Annotated[int, Path(ge=1, le=studies.MAX_ITERATIONS)]
 DEMONSTRATION_BODY = json_or_csv_body(DemonstrationCreate, "t,x,y,z,qx,qy,qz,qw")
 
 
-@router.get("/studies", response_model=Page[StudyRead])
+@router.get("/studies", response_model=Page[StudyRead], dependencies=[require_scope("robot")])
 def list_studies(
     principal: CurrentPrincipal,
     session: DbSession,
@@ -68,13 +68,20 @@ def list_studies(
     )
 
 
-@router.post("/studies", response_model=StudyRead, status_code=201)
+@router.post(
+    "/studies", response_model=StudyRead, status_code=201, dependencies=[require_scope("robot")]
+)
 def create_study(body: StudyCreate, principal: CurrentPrincipal, session: DbSession) -> StudyRead:
     """A new rho study on the active reference (thesis 6.3.3)."""
     return study_read(studies.create_study(session, principal, **body.model_dump()))
 
 
-@router.post("/studies/expert-sweep", response_model=ExpertSweepRead, status_code=201)
+@router.post(
+    "/studies/expert-sweep",
+    response_model=ExpertSweepRead,
+    status_code=201,
+    dependencies=[require_scope("robot")],
+)
 def expert_sweep(
     body: ExpertSweepCreate, principal: CurrentPrincipal, session: DbSession
 ) -> ExpertSweepRead:
@@ -87,19 +94,26 @@ def expert_sweep(
     )
 
 
-@router.get("/studies/{study_id}", response_model=StudyRead)
+@router.get("/studies/{study_id}", response_model=StudyRead, dependencies=[require_scope("robot")])
 def read_study(study_id: RowId, principal: CurrentPrincipal, session: DbSession) -> StudyRead:
     return study_read(studies.get_study(session, principal, study_id))
 
 
-@router.post("/studies/{study_id}/ask", response_model=SuggestionRead)
+@router.post(
+    "/studies/{study_id}/ask", response_model=SuggestionRead, dependencies=[require_scope("robot")]
+)
 def ask(study_id: RowId, principal: CurrentPrincipal, session: DbSession) -> SuggestionRead:
     """The next rho to run; the same rho until a result is told."""
     study = studies.get_study(session, principal, study_id, for_update=True)
     return SuggestionRead(**vars(studies.ask(session, study)))
 
 
-@router.post("/studies/{study_id}/tell", response_model=ObservationRead, status_code=201)
+@router.post(
+    "/studies/{study_id}/tell",
+    response_model=ObservationRead,
+    status_code=201,
+    dependencies=[require_scope("robot")],
+)
 def tell(
     study_id: RowId, body: TellCreate, principal: CurrentPrincipal, session: DbSession
 ) -> ObservationRead:
@@ -119,7 +133,9 @@ def tell(
     return ObservationRead.model_validate(observation)
 
 
-@router.post("/studies/{study_id}/run", response_model=RunRead)
+@router.post(
+    "/studies/{study_id}/run", response_model=RunRead, dependencies=[require_scope("robot")]
+)
 def run_simulated(
     study_id: RowId, body: RunCreate, principal: CurrentPrincipal, session: DbSession
 ) -> RunRead:
@@ -132,7 +148,9 @@ def run_simulated(
     )
 
 
-@router.get("/studies/{study_id}/history", response_model=HistoryRead)
+@router.get(
+    "/studies/{study_id}/history", response_model=HistoryRead, dependencies=[require_scope("robot")]
+)
 def history(study_id: RowId, principal: CurrentPrincipal, session: DbSession) -> HistoryRead:
     """GP posterior, EI and choice after every observation (thesis Figs. 6.4 / 6.5)."""
     study = studies.get_study(session, principal, study_id)
@@ -147,7 +165,11 @@ def history(study_id: RowId, principal: CurrentPrincipal, session: DbSession) ->
     )
 
 
-@router.get("/studies/{study_id}/figures", response_model=StudyFiguresRead)
+@router.get(
+    "/studies/{study_id}/figures",
+    response_model=StudyFiguresRead,
+    dependencies=[require_scope("robot")],
+)
 def study_figures(
     study_id: RowId,
     principal: CurrentPrincipal,
@@ -179,7 +201,11 @@ def study_figures(
     )
 
 
-@router.get("/studies/{study_id}/observations/{iteration}", response_model=ObservationDetail)
+@router.get(
+    "/studies/{study_id}/observations/{iteration}",
+    response_model=ObservationDetail,
+    dependencies=[require_scope("robot")],
+)
 def read_observation(
     study_id: RowId, iteration: IterationNumber, principal: CurrentPrincipal, session: DbSession
 ) -> ObservationDetail:
@@ -191,7 +217,9 @@ def read_observation(
     return ObservationDetail.model_validate(match)
 
 
-@router.get("/sawing/trajectories", response_model=FigureRead)
+@router.get(
+    "/sawing/trajectories", response_model=FigureRead, dependencies=[require_scope("robot")]
+)
 def sawing_trajectories(
     principal: CurrentPrincipal,
     rho: Annotated[list[float] | None, Query(max_length=8)] = None,
@@ -220,6 +248,7 @@ async def _read_demonstration(
     response_model=DemonstrationRead,
     status_code=201,
     openapi_extra=DEMONSTRATION_BODY,
+    dependencies=[require_scope("robot")],
 )
 async def upload_demonstration(
     request: Request,
@@ -235,13 +264,20 @@ async def upload_demonstration(
     return DemonstrationRead.model_validate(row)
 
 
-@router.post("/demonstrations/example", response_model=DemonstrationRead, status_code=201)
+@router.post(
+    "/demonstrations/example",
+    response_model=DemonstrationRead,
+    status_code=201,
+    dependencies=[require_scope("robot")],
+)
 def create_example(principal: CurrentPrincipal, session: DbSession) -> DemonstrationRead:
     """Store the numerical example's demonstration (thesis 4.4.1)."""
     return DemonstrationRead.model_validate(robot_lab.create_numerical_example(session, principal))
 
 
-@router.get("/demonstrations", response_model=Page[DemonstrationRead])
+@router.get(
+    "/demonstrations", response_model=Page[DemonstrationRead], dependencies=[require_scope("robot")]
+)
 def list_demonstrations(
     principal: CurrentPrincipal,
     session: DbSession,
@@ -257,7 +293,11 @@ def list_demonstrations(
     )
 
 
-@router.get("/demonstrations/{demonstration_id}", response_model=DemonstrationDetail)
+@router.get(
+    "/demonstrations/{demonstration_id}",
+    response_model=DemonstrationDetail,
+    dependencies=[require_scope("robot")],
+)
 def read_demonstration(
     demonstration_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> DemonstrationDetail:
@@ -265,7 +305,11 @@ def read_demonstration(
     return DemonstrationDetail(**DemonstrationRead.model_validate(row).model_dump(), **row.samples)
 
 
-@router.post("/demonstrations/{demonstration_id}/rollouts", response_model=RolloutRead)
+@router.post(
+    "/demonstrations/{demonstration_id}/rollouts",
+    response_model=RolloutRead,
+    dependencies=[require_scope("robot")],
+)
 def rollouts(
     demonstration_id: RowId, body: RolloutCreate, principal: CurrentPrincipal, session: DbSession
 ) -> RolloutRead:
@@ -308,7 +352,9 @@ def rollouts(
     )
 
 
-@router.post("/medium/experiments", response_model=MediumRead)
+@router.post(
+    "/medium/experiments", response_model=MediumRead, dependencies=[require_scope("robot")]
+)
 def medium_experiment(body: MediumCreate, principal: CurrentPrincipal) -> MediumRead:
     """The SIMULATED two-medium cut (chapter 3): open- against closed-loop success with CIs."""
     studies.require_robot_access(principal)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Query
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.catalog import SubjectCreate, SubjectRead, SubjectUpdate
 from forceskill.api.schemas.common import Page
 from forceskill.services import subjects
@@ -12,7 +12,7 @@ from forceskill.services import subjects
 router = APIRouter(prefix="/subjects", tags=["subjects"])
 
 
-@router.get("", response_model=Page[SubjectRead])
+@router.get("", response_model=Page[SubjectRead], dependencies=[require_scope("read")])
 def list_subjects(
     principal: CurrentPrincipal,
     session: DbSession,
@@ -31,7 +31,7 @@ def list_subjects(
     )
 
 
-@router.post("", response_model=SubjectRead, status_code=201)
+@router.post("", response_model=SubjectRead, status_code=201, dependencies=[require_scope("write")])
 def create_subject(
     body: SubjectCreate, principal: CurrentPrincipal, session: DbSession
 ) -> SubjectRead:
@@ -40,12 +40,12 @@ def create_subject(
     )
 
 
-@router.get("/{subject_id}", response_model=SubjectRead)
+@router.get("/{subject_id}", response_model=SubjectRead, dependencies=[require_scope("read")])
 def read_subject(subject_id: int, principal: CurrentPrincipal, session: DbSession) -> SubjectRead:
     return SubjectRead.model_validate(subjects.get_subject(session, principal, subject_id))
 
 
-@router.patch("/{subject_id}", response_model=SubjectRead)
+@router.patch("/{subject_id}", response_model=SubjectRead, dependencies=[require_scope("write")])
 def update_subject(
     subject_id: int, body: SubjectUpdate, principal: CurrentPrincipal, session: DbSession
 ) -> SubjectRead:

@@ -4,20 +4,22 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.accounts import TokenCreate, TokenCreated, TokenRead
 from forceskill.services import accounts
 
 router = APIRouter(prefix="/tokens", tags=["tokens"])
 
 
-@router.get("", response_model=list[TokenRead])
+@router.get("", response_model=list[TokenRead], dependencies=[require_scope("read")])
 def list_tokens(principal: CurrentPrincipal, session: DbSession) -> list[TokenRead]:
     """Your tokens; an admin sees everyone's."""
     return [TokenRead.model_validate(t) for t in accounts.list_tokens(session, principal)]
 
 
-@router.post("", response_model=TokenCreated, status_code=201)
+@router.post(
+    "", response_model=TokenCreated, status_code=201, dependencies=[require_scope("write")]
+)
 def create_token(
     body: TokenCreate, request: Request, principal: CurrentPrincipal, session: DbSession
 ) -> TokenCreated:
@@ -27,6 +29,6 @@ def create_token(
     return TokenCreated(**TokenRead.model_validate(created.row).model_dump(), token=created.token)
 
 
-@router.delete("/{token_id}", response_model=TokenRead)
+@router.delete("/{token_id}", response_model=TokenRead, dependencies=[require_scope("write")])
 def revoke_token(token_id: int, principal: CurrentPrincipal, session: DbSession) -> TokenRead:
     return TokenRead.model_validate(accounts.revoke_token(session, principal, token_id))

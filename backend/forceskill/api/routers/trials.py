@@ -8,7 +8,7 @@ from typing import Literal
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import PlainTextResponse
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.common import Page
 from forceskill.api.schemas.trials import (
     ExportDocument,
@@ -28,7 +28,7 @@ router = APIRouter(prefix="/trials", tags=["trials"])
 UPLOAD_BODY = json_or_csv_body(ProfilesUpload, "incision,sample,force")
 
 
-@router.get("", response_model=Page[TrialRead])
+@router.get("", response_model=Page[TrialRead], dependencies=[require_scope("read")])
 def list_trials(
     principal: CurrentPrincipal,
     session: DbSession,
@@ -59,7 +59,7 @@ def list_trials(
     )
 
 
-@router.post("", response_model=TrialRead, status_code=201)
+@router.post("", response_model=TrialRead, status_code=201, dependencies=[require_scope("write")])
 def create_trial(
     body: TrialCreate, request: Request, principal: CurrentPrincipal, session: DbSession
 ) -> TrialRead:
@@ -72,12 +72,12 @@ def create_trial(
     return trial_read(trial)
 
 
-@router.get("/{trial_id}", response_model=TrialRead)
+@router.get("/{trial_id}", response_model=TrialRead, dependencies=[require_scope("read")])
 def read_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialRead:
     return trial_read(trials.get_trial(session, principal, trial_id))
 
 
-@router.patch("/{trial_id}", response_model=TrialRead)
+@router.patch("/{trial_id}", response_model=TrialRead, dependencies=[require_scope("write")])
 def update_trial(
     trial_id: int, body: TrialUpdate, principal: CurrentPrincipal, session: DbSession
 ) -> TrialRead:
@@ -85,7 +85,9 @@ def update_trial(
     return trial_read(trials.update_trial(session, principal, trial_id, changes=changes))
 
 
-@router.get("/{trial_id}/incisions", response_model=list[IncisionRead])
+@router.get(
+    "/{trial_id}/incisions", response_model=list[IncisionRead], dependencies=[require_scope("read")]
+)
 def list_incisions(
     trial_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> list[IncisionRead]:
@@ -103,7 +105,12 @@ async def _read_upload(
     return profiles.validate_profiles(body.profiles, body.unit), body.sample_rate_hz or rate
 
 
-@router.put("/{trial_id}/incisions", response_model=TrialRead, openapi_extra=UPLOAD_BODY)
+@router.put(
+    "/{trial_id}/incisions",
+    response_model=TrialRead,
+    openapi_extra=UPLOAD_BODY,
+    dependencies=[require_scope("write")],
+)
 async def upload_incisions(
     trial_id: int,
     request: Request,
@@ -123,6 +130,7 @@ async def upload_incisions(
     "/{trial_id}/export",
     response_model=ExportDocument,
     responses={200: {"content": {"text/csv": {}}}},
+    dependencies=[require_scope("read")],
 )
 def export_trial(
     trial_id: int,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from forceskill.api.deps import CurrentPrincipal, DbSession
+from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.accounts import UserCreate, UserRead, UserUpdate
 from forceskill.services import accounts
 from forceskill.storage.models import UserRole
@@ -12,26 +12,24 @@ from forceskill.storage.models import UserRole
 router = APIRouter(prefix="/users", tags=["users"])
 
 
-@router.get("", response_model=list[UserRead])
+@router.get("", response_model=list[UserRead], dependencies=[require_scope("admin")])
 def list_users(principal: CurrentPrincipal, session: DbSession) -> list[UserRead]:
     principal.require_role(UserRole.ADMIN)
     return [UserRead.model_validate(u) for u in accounts.list_users(session)]
 
 
-@router.post("", response_model=UserRead, status_code=201)
+@router.post("", response_model=UserRead, status_code=201, dependencies=[require_scope("admin")])
 def create_user(body: UserCreate, principal: CurrentPrincipal, session: DbSession) -> UserRead:
     principal.require_role(UserRole.ADMIN)
-    principal.require_scope("admin")
     user = accounts.create_user(session, principal.user, **body.model_dump())
     return UserRead.model_validate(user)
 
 
-@router.patch("/{user_id}", response_model=UserRead)
+@router.patch("/{user_id}", response_model=UserRead, dependencies=[require_scope("admin")])
 def update_user(
     user_id: int, body: UserUpdate, principal: CurrentPrincipal, session: DbSession
 ) -> UserRead:
     principal.require_role(UserRole.ADMIN)
-    principal.require_scope("admin")
     user = accounts.update_user(
         session, principal.user, user_id, **body.model_dump(exclude_unset=True)
     )
