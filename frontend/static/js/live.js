@@ -28,6 +28,7 @@ const state = {
   force: [],
   t0: null,
   gaps: [], // [{ x0, x1 }] shaded on the trace, pruned with the window
+  gapCount: 0, // gaps shaded so far (for the browser tests)
   breakAt: null, // time of the last sample before a drop: the next samples start a new line
   pendingPeak: -Infinity,
   dirty: false,
@@ -357,6 +358,7 @@ function addSamples(times, forces) {
     const resumed = times[0] - state.t0;
     if (resumed > state.breakAt) {
       state.gaps.push({ x0: state.breakAt, x1: resumed });
+      state.gapCount += 1;
       state.t.push(state.breakAt); // a null point ends the line: the gap shows as a gap
       state.force.push(null);
     }
