@@ -23,19 +23,28 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from websockets.sync.client import connect
 
-from forceskill.bridge import Batch, BatchBuffer, BridgeClient, BridgeOptionsError, bridge_url
+from forceskill.bridge import (
+    Batch,
+    BatchBuffer,
+    BridgeClient,
+    BridgeError,
+    BridgeOptionsError,
+    bridge_url,
+)
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.reference_data import data_dir
 from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts import create_token
+from forceskill.services.accounts import create_token, revoke_token
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
+    ApiToken,
     Incision,
     IngestStream,
     StreamChunk,
     Trial,
     TrialStatus,
+    User,
     UserRole,
 )
 from tests import factories
@@ -280,7 +289,7 @@ def test_samples_acknowledged_before_a_sigkill_are_stored_exactly_once(site: Sit
     assert len(seqs) == stats.acked_samples - sum(len(b.rows) for _, b in acked if False)
 
 
-def ws_handshake(port: int, path: str) -> socket.socket:
+def ws_handshake(port: int, path: str, token: str) -> socket.socket:
     """A raw WebSocket client that upgrades and then never reads (a stalled browser tab)."""
     raw = socket.create_connection(("127.0.0.1", port))
     raw.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
@@ -288,6 +297,7 @@ def ws_handshake(port: int, path: str) -> socket.socket:
     raw.sendall(
         (
             f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
+            f"Authorization: Bearer {token}\r\n"
             f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
         ).encode()
     )
@@ -297,12 +307,13 @@ def ws_handshake(port: int, path: str) -> socket.socket:
 
 @pytest.mark.timeout(120)
 def test_a_client_that_stops_reading_slows_neither_ingest_nor_other_clients(site: Site) -> None:
-    path = f"/api/v1/live/trials/{site.trial_id}?token={site.token}"
-    stalled = ws_handshake(site.server.port, path)
+    path = f"/api/v1/live/trials/{site.trial_id}"
+    stalled = ws_handshake(site.server.port, path, site.token)
     messages: list[dict] = []
+    bearer = {"Authorization": f"Bearer {site.token}"}
 
     def follow() -> None:
-        with connect(f"ws://127.0.0.1:{site.server.port}{path}") as live:
+        with connect(f"ws://127.0.0.1:{site.server.port}{path}", additional_headers=bearer) as live:
             while not messages or messages[-1]["type"] != "trial_complete":
                 messages.append(json.loads(live.recv(timeout=60)))
 
@@ -322,3 +333,50 @@ def test_a_client_that_stops_reading_slows_neither_ingest_nor_other_clients(site
     assert [m["index"] for m in messages if m["type"] == "incision"] == list(range(1, 13))
     assert bridge.stats.unacked_at_exit == 0
     assert trial_status(site) is not TrialStatus.RECORDING
+
+
+@pytest.mark.timeout(120)
+def test_finding_5_a_revoked_token_stops_the_bridge_and_nothing_is_stored_after(
+    site: Site,
+) -> None:
+    with site.db() as session:
+        trainee = session.scalar(select(User).where(User.email == "trainee@test.local"))
+        principal = Principal(trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
+        made = create_token(session, SECRET, principal, name="revoked", scopes=["ingest"])
+        session.commit()
+    acks: list[Batch] = []
+    failures: list[BaseException] = []
+    with run_emulator(EmulatorOptions(rate_hz=1000, incisions=50)) as emulator:
+        bridge = BridgeClient(
+            port=emulator.path,
+            server=site.server.url,
+            token=made.token,
+            trial_id=site.trial_id,
+            batch_samples=50,
+            on_ack=acks.append,
+        )
+
+        def run() -> None:
+            try:
+                bridge.run()
+            except BaseException as exc:
+                failures.append(exc)
+
+        runner = threading.Thread(target=run, daemon=True)
+        runner.start()
+        wait_until(lambda: len(acks) >= 5, 30, "acknowledgements")
+        with site.db() as session:
+            revoke_token(session, principal, made.row.id)
+            session.commit()
+        runner.join(30)  # the bridge stops by itself
+    assert not runner.is_alive()
+    (failure,) = failures
+    assert isinstance(failure, BridgeError) and "token revoked" in str(failure)
+    assert bridge.stats.connects == 1  # it did not reconnect and resend
+    with site.db() as session:
+        revoked_at = session.get(ApiToken, made.row.id).revoked_at
+        mine = StreamChunk.stream_id == bridge.stream_id
+        after = session.scalar(
+            select(func.count(StreamChunk.id)).where(mine, StreamChunk.received_at > revoked_at)
+        )
+        assert after == 0

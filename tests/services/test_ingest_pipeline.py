@@ -338,3 +338,38 @@ def test_finding_9_a_stream_whose_processing_fails_says_why_and_stops(
     }
     with pytest.raises(Conflict, match="failed"):  # not retried, not stalled: ended
         post(registry, trainee(world), trial.id, rows[250:500])
+
+
+def test_finding_13_gaps_keep_every_sequence_number_accounted_for(db, world, registries) -> None:
+    """A bridge whose buffer overflowed reports the lost batches after later ones; the server
+    records jumps nobody reported, skips repeats, and refuses gaps over stored samples."""
+    trial = recording_trial(db, world, calibrated=False)
+    registry = registries()
+    rows, _ = reference_rows(sensitivity=3752.0)
+
+    def send(first: int, n: int, *gaps: tuple[int, int, str]) -> None:
+        accept_batch(
+            registry,
+            trainee(world),
+            stream_id="bridge-gaps",
+            trial_id=trial.id,
+            first_seq=first,
+            samples=rows[first : first + n],
+            gaps=[{"first_missing": f, "count": c, "reason": r} for f, c, r in gaps],
+        )
+
+    send(20, 10)  # 0..19 were lost before anything was stored
+    send(30, 10, (0, 10, "bridge_overflow"))
+    send(40, 10, (10, 10, "bridge_overflow"))
+    send(60, 10)  # 50..59 missing, not reported (yet): recorded as unreported
+    send(70, 10, (50, 10, "bridge_overflow"), (10, 10, "bridge_overflow"))  # repeats: skipped
+    with pytest.raises(Conflict, match="overlaps stored samples"):
+        send(80, 10, (35, 2, "dropped"))
+    with db() as session:
+        stream = session.scalar(select(IngestStream))
+        assert [(g.first_missing, g.count, g.reason) for g in stream.gaps] == [
+            (0, 10, "bridge_overflow"),
+            (10, 10, "bridge_overflow"),
+            (50, 10, "unreported"),
+        ]
+        assert stream.samples == 50 and stream.dropped_samples == 30 and stream.last_seq == 79

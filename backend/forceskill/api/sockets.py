@@ -113,14 +113,15 @@ async def run_guarded(
     task = asyncio.ensure_future(work)
     watcher = asyncio.ensure_future(_watch(websocket, credential))
     try:
-        await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
+        done, _ = await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
     finally:
-        for pending in (task, watcher):
-            pending.cancel()
-    if watcher.done() and not watcher.cancelled() and watcher.exception() is None:
-        await refuse(websocket, NotAuthenticated(watcher.result()))
-        return
-    if task.cancelled():
+        await cancel(task, watcher)
+    if watcher in done:
+        if watcher.exception() is None:
+            await refuse(websocket, NotAuthenticated(watcher.result()))
+        else:
+            logger.error("re-checking a socket's credential failed", exc_info=watcher.exception())
+            await close(websocket, INTERNAL_ERROR, "internal error")
         return
     error = task.exception()
     if error is None or isinstance(error, SocketClosed):
@@ -130,6 +131,13 @@ async def run_guarded(
         return
     logger.error("WebSocket handler failed", exc_info=error)
     await close(websocket, INTERNAL_ERROR, "internal error")
+
+
+async def cancel(*tasks: asyncio.Future[Any]) -> None:
+    """Cancel tasks and wait until they have ended."""
+    for task in tasks:
+        task.cancel()
+    await asyncio.gather(*tasks, return_exceptions=True)
 
 
 async def refuse(websocket: WebSocket, error: DomainError, first_seq: int | None = None) -> None:

@@ -6,7 +6,8 @@ is identified by ``(stream_id, first_seq)``. The stream stays consistent whateve
 * a resend (same ``first_seq``, same samples) is acknowledged as a duplicate, changing nothing;
   the same ``first_seq`` with different samples is refused as a conflict, changing nothing;
 * a gap that is stored already (or lies inside stored gaps) is skipped, so repeating one is
-  idempotent; a gap that overlaps stored or sent samples is refused;
+  idempotent; a gap that overlaps stored or sent samples is refused; a gap may arrive after
+  later samples (the bridge drops its oldest unacknowledged batch when its buffer overflows);
 * a forward jump of sequence numbers that no gap covers is recorded as a gap with reason
   ``unreported`` (and a warning): every sequence number of a stream is either a stored sample
   or inside a recorded gap;
@@ -20,7 +21,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from forceskill.services.access import Principal
@@ -166,6 +167,9 @@ def _reconcile_gaps(
         (g.first_missing, g.first_missing + g.count - 1)
         for g in session.scalars(select(IngestGap).where(IngestGap.stream_pk == stream.id))
     )
+    first_stored = session.scalar(
+        select(func.min(StreamChunk.first_seq)).where(StreamChunk.stream_id == stream.stream_id)
+    )  # a gap before it is a loss from the stream's start (the bridge's buffer overflowed)
     seqs = [row[0] for row in rows]
     accepted: list[dict[str, Any]] = []
     for gap in sorted(gaps, key=lambda g: g["first_missing"]):
@@ -175,7 +179,7 @@ def _reconcile_gaps(
             continue  # a repeat of what is stored: idempotent
         if uncovered != [(first, last)]:
             raise Conflict(f"the gap at seq {first}..{last} overlaps a stored gap")
-        if first <= after:
+        if first <= after and (first_stored is None or last >= first_stored):
             raise Conflict(f"the gap at seq {first}..{last} overlaps stored samples")
         if any(first <= s <= last for s in seqs):
             raise InvalidInput(f"the gap at seq {first}..{last} overlaps samples of this batch")
