@@ -207,11 +207,12 @@ async function discardQuietly(trial) {
   state.trial = null;
 }
 
+// A new session (start, resume or watch): a fresh trace, since a new session has a new clock.
 function enterLive() {
   state.generation += 1;
   state.finished = false;
   state.receiving = false;
-  state.breakAt = state.t.length ? state.t[state.t.length - 1] : null;
+  Object.assign(state, { t: [], force: [], t0: null, gaps: [], breakAt: null });
   $("trial-label").textContent = `· trial ${state.trial.label}`;
   $("setup").hidden = true;
   $("live").hidden = false;
@@ -230,10 +231,11 @@ function enterLive() {
 
 // After a failure: the same trial, a new session on a port of the trainee's choice.
 async function showResume() {
-  if (!$("port").options.length) await loadPorts().catch(() => null);
   view.problem.hidden = true;
   if (state.socket) state.socket.close();
   state.finished = true;
+  if (state.session && state.session.live !== false) await stopQuietly(state.session);
+  if (!$("port").options.length) await loadPorts().catch(() => null);
   $("live").hidden = true;
   $("setup").hidden = false;
   $("subject").disabled = true;
@@ -243,12 +245,15 @@ async function showResume() {
   say($("setup-status"), "Choose the scalpel's port and resume: the trial keeps its number and incisions.");
 }
 
+// Stop a session that may already have stopped by itself (then the refusal does not matter).
+async function stopQuietly(session) {
+  await api(`/ingest/sessions/${session.id}/stop`, { method: "POST" }).catch(() => null);
+}
+
 async function discard() {
   view.discard.disabled = true;
   try {
-    if (state.session && state.session.live !== false) {
-      await api(`/ingest/sessions/${state.session.id}/stop`, { method: "POST" }).catch(() => null);
-    }
+    if (state.session && state.session.live !== false) await stopQuietly(state.session);
     await api(`/trials/${state.trial.id}/discard`, { method: "POST" });
   } catch (error) {
     view.problemText.textContent = `Could not discard: ${explain(error)}.`;
