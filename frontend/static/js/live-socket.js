@@ -1,12 +1,13 @@
 // The live socket of one trial, reopened by itself after a drop with bounded exponential back-off
 // (0.5 s doubling to at most 15 s, reset once a connection is up), so a Wi-Fi hiccup costs a gap
-// on the trace, never a dead page.
+// on the trace, never a dead page. A refusal by the server (close codes 4000-4999: signed out,
+// no access, no such trial) is final: retrying cannot help, so it is reported instead.
 
 const FIRST_DELAY_MS = 500;
 const MAX_DELAY_MS = 15_000;
 
 export class LiveSocket {
-  // handlers: { open(reconnected), message(object), drop(delayMs) }
+  // handlers: { open(reconnected), message(object), drop(delayMs), refused(code, reason) }
   constructor(trialId, handlers) {
     this.trialId = trialId;
     this.handlers = handlers;
@@ -28,8 +29,13 @@ export class LiveSocket {
       this.opened = true;
     });
     socket.addEventListener("message", (event) => this.handlers.message(JSON.parse(event.data)));
-    socket.addEventListener("close", () => {
+    socket.addEventListener("close", (event) => {
       if (this.closed || socket !== this.socket) return;
+      if (event.code >= 4000 && event.code < 5000) {
+        this.closed = true;
+        this.handlers.refused(event.code, event.reason);
+        return;
+      }
       const wait = this.delay;
       this.delay = Math.min(MAX_DELAY_MS, this.delay * 2);
       this.reconnects += 1;

@@ -35,6 +35,7 @@ const state = {
   finished: false,
   receiving: false,
   incisionCount: 0,
+  lastError: null, // the last `error` message from the server
   generation: 0, // bumps on every (re)start so an old status poll ends
   messages: 0,
 };
@@ -78,12 +79,11 @@ function setConnection(kind, text) {
 }
 
 // Plain words for a stopped or silent session, with what the trainee can do about it.
-function showProblem(title, text) {
+function showProblem(title, text, actions = true) {
   view.problemTitle.textContent = title;
   view.problemText.textContent = text;
-  const empty = state.incisionCount === 0;
-  view.discard.hidden = !empty;
-  view.resume.hidden = !state.session || state.session.source === "bridge";
+  view.discard.hidden = !actions || state.incisionCount > 0;
+  view.resume.hidden = !actions || !state.session || state.session.source === "bridge";
   view.problem.hidden = false;
 }
 
@@ -224,7 +224,7 @@ function enterLive() {
   drawTrace(true);
   if (state.socket) state.socket.close();
   setConnection("wait", "Connecting…");
-  state.socket = new LiveSocket(state.trial.id, { open: onOpen, message: onMessage, drop: onDrop });
+  state.socket = new LiveSocket(state.trial.id, { open: onOpen, message: onMessage, drop: onDrop, refused: onRefused });
   state.socket.connect();
   pollStatus(state.generation);
 }
@@ -280,6 +280,20 @@ function onDrop(delayMs) {
   setConnection("bad", `Connection lost: retrying in ${Math.round(delayMs / 100) / 10} s`);
 }
 
+// The server closed the socket for good: signed out (4401), or no access to the trial.
+function onRefused(code, reason) {
+  state.finished = true;
+  const signedOut = code === 4401;
+  const why = state.lastError || reason;
+  setConnection("bad", signedOut ? "Signed out" : "Refused");
+  showProblem(
+    signedOut ? "Your session has ended" : "The server refused the live view",
+    signedOut ? `${why || "session ended"}: log in again to keep watching.` : `${why || `code ${code}`}.`,
+    false,
+  );
+  view.problem.dataset.kind = "refused";
+}
+
 function onMessage(message) {
   state.messages += 1;
   switch (message.type) {
@@ -310,6 +324,9 @@ function onMessage(message) {
     case "connection":
       setConnection(message.kind === "reconnected" ? "ok" : "bad",
         message.kind === "reconnected" ? "Live (reconnected)" : "Scalpel disconnected");
+      break;
+    case "error": // the server's reason, just before it closes the socket
+      state.lastError = message.message;
       break;
     case "trial_complete":
       say($("live-status"), "All incisions recorded. Fitting the force model…");
