@@ -105,3 +105,18 @@ def test_a_reference_needs_varying_parameters():
         fit_reference_transform(np.random.default_rng(0).random((3, 8)))
     with pytest.raises(ReferenceSetError, match="8 entries"):
         fit_reference_transform(np.random.default_rng(0).random((6, 5)))
+
+
+def test_positions_say_what_higher_means_and_which_way_the_surgeons_lie():
+    from forceskill.analysis.features import FEATURE_MEANINGS, feature_positions
+
+    reference = np.tile(np.arange(6, dtype=float)[:, None], (1, 6))  # values 0..5 per feature
+    reference[:, 1] = [5, 4, 3, 2, 1, 0]  # surgeons (the last two rows) low on feature 2
+    reference[:, 2] = [0, 5, 1, 4, 2, 3]  # and on both sides of the median on feature 3
+    surgeons = [False, False, False, False, True, True]
+    positions = feature_positions([4.5, 4.0, 2.0, 0, 0, 0], reference, surgeons)
+    first, second, third = positions[:3]
+    assert first.meaning == FEATURE_MEANINGS["abruptness"] and first.n_surgeon_trials == 2
+    assert first.surgeons_side == "higher" and first.toward_surgeons is True  # inside 4..5
+    assert second.surgeons_side == "lower" and second.toward_surgeons is False  # 4 > 1
+    assert third.surgeons_side is None and third.toward_surgeons is None

@@ -17,22 +17,63 @@ FIT = {
 }
 
 
-def test_reading_states_time_at_upper_level_and_drop_interval():
-    first, second, third, fourth = model_reading(FIT, damping=0.5, force_scale=10.0, unit="newton")
-    assert "upper force level (about 5.00 N) 82 % of the time" in first
-    assert "lower level (about 1.00 N) 18 %" in first
-    assert second.startswith("Force drops on average every 1.3 s")
-    assert "sudden drop is 2.5 %" in third and "sudden rise 10.0 %" in third
-    assert fourth == "8 of 8 starts reached the best optimum (a stable fit)."
+def test_reading_speaks_to_the_trainee_about_force_levels_and_drops():
+    first, second, third = model_reading(FIT, damping=0.5, force_scale=10.0, unit="newton")
+    assert "working force (about 5.00 N) 82 % of the time" in first
+    assert "lower force (about 1.00 N) 18 %" in first
+    assert second.startswith("Your force dropped suddenly on average every 1.3 s")
+    assert third.startswith("The model describes this trial consistently (8 of 8")
+    assert not any("optimum" in s or "regime" in s for s in (first, second, third))
 
 
-def test_reading_flags_unstable_fits_and_other_regime_counts():
-    def stability(n_best: int) -> str:
+def _position(name, value, low, high, toward, n=2):
+    return {
+        "name": name,
+        "value": value,
+        "surgeon_min": low,
+        "surgeon_max": high,
+        "toward_surgeons": toward,
+        "n_surgeon_trials": n,
+    }
+
+
+def test_one_concrete_suggestion_compared_with_the_surgeons():
+    positions = [
+        _position("abruptness", 1.4, -1.2, -0.4, False),
+        _position("amplitude", 0.3, 0.1, 0.2, False),  # further out for abruptness
+        _position("energy", 3.0, -1.0, 1.0, None),  # no direction the reference supports
+    ]
+    sentences = model_reading(
+        FIT,
+        damping=0.5,
+        force_scale=1.0,
+        unit="normalised",
+        positions=positions,
+        surgeon_drop_every_s=(4.0, 6.5),
+    )
+    assert "the surgeons' every 4.0 to 6.5 s" in sentences[1]
+    (advice,) = [s for s in sentences if s.startswith("Try this")]
+    assert "keep the blade moving at one even pace" in advice
+    assert "Abruptness is where you differ most" in advice
+    assert "yours 1.40, theirs -1.20 to -0.40; 2 surgeon trials, indicative only" in advice
+    inside = [_position("abruptness", -0.8, -1.2, -0.4, True)]
+    quiet = model_reading(FIT, damping=0.5, force_scale=1.0, unit="normalised", positions=inside)
+    assert not any(s.startswith("Try this") for s in quiet)
+
+
+def test_an_unstable_fit_is_said_plainly_and_names_the_incisions():
+    def stability(n_best: int, incisions=()) -> str:
         fit = FIT | {"n_best": n_best}
-        return model_reading(fit, damping=0.5, force_scale=1.0, unit="normalised")[3]
+        return model_reading(
+            fit, damping=0.5, force_scale=1.0, unit="normalised", unstable_incisions=incisions
+        )[-1]
 
-    assert stability(4).endswith("(a stable fit).")
-    assert "an unstable fit" in stability(3)
+    assert "consistently (4 of 8" in stability(4)
+    assert "could not settle on one description" in stability(3)
+    assert "No single incision stands out" in stability(3)
+    assert "Incisions 3 and 7 are unlike the rest" in stability(2, [3, 7])
+    assert "Incision 5 is unlike the rest" in stability(2, [5])
+    assert "Incision" not in stability(8, [5])  # a stable fit needs no suspects
     with pytest.raises(FigureInputError, match="two-regime"):
         model_reading(FIT | {"means": [0.1, 0.5, 1.0]}, damping=0.5, force_scale=1, unit="newton")
 

@@ -92,7 +92,7 @@ class Interval:
     extrapolated: bool
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Headline:
     """The predictor a reference chose for one target, ready to predict new trials.
 
@@ -114,6 +114,14 @@ class Headline:
     @property
     def name(self) -> str:
         return candidate_name((self.method, self.space))
+
+    def __eq__(self, other: object) -> bool:
+        """Equal when every stored number is (arrays compared element-wise)."""
+        if not isinstance(other, Headline):
+            return NotImplemented
+        return _headline_to_dict(self) == _headline_to_dict(other)
+
+    __hash__ = None  # type: ignore[assignment]  # mutable arrays inside
 
     def predict(self, coordinates: Mapping[str, float | np.ndarray]) -> Interval:
         query = np.array([float(np.asarray(coordinates[n]).ravel()[0]) for n in self.space])

@@ -27,6 +27,15 @@ from scipy import stats
 
 PARAMETER_NAMES = ("v_L", "v_U", "sigma2_L", "sigma2_U", "q11", "q12", "q21", "q22")
 FEATURE_NAMES = ("abruptness", "smoothness", "energy", "confidence", "amplitude", "consistency")
+# What a higher value of each feature means, in words a trainee can act on (thesis 5.5).
+FEATURE_MEANINGS = {
+    "abruptness": "force drops and rises suddenly more often",
+    "smoothness": "force changes level less often and less suddenly",
+    "energy": "more force held for longer, with fewer losses of force",
+    "confidence": "force held evenly at a narrow, steady level with rare drops",
+    "amplitude": "higher force overall",
+    "consistency": "a narrower spread between the lower and the upper force level",
+}
 N_COMPONENTS = 3
 _SQRT2 = math.sqrt(2.0)
 # Sign convention: (component index, parameter it must correlate with, required sign).
@@ -162,7 +171,13 @@ def fit_reference_transform(parameters: np.ndarray) -> ReferenceTransform:
 
 @dataclass(frozen=True)
 class FeaturePosition:
-    """Where one feature value of a trial sits in the reference cohort."""
+    """Where one feature value of a trial sits in the reference cohort.
+
+    ``surgeons_side`` is "higher" or "lower" when every surgeon trial lies on that side of the
+    reference median (the only case where the reference supports a direction), else None;
+    ``toward_surgeons`` is then whether the value is inside the surgeons' range or beyond it on
+    their side (True) or on the other side of it (False).
+    """
 
     name: str
     value: float
@@ -172,6 +187,10 @@ class FeaturePosition:
     surgeon_mean: float | None
     surgeon_sd: float | None
     within_surgeon_range: bool | None
+    meaning: str = ""
+    n_surgeon_trials: int = 0
+    surgeons_side: str | None = None
+    toward_surgeons: bool | None = None
 
 
 def feature_positions(
@@ -203,6 +222,13 @@ def feature_positions(
         value = float(features[j])
         column = surgeons[:, j]
         has = column.size > 0
+        side, toward = None, None
+        if has:
+            median = float(np.median(ref[:, j]))
+            if column.min() > median:
+                side, toward = "higher", bool(value >= column.min())
+            elif column.max() < median:
+                side, toward = "lower", bool(value <= column.max())
         positions.append(
             FeaturePosition(
                 name=name,
@@ -213,6 +239,10 @@ def feature_positions(
                 surgeon_mean=float(column.mean()) if has else None,
                 surgeon_sd=float(column.std()) if has else None,
                 within_surgeon_range=bool(column.min() <= value <= column.max()) if has else None,
+                meaning=FEATURE_MEANINGS[name],
+                n_surgeon_trials=int(column.size),
+                surgeons_side=side,
+                toward_surgeons=toward,
             )
         )
     return positions

@@ -35,7 +35,7 @@ log = logging.getLogger(__name__)
 
 _LOADED: dict[str, pipeline.ReferenceModel] = {}
 # Stored predictions: one answer per expert and the consensus, each with interval and details.
-PREDICTIONS_FORMAT = "answers-v1"
+PREDICTIONS_FORMAT = "answers-v2"  # v2: positions say which way the surgeons lie
 
 
 def reference_of(row: ReferenceModel) -> pipeline.ReferenceModel:

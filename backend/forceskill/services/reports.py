@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
-from forceskill.analysis.features import FEATURE_NAMES
-from forceskill.analysis.force_model import prepare_profiles
+from forceskill.analysis.features import FEATURE_NAMES, PARAMETER_NAMES
+from forceskill.analysis.force_model import ForceModelFit, prepare_profiles
 from forceskill.analysis.pipeline import SURGEON_ROLE, ReferenceModel
+from forceskill.analysis.stability import incision_logliks, poorly_described
 from forceskill.services import analytics, fitting, subjects, trials
 from forceskill.services.access import Principal
 from forceskill.services.errors import InvalidInput
@@ -54,6 +55,8 @@ class TrialReport:
     reference_features: list[list[float]]
     reference_roles: list[str]
     reference_labels: list[str]
+    surgeon_drop_every_s: tuple[float, float] | None = None
+    unstable_incisions: list[int] = field(default_factory=list)
 
     @property
     def unit(self) -> str:
@@ -66,6 +69,24 @@ class TrialReport:
 
 def _is_calibrated(trial: Trial) -> bool:
     return trial.calibrated and all(i.force_n is not None for i in trial.incisions)
+
+
+def surgeon_drop_interval(reference: ReferenceModel) -> tuple[float, float] | None:
+    """The surgeons' range of the mean time between sudden drops, ``dt / (1 - q22)`` (s)."""
+    dt = float(reference.fit_settings["dt"])
+    q22 = PARAMETER_NAMES.index("q22")
+    times = [
+        dt / (1.0 - p[q22])
+        for p, role in zip(reference.parameters, reference.roles, strict=True)
+        if role == SURGEON_ROLE and p[q22] < 1.0
+    ]
+    return (min(times), max(times)) if times else None
+
+
+def _unstable_incisions(fit: dict[str, Any], fitted: np.ndarray) -> list[int]:
+    """1-based numbers of the incisions the fit describes worst (robust outliers)."""
+    model = ForceModelFit.from_dict(fit)
+    return [i + 1 for i in poorly_described(incision_logliks(model, fitted))]
 
 
 def trial_report(session: Session, principal: Principal, trial_id: int) -> TrialReport:
@@ -97,6 +118,8 @@ def trial_report(session: Session, principal: Principal, trial_id: int) -> Trial
         reference_features=[list(f) for f in reference.features],
         reference_roles=list(reference.roles),
         reference_labels=list(reference.labels),
+        surgeon_drop_every_s=surgeon_drop_interval(reference),
+        unstable_incisions=_unstable_incisions(outcome.fit.parameters, cropped / scale),
     )
 
 

@@ -8,22 +8,122 @@ The stationary distribution says how much of the time each level is held; the me
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from forceskill.views.style import FigureInputError
 
 STABLE_SHARE = 0.5  # a fit is stable when at least half of the starts reach its optimum
+INDICATIVE_BELOW = 5  # surgeon trials: fewer make any comparison indicative only
+
+FEATURE_WORDS = {
+    "abruptness": "Abruptness",
+    "smoothness": "Smoothness",
+    "energy": "Energy",
+    "confidence": "Confidence",
+    "amplitude": "Amplitude",
+    "consistency": "Consistency",
+}
+# What to try when a feature lies away from the surgeons: (if yours is higher, if lower).
+ADVICE = {
+    "abruptness": (
+        "keep the blade moving at one even pace and hold the skin under steady tension, so the "
+        "force does not drop and recover suddenly",
+        "you cut more evenly than the surgeons here; keep doing so",
+    ),
+    "smoothness": (
+        "you cut more evenly than the surgeons here; keep doing so",
+        "keep the blade moving at one even pace and hold the skin under steady tension, so the "
+        "force does not drop and recover suddenly",
+    ),
+    "energy": (
+        "ease the pressure: you hold more force for longer than the surgeons",
+        "keep the cutting pressure through the whole incision instead of easing off midway",
+    ),
+    "confidence": (
+        "your force is steadier than the surgeons'; keep it",
+        "settle on one cutting pressure early and hold it, re-tensioning the skin before the "
+        "cut rather than during it",
+    ),
+    "amplitude": (
+        "press a little lighter: the surgeons cut with less force",
+        "press a little firmer: the surgeons cut with more force",
+    ),
+    "consistency": (
+        "your force varies less than the surgeons'; keep it",
+        "keep a steady depth so the force varies less within each incision",
+    ),
+}
 
 
 def _force(value: float, unit: str) -> str:
     return f"{value:.2f} N" if unit == "newton" else f"{value:.2f} F_ref"
 
 
+def _incisions(numbers: Sequence[int]) -> str:
+    words = [str(n) for n in numbers]
+    if len(words) == 1:
+        return f"Incision {words[0]} is"
+    return f"Incisions {', '.join(words[:-1])} and {words[-1]} are"
+
+
+def stability_reading(n_best: int, n_starts: int, unstable_incisions: Sequence[int] = ()) -> str:
+    """Fit stability in plain words; names the incisions that make an unstable fit unstable."""
+    if n_best >= STABLE_SHARE * n_starts:
+        return (
+            f"The model describes this trial consistently ({n_best} of {n_starts} fits from "
+            "different starting points agree)."
+        )
+    sentence = (
+        f"The model could not settle on one description of this trial (only {n_best} of "
+        f"{n_starts} fits from different starting points agree), so read its numbers with care."
+    )
+    if unstable_incisions:
+        return sentence + (
+            f" {_incisions(unstable_incisions)} unlike the rest; check them for a restart or a "
+            "slip."
+        )
+    return sentence + " No single incision stands out: the trial may mix two ways of cutting."
+
+
+def suggestion(positions: Sequence[Mapping[str, Any]]) -> str | None:
+    """One concrete suggestion: the feature furthest from the surgeons, where they agree."""
+    away = [
+        p
+        for p in positions
+        if p.get("toward_surgeons") is False and p.get("surgeon_min") is not None
+    ]
+    if not away:
+        return None
+
+    def distance(p: Mapping[str, Any]) -> float:
+        return max(p["surgeon_min"] - p["value"], p["value"] - p["surgeon_max"])
+
+    worst = max(away, key=distance)
+    higher = worst["value"] > worst["surgeon_max"]
+    advice = ADVICE[worst["name"]][0 if higher else 1]
+    n = int(worst.get("n_surgeon_trials", 0))
+    basis = f"{n} surgeon trial{'s' if n != 1 else ''}"
+    if n < INDICATIVE_BELOW:
+        basis += ", indicative only"
+    return (
+        f"Try this: {advice}. {FEATURE_WORDS[worst['name']]} is where you differ most from the "
+        f"surgeons (yours {worst['value']:.2f}, theirs {worst['surgeon_min']:.2f} to "
+        f"{worst['surgeon_max']:.2f}; {basis})."
+    )
+
+
 def model_reading(
-    fit: Mapping[str, Any], *, damping: float, force_scale: float, unit: str
+    fit: Mapping[str, Any],
+    *,
+    damping: float,
+    force_scale: float,
+    unit: str,
+    positions: Sequence[Mapping[str, Any]] = (),
+    surgeon_drop_every_s: Sequence[float] | None = None,
+    unstable_incisions: Sequence[int] = (),
 ) -> list[str]:
-    """Sentences describing a two-regime fit.
+    """What the fit says about the cut, in words for the trainee, with one suggestion.
 
     Parameters
     ----------
@@ -36,6 +136,12 @@ def model_reading(
         Force that turns the model's normalised force back into `unit` (1 when normalised).
     unit : str
         "newton" or "normalised".
+    positions : sequence of ``FeaturePosition`` dicts, optional
+        For the suggestion (the feature furthest on the wrong side of the surgeons).
+    surgeon_drop_every_s : (low, high), optional
+        The surgeons' range of the mean time between sudden drops of force.
+    unstable_incisions : sequence of int, optional
+        1-based numbers of incisions the fit describes worst (named when the fit is unstable).
 
     Returns
     -------
@@ -47,21 +153,23 @@ def model_reading(
             f"a plain reading exists for two-regime fits only, this one has {len(means)}"
         )
     stationary, dwell = fit["stationary"], fit["dwell_time_s"]
-    q = fit["transmat"]
     upper, lower = (damping * v * force_scale for v in (means[1], means[0]))
+    drops = f"Your force dropped suddenly on average every {dwell[1]:.1f} s"
+    if surgeon_drop_every_s is not None:
+        low, high = surgeon_drop_every_s
+        drops += f"; the surgeons' every {low:.1f} to {high:.1f} s"
     sentences = [
-        f"Holds the upper force level (about {_force(upper, unit)}) {100 * stationary[1]:.0f} % "
-        f"of the time and the lower level (about {_force(lower, unit)}) "
+        f"You held your working force (about {_force(upper, unit)}) {100 * stationary[1]:.0f} % "
+        f"of the time and a lower force (about {_force(lower, unit)}) "
         f"{100 * stationary[0]:.0f} % of the time.",
-        f"Force drops on average every {dwell[1]:.1f} s; a drop lasts about {dwell[0]:.1f} s "
-        "before force rises again.",
-        f"Each sample, the chance of a sudden drop is {100 * q[1][0]:.1f} % and of a sudden rise "
-        f"{100 * q[0][1]:.1f} %.",
+        f"{drops}, and took about {dwell[0]:.1f} s to get back to your working force.",
     ]
-    n_best, n_starts = int(fit["n_best"]), int(fit["n_starts"])
-    stable = n_best >= STABLE_SHARE * n_starts
-    agreement = "a stable fit" if stable else "an unstable fit: check the data before trusting it"
-    sentences.append(f"{n_best} of {n_starts} starts reached the best optimum ({agreement}).")
+    advice = suggestion(positions)
+    if advice:
+        sentences.append(advice)
+    sentences.append(
+        stability_reading(int(fit["n_best"]), int(fit["n_starts"]), unstable_incisions)
+    )
     return sentences
 
 

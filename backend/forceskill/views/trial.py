@@ -285,6 +285,12 @@ def synthetic_envelope_figure(
     return style.to_dict(fig)
 
 
+def _toward_colour(toward: bool | None) -> str:
+    """Percentile colour: green toward the surgeons, vermillion away, ink where the reference
+    supports no direction (the surgeons do not all lie on one side)."""
+    return style.INK if toward is None else style.GREEN if toward else style.VERMILLION
+
+
 def feature_positions_figure(
     positions: Sequence[Mapping[str, Any]],
     reference_features: Sequence[Sequence[float]],
@@ -295,7 +301,8 @@ def feature_positions_figure(
 
     Parameters
     ----------
-    positions : sequence of ``FeaturePosition`` dicts (name, value, percentile, surgeon_*)
+    positions : sequence of ``FeaturePosition`` dicts (name, value, percentile, surgeon_*,
+        toward_surgeons: percentiles are coloured toward / away from the surgeons)
     reference_features : (n_reference, 6) features of the reference trials, FEATURE_NAMES order
     reference_roles, reference_labels : (n_reference,) role and label of each reference trial
     """
@@ -343,6 +350,7 @@ def feature_positions_figure(
             mode="markers+text",
             text=[f"P{p['percentile']:.0f}" for p in positions],
             textposition="top center",
+            textfont={"color": [_toward_colour(p.get("toward_surgeons")) for p in positions]},
             name="this trial (percentile)",
             marker={
                 "color": style.VERMILLION,

@@ -22,12 +22,30 @@ function fillList(id, items) {
   list.hidden = items.length === 0;
 }
 
+// Coloured toward / away from the surgeons only where every surgeon trial lies on one side.
+function percentileCell(p) {
+  const text = `P${formatNumber(p.percentile, 0)}`;
+  if (p.toward_surgeons === null || p.toward_surgeons === undefined) return text;
+  return el("span", { class: p.toward_surgeons ? "badge badge-ok" : "badge badge-warn" },
+    `${text} (${p.toward_surgeons ? "toward" : "away from"} the surgeons)`);
+}
+
+function surgeonsCell(p) {
+  if (p.within_surgeon_range === null) return "—";
+  const where = p.within_surgeon_range ? "yes" : `no, ${p.value > p.surgeon_max ? "above" : "below"}`;
+  const side = p.surgeons_side ? `; surgeons lie ${p.surgeons_side} than most trials` : "";
+  const basis = p.n_surgeon_trials < 5 ? ` (${p.n_surgeon_trials} surgeon trials: indicative)` : "";
+  return `${where}${side}${basis}`;
+}
+
 function fillTables(report) {
   fill(document.querySelector("#features-table tbody"), report.positions.map((p) => el("tr", {},
-    el("th", { scope: "row" }, FEATURES[p.name] ?? p.name),
-    el("td", {}, formatNumber(p.value)), el("td", {}, formatNumber(p.percentile, 0)),
+    el("th", { scope: "row" }, FEATURES[p.name] ?? p.name,
+      p.meaning ? el("div", { class: "hint" }, `higher: ${p.meaning}`) : null),
+    el("td", {}, formatNumber(p.value)),
+    el("td", {}, percentileCell(p)),
     el("td", {}, p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`),
-    el("td", {}, p.within_surgeon_range === null ? "—" : p.within_surgeon_range ? "yes" : "no"))));
+    el("td", {}, surgeonsCell(p)))));
   fill(document.querySelector("#predictions-table tbody"), Object.entries(report.predictions).map(
     ([target, a]) => el("tr", {},
       el("th", { scope: "row" }, target === "consensus" ? "consensus" : target),
