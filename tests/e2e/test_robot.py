@@ -75,3 +75,22 @@ def test_trainee_is_told_the_lab_is_not_for_them(page, demo_server):
         "document.querySelector('#lab-status').textContent.includes('instructors and admins')"
     )
     assert page.locator("#dmp-section").is_hidden()
+
+
+def test_phantom_report_beside_the_thesis_values(page, demo_server):
+    open_lab(page, demo_server)
+    page.get_by_role("button", name="Compare the phantom with the thesis").click()
+    page.locator("#phantom-view").wait_for(state="visible", timeout=600_000)
+    assert "SIMULATED" in page.locator("#phantom-banner").inner_text()
+    rows = page.locator("#phantom-features tbody tr")
+    assert rows.count() == 5
+    consistency = page.locator("#phantom-features tbody tr[data-feature='consistency'] td")
+    assert consistency.nth(0).inner_text() == "0.82"  # the thesis' r beside the simulated ones
+    for mode in ("thesis", "forceskill"):
+        smoothness = page.locator("#phantom-features tr[data-feature='smoothness']")
+        assert float(smoothness.locator(f"td[data-mode='{mode}']").inner_text()) > 0
+    amplitude = page.locator("#phantom-features tbody tr[data-feature='amplitude'] td").nth(0)
+    assert amplitude.inner_text() == "not significant"
+    assert page.locator("#phantom-experts tbody tr").count() == 4
+    assert "near 6" in page.locator("#phantom-experts tr[data-expert='A']").inner_text()
+    screenshot(page, "robot-phantom-report")

@@ -243,7 +243,8 @@ function studyInputs() {
   const seed = Number($("study-seed").value);
   if (!Number.isInteger(iterations) || iterations < 1 || iterations > 30) throw new Error("Iterations must be a whole number from 1 to 30.");
   if (!Number.isInteger(seed) || seed < 0) throw new Error("The seed must be a whole number of at least 0.");
-  return { kind, target, iterations, seed };
+  const settingsMode = $("study-settings").value;
+  return { kind, target, iterations, seed, settingsMode };
 }
 
 async function runStudy(event) {
@@ -264,8 +265,9 @@ async function runStudy(event) {
     let study = await api("/robot/studies", {
       method: "POST",
       body: {
-        name: `${label} · seed ${inputs.seed}`, mode: "simulated", objective: inputs.kind,
-        target: inputs.target, seed: inputs.seed, max_iterations: inputs.iterations,
+        name: `${label} · ${inputs.settingsMode} settings · seed ${inputs.seed}`, mode: "simulated",
+        objective: inputs.kind, target: inputs.target, seed: inputs.seed,
+        max_iterations: inputs.iterations, settings_mode: inputs.settingsMode,
       },
     });
     const observations = [];
@@ -372,6 +374,70 @@ async function runMedium(event) {
 
 // ---- start ----------------------------------------------------------------------------
 
+// ---- the phantom against the thesis ---------------------------------------------------
+
+const FEATURE_LABEL = {
+  smoothness: "Smoothness", consistency: "Consistency", confidence: "Confidence",
+  energy: "Energy", amplitude: "Amplitude",
+};
+
+function plateauText(plateau) {
+  return plateau.map(([low, high]) => (low === high ? fmt(low, 1) : `${fmt(low, 1)}–${fmt(high, 1)}`)).join(", ");
+}
+
+function phantomFeatureRow(name, report) {
+  const thesisR = report.thesis.correlations[name];
+  const cells = [el("th", { scope: "row" }, FEATURE_LABEL[name] || name),
+    el("td", { class: "num" }, thesisR === null ? "not significant" : fmt(thesisR, 2))];
+  for (const mode of ["thesis", "forceskill"]) {
+    const feature = report.modes[mode]?.features[name];
+    cells.push(el("td", { class: "num", "data-mode": mode }, feature ? fmt(feature.r, 2) : "—"),
+      el("td", { class: "num" }, feature ? sci(feature.p) : "—"));
+  }
+  return el("tr", { "data-feature": name }, cells);
+}
+
+function phantomExpertRow(expert, report) {
+  const thesis = expert === "A" ? "higher ρ better; best near 6" : "higher ρ better";
+  const cells = [el("th", { scope: "row" }, `Expert ${expert}`), el("td", {}, thesis)];
+  for (const mode of ["thesis", "forceskill"]) {
+    const optimum = report.modes[mode]?.experts[expert];
+    cells.push(el("td", { class: "num", "data-mode": mode }, optimum ? fmt(optimum.optimum_rho, 1) : "—"),
+      el("td", {}, optimum ? plateauText(optimum.plateau) : "—"));
+  }
+  return el("tr", { "data-expert": expert }, cells);
+}
+
+function showPhantomReport(report) {
+  const modes = Object.values(report.modes);
+  $("phantom-banner").textContent = `${report.label}. ${modes[0].trials} simulated trials per settings `
+    + `mode (ρ ${modes[0].rhos[0]}–${modes[0].rhos.at(-1)}, ${modes[0].phantom_seeds.length} phantom seeds), `
+    + `reference ${report.reference_version}.`;
+  const features = Object.keys(report.thesis.correlations);
+  fill($("phantom-features").querySelector("tbody"), features.map((name) => phantomFeatureRow(name, report)));
+  const experts = Object.keys(modes[0].experts);
+  fill($("phantom-experts").querySelector("tbody"), experts.map((expert) => phantomExpertRow(expert, report)));
+  const failed = Object.entries(report.modes).flatMap(([mode, result]) => Object.entries(result.checks)
+    .filter(([, ok]) => !ok).map(([check]) => `${check} (${mode})`));
+  $("phantom-failed").textContent = failed.length
+    ? `Not reproduced: ${failed.join(", ")}.` : "Every checked chapter 6 finding is reproduced.";
+  $("phantom-view").hidden = false;
+}
+
+async function loadPhantomReport() {
+  const button = $("phantom-load");
+  busy([button], true);
+  setStatus($("phantom-status"), "Cutting simulated trials at ρ = 1 … 7 in both settings (about a minute the first time)…", { busy: true });
+  try {
+    showPhantomReport(await api("/robot/phantom-report?settings=both&size=small"));
+    setStatus($("phantom-status"), "");
+  } catch (error) {
+    setStatus($("phantom-status"), `Could not compute the phantom report: ${message(error)}`, { error: true });
+  } finally {
+    busy([button], false);
+  }
+}
+
 async function loadExperts() {
   const reference = await api("/reference");
   const experts = [...new Set(reference.predictors.filter((p) => p.method === "nearest_neighbour").map((p) => p.expert))].sort();
@@ -395,6 +461,7 @@ async function main() {
   $("study-form").addEventListener("submit", runStudy);
   $("expert-sweep").addEventListener("click", expertSweep);
   $("sawing-show").addEventListener("click", showSawing);
+  $("phantom-load").addEventListener("click", loadPhantomReport);
   $("medium-form").addEventListener("submit", runMedium);
   $("study-iteration").addEventListener("change", (event) => {
     showIteration(Number(event.target.value)).catch((error) => {

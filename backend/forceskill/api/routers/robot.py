@@ -4,7 +4,7 @@ admins with the 'robot' scope only."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Request
 
@@ -23,6 +23,7 @@ from forceskill.api.schemas.robot import (
     MediumRead,
     ObservationDetail,
     ObservationRead,
+    PhantomReportRead,
     RolloutCreate,
     RolloutRead,
     RolloutSummary,
@@ -38,7 +39,7 @@ from forceskill.api.schemas.robot import (
     study_read,
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
-from forceskill.services import robot_lab, robot_objectives, studies
+from forceskill.services import phantom_report, robot_lab, robot_objectives, studies
 from forceskill.services.errors import InvalidInput, NotFound
 from forceskill.services.robot_objectives import ObjectiveSpec
 from forceskill.storage.models import StudyMode
@@ -378,3 +379,19 @@ def medium_experiment(body: MediumCreate, principal: CurrentPrincipal) -> Medium
         validation_confusion=result.validation_confusion.tolist(),
         figure=figures.medium_figure(result),
     )
+
+
+@router.get(
+    "/phantom-report", response_model=PhantomReportRead, dependencies=[require_scope("robot")]
+)
+def read_phantom_report(
+    principal: CurrentPrincipal,
+    session: DbSession,
+    settings: Literal["both", "forceskill", "thesis"] = Query("both"),
+) -> PhantomReportRead:
+    """The SIMULATED phantom's rho -> feature r and expert optima beside the thesis' (6.4).
+
+    The small size (7 rhos x 3 phantom seeds per mode), cached per reference in the process.
+    """
+    report = phantom_report.active_phantom_report(session, principal, settings=settings)
+    return PhantomReportRead(**report)

@@ -1,0 +1,43 @@
+"""The Robot lab's phantom report and thesis-settings studies over REST (issue 14)."""
+
+from __future__ import annotations
+
+REPORT = "/api/v1/robot/phantom-report"
+STUDIES = "/api/v1/robot/studies"
+
+
+def test_trainees_cannot_read_the_phantom_report(as_trainee):
+    response = as_trainee.get(REPORT)
+    assert response.status_code == 403, response.text
+    assert response.json()["error"]["code"] == "forbidden"
+
+
+def test_phantom_report_beside_the_thesis_values(as_instructor):
+    response = as_instructor.get(REPORT, params={"settings": "thesis"})
+    assert response.status_code == 200, response.text
+    report = response.json()
+    assert report["simulated"] is True and "SIMULATED" in report["label"]
+    assert report["thesis"]["correlations"]["smoothness"] == 0.74
+    assert list(report["modes"]) == ["thesis"]
+    thesis = report["modes"]["thesis"]
+    assert thesis["trials"] == 21 and thesis["rhos"][0] == 1.0 and thesis["rhos"][-1] == 7.0
+    assert thesis["features"]["smoothness"]["r"] > 0
+    assert set(thesis["experts"]) == {"A", "B", "C", "D"}
+    bad = as_instructor.get(REPORT, params={"settings": "paper"})
+    assert bad.status_code == 422 and "error" in bad.json()
+
+
+def test_thesis_settings_study_starts_at_rho_one_with_a_raw_epsilon(as_instructor):
+    body = {"name": "thesis", "mode": "robot", "objective": "feature", "target": "smoothness"}
+    created = as_instructor.post(STUDIES, json=body | {"settings_mode": "thesis"})
+    assert created.status_code == 201, created.text
+    study = created.json()
+    assert study["settings"]["settings_mode"] == "thesis"
+    assert study["settings"]["bayesopt"]["epsilon"] == 2.0
+    assert study["settings"]["bayesopt"]["epsilon_units"] == "raw"
+    asked = as_instructor.post(f"{STUDIES}/{study['id']}/ask")
+    assert asked.status_code == 200, asked.text
+    assert asked.json()["rho"] == 1.0
+    default = as_instructor.post(STUDIES, json=body).json()
+    assert default["settings"]["settings_mode"] == "forceskill"
+    assert default["settings"]["bayesopt"]["epsilon_units"] == "standardised"
