@@ -255,8 +255,8 @@ def collect_latencies(site: Site, trial_id: int, t0: float, seconds: float) -> n
     device time, so a late ``t0`` cannot produce negative latencies.
     """
     arrivals: list[tuple[float, float]] = []
-    url = f"ws://127.0.0.1:{site.port}/api/v1/live/trials/{trial_id}?token={site.token}"
-    with connect(url) as live:
+    url = f"ws://127.0.0.1:{site.port}/api/v1/live/trials/{trial_id}"
+    with connect(url, additional_headers={"Authorization": f"Bearer {site.token}"}) as live:
         json.loads(live.recv(timeout=10))  # hello
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:

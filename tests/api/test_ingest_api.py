@@ -212,7 +212,7 @@ def test_bridge_batches_are_acknowledged_once_stored_and_deduplicated(site: Site
 
 def test_a_bridge_session_has_a_status_and_can_be_stopped(site: Site) -> None:
     bearer = {"Authorization": f"Bearer {token(site, ['ingest', 'read'])}"}
-    with site.client.websocket_connect(f"{BRIDGE}?token={bearer['Authorization'][7:]}") as socket:
+    with site.client.websocket_connect(BRIDGE, headers=bearer) as socket:
         socket.send_json(
             {**batch(site, 0, 50), "device": {"port": "/dev/ttyACM0", "protocol": "framed"}}
         )

@@ -162,11 +162,16 @@ def reference_batches(site: Site, size: int = 250) -> tuple[list[dict], np.ndarr
     return batches, profiles.max(axis=1)
 
 
+SAME_ORIGIN = {"Origin": "http://testserver"}
+
+
 def test_a_browser_sees_samples_incisions_and_completion_live(site: Site) -> None:
     token = ingest_token(site)
     login(site, site.world.trainee.email)  # the browser: session cookie
     batches, peaks = reference_batches(site)
-    with site.client.websocket_connect(f"/api/v1/live/trials/{site.trial_id}") as live:
+    with site.client.websocket_connect(
+        f"/api/v1/live/trials/{site.trial_id}", headers=SAME_ORIGIN
+    ) as live:
         hello = live.receive_json()
         assert hello["type"] == "hello" and hello["status"] == "recording"
         assert hello["incisions"] == []
@@ -185,6 +190,9 @@ def test_a_browser_sees_samples_incisions_and_completion_live(site: Site) -> Non
     # peak over the cut: the replayed peak, within noise and the baseline followed in cuts
     np.testing.assert_allclose([m["peak_n"] for m in incisions], peaks, atol=0.06)
     assert all(0 < m["mean_n"] < m["peak_n"] for m in incisions)
+    for m in incisions:  # the whole cut, decimated, with its duration
+        assert 2 <= len(m["profile_n"]) <= 400 and m["duration_s"] > 0
+        assert max(m["profile_n"]) == pytest.approx(m["peak_n"], abs=0.06)
     samples = [s for m in messages if m["type"] == "samples" for s in m["seq"]]
     assert samples == sorted(samples) and samples[-1] > 3000
     assert messages[-1] == {"type": "trial_complete", "incisions": 12, "trial_id": site.trial_id}
@@ -198,13 +206,18 @@ def test_live_sockets_need_a_login_that_may_see_the_trial(site: Site) -> None:
             socket.receive_json()
         assert closed.value.code == 4401
     login(site, site.world.other_trainee.email)
-    with site.client.websocket_connect(path) as socket:
+    with site.client.websocket_connect(path, headers=SAME_ORIGIN) as socket:
         assert socket.receive_json()["code"] == "forbidden"
     login(site, site.world.trainee.email)
     with site.client.websocket_connect(path, headers={"Origin": "http://evil.example"}) as socket:
-        assert "cross-origin" in socket.receive_json()["message"]
+        assert "same-origin" in socket.receive_json()["message"]
     site.client.cookies.clear()
     token = ingest_token(site)
     site.client.cookies.clear()
-    with site.client.websocket_connect(f"{path}?token={token}") as socket:
-        assert socket.receive_json()["type"] == "hello"
+    bearer = {"Authorization": f"Bearer {token}"}
+    with site.client.websocket_connect(path, headers=bearer) as socket:
+        hello = socket.receive_json()
+    assert hello["type"] == "hello" and hello["force_alarm_n"] is None
+    band = hello["target_band_n"]
+    assert 0 < band["low"] < band["high"] and "surgeons" in band["source"]
+    assert hello["instrument"] is None and hello["calibration"] is None

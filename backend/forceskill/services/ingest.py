@@ -19,7 +19,7 @@ caller (a trainee ingests only into their own subject's trials).
 
 from __future__ import annotations
 
-from forceskill.services.ingest_bridge import BatchAck, accept_batch, authorise_bridge
+from forceskill.services.ingest_bridge import BatchAck, accept_batch
 from forceskill.services.ingest_live import live_snapshot
 from forceskill.services.ingest_registry import IngestRegistry, fit_completed_trial
 from forceskill.services.ingest_sessions import (
@@ -38,7 +38,6 @@ __all__ = [
     "IngestRegistry",
     "StreamStatus",
     "accept_batch",
-    "authorise_bridge",
     "fit_completed_trial",
     "get_status",
     "list_ports",

@@ -67,11 +67,6 @@ class BatchAck:
     duplicate: bool
 
 
-def authorise_bridge(principal: Principal) -> None:
-    """A bridge connection needs a credential with the ``ingest`` scope."""
-    principal.require_scope("ingest")
-
-
 def accept_batch(
     registry: IngestRegistry,
     principal: Principal,

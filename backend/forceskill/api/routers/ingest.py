@@ -8,27 +8,28 @@ import threading
 from collections.abc import AsyncIterator
 from dataclasses import asdict
 from typing import Annotated
-from urllib.parse import urlsplit
 
 from fastapi import APIRouter, Depends, FastAPI, Query, Request, WebSocket
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
-from forceskill.api.deps import SESSION_COOKIE, get_principal, require_scope
+from forceskill.api import sockets
+from forceskill.api.deps import get_principal, require_scope
 from forceskill.api.schemas.ingest import (
     BridgeAck,
     BridgeBatch,
     IngestSessionCreate,
     IngestSessionRead,
     SerialPortRead,
-    SocketError,
 )
 from forceskill.instrument.protocol import Protocol
-from forceskill.services import accounts, ingest
+from forceskill.services import ingest
 from forceskill.services.access import Principal
-from forceskill.services.errors import DomainError, InvalidInput, NotAuthenticated
+from forceskill.services.errors import DomainError, InvalidInput
+from forceskill.services.ingest_bridge import MAX_MESSAGE_BYTES
 from forceskill.services.ingest_pipeline import PipelineSettings
 from forceskill.services.live import LiveHub
+from forceskill.services.socket_auth import SocketCredential
 from forceskill.storage.engine import transaction
 
 logger = logging.getLogger(__name__)
@@ -49,7 +50,11 @@ def ingest_registry(app: FastAPI) -> ingest.IngestRegistry:
     hub = live_hub(app)
     with _STATE_LOCK:
         if not hasattr(app.state, "ingest_registry"):
-            app.state.ingest_registry = ingest.IngestRegistry(app.state.session_factory, hub)
+            app.state.ingest_registry = ingest.IngestRegistry(
+                app.state.session_factory,
+                hub,
+                extra_ports=app.state.settings.serial_port_patterns(),
+            )
         return app.state.ingest_registry
 
 
@@ -76,47 +81,6 @@ def ingest_principal(request: Request) -> Principal:
 
 
 CurrentPrincipal = Annotated[Principal, Depends(ingest_principal)]
-
-
-# -- WebSocket authentication (shared with the live router) ----------------------------------
-
-
-def _same_origin(websocket: WebSocket) -> bool:
-    origin = websocket.headers.get("origin")
-    return origin is None or urlsplit(origin).netloc == websocket.headers.get("host")
-
-
-def websocket_principal(websocket: WebSocket, *, allow_cookie: bool) -> Principal:
-    """Bearer token (header or ``token`` query parameter), else the session cookie.
-
-    Cookie logins must come from the same origin (a WebSocket has no CSRF header).
-    """
-    app = websocket.app
-    token = websocket.query_params.get("token")
-    authorization = websocket.headers.get("authorization", "")
-    if authorization:
-        scheme, _, value = authorization.partition(" ")
-        if scheme.lower() != "bearer" or not value.strip():
-            raise NotAuthenticated("use 'Authorization: Bearer <token>'")
-        token = value.strip()
-    with transaction(app.state.session_factory) as session:
-        if token:
-            return accounts.resolve_token(session, app.state.secret_key, token)
-        cookie = websocket.cookies.get(SESSION_COOKIE)
-        if not allow_cookie or not cookie:
-            raise NotAuthenticated("send an API token (Authorization header or ?token=)")
-        if not _same_origin(websocket):
-            raise NotAuthenticated("cross-origin WebSocket logins are refused; use a token")
-        principal, _ = accounts.resolve_session(session, app.state.secret_key, cookie)
-        return principal
-
-
-async def refuse(websocket: WebSocket, error: DomainError, first_seq: int | None = None) -> None:
-    """Tell the client why, then close with 4000 + the HTTP status of the error."""
-    body = SocketError(code=error.code, message=error.message, first_seq=first_seq)
-    with contextlib.suppress(RuntimeError, OSError):
-        await websocket.send_text(body.model_dump_json())
-        await websocket.close(code=4000 + error.status_code, reason=error.code)
 
 
 # -- REST ------------------------------------------------------------------------------------
@@ -211,27 +175,30 @@ def stop_session(
 
 @router.websocket("/bridge")
 async def bridge_socket(websocket: WebSocket) -> None:
-    """Batches in, acknowledgements out; each ack is sent only after its batch is committed."""
-    await websocket.accept()
+    """Batches in, acknowledgements out; each ack is sent only after its batch is committed.
+
+    Authenticated by the ``Authorization: Bearer`` header only; closed with 4401 when the
+    token is revoked (see :mod:`forceskill.api.sockets` for every close code).
+    """
+    opened = await sockets.open_socket(websocket, allow_cookie=False, scope="ingest")
+    if opened is not None:
+        principal, credential = opened
+        await sockets.run_guarded(websocket, credential, _bridge(websocket, principal, credential))
+
+
+def _batch(raw: str) -> BridgeBatch:
     try:
-        principal = await run_in_threadpool(websocket_principal, websocket, allow_cookie=False)
-        ingest.authorise_bridge(principal)
-    except DomainError as exc:
-        await refuse(websocket, exc)
-        return
+        return BridgeBatch.model_validate_json(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        raise InvalidInput(f"invalid batch: {where}: {first.get('msg')}") from None
+
+
+async def _bridge(websocket: WebSocket, principal: Principal, credential: SocketCredential) -> None:
     registry = ingest_registry(websocket.app)
     while True:
-        message = await websocket.receive()
-        if message["type"] == "websocket.disconnect":
-            return
-        raw = message.get("text") or message.get("bytes") or b""
-        try:
-            batch = BridgeBatch.model_validate_json(raw)
-        except ValidationError as exc:
-            first = exc.errors()[0]
-            where = ".".join(str(p) for p in first.get("loc", ()))
-            await refuse(websocket, InvalidInput(f"invalid batch: {where}: {first.get('msg')}"))
-            return
+        batch = _batch(await sockets.receive_text(websocket, MAX_MESSAGE_BYTES))
         try:
             ack = await run_in_threadpool(
                 ingest.accept_batch,
@@ -244,9 +211,10 @@ async def bridge_socket(websocket: WebSocket) -> None:
                 gaps=[g.model_dump() for g in batch.gaps],
                 device=batch.device.model_dump() if batch.device else None,
                 counters=batch.counters.model_dump() if batch.counters else None,
+                credential=credential,
             )
         except DomainError as exc:
-            await refuse(websocket, exc, first_seq=batch.first_seq)
+            await sockets.refuse(websocket, exc, first_seq=batch.first_seq)
             return
         reply = BridgeAck(
             stream_id=ack.stream_id,
@@ -254,4 +222,4 @@ async def bridge_socket(websocket: WebSocket) -> None:
             n_samples=ack.n_samples,
             duplicate=ack.duplicate,
         )
-        await websocket.send_text(reply.model_dump_json())
+        await sockets.send(websocket, reply.model_dump())

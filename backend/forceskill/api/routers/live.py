@@ -1,63 +1,75 @@
-"""Live push of a trial to browsers: samples at display rate, incisions, warnings, completion."""
+"""Live push of a trial to browsers: samples at display rate, incisions, warnings, completion.
+
+Browsers authenticate with their session cookie from the same origin, other clients with the
+``Authorization`` header (never a token in the URL); the socket closes with 4401 when that
+credential ends (:mod:`forceskill.api.sockets`).
+"""
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
 
-from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from fastapi import APIRouter, WebSocket
 from starlette.concurrency import run_in_threadpool
 
-from forceskill.api.routers.ingest import live_hub, refuse, websocket_principal
+from forceskill.api import sockets
+from forceskill.api.routers.ingest import live_hub
 from forceskill.services import ingest
-from forceskill.services.errors import DomainError
+from forceskill.services.access import Principal
+from forceskill.services.errors import NotFound
+from forceskill.services.ingest_pipeline import MAX_SEQ
 from forceskill.services.live import Subscription
 
 router = APIRouter(prefix="/live", tags=["live"])
 
-
-def _hello(websocket: WebSocket, trial_id: int) -> dict[str, object]:
-    principal = websocket_principal(websocket, allow_cookie=True)
-    principal.require_scope("read")  # a socket has no route declaration; its scope is here
-    return ingest.live_snapshot(websocket.app.state.session_factory, principal, trial_id)
+CLIENT_MESSAGE_BYTES = 4096
+"""Longest message a browser may send on a live socket (it needs to send none)."""
 
 
 async def _pump(subscription: Subscription, websocket: WebSocket) -> None:
     while True:
-        await websocket.send_json(await subscription.get())
+        await sockets.send(websocket, await subscription.get())
 
 
 async def _drain(websocket: WebSocket) -> None:
     """Read (and ignore) what the client sends, to notice when it goes away."""
-    with contextlib.suppress(WebSocketDisconnect):
-        while True:
-            message = await websocket.receive()
-            if message["type"] == "websocket.disconnect":
-                return
+    while True:
+        await sockets.receive_text(websocket, CLIENT_MESSAGE_BYTES)
+
+
+async def _live(
+    websocket: WebSocket, subscription: Subscription, principal: Principal, trial_id: int
+) -> None:
+    if not 1 <= trial_id <= MAX_SEQ:
+        raise NotFound(f"no trial with id {trial_id}")
+    hello = await run_in_threadpool(
+        ingest.live_snapshot, websocket.app.state.session_factory, principal, trial_id
+    )
+    await sockets.send(websocket, hello)
+    tasks = {
+        asyncio.ensure_future(_pump(subscription, websocket)),
+        asyncio.ensure_future(_drain(websocket)),
+    }
+    try:
+        done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        await sockets.cancel(*tasks)
+    for task in done:
+        task.result()  # re-raises why it ended (the client left, a message too large, ...)
 
 
 @router.websocket("/trials/{trial_id}")
 async def live_trial(websocket: WebSocket, trial_id: int) -> None:
     """First a ``hello`` snapshot, then the trial's live messages until the client leaves."""
-    await websocket.accept()
+    opened = await sockets.open_socket(websocket, allow_cookie=True, scope="read")
+    if opened is None:
+        return
+    principal, credential = opened
     hub = live_hub(websocket.app)
     subscription = hub.subscribe(trial_id)
     try:
-        try:
-            hello = await run_in_threadpool(_hello, websocket, trial_id)
-        except DomainError as exc:
-            await refuse(websocket, exc)
-            return
-        await websocket.send_json(hello)
-        tasks = {
-            asyncio.create_task(_pump(subscription, websocket)),
-            asyncio.create_task(_drain(websocket)),
-        }
-        done, pending = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-        for task in pending:
-            task.cancel()
-        for task in done:
-            with contextlib.suppress(WebSocketDisconnect, RuntimeError, OSError):
-                task.result()
+        await sockets.run_guarded(
+            websocket, credential, _live(websocket, subscription, principal, trial_id)
+        )
     finally:
         hub.unsubscribe(subscription)

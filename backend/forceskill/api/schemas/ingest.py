@@ -206,12 +206,3 @@ class BridgeAck(BaseModel):
     first_seq: int
     n_samples: int
     duplicate: bool
-
-
-class SocketError(BaseModel):
-    """Sent before the server closes a WebSocket for a reason the client must act on."""
-
-    type: Literal["error"] = "error"
-    code: str
-    message: str
-    first_seq: int | None = None
