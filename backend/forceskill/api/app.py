@@ -4,15 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 
-from fastapi import APIRouter, FastAPI, Request
+from fastapi import APIRouter, FastAPI
 from fastapi.routing import APIRoute
-from starlette.middleware.base import BaseHTTPMiddleware, RequestResponseEndpoint
-from starlette.responses import Response
 from starlette.routing import BaseRoute
 
 from forceskill import __version__
+from forceskill.api.body_limit import BodyLimit
 from forceskill.api.deps import declared_scope
-from forceskill.api.errors import error_response, install_error_handlers
+from forceskill.api.errors import install_error_handlers
 from forceskill.api.ratelimit import FailureLimiter
 from forceskill.api.routers import (
     analysis,
@@ -32,29 +31,12 @@ from forceskill.api.routers import (
     trials,
     users,
 )
+from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
 
 API_PREFIX = "/api/v1"
-
-
-class BodySizeLimit(BaseHTTPMiddleware):
-    """Refuse bodies over the configured size with 413 before any route reads them."""
-
-    def __init__(self, app: object, max_bytes: int) -> None:
-        super().__init__(app)  # type: ignore[arg-type]
-        self.max_bytes = max_bytes
-
-    async def dispatch(self, request: Request, call_next: RequestResponseEndpoint) -> Response:
-        length = request.headers.get("content-length")
-        if length is not None and length.isdigit() and int(length) > self.max_bytes:
-            return error_response(
-                413,
-                "payload_too_large",
-                f"the request body exceeds {self.max_bytes} bytes; split the upload",
-            )
-        return await call_next(request)
 
 
 def api_router() -> APIRouter:
@@ -100,7 +82,8 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.session_factory = make_session_factory(engine)
     app.state.secret_key = settings.resolved_secret_key()
     app.state.login_limiter = FailureLimiter(settings.login_attempts_per_minute)
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
+    install_security_headers(app)
     install_error_handlers(app)
     app.include_router(api_router())
     document_scopes(app)
