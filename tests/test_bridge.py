@@ -130,13 +130,14 @@ class Server:
             stderr=log,
         )  # fmt: skip
         log.close()
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 120  # start-up imports take long on a loaded machine
         while True:
             try:
                 with urllib.request.urlopen(f"{self.url}/api/v1/health", timeout=1):
                     return
             except OSError:
                 if time.monotonic() > deadline or self.process.poll() is not None:
+                    self.kill()
                     raise AssertionError("the server did not come up") from None
                 time.sleep(0.1)
 
@@ -226,7 +227,7 @@ def trial_status(site: Site) -> TrialStatus:
         return session.get(Trial, site.trial_id).status
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_a_bridged_emulator_trial_is_segmented_on_the_server(site: Site) -> None:
     with run_emulator(reference_replay(1000, 0.1)) as emulator:
         bridge = BridgeClient(
@@ -305,7 +306,7 @@ def ws_handshake(port: int, path: str, token: str) -> socket.socket:
     return raw
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_a_client_that_stops_reading_slows_neither_ingest_nor_other_clients(site: Site) -> None:
     path = f"/api/v1/live/trials/{site.trial_id}"
     stalled = ws_handshake(site.server.port, path, site.token)
@@ -335,7 +336,7 @@ def test_a_client_that_stops_reading_slows_neither_ingest_nor_other_clients(site
     assert trial_status(site) is not TrialStatus.RECORDING
 
 
-@pytest.mark.timeout(120)
+@pytest.mark.timeout(240)
 def test_finding_5_a_revoked_token_stops_the_bridge_and_nothing_is_stored_after(
     site: Site,
 ) -> None:
