@@ -7,9 +7,10 @@ Force profiles told by a robot (or produced by the phantom) become the objective
 same path: force model fit with the reference's settings, projection on the reference axes,
 then the objective of those coordinates.
 
-The simulated robot reproduces ``benchmarks/bayesopt.py``: a sawing model learnt from the
-generated demonstration set, six excisions (upper and lower arc each, 12 incisions) per trial,
-the phantom's newtons compared with normalised reference forces through
+The simulated robot (used by studies, ``services/phantom_report.py`` and
+``benchmarks/bayesopt.py``): a sawing model learnt from the generated demonstration set with the
+settings mode's choices (:data:`SETTINGS_MODES`), six excisions (upper and lower arc each, 12
+incisions) per trial, the phantom's newtons compared with normalised reference forces through
 :data:`PHANTOM_REFERENCE_FORCE_N`; phantom seed ``k`` fixes the trajectory innovations and the
 phantom's events and noise, so every rho of a study sees the same random numbers.
 """
