@@ -1,72 +1,71 @@
-"""A plain, non-editable wheel install serves pages and migrates, run from another folder."""
+"""A plain, non-editable wheel install in a fresh venv, run from another folder: it serves pages,
+migrates, and its demo trainee records a trial with the emulated scalpel that gets fitted."""
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
-import sys
 import time
-import urllib.request
 from pathlib import Path
 
+import httpx
 import pytest
+from tests.e2e.conftest import DemoServer
+from tests.packaging.conftest import clean_env, run
 
-ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.timeout(900)
 
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+TRAINEE = "trainee@forceskill.local"
 
 
-@pytest.mark.timeout(600)
-def test_wheel_install_serves_pages_and_migrates(tmp_path):
-    wheels = tmp_path / "wheels"
-    subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(wheels), str(ROOT)],
-        check=True,
-    )
-    wheel = next(wheels.glob("forceskill-*.whl"))
-    venv = tmp_path / "venv"
-    # System site packages provide the dependencies offline; forceskill itself comes from the wheel.
-    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
-    python = venv / "bin" / "python"
-    subprocess.run(
-        [str(python), "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall", str(wheel)],
-        check=True,
-    )
-    elsewhere = tmp_path / "elsewhere"
-    elsewhere.mkdir()
-    located = subprocess.run(
-        [str(python), "-c", "import forceskill; print(forceskill.__file__)"],
-        cwd=elsewhere, capture_output=True, text=True, check=True,
+def test_the_venv_holds_the_wheel_and_nothing_of_the_checkout_or_the_system(
+    wheel_venv: Path, elsewhere: Path
+) -> None:
+    python = str(wheel_venv / "bin" / "python")
+    located = run(
+        [python, "-c", "import forceskill; print(forceskill.__file__)"],
+        cwd=elsewhere, env=clean_env(),
     ).stdout  # fmt: skip
-    assert str(venv) in located, "the test must exercise the wheel, not the checkout"
+    assert located.startswith(str(wheel_venv)), "the test must exercise the wheel"
+    leaked = run(
+        [python, "-c", "import importlib.util as u; print(u.find_spec('pytest') is None)"],
+        cwd=elsewhere, env=clean_env(),
+    ).stdout  # fmt: skip
+    assert leaked.strip() == "True", "the venv must not see another environment's packages"
 
-    port = _free_port()
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    server = subprocess.Popen(
-        [str(venv / "bin" / "forceskill"), "demo", "--port", str(port)],
-        cwd=elsewhere, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-    )  # fmt: skip
-    try:
-        base = f"http://127.0.0.1:{port}"
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            try:
-                with urllib.request.urlopen(base + "/api/v1/health", timeout=2) as response:
-                    assert response.status == 200
-                    break
-            except OSError:
-                time.sleep(0.5)
-        else:
-            pytest.fail("the installed forceskill demo did not start")
-        for path, marker in (("/login", b"login-form"), ("/vendor/plotly.min.js", b"plotly")):
-            with urllib.request.urlopen(base + path, timeout=5) as response:
-                assert marker in response.read()
-        assert (elsewhere / "forceskill.db").exists()
-    finally:
-        server.terminate()
-        server.wait(timeout=20)
+
+def test_wheel_install_serves_pages_and_migrates(wheel_demo: DemoServer, elsewhere: Path) -> None:
+    with httpx.Client(base_url=wheel_demo.url, timeout=10) as client:
+        assert client.get("/api/v1/health").status_code == 200
+        for path, marker in (("/login", "login-form"), ("/vendor/plotly.min.js", "plotly")):
+            assert marker in client.get(path).text
+    assert (elsewhere / "forceskill.db").exists()
+
+
+def test_the_demo_trainee_records_a_fitted_trial_with_the_emulated_scalpel(
+    wheel_demo: DemoServer, user_cache: Path
+) -> None:
+    with httpx.Client(base_url=wheel_demo.url + "/api/v1", timeout=60) as client:
+        login = client.post(
+            "/auth/login", json={"email": TRAINEE, "password": wheel_demo.passwords[TRAINEE]}
+        )
+        assert login.status_code == 200, login.text
+        client.headers["X-CSRF-Token"] = login.json()["csrf_token"]
+        ports = client.get("/ingest/ports").json()
+        assert "emulator" in [port["device"] for port in ports], ports
+
+        trial = client.post("/trials", json={"subject_id": login.json()["subject_id"]})
+        assert trial.status_code == 201, trial.text
+        trial_id = trial.json()["id"]
+        started = client.post("/ingest/sessions", json={"trial_id": trial_id, "port": "emulator"})
+        assert started.status_code == 201, started.text + "".join(wheel_demo.output)
+        # scalpel-emu was compiled on first use into the (empty) user cache, not the venv
+        assert list(user_cache.glob("forceskill/scalpel-emu-*/scalpel-emu"))
+
+        body = trial.json()
+        deadline = time.monotonic() + 600  # a guard against hanging, not a measurement
+        while body["status"] != "fitted" and time.monotonic() < deadline:
+            time.sleep(1)
+            body = client.get(f"/trials/{trial_id}").json()
+        assert body["status"] == "fitted", (body, "".join(wheel_demo.output[-40:]))
+        assert body["incision_count"] == 12
+        session = client.get(f"/ingest/sessions?trial_id={trial_id}").json()[0]
+        assert session["samples"] > 0 and session["state"] != "failed", session
