@@ -43,6 +43,7 @@ typedef struct {
     unsigned long close_after;
     unsigned reopen_ms;
     unsigned incisions;
+    int lossless;
 } options_t;
 
 typedef struct {
@@ -94,7 +95,8 @@ static void usage(FILE *out)
             "  --garbage-rate P         probability of a garbage burst before a sample\n"
             "  --corrupt-rate P         probability of one flipped bit in a sample\n"
             "  --close-after N          close the pty after N streamed samples, once\n"
-            "  --reopen-ms MS           reopen that long after the close (default 500)\n");
+            "  --reopen-ms MS           reopen that long after the close (default 500)\n"
+            "  --lossless               wait for a slow host instead of dropping samples\n");
 }
 
 static int parse_double(const char *text, double *out)
@@ -117,6 +119,7 @@ static int parse_options(int argc, char **argv, options_t *o)
         {"garbage-rate", required_argument, 0, 'g'},  {"corrupt-rate", required_argument, 0, 'C'},
         {"close-after", required_argument, 0, 'a'},   {"reopen-ms", required_argument, 0, 'o'},
         {"incisions", required_argument, 0, 'i'},     {"help", no_argument, 0, 'h'},
+        {"lossless", no_argument, 0, 'L'},
         {0, 0, 0, 0}};
     int c;
     double value = 0.0;
@@ -140,6 +143,7 @@ static int parse_options(int argc, char **argv, options_t *o)
     o->close_after = 0;
     o->reopen_ms = 500;
     o->incisions = 12;
+    o->lossless = 0;
 
     while ((c = getopt_long(argc, argv, "h", longs, NULL)) != -1) {
         const char *name = NULL;
@@ -160,6 +164,10 @@ static int parse_options(int argc, char **argv, options_t *o)
                                   : c == 'N' ? &o->serial
                                              : &o->link_path;
             *target = optarg;
+            continue;
+        }
+        if (c == 'L') {
+            o->lossless = 1;
             continue;
         }
         if (c == 'h') {
@@ -238,7 +246,9 @@ static int parse_options(int argc, char **argv, options_t *o)
 }
 
 /* Write everything or nothing useful: a pty that cannot take the data means the host is
- * not reading, so the sample is dropped (the host sees a sequence gap). */
+ * not reading, so the sample is dropped (the host sees a sequence gap). With --lossless the
+ * emulator waits for the host instead (tests of what is read rather than of what a slow
+ * host loses); the schedule then catches up in a burst. */
 static fs_status_t write_all(emulator_t *emu, const uint8_t *data, size_t len)
 {
     size_t done = 0;
@@ -253,6 +263,10 @@ static fs_status_t write_all(emulator_t *emu, const uint8_t *data, size_t len)
         }
         if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
             struct pollfd pfd = {emu->link.master, POLLOUT, 0};
+            if (emu->options.lossless && !stop_requested) {
+                (void)poll(&pfd, 1, WRITE_WAIT_MS);
+                continue;
+            }
             if (done == 0) {
                 return FS_ERR_NOSPACE;
             }

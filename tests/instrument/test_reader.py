@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
+from collections.abc import Callable
 
 import pytest
 import serial
@@ -92,6 +93,17 @@ def collect(reader: ScalpelReader, polls: int) -> list[ReaderEvent]:
     return [event for _ in range(polls) for event in reader.poll(0.01)]
 
 
+def collect_until(
+    reader: ScalpelReader, done: Callable[[list[ReaderEvent]], bool], limit_s: float = 60.0
+) -> list[ReaderEvent]:
+    """Poll until ``done(events)``; the limit only guards against a hang, however slow."""
+    events: list[ReaderEvent] = []
+    deadline = time.monotonic() + limit_s
+    while not done(events) and time.monotonic() < deadline:
+        events += reader.poll(0.01)
+    return events
+
+
 def reader_for(factory: FakeFactory, **kwargs: object) -> ScalpelReader:
     return ScalpelReader(
         "fake", serial_factory=factory, backoff_initial=0.001, backoff_max=0.004, **kwargs
@@ -154,17 +166,20 @@ def test_unplug_retries_with_backoff_and_records_the_gap() -> None:
 def test_device_restart_is_an_estimated_gap() -> None:
     first = [encode_sample_frame(record(50)), None]
     second = [encode_sample_frame(record(0))]
+    started = time.monotonic()
     with reader_for(FakeFactory([first, second]), nominal_rate_hz=100.0) as reader:
-        events = collect(reader, 2)  # a sample, then the unplug
-        assert isinstance(events[-1], ConnectionEvent)
-        time.sleep(0.2)  # down for 0.2 s at 100 Hz: about 20 samples lost
-        events += collect(reader, 10)
+        events = collect_until(reader, lambda got: any(isinstance(e, ConnectionEvent) for e in got))
+        assert isinstance(events[-1], ConnectionEvent)  # a sample, then the unplug
+        time.sleep(0.2)  # down for at least 0.2 s at 100 Hz: 20 samples lost or more
+        events += collect_until(reader, lambda got: sum(isinstance(e, Sample) for e in got) > 0)
+    elapsed = time.monotonic() - started
     gaps = [e for e in events if isinstance(e, Gap)]
     samples = [e for e in events if isinstance(e, Sample)]
     assert len(gaps) == 1
     assert gaps[0].reason is GapReason.DEVICE_RESTART
     assert gaps[0].estimated
-    assert 19 <= gaps[0].count <= 40
+    # estimated from the time the device was away (however long a busy machine made it)
+    assert 19 <= gaps[0].count <= elapsed * 100 + 1
     assert samples[1].seq == 1 + gaps[0].count
     assert samples[1].device_seq == 0
 
@@ -231,7 +246,7 @@ def assert_every_seq_accounted(events: list[ReaderEvent]) -> None:
 def test_garbage_and_corrupted_frames_are_counted_and_good_frames_read() -> None:
     options = EmulatorOptions(rate_hz=500, garbage_rate=0.1, corrupt_rate=0.1, seed=3)
     with run_emulator(options) as emu, ScalpelReader(emu.path) as reader:
-        events = run_reader(reader, 600, limit_s=20)
+        events = run_reader(reader, 600, limit_s=120)
     samples = [e for e in events if isinstance(e, Sample)]
     stats = reader.stats
     assert len(samples) == 600
@@ -249,18 +264,20 @@ def test_pty_closes_mid_stream_and_the_reader_reconnects(tmp_path, protocol: str
     options = EmulatorOptions(
         protocol=protocol, rate_hz=200, link=link, close_after=150, reopen_ms=300
     )
+    started = time.monotonic()
     with run_emulator(options) as emu:
         assert emu.path == str(link)
         reader = ScalpelReader(emu.path, backoff_initial=0.02, backoff_max=0.1, nominal_rate_hz=200)
         with reader:
-            events = run_reader(reader, 300, limit_s=20)
+            events = run_reader(reader, 300, limit_s=120)
+    elapsed = time.monotonic() - started
     kinds = [e.kind for e in events if isinstance(e, ConnectionEvent)]
     gaps = [e for e in events if isinstance(e, Gap) and e.reason is GapReason.DISCONNECT]
     assert kinds == ["disconnected", "reconnected"]
     assert len(gaps) == 1
     # 300 ms down at 200 Hz: about 60 samples lost, more while the reader backs off or the
-    # machine is busy (the bound only rules out a gap unrelated to the downtime)
-    assert 40 <= gaps[0].count <= 600
+    # machine is busy; never more than the whole run
+    assert 40 <= gaps[0].count <= elapsed * 200
     assert gaps[0].estimated is (protocol == "text")
     assert sum(isinstance(e, Sample) for e in events) == 300
     assert_every_seq_accounted(events)

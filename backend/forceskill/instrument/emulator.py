@@ -70,6 +70,8 @@ class EmulatorOptions:
     streamed. Fault injection: ``garbage_rate`` and ``corrupt_rate`` are per-sample
     probabilities; ``close_after`` closes the pty once after that many streamed samples and
     reopens it ``reopen_ms`` later (at ``link`` if given, else at a new path it prints).
+    ``lossless`` makes the emulator wait for a slow reader instead of dropping samples, for
+    tests of what is read whatever the machine's load (the device itself drops).
     """
 
     protocol: Literal["framed", "text"] = "framed"
@@ -91,6 +93,7 @@ class EmulatorOptions:
     corrupt_rate: float = 0.0
     close_after: int = 0
     reopen_ms: int = 500
+    lossless: bool = False
     extra_args: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
@@ -138,6 +141,8 @@ class EmulatorOptions:
             args.append(f"--trial={self.trial}")
         if self.link is not None:
             args.append(f"--link={self.link}")
+        if self.lossless:
+            args.append("--lossless")
         return [*args, *self.extra_args]
 
 
