@@ -1,6 +1,24 @@
 // Log in, then go where the user was headed (only same-site paths).
 import { api, ApiError } from "./api.js";
 
+const HOME = "/trials";
+
+// `next` only if it is a path on this site: one leading "/", no backslash or control character
+// (browsers read "/\host" and "/<tab>/host" as "//host"), and it resolves to this origin.
+function sameOriginPath(next) {
+  if (typeof next !== "string" || !next.startsWith("/") || next.startsWith("//")) return HOME;
+  const unsafe = [...next].some((c) => c === "\\" || c.charCodeAt(0) < 0x20 || c.charCodeAt(0) === 0x7f);
+  if (unsafe) return HOME;
+  let url;
+  try {
+    url = new URL(next, location.origin);
+  } catch {
+    return HOME;
+  }
+  if (url.origin !== location.origin) return HOME;
+  return url.pathname + url.search + url.hash;
+}
+
 const form = document.getElementById("login-form");
 const error = document.getElementById("login-error");
 
@@ -15,8 +33,7 @@ form.addEventListener("submit", async (event) => {
       method: "POST",
       body: { email: form.email.value, password: form.password.value },
     });
-    const next = new URLSearchParams(location.search).get("next") || "/trials";
-    location.assign(next.startsWith("/") && !next.startsWith("//") ? next : "/trials");
+    location.assign(sameOriginPath(new URLSearchParams(location.search).get("next")));
   } catch (err) {
     error.textContent = err instanceof ApiError ? err.message : "The server cannot be reached.";
     error.hidden = false;
