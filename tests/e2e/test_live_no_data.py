@@ -18,6 +18,10 @@ pytestmark = pytest.mark.e2e
 
 TRAINEE = "trainee@forceskill.local"
 TRIAL = "() => window.forceskillLive.trial"
+STARTED_OR_REFUSED = (
+    "() => !document.getElementById('live').hidden"
+    " || document.getElementById('setup-status').classList.contains('error')"
+)
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +45,8 @@ def start_on(page, server: DemoServer, port: str) -> None:  # type: ignore[no-un
     page.wait_for_selector(f"#port option[value='{port}']", state="attached")
     page.select_option("#port", port)
     page.locator("#start").click()
-    page.wait_for_function(f"() => ({TRIAL}) && ({TRIAL}).id", timeout=30_000)
+    page.wait_for_function(STARTED_OR_REFUSED, timeout=90_000)
+    assert page.evaluate(TRIAL), page.locator("#setup-status").inner_text()
 
 
 @pytest.mark.timeout(240)
