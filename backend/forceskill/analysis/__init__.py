@@ -10,6 +10,8 @@ PCA of the standardised (v_L, v_U, sigma2_L, sigma2_U, q11, q12, q21, q22) of a 
 Modules: maxwell (force <-> virtual velocity, SLDS simulation), force_model (deterministic
 multi-start HMM fit, sampling, predictive check), features (reference transform, feature
 positions), metrics (descriptive metrics, group tests, Spearman), experts (ICC, score predictors
-with leave-one-out error), segmentation (incisions in a force stream), pipeline (what services
-call). Nothing here does I/O or imports the rest of forceskill.
+as linear smoothers), assessment (strict nested leave-one-out, constant baseline, conformal
+intervals, one answer per expert), stability (incisions a fit describes worst), segmentation
+(incisions in a force stream), pipeline (what services call). Nothing here does I/O or imports
+the rest of forceskill.
 """

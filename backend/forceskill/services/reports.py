@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
+from forceskill.analysis.experts import SCORE_RANGE
 from forceskill.analysis.features import FEATURE_NAMES, PARAMETER_NAMES
 from forceskill.analysis.force_model import ForceModelFit, prepare_profiles
 from forceskill.analysis.pipeline import SURGEON_ROLE, ReferenceModel
@@ -138,17 +139,74 @@ class SubjectTrial:
     profiles_normalised: list[list[float]]
 
 
+INDICATIVE_BELOW = 5  # expert (surgeon) trials: a benchmark on fewer is indicative only
+BENCHMARK_SDS = 2.0  # the LapSim proficiency convention: expert mean +- 2 SD
+
+
 @dataclass(frozen=True)
 class Benchmark:
-    """The surgeons' spread of one quantity: range and mean +- SD."""
+    """The surgeons' spread of one quantity: range, mean +- SD and the proficiency band.
+
+    ``low``/``high`` are mean -+ 2 SD (sample SD), clamped to the quantity's scale when it has
+    one (an expert's 0-3); ``n`` is how many surgeon trials it rests on.
+    """
 
     minimum: float
     maximum: float
     mean: float
     sd: float
+    n: int = 0
+    low: float = 0.0
+    high: float = 0.0
 
-    def to_dict(self) -> dict[str, float]:
-        return {"min": self.minimum, "max": self.maximum, "mean": self.mean, "sd": self.sd}
+    @property
+    def indicative(self) -> bool:
+        return self.n < INDICATIVE_BELOW
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "min": self.minimum,
+            "max": self.maximum,
+            "mean": self.mean,
+            "sd": self.sd,
+            "n": self.n,
+            "low": self.low,
+            "high": self.high,
+            "indicative": self.indicative,
+        }
+
+
+def proficiency(
+    labels: Sequence[str], values: Sequence[float], mark: Benchmark, name: str
+) -> dict[str, Any]:
+    """Proficient once two consecutive trials fall inside the benchmark band (LapSim).
+
+    Returns the per-trial inside flags, whether and since which trial the subject is
+    proficient, and a sentence that says what the benchmark rests on.
+    """
+    inside = [bool(mark.low <= v <= mark.high) for v in values]
+    since = next((labels[i] for i in range(1, len(inside)) if inside[i - 1] and inside[i]), None)
+    basis = f"surgeons' mean +- 2 SD from {mark.n} surgeon trial{'s' if mark.n != 1 else ''}"
+    if mark.indicative:
+        basis += ", indicative only"
+    if since is not None:
+        sentence = (
+            f"Proficient on {name} since trial {since} (two consecutive trials inside the {basis})."
+        )
+    else:
+        sentence = (
+            f"Not yet proficient on {name}: {sum(inside)} of {len(inside)} trials inside the "
+            f"{basis}; proficiency needs two consecutive ones."
+        )
+    return {
+        "inside": inside,
+        "proficient": since is not None,
+        "since": since,
+        "band": [mark.low, mark.high],
+        "n_benchmark_trials": mark.n,
+        "indicative": mark.indicative,
+        "sentence": sentence,
+    }
 
 
 @dataclass(frozen=True)
@@ -169,14 +227,28 @@ class SubjectReport:
     score_predictors: dict[str, dict[str, Any]]
     score_benchmarks: dict[str, Benchmark]
     skipped: list[str] = field(default_factory=list)
+    proficiency: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def _benchmark(values: Sequence[float]) -> Benchmark | None:
+def _benchmark(
+    values: Sequence[float], scale: tuple[float, float] | None = None
+) -> Benchmark | None:
     if not values:
         return None
     array = np.asarray(values, dtype=float)
+    mean = float(array.mean())
+    spread = BENCHMARK_SDS * (float(array.std(ddof=1)) if len(array) > 1 else 0.0)
+    low, high = mean - spread, mean + spread
+    if scale is not None:
+        low, high = max(low, scale[0]), min(high, scale[1])
     return Benchmark(
-        float(array.min()), float(array.max()), float(array.mean()), float(array.std())
+        float(array.min()),
+        float(array.max()),
+        mean,
+        float(array.std()),
+        n=len(array),
+        low=low,
+        high=high,
     )
 
 
@@ -210,7 +282,11 @@ def _surgeon_benchmarks(
     score_marks = {
         target: mark
         for target in targets
-        if (mark := _benchmark([loo[reference.labels[i]][target].score for i in surgeons]))
+        if (
+            mark := _benchmark(
+                [loo[reference.labels[i]][target].score for i in surgeons], SCORE_RANGE
+            )
+        )
         is not None
     }
     return feature_marks, score_marks
@@ -250,6 +326,23 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
     points.sort(key=lambda p: (p.performed_on is None, p.performed_on or date.min, p.attempt))
     predictors = _score_predictors(reference)
     feature_marks, score_marks = _surgeon_benchmarks(reference, list(predictors))
+    labels = [p.label for p in points]
+    measures = {
+        name: ([p.features[name] for p in points], mark, name.capitalize())
+        for name, mark in feature_marks.items()
+    } | {
+        target: (
+            [p.predictions[target]["score"] for p in points],
+            mark,
+            "the consensus score" if target == "consensus" else f"expert {target}'s score",
+        )
+        for target, mark in score_marks.items()
+        if all(target in p.predictions for p in points)
+    }
+    levels = {
+        key: proficiency(labels, values, mark, name)
+        for key, (values, mark, name) in measures.items()
+    }
     return SubjectReport(
         subject_id=subject.id,
         code=subject.code,
@@ -260,6 +353,7 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
         score_predictors=predictors,
         score_benchmarks=score_marks,
         skipped=skipped,
+        proficiency=levels,
     )
 
 

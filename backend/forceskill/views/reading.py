@@ -1,4 +1,5 @@
-"""A fitted force model in plain words (thesis 5.3-5.5): levels, how often force drops, fit quality.
+"""A fitted force model in words for the trainee (thesis 5.3-5.5): force levels, how often force
+drops against the surgeons, one suggestion, and whether the fit can be trusted.
 
 In the Maxwell body (5.1) a blade held at a constant virtual velocity ``v`` settles at the force
 ``eta * v``, so the two velocity regimes are two force levels: ``L`` (lower) and ``U`` (upper).

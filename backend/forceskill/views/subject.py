@@ -51,8 +51,8 @@ def _benchmark_shapes(mark: Mapping[str, float], panel: int) -> list[dict[str, A
             "line": {"color": style.GREEN, "dash": "dash", "width": 1.5},
         }
         for bound in (
-            mark["mean"] - BENCHMARK_SDS * mark["sd"],
-            mark["mean"] + BENCHMARK_SDS * mark["sd"],
+            mark.get("low", mark["mean"] - BENCHMARK_SDS * mark["sd"]),
+            mark.get("high", mark["mean"] + BENCHMARK_SDS * mark["sd"]),
         )
     ]
     return [band, *lines]
@@ -318,7 +318,7 @@ def subject_figures(report: SubjectReportData) -> dict[str, dict[str, Any]]:
             y_title="predicted " + style.SCORE_TITLE,
             errors=errors,
             panel_titles=titles,
-            y_range=(-0.6, 3.6),
+            y_range=(-0.1, 3.1),  # each expert's 0-3 scale
         )
     first, latest = report.trials[0], report.trials[-1]
     figures["first_latest_profiles"] = first_latest_profiles_figure(

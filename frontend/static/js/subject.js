@@ -7,7 +7,7 @@ import {
   explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
 
-const FEATURES = ["abruptness", "energy", "confidence", "amplitude", "consistency"];
+const FEATURES = ["abruptness", "smoothness", "energy", "confidence", "amplitude", "consistency"];
 const status = document.getElementById("report-status");
 
 function fillTrials(report) {
@@ -55,6 +55,8 @@ async function main() {
     return;
   }
   fillTrials(report);
+  fill(document.getElementById("proficiency"), Object.values(report.proficiency ?? {}).map((p) =>
+    el("li", { class: p.proficient ? "proficient" : null }, p.sentence)));
   const figures = report.figures;
   await Promise.all([
     renderFigure("fig-feature-curve", figures.feature_curve),

@@ -39,7 +39,13 @@ def trial_figures(
     analysis = report.analysis
     damping = float(report.fit["settings"]["damping"])
     sentences = reading.model_reading(
-        report.fit, damping=damping, force_scale=report.force_scale, unit=report.unit
+        report.fit,
+        damping=damping,
+        force_scale=report.force_scale,
+        unit=report.unit,
+        positions=analysis["positions"],
+        surgeon_drop_every_s=report.surgeon_drop_every_s,
+        unstable_incisions=report.unstable_incisions,
     )
     return TrialFiguresRead(
         trial_id=report.trial_id,
@@ -87,6 +93,7 @@ def subject_figures(
         feature_benchmarks={k: b.to_dict() for k, b in report.feature_benchmarks.items()},
         score_predictors=report.score_predictors,
         score_benchmarks={k: b.to_dict() for k, b in report.score_benchmarks.items()},
+        proficiency=report.proficiency,
         figures=subject_views.subject_figures(report),
     )
 

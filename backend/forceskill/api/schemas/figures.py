@@ -52,9 +52,10 @@ class SubjectFiguresRead(BaseModel):
     role: str
     trials: list[SubjectTrialSummary]
     skipped: list[str]
-    feature_benchmarks: dict[str, dict[str, float]]
+    feature_benchmarks: dict[str, dict[str, Any]]
     score_predictors: dict[str, dict[str, Any]]
-    score_benchmarks: dict[str, dict[str, float]]
+    score_benchmarks: dict[str, dict[str, Any]]
+    proficiency: dict[str, dict[str, Any]] = {}
     figures: dict[str, Figure]
 
 

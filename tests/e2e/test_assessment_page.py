@@ -1,0 +1,46 @@
+"""The assessment in a real browser: one answer per expert with its interval or the honest
+sentence, the trainee-facing reading, readable features and proficiency on the subject page."""
+
+from __future__ import annotations
+
+import pytest
+from tests.e2e.conftest import screenshot
+from tests.e2e.test_reports import open_as, trial_ids, wait_ready
+
+pytestmark = pytest.mark.e2e
+
+
+def test_trial_report_shows_one_answer_per_expert_or_the_sentence(page, demo_server):
+    open_as(page, demo_server, "instructor@forceskill.local", "/trials")
+    trial = trial_ids(page, demo_server)["C2"]
+    page.goto(f"{demo_server.url}/trial?id={trial['id']}")
+    wait_ready(page)
+    rows = page.locator("#predictions-table tbody tr")
+    assert rows.count() == 5  # A-D and the consensus
+    cells = {rows.nth(i).locator("th").inner_text(): rows.nth(i).inner_text() for i in range(5)}
+    assert set(cells) == {"A", "B", "C", "D", "consensus"}
+    assert "force does not predict this expert's score on this reference" in cells["C"]
+    assert "% interval" in cells["A"] and "guessing the average" in cells["A"]
+    markers = page.evaluate("() => document.getElementById('fig-predictions').data[0].x")
+    assert "expert C" not in markers and "expert A" in markers
+    reading = page.locator("#reading").inner_text()
+    assert "You held your working force" in reading and "the surgeons' every" in reading
+    assert "could not settle on one description" in reading
+    features = page.locator("#features-table tbody").inner_text()
+    assert "higher: force drops and rises suddenly more often" in features
+    assert "2 surgeon trials: indicative" in features
+    screenshot(page, "trial-report-assessment")
+
+
+def test_subject_report_lists_proficiency_per_measure(page, demo_server):
+    open_as(page, demo_server, "instructor@forceskill.local", "/trials")
+    subject_id = trial_ids(page, demo_server)["D1"]["subject_id"]
+    page.goto(f"{demo_server.url}/subject?id={subject_id}")
+    wait_ready(page)
+    items = page.locator("#proficiency li")
+    assert items.count() >= 6  # every feature, plus the scores force predicts
+    text = page.locator("#proficiency").inner_text()
+    assert "Smoothness" in text and "indicative only" in text
+    assert "Smoothness" in page.locator("#subject-trials thead").inner_text()
+    assert page.locator("#subject-trials tbody tr").first.locator("td").count() == 9
+    screenshot(page, "subject-report-proficiency")
