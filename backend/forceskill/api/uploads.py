@@ -31,7 +31,8 @@ async def read_json_or_csv(request: Request, model: type[M]) -> M | str:
     """The body as a validated `model` (application/json) or as CSV text (text/csv).
 
     Raises PayloadTooLarge beyond FORCESKILL_MAX_UPLOAD_BYTES (also for bodies sent without a
-    length) and InvalidInput for another media type, non-UTF-8 CSV or malformed/invalid JSON.
+    length) and InvalidInput for another media type, non-UTF-8 text, or malformed, too deeply
+    nested or invalid JSON.
     """
     body = await request.body()
     limit = request.app.state.settings.max_upload_bytes
@@ -46,11 +47,24 @@ async def read_json_or_csv(request: Request, model: type[M]) -> M | str:
     if media != "application/json":
         raise InvalidInput("send the body as application/json or text/csv")
     try:
-        return model.model_validate(json.loads(body))
-    except json.JSONDecodeError as exc:
-        raise InvalidInput(f"malformed JSON: {exc.msg} at line {exc.lineno}") from None
+        return model.model_validate(parse_json(body))
     except ValidationError as exc:
         raise InvalidInput(
             "the JSON does not match the schema",
             details=[{"location": list(e["loc"]), "message": e["msg"]} for e in exc.errors()],
         ) from None
+
+
+def parse_json(body: bytes) -> Any:
+    """The JSON value of a UTF-8 body; InvalidInput for other bytes, bad syntax or a nesting
+    too deep for the parser (which would otherwise raise RecursionError, a 500)."""
+    try:
+        text = body.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InvalidInput(f"the JSON is not UTF-8 text (byte {exc.start})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(f"malformed JSON: {exc.msg} at line {exc.lineno}") from None
+    except RecursionError:
+        raise InvalidInput("the JSON is nested too deeply") from None

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import io
+from collections.abc import Iterable
 from datetime import date
 from typing import Any
 
@@ -18,13 +19,24 @@ from sqlalchemy.orm import Session
 from forceskill.services import audit
 from forceskill.services.access import Principal, ensure_can_manage_cohort
 from forceskill.services.errors import Conflict, InvalidInput
+from forceskill.services.profiles import MAX_INCISIONS, check_profile
 from forceskill.services.trials import excision_of, side_of
+from forceskill.services.validation import (
+    MAX_ATTEMPT,
+    MAX_RATE_HZ,
+    MAX_REFERENCE_FORCE_N,
+    MAX_TEXT,
+    check_code,
+    check_int,
+    check_number,
+    check_score,
+    check_text,
+)
 from forceskill.storage.models import (
     Cohort,
     Expert,
     Incision,
     Rating,
-    Side,
     Subject,
     SubjectRole,
     Trial,
@@ -129,38 +141,136 @@ def _require(doc: dict[str, Any], key: str, kind: type) -> Any:
     return value
 
 
-def _validate_trial(doc: dict[str, Any], subject_codes: set[str], expert_codes: set[str]) -> None:
-    label = doc.get("label")
+def _unique(what: str, keys: Iterable[object]) -> None:
+    """Refuse a document that lists one thing twice (409, as a second create would get)."""
+    seen: set[object] = set()
+    for key in keys:
+        if key in seen:
+            raise Conflict(f"the document lists {what} {key!r} twice")
+        seen.add(key)
+
+
+def _check_incision(where: str, doc: dict[str, Any]) -> None:
+    index = check_int(f"{where}: an incision index", doc.get("index"), 1, MAX_INCISIONS)
+    where = f"{where} incision {index}"
+    excision, side = excision_of(index), side_of(index).value
+    if doc.get("excision_number", excision) != excision or doc.get("side", side) != side:
+        raise InvalidInput(f"{where}: incision {index} is excision {excision}, {side} side")
+    if "sample_rate_hz" in doc:
+        check_number(f"{where}: sample_rate_hz", doc["sample_rate_hz"], gt=0, le=MAX_RATE_HZ)
+    normalised = check_profile(f"{where} force_normalised", doc.get("force_normalised"))
+    if doc.get("force_n") is not None:
+        force_n = check_profile(f"{where} force_n", doc["force_n"])
+        if len(force_n) != len(normalised):
+            raise InvalidInput(
+                f"{where}: force_n has {len(force_n)} samples, force_normalised {len(normalised)}"
+            )
+
+
+def _check_rating(where: str, doc: dict[str, Any], expert_codes: set[str]) -> None:
+    if doc.get("expert") not in expert_codes:
+        raise InvalidInput(f"{where}: expert {doc.get('expert')!r} is not listed")
+    where = f"{where} rating by {doc['expert']}"
+    for key in ("score", "scale_min", "scale_max", "raw_score", "raw_scale_max"):
+        if doc.get(key) is not None:
+            check_number(f"{where}: {key}", doc[key])
+    try:
+        check_score(doc.get("score"), doc.get("scale_min", 0.0), doc.get("scale_max", 3.0))
+    except InvalidInput as exc:
+        raise InvalidInput(f"{where}: {exc.message}") from None
+    check_text(f"{where}: comment", doc.get("comment", ""), MAX_TEXT)
+
+
+def _check_trial(doc: dict[str, Any], subject_codes: set[str], expert_codes: set[str]) -> None:
+    where = f"trial {check_text('a trial label', doc.get('label'), 64, min_length=1)}"
     if doc.get("subject") not in subject_codes:
-        raise InvalidInput(f"trial {label}: subject {doc.get('subject')!r} is not listed")
-    for incision in doc.get("incisions", []):
-        profile = incision.get("force_normalised")
-        if not isinstance(profile, list) or len(profile) < 2:
-            raise InvalidInput(f"trial {label}: incision {incision.get('index')} has no profile")
-    for rating in doc.get("ratings", []):
-        if rating.get("expert") not in expert_codes:
-            raise InvalidInput(f"trial {label}: expert {rating.get('expert')!r} is not listed")
+        raise InvalidInput(f"{where}: subject {doc.get('subject')!r} is not listed")
+    check_int(f"{where}: attempt", doc.get("attempt", 1), 1, MAX_ATTEMPT)
+    try:
+        if doc.get("performed_on") is not None:
+            date.fromisoformat(doc["performed_on"])
+    except (TypeError, ValueError):
+        raise InvalidInput(f"{where}: performed_on must be a date YYYY-MM-DD or null") from None
+    check_number(f"{where}: sample_rate_hz", doc.get("sample_rate_hz"), gt=0, le=MAX_RATE_HZ)
+    check_number(
+        f"{where}: reference_force_n", doc.get("reference_force_n"), gt=0, le=MAX_REFERENCE_FORCE_N
+    )
+    check_text(f"{where}: notes", doc.get("notes", ""), MAX_TEXT)
+    incisions = doc.get("incisions", [])
+    ratings = doc.get("ratings", [])
+    if not isinstance(incisions, list) or len(incisions) > MAX_INCISIONS:
+        raise InvalidInput(f"{where}: 'incisions' must be a list of at most {MAX_INCISIONS}")
+    if not isinstance(ratings, list):
+        raise InvalidInput(f"{where}: 'ratings' must be a list")
+    _unique(f"in {where} incision", (i.get("index") for i in incisions))
+    _unique(f"in {where} a rating by", (r.get("expert") for r in ratings))
+    for incision in incisions:
+        _check_incision(where, incision)
+    for rating in ratings:
+        _check_rating(where, rating, expert_codes)
+
+
+def validate_document(doc: dict[str, Any]) -> None:
+    """Refuse, before anything is written, what the REST routes and uploads would refuse.
+
+    The checks are the ones subject, expert and rating creation and the profile upload use
+    (services.validation, services.profiles): codes, finite numbers within range, scores on
+    their scale, profile lengths. Listing a code, label, incision or rating twice is a 409.
+    """
+    if doc.get("format") != FORMAT:
+        raise InvalidInput(f"not a forceskill export: 'format' must be {FORMAT!r}")
+    cohort = _require(doc, "cohort", dict)
+    check_text("the cohort name", cohort.get("name"), 120, min_length=1)
+    check_text("the cohort description", cohort.get("description", ""), 5000)
+    subjects = _require(doc, "subjects", list)
+    roles = {r.value for r in SubjectRole}
+    for subject in subjects:
+        code = check_code("a subject code", subject.get("code"), 64)
+        if subject.get("role") not in roles:
+            raise InvalidInput(f"subject {code}: role must be one of {sorted(roles)}")
+    experts = _require(doc, "experts", list)
+    for expert in experts:
+        code = check_code("an expert code", expert.get("code"), 32)
+        check_text(f"expert {code}: name", expert.get("name", code), 120, min_length=1)
+    trials = _require(doc, "trials", list)
+    _unique("subject", (s["code"] for s in subjects))
+    _unique("expert", (e["code"] for e in experts))
+    _unique("trial", (t.get("label") for t in trials))
+    _unique("subject and attempt", ((t.get("subject"), t.get("attempt", 1)) for t in trials))
+    subject_codes = {s["code"] for s in subjects}
+    expert_codes = {e["code"] for e in experts}
+    for trial in trials:
+        _check_trial(trial, subject_codes, expert_codes)
+
+
+def _check_against_database(session: Session, trials_doc: list[dict[str, Any]]) -> None:
+    """409 for a trial label, or an attempt of an existing subject, that is already stored."""
+    for doc in trials_doc:
+        if session.scalar(select(Trial.id).where(Trial.label == doc["label"])):
+            raise Conflict(f"a trial labelled {doc['label']!r} already exists")
+        taken = session.scalar(
+            select(Trial.id)
+            .join(Subject, Trial.subject_id == Subject.id)
+            .where(Subject.code == doc["subject"], Trial.attempt == doc.get("attempt", 1))
+        )
+        if taken:
+            raise Conflict(f"subject {doc['subject']} already has attempt {doc.get('attempt', 1)}")
 
 
 def import_document(session: Session, principal: Principal, doc: dict[str, Any]) -> list[Trial]:
     """Create the document's cohort (or reuse one the caller manages), subjects and trials.
 
-    Every trial label must be new (409 otherwise); nothing is written unless all of it is valid.
+    The document is validated whole first (`validate_document`); every trial label and every
+    attempt of an existing subject must be new (409 otherwise); nothing is written unless all
+    of it is valid.
     """
     principal.require_scope("write")
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
-    if doc.get("format") != FORMAT:
-        raise InvalidInput(f"not a forceskill export: 'format' must be {FORMAT!r}")
-    cohort_doc = _require(doc, "cohort", dict)
-    subjects_doc = _require(doc, "subjects", list)
-    experts_doc = _require(doc, "experts", list)
-    trials_doc = _require(doc, "trials", list)
-    subject_codes = {s.get("code") for s in subjects_doc}
-    expert_codes = {e.get("code") for e in experts_doc}
-    for trial_doc in trials_doc:
-        _validate_trial(trial_doc, subject_codes, expert_codes)
-        if session.scalar(select(Trial.id).where(Trial.label == trial_doc["label"])):
-            raise Conflict(f"a trial labelled {trial_doc['label']!r} already exists")
+    validate_document(doc)
+    cohort_doc, subjects_doc, experts_doc, trials_doc = (
+        doc["cohort"], doc["subjects"], doc["experts"], doc["trials"]
+    )  # fmt: skip
+    _check_against_database(session, trials_doc)
 
     cohort = session.scalar(select(Cohort).where(Cohort.name == cohort_doc.get("name")))
     if cohort is None:
@@ -207,7 +317,7 @@ def import_document(session: Session, principal: Principal, doc: dict[str, Any])
 
 
 def build_trial(doc: dict[str, Any], subject: Subject, experts: dict[str, Expert]) -> Trial:
-    """A Trial (with incisions and ratings) from one trial of an export document."""
+    """A Trial (with incisions and ratings) from one trial of a validated export document."""
     performed = doc.get("performed_on")
     incisions = doc.get("incisions", [])
     trial = Trial(
@@ -221,13 +331,13 @@ def build_trial(doc: dict[str, Any], subject: Subject, experts: dict[str, Expert
         calibrated=bool(doc.get("calibrated", True)),
         notes=str(doc.get("notes", "")),
     )
-    for position, i in enumerate(incisions, start=1):
-        index = int(i.get("index", position))
+    for i in incisions:
+        index = i["index"]
         trial.incisions.append(
             Incision(
                 index=index,
-                excision_number=int(i.get("excision_number", excision_of(index))),
-                side=Side(i.get("side", side_of(index).value)),
+                excision_number=excision_of(index),
+                side=side_of(index),
                 sample_rate_hz=float(i.get("sample_rate_hz", trial.sample_rate_hz)),
                 force_n=i.get("force_n"),
                 force_normalised=[float(v) for v in i["force_normalised"]],

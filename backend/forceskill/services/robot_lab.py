@@ -10,9 +10,7 @@ optional new start, goal and tau. The medium experiment runs the SIMULATED two-m
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import json
 import time
 from collections import OrderedDict
@@ -35,6 +33,7 @@ from forceskill.robot.nonholonomic import NonholonomicDMP, numerical_example, po
 from forceskill.robot.so3 import matrices_to_quaternions
 from forceskill.services import audit
 from forceskill.services.access import Principal
+from forceskill.services.csv_tables import csv_rows
 from forceskill.services.errors import Forbidden, InvalidInput, NotFound
 from forceskill.services.studies import require_robot_access
 from forceskill.storage.models import RobotDemonstration, UserRole
@@ -73,23 +72,15 @@ def parse_demonstration_csv(text: str) -> PoseTrajectory:
     Raises
     ------
     InvalidInput
-        Missing columns, a cell that is not a number (with its line), or a trajectory that
-        fails validation (NaN, too few samples, non-monotonic time, non-unit quaternions).
+        Missing or unknown columns, unreadable CSV, a cell that is not a number (with its line),
+        or a trajectory that fails validation (NaN, too few samples, non-monotonic time,
+        non-unit quaternions).
     """
-    reader = csv.DictReader(io.StringIO(text))
-    header = [name.strip() for name in reader.fieldnames or []]
-    missing = [name for name in CSV_COLUMNS if name not in header]
-    if missing:
-        raise InvalidInput(
-            f"the CSV lacks the column(s) {', '.join(missing)}; expected {','.join(CSV_COLUMNS)}",
-            details={"found": header},
-        )
     rows = []
-    for line, row in enumerate(reader, start=2):
-        cells = {key.strip(): value for key, value in row.items() if key is not None}
+    for line, cells in csv_rows(text, CSV_COLUMNS):
         try:
             rows.append([float(cells[name]) for name in CSV_COLUMNS])
-        except (TypeError, ValueError):
+        except ValueError:
             raise InvalidInput(
                 f"CSV line {line}: every cell of {','.join(CSV_COLUMNS)} must be a number",
                 details={"line": line},

@@ -11,10 +11,9 @@ from pydantic import BaseModel, Field, model_validator
 from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
 from forceskill.instrument.calibration import THESIS_MASSES_KG
 from forceskill.services.calibration import source_of
+from forceskill.services.validation import CODE_PATTERN
 from forceskill.storage.models import Calibration as CalibrationRow
 from forceskill.storage.models import SubjectRole
-
-CODE_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
 
 
 class CohortCreate(StrictInput):
