@@ -358,7 +358,9 @@ function onHello(message) {
 function noData(message) {
   const received = RECEIVED[message.received] || message.received;
   setConnection("bad", `No data from ${message.port}`);
-  showProblem(`No data from ${message.port}`, `${message.message} Received: ${received}.`);
+  // the server's words name the port and what arrived; say it here only if they do not
+  const text = message.message || "";
+  showProblem(`No data from ${message.port}`, text.includes(received) ? text : `${text} Received: ${received}.`.trim());
   view.problem.dataset.kind = "no_data";
 }
 
