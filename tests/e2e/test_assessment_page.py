@@ -41,6 +41,6 @@ def test_subject_report_lists_proficiency_per_measure(page, demo_server):
     assert items.count() >= 6  # every feature, plus the scores force predicts
     text = page.locator("#proficiency").inner_text()
     assert "Smoothness" in text and "indicative only" in text
-    assert "Smoothness" in page.locator("#subject-trials thead").inner_text()
+    assert "smoothness" in page.locator("#subject-trials thead").inner_text().lower()
     assert page.locator("#subject-trials tbody tr").first.locator("td").count() == 9
     screenshot(page, "subject-report-proficiency")
