@@ -302,6 +302,7 @@ def cmd_robot_study(args: argparse.Namespace) -> int:
                 seed=args.seed,
                 phantom_seeds=args.phantom_seeds,
                 reference=reference,
+                settings_mode=args.settings,
             )
             for kind, target in runs
         ]
@@ -464,6 +465,12 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--iterations", type=int, default=6)
     study.add_argument("--seed", type=int, default=0, help="seed of the initial design")
     study.add_argument("--phantom-seeds", type=int, default=3, help="trials per evaluation")
+    study.add_argument(
+        "--settings",
+        choices=["forceskill", "thesis"],
+        default="forceskill",
+        help="thesis: start at rho 1, epsilon 2 raw, thesis generator (docs/reproduction.md)",
+    )
     study.add_argument("--json", action="store_true", help="print JSON")
     study.set_defaults(func=cmd_robot_study)
     report = robot_commands.add_parser(

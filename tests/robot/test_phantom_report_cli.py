@@ -44,3 +44,14 @@ def test_phantom_report_refuses_a_grid_out_of_range() -> None:
     result = run("robot", "phantom-report", "--rhos", "2")
     assert result.returncode == 1
     assert "rho points must be between 3" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_robot_study_in_thesis_settings_starts_at_rho_one() -> None:
+    args = ("robot", "study", "--simulated", "--iterations", "2", "--phantom-seeds", "1")
+    result = run(*args, "--settings", "thesis", "--json")
+    assert result.returncode == 0, result.stderr
+    study = json.loads(result.stdout)
+    assert study["settings_mode"] == "thesis"
+    assert study["observations"][0]["rho"] == 1.0
+    assert study["state"]["settings"]["epsilon"] == 2.0
+    assert study["state"]["settings"]["epsilon_units"] == "raw"
