@@ -165,7 +165,9 @@ def test_an_emulated_reference_trial_is_read_segmented_completed_and_fitted(
 ) -> None:
     principal, trial_id = trainee_trial
     pause = 100
-    with run_emulator(replay_options(pause / RATE_HZ, protocol=protocol.value)) as emu:
+    # lossless: a busy machine must not make the emulator drop what this test compares
+    options = replay_options(pause / RATE_HZ, protocol=protocol.value, lossless=True)
+    with run_emulator(options) as emu:
         stream = start_serial(
             registry,
             principal,
