@@ -51,25 +51,38 @@ def cohort_trials(
     return [t for t in page.items if t.incisions]
 
 
-def cohort_points(session: Session, trials: Sequence[Trial]) -> list[dict[str, Any]]:
-    """One point per trial: parameters, principal components, features and expert scores."""
-    points = []
+def analysable(
+    session: Session, trials: Sequence[Trial]
+) -> tuple[list[tuple[Trial, dict[str, Any]]], list[dict[str, Any]]]:
+    """The trials that can be fitted, with their analysis, and the others with the reason.
+
+    One unfittable trial (too few samples, one incision) is listed, never fatal to a cohort.
+    """
+    fitted, skipped = [], []
     for trial in trials:
-        analysis = ensure_fitted(session, trial).analysis
-        points.append(
-            {
-                "trial_id": trial.id,
-                "label": trial.label,
-                "subject": trial.subject.code,
-                "role": trial.subject.role.value,
-                "performed_on": trial.performed_on.isoformat() if trial.performed_on else None,
-                "parameters": analysis["parameters"],
-                "principal_components": analysis["principal_components"],
-                "features": analysis["features"],
-                "scores": _scores(trial),
-            }
-        )
-    return points
+        try:
+            fitted.append((trial, ensure_fitted(session, trial).analysis))
+        except InvalidInput as exc:
+            skipped.append({"trial_id": trial.id, "label": trial.label, "reason": exc.message})
+    return fitted, skipped
+
+
+def cohort_points(fitted: Sequence[tuple[Trial, dict[str, Any]]]) -> list[dict[str, Any]]:
+    """One point per fitted trial: parameters, principal components, features and scores."""
+    return [
+        {
+            "trial_id": trial.id,
+            "label": trial.label,
+            "subject": trial.subject.code,
+            "role": trial.subject.role.value,
+            "performed_on": trial.performed_on.isoformat() if trial.performed_on else None,
+            "parameters": analysis["parameters"],
+            "principal_components": analysis["principal_components"],
+            "features": analysis["features"],
+            "scores": _scores(trial),
+        }
+        for trial, analysis in fitted
+    ]
 
 
 def _agreement(trials: Sequence[Trial]) -> dict[str, Any]:
@@ -151,18 +164,22 @@ def _force_samples_by_score(trials: Sequence[Trial]) -> dict[str, Any]:
 
 
 def cohort_analytics(session: Session, trials: Sequence[Trial]) -> dict[str, Any]:
-    """Everything the cohort view shows, from the trials the caller may see."""
+    """Everything the cohort view shows, from the trials the caller may see that can be
+    analysed; the others are listed under ``skipped`` (trial id, label, reason)."""
     reference_row = active_reference(session)
     reference = reference_of(reference_row)
-    points = cohort_points(session, trials)
+    fitted, skipped = analysable(session, trials)
+    analysed = [trial for trial, _ in fitted]
+    points = cohort_points(fitted)
     predictors = [p.to_dict() for predictors in reference.predictors.values() for p in predictors]
     return {
         "reference_version": reference_row.version,
         "points": points,
-        "agreement": _agreement(trials),
+        "agreement": _agreement(analysed),
         "correlations": _correlations(points),
-        "force_by_score": _force_samples_by_score(trials),
+        "force_by_score": _force_samples_by_score(analysed),
         "predictors": predictors,
+        "skipped": skipped,
     }
 
 

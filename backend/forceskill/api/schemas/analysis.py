@@ -56,6 +56,14 @@ class SyntheticRead(BaseModel):
     force: list[list[float]]
 
 
+class SkippedTrial(BaseModel):
+    """A visible trial left out of the cohort analytics because it cannot be analysed."""
+
+    trial_id: int
+    label: str
+    reason: str
+
+
 class CohortAnalyticsRead(BaseModel):
     reference_version: str
     points: list[dict[str, Any]]
@@ -63,6 +71,7 @@ class CohortAnalyticsRead(BaseModel):
     correlations: dict[str, list[dict[str, Any]]]
     force_by_score: dict[str, Any]
     predictors: list[dict[str, Any]]
+    skipped: list[SkippedTrial]
 
 
 class SubjectFitCreate(StrictInput):
