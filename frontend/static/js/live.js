@@ -42,7 +42,7 @@ const state = {
 window.forceskillLive = state; // read by the browser tests (points plotted, messages)
 
 const $ = (id) => document.getElementById(id);
-const view = {}; // elements built once by buildLiveView()
+const view = {}; // the live view's parts, found once by wireLiveView()
 
 function say(element, message, kind = "") {
   element.hidden = !message;
@@ -57,7 +57,7 @@ function explain(error) {
 // -- the live view ------------------------------------------------------------------------
 
 // The meter, the sound toggle and the problem banner of the markup, wired once.
-function buildLiveView() {
+function wireLiveView() {
   view.meter = new ForceMeter($("force-meter"));
   view.sound = new AlarmSound($("sound-toggle"));
   view.instrument = $("instrument-info");
@@ -360,7 +360,8 @@ function noData(message) {
   setConnection("bad", `No data from ${message.port}`);
   // the server's words name the port and what arrived; say it here only if they do not
   const text = message.message || "";
-  showProblem(`No data from ${message.port}`, text.includes(received) ? text : `${text} Received: ${received}.`.trim());
+  const said = !received || text.includes(received);
+  showProblem(`No data from ${message.port}`, said ? text : `${text} Received: ${received}.`.trim());
   view.problem.dataset.kind = "no_data";
 }
 
@@ -531,7 +532,7 @@ async function watch(trialId) {
 async function main() {
   state.me = await requireUser();
   renderHeader(state.me);
-  buildLiveView();
+  wireLiveView();
   $("tare").addEventListener("click", tare);
   $("stop").addEventListener("click", stop);
   $("setup-form").addEventListener("submit", start);
