@@ -201,8 +201,9 @@ def test_an_emulated_reference_trial_is_read_segmented_completed_and_fitted(
     )
     for name, value in original["features"].items():
         assert features.features["features"][name] == pytest.approx(value, abs=0.1), name
-    got = [p["value"] for p in features.predictions["predictions"]]
-    np.testing.assert_allclose(got, [p["value"] for p in original["predictions"]], atol=0.15)
+    got = [p["score"] for p in features.predictions["predictions"].values()]
+    expected = [p["score"] for p in original["predictions"].values()]
+    np.testing.assert_allclose(got, expected, atol=0.15)
 
 
 def analysis_reference() -> analysis.ReferenceModel:
