@@ -112,8 +112,11 @@ def batch(site: Site, first: int, n: int, **extra: Any) -> dict[str, Any]:
 
 
 def refused(socket) -> tuple[dict, int, str]:  # type: ignore[no-untyped-def]
-    """The error message, close code and close reason of a refused socket."""
+    """The error message, close code and close reason of a refused socket (after any live
+    messages still on their way)."""
     error = socket.receive_json()
+    while error["type"] != "error":
+        error = socket.receive_json()
     with pytest.raises(WebSocketDisconnect) as closed:
         socket.receive_json()
     return error, closed.value.code, closed.value.reason
@@ -260,16 +263,24 @@ def test_finding_5_logout_closes_the_browsers_live_socket(site: Site) -> None:
 
 
 def test_finding_5_deactivating_the_account_closes_its_sockets(site: Site) -> None:
-    _, token = new_token(site, ["ingest"])
-    admin = login(site, site.world.admin.email)
-    with site.client.websocket_connect(BRIDGE, headers={"Authorization": f"Bearer {token}"}) as s:
-        acked(s, batch(site, 0, 20))
+    _, token = new_token(site, ["ingest"])  # leaves the trainee logged in: the browser's cookie
+    bearer = {"Authorization": f"Bearer {token}"}
+    live_path = f"/api/v1/live/trials/{site.trial_id}"
+    with (
+        site.client.websocket_connect(BRIDGE, headers=bearer) as bridge,
+        site.client.websocket_connect(live_path, headers=ORIGIN) as live,
+    ):
+        acked(bridge, batch(site, 0, 20))
+        assert live.receive_json()["type"] == "hello"
+        admin = login(site, site.world.admin.email)
         response = site.client.patch(
             f"/api/v1/users/{site.world.trainee.id}", json={"is_active": False}, headers=admin
         )
         assert response.status_code == 200, response.text
-        error, code, reason = refused(s)
-    assert (code, reason, error["message"]) == (4401, "account deactivated", "account deactivated")
+        closed = [refused(bridge), refused(live)]
+    for error, code, reason in closed:
+        assert (code, reason) == (4401, "account deactivated")
+        assert error["message"] == "account deactivated"
 
 
 def test_finding_5_a_cookie_from_another_origin_is_refused(site: Site) -> None:

@@ -42,6 +42,7 @@ class SocketCredential:
 
     kind: Literal["token", "session"]
     digest: str
+    user_id: int
 
 
 def authenticate_socket(
@@ -68,13 +69,16 @@ def authenticate_socket(
         if scheme.lower() != "bearer" or not token:
             raise NotAuthenticated("use 'Authorization: Bearer <token>'")
         principal = accounts.resolve_token(session, secret_key, token)
-        return principal, SocketCredential("token", token_digest(secret_key, token))
+        credential = SocketCredential("token", token_digest(secret_key, token), principal.user.id)
+        return principal, credential
     if not allow_cookie or not cookie:
         raise NotAuthenticated("send an API token in the 'Authorization: Bearer' header")
     if origin is None or urlsplit(origin).netloc != host:
         raise NotAuthenticated("a cookie login needs a same-origin socket; use a token")
     principal, _ = accounts.resolve_session(session, secret_key, cookie)
-    return principal, SocketCredential("session", token_digest(secret_key, cookie))
+    return principal, SocketCredential(
+        "session", token_digest(secret_key, cookie), principal.user.id
+    )
 
 
 def _aware(moment: datetime) -> datetime:
@@ -84,21 +88,17 @@ def _aware(moment: datetime) -> datetime:
 def credential_ended(session: Session, credential: SocketCredential) -> str | None:
     """Why the credential no longer admits its socket, or ``None`` while it does.
 
-    A read of one row and its user: cheap enough to run twice a second per socket.
+    Reads two rows (the user, the token or session): cheap enough twice a second per socket.
+    A deactivated account is named as such even when its sessions were deleted with it.
     """
+    user = session.get(User, credential.user_id)
+    if user is None or not user.is_active:
+        return ACCOUNT_DEACTIVATED
     if credential.kind == "token":
         row = session.scalar(select(ApiToken).where(ApiToken.token_hash == credential.digest))
-        if row is None or row.revoked_at is not None:
-            return TOKEN_REVOKED
-        user: User = row.user
-    else:
-        login = session.scalar(
-            select(LoginSession).where(LoginSession.token_hash == credential.digest)
-        )
-        if login is None or _aware(login.expires_at) < utcnow():
-            return SESSION_ENDED
-        user = login.user
-    return None if user.is_active else ACCOUNT_DEACTIVATED
+        return TOKEN_REVOKED if row is None or row.revoked_at is not None else None
+    login = session.scalar(select(LoginSession).where(LoginSession.token_hash == credential.digest))
+    return SESSION_ENDED if login is None or _aware(login.expires_at) < utcnow() else None
 
 
 def ensure_still_valid(session: Session, credential: SocketCredential | None) -> None:
