@@ -33,6 +33,8 @@ PAYLOADS = (
     "javascript:alert(5)",
     "'><img src=x onerror=alert(6) a='",
     '"><a href="javascript:alert(7)" onmouseover="alert(7)">x</a>',
+    '"><svg/onload=alert(10)>',  # short ones fit the 32-character expert codes
+    '" autofocus onfocus=alert(11) x="',
 )
 INJECTED = """() => [...document.querySelectorAll(
   '[onfocus],[onerror],[onload],[onmouseover],[onclick],img[src="x"],svg[onload],'
@@ -46,9 +48,8 @@ COHORT_SHOWN = """() => {
 
 
 def hostile(tag: str, limit: int, payloads: Iterator[str]) -> str:
-    """The next payload, with a tag making it unique, within the field's length limit."""
-    value = f"{next(payloads)}{tag}"
-    return value[-limit:] if len(value) > limit else value
+    """The next whole payload that fits the field's length limit, with a tag making it unique."""
+    return next(f"{p}{tag}" for p in payloads if len(p) + len(tag) <= limit)
 
 
 @dataclass
@@ -59,7 +60,6 @@ class Planted:
     trial_ids: list[int] = field(default_factory=list)
     subject_ids: list[int] = field(default_factory=list)
     study_id: int = 0
-    codes_refused: bool = False
 
 
 def client(server: DemoServer, email: str) -> httpx.Client:
@@ -161,7 +161,6 @@ def plant(server: DemoServer) -> Planted:
         "/import", json=hostile_import(reference_document(instructor, 6), payloads, True)
     )
     if response.status_code == 422:  # codes outside CODE_PATTERN are refused: the safe spelling
-        planted.codes_refused = True
         response = instructor.post("/import", json=hostile_import(document, payloads, False))
     imported = created(response)["trials"]
     planted.trial_ids += [t["id"] for t in imported]
