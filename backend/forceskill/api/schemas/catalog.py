@@ -9,7 +9,12 @@ from typing import Any, Literal
 from pydantic import BaseModel, Field, model_validator
 
 from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
-from forceskill.instrument.calibration import THESIS_MASSES_KG
+from forceskill.instrument.calibration import (
+    OFFSET_LIMIT,
+    SENSITIVITY_MAX,
+    SENSITIVITY_MIN,
+    THESIS_MASSES_KG,
+)
 from forceskill.services.calibration import source_of
 from forceskill.services.validation import CODE_PATTERN
 from forceskill.storage.models import Calibration as CalibrationRow
@@ -115,8 +120,16 @@ class InstrumentUpdate(PartialUpdate):
 
 
 class CalibrationCreate(StrictInput):
-    sensitivity_counts_per_n: float = Field(allow_inf_nan=False)
-    offset_counts: float = Field(default=0.0, allow_inf_nan=False)
+    sensitivity_counts_per_n: float = Field(
+        ge=SENSITIVITY_MIN,
+        le=SENSITIVITY_MAX,
+        allow_inf_nan=False,
+        description="counts per newton; the physically plausible range of this scalpel "
+        "(thesis unit: 3,752)",
+    )
+    offset_counts: float = Field(
+        default=0.0, gt=-OFFSET_LIMIT, lt=OFFSET_LIMIT, allow_inf_nan=False
+    )
     nonlinearity_pct_fs: float | None = Field(default=None, ge=0, allow_inf_nan=False)
     hysteresis_pct_fs: float | None = Field(default=None, ge=0, allow_inf_nan=False)
     accuracy_pct_fs: float | None = Field(default=None, ge=0, allow_inf_nan=False)
