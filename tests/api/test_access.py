@@ -22,9 +22,10 @@ def test_trainee_lists_only_own_trials(as_trainee, world):
 
 
 def test_trainee_cannot_read_another_subjects_trial(as_trainee, world):
-    assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}").status_code == 403
-    assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}/incisions").status_code == 403
-    assert as_trainee.get(f"/api/v1/subjects/{world.other_subject.id}").status_code == 403
+    # 404, as for a row that does not exist (issue 10 finding 16)
+    assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}").status_code == 404
+    assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}/incisions").status_code == 404
+    assert as_trainee.get(f"/api/v1/subjects/{world.other_subject.id}").status_code == 404
     filtered = as_trainee.get(f"/api/v1/trials?subject_id={world.other_subject.id}").json()
     assert filtered["items"] == []
 

@@ -82,7 +82,7 @@ def test_trial_with_one_incision_gets_a_clear_error(as_trainee, world):
 
 
 def test_trainee_cannot_read_another_subjects_fit(as_trainee, world):
-    assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}/fit").status_code == 403
+    assert as_trainee.get(f"/api/v1/trials/{world.other_trial.id}/fit").status_code == 404
 
 
 def test_incision_feedback_places_incisions_on_the_reference(as_instructor, reference, world):

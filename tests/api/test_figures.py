@@ -82,10 +82,10 @@ def test_calibrated_trial_report_shows_newtons(as_trainee, world):
 
 def test_trainee_cannot_get_another_subjects_figures(as_trainee, world):
     trial = as_trainee.get(f"/api/v1/figures/trials/{world.other_trial.id}")
-    assert trial.status_code == 403
+    assert trial.status_code == 404
     subject = as_trainee.get(f"/api/v1/figures/subjects/{world.other_subject.id}")
-    assert subject.status_code == 403
-    assert "S02" in subject.json()["error"]["message"]
+    assert subject.status_code == 404
+    assert "S02" not in subject.json()["error"]["message"]
 
 
 def test_missing_trial_is_404(as_instructor, world):

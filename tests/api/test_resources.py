@@ -19,7 +19,7 @@ def test_instructor_cannot_add_subjects_to_foreign_cohort(as_instructor, world):
     response = as_instructor.post(
         "/api/v1/subjects", json={"code": "S11", "cohort_id": world.other_cohort.id}
     )
-    assert response.status_code == 403
+    assert response.status_code == 404
 
 
 def test_trainee_records_own_trial_and_uploads_json(as_trainee, world):
@@ -40,7 +40,7 @@ def test_trainee_records_own_trial_and_uploads_json(as_trainee, world):
 
 def test_trainee_cannot_create_trial_for_another_subject(as_trainee, world):
     response = as_trainee.post("/api/v1/trials", json={"subject_id": world.other_subject.id})
-    assert response.status_code == 403
+    assert response.status_code == 404
 
 
 def test_upload_csv_profiles(as_instructor, world):

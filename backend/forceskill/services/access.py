@@ -12,7 +12,7 @@ from typing import Literal
 from sqlalchemy import ColumnElement, select, true
 from sqlalchemy.orm import Session
 
-from forceskill.services.errors import Forbidden
+from forceskill.services.errors import Forbidden, NotFound
 from forceskill.storage.models import CohortInstructor, Subject, User, UserRole
 
 SCOPES = ("read", "write", "ingest", "robot", "admin")
@@ -36,6 +36,8 @@ class Principal:
     user: User
     scopes: frozenset[str]
     via: Literal["session", "token"]
+    credential_id: int | None = None
+    """The `LoginSession` or `ApiToken` row id (None for in-process principals)."""
 
     @property
     def role(self) -> UserRole:
@@ -67,22 +69,45 @@ def can_read_subject(session: Session, principal: Principal, subject: Subject) -
     return session.scalar(stmt) is not None
 
 
-def ensure_can_read_subject(session: Session, principal: Principal, subject: Subject) -> None:
+def missing(kind: str, ident: object) -> NotFound:
+    """The one answer for a row that does not exist *or* that the caller may not see.
+
+    Both read the same (404, no names), so a refusal reveals neither existence nor names.
+    """
+    return NotFound(f"no {kind} with id {ident}")
+
+
+def ensure_can_read_subject(
+    session: Session, principal: Principal, subject: Subject, *, as_missing: NotFound | None = None
+) -> None:
+    """404 (`as_missing`, by default the subject's own) unless the caller may see `subject`."""
     if not can_read_subject(session, principal, subject):
-        raise Forbidden(f"you may not see subject {subject.code}")
+        raise as_missing or missing("subject", subject.id)
 
 
-def ensure_can_write_subject(session: Session, principal: Principal, subject: Subject) -> None:
+def ensure_can_write_subject(
+    session: Session, principal: Principal, subject: Subject, *, as_missing: NotFound | None = None
+) -> None:
     """Trainees write only their own subject; instructors those of their cohorts."""
-    ensure_can_read_subject(session, principal, subject)
+    ensure_can_read_subject(session, principal, subject, as_missing=as_missing)
+
+
+def can_see_cohort(session: Session, principal: Principal, cohort_id: int) -> bool:
+    """Admins see every cohort, instructors those they teach, trainees their subject's."""
+    if principal.role is UserRole.ADMIN:
+        return True
+    if principal.role is UserRole.INSTRUCTOR:
+        return session.get(CohortInstructor, (cohort_id, principal.user.id)) is not None
+    subject = principal.user.subject
+    return subject is not None and subject.cohort_id == cohort_id
 
 
 def ensure_can_manage_cohort(session: Session, principal: Principal, cohort_id: int) -> None:
-    """Admins manage every cohort, instructors those they teach, trainees none."""
-    if principal.role is UserRole.ADMIN:
-        return
-    if principal.role is UserRole.INSTRUCTOR:
-        link = session.get(CohortInstructor, (cohort_id, principal.user.id))
-        if link is not None:
-            return
-    raise Forbidden("you may not change subjects of this cohort")
+    """Admins manage every cohort, instructors those they teach, trainees none.
+
+    A cohort the caller cannot see is 404; a trainee's own cohort is 403 (seen, not managed).
+    """
+    if not can_see_cohort(session, principal, cohort_id):
+        raise missing("cohort", cohort_id)
+    if principal.role is UserRole.TRAINEE:
+        raise Forbidden("trainee accounts may not change the subjects of a cohort")

@@ -6,7 +6,7 @@ import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import delete, select
+from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session
 
 from forceskill.services import audit
@@ -67,12 +67,19 @@ def update_user(
     role: UserRole | None = None,
     is_active: bool | None = None,
     password: str | None = None,
+    keep: Principal | None = None,
 ) -> User:
+    """Change a user; a new password ends their other sessions and revokes their tokens.
+
+    `keep` is the credential making the change: if it is the user's own, it stays valid.
+    """
     user = get_user(session, user_id)
+    ended: dict[str, int] = {}
     if password is not None:
         if len(password) < MIN_PASSWORD_LENGTH:
             raise InvalidInput(f"the password needs at least {MIN_PASSWORD_LENGTH} characters")
         user.password_hash = hash_password(password)
+        ended = end_credentials(session, user, keep=keep)
     if display_name is not None:
         user.display_name = display_name
     if role is not None:
@@ -82,8 +89,38 @@ def update_user(
         if not is_active:
             session.execute(delete(LoginSession).where(LoginSession.user_id == user.id))
     session.flush()
-    audit.record(session, actor, "update", "user", user.id)
+    audit.record(session, actor, "update", "user", user.id, password=password is not None, **ended)
     return user
+
+
+def change_own_password(session: Session, principal: Principal, *, current: str, new: str) -> None:
+    """A signed-in user's own change: the current password is checked; this session stays."""
+    if principal.via != "session":
+        raise Forbidden("change your password from a signed-in browser session, not a token")
+    if not verify_password(principal.user.password_hash, current):
+        raise Forbidden("the current password is wrong")
+    update_user(session, principal.user, principal.user.id, password=new, keep=principal)
+
+
+def end_credentials(session: Session, user: User, *, keep: Principal | None) -> dict[str, int]:
+    """End every session and revoke every token of `user`, except `keep` if it is theirs.
+
+    Tokens are revoked, not kept: whoever learnt the old password may have minted one.
+    """
+    own = keep if keep is not None and keep.user.id == user.id else None
+    sessions = delete(LoginSession).where(LoginSession.user_id == user.id)
+    tokens = (
+        update(ApiToken)
+        .where(ApiToken.user_id == user.id, ApiToken.revoked_at.is_(None))
+        .values(revoked_at=utcnow())
+    )
+    if own is not None and own.via == "session":
+        sessions = sessions.where(LoginSession.id != own.credential_id)
+    if own is not None and own.via == "token":
+        tokens = tokens.where(ApiToken.id != own.credential_id)
+    ended = session.execute(sessions).rowcount  # type: ignore[attr-defined]
+    revoked = session.execute(tokens).rowcount  # type: ignore[attr-defined]
+    return {"sessions_ended": ended, "tokens_revoked": revoked}
 
 
 def get_user(session: Session, user_id: int) -> User:
@@ -149,9 +186,9 @@ def resolve_session(session: Session, secret_key: str, token: str) -> tuple[Prin
     )
     if row is None or _aware(row.expires_at) < utcnow() or not row.user.is_active:
         raise NotAuthenticated("your session has ended; log in again")
-    return Principal(user=row.user, scopes=ROLE_SCOPES[row.user.role], via="session"), (
-        row.csrf_token
-    )
+    scopes = ROLE_SCOPES[row.user.role]
+    principal = Principal(user=row.user, scopes=scopes, via="session", credential_id=row.id)
+    return principal, row.csrf_token
 
 
 @dataclass(frozen=True)
@@ -221,4 +258,4 @@ def resolve_token(session: Session, secret_key: str, token: str) -> Principal:
     if row is None or row.revoked_at is not None or not row.user.is_active:
         raise NotAuthenticated("this API token is unknown or revoked")
     row.last_used_at = utcnow()
-    return Principal(user=row.user, scopes=frozenset(row.scopes), via="token")
+    return Principal(user=row.user, scopes=frozenset(row.scopes), via="token", credential_id=row.id)

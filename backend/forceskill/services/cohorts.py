@@ -6,8 +6,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from forceskill.services import audit
-from forceskill.services.access import Principal
-from forceskill.services.errors import Conflict, Forbidden, NotFound
+from forceskill.services.access import Principal, can_see_cohort, missing
+from forceskill.services.errors import Conflict
 from forceskill.storage.models import Cohort, CohortInstructor, User, UserRole
 
 
@@ -25,10 +25,8 @@ def visible_cohorts(session: Session, principal: Principal) -> list[Cohort]:
 
 def get_cohort(session: Session, principal: Principal, cohort_id: int) -> Cohort:
     cohort = session.get(Cohort, cohort_id)
-    if cohort is None:
-        raise NotFound(f"no cohort with id {cohort_id}")
-    if cohort not in visible_cohorts(session, principal):
-        raise Forbidden(f"you may not see cohort {cohort.name}")
+    if cohort is None or not can_see_cohort(session, principal, cohort_id):
+        raise missing("cohort", cohort_id)
     return cohort
 
 

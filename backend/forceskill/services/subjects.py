@@ -10,6 +10,7 @@ from forceskill.services.access import (
     Principal,
     ensure_can_manage_cohort,
     ensure_can_read_subject,
+    missing,
     subject_visibility,
 )
 from forceskill.services.errors import Conflict, InvalidInput, NotFound
@@ -34,7 +35,7 @@ def list_subjects(
 def get_subject(session: Session, principal: Principal, subject_id: int) -> Subject:
     subject = session.get(Subject, subject_id)
     if subject is None:
-        raise NotFound(f"no subject with id {subject_id}")
+        raise missing("subject", subject_id)
     ensure_can_read_subject(session, principal, subject)
     return subject
 
@@ -62,7 +63,7 @@ def create_subject(
     user_id: int | None = None,
 ) -> Subject:
     if session.get(Cohort, cohort_id) is None:
-        raise NotFound(f"no cohort with id {cohort_id}")
+        raise missing("cohort", cohort_id)
     ensure_can_manage_cohort(session, principal, cohort_id)
     if session.scalar(select(Subject.id).where(Subject.code == code)) is not None:
         raise Conflict(f"a subject with code {code!r} already exists")
@@ -91,7 +92,7 @@ def update_subject(
     if "cohort_id" in changes:
         cohort_id = changes["cohort_id"]
         if not isinstance(cohort_id, int) or session.get(Cohort, cohort_id) is None:
-            raise NotFound(f"no cohort with id {cohort_id}")
+            raise missing("cohort", cohort_id)
         ensure_can_manage_cohort(session, principal, cohort_id)
     if "user_id" in changes:
         user_id = changes["user_id"]

@@ -1,10 +1,19 @@
-"""Trials and their incisions: create, list with filters, upload profiles, update."""
+"""Trials and their incisions: create, list with filters, upload profiles, update, discard.
+
+A trial is *abandoned* when it is still `recording`, holds no incision, has had at least one
+ingest session and none is running (the port was silent, the session stopped or failed). An
+abandoned trial does not keep its attempt number: creating the subject's next trial (without an
+explicit attempt) discards it first, audited, and the new trial takes the lowest attempt number
+no remaining trial of the subject holds. A recording trial that never had a session is waiting
+for an upload or a recording and is kept.
+"""
 
 from __future__ import annotations
 
 from datetime import date
 
-from sqlalchemy import select
+from sqlalchemy import delete, exists, select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from forceskill.analysis import segmentation
@@ -13,6 +22,7 @@ from forceskill.services.access import (
     Principal,
     ensure_can_read_subject,
     ensure_can_write_subject,
+    missing,
     subject_visibility,
 )
 from forceskill.services.errors import Conflict, InvalidInput, NotFound
@@ -20,6 +30,8 @@ from forceskill.services.profiles import UploadedProfiles
 from forceskill.storage.models import (
     Calibration,
     Incision,
+    IngestState,
+    IngestStream,
     Instrument,
     Side,
     Subject,
@@ -71,8 +83,10 @@ def list_trials(
 def get_trial(session: Session, principal: Principal, trial_id: int) -> Trial:
     trial = session.get(Trial, trial_id)
     if trial is None:
-        raise NotFound(f"no trial with id {trial_id}")
-    ensure_can_read_subject(session, principal, trial.subject)
+        raise missing("trial", trial_id)
+    ensure_can_read_subject(
+        session, principal, trial.subject, as_missing=missing("trial", trial_id)
+    )
     return trial
 
 
@@ -100,11 +114,12 @@ def create_trial(
     """A new trial in status `recording`; it records the instrument's latest calibration."""
     subject = session.get(Subject, subject_id)
     if subject is None:
-        raise NotFound(f"no subject with id {subject_id}")
+        raise missing("subject", subject_id)
     ensure_can_write_subject(session, principal, subject)
     if attempt is None:
-        attempts = [t.attempt for t in subject.trials]
-        attempt = max(attempts, default=0) + 1
+        for abandoned in [t for t in subject.trials if is_abandoned(session, t)]:
+            _remove(session, principal, abandoned, reason="abandoned")
+        attempt = lowest_free_attempt({t.attempt for t in subject.trials})
     elif any(t.attempt == attempt for t in subject.trials):
         raise Conflict(f"subject {subject.code} already has attempt {attempt}")
     label = label or f"{subject.code}-{attempt}"
@@ -129,7 +144,12 @@ def create_trial(
         notes=notes,
     )
     session.add(trial)
-    session.flush()
+    try:
+        session.flush()
+    except IntegrityError:  # a concurrent create took this attempt or label first
+        raise Conflict(
+            "another trial of this subject was created at the same moment; retry"
+        ) from None
     audit.record(session, principal.user, "create", "trial", trial.id, label=label)
     return trial
 
@@ -195,6 +215,67 @@ def replace_incisions(
 def get_incision(session: Session, principal: Principal, incision_id: int) -> Incision:
     incision = session.get(Incision, incision_id)
     if incision is None:
-        raise NotFound(f"no incision with id {incision_id}")
-    ensure_can_read_subject(session, principal, incision.trial.subject)
+        raise missing("incision", incision_id)
+    ensure_can_read_subject(
+        session, principal, incision.trial.subject, as_missing=missing("incision", incision_id)
+    )
     return incision
+
+
+def lowest_free_attempt(taken: set[int]) -> int:
+    """The smallest attempt number (from 1) not in `taken`."""
+    return next(n for n in range(1, len(taken) + 2) if n not in taken)
+
+
+def _has_incisions(session: Session, trial: Trial) -> bool:
+    return session.scalar(select(exists().where(Incision.trial_id == trial.id))) or False
+
+
+def _streams(session: Session, trial: Trial) -> list[IngestState]:
+    return list(
+        session.scalars(select(IngestStream.state).where(IngestStream.trial_id == trial.id))
+    )
+
+
+def is_abandoned(session: Session, trial: Trial) -> bool:
+    """Recording, no incision, and every one of its (at least one) ingest sessions ended."""
+    if trial.status is not TrialStatus.RECORDING or _has_incisions(session, trial):
+        return False
+    states = _streams(session, trial)
+    return bool(states) and IngestState.RUNNING not in states
+
+
+def _remove(session: Session, principal: Principal, trial: Trial, *, reason: str) -> None:
+    """Delete the trial (its streams and chunks cascade in the database), audited."""
+    audit.record(
+        session,
+        principal.user,
+        "discard",
+        "trial",
+        trial.id,
+        label=trial.label,
+        attempt=trial.attempt,
+        subject_id=trial.subject_id,
+        reason=reason,
+    )
+    subject = trial.subject
+    session.execute(delete(Trial).where(Trial.id == trial.id))
+    session.expunge(trial)
+    session.expire(subject, ["trials"])
+
+
+def discard_trial(session: Session, principal: Principal, trial_id: int) -> None:
+    """Remove an empty `recording` trial: its trainee or an instructor/admin who may see it.
+
+    Refused (409) once it holds incisions, when it is no longer recording, or while an ingest
+    session is running into it (stop that first).
+    """
+    trial = get_trial(session, principal, trial_id)
+    ensure_can_write_subject(session, principal, trial.subject)
+    if trial.status is not TrialStatus.RECORDING:
+        raise Conflict(f"this trial is {trial.status.value}; only a recording trial is discarded")
+    if _has_incisions(session, trial):
+        raise Conflict("this trial holds incisions; it cannot be discarded")
+    if IngestState.RUNNING in _streams(session, trial):
+        raise Conflict("an ingest session is recording into this trial; stop it first")
+    _remove(session, principal, trial, reason="discarded")

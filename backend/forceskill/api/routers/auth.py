@@ -6,7 +6,7 @@ from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 
 from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal, DbSession, public, require_scope
-from forceskill.api.schemas.accounts import LoginRequest, MeRead, UserRead
+from forceskill.api.schemas.accounts import LoginRequest, MeRead, PasswordChange, UserRead
 from forceskill.services import accounts
 from forceskill.services.errors import TooManyRequests
 
@@ -85,3 +85,11 @@ def me(request: Request, principal: CurrentPrincipal, session: DbSession) -> MeR
     if principal.via == "session" and cookie:
         _, csrf = accounts.resolve_session(session, request.app.state.secret_key, cookie)
     return _me(principal.user, csrf)
+
+
+@router.post("/password", status_code=204, dependencies=[require_scope("write")])
+def change_password(body: PasswordChange, principal: CurrentPrincipal, session: DbSession) -> None:
+    """Change your own password (browser session only); your other sessions and tokens end."""
+    accounts.change_own_password(
+        session, principal, current=body.current_password, new=body.new_password
+    )

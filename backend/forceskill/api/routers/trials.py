@@ -85,6 +85,12 @@ def update_trial(
     return trial_read(trials.update_trial(session, principal, trial_id, changes=changes))
 
 
+@router.post("/{trial_id}/discard", status_code=204, dependencies=[require_scope("write")])
+def discard_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> None:
+    """Remove an empty recording trial (no incisions, no running ingest session); audited."""
+    trials.discard_trial(session, principal, trial_id)
+
+
 @router.get(
     "/{trial_id}/incisions", response_model=list[IncisionRead], dependencies=[require_scope("read")]
 )

@@ -31,6 +31,6 @@ def update_user(
 ) -> UserRead:
     principal.require_role(UserRole.ADMIN)
     user = accounts.update_user(
-        session, principal.user, user_id, **body.model_dump(exclude_unset=True)
+        session, principal.user, user_id, keep=principal, **body.model_dump(exclude_unset=True)
     )
     return UserRead.model_validate(user)

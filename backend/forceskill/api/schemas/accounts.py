@@ -15,6 +15,11 @@ class LoginRequest(StrictInput):
     password: str = Field(min_length=1, max_length=1024)
 
 
+class PasswordChange(StrictInput):
+    current_password: str = Field(min_length=1, max_length=1024)
+    new_password: str = Field(min_length=8, max_length=1024)
+
+
 class UserRead(ORMModel):
     id: int
     email: str
