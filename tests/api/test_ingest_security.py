@@ -283,6 +283,34 @@ def test_finding_5_deactivating_the_account_closes_its_sockets(site: Site) -> No
         assert error["message"] == "account deactivated"
 
 
+def test_finding_5_a_password_change_closes_the_sockets_of_the_old_credentials(
+    site: Site,
+) -> None:
+    _, token = new_token(site, ["ingest"])  # leaves the trainee logged in: the browser's cookie
+    bearer = {"Authorization": f"Bearer {token}"}
+    live_path = f"/api/v1/live/trials/{site.trial_id}"
+    with (
+        site.client.websocket_connect(BRIDGE, headers=bearer) as bridge,
+        site.client.websocket_connect(live_path, headers=ORIGIN) as live,
+    ):
+        acked(bridge, batch(site, 0, 20))
+        assert live.receive_json()["type"] == "hello"
+        admin = login(site, site.world.admin.email)
+        response = site.client.patch(
+            f"/api/v1/users/{site.world.trainee.id}",
+            json={"password": "a much longer passphrase for 2026"},
+            headers=admin,
+        )
+        assert response.status_code == 200, response.text
+        (_, bridge_code, bridge_reason), (_, live_code, live_reason) = (
+            refused(bridge),
+            refused(live),
+        )
+    assert (bridge_code, bridge_reason) == (4401, "token revoked")
+    assert (live_code, live_reason) == (4401, "session ended")
+    assert chunks(site) == [0]
+
+
 def test_finding_5_a_cookie_from_another_origin_is_refused(site: Site) -> None:
     login(site, site.world.trainee.email)
     path = f"/api/v1/live/trials/{site.trial_id}"
