@@ -106,4 +106,5 @@ def test_linked_sequences_keep_to_the_schema(fuzzed, role):  # type: ignore[no-u
         def validate_response(self, response, case, additional_checks=None, **kwargs):  # type: ignore[no-untyped-def]
             case.validate_response(response, checks=CHECKS)
 
+    assert api.statistic.transitions.total > 100, "schemathesis inferred (almost) no links"
     Workflow.run(settings=settings(max_examples=12, stateful_step_count=6, **BOUNDED))
