@@ -52,6 +52,9 @@ def _serve(settings: Settings) -> None:
         port=settings.port,
         log_level="info",
         ws_max_size=MAX_MESSAGE_BYTES,  # WebSocket messages beyond it are refused (1009)
+        # X-Forwarded-* only from FORCESKILL_TRUSTED_PROXIES (uvicorn trusts 127.0.0.1 otherwise)
+        proxy_headers=bool(settings.trusted_proxy_list()),
+        forwarded_allow_ips=settings.trusted_proxy_list(),
     )
 
 

@@ -29,7 +29,16 @@ class Settings(BaseSettings):
     )
     sample_rate_hz: float = Field(default=30.0, gt=0, description="Default scalpel sample rate.")
     max_upload_bytes: int = Field(default=5_000_000, gt=0)
-    login_attempts_per_minute: int = Field(default=10, gt=0)
+    login_attempts_per_minute: int = Field(
+        default=10,
+        gt=0,
+        description="Failed logins per account and address before exponential back-off starts.",
+    )
+    trusted_proxies: str = Field(
+        default="",
+        description="Comma-separated addresses of reverse proxies whose X-Forwarded-For and "
+        "X-Forwarded-Proto are believed; empty (the default): no proxy header is trusted.",
+    )
     session_hours: float = Field(default=12.0, gt=0)
     cookie_secure: bool = False
     serial_ports: str = Field(
@@ -37,6 +46,10 @@ class Settings(BaseSettings):
         description="Comma-separated serial device paths (glob patterns allowed) that ingest "
         "sessions may open besides the machine's listed serial ports.",
     )
+
+    def trusted_proxy_list(self) -> list[str]:
+        """The entries of ``trusted_proxies``."""
+        return [p.strip() for p in self.trusted_proxies.split(",") if p.strip()]
 
     def serial_port_patterns(self) -> list[str]:
         """The entries of ``serial_ports``."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from forceskill.api.ratelimit import LoginBackoff
+
 
 def test_unauthenticated_requests_get_401(client):
     for path in ("/api/v1/trials", "/api/v1/subjects", "/api/v1/cohorts", "/api/v1/auth/me"):
@@ -84,7 +86,8 @@ def test_session_cookie_is_httponly_and_samesite(client, world):
     assert "samesite=strict" in cookie
 
 
-def test_failed_logins_are_rate_limited(client, world):
+def test_failed_logins_are_rate_limited(app, client, world):
+    app.state.login_limiter = LoginBackoff(5, clock=lambda: 0.0)  # time stands still
     body = {"email": world.trainee.email, "password": "wrong password"}
     codes = [client.post("/api/v1/auth/login", json=body).status_code for _ in range(6)]
     assert codes[:5] == [401] * 5

@@ -12,7 +12,7 @@ from forceskill import __version__
 from forceskill.api.body_limit import BodyLimit
 from forceskill.api.deps import declared_scope
 from forceskill.api.errors import install_error_handlers
-from forceskill.api.ratelimit import FailureLimiter
+from forceskill.api.ratelimit import LoginBackoff
 from forceskill.api.routers import (
     analysis,
     audit,
@@ -81,7 +81,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
     app.state.secret_key = settings.resolved_secret_key()
-    app.state.login_limiter = FailureLimiter(settings.login_attempts_per_minute)
+    app.state.login_limiter = LoginBackoff(settings.login_attempts_per_minute)
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
     install_security_headers(app)
     install_error_handlers(app)

@@ -1,34 +1,86 @@
-"""Sliding-window limiter for failed logins, per account and per client address (per process)."""
+"""Exponential back-off after failed logins, per (account, client address), in bounded memory.
+
+After `free_failures` failures a key waits `base_wait_s` before its next try, and each further
+failure doubles the wait (1 s, 2 s, 4 s ... up to `max_wait_s`): never a hard lock-out. A
+success clears the key. Keys are forgotten `forget_after_s` after their last failure, and at
+most `max_keys` are held (the least recently failed are dropped first), so the limiter's memory
+is bounded whatever the traffic. Per process, like the rest of the app's state.
+"""
 
 from __future__ import annotations
 
 import threading
 import time
-from collections import defaultdict, deque
+from collections import OrderedDict
+from collections.abc import Callable
+from dataclasses import dataclass
 
 
-class FailureLimiter:
-    """Refuses a key once it has `limit` failures within the last `window_s` seconds."""
+@dataclass
+class _Failures:
+    count: int
+    last: float
 
-    def __init__(self, limit: int, window_s: float = 60.0) -> None:
-        self.limit = limit
-        self.window_s = window_s
-        self._failures: dict[str, deque[float]] = defaultdict(deque)
+
+class LoginBackoff:
+    """How long each key must still wait, from its recent failures."""
+
+    def __init__(
+        self,
+        free_failures: int,
+        *,
+        base_wait_s: float = 1.0,
+        max_wait_s: float = 900.0,
+        forget_after_s: float = 3600.0,
+        max_keys: int = 10_000,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.free_failures = free_failures
+        self.base_wait_s = base_wait_s
+        self.max_wait_s = max_wait_s
+        self.forget_after_s = forget_after_s
+        self.max_keys = max_keys
+        self.clock = clock
+        self._keys: OrderedDict[str, _Failures] = OrderedDict()
         self._lock = threading.Lock()
 
-    def _recent(self, key: str, now: float) -> deque[float]:
-        times = self._failures[key]
-        while times and now - times[0] > self.window_s:
-            times.popleft()
-        return times
+    def __len__(self) -> int:
+        return len(self._keys)
 
-    def blocked(self, *keys: str) -> bool:
-        now = time.monotonic()
+    def _wait(self, failures: _Failures, now: float) -> float:
+        beyond = failures.count - self.free_failures  # 0 right after the last free failure
+        if beyond < 0:
+            return 0.0
+        delay = min(self.max_wait_s, self.base_wait_s * 2.0**beyond)
+        return max(0.0, failures.last + delay - now)
+
+    def _expire(self, now: float) -> None:
+        while self._keys:
+            key, oldest = next(iter(self._keys.items()))
+            if now - oldest.last <= self.forget_after_s:
+                return
+            del self._keys[key]
+
+    def wait_s(self, *keys: str) -> float:
+        """Seconds before any of `keys` may try again (0 when all may)."""
+        now = self.clock()
         with self._lock:
-            return any(len(self._recent(k, now)) >= self.limit for k in keys)
+            self._expire(now)
+            return max((self._wait(self._keys[k], now) for k in keys if k in self._keys), default=0)
 
     def fail(self, *keys: str) -> None:
-        now = time.monotonic()
+        now = self.clock()
+        with self._lock:
+            self._expire(now)
+            for key in keys:
+                failures = self._keys.pop(key, None) or _Failures(0, now)
+                failures.count += 1
+                failures.last = now
+                self._keys[key] = failures
+            while len(self._keys) > self.max_keys:
+                self._keys.popitem(last=False)
+
+    def succeed(self, *keys: str) -> None:
         with self._lock:
             for key in keys:
-                self._recent(key, now).append(now)
+                self._keys.pop(key, None)

@@ -6,7 +6,7 @@ import secrets
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
 from forceskill.services import audit
@@ -21,13 +21,13 @@ from forceskill.services.errors import (
 from forceskill.services.security import (
     hash_password,
     new_token,
+    password_problem,
     token_digest,
+    verify_against_dummy,
     verify_password,
 )
 from forceskill.storage.base import utcnow
 from forceskill.storage.models import ApiToken, LoginSession, User, UserRole
-
-MIN_PASSWORD_LENGTH = 8
 
 
 def _aware(moment: datetime) -> datetime:
@@ -44,9 +44,9 @@ def create_user(
     role: UserRole,
     password: str,
 ) -> User:
-    if len(password) < MIN_PASSWORD_LENGTH:
-        raise InvalidInput(f"the password needs at least {MIN_PASSWORD_LENGTH} characters")
     email = email.strip().lower()
+    if problem := password_problem(password, email, email.split("@")[0], display_name):
+        raise InvalidInput(problem)
     if session.scalar(select(User.id).where(User.email == email)) is not None:
         raise Conflict(f"a user with email {email} already exists")
     user = User(
@@ -76,12 +76,15 @@ def update_user(
     user = get_user(session, user_id)
     ended: dict[str, int] = {}
     if password is not None:
-        if len(password) < MIN_PASSWORD_LENGTH:
-            raise InvalidInput(f"the password needs at least {MIN_PASSWORD_LENGTH} characters")
+        context = (user.email, user.email.split("@")[0], user.display_name)
+        if problem := password_problem(password, *context):
+            raise InvalidInput(problem)
         user.password_hash = hash_password(password)
         ended = end_credentials(session, user, keep=keep)
     if display_name is not None:
         user.display_name = display_name
+    if _would_leave_no_admin(session, user, role, is_active):
+        raise Conflict("this is the last active admin account; make another admin first")
     if role is not None:
         user.role = role
     if is_active is not None:
@@ -123,6 +126,20 @@ def end_credentials(session: Session, user: User, *, keep: Principal | None) -> 
     return {"sessions_ended": ended, "tokens_revoked": revoked}
 
 
+def _would_leave_no_admin(
+    session: Session, user: User, role: UserRole | None, is_active: bool | None
+) -> bool:
+    """Whether demoting or deactivating `user` removes the last active admin."""
+    if user.role is not UserRole.ADMIN or not user.is_active:
+        return False
+    if (role is None or role is UserRole.ADMIN) and is_active is not False:
+        return False
+    others = select(func.count()).where(
+        User.role == UserRole.ADMIN, User.is_active.is_(True), User.id != user.id
+    )
+    return not session.scalar(others)
+
+
 def get_user(session: Session, user_id: int) -> User:
     user = session.get(User, user_id)
     if user is None:
@@ -155,7 +172,10 @@ def login(
     """Check a password and open a browser session (rate limiting is the caller's edge)."""
     email = email.strip().lower()
     user = session.scalar(select(User).where(User.email == email))
-    if user is None or not user.is_active or not verify_password(user.password_hash, password):
+    if user is None or not user.is_active:
+        verify_against_dummy(password)
+        raise NotAuthenticated("wrong email or password")
+    if not verify_password(user.password_hash, password):
         raise NotAuthenticated("wrong email or password")
     token = new_token()
     csrf = secrets.token_urlsafe(24)

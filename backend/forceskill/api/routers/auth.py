@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 
@@ -21,13 +23,18 @@ def _me(principal_user, csrf: str | None) -> MeRead:  # type: ignore[no-untyped-
 
 @router.post("/login", response_model=MeRead, dependencies=[public()])
 def login(body: LoginRequest, request: Request, response: Response, session: DbSession) -> MeRead:
-    """Open a browser session. Failed attempts are limited per account and per address."""
+    """Open a browser session. Failed attempts back off exponentially per account + address."""
     settings = request.app.state.settings
     limiter = request.app.state.login_limiter
+    # request.client is the peer, or what a trusted proxy forwarded (FORCESKILL_TRUSTED_PROXIES)
     client = request.client.host if request.client else "unknown"
-    keys = (f"email:{body.email.strip().lower()}", f"client:{client}")
-    if limiter.blocked(*keys):
-        raise TooManyRequests("too many failed logins; wait a minute and try again")
+    key = f"{body.email.strip().lower()}|{client}"
+    wait = limiter.wait_s(key)
+    if wait > 0:
+        raise TooManyRequests(
+            f"too many failed logins; try again in {math.ceil(wait)} s",
+            {"retry_after_s": math.ceil(wait)},
+        )
     try:
         opened = accounts.login(
             session,
@@ -37,8 +44,9 @@ def login(body: LoginRequest, request: Request, response: Response, session: DbS
             session_hours=settings.session_hours,
         )
     except accounts.NotAuthenticated:
-        limiter.fail(*keys)
+        limiter.fail(key)
         raise
+    limiter.succeed(key)
     response.set_cookie(
         SESSION_COOKIE,
         opened.token,

@@ -17,7 +17,7 @@ class LoginRequest(StrictInput):
 
 class PasswordChange(StrictInput):
     current_password: str = Field(min_length=1, max_length=1024)
-    new_password: str = Field(min_length=8, max_length=1024)
+    new_password: str = Field(min_length=12, max_length=1024)
 
 
 class UserRead(ORMModel):
@@ -38,14 +38,14 @@ class UserCreate(StrictInput):
     email: str = Field(min_length=3, max_length=254, pattern=r"^[^@\s]+@[^@\s]+$")
     display_name: str = Field(min_length=1, max_length=120)
     role: UserRole
-    password: str = Field(min_length=8, max_length=1024)
+    password: str = Field(min_length=12, max_length=1024)
 
 
 class UserUpdate(PartialUpdate):
     display_name: str | None = Field(default=None, min_length=1, max_length=120)
     role: UserRole | None = None
     is_active: bool | None = None
-    password: str | None = Field(default=None, min_length=8, max_length=1024)
+    password: str | None = Field(default=None, min_length=12, max_length=1024)
 
 
 class TokenCreate(StrictInput):
