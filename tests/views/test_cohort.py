@@ -123,6 +123,17 @@ def test_correlations_star_significant_cells_and_name_the_critical_value():
     assert "0.83 (n = 6)" in figure["layout"]["title"]["text"]
 
 
+def test_an_undefined_correlation_is_shown_as_not_available_not_a_crash():
+    """A parameter or score constant over the rated trials has no rho (a small cohort of four
+    reference trials made GET /figures/cohort a 500)."""
+    analytics = _analytics()
+    constant = dict(analytics["correlations"]["A"][0], rho=None, significant=False)
+    analytics["correlations"] = {"A": [constant, analytics["correlations"]["A"][1]]}
+    (heatmap,) = cohort.cohort_figures(analytics)["correlations"]["data"]
+    assert heatmap["text"] == [["n/a"], ["-0.90*"]]
+    assert heatmap["z"][0] == [None]
+
+
 def test_missing_ratings_leave_out_rating_figures():
     analytics = _analytics() | {
         "force_by_score": {},

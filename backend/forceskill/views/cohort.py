@@ -264,6 +264,16 @@ def agreement_figure(icc: Sequence[Mapping[str, Any]], n_trials: int) -> dict[st
     return style.to_dict(fig)
 
 
+def _correlation_label(row: Mapping[str, Any] | None) -> str:
+    """The cell text: rho with a star when significant; "n/a" where rho is undefined (a constant
+    score or parameter among the rated trials)."""
+    if row is None:
+        return ""
+    if row["rho"] is None:
+        return "n/a"
+    return f"{row['rho']:.2f}{'*' if row['significant'] else ''}"
+
+
 def correlation_figure(correlations: Mapping[str, Sequence[Mapping[str, Any]]]) -> dict[str, Any]:
     """Spearman rho of each model parameter and feature with each expert's score; cells past the
     one-tailed critical value are starred."""
@@ -272,16 +282,8 @@ def correlation_figure(correlations: Mapping[str, Sequence[Mapping[str, Any]]]) 
         raise FigureInputError("no correlations: each expert needs four or more rated trials")
     names = [r["name"] for r in correlations[experts[0]]]
     by_expert = {e: {r["name"]: r for r in correlations[e]} for e in experts}
-    z = [[by_expert[e][n]["rho"] if n in by_expert[e] else None for e in experts] for n in names]
-    text = [
-        [
-            f"{by_expert[e][n]['rho']:.2f}{'*' if by_expert[e][n]['significant'] else ''}"
-            if n in by_expert[e]
-            else ""
-            for e in experts
-        ]
-        for n in names
-    ]
+    z = [[by_expert[e].get(n, {}).get("rho") for e in experts] for n in names]
+    text = [[_correlation_label(by_expert[e].get(n)) for e in experts] for n in names]
     critical = sorted(
         {f"{r['critical_value']:.2f} (n = {r['n']})" for e in experts for r in correlations[e]}
     )
