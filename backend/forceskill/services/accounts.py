@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import secrets
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta
 
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
@@ -28,11 +28,6 @@ from forceskill.services.security import (
 )
 from forceskill.storage.base import utcnow
 from forceskill.storage.models import ApiToken, LoginSession, User, UserRole
-
-
-def _aware(moment: datetime) -> datetime:
-    """SQLite returns naive datetimes; every stored time is UTC."""
-    return moment if moment.tzinfo else moment.replace(tzinfo=UTC)
 
 
 def create_user(
@@ -204,7 +199,7 @@ def resolve_session(session: Session, secret_key: str, token: str) -> tuple[Prin
     row = session.scalar(
         select(LoginSession).where(LoginSession.token_hash == token_digest(secret_key, token))
     )
-    if row is None or _aware(row.expires_at) < utcnow() or not row.user.is_active:
+    if row is None or row.expires_at < utcnow() or not row.user.is_active:
         raise NotAuthenticated("your session has ended; log in again")
     scopes = ROLE_SCOPES[row.user.role]
     principal = Principal(user=row.user, scopes=scopes, via="session", credential_id=row.id)
