@@ -82,8 +82,8 @@ def test_instructor_cohort_figures_hold_every_trial(page, demo_server):
     )
     screenshot(page, "cohort")
     page.set_viewport_size({"width": 768, "height": 1024})
-    page.wait_for_timeout(500)
-    assert page.evaluate("document.documentElement.scrollWidth <= window.innerWidth + 1")
+    # Plotly re-lays out on resize; wait for the layout to settle instead of a fixed pause.
+    page.wait_for_function("() => document.documentElement.scrollWidth <= window.innerWidth + 1")
     screenshot(page, "cohort-tablet")
 
 
@@ -146,21 +146,22 @@ def test_subject_report_shows_learning_curve(page, demo_server):
 
 
 def test_trainee_cannot_open_another_subjects_report(page, demo_server):
-    page.expected_errors.append("status of 403")
+    page.expected_errors.append("status of 404")
     open_as(page, demo_server, "trainee@forceskill.local", "/subject")
     wait_ready(page)
     assert page.locator("#report-title").inner_text() == "Subject DEMO-01"
     screenshot(page, "subject-own-trainee")
     page.goto(f"{demo_server.url}/subject?id=1")
     page.wait_for_function(FAILED)
-    assert "do not have access" in page.locator("#report-status").inner_text()
+    # What the trainee may not see answers as if it did not exist (issue 10 finding 16).
+    assert "no subject with id 1" in page.locator("#report-status").inner_text()
     assert page.locator("#report-body").is_hidden()
     screenshot(page, "subject-forbidden")
-    assert page.request.get(demo_server.url + "/api/v1/figures/subjects/1").status == 403
-    assert page.request.get(demo_server.url + "/api/v1/figures/trials/1").status == 403
+    assert page.request.get(demo_server.url + "/api/v1/figures/subjects/1").status == 404
+    assert page.request.get(demo_server.url + "/api/v1/figures/trials/1").status == 404
     page.goto(f"{demo_server.url}/trial?id=1")
     page.wait_for_function(FAILED)
-    assert "do not have access" in page.locator("#report-status").inner_text()
+    assert "no trial with id 1" in page.locator("#report-status").inner_text()
     page.goto(f"{demo_server.url}/cohort")
     page.wait_for_function(FAILED)
     assert "instructors and admins" in page.locator("#report-status").inner_text()
