@@ -35,9 +35,7 @@ def test_trial_fit_is_stored_and_stable(as_instructor, reference):
     assert as_instructor.get(f"/api/v1/trials/{trial.id}").json()["status"] == "fitted"
 
 
-def test_predictions_are_one_answer_per_expert_with_interval_and_baseline(
-    as_instructor, reference
-):
+def test_predictions_are_one_answer_per_expert_with_interval_and_baseline(as_instructor, reference):
     response = as_instructor.get(f"/api/v1/trials/{reference['F'].id}/predictions")
     predictions = response.json()["predictions"]
     assert set(predictions) == {"A", "B", "C", "D", "consensus"}

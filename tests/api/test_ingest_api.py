@@ -164,7 +164,7 @@ def test_a_trainee_records_from_the_emulator_tares_and_stops(site: Site) -> None
     ("port", "trial", "protocol", "status"),
     [
         ("/dev/no-such-scalpel", "own", "auto", 422),
-        ("emulator", "other", "auto", 403),
+        ("emulator", "other", "auto", 404),
         ("emulator", "complete", "auto", 409),
         ("emulator", "missing", "auto", 404),
         ("emulator", "own", "morse", 422),
@@ -243,7 +243,7 @@ def test_a_bridge_session_has_a_status_and_can_be_stopped(site: Site) -> None:
     [
         (None, None, 4401),
         (["read"], None, 4403),
-        (["ingest"], "other-trial", 4403),
+        (["ingest"], "other-trial", 4404),
         (["ingest"], "not-json", 4422),
         (["ingest"], "seq-mismatch", 4422),
     ],

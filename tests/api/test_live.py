@@ -207,7 +207,8 @@ def test_live_sockets_need_a_login_that_may_see_the_trial(site: Site) -> None:
         assert closed.value.code == 4401
     login(site, site.world.other_trainee.email)
     with site.client.websocket_connect(path, headers=SAME_ORIGIN) as socket:
-        assert socket.receive_json()["code"] == "forbidden"
+        # Another subject's trial answers as a missing one (issue 10 finding 16).
+        assert socket.receive_json()["code"] == "not_found"
     login(site, site.world.trainee.email)
     with site.client.websocket_connect(path, headers={"Origin": "http://evil.example"}) as socket:
         assert "same-origin" in socket.receive_json()["message"]

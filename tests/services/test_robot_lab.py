@@ -10,7 +10,7 @@ from tests import factories
 
 from forceskill.services import robot_lab
 from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.errors import Forbidden, InvalidInput
+from forceskill.services.errors import Forbidden, InvalidInput, NotFound
 from forceskill.services.robot_dmp import write_numerical_example_csv
 from forceskill.storage.models import UserRole
 
@@ -103,7 +103,7 @@ def test_demonstrations_belong_to_their_owner(session, world):
     row = robot_lab.create_numerical_example(session, owner, dt=0.01)
     assert row.source == "example" and row.n_samples == 101
     other = principal_of(factories.user(session, "third@test.local", UserRole.INSTRUCTOR))
-    with pytest.raises(Forbidden, match="another user"):
+    with pytest.raises(NotFound, match=f"^no demonstration with id {row.id}$"):
         robot_lab.get_demonstration(session, other, row.id)
     assert robot_lab.list_demonstrations(session, other).total == 0
     assert robot_lab.get_demonstration(session, principal_of(world.admin), row.id) is row

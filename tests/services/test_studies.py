@@ -14,7 +14,7 @@ from forceskill.api.app import create_app
 from forceskill.robot.bayesopt import BayesianOptimiser, BayesOptSettings
 from forceskill.services import studies
 from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.errors import Forbidden, InvalidInput
+from forceskill.services.errors import Forbidden, InvalidInput, NotFound
 from forceskill.services.robot_objectives import simulated_trial
 from forceskill.services.trials import excision_of, side_of
 from forceskill.settings import Settings
@@ -81,14 +81,14 @@ def principal_of(user) -> Principal:  # type: ignore[no-untyped-def]
     return Principal(user, ROLE_SCOPES[user.role], "session")
 
 
-def test_studies_of_another_instructor_are_forbidden(session, world):
+def test_studies_of_another_instructor_are_not_found(session, world):
     owner = principal_of(world.instructor)
     study = studies.create_study(
         session, owner, name="mine", mode="robot", objective="expert", target="c"
     )
     assert study.target == "C"
     other = principal_of(factories.user(session, "second@test.local", UserRole.INSTRUCTOR))
-    with pytest.raises(Forbidden):
+    with pytest.raises(NotFound, match=f"^no study with id {study.id}$"):
         studies.get_study(session, other, study.id)
     assert studies.list_studies(session, other).total == 0
     assert studies.get_study(session, principal_of(world.admin), study.id) is study
@@ -165,7 +165,7 @@ def test_similarity_objective_is_highest_near_the_subjects_own_forces(session, w
     )
     assert other.value < same.value
     instructor = principal_of(world.instructor)
-    with pytest.raises(Forbidden):
+    with pytest.raises(NotFound, match=f"^no subject with id {subject.id}$"):
         studies.create_study(
             session,
             instructor,
@@ -174,6 +174,36 @@ def test_similarity_objective_is_highest_near_the_subjects_own_forces(session, w
             objective="similarity",
             subject_id=subject.id,
         )
+
+
+def test_similarity_target_skips_a_trial_that_cannot_be_analysed(session, world):
+    """Issue 10 finding 15 at subject level: one unfittable trial is skipped, not fatal."""
+    subject = world.other_subject
+    session.delete(world.other_trial)
+    simulated_subject_trial(session, subject, rho=3.0)
+    # Two 3-sample incisions: the upload the finding describes, which no HMM can be fitted to.
+    broken = factories.trial(session, subject, attempt=2, n_incisions=0)
+    broken.incisions.extend(
+        Incision(
+            index=index,
+            excision_number=excision_of(index),
+            side=side_of(index),
+            sample_rate_hz=30.0,
+            force_n=[0.1, 0.2, 0.1],
+            force_normalised=[0.1, 0.2, 0.1],
+        )
+        for index in (1, 2)
+    )
+    session.flush()
+    study = studies.create_study(
+        session,
+        principal_of(world.admin),
+        name="like S02 with a broken upload",
+        mode="robot",
+        objective="similarity",
+        subject_id=subject.id,
+    )
+    assert study.target == subject.code
 
 
 def test_simulated_study_matches_the_offline_study(session, world):

@@ -20,8 +20,10 @@ import contextlib
 import json
 import logging
 from collections.abc import Awaitable
+from dataclasses import dataclass
 from typing import Any
 
+import anyio
 from fastapi import WebSocket
 from starlette.concurrency import run_in_threadpool
 
@@ -103,6 +105,39 @@ async def _watch(websocket: WebSocket, credential: SocketCredential) -> str:
             return reason
 
 
+@dataclass(frozen=True)
+class Outcome:
+    """How the first of :func:`first_to_finish`'s works ended: its position, result or error."""
+
+    index: int
+    result: Any = None
+    error: Exception | None = None
+
+
+async def first_to_finish(*works: Awaitable[Any]) -> Outcome:
+    """Run ``works`` together; when the first ends (returning or raising), cancel the others.
+
+    An anyio task group, not bare asyncio tasks: a cancellation from outside (the server or a
+    test client tearing the socket down) reaches every child and ends in the scope that asked
+    for it, instead of escaping the handler as a stray ``CancelledError``.
+    """
+    finished: list[Outcome] = []
+
+    async def run(index: int, work: Awaitable[Any]) -> None:
+        try:
+            outcome = Outcome(index, result=await work)
+        except Exception as exc:  # reported to the caller through the outcome
+            outcome = Outcome(index, error=exc)
+        if not finished:
+            finished.append(outcome)
+        group.cancel_scope.cancel()
+
+    async with anyio.create_task_group() as group:
+        for index, work in enumerate(works):
+            group.start_soon(run, index, work)
+    return finished[0]
+
+
 async def run_guarded(
     websocket: WebSocket, credential: SocketCredential, work: Awaitable[None]
 ) -> None:
@@ -110,20 +145,15 @@ async def run_guarded(
 
     Errors of ``work`` are answered on the socket (see :func:`refuse`), never re-raised.
     """
-    task = asyncio.ensure_future(work)
-    watcher = asyncio.ensure_future(_watch(websocket, credential))
-    try:
-        done, _ = await asyncio.wait({task, watcher}, return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        await cancel(task, watcher)
-    if watcher in done:
-        if watcher.exception() is None:
-            await refuse(websocket, NotAuthenticated(watcher.result()))
+    outcome = await first_to_finish(work, _watch(websocket, credential))
+    if outcome.index == 1:
+        if outcome.error is None:
+            await refuse(websocket, NotAuthenticated(outcome.result))
         else:
-            logger.error("re-checking a socket's credential failed", exc_info=watcher.exception())
+            logger.error("re-checking a socket's credential failed", exc_info=outcome.error)
             await close(websocket, INTERNAL_ERROR, "internal error")
         return
-    error = task.exception()
+    error = outcome.error
     if error is None or isinstance(error, SocketClosed):
         return
     if isinstance(error, DomainError):
@@ -131,13 +161,6 @@ async def run_guarded(
         return
     logger.error("WebSocket handler failed", exc_info=error)
     await close(websocket, INTERNAL_ERROR, "internal error")
-
-
-async def cancel(*tasks: asyncio.Future[Any]) -> None:
-    """Cancel tasks and wait until they have ended."""
-    for task in tasks:
-        task.cancel()
-    await asyncio.gather(*tasks, return_exceptions=True)
 
 
 async def refuse(websocket: WebSocket, error: DomainError, first_seq: int | None = None) -> None:

@@ -23,7 +23,7 @@ from forceskill.services.fitting import (
 )
 from forceskill.services.subjects import get_subject
 from forceskill.services.trials import list_trials
-from forceskill.storage.models import Trial
+from forceskill.storage.models import Trial, User
 
 FIG_WINDOW = 120
 
@@ -52,16 +52,17 @@ def cohort_trials(
 
 
 def analysable(
-    session: Session, trials: Sequence[Trial]
+    session: Session, trials: Sequence[Trial], actor: User | None = None
 ) -> tuple[list[tuple[Trial, dict[str, Any]]], list[dict[str, Any]]]:
     """The trials that can be fitted, with their analysis, and the others with the reason.
 
-    One unfittable trial (too few samples, one incision) is listed, never fatal to a cohort.
+    One unfittable trial (too few samples, one incision) is listed, never fatal to a cohort or
+    a subject. `actor` is recorded on fits made here.
     """
     fitted, skipped = [], []
     for trial in trials:
         try:
-            fitted.append((trial, ensure_fitted(session, trial).analysis))
+            fitted.append((trial, ensure_fitted(session, trial, actor).analysis))
         except InvalidInput as exc:
             skipped.append({"trial_id": trial.id, "label": trial.label, "reason": exc.message})
     return fitted, skipped

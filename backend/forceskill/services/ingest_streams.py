@@ -13,8 +13,8 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from forceskill.services import audit
-from forceskill.services.access import Principal, can_read_subject
-from forceskill.services.errors import Conflict, Forbidden, NotFound
+from forceskill.services.access import Principal, can_read_subject, missing
+from forceskill.services.errors import Conflict, NotFound
 from forceskill.services.ingest_devices import DeviceCalibration
 from forceskill.services.ingest_pipeline import PipelineSettings
 from forceskill.storage.models import IngestSource, IngestState, IngestStream, Trial, TrialStatus
@@ -35,10 +35,11 @@ class StreamStatus:
 
 
 def ensure_can_ingest(session: Session, principal: Principal, trial: Trial) -> None:
-    """The ``ingest`` scope and a subject the caller may see (trainees: their own)."""
+    """The ``ingest`` scope and a subject the caller may see (trainees: their own); a trial the
+    caller may not see answers as a missing one (404, no names)."""
     principal.require_scope("ingest")
     if not can_read_subject(session, principal, trial.subject):
-        raise Forbidden(f"you may not record into trials of subject {trial.subject.code}")
+        raise missing("trial", trial.id)
 
 
 def trial_for_ingest(session: Session, principal: Principal, trial_id: int) -> Trial:

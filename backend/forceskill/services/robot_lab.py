@@ -32,9 +32,9 @@ from forceskill.robot.medium import MediumError, MediumExperimentResult, run_med
 from forceskill.robot.nonholonomic import NonholonomicDMP, numerical_example, position_rmse
 from forceskill.robot.so3 import matrices_to_quaternions
 from forceskill.services import audit
-from forceskill.services.access import Principal
+from forceskill.services.access import Principal, missing
 from forceskill.services.csv_tables import csv_rows
-from forceskill.services.errors import Forbidden, InvalidInput, NotFound
+from forceskill.services.errors import InvalidInput
 from forceskill.services.studies import require_robot_access
 from forceskill.storage.models import RobotDemonstration, UserRole
 from forceskill.storage.queries import Page, paginate
@@ -157,13 +157,11 @@ def list_demonstrations(
 def get_demonstration(
     session: Session, principal: Principal, demonstration_id: int
 ) -> RobotDemonstration:
-    """A demonstration the caller owns (any for admins)."""
+    """A demonstration the caller owns (any for admins); someone else's answers as missing."""
     require_robot_access(principal)
     row = session.get(RobotDemonstration, demonstration_id)
-    if row is None:
-        raise NotFound(f"demonstration {demonstration_id} does not exist")
-    if principal.role is not UserRole.ADMIN and row.owner_id != principal.user.id:
-        raise Forbidden(f"demonstration {demonstration_id} belongs to another user")
+    if row is None or (principal.role is not UserRole.ADMIN and row.owner_id != principal.user.id):
+        raise missing("demonstration", demonstration_id)
     return row
 
 

@@ -23,9 +23,9 @@ from sqlalchemy.orm import Session
 from forceskill.analysis import pipeline
 from forceskill.robot.bayesopt import BayesianOptimiser, BayesOptError, BayesOptSettings, Posterior
 from forceskill.robot.phantom import SIMULATED_LABEL
-from forceskill.services import audit, fitting, profiles, robot_objectives
-from forceskill.services.access import Principal, ensure_can_read_subject
-from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
+from forceskill.services import analytics, audit, fitting, profiles, robot_objectives
+from forceskill.services.access import Principal, ensure_can_read_subject, missing
+from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.robot_objectives import (
     PHANTOM_REFERENCE_FORCE_N,
     PHANTOM_SAMPLE_RATE_HZ,
@@ -89,16 +89,13 @@ def _similarity_target(
         raise InvalidInput("the similarity objective needs subject_id")
     subject = session.get(Subject, subject_id)
     if subject is None:
-        raise NotFound(f"subject {subject_id} does not exist")
+        raise missing("subject", subject_id)
     ensure_can_read_subject(session, principal, subject)
     trials = session.scalars(select(Trial).where(Trial.subject_id == subject.id)).all()
-    features = [
-        fitting.ensure_fitted(session, trial, principal.user).analysis["features"]
-        for trial in trials
-        if trial.incisions
-    ]
+    fitted, _ = analytics.analysable(session, [t for t in trials if t.incisions], principal.user)
+    features = [analysis["features"] for _, analysis in fitted]
     if not features:
-        raise InvalidInput(f"subject {subject.code} has no trials with incisions to compare with")
+        raise InvalidInput(f"subject {subject.code} has no trials that can be analysed")
     return subject, robot_objectives.mean_coordinates(features)
 
 
@@ -217,17 +214,15 @@ def list_studies(
 def get_study(
     session: Session, principal: Principal, study_id: int, *, for_update: bool = False
 ) -> RobotStudy:
-    """A study the caller owns (any study for admins); 404 if missing, 403 if someone else's.
+    """A study the caller owns (any study for admins); 404 if missing or someone else's.
 
     ``for_update`` locks the row (PostgreSQL) so concurrent asks and tells of one study run one
     after the other instead of overwriting each other's optimiser state.
     """
     require_robot_access(principal)
     study = session.get(RobotStudy, study_id, with_for_update=for_update)
-    if study is None:
-        raise NotFound(f"study {study_id} does not exist")
-    if not _visible(principal, study):
-        raise Forbidden(f"study {study_id} belongs to another user")
+    if study is None or not _visible(principal, study):
+        raise missing("study", study_id)
     return study
 
 

@@ -7,8 +7,6 @@ credential ends (:mod:`forceskill.api.sockets`).
 
 from __future__ import annotations
 
-import asyncio
-
 from fastapi import APIRouter, WebSocket
 from starlette.concurrency import run_in_threadpool
 
@@ -46,16 +44,9 @@ async def _live(
         ingest.live_snapshot, websocket.app.state.session_factory, principal, trial_id
     )
     await sockets.send(websocket, hello)
-    tasks = {
-        asyncio.ensure_future(_pump(subscription, websocket)),
-        asyncio.ensure_future(_drain(websocket)),
-    }
-    try:
-        done, _ = await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-    finally:
-        await sockets.cancel(*tasks)
-    for task in done:
-        task.result()  # re-raises why it ended (the client left, a message too large, ...)
+    outcome = await sockets.first_to_finish(_pump(subscription, websocket), _drain(websocket))
+    if outcome.error is not None:
+        raise outcome.error  # why it ended (the client left, a message too large, ...)
 
 
 @router.websocket("/trials/{trial_id}")
