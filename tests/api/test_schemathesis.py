@@ -31,9 +31,10 @@ from forceskill.storage.models import User
 
 ROLES = {"instructor": "instructor@forceskill.local", "trainee": "trainee@forceskill.local"}
 CHECKS = [not_a_server_error, response_schema_conformance]
-# The two simulated robot experiments take tens of seconds per call; their own tests cover them
-# (tests/api/test_robot.py), and every other operation is fuzzed here.
-SLOW = r"/robot/(medium/experiments|studies/expert-sweep)$"
+# The two simulated robot experiments and the phantom report take tens of seconds per call; their
+# own tests cover them (tests/api/test_robot.py, test_robot_phantom_report.py), and every other
+# operation is fuzzed here.
+SLOW = r"/robot/(medium/experiments|studies/expert-sweep|phantom-report)$"
 # No shrinking: a failure is reported as found, which keeps a failing run as short as a passing one.
 BOUNDED = {
     "phases": [Phase.explicit, Phase.generate],

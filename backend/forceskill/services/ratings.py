@@ -7,7 +7,8 @@ from sqlalchemy.orm import Session
 
 from forceskill.services import audit
 from forceskill.services.access import Principal, ensure_can_read_subject, subject_visibility
-from forceskill.services.errors import Conflict, InvalidInput, NotFound
+from forceskill.services.errors import Conflict, NotFound
+from forceskill.services.validation import check_score
 from forceskill.storage.models import Expert, Rating, Subject, Trial, UserRole
 
 
@@ -42,13 +43,6 @@ def update_expert(session: Session, principal: Principal, expert_id: int, *, nam
     session.flush()
     audit.record(session, principal.user, "update", "expert", expert.id)
     return expert
-
-
-def _check_score(score: float | None, scale_min: float, scale_max: float) -> None:
-    if scale_max <= scale_min:
-        raise InvalidInput("scale_max must be greater than scale_min")
-    if score is not None and not scale_min <= score <= scale_max:
-        raise InvalidInput(f"score {score} is outside the scale {scale_min}-{scale_max}")
 
 
 def list_ratings(
@@ -95,7 +89,7 @@ def create_rating(
     ensure_can_read_subject(session, principal, trial.subject)
     if session.get(Expert, expert_id) is None:
         raise NotFound(f"no expert with id {expert_id}")
-    _check_score(score, scale_min, scale_max)
+    check_score(score, scale_min, scale_max)
     taken = session.scalar(
         select(Rating.id).where(Rating.expert_id == expert_id, Rating.trial_id == trial_id)
     )
@@ -127,7 +121,7 @@ def update_rating(
         raise NotFound(f"no rating with id {rating_id}")
     ensure_can_read_subject(session, principal, rating.trial.subject)
     score = changes.get("score", rating.score)
-    _check_score(
+    check_score(
         float(score) if isinstance(score, int | float) else None,
         float(changes.get("scale_min", rating.scale_min)),  # type: ignore[arg-type]
         float(changes.get("scale_max", rating.scale_max)),  # type: ignore[arg-type]

@@ -141,7 +141,7 @@ async function createUser(event) {
   };
   if (!body.email.includes("@")) return show(error, "Enter the person's email address.", { error: true });
   if (!body.display_name) return show(error, "Enter a display name.", { error: true });
-  if (body.password.length < 8) return show(error, "The password needs at least 8 characters.", { error: true });
+  if (body.password.length < 12) return show(error, "The password needs at least 12 characters.", { error: true });
   const button = $("user-create");
   button.disabled = true;
   button.textContent = "Creating…";
