@@ -61,6 +61,25 @@ def trial(session: Session, subject: Subject, attempt: int, n_incisions: int = 3
     return row
 
 
+def recording_trial(
+    session: Session, subject_id: int, label: str = "S01-live", attempt: int = 2, **fields: object
+) -> Trial:
+    """A trial being recorded (30 Hz, 10 N reference, no incisions yet), flushed."""
+    row = Trial(
+        label=label,
+        subject_id=subject_id,
+        attempt=attempt,
+        performed_on=date(2026, 2, 1),
+        status=TrialStatus.RECORDING,
+        sample_rate_hz=30.0,
+        reference_force_n=10.0,
+        **fields,
+    )
+    session.add(row)
+    session.flush()
+    return row
+
+
 @dataclass
 class World:
     admin: User

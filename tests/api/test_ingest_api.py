@@ -6,7 +6,6 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from datetime import date
 from pathlib import Path
 
 import pytest
@@ -19,7 +18,7 @@ from tests import factories
 from forceskill.api.app import create_app
 from forceskill.settings import Settings
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import StreamChunk, Trial, TrialStatus
+from forceskill.storage.models import StreamChunk, Trial
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -36,18 +35,7 @@ class Site:
 
 
 def recording(session: Session, subject_id: int, label: str) -> Trial:
-    trial = Trial(
-        label=label,
-        subject_id=subject_id,
-        attempt=2,
-        performed_on=date(2026, 3, 1),
-        status=TrialStatus.RECORDING,
-        sample_rate_hz=30.0,
-        reference_force_n=10.0,
-    )
-    session.add(trial)
-    session.flush()
-    return trial
+    return factories.recording_trial(session, subject_id, label)
 
 
 @pytest.fixture

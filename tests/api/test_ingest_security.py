@@ -11,7 +11,6 @@ import math
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
-from datetime import date
 from pathlib import Path
 from typing import Any
 
@@ -34,8 +33,6 @@ from forceskill.storage.models import (
     IngestStream,
     Instrument,
     StreamChunk,
-    Trial,
-    TrialStatus,
 )
 
 pytestmark = pytest.mark.timeout(120)
@@ -62,16 +59,7 @@ def site(tmp_path: Path) -> Iterator[Site]:
     db = app.state.session_factory
     with db() as session:
         world = factories.build_world(session)
-        trial = Trial(
-            label="S01-live",
-            subject_id=world.subject.id,
-            attempt=2,
-            performed_on=date(2026, 3, 1),
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-        )
-        session.add(trial)
+        trial = factories.recording_trial(session, world.subject.id)
         session.commit()
     with TestClient(app, raise_server_exceptions=False) as client:
         yield Site(client, db, world, trial.id)

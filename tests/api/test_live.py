@@ -6,7 +6,6 @@ import asyncio
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +19,6 @@ from forceskill.reference_data import load_trials
 from forceskill.services.live import LiveHub, LiveSettingsError
 from forceskill.settings import Settings
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import Trial, TrialStatus
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -111,16 +109,7 @@ def site(tmp_path: Path) -> Iterator[Site]:
     app = create_app(Settings(database_url=url, secret_key="k" * 48))
     with app.state.session_factory() as session:
         world = factories.build_world(session)
-        trial = Trial(
-            label="S01-live",
-            subject_id=world.subject.id,
-            attempt=2,
-            performed_on=date(2026, 3, 1),
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-        )
-        session.add(trial)
+        trial = factories.recording_trial(session, world.subject.id)
         session.commit()
     with TestClient(app, raise_server_exceptions=False) as client:
         yield Site(client, world, trial.id)

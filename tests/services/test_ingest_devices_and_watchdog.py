@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Iterator
-from datetime import date
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +34,6 @@ from forceskill.storage.models import (
     Instrument,
     Side,
     Trial,
-    TrialStatus,
     UserRole,
 )
 
@@ -126,17 +124,7 @@ def world(db: sessionmaker[Session]) -> factories.World:
 
 def recording_trial(db: sessionmaker[Session], world: factories.World, **fields: Any) -> int:
     with db() as session:
-        trial = Trial(
-            label="S01-live",
-            subject_id=world.subject.id,
-            attempt=2,
-            performed_on=date(2026, 2, 1),
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-            **fields,
-        )
-        session.add(trial)
+        trial = factories.recording_trial(session, world.subject.id, **fields)
         session.commit()
         return trial.id
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +13,7 @@ from tests import factories
 
 from forceskill.reference_data import load_trials
 from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.errors import Conflict, Forbidden, InvalidInput
+from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from forceskill.services.ingest import IngestRegistry, accept_batch
 from forceskill.services.ingest_pipeline import (
     PipelineSettings,
@@ -61,15 +60,7 @@ def world(db: sessionmaker[Session]) -> factories.World:
 
 def recording_trial(db: sessionmaker[Session], world: factories.World, calibrated: bool) -> Trial:
     with db() as session:
-        trial = Trial(
-            label="S01-live",
-            subject_id=world.subject.id,
-            attempt=2,
-            performed_on=date(2026, 2, 1),
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-        )
+        trial = factories.recording_trial(session, world.subject.id)
         if calibrated:
             instrument = Instrument(serial="SC-1", name="scalpel")
             instrument.calibrations.append(
@@ -79,7 +70,6 @@ def recording_trial(db: sessionmaker[Session], world: factories.World, calibrate
             session.flush()
             trial.instrument_id = instrument.id
             trial.calibration_id = instrument.calibrations[0].id
-        session.add(trial)
         session.commit()
         return trial
 
@@ -234,15 +224,7 @@ def test_a_restarted_server_rebuilds_the_stream_and_finds_the_same_incisions(
     interrupted = np.array([p for _, p in stored_profiles(db, trial.id)])
 
     with db() as session:
-        trial2 = Trial(
-            label="S02-live",
-            subject_id=world.other_subject.id,
-            attempt=2,
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-        )
-        session.add(trial2)
+        trial2 = factories.recording_trial(session, world.other_subject.id, "S02-live")
         session.commit()
     principal = Principal(world.other_trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
     registry = registries()
@@ -261,7 +243,7 @@ def test_access_and_bad_batches_are_refused_and_change_nothing(db, world, regist
     registry = registries()
     rows, _ = reference_rows(sensitivity=3752.0)
     other = Principal(world.other_trainee, ROLE_SCOPES[UserRole.TRAINEE], "session")
-    with pytest.raises(Forbidden):
+    with pytest.raises(NotFound, match=f"^no trial with id {trial.id}$"):
         accept_batch(
             registry, other, stream_id="x", trial_id=trial.id, first_seq=0, samples=rows[:5]
         )
@@ -303,7 +285,7 @@ def test_rows_without_device_time_are_valid() -> None:
         ([0, 0, 1.5, 2, 0], "integers"),
         ([0, "x", 1, 2, 0], "t_us"),
         ([0, 0, 2**28, 2, 0], "28-bit"),
-        ([-1, 0, 1, 2, 0], "does not increase"),
+        ([-1, 0, 1, 2, 0], "outside 0"),
         ([0, 0, True, 2, 0], "integers"),
     ],
 )

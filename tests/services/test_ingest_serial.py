@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from datetime import date
 from pathlib import Path
 
 import numpy as np
@@ -57,16 +56,7 @@ def trainee_trial(db: sessionmaker[Session]) -> tuple[Principal, int]:
     """A trainee and a recording trial of their subject (30 Hz, 10 N reference, uncalibrated)."""
     with db() as session:
         world = factories.build_world(session)
-        trial = Trial(
-            label="S01-live",
-            subject_id=world.subject.id,
-            attempt=2,
-            performed_on=date(2026, 2, 1),
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-        )
-        session.add(trial)
+        trial = factories.recording_trial(session, world.subject.id)
         session.commit()
     return Principal(world.trainee, ROLE_SCOPES[UserRole.TRAINEE], "session"), trial.id
 
