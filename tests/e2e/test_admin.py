@@ -34,7 +34,7 @@ def test_admin_creates_user_and_token_then_revokes_it(page, demo_server):
     page.get_by_label("Role", exact=True).select_option("trainee")
     page.get_by_label("Initial password").fill("short")
     page.get_by_role("button", name="Create user").click()
-    expect(page.locator("#user-form-error")).to_contain_text("at least 8 characters")
+    expect(page.locator("#user-form-error")).to_contain_text("at least 12 characters")
     page.get_by_role("button", name="Generate one").click()
     password = page.get_by_label("Initial password").input_value()
     assert len(password) == 16
