@@ -18,6 +18,9 @@ from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine
 from forceskill.storage.migrate import upgrade
 from tests import factories
+from tests.browser import browser, page
+
+__all__ = ["browser", "page"]  # one chromium for e2e and packaging tests
 
 POSTGRES_ADMIN_URL = os.environ.get(
     "FORCESKILL_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"

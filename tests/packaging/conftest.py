@@ -10,9 +10,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from tests.e2e.conftest import DemoServer, browser, page, serving_demo
-
-__all__ = ["browser", "page"]  # the e2e browser fixtures, shared
+from tests.e2e.conftest import DemoServer, serving_demo
 
 ROOT = Path(__file__).resolve().parents[2]
 LOCK = ROOT / "requirements" / "test.lock"

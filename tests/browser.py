@@ -1,0 +1,68 @@
+"""Debian chromium driven by Playwright: one browser per test session, shared by the e2e and the
+packaging tests (one sync Playwright per thread: a second instance would refuse to start)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+ARTIFACTS = Path(os.environ.get("FORCESKILL_TEST_ARTIFACTS", "test-artifacts"))
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--disable-background-networking", "--disable-component-update", "--disable-sync",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[object]:
+    from playwright.sync_api import sync_playwright
+
+    if not Path(CHROMIUM).exists():
+        pytest.fail("Debian chromium is missing: run ./scripts/test, which installs it")
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        yield browser
+        browser.close()
+
+
+FUNCTION_SOURCE = re.compile(r"^\s*(async\s+)?(function\b|\([\w\s,{}=]*\)\s*=>|\w+\s*=>)")
+
+
+def csp_safe_wait_for_function(page) -> None:  # type: ignore[no-untyped-def]
+    """Playwright polls a bare-expression predicate with eval, which the pages' CSP refuses
+    (script-src 'self'); a function predicate is not eval'd, so wrap bare expressions."""
+    wait = page.wait_for_function
+
+    def wait_for_function(expression: str, **kwargs):  # type: ignore[no-untyped-def]
+        if not FUNCTION_SOURCE.match(expression):
+            expression = f"() => ({expression})"
+        return wait(expression, **kwargs)
+
+    page.wait_for_function = wait_for_function
+
+
+@pytest.fixture
+def page(browser):  # type: ignore[no-untyped-def]
+    """A fresh page that fails the test on any console error or uncaught page error."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page = context.new_page()
+    csp_safe_wait_for_function(page)
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.expected_errors = []
+    yield page
+    context.close()
+    unexpected = [e for e in errors if not any(x in e for x in page.expected_errors)]
+    assert unexpected == [], f"console errors: {unexpected}"
+
+
+def screenshot(page, name: str) -> None:  # type: ignore[no-untyped-def]
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
