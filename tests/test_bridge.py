@@ -15,7 +15,6 @@ import time
 import urllib.request
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from datetime import date
 from pathlib import Path
 
 import pytest
@@ -190,16 +189,7 @@ def site(running: tuple[Server, sessionmaker, str]) -> Site:
     with db() as session:
         attempt = session.scalar(select(func.count(Trial.id))) + 10
         subject_id = session.scalar(select(Trial.subject_id).order_by(Trial.id))
-        trial = Trial(
-            label=f"S01-live-{attempt}",
-            subject_id=subject_id,
-            attempt=attempt,
-            performed_on=date(2026, 4, 1),
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-        )
-        session.add(trial)
+        trial = factories.recording_trial(session, subject_id, f"S01-live-{attempt}", attempt)
         session.commit()
     return Site(server, db, trial.id, token)
 
