@@ -30,9 +30,9 @@ from collections.abc import Callable
 import numpy as np
 
 from forceskill.robot.bayesopt import BayesOptSettings, run_study
-from forceskill.services import phantom_report, robot_objectives
-from forceskill.services.fitting import shipped_reference
-from forceskill.services.robot_objectives import SETTINGS_MODES, THESIS, ObjectiveSpec
+from forceskill.services.assessment.fitting import shipped_reference
+from forceskill.services.robot import objectives, phantom_report
+from forceskill.services.robot.objectives import SETTINGS_MODES, THESIS, ObjectiveSpec
 
 N_ITER = 6
 TOLERANCE = 0.5
@@ -94,7 +94,7 @@ def main() -> None:
     print("SIMULATED phantom (forceskill.robot.phantom), not a measurement")
     started = time.perf_counter()
     reference = shipped_reference()
-    experts = robot_objectives.expert_codes(reference)
+    experts = objectives.expert_codes(reference)
     specs = [ObjectiveSpec("feature", "smoothness", {})]
     specs += [ObjectiveSpec("expert", code, {}) for code in experts]
     for mode in SETTINGS_MODES:
@@ -109,7 +109,7 @@ def main() -> None:
         )
         summary = []
         for spec in specs:
-            values = np.array([robot_objectives.objective_value(spec, c, reference) for c in means])
+            values = np.array([objectives.objective_value(spec, c, reference) for c in means])
             summary.append(compare(spec.label, values, settings, args.seeds))
         bo = np.mean([s["BO_regret"] for s in summary])
         rnd = np.mean([s["random_regret"] for s in summary])

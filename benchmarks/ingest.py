@@ -44,9 +44,9 @@ from forceskill.bridge import BridgeClient
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.instrument.protocol import ChannelError, Protocol
 from forceskill.instrument.reader import ReaderStats, Sample
-from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts import create_token
-from forceskill.services.security import hash_password
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.security import hash_password
+from forceskill.services.accounts.users import create_token
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (

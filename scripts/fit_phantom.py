@@ -29,9 +29,9 @@ import numpy as np
 from scipy.optimize import minimize
 
 from forceskill.robot.phantom import FITTED, PhantomParameters
-from forceskill.services import phantom_report
-from forceskill.services.fitting import shipped_reference
-from forceskill.services.robot_objectives import SETTINGS_MODES
+from forceskill.services.assessment.fitting import shipped_reference
+from forceskill.services.robot import phantom_report
+from forceskill.services.robot.objectives import SETTINGS_MODES
 
 NAMES = ("cutting_gain", "slice_gain", "indentation_gain", "retension_rate_hz")
 START = {"cutting_gain": 2.0, "slice_gain": 0.5, "indentation_gain": 1.5, "retension_rate_hz": 0.2}

@@ -7,8 +7,8 @@ from datetime import date
 
 from sqlalchemy.orm import Session
 
-from forceskill.services.security import hash_password
-from forceskill.services.trials import excision_of, side_of
+from forceskill.services.accounts.security import hash_password
+from forceskill.services.catalog.trials import excision_of, side_of
 from forceskill.storage.models import (
     Cohort,
     CohortInstructor,

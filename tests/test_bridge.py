@@ -32,8 +32,8 @@ from forceskill.bridge import (
 )
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.reference_data import data_dir
-from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts import create_token, revoke_token
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.users import create_token, revoke_token
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (

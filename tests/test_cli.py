@@ -50,7 +50,7 @@ def test_analyse_bad_csv_is_a_clear_error(tmp_path):
 
 
 def test_robot_dmp_on_the_numerical_example(tmp_path):
-    from forceskill.services.robot_dmp import write_numerical_example_csv
+    from forceskill.services.robot.dmp import write_numerical_example_csv
 
     demo = tmp_path / "DEMO.csv"
     write_numerical_example_csv(demo)

@@ -38,7 +38,7 @@ from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 
 from forceskill.instrument.protocol import Protocol
 from forceskill.instrument.reader import Gap, Sample, ScalpelReader
-from forceskill.services.ingest_bridge import MAX_BATCH_SAMPLES, MAX_MESSAGE_BYTES
+from forceskill.services.ingest.bridge import MAX_BATCH_SAMPLES, MAX_MESSAGE_BYTES
 
 logger = logging.getLogger(__name__)
 

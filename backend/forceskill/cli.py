@@ -42,7 +42,7 @@ def _serve(settings: Settings) -> None:
     import uvicorn
 
     from forceskill.api.app import create_app
-    from forceskill.services.ingest_bridge import MAX_MESSAGE_BYTES
+    from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
 
     app = create_app(settings)
     print(f"forceskill is serving on http://{settings.host}:{settings.port}", flush=True)
@@ -85,7 +85,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 def _fit_pending(session) -> None:  # type: ignore[no-untyped-def]
     """Build the reference model and fit unfitted trials, showing progress on stderr."""
-    from forceskill.services.fitting import active_reference, fit_unfitted
+    from forceskill.services.assessment.fitting import active_reference, fit_unfitted
 
     print("building the reference model from the built-in cohort ...", file=sys.stderr)
     active_reference(session)
@@ -103,10 +103,10 @@ def cmd_analyse(args: argparse.Namespace) -> int:
 
     from forceskill import reference_data
     from forceskill.analysis import pipeline
+    from forceskill.services.assessment.fitting import shipped_reference
+    from forceskill.services.assessment.reference_files import read_model
+    from forceskill.services.catalog.profiles import parse_profiles_csv
     from forceskill.services.errors import InvalidInput
-    from forceskill.services.fitting import shipped_reference
-    from forceskill.services.profiles import parse_profiles_csv
-    from forceskill.services.reference_files import read_model
 
     if args.reference == (args.profiles is not None):
         print("give either --reference or a PROFILES.csv", file=sys.stderr)
@@ -158,7 +158,7 @@ def cmd_db(args: argparse.Namespace) -> int:
 
 
 def cmd_import(args: argparse.Namespace) -> int:
-    from forceskill.services.reference_cohort import import_reference
+    from forceskill.services.assessment.reference_cohort import import_reference
     from forceskill.storage.engine import make_engine, make_session_factory, transaction
 
     settings = _settings(args)
@@ -172,8 +172,8 @@ def cmd_import(args: argparse.Namespace) -> int:
 def cmd_user_password(args: argparse.Namespace) -> int:
     from sqlalchemy import select
 
-    from forceskill.services.accounts import update_user
-    from forceskill.services.security import new_password
+    from forceskill.services.accounts.security import new_password
+    from forceskill.services.accounts.users import update_user
     from forceskill.storage.engine import make_engine, make_session_factory, transaction
     from forceskill.storage.models import User
 
@@ -255,7 +255,7 @@ def cmd_robot_dmp(args: argparse.Namespace) -> int:
     import json
 
     from forceskill.services.errors import InvalidInput
-    from forceskill.services.robot_dmp import run_dmp_file
+    from forceskill.services.robot.dmp import run_dmp_file
 
     try:
         summary = run_dmp_file(args.demo, args.constraint, args.optimise)
@@ -277,10 +277,10 @@ def cmd_robot_study(args: argparse.Namespace) -> int:
     """Run a rho study against the SIMULATED phantom in memory and print the best rho."""
     import json
 
+    from forceskill.services.assessment.fitting import shipped_reference
     from forceskill.services.errors import InvalidInput
-    from forceskill.services.fitting import shipped_reference
-    from forceskill.services.robot_objectives import expert_codes
-    from forceskill.services.studies import offline_study
+    from forceskill.services.robot.objectives import expert_codes
+    from forceskill.services.robot.studies import offline_study
 
     if not args.simulated:
         print(
@@ -331,10 +331,10 @@ def cmd_robot_phantom_report(args: argparse.Namespace) -> int:
     """Print the SIMULATED phantom's rho -> feature r values and optima beside the thesis'."""
     import json
 
+    from forceskill.services.assessment.fitting import shipped_reference
     from forceskill.services.errors import InvalidInput
-    from forceskill.services.fitting import shipped_reference
-    from forceskill.services.phantom_report import phantom_report
-    from forceskill.services.robot_objectives import SETTINGS_MODES
+    from forceskill.services.robot.objectives import SETTINGS_MODES
+    from forceskill.services.robot.phantom_report import phantom_report
 
     modes = SETTINGS_MODES if args.settings == "both" else (args.settings,)
     try:

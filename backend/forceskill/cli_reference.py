@@ -16,8 +16,8 @@ def _progress(message: str) -> None:
 def cmd_reference_build(args: argparse.Namespace) -> int:
     """Fit every trial of DIR, learn and assess the reference, write REF.json."""
     from forceskill.analysis import pipeline
+    from forceskill.services.assessment.reference_files import read_cohort, write_model
     from forceskill.services.errors import InvalidInput
-    from forceskill.services.reference_files import read_cohort, write_model
 
     started = time.perf_counter()
     try:
@@ -39,8 +39,8 @@ def cmd_reference_build(args: argparse.Namespace) -> int:
 def cmd_reference_report(args: argparse.Namespace) -> int:
     """Re-learn REF.json's reference from its stored fits and print the nested-LOO record."""
     from forceskill.analysis import pipeline
+    from forceskill.services.assessment.reference_files import read_model
     from forceskill.services.errors import InvalidInput
-    from forceskill.services.reference_files import read_model
 
     try:
         stored = read_model(args.model)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import select
 
-from forceskill.services.reference_cohort import import_reference
+from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import CohortInstructor, Trial
 
 

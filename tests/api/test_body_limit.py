@@ -18,7 +18,7 @@ from sqlalchemy import func, select
 from starlette.types import Message
 
 from forceskill.api.body_limit import BodyLimit
-from forceskill.services.security import hash_password
+from forceskill.services.accounts.security import hash_password
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import LoginSession, User, UserRole

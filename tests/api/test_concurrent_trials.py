@@ -12,8 +12,9 @@ from tests import factories
 from tests.conftest import _drop_postgres_database, new_database_url
 
 from forceskill.api.app import create_app
-from forceskill.services import accounts, trials
-from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts import users
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
+from forceskill.services.catalog import trials
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
 from forceskill.storage.migrate import upgrade
@@ -31,7 +32,7 @@ def _seed(url: str, clients: int) -> tuple[list[str], int]:
         world = factories.build_world(session)
         admin = Principal(user=world.admin, scopes=ROLE_SCOPES[UserRole.ADMIN], via="session")
         tokens = [
-            accounts.create_token(session, SECRET, admin, name=f"t{k}", scopes=["write"]).token
+            users.create_token(session, SECRET, admin, name=f"t{k}", scopes=["write"]).token
             for k in range(clients)
         ]
         return tokens, world.subject.id

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 
-from forceskill.services.reference_cohort import import_reference
+from forceskill.services.assessment.reference_cohort import import_reference
 
 
 def test_cohort_json_export_imports_back_unchanged(as_admin, session, world):

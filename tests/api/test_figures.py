@@ -9,7 +9,7 @@ import pytest
 from sqlalchemy import select
 
 from forceskill import reference_data
-from forceskill.services.reference_cohort import import_reference
+from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import CohortInstructor, Trial
 
 

@@ -16,7 +16,7 @@ from tests import factories
 
 from forceskill.api.app import create_app
 from forceskill.reference_data import load_trials
-from forceskill.services.live import LiveHub, LiveSettingsError
+from forceskill.services.ingest.live import LiveHub, LiveSettingsError
 from forceskill.settings import Settings
 from forceskill.storage.migrate import upgrade
 

@@ -9,8 +9,8 @@ from fastapi.testclient import TestClient
 
 from forceskill import cli
 from forceskill.api.ratelimit import LoginBackoff
-from forceskill.services import accounts
-from forceskill.services.security import new_password, password_problem
+from forceskill.services.accounts import users
+from forceskill.services.accounts.security import new_password, password_problem
 from forceskill.settings import Settings
 
 RIGHT = "correct horse battery"
@@ -64,7 +64,7 @@ def test_finding_10_unknown_and_inactive_emails_spend_a_dummy_argon2_verificatio
     app, world, session, monkeypatch
 ):
     checked: list[str] = []
-    monkeypatch.setattr(accounts, "verify_against_dummy", checked.append)
+    monkeypatch.setattr(users, "verify_against_dummy", checked.append)
     assert _login(app, "nobody@test.local", "some password").status_code == 401
     world.other_trainee.is_active = False
     session.commit()

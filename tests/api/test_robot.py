@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
-from forceskill.services.robot_dmp import write_numerical_example_csv
+from forceskill.services.robot.dmp import write_numerical_example_csv
 
 STUDIES = "/api/v1/robot/studies"
 DEMOS = "/api/v1/robot/demonstrations"

@@ -12,7 +12,7 @@ import pytest
 
 from forceskill.api.app import api_routes
 from forceskill.api.deps import ANY_SCOPE, PUBLIC, declared_scope
-from forceskill.services.access import SCOPES, InsufficientScope
+from forceskill.services.accounts.access import SCOPES, InsufficientScope
 
 ABSENT_ID = "999999"
 """Every path parameter: an id no row has, so no operation below changes anything that exists."""

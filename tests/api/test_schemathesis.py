@@ -20,10 +20,10 @@ from schemathesis.specs.openapi.checks import response_schema_conformance
 from sqlalchemy import select
 
 from forceskill.api.app import create_app
-from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts import create_token
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.users import create_token
+from forceskill.services.assessment.fitting import fit_unfitted
 from forceskill.services.demo import ensure_demo
-from forceskill.services.fitting import fit_unfitted
 from forceskill.settings import Settings
 from forceskill.storage.engine import transaction
 from forceskill.storage.migrate import upgrade

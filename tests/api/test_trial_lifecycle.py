@@ -7,7 +7,7 @@ import uuid
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from forceskill.services.trials import side_of
+from forceskill.services.catalog.trials import side_of
 from forceskill.storage.models import (
     Incision,
     IngestSource,

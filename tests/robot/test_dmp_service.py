@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from forceskill.services.errors import InvalidInput
-from forceskill.services.robot_dmp import run_dmp_file, write_numerical_example_csv
+from forceskill.services.robot.dmp import run_dmp_file, write_numerical_example_csv
 
 
 @pytest.fixture(scope="module")

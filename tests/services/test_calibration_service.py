@@ -6,9 +6,9 @@ import pytest
 from sqlalchemy import func, select
 
 from forceskill.instrument.calibration import NOMINAL_SENSITIVITY, simulate_load_test
-from forceskill.services import calibration, instruments
-from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.errors import Forbidden, InvalidInput, NotFound
+from forceskill.services.instruments import calibration, instruments
 from forceskill.storage.models import AuditEntry, Calibration
 
 MASSES = (0.1, 0.2, 0.3, 0.4, 0.5)

@@ -18,12 +18,12 @@ from tests import factories
 
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.instrument.protocol import DeviceInfo, Protocol, encode_info_frame
-from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.ingest import IngestRegistry, start_serial, stop
-from forceskill.services.ingest_devices import calibration_for_device
-from forceskill.services.ingest_watchdog import NoDataWatchdog, WatchdogSettings, classify
-from forceskill.services.live import LiveHub
+from forceskill.services.ingest.devices import calibration_for_device
+from forceskill.services.ingest.live import LiveHub
+from forceskill.services.ingest.watchdog import NoDataWatchdog, WatchdogSettings, classify
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (

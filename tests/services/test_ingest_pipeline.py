@@ -12,16 +12,16 @@ from sqlalchemy.orm import Session, sessionmaker
 from tests import factories
 
 from forceskill.reference_data import load_trials
-from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from forceskill.services.ingest import IngestRegistry, accept_batch
-from forceskill.services.ingest_pipeline import (
+from forceskill.services.ingest.live import LiveHub
+from forceskill.services.ingest.pipeline import (
     PipelineSettings,
     SampleRowError,
     StreamPipeline,
     validate_rows,
 )
-from forceskill.services.live import LiveHub
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (

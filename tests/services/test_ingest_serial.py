@@ -17,10 +17,10 @@ from forceskill.analysis import pipeline as analysis
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.instrument.protocol import Protocol
 from forceskill.reference_data import data_dir, load_trials
-from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.ingest import IngestRegistry, start_serial, stop
-from forceskill.services.ingest_pipeline import PipelineSettings
-from forceskill.services.live import LiveHub
+from forceskill.services.ingest.live import LiveHub
+from forceskill.services.ingest.pipeline import PipelineSettings
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
@@ -197,7 +197,7 @@ def test_an_emulated_reference_trial_is_read_segmented_completed_and_fitted(
 
 
 def analysis_reference() -> analysis.ReferenceModel:
-    from forceskill.services.fitting import shipped_reference
+    from forceskill.services.assessment.fitting import shipped_reference
 
     return shipped_reference()
 

@@ -6,9 +6,9 @@ from typing import Any
 
 import pytest
 
-from forceskill.services import phantom_report
+from forceskill.services.assessment.fitting import shipped_reference
 from forceskill.services.errors import InvalidInput
-from forceskill.services.fitting import shipped_reference
+from forceskill.services.robot import phantom_report
 
 FIG_6_4_POSITIVE = ("smoothness", "consistency", "confidence", "energy")
 

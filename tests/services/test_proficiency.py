@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from forceskill.services.reports import _benchmark, proficiency
+from forceskill.services.assessment.reports import _benchmark, proficiency
 
 
 def test_two_consecutive_trials_inside_the_band_make_a_subject_proficient():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from sqlalchemy import func, select
 
-from forceskill.services.reference_cohort import import_reference
+from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import Expert, Incision, Rating, Subject, Trial
 
 

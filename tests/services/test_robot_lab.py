@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from tests import factories
 
-from forceskill.services import robot_lab
-from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.errors import Forbidden, InvalidInput, NotFound
-from forceskill.services.robot_dmp import write_numerical_example_csv
+from forceskill.services.robot import lab
+from forceskill.services.robot.dmp import write_numerical_example_csv
 from forceskill.storage.models import UserRole
 
 
@@ -33,7 +33,7 @@ def replace_cell(text: str, row: int, column: int, value: str) -> str:
 
 
 def test_csv_round_trip_of_the_numerical_example(example_csv):
-    trajectory = robot_lab.parse_demonstration_csv(example_csv)
+    trajectory = lab.parse_demonstration_csv(example_csv)
     assert trajectory.t.shape == (101,)
     assert trajectory.positions[-1] == pytest.approx([0.0, 1.0, 0.0], abs=1e-12)
     assert np.allclose(np.linalg.norm(trajectory.quaternions, axis=1), 1.0)
@@ -50,29 +50,29 @@ def test_csv_round_trip_of_the_numerical_example(example_csv):
 )
 def test_malformed_csv_is_refused_with_a_clear_message(example_csv, row, column, value, fragment):
     with pytest.raises(InvalidInput, match=fragment):
-        robot_lab.parse_demonstration_csv(replace_cell(example_csv, row, column, value))
+        lab.parse_demonstration_csv(replace_cell(example_csv, row, column, value))
 
 
 def test_csv_structure_errors(example_csv):
     header, *rows = example_csv.splitlines()
     with pytest.raises(InvalidInput, match="qw"):
-        robot_lab.parse_demonstration_csv(header.replace(",qw", ",w") + "\n" + "\n".join(rows))
+        lab.parse_demonstration_csv(header.replace(",qw", ",w") + "\n" + "\n".join(rows))
     with pytest.raises(InvalidInput, match="no samples"):
-        robot_lab.parse_demonstration_csv(header + "\n")
+        lab.parse_demonstration_csv(header + "\n")
     with pytest.raises(InvalidInput, match="at least 16 samples"):
-        robot_lab.parse_demonstration_csv("\n".join([header, *rows[:5]]))
+        lab.parse_demonstration_csv("\n".join([header, *rows[:5]]))
 
 
 def test_rollouts_generalise_goal_and_tau(session, world, example_csv):
     principal = principal_of(world.instructor)
-    trajectory = robot_lab.parse_demonstration_csv(example_csv)
-    row = robot_lab.create_demonstration(session, principal, "coarse", trajectory)
-    experiment = robot_lab.run_rollouts(row, ["optimised"], goal=[0.5, 1.5, 0.0], tau=2.0)
+    trajectory = lab.parse_demonstration_csv(example_csv)
+    row = lab.create_demonstration(session, principal, "coarse", trajectory)
+    experiment = lab.run_rollouts(row, ["optimised"], goal=[0.5, 1.5, 0.0], tau=2.0)
     (rollout,) = experiment.rollouts
     assert rollout.t[-1] == pytest.approx(2.0)
     assert rollout.positions[-1] == pytest.approx([0.5, 1.5, 0.0], abs=0.02)
     assert rollout.max_residual_m_per_s <= 1e-9
-    nominal = robot_lab.run_rollouts(row, ["regular", "optimised"]).rollouts
+    nominal = lab.run_rollouts(row, ["regular", "optimised"]).rollouts
     assert nominal[0].max_residual_m_per_s > 0.1
     assert nominal[1].position_rmse_m < 0.01
 
@@ -92,23 +92,23 @@ def test_rollouts_generalise_goal_and_tau(session, world, example_csv):
 )
 def test_bad_rollout_settings(session, world, example_csv, kwargs, fragment):
     principal = principal_of(world.instructor)
-    trajectory = robot_lab.parse_demonstration_csv(example_csv)
-    row = robot_lab.create_demonstration(session, principal, "coarse", trajectory)
+    trajectory = lab.parse_demonstration_csv(example_csv)
+    row = lab.create_demonstration(session, principal, "coarse", trajectory)
     with pytest.raises(InvalidInput, match=fragment):
-        robot_lab.run_rollouts(row, **kwargs)
+        lab.run_rollouts(row, **kwargs)
 
 
 def test_demonstrations_belong_to_their_owner(session, world):
     owner = principal_of(world.instructor)
-    row = robot_lab.create_numerical_example(session, owner, dt=0.01)
+    row = lab.create_numerical_example(session, owner, dt=0.01)
     assert row.source == "example" and row.n_samples == 101
     other = principal_of(factories.user(session, "third@test.local", UserRole.INSTRUCTOR))
     with pytest.raises(NotFound, match=f"^no demonstration with id {row.id}$"):
-        robot_lab.get_demonstration(session, other, row.id)
-    assert robot_lab.list_demonstrations(session, other).total == 0
-    assert robot_lab.get_demonstration(session, principal_of(world.admin), row.id) is row
+        lab.get_demonstration(session, other, row.id)
+    assert lab.list_demonstrations(session, other).total == 0
+    assert lab.get_demonstration(session, principal_of(world.admin), row.id) is row
     with pytest.raises(Forbidden):
-        robot_lab.create_numerical_example(session, principal_of(world.trainee))
+        lab.create_numerical_example(session, principal_of(world.trainee))
 
 
 @pytest.mark.parametrize(
@@ -117,4 +117,4 @@ def test_demonstrations_belong_to_their_owner(session, world):
 )
 def test_medium_experiment_bounds(kwargs, fragment):
     with pytest.raises(InvalidInput, match=fragment):
-        robot_lab.medium_experiment(**kwargs)
+        lab.medium_experiment(**kwargs)

@@ -12,11 +12,11 @@ from tests.conftest import login_client
 
 from forceskill.api.app import create_app
 from forceskill.robot.bayesopt import BayesianOptimiser, BayesOptSettings
-from forceskill.services import studies
-from forceskill.services.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
+from forceskill.services.catalog.trials import excision_of, side_of
 from forceskill.services.errors import Forbidden, InvalidInput, NotFound
-from forceskill.services.robot_objectives import simulated_trial
-from forceskill.services.trials import excision_of, side_of
+from forceskill.services.robot import studies
+from forceskill.services.robot.objectives import simulated_trial
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade

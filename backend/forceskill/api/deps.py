@@ -11,8 +11,8 @@ from fastapi import Depends, Request
 from fastapi.routing import APIRoute
 from sqlalchemy.orm import Session
 
-from forceskill.services import accounts
-from forceskill.services.access import SCOPES, Principal
+from forceskill.services.accounts import users
+from forceskill.services.accounts.access import SCOPES, Principal
 from forceskill.services.errors import Forbidden, NotAuthenticated
 from forceskill.settings import Settings
 from forceskill.storage.engine import transaction
@@ -44,11 +44,11 @@ def get_principal(request: Request, session: DbSession) -> Principal:
         scheme, _, token = authorization.partition(" ")
         if scheme.lower() != "bearer" or not token:
             raise NotAuthenticated("use 'Authorization: Bearer <token>'")
-        return accounts.resolve_token(session, secret, token.strip())
+        return users.resolve_token(session, secret, token.strip())
     cookie = request.cookies.get(SESSION_COOKIE)
     if not cookie:
         raise NotAuthenticated("log in or send an API token")
-    principal, csrf = accounts.resolve_session(session, secret, cookie)
+    principal, csrf = users.resolve_session(session, secret, cookie)
     if request.method not in SAFE_METHODS:
         sent = request.headers.get(CSRF_HEADER, "")
         if not hmac.compare_digest(sent.encode(), csrf.encode()):

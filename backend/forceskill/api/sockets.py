@@ -1,7 +1,8 @@
 """What the bridge and live WebSockets share: authentication, revocation, bounded messages.
 
-* Authentication (:func:`authenticate`): a bearer token in the ``Authorization`` header, or, for
-  browsers, the session cookie from the same origin (:mod:`forceskill.services.socket_auth`).
+* Authentication (:func:`authenticate`): a bearer token in the ``Authorization`` header, or,
+  for browsers, the session cookie from the same origin
+  (:mod:`forceskill.services.accounts.socket_auth`).
 * Revocation (:func:`run_guarded`): while a socket is open its credential is re-checked every
   0.5 s; when the token is revoked, the session ends (logout, password change, expiry) or the
   account is deactivated, the socket gets an ``error`` message and is closed with code 4401
@@ -28,18 +29,18 @@ from fastapi import WebSocket
 from starlette.concurrency import run_in_threadpool
 
 from forceskill.api.deps import SESSION_COOKIE
-from forceskill.services.access import Principal
+from forceskill.services.accounts.access import Principal
+from forceskill.services.accounts.socket_auth import (
+    RECHECK_S,
+    SocketCredential,
+    authenticate_socket,
+    credential_ended,
+)
 from forceskill.services.errors import (
     DomainError,
     InvalidInput,
     NotAuthenticated,
     PayloadTooLarge,
-)
-from forceskill.services.socket_auth import (
-    RECHECK_S,
-    SocketCredential,
-    authenticate_socket,
-    credential_ended,
 )
 from forceskill.storage.engine import transaction
 

@@ -7,13 +7,13 @@ from dataclasses import dataclass, field
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from forceskill.services import calibration
-from forceskill.services.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts import create_user
-from forceskill.services.cohorts import assign_instructor
-from forceskill.services.instruments import create_instrument
-from forceskill.services.reference_cohort import import_reference
-from forceskill.services.security import new_password
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
+from forceskill.services.accounts.security import new_password
+from forceskill.services.accounts.users import create_user
+from forceskill.services.assessment.reference_cohort import import_reference
+from forceskill.services.catalog.cohorts import assign_instructor
+from forceskill.services.instruments import calibration
+from forceskill.services.instruments.instruments import create_instrument
 from forceskill.storage.models import Cohort, Instrument, Subject, SubjectRole, User, UserRole
 
 DEMO_COHORT = "Demo cohort"

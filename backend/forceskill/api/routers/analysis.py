@@ -19,8 +19,9 @@ from forceskill.api.schemas.analysis import (
     SyntheticRead,
     TrialFitRead,
 )
-from forceskill.services import analytics, feedback, fitting, trials
-from forceskill.services.fitting import FitOutcome
+from forceskill.services.assessment import analytics, feedback, fitting
+from forceskill.services.assessment.fitting import FitOutcome
+from forceskill.services.catalog import trials
 
 router = APIRouter(tags=["analysis"])
 

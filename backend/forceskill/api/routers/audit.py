@@ -7,7 +7,7 @@ from fastapi import APIRouter, Query
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.audit import AuditRead
 from forceskill.api.schemas.common import Page
-from forceskill.services import audit_log
+from forceskill.services.accounts import audit_log
 
 router = APIRouter(prefix="/audit", tags=["audit"])
 

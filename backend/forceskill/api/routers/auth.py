@@ -9,7 +9,7 @@ from pydantic import BaseModel
 
 from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal, DbSession, public, require_scope
 from forceskill.api.schemas.accounts import LoginRequest, MeRead, PasswordChange, UserRead
-from forceskill.services import accounts
+from forceskill.services.accounts import users
 from forceskill.services.errors import TooManyRequests
 
 router = APIRouter(prefix="/auth", tags=["auth"])
@@ -36,14 +36,14 @@ def login(body: LoginRequest, request: Request, response: Response, session: DbS
             {"retry_after_s": math.ceil(wait)},
         )
     try:
-        opened = accounts.login(
+        opened = users.login(
             session,
             request.app.state.secret_key,
             email=body.email,
             password=body.password,
             session_hours=settings.session_hours,
         )
-    except accounts.NotAuthenticated:
+    except users.NotAuthenticated:
         limiter.fail(key)
         raise
     limiter.succeed(key)
@@ -63,7 +63,7 @@ def login(body: LoginRequest, request: Request, response: Response, session: DbS
 def logout(request: Request, response: Response, session: DbSession) -> None:
     cookie = request.cookies.get(SESSION_COOKIE)
     if cookie:
-        accounts.logout(session, request.app.state.secret_key, cookie)
+        users.logout(session, request.app.state.secret_key, cookie)
     response.delete_cookie(SESSION_COOKIE, path="/")
 
 
@@ -79,8 +79,8 @@ def status(request: Request, session: DbSession) -> SessionStatus:
     if not cookie:
         return SessionStatus(authenticated=False)
     try:
-        principal, csrf = accounts.resolve_session(session, request.app.state.secret_key, cookie)
-    except accounts.NotAuthenticated:
+        principal, csrf = users.resolve_session(session, request.app.state.secret_key, cookie)
+    except users.NotAuthenticated:
         return SessionStatus(authenticated=False)
     return SessionStatus(authenticated=True, user=_me(principal.user, csrf))
 
@@ -91,13 +91,13 @@ def me(request: Request, principal: CurrentPrincipal, session: DbSession) -> MeR
     csrf = None
     cookie = request.cookies.get(SESSION_COOKIE)
     if principal.via == "session" and cookie:
-        _, csrf = accounts.resolve_session(session, request.app.state.secret_key, cookie)
+        _, csrf = users.resolve_session(session, request.app.state.secret_key, cookie)
     return _me(principal.user, csrf)
 
 
 @router.post("/password", status_code=204, dependencies=[require_scope("write")])
 def change_password(body: PasswordChange, principal: CurrentPrincipal, session: DbSession) -> None:
     """Change your own password (browser session only); your other sessions and tokens end."""
-    accounts.change_own_password(
+    users.change_own_password(
         session, principal, current=body.current_password, new=body.new_password
     )

@@ -10,7 +10,7 @@ from fastapi.responses import PlainTextResponse
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.catalog import CohortCreate, CohortRead
 from forceskill.api.schemas.trials import ExportDocument
-from forceskill.services import cohorts, exchange, trials
+from forceskill.services.catalog import cohorts, exchange, trials
 
 router = APIRouter(prefix="/cohorts", tags=["cohorts"])
 

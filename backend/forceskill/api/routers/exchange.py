@@ -6,7 +6,7 @@ from fastapi import APIRouter
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.trials import ExportDocument, ImportResult, trial_read
-from forceskill.services import exchange
+from forceskill.services.catalog import exchange
 
 router = APIRouter(tags=["exchange"])
 

@@ -13,7 +13,7 @@ from forceskill.api.schemas.catalog import (
     RatingRead,
     RatingUpdate,
 )
-from forceskill.services import ratings
+from forceskill.services.assessment import ratings
 
 router = APIRouter(tags=["experts"])
 

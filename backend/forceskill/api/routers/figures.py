@@ -16,7 +16,7 @@ from forceskill.api.schemas.figures import (
     SubjectTrialSummary,
     TrialFiguresRead,
 )
-from forceskill.services import reports
+from forceskill.services.assessment import reports
 from forceskill.views import cohort as cohort_views
 from forceskill.views import reading
 from forceskill.views import subject as subject_views

@@ -24,12 +24,12 @@ from forceskill.api.schemas.ingest import (
 )
 from forceskill.instrument.protocol import Protocol
 from forceskill.services import ingest
-from forceskill.services.access import Principal
+from forceskill.services.accounts.access import Principal
+from forceskill.services.accounts.socket_auth import SocketCredential
 from forceskill.services.errors import DomainError, InvalidInput
-from forceskill.services.ingest_bridge import MAX_MESSAGE_BYTES
-from forceskill.services.ingest_pipeline import PipelineSettings
-from forceskill.services.live import LiveHub
-from forceskill.services.socket_auth import SocketCredential
+from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
+from forceskill.services.ingest.live import LiveHub
+from forceskill.services.ingest.pipeline import PipelineSettings
 from forceskill.storage.engine import transaction
 
 logger = logging.getLogger(__name__)

@@ -22,7 +22,7 @@ from forceskill.api.schemas.catalog import (
     SimulatedLoadTestRead,
 )
 from forceskill.instrument.calibration import STANDARD_GRAVITY, THESIS_MASSES_KG
-from forceskill.services import calibration, instruments
+from forceskill.services.instruments import calibration, instruments
 from forceskill.views.calibration import load_test_figure
 
 router = APIRouter(prefix="/instruments", tags=["instruments"])

@@ -13,10 +13,10 @@ from starlette.concurrency import run_in_threadpool
 from forceskill.api import sockets
 from forceskill.api.routers.ingest import live_hub
 from forceskill.services import ingest
-from forceskill.services.access import Principal
+from forceskill.services.accounts.access import Principal
 from forceskill.services.errors import NotFound
-from forceskill.services.ingest_pipeline import MAX_SEQ
-from forceskill.services.live import Subscription
+from forceskill.services.ingest.live import Subscription
+from forceskill.services.ingest.pipeline import MAX_SEQ
 
 router = APIRouter(prefix="/live", tags=["live"])
 

@@ -39,9 +39,9 @@ from forceskill.api.schemas.robot import (
     study_read,
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
-from forceskill.services import phantom_report, robot_lab, robot_objectives, studies
 from forceskill.services.errors import InvalidInput, NotFound
-from forceskill.services.robot_objectives import ObjectiveSpec
+from forceskill.services.robot import lab, objectives, phantom_report, studies
+from forceskill.services.robot.objectives import ObjectiveSpec
 from forceskill.storage.models import StudyMode
 from forceskill.views import robot as figures
 
@@ -229,19 +229,17 @@ def sawing_trajectories(
     """SIMULATED excision trajectories generated for several rho (thesis 6.1-6.4)."""
     studies.require_robot_access(principal)
     try:
-        generated = robot_objectives.simulated_trajectories(rho or DEFAULT_RHOS, seed)
+        generated = objectives.simulated_trajectories(rho or DEFAULT_RHOS, seed)
     except ValueError as error:
         raise InvalidInput(str(error)) from None
     return FigureRead(simulated=True, figure=figures.sawing_trajectories_figure(generated))
 
 
-async def _read_demonstration(
-    request: Request, name: str | None
-) -> tuple[str, robot_lab.PoseTrajectory]:
+async def _read_demonstration(request: Request, name: str | None) -> tuple[str, lab.PoseTrajectory]:
     body = await read_json_or_csv(request, DemonstrationCreate)
     if isinstance(body, str):
-        return name or "Uploaded demonstration", robot_lab.parse_demonstration_csv(body)
-    return body.name, robot_lab.trajectory_from_json(body.t, body.positions, body.quaternions)
+        return name or "Uploaded demonstration", lab.parse_demonstration_csv(body)
+    return body.name, lab.trajectory_from_json(body.t, body.positions, body.quaternions)
 
 
 @router.post(
@@ -261,7 +259,7 @@ async def upload_demonstration(
     as a query parameter)."""
     studies.require_robot_access(principal)
     label, trajectory = await _read_demonstration(request, name)
-    row = robot_lab.create_demonstration(session, principal, label, trajectory)
+    row = lab.create_demonstration(session, principal, label, trajectory)
     return DemonstrationRead.model_validate(row)
 
 
@@ -273,7 +271,7 @@ async def upload_demonstration(
 )
 def create_example(principal: CurrentPrincipal, session: DbSession) -> DemonstrationRead:
     """Store the numerical example's demonstration (thesis 4.4.1)."""
-    return DemonstrationRead.model_validate(robot_lab.create_numerical_example(session, principal))
+    return DemonstrationRead.model_validate(lab.create_numerical_example(session, principal))
 
 
 @router.get(
@@ -285,7 +283,7 @@ def list_demonstrations(
     page: int = Query(1, ge=1, le=10**6),
     page_size: int = Query(50, ge=1, le=500),
 ) -> Page[DemonstrationRead]:
-    result = robot_lab.list_demonstrations(session, principal, page, page_size)
+    result = lab.list_demonstrations(session, principal, page, page_size)
     return Page[DemonstrationRead](
         items=[DemonstrationRead.model_validate(d) for d in result.items],
         total=result.total,
@@ -302,7 +300,7 @@ def list_demonstrations(
 def read_demonstration(
     demonstration_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> DemonstrationDetail:
-    row = robot_lab.get_demonstration(session, principal, demonstration_id)
+    row = lab.get_demonstration(session, principal, demonstration_id)
     return DemonstrationDetail(**DemonstrationRead.model_validate(row).model_dump(), **row.samples)
 
 
@@ -315,8 +313,8 @@ def rollouts(
     demonstration_id: RowId, body: RolloutCreate, principal: CurrentPrincipal, session: DbSession
 ) -> RolloutRead:
     """Fit the DMP and roll it out regular / constrained / optimised (thesis 4.3, 4.4.1)."""
-    row = robot_lab.get_demonstration(session, principal, demonstration_id)
-    experiment = robot_lab.run_rollouts(
+    row = lab.get_demonstration(session, principal, demonstration_id)
+    experiment = lab.run_rollouts(
         row, body.kinds, start=body.start, goal=body.goal, tau=body.tau, dt=body.dt
     )
     demo = experiment.demonstration
@@ -336,7 +334,7 @@ def rollouts(
                 kind=r.kind,  # type: ignore[arg-type]
                 t=r.t.tolist(),
                 positions=r.positions.tolist(),
-                quaternions=robot_lab.quaternions_of(r.rotations).tolist(),
+                quaternions=lab.quaternions_of(r.rotations).tolist(),
                 residual=r.residual.tolist(),
             )
             for r in experiment.rollouts
@@ -359,9 +357,9 @@ def rollouts(
 def medium_experiment(body: MediumCreate, principal: CurrentPrincipal) -> MediumRead:
     """The SIMULATED two-medium cut (chapter 3): open- against closed-loop success with CIs."""
     studies.require_robot_access(principal)
-    result = robot_lab.medium_experiment(body.seed, body.n_boundaries, body.n_training_traces)
+    result = lab.medium_experiment(body.seed, body.n_boundaries, body.n_training_traces)
     return MediumRead(
-        simulated_label=robot_lab.MEDIUM_LABEL,
+        simulated_label=lab.MEDIUM_LABEL,
         seed=body.seed,
         n_boundaries=result.n_boundaries,
         open_loop_successes=result.open_loop_successes,

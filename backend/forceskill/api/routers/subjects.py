@@ -7,7 +7,7 @@ from fastapi import APIRouter, Query
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.catalog import SubjectCreate, SubjectRead, SubjectUpdate
 from forceskill.api.schemas.common import Page
-from forceskill.services import subjects
+from forceskill.services.catalog import subjects
 
 router = APIRouter(prefix="/subjects", tags=["subjects"])
 

@@ -20,7 +20,7 @@ from forceskill.api.schemas.trials import (
     trial_read,
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
-from forceskill.services import exchange, profiles, trials
+from forceskill.services.catalog import exchange, profiles, trials
 from forceskill.storage.models import TrialStatus
 
 router = APIRouter(prefix="/trials", tags=["trials"])

@@ -15,7 +15,7 @@ from forceskill.instrument.calibration import (
     SENSITIVITY_MIN,
     THESIS_MASSES_KG,
 )
-from forceskill.services.calibration import source_of
+from forceskill.services.instruments.calibration import source_of
 from forceskill.services.validation import CODE_PATTERN
 from forceskill.storage.models import Calibration as CalibrationRow
 from forceskill.storage.models import SubjectRole

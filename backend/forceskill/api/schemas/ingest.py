@@ -9,8 +9,8 @@ from pydantic import BaseModel, Field, model_validator
 
 from forceskill.api.schemas.common import ORMModel, StrictInput
 from forceskill.services.ingest import StreamStatus
-from forceskill.services.ingest_bridge import MAX_BATCH_SAMPLES
-from forceskill.services.ingest_pipeline import MAX_SEQ
+from forceskill.services.ingest.bridge import MAX_BATCH_SAMPLES
+from forceskill.services.ingest.pipeline import MAX_SEQ
 from forceskill.storage.models import IngestSource, IngestState
 
 Seq = Annotated[int, Field(strict=True, ge=0, le=MAX_SEQ)]

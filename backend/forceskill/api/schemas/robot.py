@@ -9,8 +9,8 @@ from pydantic import BaseModel, Field
 
 from forceskill.api.schemas.common import ORMModel, StrictInput
 from forceskill.robot.bayesopt import Posterior
-from forceskill.services import studies
-from forceskill.services.robot_objectives import ObjectiveSpec
+from forceskill.services.robot import studies
+from forceskill.services.robot.objectives import ObjectiveSpec
 from forceskill.storage.models import RobotStudy, StudyMode
 
 RolloutKind = Literal["regular", "constrained", "optimised"]

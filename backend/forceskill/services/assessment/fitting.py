@@ -1,0 +1,185 @@
+"""Fitting trials: the active reference model, a trial's fit, features and predictions.
+
+The reference model (feature axes, cohort positions, score predictors) is built once from the
+shipped reference cohort, stored with its version and activated; every later fit is projected on
+it, so new data never moves old results. A new reference is an explicit act
+(`build_reference_model`), never a side effect.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from forceskill import __version__, reference_data
+from forceskill.analysis import pipeline
+from forceskill.services.accounts import audit
+from forceskill.services.errors import InvalidInput
+from forceskill.storage.models import (
+    ModelFit,
+    ReferenceModel,
+    Trial,
+    TrialFeatures,
+    TrialStatus,
+    User,
+)
+
+log = logging.getLogger(__name__)
+
+
+_LOADED: dict[str, pipeline.ReferenceModel] = {}
+# Stored predictions: one answer per expert and the consensus, each with interval and details.
+PREDICTIONS_FORMAT = "answers-v2"  # v2: positions say which way the surgeons lie
+
+
+def reference_of(row: ReferenceModel) -> pipeline.ReferenceModel:
+    """The analysis object of a stored reference model, cached per version (immutable)."""
+    model = _LOADED.get(row.version)
+    if model is None:
+        model = _LOADED[row.version] = pipeline.ReferenceModel.from_dict(row.data)
+    return model
+
+
+@cache
+def shipped_reference() -> pipeline.ReferenceModel:
+    """The reference model of the shipped cohort (deterministic, so computed once a process)."""
+    return pipeline.build_reference(reference_data.load_trials())
+
+
+def build_reference_model(session: Session, actor: User | None) -> ReferenceModel:
+    """Fit the shipped reference cohort and store the result as the active reference."""
+    model = shipped_reference()
+    _LOADED[model.version] = model
+    row = session.scalar(select(ReferenceModel).where(ReferenceModel.version == model.version))
+    if row is None:
+        row = ReferenceModel(
+            version=model.version,
+            settings=dict(model.fit_settings),
+            data=model.to_dict(),
+            code_version=__version__,
+        )
+        session.add(row)
+    session.execute(update(ReferenceModel).values(is_active=False))
+    row.is_active = True
+    session.flush()
+    audit.record(session, actor, "activate", "reference_model", row.id, version=row.version)
+    return row
+
+
+def active_reference(session: Session) -> ReferenceModel:
+    """The active reference model, built from the shipped cohort on first use."""
+    row = session.scalar(select(ReferenceModel).where(ReferenceModel.is_active.is_(True)))
+    return row if row is not None else build_reference_model(session, None)
+
+
+def trial_profiles(trial: Trial) -> tuple[np.ndarray, float]:
+    """The trial's profiles for fitting and the force that normalises them.
+
+    Calibrated trials give newtons and their reference force (so metrics are in newtons);
+    uncalibrated ones give normalised forces and 1.
+    """
+    if not trial.incisions:
+        raise InvalidInput(f"trial {trial.label} has no incisions to fit")
+    lengths = {len(i.force_normalised) for i in trial.incisions}
+    shortest = min(lengths)
+    if trial.calibrated and all(i.force_n is not None for i in trial.incisions):
+        rows = [i.force_n[:shortest] for i in trial.incisions]  # type: ignore[index]
+        return np.array(rows, dtype=float), trial.reference_force_n
+    rows = [i.force_normalised[:shortest] for i in trial.incisions]
+    return np.array(rows, dtype=float), 1.0
+
+
+@dataclass(frozen=True)
+class FitOutcome:
+    fit: ModelFit
+    features: TrialFeatures
+    analysis: dict[str, Any]
+
+
+def fit_trial(session: Session, trial: Trial, actor: User | None = None) -> FitOutcome:
+    """Fit `trial` on the active reference, store fit and features, mark it fitted.
+
+    Refitting with the same data, settings and reference reuses the stored result (fits are
+    deterministic, so recomputing would give the same numbers).
+    """
+    reference_row = active_reference(session)
+    reference = reference_of(reference_row)
+    profiles, scale = trial_profiles(trial)
+    try:
+        analysis = pipeline.analyse_trial(
+            profiles, reference, dt=1.0 / trial.sample_rate_hz, force_scale=scale
+        )
+    except ValueError as exc:
+        raise InvalidInput(f"trial {trial.label} cannot be fitted: {exc}") from None
+    result = analysis.to_dict()
+    fit = analysis.fit
+    row = ModelFit(
+        trial_id=trial.id,
+        settings=dict(reference.fit_settings) | {"dt": 1.0 / trial.sample_rate_hz},
+        parameters=result["fit"],
+        log_likelihood=float(fit.loglik),
+        n_starts=int(fit.n_starts),
+        n_best=int(fit.n_best),
+        converged=bool(fit.converged),
+        degenerate="; ".join(fit.messages) if fit.degenerate else None,
+        code_version=__version__,
+    )
+    session.add(row)
+    session.flush()
+    features = TrialFeatures(
+        model_fit_id=row.id,
+        reference_model_id=reference_row.id,
+        features={k: v for k, v in result.items() if k not in ("fit", "predictions")},
+        predictions={"predictions": result["predictions"], "format": PREDICTIONS_FORMAT},
+    )
+    session.add(features)
+    trial.status = TrialStatus.FITTED
+    session.flush()
+    audit.record(session, actor, "fit", "trial", trial.id, reference=reference_row.version)
+    return FitOutcome(fit=row, features=features, analysis=result)
+
+
+def latest_fit(session: Session, trial: Trial) -> FitOutcome | None:
+    """The newest stored fit of a trial on the active reference, if any."""
+    reference_row = active_reference(session)
+    pair = session.execute(
+        select(ModelFit, TrialFeatures)
+        .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(ModelFit.trial_id == trial.id, TrialFeatures.reference_model_id == reference_row.id)
+        .order_by(ModelFit.id.desc())
+    ).first()
+    if pair is None:
+        return None
+    fit, features = pair
+    if features.predictions.get("format") != PREDICTIONS_FORMAT:
+        return None  # stored before one answer per expert existed: fit again
+    analysis = dict(features.features) | {
+        "fit": fit.parameters,
+        "predictions": features.predictions["predictions"],
+    }
+    return FitOutcome(fit=fit, features=features, analysis=analysis)
+
+
+def ensure_fitted(session: Session, trial: Trial, actor: User | None = None) -> FitOutcome:
+    """The stored fit, or a new one when the trial has none on the active reference."""
+    outcome = latest_fit(session, trial)
+    return outcome if outcome is not None else fit_trial(session, trial, actor)
+
+
+def fit_unfitted(session: Session, progress: Any = None) -> int:
+    """Fit every complete trial without a fit (used by the demo); returns how many."""
+    trials = list(session.scalars(select(Trial).where(Trial.status == TrialStatus.COMPLETE)))
+    for number, trial in enumerate(trials, start=1):
+        try:
+            fit_trial(session, trial)
+        except InvalidInput as exc:
+            log.warning("%s", exc.message)
+        if progress is not None:
+            progress(number, len(trials), trial.label)
+    return len(trials)

@@ -1,0 +1,388 @@
+"""Report data assembled from trials, fits, the reference and ratings, for the report figures.
+
+Each report is a frozen dataclass of plain values (lists, dicts, numbers): the figure builders in
+``forceskill.views`` draw them without touching the database.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import date
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from forceskill.analysis.experts import SCORE_RANGE
+from forceskill.analysis.features import FEATURE_NAMES, PARAMETER_NAMES
+from forceskill.analysis.force_model import ForceModelFit, prepare_profiles
+from forceskill.analysis.pipeline import SURGEON_ROLE, ReferenceModel
+from forceskill.analysis.stability import incision_logliks, poorly_described
+from forceskill.services.accounts.access import Principal
+from forceskill.services.assessment import analytics, fitting
+from forceskill.services.catalog import subjects, trials
+from forceskill.services.errors import InvalidInput
+from forceskill.storage.models import Trial, UserRole
+
+log = logging.getLogger(__name__)
+
+SYNTHETIC_DRAWS = 100
+
+
+@dataclass(frozen=True)
+class TrialReport:
+    """One trial with its fit: the inputs of ``views.trial.trial_figures``.
+
+    Profiles are (n_incisions, n_samples_i) lists; ``fitted_*`` are the equal-length profiles
+    the model saw (cropped to the fit's window), normalised and in the report's unit.
+    """
+
+    trial_id: int
+    label: str
+    subject_id: int
+    subject_code: str
+    calibrated: bool
+    reference_force_n: float
+    dt: float
+    sides: list[str]
+    profiles_newton: list[list[float]] | None
+    profiles_normalised: list[list[float]]
+    fitted_normalised: list[list[float]]
+    fitted_observed: list[list[float]]
+    fit: dict[str, Any]
+    analysis: dict[str, Any]
+    synthetic_force: list[list[float]]
+    reference_features: list[list[float]]
+    reference_roles: list[str]
+    reference_labels: list[str]
+    surgeon_drop_every_s: tuple[float, float] | None = None
+    unstable_incisions: list[int] = field(default_factory=list)
+
+    @property
+    def unit(self) -> str:
+        return "newton" if self.calibrated else "normalised"
+
+    @property
+    def force_scale(self) -> float:
+        return self.reference_force_n if self.calibrated else 1.0
+
+
+def _is_calibrated(trial: Trial) -> bool:
+    return trial.calibrated and all(i.force_n is not None for i in trial.incisions)
+
+
+def surgeon_drop_interval(reference: ReferenceModel) -> tuple[float, float] | None:
+    """The surgeons' range of the mean time between sudden drops, ``dt / (1 - q22)`` (s)."""
+    dt = float(reference.fit_settings["dt"])
+    q22 = PARAMETER_NAMES.index("q22")
+    times = [
+        dt / (1.0 - p[q22])
+        for p, role in zip(reference.parameters, reference.roles, strict=True)
+        if role == SURGEON_ROLE and p[q22] < 1.0
+    ]
+    return (min(times), max(times)) if times else None
+
+
+def _unstable_incisions(fit: dict[str, Any], fitted: np.ndarray) -> list[int]:
+    """1-based numbers of the incisions the fit describes worst (robust outliers)."""
+    model = ForceModelFit.from_dict(fit)
+    return [i + 1 for i in poorly_described(incision_logliks(model, fitted))]
+
+
+def trial_report(session: Session, principal: Principal, trial_id: int) -> TrialReport:
+    """The report data of a trial the caller may see (fitted now if it has no fit)."""
+    trial = trials.get_trial(session, principal, trial_id)
+    outcome = fitting.ensure_fitted(session, trial, principal.user)
+    reference = fitting.reference_of(fitting.active_reference(session))
+    profiles, scale = fitting.trial_profiles(trial)
+    window = outcome.fit.parameters["settings"]["window"]
+    cropped = prepare_profiles(profiles, window)
+    calibrated = _is_calibrated(trial)
+    synthetic = analytics.synthetic_profiles(session, trial, SYNTHETIC_DRAWS, 0)
+    return TrialReport(
+        trial_id=trial.id,
+        label=trial.label,
+        subject_id=trial.subject_id,
+        subject_code=trial.subject.code,
+        calibrated=calibrated,
+        reference_force_n=trial.reference_force_n,
+        dt=1.0 / trial.sample_rate_hz,
+        sides=[i.side.value for i in trial.incisions],
+        profiles_newton=[list(i.force_n) for i in trial.incisions] if calibrated else None,  # type: ignore[arg-type]
+        profiles_normalised=[list(i.force_normalised) for i in trial.incisions],
+        fitted_normalised=(cropped / scale).tolist(),
+        fitted_observed=cropped.tolist(),
+        fit=outcome.fit.parameters,
+        analysis=outcome.analysis,
+        synthetic_force=synthetic["force"],
+        reference_features=[list(f) for f in reference.features],
+        reference_roles=list(reference.roles),
+        reference_labels=list(reference.labels),
+        surgeon_drop_every_s=surgeon_drop_interval(reference),
+        unstable_incisions=_unstable_incisions(outcome.fit.parameters, cropped / scale),
+    )
+
+
+@dataclass(frozen=True)
+class SubjectTrial:
+    """One analysed trial of a subject, in the order performed."""
+
+    trial_id: int
+    label: str
+    attempt: int
+    performed_on: date | None
+    calibrated: bool
+    features: dict[str, float]
+    predictions: dict[str, dict[str, Any]]
+    metrics: dict[str, float]
+    profiles_normalised: list[list[float]]
+
+
+INDICATIVE_BELOW = 5  # expert (surgeon) trials: a benchmark on fewer is indicative only
+BENCHMARK_SDS = 2.0  # the LapSim proficiency convention: expert mean +- 2 SD
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """The surgeons' spread of one quantity: range, mean +- SD and the proficiency band.
+
+    ``low``/``high`` are mean -+ 2 SD (sample SD), clamped to the quantity's scale when it has
+    one (an expert's 0-3); ``n`` is how many surgeon trials it rests on.
+    """
+
+    minimum: float
+    maximum: float
+    mean: float
+    sd: float
+    n: int = 0
+    low: float = 0.0
+    high: float = 0.0
+
+    @property
+    def indicative(self) -> bool:
+        return self.n < INDICATIVE_BELOW
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "min": self.minimum,
+            "max": self.maximum,
+            "mean": self.mean,
+            "sd": self.sd,
+            "n": self.n,
+            "low": self.low,
+            "high": self.high,
+            "indicative": self.indicative,
+        }
+
+
+def proficiency(
+    labels: Sequence[str], values: Sequence[float], mark: Benchmark, name: str
+) -> dict[str, Any]:
+    """Proficient once two consecutive trials fall inside the benchmark band (LapSim).
+
+    Returns the per-trial inside flags, whether and since which trial the subject is
+    proficient, and a sentence that says what the benchmark rests on.
+    """
+    inside = [bool(mark.low <= v <= mark.high) for v in values]
+    since = next((labels[i] for i in range(1, len(inside)) if inside[i - 1] and inside[i]), None)
+    basis = f"surgeons' mean +- 2 SD from {mark.n} surgeon trial{'s' if mark.n != 1 else ''}"
+    if mark.indicative:
+        basis += ", indicative only"
+    if since is not None:
+        sentence = (
+            f"Proficient on {name} since trial {since} (two consecutive trials inside the {basis})."
+        )
+    else:
+        sentence = (
+            f"Not yet proficient on {name}: {sum(inside)} of {len(inside)} trials inside the "
+            f"{basis}; proficiency needs two consecutive ones."
+        )
+    return {
+        "inside": inside,
+        "proficient": since is not None,
+        "since": since,
+        "band": [mark.low, mark.high],
+        "n_benchmark_trials": mark.n,
+        "indicative": mark.indicative,
+        "sentence": sentence,
+    }
+
+
+@dataclass(frozen=True)
+class SubjectReport:
+    """A subject's analysed trials with the reference surgeons' benchmarks.
+
+    ``score_predictors`` names, per expert (and the consensus), the headline predictor drawn on
+    the learning curve, only where it beats guessing the average; ``skipped`` lists trials that
+    could not be analysed.
+    """
+
+    subject_id: int
+    code: str
+    role: str
+    dt: float
+    trials: list[SubjectTrial]
+    feature_benchmarks: dict[str, Benchmark]
+    score_predictors: dict[str, dict[str, Any]]
+    score_benchmarks: dict[str, Benchmark]
+    skipped: list[str] = field(default_factory=list)
+    proficiency: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def _benchmark(
+    values: Sequence[float], scale: tuple[float, float] | None = None
+) -> Benchmark | None:
+    if not values:
+        return None
+    array = np.asarray(values, dtype=float)
+    mean = float(array.mean())
+    spread = BENCHMARK_SDS * (float(array.std(ddof=1)) if len(array) > 1 else 0.0)
+    low, high = mean - spread, mean + spread
+    if scale is not None:
+        low, high = max(low, scale[0]), min(high, scale[1])
+    return Benchmark(
+        float(array.min()),
+        float(array.max()),
+        mean,
+        float(array.std()),
+        n=len(array),
+        low=low,
+        high=high,
+    )
+
+
+def _score_predictors(reference: ReferenceModel) -> dict[str, dict[str, Any]]:
+    """The headline predictor of each expert (and the consensus) that beats guessing the
+    average in the nested leave-one-out; the others predict nothing worth a curve."""
+    return {
+        target: {
+            "method": record.method,
+            "space": list(record.space),
+            "predictor": record.predictor,
+            "loo_mae": record.loo_mae,
+            "baseline_mae": record.baseline_mae,
+        }
+        for target, record in reference.assessment.records.items()
+        if record.beats_baseline
+    }
+
+
+def _surgeon_benchmarks(
+    reference: ReferenceModel, targets: Sequence[str]
+) -> tuple[dict[str, Benchmark], dict[str, Benchmark]]:
+    surgeons = [i for i, role in enumerate(reference.roles) if role == SURGEON_ROLE]
+    features = np.asarray(reference.features, dtype=float)
+    feature_marks = {
+        name: mark
+        for j, name in enumerate(FEATURE_NAMES)
+        if (mark := _benchmark([features[i, j] for i in surgeons])) is not None
+    }
+    loo = reference.assessment.loo  # each surgeon trial as predicted by a reference without it
+    score_marks = {
+        target: mark
+        for target in targets
+        if (
+            mark := _benchmark(
+                [loo[reference.labels[i]][target].score for i in surgeons], SCORE_RANGE
+            )
+        )
+        is not None
+    }
+    return feature_marks, score_marks
+
+
+def subject_report(session: Session, principal: Principal, subject_id: int) -> SubjectReport:
+    """Every analysable trial of a subject the caller may see, fitted where needed."""
+    subject = subjects.get_subject(session, principal, subject_id)
+    page = trials.list_trials(session, principal, subject_id=subject.id, page_size=10**6)
+    reference = fitting.reference_of(fitting.active_reference(session))
+    points, skipped = [], []
+    for trial in page.items:
+        if not trial.incisions:
+            skipped.append(f"{trial.label}: no incisions recorded yet")
+            continue
+        try:
+            analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
+        except InvalidInput as exc:
+            log.info("subject report skips %s: %s", trial.label, exc.message)
+            skipped.append(f"{trial.label}: {exc.message}")
+            continue
+        profiles, scale = fitting.trial_profiles(trial)
+        window = int(reference.fit_settings["window"])
+        points.append(
+            SubjectTrial(
+                trial_id=trial.id,
+                label=trial.label,
+                attempt=trial.attempt,
+                performed_on=trial.performed_on,
+                calibrated=_is_calibrated(trial),
+                features=analysis["features"],
+                predictions=analysis["predictions"],
+                metrics=analysis["metrics"],
+                profiles_normalised=(prepare_profiles(profiles, window) / scale).tolist(),
+            )
+        )
+    points.sort(key=lambda p: (p.performed_on is None, p.performed_on or date.min, p.attempt))
+    predictors = _score_predictors(reference)
+    feature_marks, score_marks = _surgeon_benchmarks(reference, list(predictors))
+    labels = [p.label for p in points]
+    measures = {
+        name: ([p.features[name] for p in points], mark, name.capitalize())
+        for name, mark in feature_marks.items()
+    } | {
+        target: (
+            [p.predictions[target]["score"] for p in points],
+            mark,
+            "the consensus score" if target == "consensus" else f"expert {target}'s score",
+        )
+        for target, mark in score_marks.items()
+        if all(target in p.predictions for p in points)
+    }
+    levels = {
+        key: proficiency(labels, values, mark, name)
+        for key, (values, mark, name) in measures.items()
+    }
+    return SubjectReport(
+        subject_id=subject.id,
+        code=subject.code,
+        role=subject.role.value,
+        dt=float(reference.fit_settings["dt"]),
+        trials=points,
+        feature_benchmarks=feature_marks,
+        score_predictors=predictors,
+        score_benchmarks=score_marks,
+        skipped=skipped,
+        proficiency=levels,
+    )
+
+
+def cohort_report(
+    session: Session,
+    principal: Principal,
+    *,
+    cohort_id: int | None,
+    date_from: date | None,
+    date_to: date | None,
+) -> dict[str, Any]:
+    """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only.
+
+    Trials that cannot be fitted (too short, one incision) are left out and listed under
+    ``skipped`` with the reason, so one bad recording does not hide the cohort.
+    """
+    principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
+    if date_from and date_to and date_from > date_to:
+        raise InvalidInput(f"date_from {date_from} is after date_to {date_to}")
+    rows = analytics.cohort_trials(
+        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
+    )
+    fitted, skipped = [], []
+    for trial in rows:
+        try:
+            fitting.ensure_fitted(session, trial, principal.user)
+        except InvalidInput as exc:
+            skipped.append(f"{trial.label}: {exc.message}")
+            continue
+        fitted.append(trial)
+    return analytics.cohort_analytics(session, fitted) | {"skipped": skipped}

@@ -1,0 +1,104 @@
+"""Subjects: pseudonymous people who cut, in a cohort, optionally linked to a trainee account."""
+
+from __future__ import annotations
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from forceskill.services.accounts import audit
+from forceskill.services.accounts.access import (
+    Principal,
+    ensure_can_manage_cohort,
+    ensure_can_read_subject,
+    missing,
+    subject_visibility,
+)
+from forceskill.services.errors import Conflict, InvalidInput, NotFound
+from forceskill.storage.models import Cohort, Subject, SubjectRole, User, UserRole
+from forceskill.storage.queries import Page, paginate
+
+
+def list_subjects(
+    session: Session,
+    principal: Principal,
+    *,
+    cohort_id: int | None = None,
+    page: int = 1,
+    page_size: int = 50,
+) -> Page[Subject]:
+    stmt = select(Subject).where(subject_visibility(principal)).order_by(Subject.code)
+    if cohort_id is not None:
+        stmt = stmt.where(Subject.cohort_id == cohort_id)
+    return paginate(session, stmt, page, page_size)
+
+
+def get_subject(session: Session, principal: Principal, subject_id: int) -> Subject:
+    subject = session.get(Subject, subject_id)
+    if subject is None:
+        raise missing("subject", subject_id)
+    ensure_can_read_subject(session, principal, subject)
+    return subject
+
+
+def _check_trainee_link(session: Session, user_id: int | None, subject_id: int | None) -> None:
+    if user_id is None:
+        return
+    user = session.get(User, user_id)
+    if user is None:
+        raise NotFound(f"no user with id {user_id}")
+    if user.role is not UserRole.TRAINEE:
+        raise InvalidInput("only a trainee account can be linked to a subject")
+    linked = session.scalar(select(Subject.id).where(Subject.user_id == user_id))
+    if linked is not None and linked != subject_id:
+        raise Conflict(f"user {user_id} is already linked to another subject")
+
+
+def create_subject(
+    session: Session,
+    principal: Principal,
+    *,
+    code: str,
+    cohort_id: int,
+    role: SubjectRole,
+    user_id: int | None = None,
+) -> Subject:
+    if session.get(Cohort, cohort_id) is None:
+        raise missing("cohort", cohort_id)
+    ensure_can_manage_cohort(session, principal, cohort_id)
+    if session.scalar(select(Subject.id).where(Subject.code == code)) is not None:
+        raise Conflict(f"a subject with code {code!r} already exists")
+    _check_trainee_link(session, user_id, None)
+    subject = Subject(code=code, cohort_id=cohort_id, role=role, user_id=user_id)
+    session.add(subject)
+    session.flush()
+    audit.record(session, principal.user, "create", "subject", subject.id, code=code)
+    return subject
+
+
+def update_subject(
+    session: Session,
+    principal: Principal,
+    subject_id: int,
+    *,
+    changes: dict[str, object],
+) -> Subject:
+    """Apply the given fields (code, cohort_id, role, user_id); unknown ones are refused."""
+    subject = get_subject(session, principal, subject_id)
+    ensure_can_manage_cohort(session, principal, subject.cohort_id)
+    if "code" in changes and changes["code"] != subject.code:
+        taken = session.scalar(select(Subject.id).where(Subject.code == changes["code"]))
+        if taken is not None:
+            raise Conflict(f"a subject with code {changes['code']!r} already exists")
+    if "cohort_id" in changes:
+        cohort_id = changes["cohort_id"]
+        if not isinstance(cohort_id, int) or session.get(Cohort, cohort_id) is None:
+            raise missing("cohort", cohort_id)
+        ensure_can_manage_cohort(session, principal, cohort_id)
+    if "user_id" in changes:
+        user_id = changes["user_id"]
+        _check_trainee_link(session, user_id if isinstance(user_id, int) else None, subject.id)
+    for field, value in changes.items():
+        setattr(subject, field, value)
+    session.flush()
+    audit.record(session, principal.user, "update", "subject", subject.id, fields=sorted(changes))
+    return subject

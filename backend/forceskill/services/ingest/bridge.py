@@ -1,0 +1,252 @@
+"""Bridge batches: each stored exactly once, acknowledged only after the commit.
+
+``forceskill bridge`` posts batches ``{stream_id, trial_id, first_seq, samples, gaps}``; a batch
+is identified by ``(stream_id, first_seq)``. The stream stays consistent whatever arrives:
+
+* a resend (same ``first_seq``, same samples) is acknowledged as a duplicate, changing nothing;
+  the same ``first_seq`` with different samples is refused as a conflict, changing nothing;
+* a gap that is stored already (or lies inside stored gaps) is skipped, so repeating one is
+  idempotent; a gap that overlaps stored or sent samples is refused; a gap may arrive after
+  later samples (the bridge drops its oldest unacknowledged batch when its buffer overflows);
+* a forward jump of sequence numbers that no gap covers is recorded as a gap with reason
+  ``unreported`` (and a warning): every sequence number of a stream is either a stored sample
+  or inside a recorded gap;
+* the credential the socket was opened with is re-checked in the storing transaction, so no
+  batch is stored after a revocation.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from forceskill.services.accounts.access import Principal
+from forceskill.services.accounts.socket_auth import SocketCredential, ensure_still_valid
+from forceskill.services.errors import Conflict, InvalidInput
+from forceskill.services.ingest.devices import calibration_for_device
+from forceskill.services.ingest.pipeline import (
+    MAX_STORED_WARNINGS,
+    ROW_COLUMNS,
+    Row,
+    SampleRowError,
+    validate_rows,
+)
+from forceskill.services.ingest.registry import IngestRegistry
+from forceskill.services.ingest.streams import ensure_can_ingest, new_stream, trial_for_ingest
+from forceskill.storage.base import utcnow
+from forceskill.storage.engine import transaction
+from forceskill.storage.models import (
+    IngestGap,
+    IngestSource,
+    IngestState,
+    IngestStream,
+    StreamChunk,
+)
+
+UNREPORTED = "unreported"
+
+MAX_BATCH_SAMPLES = 10_000
+"""Most samples in one bridge batch (the bridge sends 250 by default)."""
+
+MAX_MESSAGE_BYTES = 1 << 20
+"""Largest WebSocket message the server reads (a full batch of 10,000 rows at their widest,
+about 65 bytes each, plus 1,000 gaps is under 0.8 MiB)."""
+
+
+@dataclass(frozen=True)
+class BatchAck:
+    """The answer to one bridge batch: stored now, or stored before (a resend)."""
+
+    stream_id: str
+    first_seq: int
+    n_samples: int
+    duplicate: bool
+
+
+def accept_batch(
+    registry: IngestRegistry,
+    principal: Principal,
+    *,
+    stream_id: str,
+    trial_id: int,
+    first_seq: int,
+    samples: Sequence[Row],
+    gaps: Sequence[dict[str, Any]] = (),
+    device: dict[str, Any] | None = None,
+    counters: dict[str, int] | None = None,
+    credential: SocketCredential | None = None,
+) -> BatchAck:
+    """Store one bridge batch exactly once; returns after the commit (then it is processed).
+
+    Raises
+    ------
+    NotAuthenticated
+        The socket's credential has been revoked or its session ended (nothing stored).
+    NotFound, Forbidden, Conflict
+        Unknown or foreign trial; a stream of another trial, or one that ended; a batch that
+        differs from the stored batch with the same ``first_seq``.
+    InvalidInput
+        Malformed samples or gaps (the batch is not stored).
+    """
+    if not samples or samples[0][0] != first_seq:
+        raise InvalidInput("a batch needs samples, the first one at first_seq")
+    with registry.stream_lock(stream_id), transaction(registry.session_factory) as session:
+        ensure_still_valid(session, credential)
+        stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
+        if stream is None:
+            trial = trial_for_ingest(session, principal, trial_id)
+            device = device or {}
+            stream = new_stream(
+                session,
+                principal,
+                trial,
+                calibration_for_device(
+                    session, device.get("serial_number"), device.get("firmware_version")
+                ),
+                stream_id=stream_id,
+                source=IngestSource.BRIDGE,
+                settings=registry.default_settings,
+                port=device.get("port"),
+                protocol=device.get("protocol"),
+            )
+        else:
+            _check_stream(session, principal, stream, trial_id)
+        stored = session.scalar(
+            select(StreamChunk).where(
+                StreamChunk.stream_id == stream_id, StreamChunk.first_seq == first_seq
+            )
+        )
+        if stored is not None:
+            if stored.samples["rows"] != [list(row) for row in samples]:
+                raise Conflict(
+                    f"the batch at seq {first_seq} differs from the one stored with that "
+                    "first_seq; nothing was changed"
+                )
+            return BatchAck(stream_id, first_seq, len(samples), duplicate=True)
+        try:
+            validate_rows(samples, stream.last_seq)
+        except SampleRowError as exc:
+            raise InvalidInput(f"batch at seq {first_seq}: {exc}") from None
+        new_gaps = _reconcile_gaps(session, stream, samples, gaps)
+        _store_batch(session, stream, samples, new_gaps, counters)
+    for gap in new_gaps:
+        registry.hub.publish(stream.trial_id, {"type": "gap", "trial_id": stream.trial_id, **gap})
+    registry.process_soon(stream_id)
+    return BatchAck(stream_id, first_seq, len(samples), duplicate=False)
+
+
+def _covered(start: int, end: int, ranges: list[tuple[int, int]]) -> list[tuple[int, int]]:
+    """The parts of ``start..end`` (inclusive) outside the sorted, disjoint ``ranges``."""
+    left = []
+    for first, last in ranges:
+        if last < start or first > end:
+            continue
+        if first > start:
+            left.append((start, first - 1))
+        start = max(start, last + 1)
+        if start > end:
+            return left
+    return [*left, (start, end)] if start <= end else left
+
+
+def _reconcile_gaps(
+    session: Session, stream: IngestStream, rows: Sequence[Row], gaps: Sequence[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The gaps to store with this batch: the reported new ones plus unreported jumps."""
+    after = -1 if stream.last_seq is None else stream.last_seq
+    stored = sorted(
+        (g.first_missing, g.first_missing + g.count - 1)
+        for g in session.scalars(select(IngestGap).where(IngestGap.stream_pk == stream.id))
+    )
+    first_stored = session.scalar(
+        select(func.min(StreamChunk.first_seq)).where(StreamChunk.stream_id == stream.stream_id)
+    )  # a gap before it is a loss from the stream's start (the bridge's buffer overflowed)
+    seqs = [row[0] for row in rows]
+    accepted: list[dict[str, Any]] = []
+    for gap in sorted(gaps, key=lambda g: g["first_missing"]):
+        first, last = gap["first_missing"], gap["first_missing"] + gap["count"] - 1
+        uncovered = _covered(first, last, stored)
+        if not uncovered:
+            continue  # a repeat of what is stored: idempotent
+        if uncovered != [(first, last)]:
+            raise Conflict(f"the gap at seq {first}..{last} overlaps a stored gap")
+        if first <= after and (first_stored is None or last >= first_stored):
+            raise Conflict(f"the gap at seq {first}..{last} overlaps stored samples")
+        if any(first <= s <= last for s in seqs):
+            raise InvalidInput(f"the gap at seq {first}..{last} overlaps samples of this batch")
+        if accepted and first <= accepted[-1]["first_missing"] + accepted[-1]["count"] - 1:
+            raise InvalidInput(f"the gap at seq {first} overlaps another gap of this batch")
+        accepted.append({"estimated": False, **gap})
+    known = sorted(
+        stored + [(g["first_missing"], g["first_missing"] + g["count"] - 1) for g in accepted]
+    )
+    previous = stream.last_seq
+    for seq in seqs:
+        if previous is not None and seq > previous + 1:
+            for first, last in _covered(previous + 1, seq - 1, known):
+                accepted.append(
+                    {
+                        "first_missing": first,
+                        "count": last - first + 1,
+                        "reason": UNREPORTED,
+                        "estimated": False,
+                    }
+                )
+        previous = seq
+    return sorted(accepted, key=lambda g: g["first_missing"])
+
+
+def _store_batch(
+    session: Session,
+    stream: IngestStream,
+    samples: Sequence[Row],
+    gaps: Sequence[dict[str, Any]],
+    counters: dict[str, int] | None,
+) -> None:
+    session.add(
+        StreamChunk(
+            trial_id=stream.trial_id,
+            stream_id=stream.stream_id,
+            first_seq=samples[0][0],
+            n_samples=len(samples),
+            samples={"columns": list(ROW_COLUMNS), "rows": [list(row) for row in samples]},
+        )
+    )
+    for gap in gaps:
+        session.add(IngestGap(stream_pk=stream.id, **gap))
+    unreported = [g for g in gaps if g["reason"] == UNREPORTED]
+    if unreported:
+        stream.warnings = [
+            *stream.warnings,
+            *(
+                {
+                    "kind": "unreported_gap",
+                    "seq": g["first_missing"],
+                    "value": float(g["count"]),
+                    "message": f"{g['count']} samples from seq {g['first_missing']} are missing "
+                    "and the bridge did not report them; recorded as a gap",
+                }
+                for g in unreported
+            ),
+        ][-MAX_STORED_WARNINGS:]
+    stream.samples += len(samples)
+    stream.last_seq = samples[-1][0]
+    stream.dropped_samples += sum(g["count"] for g in gaps)
+    for name, value in (counters or {}).items():
+        setattr(stream, name, value)
+    stream.updated_at = utcnow()
+
+
+def _check_stream(
+    session: Session, principal: Principal, stream: IngestStream, trial_id: int
+) -> None:
+    if stream.trial_id != trial_id:
+        raise Conflict(f"stream {stream.stream_id} records trial {stream.trial_id}, not {trial_id}")
+    if stream.user_id != principal.user.id:
+        ensure_can_ingest(session, principal, stream.trial)
+    if stream.state in (IngestState.STOPPED, IngestState.FAILED):
+        raise Conflict(f"stream {stream.stream_id} was {stream.state.value}; start a new one")

@@ -1,0 +1,514 @@
+"""Raw scalpel samples of one stream -> stored chunks, incisions and live events.
+
+Both ingest paths (the server reading a serial port, a bridge posting batches) end here. A raw
+sample is the row ``[seq, device_time_us, active, reference, errors]``: host sequence number,
+device time in microseconds (``None`` in the text protocol), the two 28-bit LDC1612 channel
+codes and their error bits (``active | reference << 4``). The pipeline
+
+1. converts the differential counts ``active - reference`` to newtons with the trial's
+   calibration (thesis 5.2: about 3752 counts/N for the characterised unit), tares at the
+   stream's start and compensates drift between incisions (``instrument.drift``);
+2. segments incisions online (``analysis.segmentation``); samples with sensor errors are left
+   out of the force and bridged by the segmenter's interpolation like a gap;
+3. on :meth:`StreamPipeline.flush`, writes the raw rows as one ``stream_chunk`` (serial path;
+   the bridge path stores rows before processing them), each finished incision as an
+   ``incision`` row (``force_n`` and ``force_n / trial.reference_force_n``), the stream's
+   gaps, counters and ``processed_seq``, and marks the trial complete after the last incision.
+
+The processing state is a function of the stored rows (and the recorded tare points), so a
+pipeline rebuilt after a server restart replays the chunks up to ``processed_seq`` and
+carries on exactly.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from forceskill.analysis.metrics import force_metrics
+from forceskill.analysis.segmentation import Incision as DetectedIncision
+from forceskill.analysis.segmentation import (
+    IncisionFinished,
+    IncisionSegmenter,
+    IncisionStarted,
+    SegmenterSettings,
+    TrialComplete,
+)
+from forceskill.instrument.calibration import Calibration
+from forceskill.instrument.drift import DriftCompensator, DriftSettings, InstrumentWarning
+from forceskill.services.assessment.feedback import decimate
+from forceskill.services.catalog.trials import excision_of, side_of
+from forceskill.services.ingest.live import LiveHub
+from forceskill.storage.base import utcnow
+from forceskill.storage.models import (
+    Incision,
+    IngestGap,
+    IngestState,
+    IngestStream,
+    StreamChunk,
+    Trial,
+    TrialStatus,
+)
+
+logger = logging.getLogger(__name__)
+
+ROW_COLUMNS = ("seq", "t_us", "active", "reference", "errors")
+MAX_SEQ = 2**31 - 1
+"""Largest sequence number (and counter) of a stream: the 32-bit INTEGER columns it is stored
+in on PostgreSQL. 2^31 samples are 12 days of continuous recording at 2 kHz."""
+MAX_STORED_WARNINGS = 50
+Row = Sequence[Any]
+
+
+def _recent_samples(sample_rate_hz: float) -> int:
+    """Samples kept to send a whole cut: one minute, within 1,000..200,000."""
+    return int(min(max(60 * sample_rate_hz, 1_000), 200_000))
+
+
+class SampleRowError(ValueError):
+    """A batch of raw sample rows that cannot be stored, with the reason."""
+
+
+def validate_rows(rows: Sequence[Row], after_seq: int | None) -> None:
+    """Check raw rows: five fields, integer codes, strictly increasing sequence numbers.
+
+    A column-wise check (C-speed builtins) passes good batches; only a failing batch is
+    walked row by row to name the first bad row.
+
+    Raises
+    ------
+    SampleRowError
+        Naming the first offending row.
+    """
+    if not (rows and _columns_ok(rows, after_seq)):
+        _check_row_by_row(rows, after_seq)
+
+
+_INT = {int}
+_OPTIONAL_INT = {int, type(None)}
+
+
+def _columns_ok(rows: Sequence[Row], after_seq: int | None) -> bool:
+    try:
+        seq, t_us, active, reference, errors = zip(*rows, strict=True)
+    except (ValueError, TypeError):
+        return False
+    if not (
+        set(map(type, seq)) <= _INT
+        and set(map(type, active)) <= _INT
+        and set(map(type, reference)) <= _INT
+        and set(map(type, errors)) <= _INT
+        and set(map(type, t_us)) <= _OPTIONAL_INT
+    ):
+        return False
+    codes_ok = min(active) >= 0 and min(reference) >= 0 and max(active) < 2**28
+    if not (codes_ok and max(reference) < 2**28 and min(errors) >= 0 and max(errors) < 256):
+        return False
+    if min(seq) < 0 or max(seq) > MAX_SEQ or min((t for t in t_us if t is not None), default=0) < 0:
+        return False
+    order = np.fromiter(seq, dtype=np.int64, count=len(seq))
+    first_ok = after_seq is None or order[0] > after_seq
+    return bool(first_ok and np.all(np.diff(order) > 0))
+
+
+def _check_row_by_row(rows: Sequence[Row], after_seq: int | None) -> None:
+    if not rows:
+        raise SampleRowError("a batch needs at least one sample")
+    previous = after_seq
+    for i, row in enumerate(rows):
+        if len(row) != len(ROW_COLUMNS):
+            raise SampleRowError(f"sample {i} has {len(row)} fields; expected {ROW_COLUMNS}")
+        seq, t_us, active, reference, errors = row
+        if not all(type(v) is int for v in (seq, active, reference, errors)):
+            raise SampleRowError(f"sample {i}: seq, active, reference, errors must be integers")
+        if t_us is not None and (type(t_us) is not int or t_us < 0):
+            raise SampleRowError(f"sample {i}: t_us must be a non-negative integer or null")
+        if not (0 <= active < 2**28 and 0 <= reference < 2**28 and 0 <= errors < 256):
+            raise SampleRowError(f"sample {i}: channel codes must be 28-bit, errors 8-bit")
+        if not 0 <= seq <= MAX_SEQ:
+            raise SampleRowError(f"sample {i}: sequence number {seq} is outside 0..{MAX_SEQ}")
+        if previous is not None and seq <= previous:
+            raise SampleRowError(f"sample {i}: sequence number {seq} does not increase")
+        previous = seq
+
+
+@dataclass(frozen=True)
+class PipelineSettings:
+    """Segmentation choices of one stream, stored with it (``ingest_stream.settings``)."""
+
+    incisions_per_trial: int = 12
+    window_samples: int = 120
+
+    def to_dict(self) -> dict[str, int]:
+        return {
+            "incisions_per_trial": self.incisions_per_trial,
+            "window_samples": self.window_samples,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> PipelineSettings:
+        return cls(
+            incisions_per_trial=int(data.get("incisions_per_trial", 12)),
+            window_samples=int(data.get("window_samples", 120)),
+        )
+
+
+@dataclass
+class Pending:
+    """What the next flush writes, with the processing state it reflects."""
+
+    rows: list[Row] = field(default_factory=list)
+    incisions: list[DetectedIncision] = field(default_factory=list)
+    gaps: list[dict[str, Any]] = field(default_factory=list)
+    warnings: list[dict[str, Any]] = field(default_factory=list)
+    last_seq: int | None = None
+    complete: bool = False
+    tare_seqs: list[int] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class FlushResult:
+    """What one flush stored."""
+
+    samples: int
+    incisions: int
+    completed: bool
+
+
+def incision_metrics(incision: DetectedIncision, sample_rate_hz: float) -> dict[str, float]:
+    """Peak and mean force (N) over the incision's cut (onset to last sample not at rest)."""
+    length = min(incision.end_sequence - incision.onset_sequence + 1, incision.profile.size)
+    cut = incision.profile[: max(length, 2)]
+    metrics = force_metrics(cut[None, :], 1.0 / sample_rate_hz)
+    return {"peak_n": metrics.peak_force, "mean_n": metrics.mean_force}
+
+
+class StreamPipeline:
+    """Calibrate, tare, compensate and segment one stream; store it on flush.
+
+    Parameters
+    ----------
+    stream : IngestStream
+        The stream's row (its id, trial, calibration, incision offset and settings are read).
+    trial : Trial
+        The trial recorded into (reference force and sample rate).
+    hub : LiveHub or None
+        Where live events go; ``None`` for no live output.
+    """
+
+    def __init__(self, stream: IngestStream, trial: Trial, hub: LiveHub | None) -> None:
+        self.stream_pk = stream.id
+        self.stream_id = stream.stream_id
+        self.trial_id = trial.id
+        self.sample_rate_hz = trial.sample_rate_hz
+        self.reference_force_n = trial.reference_force_n
+        self.hub = hub
+        self.settings = PipelineSettings.from_dict(stream.settings)
+        self.incision_offset = stream.incision_offset
+        self.tare_seqs: list[int] = list(stream.settings.get("tare_seqs", []))
+        calibration = Calibration(stream.sensitivity_counts_per_n, stream.offset_counts)
+        self.compensator = DriftCompensator(
+            calibration, DriftSettings(sample_rate_hz=self.sample_rate_hz)
+        )
+        remaining = self.settings.incisions_per_trial - self.incision_offset
+        if remaining < 1:
+            raise SampleRowError(
+                f"trial {trial.label} already has {self.incision_offset} incisions; "
+                f"it needs no more (incisions_per_trial={self.settings.incisions_per_trial})"
+            )
+        self.segmenter = IncisionSegmenter(
+            SegmenterSettings(
+                sample_rate_hz=self.sample_rate_hz,
+                window_samples=self.settings.window_samples,
+                incisions_per_trial=remaining,
+            )
+        )
+        self.last_seq: int | None = None
+        self.complete = False
+        self.sensor_errors = 0
+        self._pending = Pending()
+        self._stored_incisions = 0
+        self._applied_tares = 0
+        self._live = True
+        self._rate_window: deque[tuple[float, int]] = deque()
+        self._recent: deque[tuple[int, float]] = deque(maxlen=_recent_samples(self.sample_rate_hz))
+
+    # -- processing ----------------------------------------------------------------------
+
+    def feed(self, rows: Sequence[Row], *, store: bool = True) -> None:
+        """Process raw rows (validated, increasing seq); queue them for storage if ``store``.
+
+        The bridge path stores (and acknowledges) rows before they are processed, so it
+        feeds them with ``store=False``.
+        """
+        if not rows:
+            return
+        if store:
+            self._pending.rows.extend(rows)
+        self.last_seq = rows[-1][0]
+        self._note_rate(len(rows))
+        start = 0
+        for cut in self._tare_cuts(rows):
+            self._process(rows[start:cut])
+            self._retare_now()
+            start = cut
+        self._process(rows[start:])
+
+    def add_gap(self, first_missing: int, count: int, reason: str, estimated: bool) -> None:
+        """Record lost samples (stored on the next flush) and tell live clients."""
+        gap = {
+            "first_missing": first_missing,
+            "count": count,
+            "reason": reason,
+            "estimated": estimated,
+        }
+        self._pending.gaps.append(gap)
+        self.publish({"type": "gap", **gap})
+
+    def request_tare(self) -> int:
+        """Re-tare from the next sample on; returns the sequence number it applies from."""
+        at = 0 if self.last_seq is None else self.last_seq + 1
+        self.tare_seqs.append(at)
+        return at
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Samples per second over the last two seconds of arrival time."""
+        if len(self._rate_window) < 2:
+            return None
+        span = self._rate_window[-1][0] - self._rate_window[0][0]
+        count = sum(n for _, n in list(self._rate_window)[1:])
+        return count / span if span > 0 else None
+
+    def _note_rate(self, n: int) -> None:
+        now = time.monotonic()
+        self._rate_window.append((now, n))
+        while self._rate_window and now - self._rate_window[0][0] > 2.0:
+            self._rate_window.popleft()
+
+    def _tare_cuts(self, rows: Sequence[Row]) -> list[int]:
+        """Positions in ``rows`` before which a recorded tare applies."""
+        cuts = []
+        while self._applied_tares < len(self.tare_seqs):
+            at = self.tare_seqs[self._applied_tares]
+            position = next((i for i, row in enumerate(rows) if row[0] >= at), None)
+            if position is None:
+                break
+            cuts.append(position)
+            self._applied_tares += 1
+        return cuts
+
+    def _retare_now(self) -> None:
+        self.compensator.retare()
+        self.publish({"type": "tare", "seq": self.last_seq})
+
+    def _process(self, rows: Sequence[Row]) -> None:
+        good = [row for row in rows if not row[4]]
+        self.sensor_errors += len(rows) - len(good)
+        if not good:
+            return
+        data = np.array([[r[0], r[2], r[3]] for r in good], dtype=np.int64)
+        seq, codes = data[:, 0], data[:, 1:]
+        chunk = self.compensator.push(codes[:, 0] - codes[:, 1], codes)
+        for warning in chunk.warnings:
+            self._warn(warning, int(seq[min(warning.sample_index, seq.size - 1)]))
+        self._recent.extend(zip(seq.tolist(), chunk.newtons.tolist(), strict=True))
+        if self._live and self.hub is not None:
+            t = [r[1] / 1e6 if r[1] is not None else r[0] / self.sample_rate_hz for r in good]
+            self.hub.publish_samples(self.trial_id, seq.tolist(), t, chunk.newtons.tolist())
+        if self.complete:
+            return
+        for event in self.segmenter.push(chunk.newtons, seq):
+            self._on_segmentation(event)
+
+    def _warn(self, warning: InstrumentWarning, seq: int) -> None:
+        self.warn(warning.kind, warning.message, seq=seq, value=warning.value)
+
+    def warn(
+        self, kind: str, message: str, *, seq: int | None = None, value: float = 0.0, **live: Any
+    ) -> None:
+        """Store a warning with the stream (on the next flush) and push it with ``live`` keys."""
+        at = seq if seq is not None else (self.last_seq if self.last_seq is not None else 0)
+        entry = {"kind": kind, "seq": at, "value": float(value), "message": message}
+        self._pending.warnings.append(entry)
+        self.publish({"type": "warning", **entry, **live})
+
+    def _on_segmentation(self, event: IncisionStarted | IncisionFinished | TrialComplete) -> None:
+        if isinstance(event, IncisionStarted):
+            index = self.incision_offset + event.number
+            self.publish(
+                {
+                    "type": "incision_started",
+                    "index": index,
+                    "side": side_of(index).value,
+                    "excision": excision_of(index),
+                    "onset_seq": event.onset_sequence,
+                }
+            )
+        elif isinstance(event, IncisionFinished):
+            incision = event.incision
+            if incision.number > self._stored_incisions:
+                self._pending.incisions.append(incision)
+            index = self.incision_offset + incision.number
+            self.publish(
+                {
+                    "type": "incision",
+                    "index": index,
+                    "side": side_of(index).value,
+                    "excision": excision_of(index),
+                    "onset_seq": incision.onset_sequence,
+                    "end_seq": incision.end_sequence,
+                    "duration_s": incision.duration_s,
+                    "truncated": incision.truncated,
+                    "filled_samples": incision.filled_samples,
+                    "profile_n": self._whole_cut(incision),
+                    **incision_metrics(incision, self.sample_rate_hz),
+                }
+            )
+        else:
+            self.complete = True
+            self.publish(
+                {
+                    "type": "trial_complete",
+                    "incisions": self.incision_offset + len(event.incisions),
+                }
+            )
+
+    def _whole_cut(self, incision: DetectedIncision) -> list[float]:
+        """The force from onset to end (not only the stored window), at most 400 points."""
+        onset, end = incision.onset_sequence, incision.end_sequence
+        cut = [f for s, f in self._recent if onset <= s <= end]
+        return decimate(cut if cut else incision.profile)
+
+    def publish(self, message: dict[str, Any]) -> None:
+        if self._live and self.hub is not None:
+            self.hub.publish(self.trial_id, {**message, "trial_id": self.trial_id})
+
+    # -- storage -------------------------------------------------------------------------
+
+    def replay(self, session: Session) -> int:
+        """Rebuild the state from the stream's processed chunks (no output); returns samples.
+
+        Chunks stored after ``processed_seq`` are left for :meth:`feed` (bridge streams
+        store before they process).
+        """
+        stream = session.get(IngestStream, self.stream_pk)
+        assert stream is not None
+        self._stored_incisions = stream.incisions
+        if stream.processed_seq is None:
+            return 0
+        self._live = False
+        replayed = 0
+        try:
+            chunks = session.scalars(
+                select(StreamChunk)
+                .where(
+                    StreamChunk.stream_id == self.stream_id,
+                    StreamChunk.first_seq <= stream.processed_seq,
+                )
+                .order_by(StreamChunk.first_seq)
+            )
+            for chunk in chunks:
+                rows = chunk.samples["rows"]
+                self.feed(rows, store=False)
+                replayed += len(rows)
+        finally:
+            self._live = True
+            self._pending = Pending()
+        self._rate_window.clear()
+        return replayed
+
+    def has_pending(self) -> bool:
+        """Whether a flush would write anything."""
+        p = self._pending
+        return bool(p.rows or p.incisions or p.gaps or p.warnings)
+
+    def take_pending(self) -> Pending:
+        """Hand over what is pending (for :meth:`write`, possibly on another thread)."""
+        pending, self._pending = self._pending, Pending()
+        pending.last_seq = self.last_seq
+        pending.complete = self.complete
+        pending.tare_seqs = list(self.tare_seqs)
+        return pending
+
+    def flush(self, session: Session, counters: dict[str, int] | None = None) -> FlushResult:
+        """Write what is pending into ``session``; see :meth:`write`."""
+        return self.write(session, self.take_pending(), counters)
+
+    def write(
+        self, session: Session, pending: Pending, counters: dict[str, int] | None = None
+    ) -> FlushResult:
+        """Write ``pending`` into ``session`` (the caller commits); returns what it wrote.
+
+        Parameters
+        ----------
+        session : Session
+            An open session; the caller commits it, and must discard this pipeline if the
+            commit fails (its state is then ahead of the database).
+        pending : Pending
+            From :meth:`take_pending`.
+        counters : dict, optional
+            Reader counters to store on the stream (``crc_errors``, ``garbage_bytes``, ...).
+        """
+        stream = session.get(IngestStream, self.stream_pk)
+        trial = session.get(Trial, self.trial_id)
+        assert stream is not None and trial is not None
+        if pending.rows:
+            session.add(
+                StreamChunk(
+                    trial_id=self.trial_id,
+                    stream_id=self.stream_id,
+                    first_seq=pending.rows[0][0],
+                    n_samples=len(pending.rows),
+                    samples={"columns": list(ROW_COLUMNS), "rows": pending.rows},
+                )
+            )
+            stream.samples += len(pending.rows)
+            stream.last_seq = pending.rows[-1][0]
+        for incision in pending.incisions:
+            self._store_incision(session, incision)
+            stream.incisions = incision.number
+        for gap in pending.gaps:
+            session.add(IngestGap(stream_pk=self.stream_pk, **gap))
+        stream.processed_seq = pending.last_seq
+        stream.dropped_samples += sum(g["count"] for g in pending.gaps)
+        if pending.warnings:
+            stream.warnings = [*stream.warnings, *pending.warnings][-MAX_STORED_WARNINGS:]
+        for name, value in (counters or {}).items():
+            setattr(stream, name, value)
+        if pending.tare_seqs != stream.settings.get("tare_seqs", []):
+            stream.settings = {**stream.settings, "tare_seqs": pending.tare_seqs}
+        stream.updated_at = utcnow()
+        completed = pending.complete and stream.state is not IngestState.COMPLETE
+        if completed:
+            stream.state = IngestState.COMPLETE
+            stream.ended_at = utcnow()
+            if trial.status is TrialStatus.RECORDING:
+                trial.status = TrialStatus.COMPLETE
+        session.flush()
+        return FlushResult(len(pending.rows), len(pending.incisions), completed)
+
+    def _store_incision(self, session: Session, incision: DetectedIncision) -> None:
+        index = self.incision_offset + incision.number
+        force = [float(f) for f in incision.profile]
+        session.add(
+            Incision(
+                trial_id=self.trial_id,
+                index=index,
+                excision_number=excision_of(index),
+                side=side_of(index),
+                sample_rate_hz=self.sample_rate_hz,
+                force_n=force,
+                force_normalised=[f / self.reference_force_n for f in force],
+                first_seq=incision.onset_sequence,
+            )
+        )
+        self._stored_incisions = incision.number

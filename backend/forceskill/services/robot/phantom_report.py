@@ -1,0 +1,299 @@
+"""How the SIMULATED phantom's rho -> feature relationships compare with the thesis (6.4.1).
+
+The thesis measured, on the real robot, Pearson r of the sawing parameter rho against the
+force features of the excisions it cut (Fig. 6.4/6.6): Smoothness +0.74, Consistency +0.82,
+Confidence +0.78, Energy +0.58 (all p < 0.05), Amplitude not significant; and, optimising each
+expert's predicted score (Fig. 6.5), higher rho scored better, expert A's best near rho = 6.
+
+This module measures the same quantities on the simulator through the full pipeline: sawing
+generator -> SIMULATED robot and phantom -> force -> force model (HMM) -> features on the
+reference. Each (rho, phantom seed) pair is one simulated trial (12 incisions) and one point of
+the correlation, as each excision trial was one point in the thesis. The expert objectives are
+each expert's 1-NN predicted score of the seed-averaged coordinates, as a simulated study
+computes them. ``scripts/fit_phantom.py`` fits the phantom to these published numbers with the
+same functions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from itertools import pairwise
+from typing import Any
+
+import numpy as np
+from scipy import stats
+from sqlalchemy.orm import Session
+
+from forceskill.analysis import pipeline
+from forceskill.robot.phantom import SIMULATED_LABEL, PhantomParameters
+from forceskill.services.accounts.access import Principal
+from forceskill.services.assessment import fitting
+from forceskill.services.errors import InvalidInput
+from forceskill.services.robot import objectives
+from forceskill.services.robot.objectives import (
+    PHANTOM_REFERENCE_FORCE_N,
+    PHANTOM_SAMPLE_RATE_HZ,
+    SETTINGS_MODES,
+    ObjectiveSpec,
+)
+from forceskill.services.robot.studies import require_robot_access
+
+REPORT_FEATURES = ("smoothness", "consistency", "confidence", "energy", "amplitude")
+THESIS_CORRELATIONS: dict[str, float | None] = {
+    "smoothness": 0.74,
+    "consistency": 0.82,
+    "confidence": 0.78,
+    "energy": 0.58,
+    "amplitude": None,
+}
+"""Pearson r of rho against each feature on the real robot (thesis 6.4.1, Figs. 6.4, 6.6);
+None: "no significant correlation" (no value published)."""
+THESIS_SIGNIFICANCE = 0.05
+TOLERANCE_R = 0.25
+THESIS_OPTIMA = {
+    "summary": "higher rho scored better for every expert; expert A's optimum rho ~ 6",
+    "expert_a_rho": 6.0,
+    "source": "thesis 6.4, Fig. 6.5",
+}
+EXPERT_A_WINDOW = 1.0
+"""Expert A's optimum counts as "near 6" within this distance."""
+HIGH_RHO = 4.0
+"""An expert's optimum counts as "higher rho better" when it is at or above this rho (the
+upper half of the range studied) and beats the score at rho = 1."""
+RHO_RANGE = (1.0, 7.0)
+SIZES = {"small": (7, 3), "full": (13, 5)}
+"""Report sizes: (rho grid points over [1, 7], phantom seeds)."""
+MAX_RHOS = 25
+MAX_SEEDS = 10
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """Coordinates of SIMULATED trials on a rho grid, one per (rho, phantom seed).
+
+    Attributes
+    ----------
+    rhos : tuple of float
+        The rho grid.
+    seeds : tuple of int
+        Phantom seeds.
+    coordinates : tuple of tuple of dict
+        ``coordinates[i][j]`` of rho ``rhos[i]`` and seed ``seeds[j]``.
+    """
+
+    settings_mode: str
+    rhos: tuple[float, ...]
+    seeds: tuple[int, ...]
+    coordinates: tuple[tuple[dict[str, float], ...], ...]
+
+    def mean(self, index: int) -> dict[str, float]:
+        """Seed-averaged coordinates at ``rhos[index]`` (what a study's objective uses)."""
+        return objectives.mean_coordinates(self.coordinates[index])
+
+
+def rho_grid(points: int) -> tuple[float, ...]:
+    """``points`` evenly spaced rhos over [1, 7] (the range of Fig. 6.6)."""
+    return tuple(float(r) for r in np.linspace(*RHO_RANGE, points))
+
+
+def measure(
+    reference: pipeline.ReferenceModel,
+    rhos: Sequence[float],
+    seeds: Sequence[int],
+    settings_mode: str = objectives.FORCESKILL,
+    parameters: PhantomParameters | None = None,
+) -> Measurements:
+    """Simulate and fit one trial per (rho, seed): generator -> phantom -> HMM -> features."""
+    objectives.check_settings_mode(settings_mode)
+    coordinates = tuple(
+        tuple(
+            objectives.profile_coordinates(
+                objectives.simulated_trial(rho, seed, settings_mode, parameters),
+                reference,
+                PHANTOM_REFERENCE_FORCE_N,
+                PHANTOM_SAMPLE_RATE_HZ,
+            )
+            for seed in seeds
+        )
+        for rho in rhos
+    )
+    return Measurements(
+        settings_mode, tuple(float(r) for r in rhos), tuple(int(s) for s in seeds), coordinates
+    )
+
+
+def correlations(measurements: Measurements) -> dict[str, dict[str, float]]:
+    """Pearson r and two-sided p of rho against each feature over all simulated trials."""
+    pairs = zip(measurements.rhos, measurements.coordinates, strict=True)
+    x = [rho for rho, runs in pairs for _ in runs]
+    result = {}
+    for name in REPORT_FEATURES:
+        y = [run[name] for runs in measurements.coordinates for run in runs]
+        r, p = stats.pearsonr(x, y)
+        result[name] = {"r": float(r), "p": float(p)}
+    return result
+
+
+def _intervals(rhos: np.ndarray, step: float) -> list[list[float]]:
+    """Sorted grid points as contiguous ``[start, end]`` intervals."""
+    runs, start = [], float(rhos[0])
+    for previous, current in pairwise(rhos):
+        if current - previous > 1.5 * step:
+            runs.append([start, float(previous)])
+            start = float(current)
+    runs.append([start, float(rhos[-1])])
+    return runs
+
+
+def expert_optima(
+    measurements: Measurements, reference: pipeline.ReferenceModel
+) -> dict[str, dict[str, Any]]:
+    """Per expert: the 1-NN predicted score over the grid, its optimum rho and plateau.
+
+    The optimum is the middle of the widest interval of grid points on the maximum (1-NN
+    scores are steps, so the maximum is usually a plateau); ``plateau`` lists every interval.
+    """
+    rhos = np.array(measurements.rhos)
+    step = float(rhos[1] - rhos[0]) if len(rhos) > 1 else 1.0
+    means = [measurements.mean(i) for i in range(len(rhos))]
+    result = {}
+    for expert in objectives.expert_codes(reference):
+        spec = ObjectiveSpec("expert", expert, {})
+        values = np.array([objectives.objective_value(spec, c, reference) for c in means])
+        plateau = _intervals(rhos[np.isclose(values, values.max())], step)
+        widest = max(plateau, key=lambda interval: interval[1] - interval[0])
+        result[expert] = {
+            "scores": values.tolist(),
+            "best_score": float(values.max()),
+            "optimum_rho": float(np.mean(widest)),
+            "plateau": plateau,
+            "score_at_lowest_rho": float(values[0]),
+        }
+    return result
+
+
+def checks(
+    correlation: Mapping[str, Mapping[str, float]], optima: Mapping[str, Mapping[str, Any]]
+) -> dict[str, bool]:
+    """Which of the thesis' chapter 6 findings the measurements reproduce."""
+    result = {}
+    for name, published in THESIS_CORRELATIONS.items():
+        r, p = correlation[name]["r"], correlation[name]["p"]
+        if published is None:
+            result[f"{name}_not_significant"] = p >= THESIS_SIGNIFICANCE
+        else:
+            result[f"{name}_sign"] = r > 0
+            result[f"{name}_within_{TOLERANCE_R}"] = abs(r - published) <= TOLERANCE_R
+    for expert, optimum in optima.items():
+        result[f"expert_{expert}_higher_rho_better"] = (
+            optimum["optimum_rho"] >= HIGH_RHO
+            and optimum["best_score"] > optimum["score_at_lowest_rho"]
+        )
+    if "A" in optima:
+        result["expert_A_near_6"] = any(
+            low - EXPERT_A_WINDOW <= THESIS_OPTIMA["expert_a_rho"] <= high + EXPERT_A_WINDOW
+            for low, high in optima["A"]["plateau"]
+        )
+    return result
+
+
+def report_of(measurements: Measurements, reference: pipeline.ReferenceModel) -> dict[str, Any]:
+    """The JSON-safe report of one settings mode: r, p, optima, thesis values, checks."""
+    correlation = correlations(measurements)
+    optima = expert_optima(measurements, reference)
+    return {
+        "settings_mode": measurements.settings_mode,
+        "rhos": list(measurements.rhos),
+        "phantom_seeds": list(measurements.seeds),
+        "trials": len(measurements.rhos) * len(measurements.seeds),
+        "features": {
+            name: correlation[name] | {"thesis_r": THESIS_CORRELATIONS[name]}
+            for name in REPORT_FEATURES
+        },
+        "experts": optima,
+        "checks": checks(correlation, optima),
+    }
+
+
+def _size(size: str, rho_points: int | None, seeds: int | None) -> tuple[int, int]:
+    if size not in SIZES:
+        raise InvalidInput(f"unknown report size {size!r}; choose one of {', '.join(SIZES)}")
+    default_rhos, default_seeds = SIZES[size]
+    points = default_rhos if rho_points is None else rho_points
+    count = default_seeds if seeds is None else seeds
+    if not 3 <= points <= MAX_RHOS:
+        raise InvalidInput(f"rho points must be between 3 and {MAX_RHOS}, got {points}")
+    if not 1 <= count <= MAX_SEEDS:
+        raise InvalidInput(f"phantom seeds must be between 1 and {MAX_SEEDS}, got {count}")
+    return points, count
+
+
+_REPORTS: dict[tuple[str, str, int, int], dict[str, Any]] = {}
+
+
+def _cached_report(
+    reference: pipeline.ReferenceModel, settings_mode: str, points: int, seeds: int
+) -> dict[str, Any]:
+    key = (reference.version, settings_mode, points, seeds)
+    if key not in _REPORTS:
+        measurements = measure(reference, rho_grid(points), range(seeds), settings_mode)
+        _REPORTS[key] = report_of(measurements, reference)
+    return _REPORTS[key]
+
+
+def phantom_report(
+    reference: pipeline.ReferenceModel,
+    *,
+    settings_modes: Sequence[str] = SETTINGS_MODES,
+    size: str = "small",
+    rho_points: int | None = None,
+    seeds: int | None = None,
+) -> dict[str, Any]:
+    """The SIMULATED phantom against the thesis' chapter 6 numbers, per settings mode.
+
+    Deterministic, so cached per (reference version, mode, size) in the process.
+
+    Parameters
+    ----------
+    settings_modes : sequence of {"forceskill", "thesis"}
+    size : {"small", "full"}
+        ``small``: 7 rhos x 3 seeds; ``full``: 13 rhos x 5 seeds (per mode).
+    rho_points, seeds : int, optional
+        Override the size's grid (3-25 rhos over [1, 7], 1-10 phantom seeds).
+
+    Raises
+    ------
+    InvalidInput
+        Unknown mode or size, or a grid out of range.
+    """
+    modes = [objectives.check_settings_mode(m) for m in settings_modes]
+    if not modes:
+        raise InvalidInput("choose at least one settings mode")
+    points, count = _size(size, rho_points, seeds)
+    return {
+        "simulated": True,
+        "label": SIMULATED_LABEL,
+        "reference_version": reference.version,
+        "phantom_parameters": PhantomParameters().to_dict(),
+        "thesis": {
+            "correlations": dict(THESIS_CORRELATIONS),
+            "significance": THESIS_SIGNIFICANCE,
+            "optima": dict(THESIS_OPTIMA),
+            "tolerance_r": TOLERANCE_R,
+        },
+        "modes": {m: _cached_report(reference, m, points, count) for m in modes},
+    }
+
+
+def active_phantom_report(
+    session: Session, principal: Principal, *, settings: str = "both", size: str = "small"
+) -> dict[str, Any]:
+    """The phantom report on the active reference, for the Robot lab (robot scope).
+
+    ``settings`` is "both" or one settings mode.
+    """
+    require_robot_access(principal)
+    modes = SETTINGS_MODES if settings == "both" else (settings,)
+    reference = fitting.reference_of(fitting.active_reference(session))
+    return phantom_report(reference, settings_modes=modes, size=size)
