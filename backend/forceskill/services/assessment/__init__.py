@@ -1,0 +1,1 @@
+"""Assessment: fitting trials against the reference, analytics, ratings, reports and references."""

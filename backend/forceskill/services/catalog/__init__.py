@@ -1,0 +1,1 @@
+"""The catalog: cohorts, subjects, trials and their incisions, and their export and import."""

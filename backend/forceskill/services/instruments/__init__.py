@@ -1,0 +1,1 @@
+"""Instruments (sensorised scalpels) and their load-test calibrations."""
