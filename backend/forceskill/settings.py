@@ -6,8 +6,9 @@ import secrets
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal
+from urllib.parse import urlsplit
 
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 INSECURE_DEFAULT_KEY = "change-me"
@@ -46,6 +47,18 @@ class Settings(BaseSettings):
         description="Comma-separated serial device paths (glob patterns allowed) that ingest "
         "sessions may open besides the machine's listed serial ports.",
     )
+    broker_url: str | None = Field(
+        default=None,
+        max_length=512,
+        description="Redis URL (redis:// or rediss://) carrying live fan-out, shared counters "
+        "and jobs between processes; unset (the default): everything stays in this process.",
+    )
+    broker_prefix: str = Field(
+        default="forceskill",
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,39}$",
+        description="Prefix of every Redis key and channel, so several sites (or tests) can "
+        "share one Redis.",
+    )
 
     def trusted_proxy_list(self) -> list[str]:
         """The entries of ``trusted_proxies``."""
@@ -54,6 +67,17 @@ class Settings(BaseSettings):
     def serial_port_patterns(self) -> list[str]:
         """The entries of ``serial_ports``."""
         return [p.strip() for p in self.serial_ports.split(",") if p.strip()]
+
+    @field_validator("broker_url")
+    @classmethod
+    def _redis_url_only(cls, value: str | None) -> str | None:
+        """An empty value means embedded; anything else must be a redis:// or rediss:// URL."""
+        if value is None or not value.strip():
+            return None
+        parsed = urlsplit(value.strip())
+        if parsed.scheme not in ("redis", "rediss") or not parsed.hostname:
+            raise ValueError("FORCESKILL_BROKER_URL must be a redis:// or rediss:// URL")
+        return value.strip()
 
     @model_validator(mode="after")
     def _require_secret_in_production(self) -> Settings:
