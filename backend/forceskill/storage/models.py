@@ -238,11 +238,14 @@ class StreamChunk(Base):
 
 
 class Expert(Base):
+    """A rater; ``scale_max`` is the top of the whole-point scale they score on (0..scale_max)."""
+
     __tablename__ = "expert"
 
     id: Mapped[int] = mapped_column(primary_key=True)
     code: Mapped[str] = mapped_column(String(32), unique=True)
     name: Mapped[str] = mapped_column(String(120))
+    scale_max: Mapped[int] = mapped_column(Integer, default=3, server_default="3")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -530,3 +533,23 @@ class Job(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     started_at: Mapped[datetime | None]
     finished_at: Mapped[datetime | None]
+
+
+# --- Expert links (issue 12 item 6): the account that rates as an expert in the dashboard
+
+
+class ExpertLink(Base):
+    """The one account (instructor or admin) that rates as one expert; at most one each way."""
+
+    __tablename__ = "expert_link"
+
+    expert_id: Mapped[int] = mapped_column(
+        ForeignKey("expert.id", ondelete="CASCADE"), primary_key=True
+    )
+    user_id: Mapped[int] = mapped_column(
+        ForeignKey("user_account.id", ondelete="CASCADE"), unique=True
+    )
+    linked_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    expert: Mapped[Expert] = relationship()
+    user: Mapped[User] = relationship()
