@@ -271,7 +271,11 @@ class Rating(Base):
 
 
 class ReferenceModel(Base):
-    """A frozen, versioned reference transform (scaler + PCA + signs) and its predictors."""
+    """A frozen, versioned reference transform (scaler + PCA + signs) and its predictors.
+
+    Versions are never overwritten; one is active. ``name`` is what reports print,
+    ``provenance`` what it was built from (the shipped cohort, or a site's chosen cohorts).
+    """
 
     __tablename__ = "reference_model"
 
@@ -281,6 +285,11 @@ class ReferenceModel(Base):
     settings: Mapped[dict[str, Any]] = mapped_column(JSON)
     data: Mapped[dict[str, Any]] = mapped_column(JSON)
     code_version: Mapped[str] = mapped_column(String(32))
+    name: Mapped[str] = mapped_column(String(120), default="")
+    provenance: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    built_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("user_account.id", ondelete="SET NULL")
+    )
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -553,3 +562,40 @@ class ExpertLink(Base):
 
     expert: Mapped[Expert] = relationship()
     user: Mapped[User] = relationship()
+
+
+# ---- site reference versions (issue 12 item 7) -------------------------------------------
+
+
+class ReanalysisState(enum.StrEnum):
+    RUNNING = "running"
+    COMPLETE = "complete"
+    FAILED = "failed"
+
+
+class ReferenceReanalysis(Base):
+    """An admin's batch re-analysing old trials against one reference version (audited).
+
+    Fits against earlier versions are kept; the batch counts the trials it re-analysed and
+    those that failed (``failures``: label -> reason, the first few).
+    """
+
+    __tablename__ = "reference_reanalysis"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    reference_model_id: Mapped[int] = mapped_column(
+        ForeignKey("reference_model.id", ondelete="RESTRICT"), index=True
+    )
+    requested_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("user_account.id", ondelete="SET NULL")
+    )
+    job_id: Mapped[int | None] = mapped_column(ForeignKey("job.id", ondelete="SET NULL"))
+    state: Mapped[ReanalysisState] = mapped_column(str_enum(ReanalysisState))
+    n_trials: Mapped[int] = mapped_column(Integer, default=0)
+    n_reanalysed: Mapped[int] = mapped_column(Integer, default=0)
+    n_failed: Mapped[int] = mapped_column(Integer, default=0)
+    failures: Mapped[dict[str, str]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    finished_at: Mapped[datetime | None]
+
+    reference_model: Mapped[ReferenceModel] = relationship()
