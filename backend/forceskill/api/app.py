@@ -24,6 +24,7 @@ from forceskill.api.routers import (
     health,
     ingest,
     instruments,
+    jobs,
     live,
     robot,
     subjects,
@@ -44,7 +45,7 @@ def api_router() -> APIRouter:
     for module in (
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot,
+        analysis, audit, figures, robot, jobs,
     ):  # fmt: skip
         router.include_router(module.router)
     return router

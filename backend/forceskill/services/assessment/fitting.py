@@ -103,20 +103,32 @@ class FitOutcome:
 
 
 def fit_trial(session: Session, trial: Trial, actor: User | None = None) -> FitOutcome:
-    """Fit `trial` on the active reference, store fit and features, mark it fitted.
-
-    Refitting with the same data, settings and reference reuses the stored result (fits are
-    deterministic, so recomputing would give the same numbers).
-    """
+    """Fit `trial` on the active reference, store fit and features, mark it fitted."""
     reference_row = active_reference(session)
-    reference = reference_of(reference_row)
+    analysis = analyse_trial(trial, reference_of(reference_row))
+    return store_fit(session, trial, reference_row, analysis, actor)
+
+
+def analyse_trial(trial: Trial, reference: pipeline.ReferenceModel) -> pipeline.TrialAnalysis:
+    """The pure computation of a fit (no database access: jobs run it outside a transaction)."""
     profiles, scale = trial_profiles(trial)
     try:
-        analysis = pipeline.analyse_trial(
+        return pipeline.analyse_trial(
             profiles, reference, dt=1.0 / trial.sample_rate_hz, force_scale=scale
         )
     except ValueError as exc:
         raise InvalidInput(f"trial {trial.label} cannot be fitted: {exc}") from None
+
+
+def store_fit(
+    session: Session,
+    trial: Trial,
+    reference_row: ReferenceModel,
+    analysis: pipeline.TrialAnalysis,
+    actor: User | None = None,
+) -> FitOutcome:
+    """Store a computed fit of `trial` on `reference_row` with its features; mark it fitted."""
+    reference = reference_of(reference_row)
     result = analysis.to_dict()
     fit = analysis.fit
     row = ModelFit(
