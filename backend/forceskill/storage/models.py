@@ -599,3 +599,24 @@ class ReferenceReanalysis(Base):
     finished_at: Mapped[datetime | None]
 
     reference_model: Mapped[ReferenceModel] = relationship()
+
+
+# --- Ingest leases (issue 13 item 4): one server process analyses a bridge stream at a time
+
+
+class IngestLease(Base):
+    """Which server process analyses a stream's stored batches, and until when.
+
+    Taken and renewed by one conditional UPDATE (free, expired or already held by the caller),
+    so two processes never analyse one stream at once; a dead holder's lease expires and
+    another process takes it over (``takeovers`` counts those hand-overs).
+    """
+
+    __tablename__ = "ingest_lease"
+
+    stream_pk: Mapped[int] = mapped_column(
+        ForeignKey("ingest_stream.id", ondelete="CASCADE"), primary_key=True
+    )
+    owner: Mapped[str | None] = mapped_column(String(64))
+    expires_at: Mapped[datetime | None]
+    takeovers: Mapped[int] = mapped_column(Integer, default=0)

@@ -17,7 +17,14 @@ from forceskill.services.accounts.access import Principal, can_read_subject, mis
 from forceskill.services.errors import Conflict, NotFound
 from forceskill.services.ingest.devices import DeviceCalibration
 from forceskill.services.ingest.pipeline import PipelineSettings
-from forceskill.storage.models import IngestSource, IngestState, IngestStream, Trial, TrialStatus
+from forceskill.storage.models import (
+    IngestLease,
+    IngestSource,
+    IngestState,
+    IngestStream,
+    Trial,
+    TrialStatus,
+)
 
 EMULATOR_PORT = "emulator"
 """The pseudo-port that makes the server start ``scalpel-emu`` and read its pty."""
@@ -74,7 +81,8 @@ def new_stream(
     port: str | None = None,
     protocol: str | None = None,
 ) -> IngestStream:
-    """Store a running stream with the connected device's calibration (audited)."""
+    """Store a running stream with the connected device's calibration (audited), and its free
+    analysis lease (:mod:`forceskill.services.ingest.lease`)."""
     calibration.apply_to(trial)
     stream = IngestStream(
         stream_id=stream_id,
@@ -96,6 +104,7 @@ def new_stream(
     )
     session.add(stream)
     session.flush()
+    session.add(IngestLease(stream_pk=stream.id, takeovers=0))
     audit.record(
         session, principal.user, "start", "ingest_stream", stream.id, trial=trial.id, source=source
     )
