@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 
 
 _LOADED: dict[str, pipeline.ReferenceModel] = {}
+SHIPPED_NAME = "Shipped reference (Straizys 2022)"
+"""The name reports print for the shipped cohort's reference, the default version."""
 # Stored predictions: one answer per expert and the consensus, each with interval and details.
 PREDICTIONS_FORMAT = "answers-v2"  # v2: positions say which way the surgeons lie
 
@@ -63,6 +65,8 @@ def build_reference_model(session: Session, actor: User | None) -> ReferenceMode
             settings=dict(model.fit_settings),
             data=model.to_dict(),
             code_version=__version__,
+            name=SHIPPED_NAME,
+            provenance={"source": "shipped"},
         )
         session.add(row)
     session.execute(update(ReferenceModel).values(is_active=False))
@@ -129,7 +133,7 @@ def store_fit(
 ) -> FitOutcome:
     """Store a computed fit of `trial` on `reference_row` with its features; mark it fitted."""
     reference = reference_of(reference_row)
-    result = analysis.to_dict()
+    result = analysis.to_dict() | {"reference_name": reference_row.name or reference_row.version}
     fit = analysis.fit
     row = ModelFit(
         trial_id=trial.id,

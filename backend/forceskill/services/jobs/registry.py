@@ -16,7 +16,11 @@ from sqlalchemy.orm import Session, sessionmaker
 Progress = Callable[[float, str], None]
 JobHandler = Callable[[sessionmaker[Session], dict[str, Any], Progress], dict[str, Any]]
 
-HANDLER_MODULES: tuple[str, ...] = ("forceskill.services.jobs.fit_jobs",)
+HANDLER_MODULES: tuple[str, ...] = (
+    "forceskill.services.jobs.fit_jobs",
+    "forceskill.services.assessment.reference_versions",
+    "forceskill.services.assessment.reanalysis",
+)
 """The modules whose import registers every handler (a worker imports them all at start)."""
 
 _HANDLERS: dict[str, JobHandler] = {}
