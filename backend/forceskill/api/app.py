@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Sequence
+import contextlib
+from collections.abc import AsyncIterator, Iterator, Sequence
 
 from fastapi import APIRouter, FastAPI
 from fastapi.routing import APIRoute
@@ -12,7 +13,7 @@ from forceskill import __version__
 from forceskill.api.body_limit import BodyLimit
 from forceskill.api.deps import declared_scope
 from forceskill.api.errors import install_error_handlers
-from forceskill.api.ratelimit import LoginBackoff
+from forceskill.api.ratelimit import login_limiter
 from forceskill.api.routers import (
     analysis,
     audit,
@@ -34,6 +35,8 @@ from forceskill.api.routers import (
 )
 from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
+from forceskill.services.broker.runtime import Broker
+from forceskill.services.ingest.live import LiveHub
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
 
@@ -68,6 +71,24 @@ def document_scopes(app: FastAPI) -> None:
             route.openapi_extra = {**(route.openapi_extra or {}), "x-required-scope": scope}
 
 
+@contextlib.asynccontextmanager
+async def _broker_lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Run the broker's live threads while the app serves (after ingest stops, close them)."""
+    broker: Broker | None = app.state.broker
+    if broker is not None:
+        broker.start()
+    try:
+        yield
+    finally:
+        if broker is not None:
+            broker.close()
+
+
+def app_from_environment() -> FastAPI:
+    """The app on the environment's settings: what each `serve --workers` process imports."""
+    return create_app(Settings())
+
+
 def create_app(settings: Settings) -> FastAPI:
     """Build the app on `settings`; the database must already be migrated."""
     app = FastAPI(
@@ -76,13 +97,16 @@ def create_app(settings: Settings) -> FastAPI:
         description="Surgical cutting skill from scalpel force: trials, fits, features, reports.",
         docs_url="/docs",
         openapi_url="/openapi.json",
+        lifespan=_broker_lifespan,
     )
     engine = make_engine(settings.database_url)
     app.state.settings = settings
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
     app.state.secret_key = settings.resolved_secret_key()
-    app.state.login_limiter = LoginBackoff(settings.login_attempts_per_minute)
+    app.state.broker = broker = Broker.from_settings(settings)
+    app.state.live_hub = broker.hub if broker is not None else LiveHub()
+    app.state.login_limiter = login_limiter(settings, broker)
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
     install_security_headers(app)
     install_error_handlers(app)

@@ -4,7 +4,9 @@ After `free_failures` failures a key waits `base_wait_s` before its next try, an
 failure doubles the wait (1 s, 2 s, 4 s ... up to `max_wait_s`): never a hard lock-out. A
 success clears the key. Keys are forgotten `forget_after_s` after their last failure, and at
 most `max_keys` are held (the least recently failed are dropped first), so the limiter's memory
-is bounded whatever the traffic. Per process, like the rest of the app's state.
+is bounded whatever the traffic. This one is per process (the embedded default); with
+``FORCESKILL_BROKER_URL`` every process shares :class:`RedisLoginBackoff` instead, the same
+rule on Redis (:func:`login_limiter` chooses).
 """
 
 from __future__ import annotations
@@ -14,6 +16,31 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Protocol
+
+from forceskill.services.broker.login_limiter import RedisLoginBackoff, backoff_wait_s
+from forceskill.services.broker.runtime import Broker
+from forceskill.settings import Settings
+
+
+class LoginLimiter(Protocol):
+    """What the login route asks of a limiter (in memory or on Redis)."""
+
+    def wait_s(self, *keys: str) -> float:
+        """Seconds before any of ``keys`` may try again."""
+
+    def fail(self, *keys: str) -> None:
+        """Count a failure of each key."""
+
+    def succeed(self, *keys: str) -> None:
+        """Clear the keys."""
+
+
+def login_limiter(settings: Settings, broker: Broker | None) -> LoginLimiter:
+    """The shared Redis limiter when a broker is configured, else one in this process."""
+    if broker is None:
+        return LoginBackoff(settings.login_attempts_per_minute)
+    return RedisLoginBackoff(broker.client, broker.prefix, settings.login_attempts_per_minute)
 
 
 @dataclass
@@ -48,11 +75,14 @@ class LoginBackoff:
         return len(self._keys)
 
     def _wait(self, failures: _Failures, now: float) -> float:
-        beyond = failures.count - self.free_failures  # 0 right after the last free failure
-        if beyond < 0:
-            return 0.0
-        delay = min(self.max_wait_s, self.base_wait_s * 2.0**beyond)
-        return max(0.0, failures.last + delay - now)
+        return backoff_wait_s(
+            failures.count,
+            failures.last,
+            now,
+            free_failures=self.free_failures,
+            base_wait_s=self.base_wait_s,
+            max_wait_s=self.max_wait_s,
+        )
 
     def _expire(self, now: float) -> None:
         while self._keys:

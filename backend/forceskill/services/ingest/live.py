@@ -15,6 +15,11 @@ its WebSocket and receives:
 A subscriber's queue holds at most ``queue_size`` messages; when a client stops reading, the
 oldest message is dropped (and counted) instead of waiting, so a stalled tab never slows ingest
 or other clients and memory stays bounded.
+
+A hub delivers to the subscribers of its own process. Given a :class:`LiveRelay` (the broker's
+publisher, :mod:`forceskill.services.broker`), ``publish`` and ``publish_samples`` also hand
+every message to it for the other processes, whose subscriber threads call ``deliver`` and
+``deliver_samples`` (local only, so nothing reaches a browser twice).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 logger = logging.getLogger(__name__)
 
@@ -35,6 +40,18 @@ Message = dict[str, Any]
 
 class LiveSettingsError(ValueError):
     """Live hub settings out of range."""
+
+
+class LiveRelay(Protocol):
+    """Where a hub sends what it publishes for other processes (it must never block)."""
+
+    def send(self, trial_id: int, message: Message) -> None:
+        """Pass an event on."""
+
+    def send_samples(
+        self, trial_id: int, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
+    ) -> None:
+        """Pass samples on."""
 
 
 @dataclass(slots=True)
@@ -160,6 +177,8 @@ class LiveHub:
         Samples per message beyond which they are decimated by a stride.
     max_buffered_samples : int
         Samples held per client between two messages (older ones are skipped, counted).
+    relay : LiveRelay or None
+        Also receives everything published here, for the other processes (None: embedded).
     """
 
     def __init__(
@@ -170,6 +189,7 @@ class LiveHub:
         burst: int = 3,
         max_samples_per_message: int = 100,
         max_buffered_samples: int = 20_000,
+        relay: LiveRelay | None = None,
     ) -> None:
         if min(queue_size, burst, max_samples_per_message, max_buffered_samples) < 1:
             raise LiveSettingsError("queue_size, burst and the sample limits must be at least 1")
@@ -180,6 +200,7 @@ class LiveHub:
         self.burst = burst
         self.max_samples_per_message = max_samples_per_message
         self.max_buffered_samples = max_buffered_samples
+        self.relay = relay
         self._lock = threading.Lock()
         self._subscribers: dict[int, tuple[Subscription, ...]] = {}
 
@@ -208,9 +229,10 @@ class LiveHub:
             return self._subscribers.get(trial_id, ())
 
     def publish(self, trial_id: int, message: Message) -> None:
-        """Send an event to every subscriber of the trial (thread-safe, never blocks)."""
-        for subscription in self.subscribers(trial_id):
-            self._call(subscription, subscription._offer, message)
+        """Send an event to every subscriber of the trial, here and through the relay."""
+        self.deliver(trial_id, message)
+        if self.relay is not None:
+            self.relay.send(trial_id, message)
 
     def publish_samples(
         self,
@@ -219,7 +241,26 @@ class LiveHub:
         t: Sequence[float],
         force_n: Sequence[float],
     ) -> None:
-        """Offer samples (sequence numbers, device time in s, force in N) at display rate."""
+        """Offer samples (sequence numbers, device time in s, force in N), here and relayed."""
+        if not seq:
+            return
+        self.deliver_samples(trial_id, seq, t, force_n)
+        if self.relay is not None:
+            self.relay.send_samples(trial_id, seq, t, force_n)
+
+    def deliver(self, trial_id: int, message: Message) -> None:
+        """Send an event to this process's subscribers of the trial (thread-safe, never blocks)."""
+        for subscription in self.subscribers(trial_id):
+            self._call(subscription, subscription._offer, message)
+
+    def deliver_samples(
+        self,
+        trial_id: int,
+        seq: Sequence[int],
+        t: Sequence[float],
+        force_n: Sequence[float],
+    ) -> None:
+        """Offer samples to this process's subscribers of the trial at display rate."""
         if not seq:
             return
         for subscription in self.subscribers(trial_id):

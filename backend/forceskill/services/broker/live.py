@@ -1,0 +1,290 @@
+"""Live fan-out across server processes through Redis pub/sub.
+
+Each process's :class:`~forceskill.services.ingest.live.LiveHub` delivers to its own browsers
+and hands every message to a :class:`LivePublisher` (its relay), which publishes it from one
+thread on the channel ``<prefix>:live:<trial_id>`` as a JSON envelope::
+
+    {"v": 1, "origin": "<process id>", "n": 42, "trial_id": 7, "event": {...}}
+    {"v": 1, "origin": "<process id>", "n": 43, "trial_id": 7,
+     "samples": {"seq": [...], "t": [...], "force_n": [...]}}
+
+``n`` counts one origin's envelopes: a :class:`LiveSubscriber` (one thread per process) drops
+its own origin's envelopes (its browsers already had them) and any envelope not newer than the
+last one it saw from that origin, so a browser never receives a message twice or out of order;
+the samples keep their stream sequence numbers. It delivers the rest to the local hub, where
+each browser keeps its bounded queue and display rate. Live data is not durable: during a
+broker outage envelopes are lost (counted and logged) and ingest goes on; the database keeps
+every acknowledged sample.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import uuid
+from collections import OrderedDict, deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import redis
+
+from forceskill.services.ingest.live import LiveHub, Message
+
+logger = logging.getLogger(__name__)
+
+ENVELOPE_VERSION = 1
+MAX_ENVELOPE_BYTES = 512 * 1024
+"""Largest envelope published or accepted (an incision event with its 400-point cut is ~10 kB)."""
+SAMPLES_PER_ENVELOPE = 1000
+"""Samples per envelope; a larger piece (a bridge batch holds up to 10,000) is split."""
+MAX_TRIAL_ID = 2**31 - 1
+PUBLISH_BATCH = 200
+"""Envelopes sent in one Redis round trip."""
+REMEMBERED_ORIGINS = 1024
+"""Processes whose last envelope number a subscriber keeps (least recently heard dropped)."""
+
+
+def live_channel(prefix: str, trial_id: int) -> str:
+    """The Redis channel of one trial's live messages."""
+    return f"{prefix}:live:{trial_id}"
+
+
+def live_pattern(prefix: str) -> str:
+    """The pattern of every trial's channel (the prefix holds no glob characters)."""
+    return f"{prefix}:live:*"
+
+
+def new_origin() -> str:
+    """A process's origin id: unique per process start."""
+    return uuid.uuid4().hex
+
+
+@dataclass(frozen=True, slots=True)
+class Envelope:
+    """One decoded live envelope: who sent it, its number, the trial and an event or samples."""
+
+    origin: str
+    n: int
+    trial_id: int
+    event: Message | None
+    samples: tuple[list[int], list[float], list[float]] | None
+
+
+def encode_envelope(origin: str, n: int, trial_id: int, body: dict[str, Any]) -> bytes | None:
+    """The envelope's strict JSON, or None when it holds a non-finite number or is too large."""
+    try:
+        text = json.dumps(
+            {"v": ENVELOPE_VERSION, "origin": origin, "n": n, "trial_id": trial_id, **body},
+            allow_nan=False,
+            separators=(",", ":"),
+        )
+    except (TypeError, ValueError):
+        return None
+    payload = text.encode()
+    return payload if len(payload) <= MAX_ENVELOPE_BYTES else None
+
+
+def _numbers(value: object, kind: type | tuple[type, ...]) -> bool:
+    """Whether ``value`` is a list of ``kind`` (booleans excluded)."""
+    return isinstance(value, list) and all(
+        isinstance(v, kind) and not isinstance(v, bool) for v in value
+    )
+
+
+def decode_envelope(payload: bytes) -> Envelope | None:
+    """The envelope in ``payload``, or None for anything malformed, oversized or unknown."""
+    if len(payload) > MAX_ENVELOPE_BYTES:
+        return None
+    try:
+        data = json.loads(payload)
+    except ValueError:
+        return None
+    if not isinstance(data, dict) or data.get("v") != ENVELOPE_VERSION:
+        return None
+    origin, n, trial_id = data.get("origin"), data.get("n"), data.get("trial_id")
+    if not (isinstance(origin, str) and 0 < len(origin) <= 64):
+        return None
+    if not (type(n) is int and n > 0 and type(trial_id) is int and 1 <= trial_id <= MAX_TRIAL_ID):
+        return None
+    event, samples = data.get("event"), data.get("samples")
+    if isinstance(event, dict) and isinstance(event.get("type"), str):
+        return Envelope(origin, n, trial_id, event, None)
+    if isinstance(samples, dict):
+        seq, t, force = samples.get("seq"), samples.get("t"), samples.get("force_n")
+        if (
+            _numbers(seq, int)
+            and _numbers(t, (int, float))
+            and _numbers(force, (int, float))
+            and 0 < len(seq) == len(t) == len(force) <= SAMPLES_PER_ENVELOPE
+        ):
+            return Envelope(origin, n, trial_id, None, (seq, t, force))
+    return None
+
+
+class LivePublisher:
+    """A hub's relay to Redis: a bounded queue (oldest dropped) drained by one thread.
+
+    ``send`` and ``send_samples`` are called from ingest threads and never block or raise,
+    whatever Redis does; ``dropped`` counts envelopes pushed out of a full queue, ``lost`` those
+    a Redis error swallowed, ``unsendable`` those too large or holding non-finite numbers.
+    """
+
+    def __init__(
+        self, client: redis.Redis, prefix: str, origin: str, *, queue_size: int = 10_000
+    ) -> None:
+        self.client = client
+        self.prefix = prefix
+        self.origin = origin
+        self.dropped = 0
+        self.lost = 0
+        self.unsendable = 0
+        self.sent = 0
+        self._n = 0
+        self._queue: deque[tuple[int, dict[str, Any]]] = deque(maxlen=queue_size)
+        self._ready = threading.Condition()
+        self._closed = False
+        self._outage = False
+        self._thread = threading.Thread(target=self._run, name="live-publisher", daemon=True)
+
+    def start(self) -> None:
+        """Start the publishing thread (messages sent before wait in the queue)."""
+        self._thread.start()
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Publish what is queued (up to ``timeout``), then stop."""
+        with self._ready:
+            self._closed = True
+            self._ready.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+
+    def send(self, trial_id: int, message: Message) -> None:
+        """Queue an event for the other processes."""
+        self._enqueue(trial_id, {"event": message})
+
+    def send_samples(
+        self, trial_id: int, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
+    ) -> None:
+        """Queue samples for the other processes, split into envelopes of bounded size."""
+        for start in range(0, len(seq), SAMPLES_PER_ENVELOPE):
+            end = start + SAMPLES_PER_ENVELOPE
+            piece = {"seq": list(seq[start:end]), "t": list(t[start:end])}
+            self._enqueue(trial_id, {"samples": {**piece, "force_n": list(force_n[start:end])}})
+
+    def _enqueue(self, trial_id: int, body: dict[str, Any]) -> None:
+        with self._ready:
+            if len(self._queue) == self._queue.maxlen:
+                self.dropped += 1
+            self._queue.append((trial_id, body))
+            self._ready.notify()
+
+    def _take(self) -> list[tuple[int, dict[str, Any]]] | None:
+        with self._ready:
+            while not self._queue and not self._closed:
+                self._ready.wait()
+            if not self._queue:
+                return None
+            return [self._queue.popleft() for _ in range(min(PUBLISH_BATCH, len(self._queue)))]
+
+    def _run(self) -> None:
+        while (batch := self._take()) is not None:
+            pipe = self.client.pipeline(transaction=False)
+            for trial_id, body in batch:
+                self._n += 1
+                payload = encode_envelope(self.origin, self._n, trial_id, body)
+                if payload is None:
+                    self.unsendable += 1
+                    logger.warning("live message for trial %d not relayed (too large)", trial_id)
+                    continue
+                pipe.publish(live_channel(self.prefix, trial_id), payload)
+            try:
+                pipe.execute()
+            except redis.RedisError as exc:
+                self.lost += len(batch)
+                if not self._outage:
+                    logger.warning("live fan-out: Redis unavailable (%s); live data lost", exc)
+                self._outage = True
+                continue
+            self.sent += len(batch)
+            if self._outage:
+                logger.info("live fan-out: Redis reachable again")
+            self._outage = False
+
+
+class LiveSubscriber:
+    """One process's reader of every trial's channel, delivering others' envelopes to its hub.
+
+    It subscribes to the pattern ``<prefix>:live:*`` on one thread and reconnects with back-off
+    (0.5 s doubling to 15 s) after a Redis error; ``ready`` is set once Redis has confirmed the
+    subscription, and cleared while it is lost. Envelopes for trials nobody here watches are
+    read and dropped by the hub.
+    """
+
+    def __init__(self, client: redis.Redis, prefix: str, origin: str, hub: LiveHub) -> None:
+        self.client = client
+        self.prefix = prefix
+        self.origin = origin
+        self.hub = hub
+        self.ready = threading.Event()
+        self.delivered = 0
+        self.refused = 0
+        self._last: OrderedDict[str, int] = OrderedDict()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="live-subscriber", daemon=True)
+
+    def start(self) -> None:
+        """Start the subscriber thread."""
+        self._thread.start()
+
+    def close(self, timeout: float = 5.0) -> None:
+        """Stop reading (within about half a second)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout)
+
+    def _run(self) -> None:
+        wait = 0.5
+        while not self._stop.is_set():
+            pubsub = self.client.pubsub()
+            try:
+                pubsub.psubscribe(live_pattern(self.prefix))
+                while not self._stop.is_set():
+                    message = pubsub.get_message(timeout=0.5)
+                    if message is None:
+                        continue
+                    if message["type"] == "pmessage":
+                        self.receive(message["data"])
+                    elif message["type"] == "psubscribe":  # Redis confirmed the subscription
+                        self.ready.set()
+                        wait = 0.5
+            except redis.RedisError as exc:
+                self.ready.clear()
+                logger.warning("live fan-out: subscriber lost Redis (%s); retrying", exc)
+                self._stop.wait(wait)
+                wait = min(15.0, wait * 2)
+            finally:
+                pubsub.close()
+        self.ready.clear()
+
+    def receive(self, payload: bytes) -> None:
+        """Deliver one envelope to the local hub unless it is ours, old, or malformed."""
+        envelope = decode_envelope(payload)
+        if envelope is None:
+            self.refused += 1
+            return
+        if envelope.origin == self.origin or not self._is_new(envelope):
+            return
+        if envelope.event is not None:
+            self.hub.deliver(envelope.trial_id, envelope.event)
+        elif envelope.samples is not None:
+            self.hub.deliver_samples(envelope.trial_id, *envelope.samples)
+        self.delivered += 1
+
+    def _is_new(self, envelope: Envelope) -> bool:
+        last = self._last.pop(envelope.origin, 0)
+        self._last[envelope.origin] = max(last, envelope.n)
+        while len(self._last) > REMEMBERED_ORIGINS:
+            self._last.popitem(last=False)
+        return envelope.n > last

@@ -1,0 +1,297 @@
+"""Live fan-out and the login limiter on a real Redis (127.0.0.1:6379), each test under a fresh
+key prefix: two brokers stand for two server processes."""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+import os
+import time
+import uuid
+from collections.abc import Callable, Iterator
+
+import pytest
+import redis
+
+from forceskill.api.ratelimit import LoginBackoff
+from forceskill.services.broker import redis_client
+from forceskill.services.broker.live import (
+    MAX_ENVELOPE_BYTES,
+    SAMPLES_PER_ENVELOPE,
+    LivePublisher,
+    LiveSubscriber,
+    decode_envelope,
+    encode_envelope,
+)
+from forceskill.services.broker.login_limiter import RedisLoginBackoff
+from forceskill.services.broker.runtime import Broker
+from forceskill.services.ingest.live import LiveHub, Subscription
+
+REDIS_URL = os.environ.get("FORCESKILL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.fixture
+def client() -> Iterator[redis.Redis]:
+    """A client of the test Redis; skipped when it is not running (required in CI)."""
+    client = redis_client(REDIS_URL)
+    try:
+        client.ping()
+    except redis.RedisError:
+        if os.environ.get("CI"):
+            pytest.fail("Redis on 127.0.0.1:6379 is required in CI")
+        pytest.skip("Redis on 127.0.0.1:6379 is not reachable")
+    yield client
+    client.close()
+
+
+@pytest.fixture
+def prefix(client: redis.Redis) -> Iterator[str]:
+    """A key prefix no other test uses; its keys are deleted afterwards."""
+    name = f"test-{uuid.uuid4().hex[:12]}"
+    yield name
+    for key in client.scan_iter(match=f"{name}:*"):
+        client.delete(key)
+
+
+@pytest.fixture
+def brokers(prefix: str) -> Iterator[tuple[Broker, Broker]]:
+    """Two running brokers on one prefix (two processes), subscribed before the test starts."""
+    pair = (Broker(redis_client(REDIS_URL), prefix), Broker(redis_client(REDIS_URL), prefix))
+    for broker in pair:
+        broker.start()
+    for broker in pair:
+        assert broker.subscriber.ready.wait(30), "the subscriber never subscribed"
+    yield pair
+    for broker in pair:
+        broker.close()
+
+
+async def _collect(subscription: Subscription, done: Callable[[list[dict]], bool]) -> list[dict]:
+    """Messages of ``subscription`` until ``done`` says enough (30 s deadline)."""
+    received: list[dict] = []
+    async with asyncio.timeout(30):
+        while not done(received):
+            received.append(await subscription.get())
+    return received
+
+
+def _until_type(kind: str) -> Callable[[list[dict]], bool]:
+    return lambda received: bool(received) and received[-1]["type"] == kind
+
+
+# -- envelopes -------------------------------------------------------------------------------
+
+
+def test_an_envelope_round_trips_and_malformed_ones_are_refused() -> None:
+    event = {"type": "incision", "index": 3, "profile_n": [0.5] * 400}
+    payload = encode_envelope("a" * 32, 7, 12, {"event": event})
+    assert payload is not None
+    decoded = decode_envelope(payload)
+    assert decoded is not None and (decoded.origin, decoded.n, decoded.trial_id) == (
+        "a" * 32,
+        7,
+        12,
+    )
+    assert decoded.event == event and decoded.samples is None
+    samples = encode_envelope(
+        "b", 1, 3, {"samples": {"seq": [1, 2], "t": [0, 0.1], "force_n": [1, 2]}}
+    )
+    assert samples is not None and decode_envelope(samples).samples == ([1, 2], [0, 0.1], [1, 2])
+    assert encode_envelope("a", 1, 1, {"event": {"type": "x", "v": float("nan")}}) is None
+    assert (
+        encode_envelope("a", 1, 1, {"event": {"type": "x", "s": "x" * MAX_ENVELOPE_BYTES}}) is None
+    )
+    good = {"v": 1, "origin": "a", "n": 1, "trial_id": 1, "event": {"type": "x"}}
+    for broken in (
+        {**good, "v": 2},
+        {**good, "n": 0},
+        {**good, "n": True},
+        {**good, "trial_id": 2**31},
+        {**good, "origin": ""},
+        {**good, "event": {"no": "type"}},
+        {
+            **{k: v for k, v in good.items() if k != "event"},
+            "samples": {"seq": [1], "t": [], "force_n": [1]},
+        },
+        {
+            **{k: v for k, v in good.items() if k != "event"},
+            "samples": {"seq": ["1"], "t": [0], "force_n": [1]},
+        },
+    ):
+        assert decode_envelope(json.dumps(broken).encode()) is None, broken
+    assert decode_envelope(b"not json") is None
+    assert decode_envelope(b"[1]") is None
+
+
+# -- fan-out between two processes ------------------------------------------------------------
+
+
+def test_events_and_samples_reach_the_other_process_in_order_and_once_here(
+    brokers: tuple[Broker, Broker],
+) -> None:
+    here, there = brokers
+
+    async def scenario() -> tuple[list[dict], list[dict], list[dict]]:
+        local = here.hub.subscribe(5)
+        remote = there.hub.subscribe(5)
+        for k in range(60):  # 2 s of a 30 Hz stream, one sample at a time
+            here.hub.publish_samples(5, [k], [k / 30], [0.1 * k])
+            if k % 20 == 19:
+                here.hub.publish(5, {"type": "incision", "index": k // 20 + 1, "trial_id": 5})
+        here.hub.publish(5, {"type": "trial_complete", "trial_id": 5})
+        got_remote = await _collect(remote, _until_type("trial_complete"))
+        # The other process answers; Redis orders it after all of ours, so once it is here our
+        # subscriber has read (and dropped) every envelope we sent: any repeat would be queued.
+        there.hub.publish(5, {"type": "fitted", "trial_id": 5})
+        got_local = await _collect(local, _until_type("fitted"))
+        return (
+            got_local[:-1],
+            got_remote,
+            [local.queue.get_nowait() for _ in range(local.queue.qsize())],
+        )
+
+    got_local, got_remote, late = asyncio.run(scenario())
+    for received in (got_local, got_remote):
+        seq = [s for m in received if m["type"] == "samples" for s in m["seq"]]
+        assert seq == list(range(60))  # every sample once, in order
+        assert [m["index"] for m in received if m["type"] == "incision"] == [1, 2, 3]
+        incision_at = [i for i, m in enumerate(received) if m["type"] == "incision"]
+        # each incision comes after the samples that preceded it
+        assert [
+            max(s for m in received[:i] if m["type"] == "samples" for s in m["seq"])
+            for i in incision_at
+        ] == [19, 39, 59]
+    assert late == []
+    assert here.subscriber.delivered == 0  # its own envelopes are not delivered again
+    assert there.subscriber.delivered > 0 and there.publisher.lost == 0
+
+
+def test_a_large_piece_of_samples_is_split_into_bounded_envelopes(
+    brokers: tuple[Broker, Broker],
+) -> None:
+    here, there = brokers
+    n = SAMPLES_PER_ENVELOPE * 3 + 17
+
+    async def scenario() -> list[dict]:
+        remote = there.hub.subscribe(9)
+        seq = list(range(n))
+        here.hub.publish_samples(9, seq, [s / 1000 for s in seq], [float(s) for s in seq])
+        here.hub.publish(9, {"type": "trial_complete", "trial_id": 9})
+        return await _collect(remote, _until_type("trial_complete"))
+
+    received = asyncio.run(scenario())
+    samples = [m for m in received if m["type"] == "samples"]
+    assert samples[-1]["seq"][-1] == n - 1 and samples[-1]["force_n"][-1] == float(n - 1)
+    assert all(b["seq"][0] > a["seq"][-1] for a, b in itertools.pairwise(samples))
+    deadline = time.monotonic() + 30
+    while there.subscriber.delivered < 5:  # 4 envelopes of samples, then the event
+        assert time.monotonic() < deadline, there.subscriber.delivered
+        time.sleep(0.01)
+    assert there.subscriber.delivered == 5 and there.subscriber.refused == 0
+
+
+def test_a_subscriber_drops_its_own_old_and_repeated_envelopes(prefix: str) -> None:
+    hub = LiveHub()
+    subscriber = LiveSubscriber(redis_client(REDIS_URL), prefix, "me", hub)
+
+    async def scenario() -> list[dict]:
+        watching = hub.subscribe(4)
+        for origin, n, index in [("other", 1, 1), ("other", 1, 1), ("me", 2, 99), ("other", 3, 2),
+                                 ("other", 2, 98), ("third", 1, 3)]:  # fmt: skip
+            payload = encode_envelope(origin, n, 4, {"event": {"type": "incision", "index": index}})
+            assert payload is not None
+            subscriber.receive(payload)
+        subscriber.receive(b"{}")
+        await asyncio.sleep(0)
+        return [watching.queue.get_nowait() for _ in range(watching.queue.qsize())]
+
+    assert [m["index"] for m in asyncio.run(scenario())] == [1, 2, 3]
+    assert subscriber.delivered == 3 and subscriber.refused == 1
+
+
+def test_publishing_never_blocks_ingest_when_redis_is_down_or_the_queue_is_full() -> None:
+    unreachable = redis.Redis(host="127.0.0.1", port=1, socket_connect_timeout=1)
+    queued = LivePublisher(unreachable, "p", "o", queue_size=4)
+    for k in range(10):  # not started: the queue keeps the newest 4
+        queued.send(1, {"type": "incision", "index": k})
+    assert queued.dropped == 6
+    queued.start()
+    deadline = time.monotonic() + 30
+    while queued.lost < 4:
+        assert time.monotonic() < deadline, "the publisher did not give up on the batch"
+        time.sleep(0.05)
+    queued.send_samples(1, [1, 2], [0.0, 0.1], [1.0, 2.0])  # still returns at once
+    queued.close()
+    assert queued.sent == 0
+
+
+# -- the login limiter, in memory and on Redis ------------------------------------------------
+
+
+class FrozenClock:
+    """A clock the test moves by hand."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _waits(limiter: LoginBackoff | RedisLoginBackoff, clock: FrozenClock) -> list[float]:
+    """The waits a fixed sequence of failures, passing time and a success produce."""
+    seen = []
+    for _ in range(3):
+        limiter.fail("a@x|10.0.0.1")
+        seen.append(limiter.wait_s("a@x|10.0.0.1"))
+    clock.now += 1.0
+    seen.append(limiter.wait_s("a@x|10.0.0.1"))
+    limiter.fail("a@x|10.0.0.1")
+    seen.append(limiter.wait_s("a@x|10.0.0.1", "b@x|10.0.0.1"))
+    clock.now += 0.5
+    seen.append(limiter.wait_s("a@x|10.0.0.1"))
+    limiter.succeed("a@x|10.0.0.1")
+    seen.append(limiter.wait_s("a@x|10.0.0.1"))
+    for _ in range(20):
+        limiter.fail("c@x|10.0.0.1")
+    seen.append(limiter.wait_s("c@x|10.0.0.1"))
+    clock.now += 3601
+    seen.append(limiter.wait_s("c@x|10.0.0.1"))
+    return seen
+
+
+def test_the_redis_limiter_behaves_like_the_in_memory_one(client: redis.Redis, prefix: str) -> None:
+    memory_clock, redis_clock = FrozenClock(), FrozenClock()
+    in_memory = _waits(LoginBackoff(3, clock=memory_clock), memory_clock)
+    on_redis = _waits(RedisLoginBackoff(client, prefix, 3, clock=redis_clock), redis_clock)
+    assert on_redis == pytest.approx(in_memory)
+    assert in_memory[2] == 1.0 and in_memory[4] == 2.0 and in_memory[-2] == 900.0
+
+
+def test_the_redis_limiter_is_shared_bounded_and_forgets(client: redis.Redis, prefix: str) -> None:
+    clock = FrozenClock()
+    one = RedisLoginBackoff(client, prefix, 2, max_keys=100, clock=clock)
+    other = RedisLoginBackoff(client, prefix, 2, max_keys=100, clock=clock)  # another process
+    one.fail("a@x|10.0.0.1")
+    other.fail("a@x|10.0.0.1")
+    assert one.wait_s("a@x|10.0.0.1") == other.wait_s("a@x|10.0.0.1") == 1.0
+    for k in range(500):
+        one.fail(f"user{k}@x|10.0.{k // 256}.{k % 256}")
+    assert len(one) == len(other) == 100
+    assert all("@" not in key.decode() for key in client.hkeys(f"{prefix}:login:count"))
+    assert client.pttl(f"{prefix}:login:last") > 0  # idle state expires on its own
+    clock.now += 3601
+    assert other.wait_s("anything") == 0 and len(one) == 0
+
+
+def test_the_redis_limiter_uses_the_redis_clock_by_default(
+    client: redis.Redis, prefix: str
+) -> None:
+    limiter = RedisLoginBackoff(client, prefix, 1, base_wait_s=600.0)
+    limiter.fail("a@x|10.0.0.1")
+    assert 0 < limiter.wait_s("a@x|10.0.0.1") <= 600.0
+    limiter.succeed("a@x|10.0.0.1")
+    assert limiter.wait_s("a@x|10.0.0.1") == 0
