@@ -59,6 +59,20 @@ class Settings(BaseSettings):
         description="Prefix of every Redis key and channel, so several sites (or tests) can "
         "share one Redis.",
     )
+    job_heartbeat_s: float = Field(
+        default=5.0,
+        ge=0.2,
+        le=300.0,
+        description="Seconds between heartbeats of a running job; a job (or a Dramatiq worker) "
+        "silent for three heartbeats is taken as dead and its job is run again.",
+    )
+    job_retry_backoff_s: float = Field(
+        default=2.0,
+        ge=0.1,
+        le=600.0,
+        description="Delay before a failed job's first retry; each further retry waits twice "
+        "as long (at most 10 minutes).",
+    )
 
     def trusted_proxy_list(self) -> list[str]:
         """The entries of ``trusted_proxies``."""

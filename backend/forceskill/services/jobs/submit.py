@@ -12,7 +12,7 @@ from typing import Any
 
 from sqlalchemy import event, select
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.orm import Session, SessionTransaction, sessionmaker
 
 from forceskill.services.accounts.access import Principal, missing, subject_visibility
 from forceskill.services.errors import InvalidInput
@@ -42,8 +42,9 @@ def _dispatch_after_commit(session: Session) -> None:
             dispatcher(job_id)
 
 
-def _forget_after_rollback(session: Session) -> None:
-    session.info.pop(_PENDING_INFO, None)
+def _forget_after_rollback(session: Session, _previous: SessionTransaction) -> None:
+    if not session.in_transaction():  # the whole unit of work, not a savepoint, rolled back
+        session.info.pop(_PENDING_INFO, None)
 
 
 def _announce_after_commit(session: Session, job: Job) -> None:
