@@ -27,6 +27,7 @@ from forceskill.api.routers import (
     instruments,
     jobs,
     live,
+    references,
     robot,
     subjects,
     tokens,
@@ -48,7 +49,7 @@ def api_router() -> APIRouter:
     for module in (
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, jobs,
+        analysis, audit, figures, robot, jobs, references,
     ):  # fmt: skip
         router.include_router(module.router)
     return router

@@ -299,6 +299,12 @@ def activate_version(session: Session, principal: Principal, reference_id: int) 
     return row
 
 
-def assessment_summary(row: ReferenceModel) -> dict[str, Any]:
-    """Per expert and the consensus: headline predictor, LOO error beside the baseline's."""
-    return fitting.reference_of(row).assessment.report()["experts"]
+def describe(row: ReferenceModel) -> dict[str, Any]:
+    """A version's trials and roles and, per expert and the consensus, its headline
+    predictor with its nested leave-one-out error beside the constant baseline's."""
+    model = fitting.reference_of(row)
+    return {
+        "labels": list(model.labels),
+        "roles": list(model.roles),
+        "assessment": model.assessment.report()["experts"],
+    }
