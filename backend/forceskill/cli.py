@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 
@@ -38,24 +39,65 @@ def _prepare(settings: Settings) -> None:
     upgrade(settings.database_url)
 
 
-def _serve(settings: Settings) -> None:
+MAX_WORKERS = 32
+"""Most API processes one `forceskill serve` starts."""
+
+
+def _workers(value: str) -> int:
+    """The --workers count, 1..MAX_WORKERS."""
+    try:
+        workers = int(value)
+    except ValueError:
+        workers = 0
+    if not 1 <= workers <= MAX_WORKERS:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 1 to {MAX_WORKERS}")
+    return workers
+
+
+def scale_out_problem(settings: Settings, workers: int) -> str | None:
+    """Why ``workers`` API processes cannot share this configuration (None when they can)."""
+    if workers == 1:
+        return None
+    missing = []
+    if not settings.database_url.startswith("postgresql"):
+        missing.append("PostgreSQL (FORCESKILL_DATABASE_URL=postgresql+psycopg://...)")
+    if settings.broker_url is None:
+        missing.append("Redis (FORCESKILL_BROKER_URL=redis://...)")
+    if not missing:
+        return None
+    return (
+        f"--workers {workers} needs {' and '.join(missing)}: without them each process would "
+        "keep its own live hub and login limiter (see docs/deployment.md)"
+    )
+
+
+def _serve(settings: Settings, workers: int = 1) -> None:
     import uvicorn
 
     from forceskill.api.app import create_app
     from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
 
-    app = create_app(settings)
-    print(f"forceskill is serving on http://{settings.host}:{settings.port}", flush=True)
-    uvicorn.run(
-        app,
-        host=settings.host,
-        port=settings.port,
-        log_level="info",
-        ws_max_size=MAX_MESSAGE_BYTES,  # WebSocket messages beyond it are refused (1009)
+    options = {
+        "host": settings.host,
+        "port": settings.port,
+        "log_level": "info",
+        "ws_max_size": MAX_MESSAGE_BYTES,  # WebSocket messages beyond it are refused (1009)
         # X-Forwarded-* only from FORCESKILL_TRUSTED_PROXIES (uvicorn trusts 127.0.0.1 otherwise)
-        proxy_headers=bool(settings.trusted_proxy_list()),
-        forwarded_allow_ips=settings.trusted_proxy_list(),
+        "proxy_headers": bool(settings.trusted_proxy_list()),
+        "forwarded_allow_ips": settings.trusted_proxy_list(),
+    }
+    print(f"forceskill is serving on http://{settings.host}:{settings.port}", flush=True)
+    if workers == 1:
+        uvicorn.run(create_app(settings), **options)
+        return
+    settings.resolved_secret_key()  # a local key file exists before the workers read it
+    # each worker builds its app from the environment: the command line's overrides go there
+    os.environ.update(
+        FORCESKILL_DATABASE_URL=settings.database_url,
+        FORCESKILL_HOST=settings.host,
+        FORCESKILL_PORT=str(settings.port),
     )
+    uvicorn.run("forceskill.api.app:app_from_environment", factory=True, workers=workers, **options)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -141,9 +183,12 @@ def cmd_analyse(args: argparse.Namespace) -> int:
 
 def cmd_serve(args: argparse.Namespace) -> int:
     settings = _settings(args)
+    if problem := scale_out_problem(settings, args.workers):
+        print(f"forceskill serve: {problem}", file=sys.stderr)
+        return 2
     if settings.database_url.startswith("sqlite"):
         _prepare(settings)
-    _serve(settings)
+    _serve(settings, args.workers)
     return 0
 
 
@@ -389,6 +434,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     serve = commands.add_parser("serve", help="serve the dashboard and the REST API")
     _add_server(serve)
+    serve.add_argument(
+        "--workers",
+        type=_workers,
+        default=1,
+        help=f"API processes, 1-{MAX_WORKERS} (more than 1 needs PostgreSQL and "
+        "FORCESKILL_BROKER_URL)",
+    )
     serve.set_defaults(func=cmd_serve)
 
     db = commands.add_parser("db", help="database schema")
