@@ -516,7 +516,8 @@ class Job(Base):
     """One unit of long work (a fit, a simulation), idempotent on ``key``, with its progress.
 
     ``heartbeat_at`` is refreshed while a worker runs it, so a dead worker's job is requeued;
-    ``run_after`` delays a retry (exponential back-off) in the embedded worker.
+    ``run_after`` delays a retry (exponential back-off). Its creator sees it, and whoever may
+    read ``subject_id`` (the subject whose data it works on, if any).
     """
 
     __tablename__ = "job"
@@ -535,6 +536,9 @@ class Job(Base):
     max_attempts: Mapped[int] = mapped_column(Integer)
     owner_id: Mapped[int | None] = mapped_column(
         ForeignKey("user_account.id", ondelete="SET NULL"), index=True
+    )
+    subject_id: Mapped[int | None] = mapped_column(
+        ForeignKey("subject.id", ondelete="CASCADE"), index=True
     )
     worker: Mapped[str | None] = mapped_column(String(64))
     run_after: Mapped[datetime | None]

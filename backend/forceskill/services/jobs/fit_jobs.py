@@ -42,6 +42,7 @@ def submit_trial_fit(session: Session, trial: Trial, principal: Principal | None
             "actor_id": principal.user.id if principal is not None else None,
         },
         principal=principal,
+        subject_id=trial.subject_id,
         retry=True,
     )
 
@@ -62,6 +63,7 @@ def submit_subject_fit(
             "principal": principal_params(principal),
         },
         principal=principal,
+        subject_id=subject_id,
         retry=True,
     )
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from sqlalchemy import event, select
+from sqlalchemy import event, or_, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, SessionTransaction, sessionmaker
 
@@ -75,11 +75,16 @@ def submit_job(
     key: str,
     params: dict[str, Any],
     principal: Principal | None,
+    subject_id: int | None = None,
     retry: bool = False,
     max_attempts: int = DEFAULT_MAX_ATTEMPTS,
 ) -> Job:
     """The job of `key`: the existing one if any (queued again if it failed for good and
-    `retry`), else a new queued job of `kind` owned by `principal` (None: the system)."""
+    `retry`), else a new queued job of `kind` owned by `principal` (None: the system).
+
+    `subject_id` names the subject whose data the job works on: whoever may read that subject
+    sees the job too (a fit asked by the system or an instructor is seen by the trainee).
+    """
     if not key or len(key) > MAX_KEY_LENGTH:
         raise InvalidInput(f"a job key has 1 to {MAX_KEY_LENGTH} characters")
     existing = session.scalar(select(Job).where(Job.key == key))
@@ -94,6 +99,7 @@ def submit_job(
             attempts=0,
             max_attempts=max_attempts,
             owner_id=principal.user.id if principal is not None else None,
+            subject_id=subject_id,
         )
         try:
             with session.begin_nested():
@@ -110,14 +116,16 @@ def submit_job(
 
 
 def can_see_job(session: Session, principal: Principal, job: Job) -> bool:
-    """Its creator, admins, and instructors of the cohort of the creator's subject see a job."""
+    """Admins and its creator see a job, and whoever may read its subject, or the subject of
+    its creator (an instructor sees the jobs of the trainees of their cohorts)."""
     if principal.role is UserRole.ADMIN or job.owner_id == principal.user.id:
         return True
-    if principal.role is not UserRole.INSTRUCTOR or job.owner_id is None:
+    subjects = [Subject.id == job.subject_id] if job.subject_id is not None else []
+    if job.owner_id is not None:
+        subjects.append(Subject.user_id == job.owner_id)
+    if not subjects:
         return False
-    visible = select(Subject.id).where(
-        Subject.user_id == job.owner_id, subject_visibility(principal)
-    )
+    visible = select(Subject.id).where(or_(*subjects), subject_visibility(principal)).limit(1)
     return session.scalar(visible) is not None
 
 
