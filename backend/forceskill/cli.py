@@ -192,6 +192,33 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+MAX_JOB_THREADS = 16
+
+
+def _job_threads(value: str) -> int:
+    """The worker --threads count, 1..MAX_JOB_THREADS."""
+    threads = int(value) if value.isdigit() else 0
+    if not 1 <= threads <= MAX_JOB_THREADS:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 1 to {MAX_JOB_THREADS}")
+    return threads
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    """Run jobs (fits, simulations) from the broker: the scale-out job worker."""
+    settings = _settings(args)
+    if settings.broker_url is None:
+        print(
+            "forceskill worker: FORCESKILL_BROKER_URL is not set; without a broker "
+            "`forceskill serve` runs the jobs in its own process, no worker is needed",
+            file=sys.stderr,
+        )
+        return 2
+    from forceskill.services.jobs.dramatiq_queue import serve_jobs
+
+    serve_jobs(settings, args.threads)
+    return 0
+
+
 def cmd_db(args: argparse.Namespace) -> int:
     from forceskill.storage.migrate import current, upgrade
 
@@ -442,6 +469,16 @@ def build_parser() -> argparse.ArgumentParser:
         "FORCESKILL_BROKER_URL)",
     )
     serve.set_defaults(func=cmd_serve)
+
+    worker = commands.add_parser("worker", help="run jobs from FORCESKILL_BROKER_URL (scale-out)")
+    _add_database(worker)
+    worker.add_argument(
+        "--threads",
+        type=_job_threads,
+        default=2,
+        help=f"jobs run at once, 1-{MAX_JOB_THREADS} (default 2)",
+    )
+    worker.set_defaults(func=cmd_worker)
 
     db = commands.add_parser("db", help="database schema")
     db.add_argument("action", choices=["upgrade", "current"])

@@ -30,7 +30,12 @@ from forceskill.services.jobs.runner import run_claimed, worker_name
 from forceskill.services.jobs.states import JobTiming
 from forceskill.settings import Settings
 from forceskill.storage.base import utcnow
-from forceskill.storage.engine import read_transaction, transaction
+from forceskill.storage.engine import (
+    make_engine,
+    make_session_factory,
+    read_transaction,
+    transaction,
+)
 from forceskill.storage.models import Job, JobState
 
 log = logging.getLogger(__name__)
@@ -162,3 +167,13 @@ def run_worker(queue: JobQueue, factory: sessionmaker[Session], threads: int) ->
     stop.wait()
     worker.stop()
     queue.broker.close()
+
+
+def serve_jobs(settings: Settings, threads: int) -> None:
+    """``forceskill worker``: run this site's jobs from the broker until stopped."""
+    engine = make_engine(settings.database_url)
+    factory = make_session_factory(engine)
+    try:
+        run_worker(job_queue(settings, factory), factory, threads)
+    finally:
+        engine.dispose()
