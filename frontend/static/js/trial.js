@@ -97,8 +97,11 @@ function showHeader(trial, report) {
     note.textContent = "This trial is not calibrated: forces are shown normalised to the trial's reference force, so there are no figures in newtons.";
     note.hidden = false;
   }
+  const reference = report.reference_name === report.reference_version
+    ? report.reference_version
+    : `“${report.reference_name}” (${report.reference_version})`;
   document.getElementById("provenance").textContent =
-    `Reference ${report.reference_version} · fitted forces in ${report.unit === "newton" ? "newtons" : "normalised units"}`;
+    `Reference ${reference} · fitted forces in ${report.unit === "newton" ? "newtons" : "normalised units"}`;
 }
 
 async function main() {

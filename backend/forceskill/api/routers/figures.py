@@ -55,6 +55,7 @@ def trial_figures(
         calibrated=report.calibrated,
         unit=report.unit,
         reference_version=analysis["reference_version"],
+        reference_name=analysis.get("reference_name", analysis["reference_version"]),
         reading=[*sentences, reading.coverage_reading(analysis["predictive_check"])],
         metrics=[MetricRead(**m) for m in reading.metric_rows(analysis["metrics"], report.unit)],
         positions=analysis["positions"],

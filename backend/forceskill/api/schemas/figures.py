@@ -27,6 +27,7 @@ class TrialFiguresRead(BaseModel):
     calibrated: bool
     unit: str
     reference_version: str
+    reference_name: str  # the version's name (its hash for fits stored before names existed)
     reading: list[str]
     metrics: list[MetricRead]
     positions: list[dict[str, Any]]
