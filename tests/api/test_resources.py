@@ -66,9 +66,13 @@ def test_pagination_and_filters(as_admin, world):
     assert dated["items"] == []
 
 
-def test_experts_and_ratings(as_instructor, world):
+def test_experts_and_ratings(as_instructor, as_admin, world):
     expert = as_instructor.post("/api/v1/experts", json={"code": "Y", "name": "Expert Y"})
     assert expert.status_code == 201
+    linked = as_admin.put(  # instructors rate only as the expert an admin linked them to
+        f"/api/v1/experts/{expert.json()['id']}/link", json={"user_id": world.instructor.id}
+    )
+    assert linked.status_code == 200, linked.text
     rating = as_instructor.post(
         "/api/v1/ratings",
         json={"expert_id": expert.json()["id"], "trial_id": world.trial.id, "score": 2},

@@ -187,6 +187,8 @@ def plant(server: DemoServer) -> Planted:
             "/experts", json={"code": "XSS-RATER", "name": hostile("#rater", 120, payloads)}
         )
     )
+    rater = created(instructor.get("/auth/status"))["user"]["id"]
+    created(admin.put(f"/experts/{expert['id']}/link", json={"user_id": rater}))
     created(
         instructor.post(
             "/ratings",

@@ -1,4 +1,4 @@
-"""Schemas of cohorts, subjects, experts, ratings and instruments."""
+"""Schemas of cohorts, subjects and instruments (experts and ratings: ``schemas.ratings``)."""
 
 from __future__ import annotations
 
@@ -61,51 +61,6 @@ class SubjectRead(ORMModel):
     user_id: int | None
     force_alarm_n: float | None
     created_at: datetime
-
-
-class ExpertCreate(StrictInput):
-    code: str = Field(min_length=1, max_length=32, pattern=CODE_PATTERN)
-    name: str = Field(min_length=1, max_length=120)
-
-
-class ExpertUpdate(PartialUpdate):
-    name: str = Field(min_length=1, max_length=120)
-
-
-class ExpertRead(ORMModel):
-    id: int
-    code: str
-    name: str
-
-
-class RatingCreate(StrictInput):
-    expert_id: int
-    trial_id: int
-    score: float | None = Field(default=None, allow_inf_nan=False)
-    scale_min: float = Field(default=0.0, allow_inf_nan=False)
-    scale_max: float = Field(default=3.0, allow_inf_nan=False)
-    raw_score: float | None = Field(default=None, allow_inf_nan=False)
-    raw_scale_max: float | None = Field(default=None, allow_inf_nan=False)
-    comment: str = Field(default="", max_length=10000)
-
-
-class RatingUpdate(PartialUpdate):
-    NULLABLE = frozenset({"score"})
-
-    score: float | None = Field(default=None, allow_inf_nan=False)
-    comment: str | None = Field(default=None, max_length=10000)
-
-
-class RatingRead(ORMModel):
-    id: int
-    expert_id: int
-    trial_id: int
-    score: float | None
-    scale_min: float
-    scale_max: float
-    raw_score: float | None
-    raw_scale_max: float | None
-    comment: str
 
 
 class InstrumentCreate(StrictInput):

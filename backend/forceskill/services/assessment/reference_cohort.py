@@ -24,6 +24,8 @@ from forceskill.storage.models import (
 
 REFERENCE_COHORT = "Reference cohort (Straizys 2022)"
 ROLE_OF = {"student": SubjectRole.STUDENT, "surgeon": SubjectRole.SURGEON}
+RAW_SCALE_MAX = {"B": 5}
+"""Experts of the shipped cohort who scored on their own scale (B: 0-5, thesis Table A.3)."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +56,7 @@ def import_reference(
     for code in reference_data.EXPERTS:
         expert = session.scalar(select(Expert).where(Expert.code == code))
         if expert is None:
-            expert = Expert(code=code, name=f"Expert {code}")
+            expert = Expert(code=code, name=f"Expert {code}", scale_max=RAW_SCALE_MAX.get(code, 3))
             session.add(expert)
         experts[code] = expert
     comments = {(c.expert, c.trial): c.comment for c in reference_data.load_comments()}
@@ -109,7 +111,7 @@ def import_reference(
                     scale_min=0.0,
                     scale_max=3.0,
                     raw_score=float(raw) if raw is not None else None,
-                    raw_scale_max=5.0 if code == "B" else None,
+                    raw_scale_max=float(RAW_SCALE_MAX["B"]) if code == "B" else None,
                     comment=comments.get((code, ref.label), ""),
                 )
             )

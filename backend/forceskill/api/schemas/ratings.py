@@ -1,0 +1,104 @@
+"""Schemas of experts, their ratings, the account linked to an expert and the caller's rating."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Annotated
+
+from fastapi import Query
+from pydantic import BaseModel, Field
+
+from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
+from forceskill.services.assessment.ratings import MAX_SCALE
+from forceskill.services.assessment.score_exclusions import ExclusionName
+from forceskill.services.validation import CODE_PATTERN, MAX_TEXT
+
+MAX_ID = 2**63 - 1  # database ids are signed 64-bit integers
+
+ExcludeRatings = Annotated[
+    ExclusionName | None,
+    Query(
+        description="leave out a named set of ratings: `thesis_fig_5_13` drops experts A's and "
+        "C's ratings of subjects G and I, as the thesis' Fig. 5.13 did (default: none)"
+    ),
+]
+
+
+class ExpertCreate(StrictInput):
+    code: str = Field(min_length=1, max_length=32, pattern=CODE_PATTERN)
+    name: str = Field(min_length=1, max_length=120)
+    scale_max: int = Field(default=3, ge=1, le=MAX_SCALE, description="scores are 0..scale_max")
+
+
+class ExpertUpdate(PartialUpdate):
+    name: str = Field(min_length=1, max_length=120)
+
+
+class ExpertRead(ORMModel):
+    id: int
+    code: str
+    name: str
+    scale_max: int = Field(description="the expert scores whole points 0..scale_max")
+
+
+class RatingCreate(StrictInput):
+    expert_id: int = Field(ge=1, le=MAX_ID)
+    trial_id: int = Field(ge=1, le=MAX_ID)
+    score: float | None = Field(default=None, allow_inf_nan=False)
+    scale_min: float = Field(default=0.0, allow_inf_nan=False)
+    scale_max: float = Field(default=3.0, allow_inf_nan=False)
+    raw_score: float | None = Field(default=None, allow_inf_nan=False)
+    raw_scale_max: float | None = Field(default=None, allow_inf_nan=False)
+    comment: str = Field(default="", max_length=MAX_TEXT)
+
+
+class RatingUpdate(PartialUpdate):
+    NULLABLE = frozenset({"score"})
+
+    score: float | None = Field(default=None, allow_inf_nan=False)
+    comment: str | None = Field(default=None, max_length=MAX_TEXT)
+
+
+class RatingRead(ORMModel):
+    id: int
+    expert_id: int
+    trial_id: int
+    score: float | None
+    scale_min: float
+    scale_max: float
+    raw_score: float | None
+    raw_scale_max: float | None
+    comment: str
+
+
+class ExpertLinkCreate(StrictInput):
+    """Which account rates as the expert of the path."""
+
+    user_id: int = Field(ge=1, le=MAX_ID)
+
+
+class ExpertLinkRead(BaseModel):
+    expert_id: int
+    expert_code: str
+    user_id: int
+    user_email: str
+    user_display_name: str
+    linked_at: datetime
+
+
+class MyRatingPut(StrictInput):
+    """The caller's rating of a trial as their linked expert, on that expert's scale."""
+
+    score: float = Field(allow_inf_nan=False, description="a whole point 0..the expert's scale_max")
+    comment: str = Field(default="", max_length=MAX_TEXT)
+
+
+class MyRatingRead(BaseModel):
+    """The expert the caller rates as (null if none) and its rating of the trial (null if none).
+
+    ``native_score`` is the rating on the expert's own scale (null where only the 0-3 score of
+    an imported rating is known)."""
+
+    expert: ExpertRead | None
+    rating: RatingRead | None
+    native_score: float | None
