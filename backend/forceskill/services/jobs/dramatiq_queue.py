@@ -26,6 +26,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.services.jobs import states
 from forceskill.services.jobs.embedded import requeue_abandoned_jobs
+from forceskill.services.jobs.registry import load_handlers
 from forceskill.services.jobs.runner import run_claimed, worker_name
 from forceskill.services.jobs.states import JobTiming
 from forceskill.settings import Settings
@@ -160,6 +161,7 @@ def run_worker(queue: JobQueue, factory: sessionmaker[Session], threads: int) ->
 
     signal.signal(signal.SIGINT, request_stop)
     signal.signal(signal.SIGTERM, request_stop)
+    load_handlers()  # before consuming: the first job does not wait for the imports
     worker = dramatiq.Worker(queue.broker, queues={QUEUE}, worker_threads=threads)
     worker.start()
     resent = resend_waiting(queue, factory)

@@ -14,6 +14,7 @@ import threading
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.services.jobs import states
+from forceskill.services.jobs.registry import load_handlers
 from forceskill.services.jobs.runner import run_claimed, worker_name
 from forceskill.services.jobs.states import JobTiming
 from forceskill.storage.base import utcnow
@@ -70,6 +71,7 @@ class EmbeddedWorker:
 
     def start(self) -> None:
         """Queue again what a dead process left running, then start the threads."""
+        load_handlers()
         requeue_abandoned_jobs(self._factory, self._timing)
         for thread in self._threads:
             thread.start()

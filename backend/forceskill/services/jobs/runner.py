@@ -80,8 +80,8 @@ def run_claimed(
         job = session.get_one(Job, job_id)
         kind, params = job.kind, dict(job.params)
     try:
-        handler = handler_for(kind)
         with _Heartbeat(factory, job_id, worker, timing):
+            handler = handler_for(kind)
             result = handler(factory, params, _progress_reporter(factory, job_id, worker))
     except (DomainError, UnknownJobKind) as exc:  # the same input fails the same way again
         return _record_failure(factory, job_id, worker, timing, exc, permanent=True)
