@@ -15,8 +15,10 @@ from forceskill.services.jobs.registry import handler_for
 from forceskill.storage.models import (
     AuditEntry,
     Cohort,
+    Expert,
     Job,
     ModelFit,
+    Rating,
     ReanalysisState,
     ReferenceModel,
     ReferenceReanalysis,
@@ -96,6 +98,24 @@ def test_a_build_learns_from_rated_and_surgeon_trials_only(session, reference_co
     assert len(plan.trials) == 17
     assert plan.left_out == {"T": "neither rated nor a surgeon's"}
     assert plan.provenance()["n_left_out"] == 1
+    t = session.scalar(select(Trial).where(Trial.label == "T"))
+    other_scale = Expert(code="Z", name="Expert Z")
+    session.add(other_scale)
+    session.flush()
+    session.add(
+        Rating(expert_id=other_scale.id, trial_id=t.id, score=4.0, scale_min=0.0, scale_max=5.0)
+    )
+    session.flush()
+    session.expire_all()
+    plan = reference_versions.plan_build(session, [reference_cohort], include_unrated=False)
+    assert plan.left_out == {"T": "expert Z's 4 on 0-5 is not a whole score on 0-3"}
+
+
+def test_a_build_of_too_many_trials_is_refused(session, reference_cohort, monkeypatch):
+    monkeypatch.setattr(reference_versions, "MAX_BUILD_TRIALS", 16)
+    with pytest.raises(InvalidInput) as refused:
+        reference_versions.plan_build(session, [reference_cohort], include_unrated=False)
+    assert refused.value.message.startswith("the chosen cohorts give 17 trials to learn from")
 
 
 def test_too_few_rated_or_surgeon_trials_are_refused_with_nothing_changed(

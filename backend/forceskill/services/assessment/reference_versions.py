@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from sqlalchemy import select, update
-from sqlalchemy.orm import Session, selectinload, sessionmaker
+from sqlalchemy import Select, func, or_, select, update
+from sqlalchemy.orm import Session, defer, selectinload, sessionmaker
 
 from forceskill import __version__
 from forceskill.analysis import pipeline
@@ -50,6 +50,9 @@ MIN_SURGEON_TRIALS = 2
 """Surgeons' trials it needs: the fewest that give the surgeons' range a width (the shipped
 cohort has two, which the reports mark as indicative)."""
 MAX_COHORTS = 20
+MAX_BUILD_TRIALS = 500
+"""Trials one build learns from at most: the nested leave-one-out refits every predictor in
+each outer fold, so its cost grows with the square of the number of trials."""
 MAX_LISTED = 50
 """Left-out trials named in a plan's provenance (the count is always complete)."""
 
@@ -114,12 +117,34 @@ def _cohort_trial(trial: Trial, scores: dict[str, int | None]) -> pipeline.Cohor
     return pipeline.CohortTrial(trial.label, trial.subject.role.value, profiles / scale, scores)
 
 
+def _candidates(ids: Sequence[int], include_unrated: bool) -> Select[tuple[Trial]]:
+    """The chosen cohorts' complete trials a build may learn from (rated or a surgeon's,
+    unless `include_unrated`)."""
+    stmt = (
+        select(Trial)
+        .join(Subject)
+        .where(
+            Subject.cohort_id.in_(ids),
+            Trial.status.in_((TrialStatus.COMPLETE, TrialStatus.FITTED)),
+        )
+    )
+    if include_unrated:
+        return stmt
+    rated = Trial.ratings.any(Rating.score.is_not(None))
+    return stmt.where(or_(rated, Subject.role == SubjectRole.SURGEON))
+
+
+def _count(session: Session, stmt: Select[tuple[Trial]]) -> int:
+    return session.scalar(select(func.count()).select_from(stmt.subquery())) or 0
+
+
 def plan_build(session: Session, cohort_ids: Sequence[int], include_unrated: bool) -> BuildPlan:
     """The trials a build from `cohort_ids` would learn from; refused (422) when too few.
 
     Included: complete trials with at least two incisions that are rated on the 0-3 scale or
     performed by a surgeon, and with `include_unrated` every other complete trial (they shape
     the feature axes but train no predictor, as the shipped cohort's unlabelled trial does).
+    At most :data:`MAX_BUILD_TRIALS` candidates are loaded.
     """
     ids = sorted(set(cohort_ids))
     if not 1 <= len(ids) <= MAX_COHORTS:
@@ -128,35 +153,44 @@ def plan_build(session: Session, cohort_ids: Sequence[int], include_unrated: boo
     absent = [i for i in ids if i not in cohorts]
     if absent:
         raise missing("cohort", absent[0])
-    rows = session.scalars(
-        select(Trial)
-        .join(Subject)
-        .where(
-            Subject.cohort_id.in_(ids),
-            Trial.status.in_((TrialStatus.COMPLETE, TrialStatus.FITTED)),
+    candidates = _candidates(ids, include_unrated)
+    if (n := _count(session, candidates)) > MAX_BUILD_TRIALS:
+        raise InvalidInput(
+            f"the chosen cohorts give {n} trials to learn from; a build takes at most "
+            f"{MAX_BUILD_TRIALS}: choose fewer cohorts"
         )
-        .options(
+    unrated = (
+        []
+        if include_unrated
+        else list(
+            session.scalars(
+                _candidates(ids, True)
+                .where(Trial.id.not_in(candidates.with_only_columns(Trial.id)))
+                .with_only_columns(Trial.label)
+                .order_by(Trial.label)
+            )
+        )
+    )
+    left_out = {label: "neither rated nor a surgeon's" for label in unrated}
+    rows = session.scalars(
+        candidates.options(
             selectinload(Trial.subject),
             selectinload(Trial.incisions),
             selectinload(Trial.ratings).selectinload(Rating.expert),
-        )
-        .order_by(Trial.label)
+        ).order_by(Trial.label)
     )
-    trials, left_out, rated, surgeons = [], {}, 0, 0
+    trials, rated, surgeons = [], 0, 0
     for trial in rows:
         scores, skipped = _reference_scores(trial.ratings)
         surgeon = trial.subject.role is SubjectRole.SURGEON
-        why = None
         if len(trial.incisions) < 2:
-            why = "fewer than 2 incisions"
+            left_out[trial.label] = "fewer than 2 incisions"
         elif not (scores or surgeon or include_unrated):
-            why = "; ".join(skipped) or "neither rated nor a surgeon's"
-        if why is not None:
-            left_out[trial.label] = why
-            continue
-        trials.append(_cohort_trial(trial, scores))
-        rated += bool(scores)
-        surgeons += surgeon
+            left_out[trial.label] = "; ".join(skipped)
+        else:
+            trials.append(_cohort_trial(trial, scores))
+            rated += bool(scores)
+            surgeons += surgeon
     if rated < MIN_RATED_TRIALS or surgeons < MIN_SURGEON_TRIALS:
         names = ", ".join(cohorts[i] for i in ids)
         raise InvalidInput(
@@ -165,7 +199,7 @@ def plan_build(session: Session, cohort_ids: Sequence[int], include_unrated: boo
             f"{surgeons} surgeons' trials",
             details={"n_rated": rated, "n_surgeon": surgeons, "n_left_out": len(left_out)},
         )
-    listed = dict(list(left_out.items())[:MAX_LISTED])
+    listed = dict(sorted(left_out.items())[:MAX_LISTED])
     return BuildPlan(
         cohorts, tuple(trials), rated, surgeons, include_unrated, listed, len(left_out)
     )
@@ -271,7 +305,8 @@ def run_build(
 def list_versions(session: Session, principal: Principal) -> list[ReferenceModel]:
     """Every stored version, newest first (admins)."""
     principal.require_role(UserRole.ADMIN)
-    return list(session.scalars(select(ReferenceModel).order_by(ReferenceModel.id.desc())))
+    stmt = select(ReferenceModel).options(defer(ReferenceModel.data))
+    return list(session.scalars(stmt.order_by(ReferenceModel.id.desc())))
 
 
 def get_version(session: Session, principal: Principal, reference_id: int) -> ReferenceModel:
