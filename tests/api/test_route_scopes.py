@@ -109,3 +109,18 @@ def test_finding_6_patching_an_expert_needs_write(client, tokens, world):
         f"/api/v1/experts/{world.expert.id}", json={"name": "renamed"}, headers=write
     )
     assert response.status_code == 200
+
+
+RATING_ROUTES = {
+    ("GET", "/api/v1/expert-links"): "admin",
+    ("PUT", "/api/v1/experts/{expert_id}/link"): "admin",
+    ("DELETE", "/api/v1/experts/{expert_id}/link"): "admin",
+    ("GET", "/api/v1/trials/{trial_id}/my-rating"): "read",
+    ("PUT", "/api/v1/trials/{trial_id}/my-rating"): "write",
+}
+"""Issue 12 item 6: linking an account to an expert is an admin's; rating needs write."""
+
+
+def test_rating_routes_declare_their_scopes(app):
+    declared = {(m, p): scope for m, p, scope in _operations(app)}
+    assert {key: declared.get(key) for key in RATING_ROUTES} == RATING_ROUTES

@@ -1,7 +1,9 @@
-// The trial report: figures from /figures/trials/{id}, ratings, downloads, print.
+// The trial report: figures from /figures/trials/{id}, ratings (and the caller's own, as their
+// linked expert), downloads, print.
 import { api, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
+import { setupMyRating } from "./trial-rating.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
@@ -73,7 +75,9 @@ async function showRatings(trialId) {
     el("div", { class: "rating-head" },
       el("strong", {}, names[r.expert_id] ?? `expert ${r.expert_id}`), " ",
       el("span", { class: "score" },
-        r.score === null ? "not scored" : `${formatNumber(r.score, 0)} / ${formatNumber(r.scale_max, 0)}`)),
+        r.score === null ? "not scored" : `${formatNumber(r.score, 0)} / ${formatNumber(r.scale_max, 0)}`,
+        r.raw_scale_max === null || r.raw_score === null ? ""
+          : ` (raw ${formatNumber(r.raw_score, 0)} / ${formatNumber(r.raw_scale_max, 0)})`)),
     r.comment ? el("blockquote", {}, r.comment) : null)));
 }
 
@@ -147,6 +151,7 @@ async function main() {
   setStatus(status, "");
   try {
     await showRatings(id);
+    await setupMyRating(id, me.role, () => showRatings(id));
   } catch (error) {
     document.getElementById("ratings-empty").textContent = explainError(error, "ratings");
     document.getElementById("ratings-empty").hidden = false;

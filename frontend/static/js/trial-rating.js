@@ -1,0 +1,78 @@
+// The caller's own rating on the trial report: an instructor (or admin) linked to an expert
+// scores the trial on that expert's scale with a comment (PUT /trials/{id}/my-rating).
+import { api, ApiError } from "./api.js";
+import { el, fill } from "./dom.js";
+
+const $ = (id) => document.getElementById(id);
+
+function message(error) {
+  return error instanceof ApiError ? error.message : "The server cannot be reached; try again.";
+}
+
+function show(element, text) {
+  element.textContent = text;
+  element.hidden = !text;
+}
+
+function scaleOptions(scaleMax, current) {
+  const points = Array.from({ length: scaleMax + 1 }, (_, i) => i);
+  return [
+    el("option", { value: "", selected: current === null }, "choose a score"),
+    ...points.map((p) => el("option", { value: String(p), selected: current === p }, String(p))),
+  ];
+}
+
+// What was stored, in the expert's own points and, where they differ, on the analyses' 0-3.
+function savedText(mine) {
+  const { expert, rating, native_score: native } = mine;
+  const own = `${native} / ${expert.scale_max}`;
+  const analysis = rating.raw_scale_max === null ? "" : ` (${rating.score} on the analyses' 0-3 scale)`;
+  return `Saved: expert ${expert.code} scores this trial ${own}${analysis}.`;
+}
+
+function showForm(mine) {
+  const { expert, rating, native_score: native } = mine;
+  const scale = expert.scale_max === 3 ? "0-3" : `0-${expert.scale_max}; the analyses read it on 0-3`;
+  $("my-rating-as").textContent = `You rate as ${expert.name} (expert ${expert.code}), whole points ${scale}.`;
+  fill($("my-rating-score"), scaleOptions(expert.scale_max, native ?? null));
+  $("my-rating-comment").value = rating ? rating.comment : "";
+  if (rating && native === null) {
+    show($("my-rating-saved"), `Stored as ${rating.score} / 3 without the raw score; saving records yours on 0-${expert.scale_max}.`);
+  }
+  $("my-rating-form").hidden = false;
+}
+
+async function save(trialId, onSaved) {
+  const error = $("my-rating-error");
+  const value = $("my-rating-score").value;
+  show(error, "");
+  if (value === "") return show(error, "Choose a score first.");
+  const button = $("my-rating-save");
+  button.disabled = true;
+  try {
+    const mine = await api(`/trials/${trialId}/my-rating`, {
+      method: "PUT", body: { score: Number(value), comment: $("my-rating-comment").value },
+    });
+    show($("my-rating-saved"), savedText(mine));
+    await onSaved();
+  } catch (err) {
+    show(error, `Not saved: ${message(err)}`);
+  } finally {
+    button.disabled = false;
+  }
+}
+
+// Show the form to accounts linked to an expert, a hint to unlinked instructors, nothing else.
+export async function setupMyRating(trialId, role, onSaved) {
+  if (!["admin", "instructor"].includes(role)) return;
+  const mine = await api(`/trials/${trialId}/my-rating`);
+  if (!mine.expert) {
+    show($("my-rating-hint"), "To rate trials here, ask an admin to link your account to an expert.");
+    return;
+  }
+  showForm(mine);
+  $("my-rating-form").addEventListener("submit", (event) => {
+    event.preventDefault();
+    save(trialId, onSaved);
+  });
+}
