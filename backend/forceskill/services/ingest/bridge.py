@@ -18,10 +18,11 @@ is identified by ``(stream_id, first_seq)``. The stream stays consistent whateve
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts.access import Principal
@@ -94,49 +95,97 @@ def accept_batch(
     """
     if not samples or samples[0][0] != first_seq:
         raise InvalidInput("a batch needs samples, the first one at first_seq")
-    with registry.stream_lock(stream_id), transaction(registry.session_factory) as session:
+    batch = _Batch(stream_id, trial_id, first_seq, samples, gaps, device or {}, counters)
+    with registry.stream_lock(stream_id):
+        try:
+            stored = _store(registry, principal, batch, credential)
+        except IntegrityError:
+            # another process created this stream or stored this batch in the same instant;
+            # its commit is visible now, so the second attempt answers duplicate or conflict
+            stored = _store(registry, principal, batch, credential)
+    if stored.ack.duplicate:
+        return stored.ack
+    for gap in stored.gaps:
+        registry.hub.publish(stored.trial_id, {"type": "gap", "trial_id": stored.trial_id, **gap})
+    registry.process_soon(stream_id)
+    return stored.ack
+
+
+@dataclass(frozen=True)
+class _Batch:
+    """One bridge batch as received."""
+
+    stream_id: str
+    trial_id: int
+    first_seq: int
+    samples: Sequence[Row]
+    gaps: Sequence[dict[str, Any]]
+    device: dict[str, Any]
+    counters: dict[str, int] | None
+
+
+@dataclass(frozen=True)
+class _Stored:
+    """What one storing transaction did: the answer, the new gaps, the stream's trial."""
+
+    ack: BatchAck
+    gaps: list[dict[str, Any]]
+    trial_id: int
+
+
+def _store(
+    registry: IngestRegistry,
+    principal: Principal,
+    batch: _Batch,
+    credential: SocketCredential | None,
+) -> _Stored:
+    """Store ``batch`` in one transaction with the stream row locked (``FOR UPDATE`` on
+    PostgreSQL; SQLite's write lock), so batches of one stream arriving at several server
+    processes are checked and stored one after the other against committed state."""
+    with transaction(registry.session_factory) as session:
         ensure_still_valid(session, credential)
-        stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
+        stream = session.scalar(
+            select(IngestStream).where(IngestStream.stream_id == batch.stream_id).with_for_update()
+        )
         if stream is None:
-            trial = trial_for_ingest(session, principal, trial_id)
-            device = device or {}
+            trial = trial_for_ingest(session, principal, batch.trial_id)
             stream = new_stream(
                 session,
                 principal,
                 trial,
                 calibration_for_device(
-                    session, device.get("serial_number"), device.get("firmware_version")
+                    session,
+                    batch.device.get("serial_number"),
+                    batch.device.get("firmware_version"),
                 ),
-                stream_id=stream_id,
+                stream_id=batch.stream_id,
                 source=IngestSource.BRIDGE,
                 settings=registry.default_settings,
-                port=device.get("port"),
-                protocol=device.get("protocol"),
+                port=batch.device.get("port"),
+                protocol=batch.device.get("protocol"),
             )
         else:
-            _check_stream(session, principal, stream, trial_id)
+            _check_stream(session, principal, stream, batch.trial_id)
+        ack = BatchAck(batch.stream_id, batch.first_seq, len(batch.samples), duplicate=False)
         stored = session.scalar(
             select(StreamChunk).where(
-                StreamChunk.stream_id == stream_id, StreamChunk.first_seq == first_seq
+                StreamChunk.stream_id == batch.stream_id, StreamChunk.first_seq == batch.first_seq
             )
         )
         if stored is not None:
-            if stored.samples["rows"] != [list(row) for row in samples]:
+            if stored.samples["rows"] != [list(row) for row in batch.samples]:
                 raise Conflict(
-                    f"the batch at seq {first_seq} differs from the one stored with that "
+                    f"the batch at seq {batch.first_seq} differs from the one stored with that "
                     "first_seq; nothing was changed"
                 )
-            return BatchAck(stream_id, first_seq, len(samples), duplicate=True)
+            return _Stored(replace(ack, duplicate=True), [], stream.trial_id)
         try:
-            validate_rows(samples, stream.last_seq)
+            validate_rows(batch.samples, stream.last_seq)
         except SampleRowError as exc:
-            raise InvalidInput(f"batch at seq {first_seq}: {exc}") from None
-        new_gaps = _reconcile_gaps(session, stream, samples, gaps)
-        _store_batch(session, stream, samples, new_gaps, counters)
-    for gap in new_gaps:
-        registry.hub.publish(stream.trial_id, {"type": "gap", "trial_id": stream.trial_id, **gap})
-    registry.process_soon(stream_id)
-    return BatchAck(stream_id, first_seq, len(samples), duplicate=False)
+            raise InvalidInput(f"batch at seq {batch.first_seq}: {exc}") from None
+        new_gaps = _reconcile_gaps(session, stream, batch.samples, batch.gaps)
+        _store_batch(session, stream, batch.samples, new_gaps, batch.counters)
+        return _Stored(ack, new_gaps, stream.trial_id)
 
 
 def _covered(start: int, end: int, ranges: list[tuple[int, int]]) -> list[tuple[int, int]]:

@@ -16,8 +16,8 @@ codes and their error bits (``active | reference << 4``). The pipeline
    gaps, counters and ``processed_seq``, and marks the trial complete after the last incision.
 
 The processing state is a function of the stored rows (and the recorded tare points), so a
-pipeline rebuilt after a server restart replays the chunks up to ``processed_seq`` and
-carries on exactly.
+pipeline rebuilt after a server restart, or by another server process taking the stream's
+lease over, replays the chunks up to ``processed_seq`` and carries on exactly.
 """
 
 from __future__ import annotations
@@ -273,6 +273,11 @@ class StreamPipeline:
         self._pending.gaps.append(gap)
         self.publish({"type": "gap", **gap})
 
+    def adopt_tares(self, stored: Sequence[int]) -> None:
+        """Also apply the tares stored with the stream (requested through another process)."""
+        if not set(stored) <= set(self.tare_seqs):
+            self.tare_seqs = sorted({*self.tare_seqs, *stored})
+
     def request_tare(self) -> int:
         """Re-tare from the next sample on; returns the sequence number it applies from."""
         at = 0 if self.last_seq is None else self.last_seq + 1
@@ -458,7 +463,9 @@ class StreamPipeline:
         counters : dict, optional
             Reader counters to store on the stream (``crc_errors``, ``garbage_bytes``, ...).
         """
-        stream = session.get(IngestStream, self.stream_pk)
+        stream = session.get(
+            IngestStream, self.stream_pk, with_for_update=True, populate_existing=True
+        )  # locked: a batch stored meanwhile by another process must not be overwritten
         trial = session.get(Trial, self.trial_id)
         assert stream is not None and trial is not None
         if pending.rows:
@@ -484,8 +491,10 @@ class StreamPipeline:
             stream.warnings = [*stream.warnings, *pending.warnings][-MAX_STORED_WARNINGS:]
         for name, value in (counters or {}).items():
             setattr(stream, name, value)
-        if pending.tare_seqs != stream.settings.get("tare_seqs", []):
-            stream.settings = {**stream.settings, "tare_seqs": pending.tare_seqs}
+        stored_tares = stream.settings.get("tare_seqs", [])
+        if not set(pending.tare_seqs) <= set(stored_tares):  # keep tares stored meanwhile
+            tares = sorted({*stored_tares, *pending.tare_seqs})
+            stream.settings = {**stream.settings, "tare_seqs": tares}
         stream.updated_at = utcnow()
         completed = pending.complete and stream.state is not IngestState.COMPLETE
         if completed:

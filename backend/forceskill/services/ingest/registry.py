@@ -1,9 +1,12 @@
 """The ingest registry: running serial sessions, bridge pipelines and their processing worker.
 
 One :class:`IngestRegistry` per server process (on ``app.state``). Bridge batches are stored
-first (:mod:`forceskill.services.ingest.bridge`); one worker thread then processes each stream's
-stored chunks in order. A stream whose processing fails is marked ``failed`` with the reason
-and ends (``ingest_ended``), instead of being retried or left to stall.
+first (:mod:`forceskill.services.ingest.bridge`), by whichever process the bridge reaches; one
+worker thread per process then analyses each stream's stored chunks in order, while it holds
+the stream's lease (:mod:`forceskill.services.ingest.lease`), so one process analyses a stream
+at a time and another takes over when the holder dies. A stream whose processing fails is
+marked ``failed`` with the reason and ends (``ingest_ended``), instead of being retried or
+left to stall.
 """
 
 from __future__ import annotations
@@ -13,19 +16,29 @@ import logging
 import threading
 import time
 from collections.abc import Iterable, Iterator
+from datetime import timedelta
 
-from sqlalchemy import select
+from sqlalchemy import or_, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.instrument.reader import ScalpelReader
 from forceskill.services.errors import InvalidInput
+from forceskill.services.ingest import lease
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings, StreamPipeline
 from forceskill.services.ingest.serial import ReaderFactory, SerialIngest
 from forceskill.services.ingest.watchdog import WatchdogSettings
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import IngestState, IngestStream, StreamChunk, Trial, TrialStatus
+from forceskill.storage.models import (
+    IngestLease,
+    IngestSource,
+    IngestState,
+    IngestStream,
+    StreamChunk,
+    Trial,
+    TrialStatus,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -35,8 +48,10 @@ class IngestRegistry:
 
     Bridge batches are acknowledged once stored; a single worker thread then processes the
     stored chunks of each stream in order (calibration, drift, segmentation, incisions), with
-    the database as its queue: memory stays bounded however far processing falls behind, and
-    a restart resumes after the stream's ``processed_seq``.
+    the database as its queue: memory stays bounded however far processing falls behind. It
+    processes a stream only under the stream's lease; a pipeline kept in memory is used only
+    while the stored ``processed_seq`` is still where it left it, otherwise (another process
+    analysed meanwhile, or a restart) the state is rebuilt from the stored chunks.
 
     Parameters
     ----------
@@ -57,6 +72,13 @@ class IngestRegistry:
     extra_ports : iterable of str
         Device paths (glob patterns) an operator allows beyond this machine's serial ports
         (``FORCESKILL_SERIAL_PORTS``; tests allow pseudo-terminals, ``/dev/pts/*``).
+    lease_s : float
+        How long a stream's lease lasts unrenewed (how long a dead holder's streams wait).
+    retry_s : float
+        How soon a stream whose lease another process holds is tried again.
+    sweep_s : float
+        How often the worker looks for streams left unanalysed by a dead process (stored
+        chunks beyond ``processed_seq``, no activity for ``lease_s``, lease free or expired).
     """
 
     def __init__(
@@ -70,7 +92,12 @@ class IngestRegistry:
         watchdog: WatchdogSettings | None = None,
         identify_timeout_s: float = 1.0,
         extra_ports: Iterable[str] = (),
+        lease_s: float = lease.LEASE_SECONDS,
+        retry_s: float = 0.5,
+        sweep_s: float = 2.0,
     ) -> None:
+        if not 0 < retry_s < lease_s or sweep_s <= 0:
+            raise ValueError("need 0 < retry_s < lease_s and sweep_s > 0")
         self.session_factory = session_factory
         self.hub = hub
         self.reader_factory = reader_factory
@@ -79,12 +106,17 @@ class IngestRegistry:
         self.watchdog = watchdog or WatchdogSettings()
         self.identify_timeout_s = identify_timeout_s
         self.extra_ports = frozenset(extra_ports)
+        self.lease_s = lease_s
+        self.retry_s = retry_s
+        self.sweep_s = sweep_s
+        self.owner = lease.new_owner()
         self._lock = threading.Lock()
         self._serial: dict[int, SerialIngest] = {}
         self._pipelines: dict[str, StreamPipeline] = {}
         self._stream_locks: dict[str, threading.Lock] = {}
         self._workers: list[threading.Thread] = []
         self._dirty: set[str] = set()
+        self._retry: dict[str, float] = {}  # stream -> monotonic time to try its lease again
         self._wake = threading.Condition(self._lock)
         self._busy = False
         self._closed = False
@@ -128,6 +160,14 @@ class IngestRegistry:
             if self._closed:
                 return
             self._dirty.add(stream_id)
+        self.start_worker()
+
+    def start_worker(self) -> None:
+        """Start the processing worker if it is not running (the first stored batch does);
+        from then on it also sweeps up streams a dead process left unanalysed."""
+        with self._lock:
+            if self._closed:
+                return
             if self._processor is None:
                 self._processor = threading.Thread(
                     target=self._process_loop, name="ingest-processor", daemon=True
@@ -136,74 +176,167 @@ class IngestRegistry:
             self._wake.notify()
 
     def drain(self, timeout: float) -> bool:
-        """Wait until every stored chunk is processed; False if ``timeout`` passed first."""
+        """Wait until this process has nothing left to process (no stream waiting for its
+        lease either); False if ``timeout`` passed first."""
         deadline = time.monotonic() + timeout
         with self._lock:
-            while self._dirty or self._busy:
+            while self._dirty or self._busy or self._retry:
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return False
                 self._wake.wait(min(remaining, 0.1))
         return True
 
-    def _process_loop(self) -> None:
-        while True:
-            with self._lock:
-                while not self._dirty and not self._closed:
-                    self._wake.wait()
+    def _next_stream(self, next_sweep: float) -> str | None:
+        """Wait for a stream to process (None: time to sweep); raises ``_Closed`` on close."""
+        with self._lock:
+            while True:
                 if self._closed:
-                    return
-                stream_id = self._dirty.pop()
-                self._busy = True
+                    raise _Closed
+                now = time.monotonic()
+                for stream_id, due in list(self._retry.items()):
+                    if due <= now:
+                        del self._retry[stream_id]
+                        self._dirty.add(stream_id)
+                if self._dirty:
+                    self._busy = True
+                    return self._dirty.pop()
+                if now >= next_sweep:
+                    self._busy = True
+                    return None
+                self._wake.wait(min([next_sweep, *self._retry.values()]) - now)
+
+    def _process_loop(self) -> None:
+        next_sweep = time.monotonic() + self.sweep_s
+        while True:
             try:
-                more = self._process_step(stream_id)
+                stream_id = self._next_stream(next_sweep)
+            except _Closed:
+                return
+            retry_in: float | None = None
+            try:
+                if stream_id is None:
+                    self._sweep()
+                    next_sweep = time.monotonic() + self.sweep_s
+                else:
+                    retry_in = self._process_step(stream_id)
             except Exception as exc:
-                logger.exception("processing stream %s failed; it is stopped", stream_id)
-                self.drop_pipeline(stream_id)
-                self._fail(stream_id, f"processing failed: {type(exc).__name__}: {exc}")
-                more = False
+                if stream_id is None:
+                    logger.exception("looking for unanalysed streams failed")
+                else:
+                    logger.exception("processing stream %s failed; it is stopped", stream_id)
+                    self.drop_pipeline(stream_id)
+                    self._fail(stream_id, f"processing failed: {type(exc).__name__}: {exc}")
             with self._lock:
-                if more:
+                if stream_id is not None and retry_in == 0.0:
                     self._dirty.add(stream_id)
+                elif stream_id is not None and retry_in is not None:
+                    self._retry[stream_id] = time.monotonic() + retry_in
                 self._busy = False
                 self._wake.notify_all()
 
-    def _process_step(self, stream_id: str) -> bool:
-        """Process up to ``chunks_per_step`` chunks; returns whether more are waiting.
+    def _process_step(self, stream_id: str) -> float | None:
+        """Process up to ``chunks_per_step`` chunks under the stream's lease; returns 0 if more
+        are waiting, the seconds after which to try again if another process holds the
+        lease, or None when the stream is caught up (or ended).
 
-        Chunks are read in a read-only transaction and processed outside any transaction;
-        only the flush takes the write lock, so storing new batches never waits for analysis.
+        The lease is taken and the chunks read in one short transaction; they are processed
+        outside any transaction; the flush checks (:meth:`_still_ours`) that the lease is still
+        held, then renews it, or releases it when nothing more is stored.
         """
         with transaction(self.session_factory) as session:
             stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
-            if stream is None:
-                return False
-            pipeline = self.pipeline(stream_id)
-            if pipeline is None:
-                pipeline = StreamPipeline(stream, stream.trial, self.hub)
-                replayed = pipeline.replay(session)
-                if replayed:
-                    logger.info("stream %s: state rebuilt from %d samples", stream_id, replayed)
-                with self._lock:
-                    self._pipelines[stream_id] = pipeline
+            if stream is None or stream.state not in (IngestState.RUNNING, IngestState.COMPLETE):
+                self.drop_pipeline(stream_id)
+                return None
+            if stream.last_seq is None or stream.processed_seq == stream.last_seq:
+                return None
+            if not lease.take(session, stream.id, self.owner, self.lease_s):
+                return self.retry_s
+            pipeline = self._resumed_pipeline(session, stream)
+            resumed_from = stream.processed_seq
             after = -1 if pipeline.last_seq is None else pipeline.last_seq
             batches = list(
                 session.scalars(
                     select(StreamChunk.samples)
-                    .where(StreamChunk.stream_id == stream_id, StreamChunk.first_seq > after)
+                    .where(
+                        StreamChunk.stream_id == stream_id,
+                        StreamChunk.first_seq > after,
+                    )
                     .order_by(StreamChunk.first_seq)
                     .limit(self.chunks_per_step + 1)
                 )
             )
-        if not batches:
-            return False
+            if not batches:
+                lease.extend(session, stream.id, self.owner, None)
+                return None
         for samples in batches[: self.chunks_per_step]:
             pipeline.feed(samples["rows"], store=False)
+        more = len(batches) > self.chunks_per_step
         with transaction(self.session_factory) as session:
+            if not self._still_ours(session, pipeline.stream_pk, resumed_from):
+                logger.warning("stream %s: its lease passed on while processing", stream_id)
+                self.drop_pipeline(stream_id)
+                return None
             completed = pipeline.flush(session).completed
+            lease.extend(session, pipeline.stream_pk, self.owner, self.lease_s if more else None)
         if completed:
             self.fit_in_background(pipeline.trial_id)
-        return len(batches) > self.chunks_per_step
+        return 0.0 if more else None
+
+    def _still_ours(self, session: Session, stream_pk: int, resumed_from: int | None) -> bool:
+        """Whether this process still holds the lease and nobody analysed the stream since it
+        was read (both rows stay locked until the commit). The lease keeps the analysis in
+        one place; this check also stops a holder that stalled past its lease from writing."""
+        if not lease.holds(session, stream_pk, self.owner):
+            return False
+        processed = session.scalar(
+            select(IngestStream.processed_seq).where(IngestStream.id == stream_pk).with_for_update()
+        )
+        return processed == resumed_from
+
+    def _resumed_pipeline(self, session: Session, stream: IngestStream) -> StreamPipeline:
+        """This process's pipeline of the stream if the stored state is where it left it,
+        else one rebuilt from the stored chunks up to ``processed_seq`` (its tares included)."""
+        pipeline = self.pipeline(stream.stream_id)
+        if pipeline is None or pipeline.last_seq != stream.processed_seq:
+            pipeline = StreamPipeline(stream, stream.trial, self.hub)
+            replayed = pipeline.replay(session)
+            if replayed:
+                logger.info("stream %s: state rebuilt from %d samples", stream.stream_id, replayed)
+            with self._lock:
+                self._pipelines[stream.stream_id] = pipeline
+        pipeline.adopt_tares(stream.settings.get("tare_seqs", []))
+        return pipeline
+
+    def _sweep(self) -> None:
+        """Queue bridge streams a dead process left unanalysed: chunks stored beyond
+        ``processed_seq``, nothing stored or processed for ``lease_s``, lease free or expired."""
+        now = utcnow()
+        quiet_since = now - timedelta(seconds=self.lease_s)
+        with transaction(self.session_factory) as session:
+            orphans = list(
+                session.scalars(
+                    select(IngestStream.stream_id)
+                    .join(IngestLease, IngestLease.stream_pk == IngestStream.id)
+                    .where(
+                        IngestStream.source == IngestSource.BRIDGE,
+                        IngestStream.state.in_((IngestState.RUNNING, IngestState.COMPLETE)),
+                        IngestStream.last_seq.is_not(None),
+                        or_(
+                            IngestStream.processed_seq.is_(None),
+                            IngestStream.processed_seq < IngestStream.last_seq,
+                        ),
+                        IngestStream.updated_at < quiet_since,
+                        or_(IngestLease.owner.is_(None), IngestLease.expires_at < now),
+                    )
+                    .limit(100)
+                )
+            )
+        if orphans:
+            logger.info("taking over %d unanalysed streams", len(orphans))
+            with self._lock:
+                self._dirty.update(orphans)
 
     def _fail(self, stream_id: str, error: str) -> None:
         """Record why a stream's processing failed, end it, and tell its live clients."""
@@ -257,16 +390,28 @@ class IngestRegistry:
             worker.join(timeout)
 
 
+class _Closed(Exception):
+    """The registry closed while its worker waited."""
+
+
+FIT_WAIT_S = 900.0
+"""How long the completion of a trial waits for its fit job before reporting a fit error."""
+
+
 def fit_completed_trial(
     session_factory: sessionmaker[Session], hub: LiveHub, trial_id: int
 ) -> None:
-    """Fit a complete trial with ``services.fitting`` if that service is installed.
+    """Fit a complete trial as a job (once per trial and reference), wait for it and publish
+    the outcome on the live hub.
 
-    The reference model is computed before any transaction and stored in its own short one,
-    so the database's write lock is held only for the fit of this trial.
+    The reference model is computed before any transaction and stored in its own short one;
+    the job worker computes the fit outside any transaction (without a job runtime, this
+    thread runs the job itself).
     """
     try:
         from forceskill.services.assessment import fitting
+        from forceskill.services.jobs.awaiting import await_job
+        from forceskill.services.jobs.fit_jobs import submit_trial_fit
     except ImportError:
         logger.info(
             "services.fitting is not available; trial %d stays complete, unfitted", trial_id
@@ -280,8 +425,11 @@ def fit_completed_trial(
             trial = session.get(Trial, trial_id)
             if trial is None or trial.status is not TrialStatus.COMPLETE:
                 return
-            outcome = fitting.fit_trial(session, trial)
-            fit_id = outcome.fit.id
+            job_id = submit_trial_fit(session, trial, None).id
+        job = await_job(session_factory, job_id, timeout_s=FIT_WAIT_S)
+        if job.result is None:
+            raise InvalidInput(job.error or "the fit failed")
+        fit_id = int(job.result["model_fit_id"])
     except InvalidInput as exc:
         logger.warning("trial %d was not fitted: %s", trial_id, exc.message)
         hub.publish(trial_id, {"type": "fit_failed", "trial_id": trial_id, "message": exc.message})
