@@ -27,6 +27,7 @@ from forceskill.services.broker.live import (
 from forceskill.services.broker.login_limiter import RedisLoginBackoff
 from forceskill.services.broker.runtime import Broker
 from forceskill.services.ingest.live import LiveHub, Subscription
+from forceskill.settings import Settings
 
 REDIS_URL = os.environ.get("FORCESKILL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 
@@ -295,3 +296,26 @@ def test_the_redis_limiter_uses_the_redis_clock_by_default(
     assert 0 < limiter.wait_s("a@x|10.0.0.1") <= 600.0
     limiter.succeed("a@x|10.0.0.1")
     assert limiter.wait_s("a@x|10.0.0.1") == 0
+
+
+# -- settings --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "url", ["http://127.0.0.1:6379", "redis://", "127.0.0.1:6379", "unix:///tmp/r.sock"]
+)
+def test_only_redis_urls_are_accepted_as_the_broker(url: str) -> None:
+    with pytest.raises(ValueError, match="redis:// or rediss://"):
+        Settings(broker_url=url)
+
+
+@pytest.mark.parametrize("prefix", ["", "a b", "a:b", "a*", "-a", "x" * 41])
+def test_the_broker_prefix_is_a_short_code(prefix: str) -> None:
+    with pytest.raises(ValueError):
+        Settings(broker_prefix=prefix)
+
+
+def test_an_empty_broker_url_means_embedded() -> None:
+    assert Settings(broker_url="").broker_url is None
+    assert Broker.from_settings(Settings(broker_url=" ")) is None
+    assert Settings(broker_url="rediss://h:6380/1").broker_url == "rediss://h:6380/1"
