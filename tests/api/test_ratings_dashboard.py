@@ -284,3 +284,16 @@ def test_the_thesis_fig_5_13_exclusion_is_an_option(as_instructor, reference):
     assert math.isclose(_icc2(figures), expected)
     unknown = as_instructor.get(f"/api/v1/analytics/cohort?cohort_id={cohort}&exclude=G")
     assert unknown.status_code == 422 and unknown.json()["error"]["message"]
+
+
+def test_a_new_0_to_3_score_drops_the_raw_score_it_came_from(as_admin, reference, session):
+    e, b = reference["trials"]["E"], reference["experts"]["B"]
+    rating = session.scalar(select(Rating).where(Rating.trial_id == e.id, Rating.expert_id == b.id))
+    assert (rating.score, rating.raw_score) == (2, 3)  # Table A.1: 2 (3)
+    changed = as_admin.patch(f"/api/v1/ratings/{rating.id}", json={"score": 1})
+    assert changed.status_code == 200, changed.text
+    assert (changed.json()["raw_score"], changed.json()["raw_scale_max"]) == (None, None)
+    (entry,) = [x for x in _audit(session, rating.id) if x.action == "update"]
+    assert (entry.details["old"]["raw_score"], entry.details["new"]["raw_score"]) == (3.0, None)
+    comment_only = as_admin.patch(f"/api/v1/ratings/{rating.id}", json={"comment": "noted"})
+    assert comment_only.json()["score"] == 1

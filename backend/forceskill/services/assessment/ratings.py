@@ -173,7 +173,10 @@ def _values(rating: Rating) -> dict[str, object]:
 def update_rating(
     session: Session, principal: Principal, rating_id: int, *, changes: dict[str, object]
 ) -> Rating:
-    """Change a rating's 0-3 score or comment; the audit row keeps the old and new values."""
+    """Change a rating's 0-3 score or comment; the audit row keeps the old and new values.
+
+    A new 0-3 score drops the raw score it was derived from (no longer known); rating on the
+    expert's own scale is ``rate_trial``."""
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     rating = session.get(Rating, rating_id)
     if rating is None:
@@ -188,6 +191,8 @@ def update_rating(
     old = _values(rating)
     for field, value in changes.items():
         setattr(rating, field, value)
+    if "score" in changes and changes["score"] != old["score"]:
+        rating.raw_score = rating.raw_scale_max = None
     session.flush()
     audit.record(session, principal.user, "update", "rating", rating.id, old=old,
                  new=_values(rating))  # fmt: skip
