@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 from sqlalchemy import select
+from tests.services.jobs_support import finish_job
 
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import CohortInstructor, Trial
@@ -17,7 +18,7 @@ def reference(session, world):  # type: ignore[no-untyped-def]
     return {t.label: t for t in session.scalars(select(Trial))}
 
 
-def test_trial_fit_is_stored_and_stable(as_instructor, reference):
+def test_trial_fit_is_stored_and_stable(as_instructor, reference, app):
     trial = reference["B"]
     first = as_instructor.get(f"/api/v1/trials/{trial.id}/fit")
     assert first.status_code == 200, first.text
@@ -29,9 +30,10 @@ def test_trial_fit_is_stored_and_stable(as_instructor, reference):
     assert body["parameters"]["v_L"] < body["parameters"]["v_U"]
     again = as_instructor.get(f"/api/v1/trials/{trial.id}/fit").json()
     assert again["model_fit_id"] == body["model_fit_id"]
-    refit = as_instructor.post(f"/api/v1/trials/{trial.id}/fit").json()
-    assert refit["model_fit_id"] != body["model_fit_id"]
-    assert refit["parameters"] == body["parameters"]
+    job = finish_job(app, as_instructor.post(f"/api/v1/trials/{trial.id}/fit"))
+    assert job["state"] == "succeeded" and job["result_url"] == f"/api/v1/trials/{trial.id}/fit"
+    refit = as_instructor.get(job["result_url"]).json()
+    assert refit["model_fit_id"] == body["model_fit_id"]  # fitted once per reference
     assert as_instructor.get(f"/api/v1/trials/{trial.id}").json()["status"] == "fitted"
 
 
@@ -68,7 +70,7 @@ def test_cohort_analytics_cover_every_visible_trial(as_instructor, reference):
     assert set(body["correlations"]) == {"A", "B", "C", "D"}
 
 
-def test_trial_with_one_incision_gets_a_clear_error(as_trainee, world):
+def test_trial_with_one_incision_gets_a_clear_error(as_trainee, world, app):
     trial = as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
     as_trainee.put(
         f"/api/v1/trials/{trial['id']}/incisions",

@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from tests.services.jobs_support import finish_job
 
 from forceskill.services.robot.dmp import write_numerical_example_csv
 
@@ -121,11 +122,21 @@ def test_bad_tells_change_nothing(as_instructor):
     assert_error(as_instructor.get(f"{STUDIES}/999999"), 404, "not_found", "999999")
 
 
-def test_simulated_study_runs_and_draws_its_figures(as_instructor):
+def job_result(client: TestClient, app, response) -> dict:  # type: ignore[no-untyped-def]
+    """The result of the job a 202 answer started, once it ran (and succeeded)."""
+    job = finish_job(app, response)
+    assert job["state"] == "succeeded", job
+    result = client.get(job["result_url"])
+    assert result.status_code == 200, result.text
+    return result.json()
+
+
+def test_simulated_study_runs_and_draws_its_figures(as_instructor, app):
     study = robot_study(as_instructor, mode="simulated", phantom_seeds=1, max_iterations=4)
     run = as_instructor.post(f"{STUDIES}/{study['id']}/run", json={"iterations": 5})
-    assert run.status_code == 200, run.text
-    body = run.json()
+    job = finish_job(app, run)
+    assert job["state"] == "succeeded" and job["result_url"] == f"{STUDIES}/{study['id']}"
+    body = as_instructor.get(f"/api/v1/jobs/{job['id']}/result").json()
     assert len(body["observations"]) == 4
     assert body["study"]["status"] == "complete"
     assert all(o["simulated"] and o["source"] == "simulated" for o in body["observations"])
@@ -145,10 +156,11 @@ def test_simulated_study_runs_and_draws_its_figures(as_instructor):
     assert_error(as_instructor.post(f"{STUDIES}/{study['id']}/ask"), 409, "conflict", "complete")
 
 
-def test_profiles_told_in_newtons_give_the_simulated_value(as_instructor):
+def test_profiles_told_in_newtons_give_the_simulated_value(as_instructor, app):
     simulated = robot_study(as_instructor, mode="simulated", phantom_seeds=1, max_iterations=1)
     observed = as_instructor.post(f"{STUDIES}/{simulated['id']}/run", json={"iterations": 1})
-    first = observed.json()["observations"][0]
+    job = finish_job(app, observed)
+    first = as_instructor.get(f"/api/v1/jobs/{job['id']}/result").json()["observations"][0]
     profiles = as_instructor.get(f"{STUDIES}/{simulated['id']}/observations/1").json()["profiles"]
     study = robot_study(as_instructor)
     told = as_instructor.post(
@@ -164,10 +176,9 @@ def test_profiles_told_in_newtons_give_the_simulated_value(as_instructor):
     assert told.json()["value"] == pytest.approx(first["value"], rel=1e-12)
 
 
-def test_expert_sweep_reports_an_optimal_rho_per_expert(as_admin):
+def test_expert_sweep_reports_an_optimal_rho_per_expert(as_admin, app):
     response = as_admin.post(f"{STUDIES}/expert-sweep", json={"iterations": 3, "phantom_seeds": 1})
-    assert response.status_code == 201, response.text
-    items = response.json()["items"]
+    items = job_result(as_admin, app, response)["items"]
     assert [i["expert"] for i in items] == ["A", "B", "C", "D"]
     assert all(1 <= i["best_rho"] <= 10 and 0 <= i["best_value"] <= 3 for i in items)
 
@@ -278,13 +289,12 @@ def test_json_demonstration_and_bad_rollout_settings(as_instructor):
     )
 
 
-def test_medium_experiment_reports_rates_with_intervals(as_instructor):
+def test_medium_experiment_reports_rates_with_intervals(as_instructor, app):
     response = as_instructor.post(
         "/api/v1/robot/medium/experiments",
         json={"seed": 1, "n_boundaries": 40, "n_training_traces": 60},
     )
-    assert response.status_code == 200, response.text
-    body = response.json()
+    body = job_result(as_instructor, app, response)
     assert body["simulated"] and body["n_boundaries"] == 40
     for rate, (low, high) in (
         (body["open_loop_rate"], body["open_loop_ci"]),

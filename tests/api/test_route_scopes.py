@@ -124,3 +124,15 @@ RATING_ROUTES = {
 def test_rating_routes_declare_their_scopes(app):
     declared = {(m, p): scope for m, p, scope in _operations(app)}
     assert {key: declared.get(key) for key in RATING_ROUTES} == RATING_ROUTES
+
+
+def test_job_routes_declare_read_and_refuse_a_token_without_it(app, client, tokens):
+    declared = {(m, p): s for m, p, s in _operations(app) if p.startswith("/api/v1/jobs")}
+    assert declared == {
+        ("GET", "/api/v1/jobs/{job_id}"): "read",
+        ("GET", "/api/v1/jobs/{job_id}/result"): "read",
+    }
+    ingest = {"Authorization": f"Bearer {tokens['ingest']}"}
+    assert _refused_for_scope(client.get(f"/api/v1/jobs/{ABSENT_ID}", headers=ingest))
+    read = {"Authorization": f"Bearer {tokens['read']}"}
+    assert client.get(f"/api/v1/jobs/{ABSENT_ID}", headers=read).status_code == 404

@@ -5,15 +5,20 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 from tests.conftest import _drop_postgres_database, new_database_url
 
+from forceskill.api.schemas.jobs import JobRead
+from forceskill.services.jobs.embedded import run_ready_jobs
+from forceskill.services.jobs.states import JobTiming
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import Job, JobState
 
 DEADLINE_S = 120.0
+TEST_TIMING = JobTiming(heartbeat_s=1.0, backoff_s=0.05)
 
 
 def committed_database(kind: str, folder: Path) -> Iterator[sessionmaker[Session]]:
@@ -49,3 +54,23 @@ def wait_for(
 
 def finished(job: Job) -> bool:
     return job.state in (JobState.SUCCEEDED, JobState.FAILED)
+
+
+def finish_job(app: Any, response: Any) -> dict[str, Any]:
+    """The finished job of a 202 answer of `app`'s test client, run in this thread.
+
+    The shared test app binds every session to one rolled-back connection, which a worker
+    thread must not share: the jobs it submits are run here instead, by the same code.
+    """
+    assert response.status_code == 202, response.text
+    job = response.json()
+    assert response.headers["Location"] == f"/api/v1/jobs/{job['id']}"
+    run_ready_jobs(app.state.session_factory, TEST_TIMING)
+    return job_row_json(app, job["id"])
+
+
+def job_row_json(app: Any, job_id: int) -> dict[str, Any]:
+    """The job resource as `JobRead` serialises it (read from the app's session factory)."""
+    return JobRead.model_validate(job_row(app.state.session_factory, job_id)).model_dump(
+        mode="json"
+    )

@@ -6,8 +6,10 @@ from __future__ import annotations
 from datetime import date
 
 from fastapi import APIRouter, Query
+from fastapi.responses import JSONResponse
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.analysis import (
     CohortAnalyticsRead,
     FeaturesRead,
@@ -15,13 +17,14 @@ from forceskill.api.schemas.analysis import (
     PredictionsRead,
     ReferenceRead,
     SubjectFitCreate,
-    SubjectFitRead,
     SyntheticRead,
     TrialFitRead,
 )
+from forceskill.api.schemas.jobs import JobRead
 from forceskill.services.assessment import analytics, feedback, fitting
 from forceskill.services.assessment.fitting import FitOutcome
 from forceskill.services.catalog import trials
+from forceskill.services.jobs import fit_jobs
 
 router = APIRouter(tags=["analysis"])
 
@@ -54,14 +57,15 @@ def read_fit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> 
 
 @router.post(
     "/trials/{trial_id}/fit",
-    response_model=TrialFitRead,
-    status_code=201,
+    response_model=JobRead,
+    status_code=202,
     dependencies=[require_scope("write")],
 )
-def refit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialFitRead:
-    """Fit the trial again and store the new result."""
+def fit_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> JSONResponse:
+    """A job fitting the trial on the active reference, once: asked again, it is the same job
+    (and a trial already fitted on that reference keeps its one fit)."""
     trial = trials.get_trial(session, principal, trial_id)
-    return _fit_read(trial.id, fitting.fit_trial(session, trial, principal.user))
+    return accepted(fit_jobs.submit_trial_fit(session, trial, principal))
 
 
 @router.get(
@@ -128,15 +132,16 @@ def read_synthetic(
 
 @router.post(
     "/subjects/{subject_id}/fit",
-    response_model=SubjectFitRead,
+    response_model=JobRead,
+    status_code=202,
     dependencies=[require_scope("read")],
 )
 def fit_subject(
     subject_id: int, body: SubjectFitCreate, principal: CurrentPrincipal, session: DbSession
-) -> SubjectFitRead:
-    """One model fitted to the pooled incisions of the chosen trials of a subject."""
-    result = analytics.pooled_subject_fit(session, principal, subject_id, body.trial_ids)
-    return SubjectFitRead(**{k: result[k] for k in SubjectFitRead.model_fields})
+) -> JSONResponse:
+    """A job fitting one model to the pooled incisions of the chosen trials of a subject; its
+    result (SubjectFitRead) is not stored elsewhere."""
+    return accepted(fit_jobs.submit_subject_fit(session, principal, subject_id, body.trial_ids))
 
 
 @router.get(

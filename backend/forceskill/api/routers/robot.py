@@ -7,20 +7,20 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Path, Query, Request
+from fastapi.responses import JSONResponse
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.common import Page
+from forceskill.api.schemas.jobs import JobRead
 from forceskill.api.schemas.robot import (
     DemonstrationCreate,
     DemonstrationDetail,
     DemonstrationRead,
-    ExpertOptimumRead,
     ExpertSweepCreate,
-    ExpertSweepRead,
     FigureRead,
     HistoryRead,
     MediumCreate,
-    MediumRead,
     ObservationDetail,
     ObservationRead,
     PhantomReportRead,
@@ -29,7 +29,6 @@ from forceskill.api.schemas.robot import (
     RolloutSummary,
     RolloutTrajectory,
     RunCreate,
-    RunRead,
     StudyCreate,
     StudyFiguresRead,
     StudyRead,
@@ -40,6 +39,7 @@ from forceskill.api.schemas.robot import (
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services.errors import InvalidInput, NotFound
+from forceskill.services.jobs import robot_jobs
 from forceskill.services.robot import lab, objectives, phantom_report, studies
 from forceskill.services.robot.objectives import ObjectiveSpec
 from forceskill.storage.models import StudyMode
@@ -79,20 +79,16 @@ def create_study(body: StudyCreate, principal: CurrentPrincipal, session: DbSess
 
 @router.post(
     "/studies/expert-sweep",
-    response_model=ExpertSweepRead,
-    status_code=201,
+    response_model=JobRead,
+    status_code=202,
     dependencies=[require_scope("robot")],
 )
 def expert_sweep(
     body: ExpertSweepCreate, principal: CurrentPrincipal, session: DbSession
-) -> ExpertSweepRead:
-    """One SIMULATED study per expert's predicted 1-NN score, each run to the end: the optimal
-    rho per expert (thesis 6.3.2, Fig. 6.5)."""
-    optima = studies.expert_sweep(session, principal, **body.model_dump())
-    return ExpertSweepRead(
-        simulated_label=studies.SIMULATED_LABEL,
-        items=[ExpertOptimumRead(**vars(o)) for o in optima],
-    )
+) -> JSONResponse:
+    """A job running one SIMULATED study per expert's predicted 1-NN score to the end; its
+    result (ExpertSweepRead) is the optimal rho per expert (thesis 6.3.2, Fig. 6.5)."""
+    return accepted(robot_jobs.submit_expert_sweep(session, principal, **body.model_dump()))
 
 
 @router.get("/studies/{study_id}", response_model=StudyRead, dependencies=[require_scope("robot")])
@@ -135,18 +131,18 @@ def tell(
 
 
 @router.post(
-    "/studies/{study_id}/run", response_model=RunRead, dependencies=[require_scope("robot")]
+    "/studies/{study_id}/run",
+    response_model=JobRead,
+    status_code=202,
+    dependencies=[require_scope("robot")],
 )
 def run_simulated(
     study_id: RowId, body: RunCreate, principal: CurrentPrincipal, session: DbSession
-) -> RunRead:
-    """Run a SIMULATED study against the phantom for some iterations."""
-    study = studies.get_study(session, principal, study_id, for_update=True)
-    observations = studies.run_simulated(session, principal, study, body.iterations)
-    return RunRead(
-        study=study_read(study),
-        observations=[ObservationRead.model_validate(o) for o in observations],
-    )
+) -> JSONResponse:
+    """A job running a SIMULATED study against the phantom for some iterations; its result
+    (RunRead) is the study with the new observations."""
+    study = studies.get_study(session, principal, study_id)
+    return accepted(robot_jobs.submit_study_run(session, principal, study, body.iterations))
 
 
 @router.get(
@@ -352,31 +348,17 @@ def rollouts(
 
 
 @router.post(
-    "/medium/experiments", response_model=MediumRead, dependencies=[require_scope("robot")]
+    "/medium/experiments",
+    response_model=JobRead,
+    status_code=202,
+    dependencies=[require_scope("robot")],
 )
-def medium_experiment(body: MediumCreate, principal: CurrentPrincipal) -> MediumRead:
-    """The SIMULATED two-medium cut (chapter 3): open- against closed-loop success with CIs."""
-    studies.require_robot_access(principal)
-    result = lab.medium_experiment(body.seed, body.n_boundaries, body.n_training_traces)
-    return MediumRead(
-        simulated_label=lab.MEDIUM_LABEL,
-        seed=body.seed,
-        n_boundaries=result.n_boundaries,
-        open_loop_successes=result.open_loop_successes,
-        closed_loop_successes=result.closed_loop_successes,
-        open_loop_rate=result.open_loop_rate,
-        closed_loop_rate=result.closed_loop_rate,
-        open_loop_ci=list(result.open_loop_ci),
-        closed_loop_ci=list(result.closed_loop_ci),
-        only_closed_succeeded=result.only_closed_succeeded,
-        only_open_succeeded=result.only_open_succeeded,
-        paired_p_value=result.paired_p_value,
-        n_training_traces=result.n_training_traces,
-        training_stuck_fraction=result.training_stuck_fraction,
-        classifier_C=result.classifier_C,
-        validation_confusion=result.validation_confusion.tolist(),
-        figure=figures.medium_figure(result),
-    )
+def medium_experiment(
+    body: MediumCreate, principal: CurrentPrincipal, session: DbSession
+) -> JSONResponse:
+    """A job running the SIMULATED two-medium cut (chapter 3); its result (MediumRead) is the
+    open- against closed-loop success with CIs."""
+    return accepted(robot_jobs.submit_medium_experiment(session, principal, **body.model_dump()))
 
 
 @router.get(

@@ -12,12 +12,15 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 
+from forceskill.api.schemas.analysis import SubjectFitRead
 from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import analytics, fitting
+from forceskill.services.catalog.subjects import get_subject
+from forceskill.services.errors import InvalidInput
 from forceskill.services.jobs.principals import principal_from, principal_params
 from forceskill.services.jobs.registry import Progress, job_handler
 from forceskill.services.jobs.submit import submit_job
-from forceskill.storage.engine import transaction
+from forceskill.storage.engine import read_transaction, transaction
 from forceskill.storage.models import Job, ModelFit, ReferenceModel, Trial, TrialFeatures, User
 
 TRIAL_FIT = "fit.trial"
@@ -30,7 +33,9 @@ def trial_fit_key(trial_id: int, reference_id: int) -> str:
 
 
 def submit_trial_fit(session: Session, trial: Trial, principal: Principal | None) -> Job:
-    """The job fitting `trial` on the active reference (the existing one if already asked)."""
+    """The job fitting `trial` on the active reference (the existing one if already asked);
+    a trial without incisions is refused at once."""
+    fitting.trial_profiles(trial)
     reference = fitting.active_reference(session)
     return submit_job(
         session,
@@ -50,9 +55,14 @@ def submit_trial_fit(session: Session, trial: Trial, principal: Principal | None
 def submit_subject_fit(
     session: Session, principal: Principal, subject_id: int, trial_ids: list[int]
 ) -> Job:
-    """The job of one model pooled over the chosen trials of a subject, on the active reference."""
-    reference = fitting.active_reference(session)
+    """The job of one model pooled over the chosen trials of a subject, on the active reference
+    (a subject the caller cannot see is 404, trials not of the subject are refused at once)."""
+    subject = get_subject(session, principal, subject_id)
     chosen = sorted(set(trial_ids))
+    strangers = sorted(set(chosen) - {t.id for t in subject.trials})
+    if strangers or not chosen:
+        raise InvalidInput(f"trials {strangers} are not trials of subject {subject.code}")
+    reference = fitting.active_reference(session)
     return submit_job(
         session,
         kind=SUBJECT_FIT,
@@ -117,8 +127,11 @@ def fit_subject_pooled(
 ) -> dict[str, Any]:
     """One model fitted to the pooled incisions of the chosen trials of a subject."""
     progress(0.1, "fitting the pooled incisions")
-    with transaction(session_factory) as session:
+    with read_transaction(session_factory) as session:
         principal = principal_from(session, params["principal"])
-        return analytics.pooled_subject_fit(
+        result = analytics.pooled_subject_fit(
             session, principal, int(params["subject_id"]), list(params["trial_ids"])
         )
+    return SubjectFitRead(**{k: result[k] for k in SubjectFitRead.model_fields}).model_dump(
+        mode="json"
+    )

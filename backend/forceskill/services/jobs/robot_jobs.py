@@ -1,0 +1,219 @@
+"""Robot lab jobs: simulated study runs, the expert sweep and the two-medium experiment.
+
+Each simulated iteration is its own short transaction (the study row locked), so a long run
+never holds SQLite's write lock for its whole length and reports progress between iterations.
+Results are the REST representations the routes answered with before they became jobs.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy.orm import Session, sessionmaker
+
+from forceskill.api.schemas.robot import (
+    ExpertOptimumRead,
+    ExpertSweepRead,
+    MediumRead,
+    ObservationRead,
+    RunRead,
+    study_read,
+)
+from forceskill.services.accounts.access import Principal
+from forceskill.services.assessment import fitting
+from forceskill.services.errors import Conflict
+from forceskill.services.jobs.principals import principal_from, principal_params
+from forceskill.services.jobs.registry import Progress, job_handler
+from forceskill.services.jobs.submit import submit_job
+from forceskill.services.robot import lab, objectives, studies
+from forceskill.storage.engine import transaction
+from forceskill.storage.models import Job, RobotStudy, StudyMode, StudyStatus
+from forceskill.views import robot as figures
+
+STUDY_RUN = "robot.study-run"
+EXPERT_SWEEP = "robot.expert-sweep"
+MEDIUM = "robot.medium"
+
+
+def submit_study_run(
+    session: Session, principal: Principal, study: RobotStudy, iterations: int
+) -> Job:
+    """The job running `iterations` more simulated iterations of `study` (refused at once if
+    the study cannot run); asking again before it ran returns the same job."""
+    if study.mode is not StudyMode.SIMULATED:
+        raise Conflict(f"study {study.id} is a robot study; run it with ask and tell")
+    if study.status is StudyStatus.COMPLETE:
+        raise Conflict(f"study {study.id} is complete")
+    done = len(study.state["observations"])
+    return submit_job(
+        session,
+        kind=STUDY_RUN,
+        key=f"robot:study:{study.id}:after:{done}:run:{iterations}",
+        params={
+            "study_id": study.id,
+            "iterations": iterations,
+            "principal": principal_params(principal),
+        },
+        principal=principal,
+        retry=True,
+    )
+
+
+def submit_expert_sweep(
+    session: Session, principal: Principal, *, iterations: int, seed: int, phantom_seeds: int
+) -> Job:
+    """The job of one simulated study per expert (the same sweep asked twice is one job)."""
+    studies.require_robot_access(principal)
+    reference = fitting.active_reference(session)
+    return submit_job(
+        session,
+        kind=EXPERT_SWEEP,
+        key=f"robot:sweep:user:{principal.user.id}:ref:{reference.id}:"
+        f"it:{iterations}:seed:{seed}:phantoms:{phantom_seeds}",
+        params={
+            "iterations": iterations,
+            "seed": seed,
+            "phantom_seeds": phantom_seeds,
+            "principal": principal_params(principal),
+        },
+        principal=principal,
+        retry=True,
+    )
+
+
+def submit_medium_experiment(session: Session, principal: Principal, **settings: int) -> Job:
+    """The job of the SIMULATED two-medium experiment (deterministic in its settings)."""
+    studies.require_robot_access(principal)
+    named = ":".join(f"{k}={v}" for k, v in sorted(settings.items()))
+    return submit_job(
+        session,
+        kind=MEDIUM,
+        key=f"robot:medium:user:{principal.user.id}:{named}",
+        params=dict(settings),
+        principal=principal,
+        retry=True,
+    )
+
+
+def _run_iterations(
+    factory: sessionmaker[Session],
+    principal_data: dict[str, Any],
+    study_id: int,
+    iterations: int,
+    progress: Progress,
+) -> list[int]:
+    """Run up to `iterations` simulated iterations, one transaction each; the new ids."""
+    observation_ids: list[int] = []
+    for number in range(1, iterations + 1):
+        with transaction(factory) as session:
+            principal = principal_from(session, principal_data)
+            study = studies.get_study(session, principal, study_id, for_update=True)
+            if study.status is StudyStatus.COMPLETE:
+                break
+            new = studies.run_simulated(session, principal, study, 1)
+            session.flush()
+            observation_ids.extend(o.id for o in new)
+        progress(number / iterations, f"iteration {number} of {iterations}")
+    return observation_ids
+
+
+def _part_of(progress: Progress, index: int, parts: int, label: str) -> Progress:
+    """The progress of part `index` of `parts` equal parts of a job, reported as the job's."""
+
+    def part(fraction: float, message: str) -> None:
+        progress((index + fraction) / parts, f"{label}: {message}")
+
+    return part
+
+
+@job_handler(STUDY_RUN)
+def run_study(
+    factory: sessionmaker[Session], params: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """Run a simulated study for some iterations; the study with its new observations."""
+    study_id = int(params["study_id"])
+    new_ids = set(
+        _run_iterations(factory, params["principal"], study_id, int(params["iterations"]), progress)
+    )
+    with transaction(factory) as session:
+        principal = principal_from(session, params["principal"])
+        study = studies.get_study(session, principal, study_id)
+        run = RunRead(
+            study=study_read(study),
+            observations=[
+                ObservationRead.model_validate(o) for o in study.observations if o.id in new_ids
+            ],
+        )
+    return run.model_dump(mode="json") | {"result_url": f"/api/v1/robot/studies/{study_id}"}
+
+
+@job_handler(EXPERT_SWEEP)
+def sweep_experts(
+    factory: sessionmaker[Session], params: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """One SIMULATED study per expert's predicted 1-NN score, each run to the end (6.3.2)."""
+    iterations, seed = int(params["iterations"]), int(params["seed"])
+    with transaction(factory) as session:
+        experts = objectives.expert_codes(fitting.reference_of(fitting.active_reference(session)))
+    items = []
+    for number, expert in enumerate(experts):
+        with transaction(factory) as session:
+            principal = principal_from(session, params["principal"])
+            study_id = studies.create_study(
+                session,
+                principal,
+                name=f"Expert {expert} score (simulated sweep, seed {seed})",
+                mode=StudyMode.SIMULATED.value,
+                objective="expert",
+                target=expert,
+                seed=seed,
+                phantom_seeds=int(params["phantom_seeds"]),
+                max_iterations=iterations,
+            ).id
+
+        part = _part_of(progress, number, len(experts), f"expert {expert}")
+        _run_iterations(factory, params["principal"], study_id, iterations, part)
+        with transaction(factory) as session:
+            principal = principal_from(session, params["principal"])
+            best_rho, best_value = studies.optimiser_of(
+                studies.get_study(session, principal, study_id)
+            ).best
+        items.append(
+            ExpertOptimumRead(
+                expert=expert, study_id=study_id, best_rho=best_rho, best_value=best_value
+            )
+        )
+    sweep = ExpertSweepRead(simulated_label=studies.SIMULATED_LABEL, items=items)
+    return sweep.model_dump(mode="json")
+
+
+@job_handler(MEDIUM)
+def medium_experiment(
+    _factory: sessionmaker[Session], params: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """The SIMULATED two-medium cut (chapter 3): open- against closed-loop success with CIs."""
+    progress(0.05, "simulating the two-medium cuts")
+    seed = int(params["seed"])
+    result = lab.medium_experiment(
+        seed, int(params["n_boundaries"]), int(params["n_training_traces"])
+    )
+    read = MediumRead(
+        simulated_label=lab.MEDIUM_LABEL,
+        seed=seed,
+        n_boundaries=result.n_boundaries,
+        open_loop_successes=result.open_loop_successes,
+        closed_loop_successes=result.closed_loop_successes,
+        open_loop_rate=result.open_loop_rate,
+        closed_loop_rate=result.closed_loop_rate,
+        open_loop_ci=list(result.open_loop_ci),
+        closed_loop_ci=list(result.closed_loop_ci),
+        only_closed_succeeded=result.only_closed_succeeded,
+        only_open_succeeded=result.only_open_succeeded,
+        paired_p_value=result.paired_p_value,
+        n_training_traces=result.n_training_traces,
+        training_stuck_fraction=result.training_stuck_fraction,
+        classifier_C=result.classifier_C,
+        validation_confusion=result.validation_confusion.tolist(),
+        figure=figures.medium_figure(result),
+    )
+    return read.model_dump(mode="json")
