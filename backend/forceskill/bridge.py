@@ -11,6 +11,13 @@ away so long that the buffer is full, the oldest batch is dropped and reported t
 as a gap (reason ``bridge_overflow``), never silently. A gap the reader reports seals the open
 batch, so each gap travels with the batch that follows it.
 
+Failover: ``--server`` may name up to eight servers of one site (``URL1,URL2``, each API process
+of a scaled-out deployment on one database). The bridge streams to one at a time; when it is
+refused or the connection drops it moves to the next, straight away, and sleeps a back-off
+(0.1 s doubling to 5 s) only after a whole round of them failed. Every batch not yet
+acknowledged is sent again to the new server, which acknowledges what another server stored
+already as a duplicate, so each sample is stored once whichever server stored it.
+
 The token goes in the ``Authorization`` header, never in the URL. When the server refuses the
 bridge (an ``error`` message, or a close code 4400-4499: e.g. 4401 "token revoked" when the
 token is revoked while streaming) the bridge reports why and stops; it never resends then.
@@ -27,7 +34,7 @@ import time
 import urllib.error
 import urllib.request
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 from urllib.parse import urlsplit, urlunsplit
@@ -45,6 +52,9 @@ logger = logging.getLogger(__name__)
 BRIDGE_PATH = "/api/v1/ingest/bridge"
 
 ReaderFactory = Callable[..., ScalpelReader]
+
+MAX_SERVERS = 8
+"""Most servers ``--server`` may list."""
 
 
 class BridgeError(RuntimeError):
@@ -71,18 +81,49 @@ def bridge_url(server: str) -> str:
     return urlunsplit((scheme, parts.netloc, parts.path.rstrip("/") + BRIDGE_PATH, "", ""))
 
 
-def recording_trial(server: str, token: str, timeout: float = 10.0) -> int:
-    """The newest trial in status ``recording`` visible to the token (needs the read scope)."""
-    base = server.rstrip("/").replace("ws://", "http://", 1).replace("wss://", "https://", 1)
-    request = urllib.request.Request(
-        f"{base}/api/v1/trials?status=recording&page_size=500",
-        headers={"Authorization": f"Bearer {token}"},
-    )
-    try:
-        with urllib.request.urlopen(request, timeout=timeout) as response:
-            items = json.load(response)["items"]
-    except (urllib.error.URLError, OSError, ValueError, KeyError) as exc:
-        raise BridgeOptionsError(f"could not list recording trials ({exc}); pass --trial") from exc
+def server_list(servers: str | Sequence[str]) -> list[str]:
+    """The servers of ``--server`` (comma-separated, or a sequence), each checked: 1 to
+    ``MAX_SERVERS`` distinct base URLs."""
+    names = servers.split(",") if isinstance(servers, str) else list(servers)
+    names = [name.strip() for name in names]
+    if not names or "" in names:
+        raise BridgeOptionsError("--server needs one or more URLs separated by commas")
+    if len(names) > MAX_SERVERS:
+        raise BridgeOptionsError(f"--server lists {len(names)} servers; at most {MAX_SERVERS}")
+    urls = [bridge_url(name) for name in names]
+    if len(set(urls)) != len(urls):
+        raise BridgeOptionsError("--server lists the same server twice")
+    return names
+
+
+def failover_delay(failures: int, servers: int) -> float:
+    """Seconds to wait after ``failures`` failed or lost connections in a row: none while
+    some server of the round is untried, then 0.1 s after each full round, doubling to 5 s."""
+    if failures % servers:
+        return 0.0
+    return min(0.1 * 2 ** (failures // servers - 1), 5.0)
+
+
+def recording_trial(server: str | Sequence[str], token: str, timeout: float = 10.0) -> int:
+    """The newest trial in status ``recording`` visible to the token (needs the read scope),
+    from the first of the servers that answers."""
+    failures = []
+    for name in server_list(server):
+        base = name.rstrip("/").replace("ws://", "http://", 1).replace("wss://", "https://", 1)
+        request = urllib.request.Request(
+            f"{base}/api/v1/trials?status=recording&page_size=500",
+            headers={"Authorization": f"Bearer {token}"},
+        )
+        try:
+            with urllib.request.urlopen(request, timeout=timeout) as response:
+                items = json.load(response)["items"]
+            break
+        except (urllib.error.URLError, OSError, ValueError, KeyError) as exc:
+            failures.append(f"{name}: {exc}")
+    else:
+        raise BridgeOptionsError(
+            f"could not list recording trials ({'; '.join(failures)}); pass --trial"
+        )
     if not items:
         raise BridgeOptionsError(
             "no trial is recording for this account; create one or pass --trial"
@@ -116,6 +157,7 @@ class BridgeStats:
     overflow_samples: int = 0
     unacked_at_exit: int = 0
     acked_samples: int = 0
+    failovers: int = 0
 
 
 class BatchBuffer:
@@ -222,8 +264,9 @@ class BridgeClient:
     ----------
     port : str
         Serial device or pyserial URL of the scalpel.
-    server : str
-        Base URL of the server, e.g. ``http://127.0.0.1:8000``.
+    server : str or sequence of str
+        Base URL of the server, e.g. ``http://127.0.0.1:8000``, or several (comma-separated):
+        the bridge fails over between them in order (see the module docstring).
     token : str
         API token with the ``ingest`` scope.
     trial_id : int
@@ -248,7 +291,7 @@ class BridgeClient:
         self,
         *,
         port: str,
-        server: str,
+        server: str | Sequence[str],
         token: str,
         trial_id: int,
         protocol: Protocol | None = None,
@@ -265,7 +308,8 @@ class BridgeClient:
             raise BridgeOptionsError("--token is required: create one with the 'ingest' scope")
         if window < 1:
             raise BridgeOptionsError("window must be at least 1")
-        self.url = bridge_url(server)
+        self.urls = [bridge_url(name) for name in server_list(server)]
+        self._server = 0
         self.token = token
         self.trial_id = trial_id
         self.stream_id = stream_id or f"bridge-{uuid4().hex[:16]}"
@@ -281,6 +325,19 @@ class BridgeClient:
     @property
     def stats(self) -> BridgeStats:
         return self.buffer.stats
+
+    @property
+    def url(self) -> str:
+        """The bridge URL of the server streamed to now (or tried next)."""
+        return self.urls[self._server]
+
+    def _next_server(self, failures: int) -> float:
+        """Move on to the next server; returns the back-off to sleep first."""
+        if len(self.urls) > 1:
+            self._server = (self._server + 1) % len(self.urls)
+            self.stats.failovers += 1
+            logger.info("switching to %s", self.url)
+        return failover_delay(failures, len(self.urls))
 
     def stop(self) -> None:
         """Stop reading; :meth:`run` then sends what is left and returns."""
@@ -353,7 +410,7 @@ class BridgeClient:
     async def _send(self, drain_timeout: float) -> None:
         self._loop = asyncio.get_running_loop()
         self._wake = asyncio.Event()
-        backoff = 0.1
+        failures = 0  # connection attempts failed or lost in a row, over every server
         drain_deadline: float | None = None
         while not self._finished():
             if self._reading_done.is_set():
@@ -371,19 +428,19 @@ class BridgeClient:
                     max_size=MAX_MESSAGE_BYTES,
                 ) as socket:
                     self.stats.connects += 1
-                    backoff = 0.1
+                    failures = 0
                     await self._exchange(socket, drain_deadline)
             except BridgeError:
                 raise
             except ConnectionClosed as exc:
                 _raise_if_refused(exc)
-                logger.info("connection lost (%s); retrying in %.1f s", exc, backoff)
-                await asyncio.sleep(backoff)
-                backoff = min(backoff * 2, 5.0)
+                failures += 1
+                logger.info("connection to %s lost (%s)", self.url, exc)
+                await asyncio.sleep(self._next_server(failures))
             except (OSError, InvalidHandshake, TimeoutError) as exc:
-                logger.info("server unreachable (%s); retrying in %.1f s", exc, backoff)
-                await asyncio.sleep(backoff)
-                backoff = min(backoff * 2, 5.0)
+                failures += 1
+                logger.info("%s unreachable (%s)", self.url, exc)
+                await asyncio.sleep(self._next_server(failures))
             except InvalidURI as exc:
                 raise BridgeOptionsError(str(exc)) from exc
 
@@ -395,8 +452,8 @@ class BridgeClient:
         try:
             while not self._finished():
                 if receiver.done():
-                    receiver.result()
-                    return
+                    receiver.result()  # the server's refusal, or its closing frame
+                    raise ConnectionResetError("the server closed the connection")
                 if drain_deadline is not None and time.monotonic() > drain_deadline:
                     return
                 assert self._wake is not None

@@ -285,7 +285,8 @@ def cmd_bridge(args: argparse.Namespace) -> int:
         return 1
     print(
         f"read {stats.samples_read} samples; {stats.acked_samples} acknowledged; "
-        f"{stats.unacked_at_exit} batches unacknowledged; {stats.resent} resent"
+        f"{stats.unacked_at_exit} batches unacknowledged; {stats.resent} resent; "
+        f"{stats.failovers} failovers"
     )
     return 0 if stats.unacked_at_exit == 0 else 1
 
@@ -514,7 +515,11 @@ def build_parser() -> argparse.ArgumentParser:
     user.set_defaults(func=cmd_user_password)
     bridge = commands.add_parser("bridge", help="stream a local scalpel to a server")
     bridge.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")
-    bridge.add_argument("--server", required=True, help="server URL, e.g. http://host:8000")
+    bridge.add_argument(
+        "--server",
+        required=True,
+        help="server URL, e.g. http://host:8000; or up to 8, comma-separated, to fail over",
+    )
     bridge.add_argument("--token", required=True, help="API token with the 'ingest' scope")
     bridge.add_argument("--trial", type=int, help="trial id (default: newest recording trial)")
     bridge.add_argument("--protocol", choices=["auto", "framed", "text"], default="auto")
