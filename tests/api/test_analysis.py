@@ -6,6 +6,7 @@ import pytest
 from sqlalchemy import select
 from tests.services.jobs_support import finish_job
 
+from forceskill.services.assessment.fitting import fit_unfitted
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import CohortInstructor, Trial
 
@@ -14,6 +15,7 @@ from forceskill.storage.models import CohortInstructor, Trial
 def reference(session, world):  # type: ignore[no-untyped-def]
     summary = import_reference(session, None, reference_force_n=10.0)
     session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
+    fit_unfitted(session)  # GETs read stored fits, they never fit
     session.commit()
     return {t.label: t for t in session.scalars(select(Trial))}
 
@@ -76,9 +78,12 @@ def test_trial_with_one_incision_gets_a_clear_error(as_trainee, world, app):
         f"/api/v1/trials/{trial['id']}/incisions",
         json={"profiles": [[0.1 * k for k in range(130)]]},
     )
-    response = as_trainee.get(f"/api/v1/trials/{trial['id']}/fit")
-    assert response.status_code == 422
-    assert "incision" in response.json()["error"]["message"]
+    read = as_trainee.get(f"/api/v1/trials/{trial['id']}/fit")
+    assert read.status_code == 409, read.text  # a GET reads the stored fit, it never fits
+    assert read.json()["error"]["code"] == "fit_needed"
+    job = finish_job(app, as_trainee.post(f"/api/v1/trials/{trial['id']}/fit"))
+    assert job["state"] == "failed"
+    assert "incision" in job["error"]
 
 
 def test_trainee_cannot_read_another_subjects_fit(as_trainee, world):

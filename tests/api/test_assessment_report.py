@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import select
 
+from forceskill.services.assessment.fitting import fit_unfitted
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import CohortInstructor, Trial
 
@@ -14,6 +15,7 @@ from forceskill.storage.models import CohortInstructor, Trial
 def reference(session, world):  # type: ignore[no-untyped-def]
     summary = import_reference(session, None, reference_force_n=10.0)
     session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
+    fit_unfitted(session)  # GETs read stored fits, they never fit
     session.commit()
     return {t.label: t for t in session.scalars(select(Trial))}
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from sqlalchemy import select
 
+from forceskill.services.assessment.fitting import fit_unfitted
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import CohortInstructor, Trial
 
@@ -15,6 +16,7 @@ def short_trial(session, world, as_trainee):  # type: ignore[no-untyped-def]
     """The reference cohort (visible to the instructor) and a trainee's unfittable trial."""
     summary = import_reference(session, None, reference_force_n=10.0)
     session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
+    fit_unfitted(session)  # GETs read stored fits, they never fit
     session.commit()
     trial = as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
     upload = as_trainee.put(

@@ -9,6 +9,8 @@ import pytest
 from sqlalchemy import select
 
 from forceskill import reference_data
+from forceskill.services.assessment import fitting
+from forceskill.services.assessment.fitting import fit_unfitted
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.storage.models import CohortInstructor, Trial
 
@@ -17,8 +19,16 @@ from forceskill.storage.models import CohortInstructor, Trial
 def reference(session, world):  # type: ignore[no-untyped-def]
     summary = import_reference(session, None, reference_force_n=10.0)
     session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
+    fit_unfitted(session)  # GETs read stored fits, they never fit
     session.commit()
     return {t.label: t for t in session.scalars(select(Trial))}
+
+
+@pytest.fixture
+def active_reference(session, world):  # type: ignore[no-untyped-def]
+    """The shipped reference, active (reports read it; only a write path builds it)."""
+    fitting.build_reference_model(session, None)
+    session.commit()
 
 
 def _points(figure: dict) -> int:
@@ -61,7 +71,7 @@ def test_reference_trial_report_has_every_figure_but_newtons(as_instructor, refe
     assert {m["unit"] for m in body["metrics"]} >= {"F_ref", "F_ref/s", "1"}
 
 
-def test_calibrated_trial_report_shows_newtons(as_trainee, world):
+def test_calibrated_trial_report_shows_newtons(as_trainee, world, session, active_reference):
     profiles = [[10.0 * f for f in p] for p in reference_data.load_trials()[1].profiles]
     trial = as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
     upload = as_trainee.put(
@@ -69,6 +79,11 @@ def test_calibrated_trial_report_shows_newtons(as_trainee, world):
         json={"unit": "newton", "sample_rate_hz": 30.0, "profiles": profiles},
     )
     assert upload.status_code == 200, upload.text
+    unfitted = as_trainee.get(f"/api/v1/figures/trials/{trial['id']}")
+    assert unfitted.status_code == 409, unfitted.text  # a GET reads stored fits, never fits
+    assert unfitted.json()["error"]["code"] == "fit_needed"
+    fitting.fit_trial(session, session.get_one(Trial, trial["id"]))
+    session.commit()
     body = as_trainee.get(f"/api/v1/figures/trials/{trial['id']}").json()
     assert body["calibrated"] is True
     newtons = body["figures"]["force_newton"]
@@ -112,7 +127,7 @@ def test_subject_report_follows_the_trials(as_instructor, reference):
         assert _axis_titles(figure)
 
 
-def test_subject_without_analysable_trials_says_why(as_trainee, world):
+def test_subject_without_analysable_trials_says_why(as_trainee, world, active_reference):
     as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id})
     body = as_trainee.get(f"/api/v1/figures/subjects/{world.subject.id}").json()
     assert body["trials"] == [] and body["figures"] == {}
@@ -164,7 +179,7 @@ def test_cohort_dates_must_be_ordered(as_instructor, world):
     assert "after" in response.json()["error"]["message"]
 
 
-def test_cohort_leaves_out_trials_that_cannot_be_fitted(as_admin, world):
+def test_cohort_leaves_out_trials_that_cannot_be_fitted(as_admin, world, active_reference):
     body = as_admin.get(f"/api/v1/figures/cohort?cohort_id={world.cohort.id}").json()
     assert body["n_trials"] == 0 and body["figures"] == {}
     assert body["skipped"] == [

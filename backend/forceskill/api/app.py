@@ -36,6 +36,7 @@ from forceskill.api.routers import (
 )
 from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
+from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.broker.runtime import Broker
 from forceskill.services.ingest.live import LiveHub
 from forceskill.settings import Settings
@@ -108,6 +109,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.broker = broker = Broker.from_settings(settings)
     app.state.live_hub = broker.hub if broker is not None else LiveHub()
     app.state.login_limiter = login_limiter(settings, broker)
+    app.state.token_use = TokenUseRecorder()
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
     install_security_headers(app)
     install_error_handlers(app)

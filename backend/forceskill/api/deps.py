@@ -1,5 +1,5 @@
-"""Request dependencies: one transaction per request, the authenticated principal, CSRF, and
-the scope every route declares (`require_scope`, `public`)."""
+"""Request dependencies: one transaction per request (a read for GET/HEAD/OPTIONS), the
+authenticated principal, CSRF, and the scope every route declares (`require_scope`, `public`)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import hmac
 from collections.abc import Callable, Iterator
 from typing import Annotated, Any
 
-from fastapi import Depends, Request
+from fastapi import BackgroundTasks, Depends, Request
 from fastapi.routing import APIRoute
 from sqlalchemy.orm import Session
 
@@ -15,7 +15,7 @@ from forceskill.services.accounts import users
 from forceskill.services.accounts.access import SCOPES, Principal
 from forceskill.services.errors import Forbidden, NotAuthenticated
 from forceskill.settings import Settings
-from forceskill.storage.engine import transaction
+from forceskill.storage.engine import read_transaction, transaction
 
 SESSION_COOKIE = "forceskill_session"
 CSRF_HEADER = "X-CSRF-Token"
@@ -27,8 +27,13 @@ def get_settings(request: Request) -> Settings:
 
 
 def get_session(request: Request) -> Iterator[Session]:
-    """The request's unit of work: committed if the route returns, rolled back if it raises."""
-    with transaction(request.app.state.session_factory) as session:
+    """The request's unit of work: committed if the route returns, rolled back if it raises.
+
+    GET, HEAD and OPTIONS get a read transaction instead: it never waits for a writer on SQLite
+    and refuses to write, so reading can neither block nor fail another request.
+    """
+    unit = read_transaction if request.method in SAFE_METHODS else transaction
+    with unit(request.app.state.session_factory) as session:
         yield session
 
 
@@ -36,15 +41,24 @@ def get_session(request: Request) -> Iterator[Session]:
 DbSession = Annotated[Session, Depends(get_session, scope="function")]
 
 
-def get_principal(request: Request, session: DbSession) -> Principal:
-    """Bearer token first, else the session cookie (whose unsafe requests must carry CSRF)."""
+def get_principal(request: Request, session: DbSession, later: BackgroundTasks) -> Principal:
+    """Bearer token first, else the session cookie (whose unsafe requests must carry CSRF).
+
+    A token's use is written after the response, in its own transaction, at most once a minute.
+    """
     secret = request.app.state.secret_key
     authorization = request.headers.get("Authorization", "")
     if authorization:
         scheme, _, token = authorization.partition(" ")
         if scheme.lower() != "bearer" or not token:
             raise NotAuthenticated("use 'Authorization: Bearer <token>'")
-        return users.resolve_token(session, secret, token.strip())
+        principal = users.resolve_token(session, secret, token.strip())
+        recorder = request.app.state.token_use
+        if principal.credential_id is not None and recorder.due(principal.credential_id):
+            later.add_task(
+                recorder.record, request.app.state.session_factory, principal.credential_id
+            )
+        return principal
     cookie = request.cookies.get(SESSION_COOKIE)
     if not cookie:
         raise NotAuthenticated("log in or send an API token")

@@ -2,11 +2,12 @@
 
 SQLite runs in WAL mode with foreign keys on, a 15 s busy timeout and ``synchronous=FULL``: a
 commit is fsynced to the WAL before it returns, so an acknowledged write survives a crash of the
-process and of the machine (NORMAL would survive only a process crash). Every SQLite transaction
-starts with ``BEGIN IMMEDIATE``: in WAL mode a deferred transaction that reads and then writes
-fails at once ("database is locked") when another connection committed in between, whereas an
-immediate one waits for the write lock. Ingest threads and requests write concurrently, and even
-reads record things (token use, cached fits), so all transactions take the lock up front.
+process and of the machine (NORMAL would survive only a process crash). A unit of work that may
+write (`transaction`) starts with ``BEGIN IMMEDIATE`` on SQLite: in WAL mode a deferred
+transaction that reads and then writes fails at once ("database is locked") when another
+connection committed in between, whereas an immediate one waits for the write lock. A read
+(`read_transaction`) starts with a deferred ``BEGIN``: a WAL reader reads its snapshot and never
+waits for a writer; it may not write (`ReadOnlyViolation`, on both databases).
 """
 
 from __future__ import annotations
@@ -17,7 +18,10 @@ from pathlib import Path
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.orm import ORMExecuteState, Session, sessionmaker
+
+READ_ONLY = "forceskill_read_only"
+"""Session info / connection execution option marking a unit of work that only reads."""
 
 SQLITE_PRAGMAS = (
     "PRAGMA journal_mode=WAL",
@@ -45,7 +49,8 @@ def _apply_sqlite_pragmas(dbapi_connection, _record) -> None:  # type: ignore[no
 
 
 def _begin_sqlite(connection) -> None:  # type: ignore[no-untyped-def]
-    connection.exec_driver_sql("BEGIN IMMEDIATE")
+    read_only = connection.get_execution_options().get(READ_ONLY, False)
+    connection.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
 
 
 def make_engine(url: str) -> Engine:
@@ -77,5 +82,37 @@ def transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
     except BaseException:
         session.rollback()
         raise
+    finally:
+        session.close()
+
+
+class ReadOnlyViolation(RuntimeError):
+    """A read transaction tried to write: a bug in the code path, never the client's fault."""
+
+
+@event.listens_for(Session, "before_flush")
+def _refuse_read_only_flush(session: Session, _context, _instances) -> None:  # type: ignore[no-untyped-def]
+    if session.info.get(READ_ONLY) and (session.new or session.dirty or session.deleted):
+        changed = sorted(
+            {type(o).__name__ for o in [*session.new, *session.dirty, *session.deleted]}
+        )
+        raise ReadOnlyViolation(f"a read transaction tried to write {changed}")
+
+
+@event.listens_for(Session, "do_orm_execute")
+def _refuse_read_only_dml(state: ORMExecuteState) -> None:
+    if state.session.info.get(READ_ONLY) and (
+        state.is_insert or state.is_update or state.is_delete
+    ):
+        raise ReadOnlyViolation(f"a read transaction tried to run {state.statement}")
+
+
+@contextmanager
+def read_transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
+    """A unit of work that only reads: a deferred BEGIN on SQLite (never waits for a writer),
+    any write refused with `ReadOnlyViolation`; closing ends it (loaded rows stay readable)."""
+    session = factory(execution_options={READ_ONLY: True}, info={READ_ONLY: True})
+    try:
+        yield session
     finally:
         session.close()

@@ -21,7 +21,8 @@ from forceskill.api.schemas.analysis import (
     TrialFitRead,
 )
 from forceskill.api.schemas.jobs import JobRead
-from forceskill.services.assessment import analytics, feedback, fitting
+from forceskill.api.schemas.ratings import ExcludeRatings
+from forceskill.services.assessment import analytics, feedback, fitting, score_exclusions, stored
 from forceskill.services.assessment.fitting import FitOutcome
 from forceskill.services.catalog import trials
 from forceskill.services.jobs import fit_jobs
@@ -49,10 +50,9 @@ def _fit_read(trial_id: int, outcome: FitOutcome) -> TrialFitRead:
     "/trials/{trial_id}/fit", response_model=TrialFitRead, dependencies=[require_scope("read")]
 )
 def read_fit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialFitRead:
-    """The trial's fit on the active reference (fitted now if it has none; fits are
-    deterministic, so this only fills a cache)."""
+    """The trial's stored fit on the active reference; 409 ``fit_needed`` while it has none."""
     trial = trials.get_trial(session, principal, trial_id)
-    return _fit_read(trial.id, fitting.ensure_fitted(session, trial, principal.user))
+    return _fit_read(trial.id, stored.stored_fit(session, trial))
 
 
 @router.post(
@@ -72,8 +72,9 @@ def fit_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) ->
     "/trials/{trial_id}/features", response_model=FeaturesRead, dependencies=[require_scope("read")]
 )
 def read_features(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> FeaturesRead:
+    """The trial's features and principal components from its stored fit (409 without one)."""
     trial = trials.get_trial(session, principal, trial_id)
-    analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
+    analysis = stored.stored_fit(session, trial).analysis
     return FeaturesRead(
         trial_id=trial.id,
         reference_version=analysis["reference_version"],
@@ -91,9 +92,9 @@ def read_features(trial_id: int, principal: CurrentPrincipal, session: DbSession
 def read_predictions(
     trial_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> PredictionsRead:
-    """Predicted expert scores, each with its predictor's leave-one-out error."""
+    """Predicted expert scores, each with its predictor's leave-one-out error (stored fit)."""
     trial = trials.get_trial(session, principal, trial_id)
-    analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
+    analysis = stored.stored_fit(session, trial).analysis
     return PredictionsRead(
         trial_id=trial.id,
         reference_version=analysis["reference_version"],
@@ -126,8 +127,10 @@ def read_synthetic(
     n: int = Query(20, ge=1, le=500),
     seed: int = Query(0, ge=0, le=2**31 - 1),
 ) -> SyntheticRead:
+    """`n` synthetic profiles drawn from the trial's stored fit with `seed` (409 without one)."""
     trial = trials.get_trial(session, principal, trial_id)
-    return SyntheticRead(**analytics.synthetic_profiles(session, trial, n, seed))
+    parameters = stored.stored_fit(session, trial).fit.parameters
+    return SyntheticRead(**analytics.synthetic_profiles(trial, parameters, n, seed))
 
 
 @router.post(
@@ -153,18 +156,25 @@ def cohort_analytics(
     cohort_id: int | None = None,
     date_from: date | None = None,
     date_to: date | None = None,
+    exclude: ExcludeRatings = None,
 ) -> CohortAnalyticsRead:
-    """PCA coordinates of every visible trial, rater agreement, correlations, group tests."""
-    rows = analytics.cohort_trials(
-        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
+    """PCA coordinates of every visible trial, rater agreement, correlations, group tests,
+    from the stored fits (a constant number of queries); `exclude` leaves named ratings out."""
+    result = analytics.cohort_analytics(
+        session,
+        principal,
+        cohort_id=cohort_id,
+        date_from=date_from,
+        date_to=date_to,
+        excluded=score_exclusions.exclusion(exclude),
     )
-    return CohortAnalyticsRead(**analytics.cohort_analytics(session, rows))
+    return CohortAnalyticsRead(**result)
 
 
 @router.get("/reference", response_model=ReferenceRead, dependencies=[require_scope("read")])
 def read_reference(session: DbSession) -> ReferenceRead:
     """The active reference: its version, trials and score predictors with their LOO errors."""
-    row = fitting.active_reference(session)
+    row = stored.stored_reference(session)
     model = fitting.reference_of(row)
     return ReferenceRead(
         version=row.version,

@@ -9,7 +9,7 @@ from collections.abc import AsyncIterator
 from dataclasses import asdict
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, FastAPI, Query, Request, WebSocket
+from fastapi import APIRouter, BackgroundTasks, Depends, FastAPI, Query, Request, WebSocket
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
@@ -30,7 +30,7 @@ from forceskill.services.errors import DomainError, InvalidInput
 from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings
-from forceskill.storage.engine import transaction
+from forceskill.storage.engine import read_transaction
 
 logger = logging.getLogger(__name__)
 
@@ -69,15 +69,15 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
 router = APIRouter(prefix="/ingest", tags=["ingest"], lifespan=_lifespan)
 
 
-def ingest_principal(request: Request) -> Principal:
-    """The caller, resolved in a short transaction of its own.
+def ingest_principal(request: Request, later: BackgroundTasks) -> Principal:
+    """The caller, resolved in a short read transaction of its own.
 
     The ingest use cases open their own transactions through the registry (they also run on
     background threads); a request transaction held open around them would hold SQLite's write
     lock and block them.
     """
-    with transaction(request.app.state.session_factory) as session:
-        return get_principal(request, session)
+    with read_transaction(request.app.state.session_factory) as session:
+        return get_principal(request, session, later)
 
 
 CurrentPrincipal = Annotated[Principal, Depends(ingest_principal)]

@@ -267,10 +267,11 @@ def revoke_token(session: Session, principal: Principal, token_id: int) -> ApiTo
 
 
 def resolve_token(session: Session, secret_key: str, token: str) -> Principal:
+    """The principal behind an API token, or NotAuthenticated; only reads (its use is recorded
+    apart, by `token_use.TokenUseRecorder`)."""
     row = session.scalar(
         select(ApiToken).where(ApiToken.token_hash == token_digest(secret_key, token))
     )
     if row is None or row.revoked_at is not None or not row.user.is_active:
         raise NotAuthenticated("this API token is unknown or revoked")
-    row.last_used_at = utcnow()
     return Principal(user=row.user, scopes=frozenset(row.scopes), via="token", credential_id=row.id)

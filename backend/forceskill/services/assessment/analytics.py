@@ -1,4 +1,11 @@
-"""Cohort analytics and pooled subject fits built from stored trials, fits and ratings."""
+"""Cohort analytics from stored per-trial rows, pooled subject fits and synthetic profiles.
+
+The cohort analytics read the trials the caller may see, their newest stored fits on the active
+reference and their ratings in a constant number of queries, whatever the cohort's size, and
+aggregate them without fitting anything: a trial without a stored fit is listed as skipped. The
+force-by-score box plots read the incisions of at most `FORCE_SAMPLE_TRIALS` rated trials,
+evenly spaced over the rated ones, and say how many they rest on.
+"""
 
 from __future__ import annotations
 
@@ -7,58 +14,64 @@ from datetime import date
 from typing import Any
 
 import numpy as np
+from sqlalchemy import Select, exists, select
 from sqlalchemy.orm import Session
 
 from forceskill.analysis import experts as expert_stats
 from forceskill.analysis import metrics, pipeline
 from forceskill.analysis.features import PARAMETER_NAMES
 from forceskill.analysis.force_model import ForceModelFit, sample_profiles
-from forceskill.services.accounts.access import Principal
+from forceskill.services.accounts.access import Principal, subject_visibility
 from forceskill.services.assessment.fitting import (
     active_reference,
     ensure_fitted,
     reference_of,
     trial_profiles,
 )
+from forceskill.services.assessment.score_exclusions import NONE, Exclusion, without_excluded
+from forceskill.services.assessment.stored import (
+    NOT_FITTED,
+    stored_analyses,
+    stored_reference,
+    unfitted_reasons,
+)
 from forceskill.services.catalog.subjects import get_subject
-from forceskill.services.catalog.trials import list_trials
 from forceskill.services.errors import InvalidInput
-from forceskill.storage.models import Trial, User
+from forceskill.storage.models import Expert, Incision, Rating, Subject, Trial, User
 
 FIG_WINDOW = 120
+FORCE_SAMPLE_TRIALS = 500  # rated trials whose force samples the box plots read, at most
+
+Scores = dict[int, dict[str, float | None]]
 
 
-def _scores(trial: Trial) -> dict[str, float | None]:
-    return {r.expert.code: r.score for r in trial.ratings}
-
-
-def cohort_trials(
-    session: Session,
+def cohort_selection(
     principal: Principal,
     *,
     cohort_id: int | None,
     date_from: date | None,
     date_to: date | None,
-) -> list[Trial]:
-    page = list_trials(
-        session,
-        principal,
-        cohort_id=cohort_id,
-        date_from=date_from,
-        date_to=date_to,
-        page_size=10**6,
+) -> Select[tuple[int]]:
+    """The ids of the trials with incisions the caller may see, in the chosen cohort and dates."""
+    stmt = (
+        select(Trial.id)
+        .join(Subject, Subject.id == Trial.subject_id)
+        .where(subject_visibility(principal), exists().where(Incision.trial_id == Trial.id))
     )
-    return [t for t in page.items if t.incisions]
+    if cohort_id is not None:
+        stmt = stmt.where(Subject.cohort_id == cohort_id)
+    if date_from is not None:
+        stmt = stmt.where(Trial.performed_on >= date_from)
+    if date_to is not None:
+        stmt = stmt.where(Trial.performed_on <= date_to)
+    return stmt
 
 
 def analysable(
     session: Session, trials: Sequence[Trial], actor: User | None = None
 ) -> tuple[list[tuple[Trial, dict[str, Any]]], list[dict[str, Any]]]:
-    """The trials that can be fitted, with their analysis, and the others with the reason.
-
-    One unfittable trial (too few samples, one incision) is listed, never fatal to a cohort or
-    a subject. `actor` is recorded on fits made here.
-    """
+    """The trials that can be fitted, with their analysis (fitted here where needed, so for
+    write paths only), and the others with the reason; one unfittable trial is never fatal."""
     fitted, skipped = [], []
     for trial in trials:
         try:
@@ -68,30 +81,24 @@ def analysable(
     return fitted, skipped
 
 
-def cohort_points(fitted: Sequence[tuple[Trial, dict[str, Any]]]) -> list[dict[str, Any]]:
-    """One point per fitted trial: parameters, principal components, features and scores."""
-    return [
-        {
-            "trial_id": trial.id,
-            "label": trial.label,
-            "subject": trial.subject.code,
-            "role": trial.subject.role.value,
-            "performed_on": trial.performed_on.isoformat() if trial.performed_on else None,
-            "parameters": analysis["parameters"],
-            "principal_components": analysis["principal_components"],
-            "features": analysis["features"],
-            "scores": _scores(trial),
-        }
-        for trial, analysis in fitted
-    ]
+def _ratings(session: Session, ids: Select[tuple[int]]) -> Scores:
+    """Trial id -> expert code -> score, for every rating of the selected trials (one query)."""
+    scores: Scores = {}
+    rows = session.execute(
+        select(Rating.trial_id, Expert.code, Rating.score)
+        .join(Expert, Expert.id == Rating.expert_id)
+        .where(Rating.trial_id.in_(ids))
+        .order_by(Rating.trial_id, Expert.code)
+    )
+    for trial_id, code, score in rows:
+        scores.setdefault(trial_id, {})[code] = score
+    return scores
 
 
-def _agreement(trials: Sequence[Trial]) -> dict[str, Any]:
-    experts = sorted({r.expert.code for t in trials for r in t.ratings})
+def _agreement(scores: Sequence[dict[str, float | None]]) -> dict[str, Any]:
+    experts = sorted({e for s in scores for e in s})
     table = [
-        [s[e] for e in experts]
-        for t in trials
-        if (s := _scores(t)) and all(s.get(e) is not None for e in experts)
+        [s[e] for e in experts] for s in scores if s and all(s.get(e) is not None for e in experts)
     ]
     if len(experts) < 2 or len(table) < 3:
         return {"experts": experts, "n_trials": len(table), "icc": [], "message": (
@@ -131,54 +138,118 @@ def _correlations(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return table
 
 
-def _force_samples_by_score(trials: Sequence[Trial]) -> dict[str, Any]:
-    """Per expert: normalised force samples grouped by score, and the group tests (Fig. 5.8)."""
+def _force_windows(session: Session, trial_ids: Sequence[int]) -> dict[int, list[float]]:
+    """Trial id -> the first `FIG_WINDOW` normalised samples of each incision, concatenated."""
+    windows: dict[int, list[float]] = {trial_id: [] for trial_id in trial_ids}
+    rows = session.execute(
+        select(Incision.trial_id, Incision.force_normalised)
+        .where(Incision.trial_id.in_(list(trial_ids)))
+        .order_by(Incision.trial_id, Incision.index)
+    )
+    for trial_id, force in rows:
+        windows[trial_id] += force[:FIG_WINDOW]
+    return windows
+
+
+def evenly_spaced(items: Sequence[int], at_most: int) -> list[int]:
+    """At most `at_most` of `items`, evenly spaced over them (all of them when few enough)."""
+    if len(items) <= at_most:
+        return list(items)
+    return [items[i] for i in np.linspace(0, len(items) - 1, at_most).round().astype(int)]
+
+
+def _force_samples_by_score(
+    session: Session, trial_ids: Sequence[int], scores: Scores
+) -> dict[str, Any]:
+    """Per expert: normalised force samples grouped by score, and the group tests (Fig. 5.8),
+    from at most `FORCE_SAMPLE_TRIALS` rated trials (``n_trials`` of ``n_rated``)."""
+    rated = [t for t in trial_ids if any(s is not None for s in scores.get(t, {}).values())]
+    chosen = evenly_spaced(rated, FORCE_SAMPLE_TRIALS)
+    windows = _force_windows(session, chosen)
     result: dict[str, Any] = {}
-    experts = sorted({r.expert.code for t in trials for r in t.ratings})
-    for expert in experts:
-        values: list[float] = []
-        groups: list[float] = []
+    for expert in sorted({e for t in trial_ids for e in scores.get(t, {})}):
+        graded = [(t, s) for t in chosen if (s := scores[t].get(expert)) is not None]
+        values = np.array([v for t, _ in graded for v in windows[t]], dtype=float)
+        groups = np.array([s for t, s in graded for _ in windows[t]], dtype=float)
         summary: dict[str, dict[str, float]] = {}
-        for trial in trials:
-            score = _scores(trial).get(expert)
-            if score is None:
-                continue
-            samples = [f for i in trial.incisions for f in i.force_normalised[:FIG_WINDOW]]
-            values += samples
-            groups += [score] * len(samples)
-        for score in sorted(set(groups)):
-            chosen = np.array([v for v, g in zip(values, groups, strict=True) if g == score])
-            q1, median, q3 = np.percentile(chosen, [25, 50, 75])
+        for score in np.unique(groups):
+            picked = values[groups == score]
+            q1, median, q3 = np.percentile(picked, [25, 50, 75])
             summary[f"{score:g}"] = {
-                "n": int(chosen.size),
-                "mean": float(chosen.mean()),
+                "n": int(picked.size),
+                "mean": float(picked.mean()),
                 "q1": float(q1),
                 "median": float(median),
                 "q3": float(q3),
             }
         try:
-            tests = metrics.group_tests(values, groups).to_dict()
+            tests = metrics.group_tests(values, groups.tolist()).to_dict()
         except metrics.InsufficientGroupsError as exc:
             tests = {"message": str(exc)}
-        result[expert] = {"by_score": summary, "tests": tests}
+        n_rated = sum(1 for t in rated if scores[t].get(expert) is not None)
+        result[expert] = {
+            "by_score": summary,
+            "tests": tests,
+            "n_trials": len(graded),
+            "n_rated": n_rated,
+        }
     return result
 
 
-def cohort_analytics(session: Session, trials: Sequence[Trial]) -> dict[str, Any]:
-    """Everything the cohort view shows, from the trials the caller may see that can be
-    analysed; the others are listed under ``skipped`` (trial id, label, reason)."""
-    reference_row = active_reference(session)
+def cohort_analytics(
+    session: Session,
+    principal: Principal,
+    *,
+    cohort_id: int | None = None,
+    date_from: date | None = None,
+    date_to: date | None = None,
+    excluded: Exclusion = NONE,
+) -> dict[str, Any]:
+    """Everything the cohort view shows, from the stored fits of the trials the caller may see;
+    trials without one are listed under ``skipped`` (trial id, label, reason). Only reads.
+    The ``excluded`` (expert, subject) ratings are left out of every score-based result."""
+    reference_row = stored_reference(session)
     reference = reference_of(reference_row)
-    fitted, skipped = analysable(session, trials)
-    analysed = [trial for trial, _ in fitted]
-    points = cohort_points(fitted)
+    ids = cohort_selection(principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to)
+    trials = session.execute(
+        select(Trial.id, Trial.label, Trial.performed_on, Subject.code, Subject.role)
+        .join(Subject, Subject.id == Trial.subject_id)
+        .where(Trial.id.in_(ids))
+        .order_by(Trial.performed_on.is_(None), Trial.performed_on, Trial.id)
+    ).all()
+    analyses = stored_analyses(session, ids, reference_row)
+    scores = without_excluded(_ratings(session, ids), {t[0]: t[3] for t in trials}, excluded)
+    points, skipped = [], []
+    for trial_id, label, performed_on, subject, role in trials:
+        analysis = analyses.get(trial_id)
+        if analysis is None:
+            skipped.append({"trial_id": trial_id, "label": label, "reason": NOT_FITTED})
+            continue
+        points.append(
+            {
+                "trial_id": trial_id,
+                "label": label,
+                "subject": subject,
+                "role": role.value,
+                "performed_on": performed_on.isoformat() if performed_on else None,
+                "parameters": analysis["parameters"],
+                "principal_components": analysis["principal_components"],
+                "features": analysis["features"],
+                "scores": scores.get(trial_id, {}),
+            }
+        )
+    reasons = unfitted_reasons(session, [s["trial_id"] for s in skipped], reference_row)
+    for entry in skipped:
+        entry["reason"] = reasons.get(entry["trial_id"], NOT_FITTED)
+    analysed = [p["trial_id"] for p in points]
     predictors = [p.to_dict() for predictors in reference.predictors.values() for p in predictors]
     return {
         "reference_version": reference_row.version,
         "points": points,
-        "agreement": _agreement(analysed),
+        "agreement": _agreement([p["scores"] for p in points])
+        | {"excluded": sorted(list(pair) for pair in excluded)},
         "correlations": _correlations(points),
-        "force_by_score": _force_samples_by_score(analysed),
+        "force_by_score": _force_samples_by_score(session, analysed, scores),
         "predictors": predictors,
         "skipped": skipped,
     }
@@ -211,11 +282,10 @@ def pooled_subject_fit(
 
 
 def synthetic_profiles(
-    session: Session, trial: Trial, n_profiles: int, random_state: int
+    trial: Trial, fit_parameters: dict[str, Any], n_profiles: int, random_state: int
 ) -> dict[str, Any]:
-    """Synthetic velocity, displacement and force profiles from the trial's fit (Fig. 5.4d)."""
-    outcome = ensure_fitted(session, trial)
-    fit = ForceModelFit.from_dict(outcome.fit.parameters)
+    """Synthetic velocity, displacement and force profiles from a trial's stored fit (Fig. 5.4d)."""
+    fit = ForceModelFit.from_dict(fit_parameters)
     synthetic = sample_profiles(fit, n_profiles, random_state=random_state)
     scale = trial.reference_force_n if trial.calibrated else 1.0
     return {

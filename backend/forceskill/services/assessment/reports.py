@@ -6,14 +6,14 @@ Each report is a frozen dataclass of plain values (lists, dicts, numbers): the f
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import date
 from typing import Any
 
 import numpy as np
-from sqlalchemy.orm import Session
+from sqlalchemy import select
+from sqlalchemy.orm import Session, selectinload
 
 from forceskill.analysis.experts import SCORE_RANGE
 from forceskill.analysis.features import FEATURE_NAMES, PARAMETER_NAMES
@@ -21,12 +21,11 @@ from forceskill.analysis.force_model import ForceModelFit, prepare_profiles
 from forceskill.analysis.pipeline import SURGEON_ROLE, ReferenceModel
 from forceskill.analysis.stability import incision_logliks, poorly_described
 from forceskill.services.accounts.access import Principal
-from forceskill.services.assessment import analytics, fitting
+from forceskill.services.assessment import analytics, fitting, stored
+from forceskill.services.assessment.score_exclusions import NONE, Exclusion
 from forceskill.services.catalog import subjects, trials
 from forceskill.services.errors import InvalidInput
 from forceskill.storage.models import Trial, UserRole
-
-log = logging.getLogger(__name__)
 
 SYNTHETIC_DRAWS = 100
 
@@ -92,15 +91,20 @@ def _unstable_incisions(fit: dict[str, Any], fitted: np.ndarray) -> list[int]:
 
 
 def trial_report(session: Session, principal: Principal, trial_id: int) -> TrialReport:
-    """The report data of a trial the caller may see (fitted now if it has no fit)."""
+    """The report data of a trial the caller may see, from its stored fit (409 without one).
+
+    It reads the trial, its incisions, its fit and the reference: nothing about the cohort, so
+    its cost does not grow with the number of trials stored.
+    """
     trial = trials.get_trial(session, principal, trial_id)
-    outcome = fitting.ensure_fitted(session, trial, principal.user)
-    reference = fitting.reference_of(fitting.active_reference(session))
+    reference_row = stored.stored_reference(session)
+    outcome = stored.stored_fit(session, trial, reference_row)
+    reference = fitting.reference_of(reference_row)
     profiles, scale = fitting.trial_profiles(trial)
     window = outcome.fit.parameters["settings"]["window"]
     cropped = prepare_profiles(profiles, window)
     calibrated = _is_calibrated(trial)
-    synthetic = analytics.synthetic_profiles(session, trial, SYNTHETIC_DRAWS, 0)
+    synthetic = analytics.synthetic_profiles(trial, outcome.fit.parameters, SYNTHETIC_DRAWS, 0)
     return TrialReport(
         trial_id=trial.id,
         label=trial.label,
@@ -294,20 +298,26 @@ def _surgeon_benchmarks(
 
 
 def subject_report(session: Session, principal: Principal, subject_id: int) -> SubjectReport:
-    """Every analysable trial of a subject the caller may see, fitted where needed."""
+    """Every trial of a subject the caller may see that has a stored fit (the others are listed
+    as skipped), in a constant number of queries; only reads."""
     subject = subjects.get_subject(session, principal, subject_id)
-    page = trials.list_trials(session, principal, subject_id=subject.id, page_size=10**6)
-    reference = fitting.reference_of(fitting.active_reference(session))
+    reference_row = stored.stored_reference(session)
+    reference = fitting.reference_of(reference_row)
+    rows = session.scalars(
+        select(Trial)
+        .where(Trial.subject_id == subject.id)
+        .options(selectinload(Trial.incisions))
+        .order_by(Trial.performed_on.is_(None), Trial.performed_on, Trial.id)
+    ).all()
+    analyses = stored.stored_analyses(session, [t.id for t in rows], reference_row)
     points, skipped = [], []
-    for trial in page.items:
+    for trial in rows:
         if not trial.incisions:
             skipped.append(f"{trial.label}: no incisions recorded yet")
             continue
-        try:
-            analysis = fitting.ensure_fitted(session, trial, principal.user).analysis
-        except InvalidInput as exc:
-            log.info("subject report skips %s: %s", trial.label, exc.message)
-            skipped.append(f"{trial.label}: {exc.message}")
+        analysis = analyses.get(trial.id)
+        if analysis is None:
+            skipped.append(f"{trial.label}: {stored.unfitted_reason(trial, reference)}")
             continue
         profiles, scale = fitting.trial_profiles(trial)
         window = int(reference.fit_settings["window"])
@@ -365,24 +375,22 @@ def cohort_report(
     cohort_id: int | None,
     date_from: date | None,
     date_to: date | None,
+    excluded: Exclusion = NONE,
 ) -> dict[str, Any]:
     """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only.
 
-    Trials that cannot be fitted (too short, one incision) are left out and listed under
-    ``skipped`` with the reason, so one bad recording does not hide the cohort.
+    Trials without a stored fit are left out and listed under ``skipped`` as "label: reason",
+    so one bad recording does not hide the cohort.
     """
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     if date_from and date_to and date_from > date_to:
         raise InvalidInput(f"date_from {date_from} is after date_to {date_to}")
-    rows = analytics.cohort_trials(
-        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
+    result = analytics.cohort_analytics(
+        session,
+        principal,
+        cohort_id=cohort_id,
+        date_from=date_from,
+        date_to=date_to,
+        excluded=excluded,
     )
-    fitted, skipped = [], []
-    for trial in rows:
-        try:
-            fitting.ensure_fitted(session, trial, principal.user)
-        except InvalidInput as exc:
-            skipped.append(f"{trial.label}: {exc.message}")
-            continue
-        fitted.append(trial)
-    return analytics.cohort_analytics(session, fitted) | {"skipped": skipped}
+    return result | {"skipped": [f"{s['label']}: {s['reason']}" for s in result["skipped"]]}

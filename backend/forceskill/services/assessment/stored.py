@@ -1,0 +1,131 @@
+"""Stored results read without writing: the active reference and the trials' latest fits.
+
+Reads (GET routes, reports) use these instead of fitting on demand, so they stay read
+transactions: a trial without a stored fit on the active reference is a 409 ``fit_needed``
+naming the POST that computes it, and the cohort and subject reports list such trials as
+skipped. Many trials' fits load in one query, whatever their number.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+from sqlalchemy import Select, func, select
+from sqlalchemy.orm import Session, selectinload
+
+from forceskill.analysis.force_model import InvalidProfilesError, prepare_profiles
+from forceskill.analysis.pipeline import ReferenceModel as Reference
+from forceskill.services.assessment.fitting import (
+    PREDICTIONS_FORMAT,
+    FitOutcome,
+    reference_of,
+    trial_profiles,
+)
+from forceskill.services.errors import Conflict, InvalidInput
+from forceskill.storage.models import ModelFit, ReferenceModel, Trial, TrialFeatures
+
+NOT_FITTED = "not fitted yet"
+"""The reason a report gives for a trial without a stored fit whose data look fittable."""
+EXPLAINED_AT_MOST = 100  # skipped trials of a cohort whose reason is worked out; others NOT_FITTED
+
+
+class FitNeeded(Conflict):
+    """The result asked for has not been computed yet; the message names how to compute it."""
+
+    code = "fit_needed"
+
+
+def stored_reference(session: Session) -> ReferenceModel:
+    """The active reference model row; FitNeeded while none has been built."""
+    row = session.scalar(select(ReferenceModel).where(ReferenceModel.is_active.is_(True)))
+    if row is None:
+        raise FitNeeded(
+            "no reference model is active yet: fitting a trial "
+            "(POST /api/v1/trials/{id}/fit) or `forceskill demo` builds it"
+        )
+    return row
+
+
+def analysis_of(fit: ModelFit | None, features: TrialFeatures) -> dict[str, Any] | None:
+    """The analysis dict of a stored fit and its features; None for an outdated format.
+
+    `fit` may be None when only the features are needed (cohorts): ``fit`` is then absent.
+    """
+    if features.predictions.get("format") != PREDICTIONS_FORMAT:
+        return None
+    analysis = dict(features.features) | {"predictions": features.predictions["predictions"]}
+    return analysis | {"fit": fit.parameters} if fit is not None else analysis
+
+
+def stored_fit(
+    session: Session, trial: Trial, reference: ReferenceModel | None = None
+) -> FitOutcome:
+    """The newest stored fit of `trial` on the active reference (one query), or FitNeeded."""
+    reference = reference if reference is not None else stored_reference(session)
+    pair = session.execute(
+        select(ModelFit, TrialFeatures)
+        .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(ModelFit.trial_id == trial.id, TrialFeatures.reference_model_id == reference.id)
+        .order_by(ModelFit.id.desc())
+        .limit(1)
+    ).first()
+    analysis = analysis_of(pair[0], pair[1]) if pair is not None else None
+    if pair is None or analysis is None:
+        raise FitNeeded(
+            f"trial {trial.label} has no fit on reference {reference.version} yet: "
+            f"POST /api/v1/trials/{trial.id}/fit computes it",
+            details={"trial_id": trial.id, "reference_version": reference.version},
+        )
+    return FitOutcome(fit=pair[0], features=pair[1], analysis=analysis)
+
+
+def stored_analyses(
+    session: Session, trial_ids: Select[Any] | Iterable[int], reference: ReferenceModel
+) -> dict[int, dict[str, Any]]:
+    """Trial id -> analysis (without ``fit``) of each trial's newest fit on `reference`.
+
+    `trial_ids` is a select of trial ids (or the ids): one query for any number of trials;
+    trials without a current fit are absent.
+    """
+    ids = trial_ids if isinstance(trial_ids, Select) else list(trial_ids)
+    newest = (
+        select(func.max(ModelFit.id).label("fit_id"))
+        .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(TrialFeatures.reference_model_id == reference.id, ModelFit.trial_id.in_(ids))
+        .group_by(ModelFit.trial_id)
+    )
+    rows = session.execute(
+        select(ModelFit.trial_id, TrialFeatures)
+        .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(ModelFit.id.in_(newest), TrialFeatures.reference_model_id == reference.id)
+    )
+    return {
+        trial_id: analysis
+        for trial_id, features in rows
+        if (analysis := analysis_of(None, features)) is not None
+    }
+
+
+def unfitted_reason(trial: Trial, reference: Reference) -> str:
+    """Why a trial has no fit: what keeps its profiles from being fitted (checked on the loaded
+    incisions without fitting), else `NOT_FITTED`."""
+    try:
+        profiles, _ = trial_profiles(trial)
+        prepare_profiles(profiles, reference.fit_settings.get("window"))
+    except (InvalidInput, InvalidProfilesError) as exc:
+        message = exc.message if isinstance(exc, InvalidInput) else str(exc)
+        return f"trial {trial.label} cannot be fitted: {message}"
+    return NOT_FITTED
+
+
+def unfitted_reasons(
+    session: Session, trial_ids: Iterable[int], reference: ReferenceModel
+) -> dict[int, str]:
+    """`unfitted_reason` of the first `EXPLAINED_AT_MOST` of `trial_ids` (two queries)."""
+    chosen = list(trial_ids)[:EXPLAINED_AT_MOST]
+    model = reference_of(reference)
+    rows = session.scalars(
+        select(Trial).where(Trial.id.in_(chosen)).options(selectinload(Trial.incisions))
+    )
+    return {trial.id: unfitted_reason(trial, model) for trial in rows}
