@@ -9,11 +9,11 @@ A (the in-process baseline: A's hub delivers to it directly) and one on B (A's h
 through Redis pub/sub to B's subscriber, which delivers to B's hub). A bridge socket sends one
 sample per batch to A at ``rate`` Hz. Latency of a sample = its receipt on a live socket - the
 moment this script sent the batch holding it (both on this process's monotonic clock), so it
-includes A's commit-then-ack and its ingest processing, the same for both clients; the
-difference between the two is what the fan-out adds, also reported sample by sample (receipt
-on B - receipt on A). Reported: p50, p99 and the largest latency of each client, the p99 ratio
-B / A, and samples a client never received; the goal is p99 <= 100 ms on B at 30 Hz. Needs
-PostgreSQL at 127.0.0.1:5432 and Redis at 127.0.0.1:6379.
+includes A's commit-then-ack (also reported alone: send -> ack) and its ingest processing, the
+same for both clients; the difference between the two is what the fan-out adds, also reported
+sample by sample (receipt on B - receipt on A). Reported: p50, p99 and the largest latency of
+each client, the p99 ratio B / A, and samples a client never received; the goal is
+p99 <= 100 ms on B at 30 Hz. Needs PostgreSQL at 127.0.0.1:5432 and Redis at 127.0.0.1:6379.
 """
 
 from __future__ import annotations
@@ -187,9 +187,13 @@ def _summary(sent: dict[int, float], arrivals: dict[int, float]) -> dict[str, An
     }
 
 
-def _stream(port: int, trial_id: int, token: str, seconds: float, rate: float) -> dict[int, float]:
-    """Send one-sample batches to A at ``rate`` Hz for ``seconds``; the send time of each seq."""
+def _stream(
+    port: int, trial_id: int, token: str, seconds: float, rate: float
+) -> tuple[dict[int, float], np.ndarray]:
+    """Send one-sample batches to A at ``rate`` Hz for ``seconds``: the send time of each seq,
+    and each batch's time to its acknowledgement (stored: commit-then-ack) in ms."""
     sent: dict[int, float] = {}
+    acked: list[float] = []
     url = f"ws://127.0.0.1:{port}/api/v1/ingest/bridge"
     with connect(url, additional_headers={"Authorization": f"Bearer {token}"}) as bridge:
         start = time.monotonic()
@@ -205,7 +209,8 @@ def _stream(port: int, trial_id: int, token: str, seconds: float, rate: float) -
             bridge.send(json.dumps(batch))
             if json.loads(bridge.recv(timeout=60))["type"] != "ack":
                 raise RuntimeError("a batch was not acknowledged")
-    return sent
+            acked.append((time.monotonic() - sent[seq]) * 1000.0)
+    return sent, np.array(acked)
 
 
 def measure_live_latency(seconds: float = 20.0, rate: float = 30.0) -> dict[str, Any]:
@@ -232,7 +237,7 @@ def measure_live_latency(seconds: float = 20.0, rate: float = 30.0) -> dict[str,
             probe = encode_envelope("probe", n, trial_id, {"event": {"type": "probe"}})
             client.publish(live_channel(prefix, trial_id), probe)
             time.sleep(0.2)
-        sent = _stream(port_a, trial_id, token, seconds, rate)
+        sent, acked = _stream(port_a, trial_id, token, seconds, rate)
         last = max(sent)
         deadline = time.monotonic() + 30
         while (
@@ -248,6 +253,7 @@ def measure_live_latency(seconds: float = 20.0, rate: float = 30.0) -> dict[str,
         return {
             "rate_hz": rate,
             "samples_sent": len(sent),
+            "ack": _percentiles(acked),
             "cross_process": across,
             "in_process": local,
             "added_by_fan_out": _percentiles(added),

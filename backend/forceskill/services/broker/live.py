@@ -196,7 +196,7 @@ class LivePublisher:
                 payload = encode_envelope(self.origin, self._n, trial_id, body)
                 if payload is None:
                     self.unsendable += 1
-                    logger.warning("live message for trial %d not relayed (too large)", trial_id)
+                    logger.warning("trial %d: a live message too large or not finite", trial_id)
                     continue
                 pipe.publish(live_channel(self.prefix, trial_id), payload)
             try:
