@@ -20,6 +20,8 @@ function query() {
   if (cohort) params.set("cohort_id", cohort);
   if (from) params.set("date_from", from);
   if (to) params.set("date_to", to);
+  const exclude = document.getElementById("filter-exclude");
+  if (exclude.checked) params.set("exclude", exclude.value);
   return params;
 }
 
@@ -59,7 +61,9 @@ function showAgreement(agreement) {
   const hint = document.getElementById("agreement-hint");
   hint.textContent = agreement.message
     ? agreement.message
-    : `Experts ${agreement.experts.join(", ")} on the ${agreement.n_trials} trials every one of them rated.`;
+    : `Experts ${agreement.experts.join(", ")} on the ${agreement.n_trials} trials every one of them rated${
+      agreement.excluded && agreement.excluded.length
+        ? `, leaving out ${agreement.excluded.map(([e, s]) => `${e} on ${s}`).join(", ")}` : ""}.`;
   fill(document.querySelector("#icc-table tbody"), (agreement.icc || []).map((f) => el("tr", {},
     el("th", { scope: "row" }, f.form, " ", el("span", { class: "legend-note" }, f.description)),
     el("td", { class: "num" }, formatNumber(f.icc)),
@@ -171,6 +175,7 @@ async function main() {
   document.getElementById("filter-cohort").addEventListener("change", load);
   document.getElementById("filter-from").addEventListener("change", load);
   document.getElementById("filter-to").addEventListener("change", load);
+  document.getElementById("filter-exclude").addEventListener("change", load);
   expertSelect.addEventListener("change", showContours);
   await load();
 }
