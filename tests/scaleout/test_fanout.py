@@ -60,7 +60,7 @@ def prefix(client: redis.Redis) -> Iterator[str]:
 @pytest.fixture
 def brokers(prefix: str) -> Iterator[tuple[Broker, Broker]]:
     """Two running brokers on one prefix (two processes), subscribed before the test starts."""
-    pair = (Broker(redis_client(REDIS_URL), prefix), Broker(redis_client(REDIS_URL), prefix))
+    pair = (Broker(REDIS_URL, prefix), Broker(REDIS_URL, prefix))
     for broker in pair:
         broker.start()
     for broker in pair:
@@ -192,6 +192,30 @@ def test_a_large_piece_of_samples_is_split_into_bounded_envelopes(
         assert time.monotonic() < deadline, there.subscriber.delivered
         time.sleep(0.01)
     assert there.subscriber.delivered == 5 and there.subscriber.refused == 0
+
+
+def test_a_subscriber_whose_connection_is_killed_resubscribes_and_delivers_again(
+    brokers: tuple[Broker, Broker], client: redis.Redis
+) -> None:
+    here, there = brokers
+    name = f"forceskill:{there.prefix}:{there.origin[:12]}"
+    subscribed = [c for c in client.client_list() if c["name"] == name and int(c["psub"]) > 0]
+    assert len(subscribed) == 1
+    client.client_kill_filter(_id=subscribed[0]["id"])
+
+    async def scenario() -> dict:
+        remote = there.hub.subscribe(8)
+        async with asyncio.timeout(60):
+            n = 0
+            while remote.queue.empty():  # published until the resubscribed reader passes one on
+                n += 1
+                here.hub.publish(8, {"type": "incision", "index": n, "trial_id": 8})
+                await asyncio.sleep(0.2)
+        return await remote.get()
+
+    assert asyncio.run(scenario())["type"] == "incision"
+    again = [c for c in client.client_list() if c["name"] == name and int(c["psub"]) > 0]
+    assert len(again) == 1 and again[0]["id"] != subscribed[0]["id"]
 
 
 def test_a_subscriber_drops_its_own_old_and_repeated_envelopes(prefix: str) -> None:

@@ -18,11 +18,13 @@ CONNECT_TIMEOUT_S = 5.0
 """How long a Redis connect or command may take before it counts as a broker outage."""
 
 
-def redis_client(url: str) -> redis.Redis:
-    """A thread-safe Redis client (a connection pool) on ``url`` with bounded timeouts."""
+def redis_client(url: str, name: str | None = None) -> redis.Redis:
+    """A thread-safe Redis client (a connection pool) on ``url`` with bounded timeouts; its
+    connections carry ``name`` in Redis's ``CLIENT LIST``."""
     return redis.Redis.from_url(
         url,
         socket_connect_timeout=CONNECT_TIMEOUT_S,
         socket_timeout=CONNECT_TIMEOUT_S,
         health_check_interval=30,
+        client_name=name,
     )

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import redis
-
 from forceskill.services.broker import redis_client
 from forceskill.services.broker.live import LivePublisher, LiveSubscriber, new_origin
 from forceskill.services.ingest.live import LiveHub
@@ -17,20 +15,20 @@ class Broker:
     shutdown (after ingest has stopped, so its last messages go out).
     """
 
-    def __init__(self, client: redis.Redis, prefix: str) -> None:
-        self.client = client
-        self.prefix = prefix
+    def __init__(self, url: str, prefix: str) -> None:
         self.origin = new_origin()
-        self.publisher = LivePublisher(client, prefix, self.origin)
+        self.client = redis_client(url, name=f"forceskill:{prefix}:{self.origin[:12]}")
+        self.prefix = prefix
+        self.publisher = LivePublisher(self.client, prefix, self.origin)
         self.hub = LiveHub(relay=self.publisher)
-        self.subscriber = LiveSubscriber(client, prefix, self.origin, self.hub)
+        self.subscriber = LiveSubscriber(self.client, prefix, self.origin, self.hub)
 
     @classmethod
     def from_settings(cls, settings: Settings) -> Broker | None:
         """The broker of ``FORCESKILL_BROKER_URL``, or None when unset (embedded)."""
         if settings.broker_url is None:
             return None
-        return cls(redis_client(settings.broker_url), settings.broker_prefix)
+        return cls(settings.broker_url, settings.broker_prefix)
 
     def start(self) -> None:
         """Start relaying and receiving live messages."""
