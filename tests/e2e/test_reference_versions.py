@@ -1,5 +1,6 @@
 """An admin builds a site reference version on the admin page (with its progress), activates it,
-re-analyses the old trials as a batch, and a new fit's report names the version (issue 12 item 7).
+re-analyses the old trials as a batch, and a new fit's trial and subject reports name the version
+(issue 12 item 7).
 
 The test runs its own demo server: activating a version would change what every other e2e test
 of the shared demo sees.
@@ -100,7 +101,7 @@ def test_admin_builds_activates_and_a_new_fit_names_the_version(page, own_demo):
     screenshot(page, "admin-reference-active")
 
     trials = page.request.get(own_demo.url + "/api/v1/trials?page_size=200").json()["items"]
-    trial_id = next(t["id"] for t in trials if t["label"] == "F")
+    trial_id, subject_id = next((t["id"], t["subject_id"]) for t in trials if t["label"] == "F")
     fit_now(page, own_demo, trial_id)
     page.goto(f"{own_demo.url}/trial?id={trial_id}")
     provenance = page.locator("#provenance")
@@ -108,3 +109,8 @@ def test_admin_builds_activates_and_a_new_fit_names_the_version(page, own_demo):
     report = page.request.get(f"{own_demo.url}/api/v1/figures/trials/{trial_id}").json()
     assert report["reference_name"] == NAME
     screenshot(page, "trial-report-site-reference")
+
+    page.goto(f"{own_demo.url}/subject?id={subject_id}")
+    expect(page.locator("#report-meta")).to_contain_text(
+        f"1 analysed trial · reference “{NAME}” (reference-", timeout=90_000
+    )

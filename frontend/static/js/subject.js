@@ -41,8 +41,11 @@ async function main() {
   document.title = `Subject ${report.code} · forceskill`;
   document.getElementById("report-title").textContent = `Subject ${report.code}`;
   const n = report.trials.length;
+  const reference = report.reference_name === report.reference_version
+    ? report.reference_version
+    : `“${report.reference_name}” (${report.reference_version})`;
   document.getElementById("report-meta").textContent =
-    `${report.role} · ${n} analysed trial${n === 1 ? "" : "s"}`;
+    `${report.role} · ${n} analysed trial${n === 1 ? "" : "s"} · reference ${reference}`;
   document.getElementById("report-actions").hidden = false;
   document.getElementById("report-body").hidden = false;
   const skipped = document.getElementById("skipped");

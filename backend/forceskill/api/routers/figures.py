@@ -16,8 +16,7 @@ from forceskill.api.schemas.figures import (
     SubjectTrialSummary,
     TrialFiguresRead,
 )
-from forceskill.api.schemas.ratings import ExcludeRatings
-from forceskill.services.assessment import reports, score_exclusions
+from forceskill.services.assessment import reports
 from forceskill.views import cohort as cohort_views
 from forceskill.views import reading
 from forceskill.views import subject as subject_views
@@ -80,6 +79,8 @@ def subject_figures(
         subject_id=report.subject_id,
         code=report.code,
         role=report.role,
+        reference_version=report.reference_version,
+        reference_name=report.reference_name,
         trials=[
             SubjectTrialSummary(
                 trial_id=t.trial_id,
@@ -107,18 +108,11 @@ def cohort_figures(
     cohort_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     date_from: date | None = None,
     date_to: date | None = None,
-    exclude: ExcludeRatings = None,
 ) -> CohortFiguresRead:
     """The cohort view (instructors and admins): planes with score contours, force by score,
-    agreement, correlations and group tests of the visible trials; `exclude` leaves named
-    ratings out of all of them."""
+    agreement, correlations and group tests of the visible trials."""
     analytics = reports.cohort_report(
-        session,
-        principal,
-        cohort_id=cohort_id,
-        date_from=date_from,
-        date_to=date_to,
-        excluded=score_exclusions.exclusion(exclude),
+        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
     )
     points = analytics["points"]
     return CohortFiguresRead(

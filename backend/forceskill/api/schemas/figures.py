@@ -51,6 +51,8 @@ class SubjectFiguresRead(BaseModel):
     subject_id: int
     code: str
     role: str
+    reference_version: str
+    reference_name: str
     trials: list[SubjectTrialSummary]
     skipped: list[str]
     feature_benchmarks: dict[str, dict[str, Any]]

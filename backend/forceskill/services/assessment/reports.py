@@ -227,6 +227,8 @@ class SubjectReport:
     code: str
     role: str
     dt: float
+    reference_version: str  # the active version every trial shown is projected on
+    reference_name: str
     trials: list[SubjectTrial]
     feature_benchmarks: dict[str, Benchmark]
     score_predictors: dict[str, dict[str, Any]]
@@ -359,6 +361,8 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
         code=subject.code,
         role=subject.role.value,
         dt=float(reference.fit_settings["dt"]),
+        reference_version=reference_row.version,
+        reference_name=reference_row.name or reference_row.version,
         trials=points,
         feature_benchmarks=feature_marks,
         score_predictors=predictors,
