@@ -16,7 +16,8 @@ from forceskill.api.schemas.figures import (
     SubjectTrialSummary,
     TrialFiguresRead,
 )
-from forceskill.services.assessment import reports
+from forceskill.api.schemas.ratings import ExcludeRatings
+from forceskill.services.assessment import reports, score_exclusions
 from forceskill.views import cohort as cohort_views
 from forceskill.views import reading
 from forceskill.views import subject as subject_views
@@ -108,11 +109,18 @@ def cohort_figures(
     cohort_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     date_from: date | None = None,
     date_to: date | None = None,
+    exclude: ExcludeRatings = None,
 ) -> CohortFiguresRead:
     """The cohort view (instructors and admins): planes with score contours, force by score,
-    agreement, correlations and group tests of the visible trials."""
+    agreement, correlations and group tests of the visible trials; `exclude` leaves named
+    ratings out of all of them."""
     analytics = reports.cohort_report(
-        session, principal, cohort_id=cohort_id, date_from=date_from, date_to=date_to
+        session,
+        principal,
+        cohort_id=cohort_id,
+        date_from=date_from,
+        date_to=date_to,
+        excluded=score_exclusions.exclusion(exclude),
     )
     points = analytics["points"]
     return CohortFiguresRead(
