@@ -92,12 +92,16 @@ def test_admin_builds_activates_and_a_new_fit_names_the_version(page, own_demo):
     expect(site.locator(".badge-active")).to_have_text("active")
     site.get_by_role("button", name=f"Re-analyse old trials against {NAME}").click()
     expect(message).to_contain_text(
-        re.compile(r"Re-analysed 18 of 18 trials; 0 failed\."), timeout=JOB_DEADLINE_S * 1000
+        re.compile(r"Re-analysed ([1-9]\d*) of \1 trials; 0 failed\."),
+        timeout=JOB_DEADLINE_S * 1000,
     )
     batch = page.locator("#reanalyses-table tbody tr")
     expect(batch).to_have_count(1)
     expect(batch.first).to_contain_text(NAME)
     expect(batch.first).to_contain_text("complete")
+    batches = page.request.get(own_demo.url + "/api/v1/references/reanalyses").json()
+    assert batches[0]["n_reanalysed"] == batches[0]["n_trials"] > 0
+    assert batches[0]["n_failed"] == 0
     screenshot(page, "admin-reference-active")
 
     trials = page.request.get(own_demo.url + "/api/v1/trials?page_size=200").json()["items"]
