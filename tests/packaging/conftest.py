@@ -3,61 +3,22 @@ its ``forceskill demo`` served from another folder, as a new user runs it."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from tests.e2e.conftest import DemoServer, serving_demo
+from tests.packaging.install import build_wheel, clean_env, install_in_fresh_venv, run
 
-ROOT = Path(__file__).resolve().parents[2]
-LOCK = ROOT / "requirements" / "test.lock"
-
-
-def base_python() -> Path:
-    """The interpreter this one was made from: never a venv's, whose site packages would leak."""
-    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
-    return Path(sys.base_prefix) / "bin" / version
-
-
-def run(command: list[str | Path], **kwargs: object) -> subprocess.CompletedProcess[str]:
-    """Run a setup step; fail the test with its output if it fails."""
-    result = subprocess.run(
-        [str(part) for part in command], capture_output=True, text=True, check=False, **kwargs
-    )
-    if result.returncode != 0:
-        pytest.fail(f"{' '.join(map(str, command))} failed:\n{result.stdout}{result.stderr}")
-    return result
-
-
-def clean_env(**extra: str) -> dict[str, str]:
-    """This environment without anything that points Python at the checkout or another venv."""
-    dropped = ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "PYTHONSTARTUP")
-    env = {
-        key: value
-        for key, value in os.environ.items()
-        if not key.startswith("FORCESKILL_") and key not in dropped
-    }
-    return {**env, **extra}
+__all__ = ["clean_env", "run"]  # the packaging tests import them from here
 
 
 @pytest.fixture(scope="session")
 def wheel_venv(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A venv (no system site packages) holding the wheel and its dependencies at the lock's
-    versions, installed with pip from the registry or its cache. The wheel is built with the
-    locked hatchling (``--no-build-isolation``); nothing is byte-compiled ahead, which is most
-    of an install's time on two cores."""
+    versions, installed by the locked uv from PyPI or its cache (tests/packaging/install.py)."""
     folder = tmp_path_factory.mktemp("wheel")
-    build = ["wheel", "--no-deps", "--no-build-isolation", "-q", "-w", folder, ROOT]
-    run([sys.executable, "-m", "pip", *build])
-    wheel = next(folder.glob("forceskill-*.whl"))
-    venv = folder / "venv"
-    run([base_python(), "-m", "venv", venv], env=clean_env())
-    install = ["install", "-q", "--no-compile", "-c", LOCK, wheel]
-    run([venv / "bin" / "python", "-m", "pip", *install], env=clean_env())
-    return venv
+    return install_in_fresh_venv(build_wheel(folder), folder / "venv")
 
 
 @pytest.fixture(scope="session")
