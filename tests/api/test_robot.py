@@ -134,9 +134,7 @@ def job_result(client: TestClient, app, response) -> dict:  # type: ignore[no-un
 def test_simulated_study_runs_and_draws_its_figures(as_instructor, app):
     study = robot_study(as_instructor, mode="simulated", phantom_seeds=1, max_iterations=4)
     run = as_instructor.post(f"{STUDIES}/{study['id']}/run", json={"iterations": 5})
-    job = finish_job(app, run)
-    assert job["state"] == "succeeded" and job["result_url"] == f"{STUDIES}/{study['id']}"
-    body = as_instructor.get(f"/api/v1/jobs/{job['id']}/result").json()
+    body = job_result(as_instructor, app, run)
     assert len(body["observations"]) == 4
     assert body["study"]["status"] == "complete"
     assert all(o["simulated"] and o["source"] == "simulated" for o in body["observations"])
@@ -159,8 +157,7 @@ def test_simulated_study_runs_and_draws_its_figures(as_instructor, app):
 def test_profiles_told_in_newtons_give_the_simulated_value(as_instructor, app):
     simulated = robot_study(as_instructor, mode="simulated", phantom_seeds=1, max_iterations=1)
     observed = as_instructor.post(f"{STUDIES}/{simulated['id']}/run", json={"iterations": 1})
-    job = finish_job(app, observed)
-    first = as_instructor.get(f"/api/v1/jobs/{job['id']}/result").json()["observations"][0]
+    first = job_result(as_instructor, app, observed)["observations"][0]
     profiles = as_instructor.get(f"{STUDIES}/{simulated['id']}/observations/1").json()["profiles"]
     study = robot_study(as_instructor)
     told = as_instructor.post(

@@ -3,6 +3,7 @@
 import { api, ApiError, requireUser } from "./api.js";
 import { renderFigure } from "./plots.js";
 import { el, fill } from "./dom.js";
+import { runJob } from "./jobs.js";
 import { renderHeader } from "./shell.js";
 
 const $ = (id) => document.getElementById(id);
@@ -272,8 +273,8 @@ async function runStudy(event) {
     });
     const observations = [];
     for (let i = 1; i <= inputs.iterations; i += 1) {
-      setStatus($("study-status"), `Iteration ${i} of ${inputs.iterations}: cutting simulated trials…`, { busy: true });
-      const run = await api(`/robot/studies/${study.id}/run`, { method: "POST", body: { iterations: 1 } });
+      const run = await runJob(`/robot/studies/${study.id}/run`, { iterations: 1 }, $("study-status"),
+        `Iteration ${i} of ${inputs.iterations}: cutting simulated trials`);
       study = run.study;
       observations.push(...run.observations);
       await showStudy(study, observations);
@@ -300,9 +301,8 @@ async function expertSweep() {
   busy(buttons, true);
   setStatus($("study-status"), `Running one simulated study per expert (${inputs.iterations} iterations each)…`, { busy: true });
   try {
-    const sweep = await api("/robot/studies/expert-sweep", {
-      method: "POST", body: { iterations: Math.min(inputs.iterations, 20), seed: inputs.seed },
-    });
+    const sweep = await runJob("/robot/studies/expert-sweep",
+      { iterations: Math.min(inputs.iterations, 20), seed: inputs.seed }, $("study-status"), "Expert sweep");
     fill($("sweep-table").querySelector("tbody"), sweep.items.map((item) => el("tr", {},
       el("th", { scope: "row" }, `Expert ${item.expert}`), el("td", { class: "num" }, fmt(item.best_rho, 2)),
       el("td", { class: "num" }, fmt(item.best_value, 2)),
@@ -354,9 +354,8 @@ async function runMedium(event) {
   busy([$("medium-run")], true);
   setStatus($("medium-status"), "Collecting traces, training the classifier and cutting…", { busy: true });
   try {
-    const result = await api("/robot/medium/experiments", {
-      method: "POST", body: { seed, n_boundaries: boundaries },
-    });
+    const result = await runJob("/robot/medium/experiments", { seed, n_boundaries: boundaries },
+      $("medium-status"), "Two-medium experiment");
     const ci = ([low, high]) => `${fmt(low * 100, 1)}-${fmt(high * 100, 1)} %`;
     fill($("medium-summary"), `${result.simulated_label}. Open loop `,
       el("strong", {}, `${fmt(result.open_loop_rate * 100, 1)} %`), ` (95 % CI ${ci(result.open_loop_ci)}), closed loop `,

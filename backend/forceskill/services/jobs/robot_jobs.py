@@ -144,7 +144,7 @@ def run_study(
                 ObservationRead.model_validate(o) for o in study.observations if o.id in new_ids
             ],
         )
-    return run.model_dump(mode="json") | {"result_url": f"/api/v1/robot/studies/{study_id}"}
+    return run.model_dump(mode="json")
 
 
 @job_handler(EXPERT_SWEEP)
