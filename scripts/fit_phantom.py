@@ -1,6 +1,7 @@
 """Fit the SIMULATED phantom's free parameters to the thesis' chapter 6 numbers.
 
-Run: ``python3 scripts/fit_phantom.py [--evaluations 40] [--seeds 3] [--write]``.
+Run: ``nice -n 10 python3 scripts/fit_phantom.py [--sobol 48] [--evaluations 120] [--seeds 5]
+[--workers 2] [--write]``.
 
 Targets (thesis 6.4, Figs. 6.4-6.6, measured on the real robot): Pearson r of rho against
 Smoothness +0.74, Consistency +0.82, Confidence +0.78, Energy +0.58 and Amplitude ~ 0 (not
@@ -9,12 +10,21 @@ significant); every expert's 1-NN predicted score best at higher rho, expert A's
 Each cost evaluation runs the full pipeline (sawing generator -> SIMULATED robot and phantom ->
 force -> HMM fit -> features on the shipped reference) on rho = 1, 2, ..., 7 with ``--seeds``
 phantom seeds (100, 101, ...: disjoint from the report's seeds 0, 1, ..., so the report is an
-out-of-sample check) in BOTH settings modes (thesis and forceskill generators), and sums
-``sum_f (r_f - r*_f)^2 + r_amplitude^2 + 0.25 * (failed optimum checks)`` over the two modes.
-Nelder-Mead on the logarithm of the four fitted parameters (cutting_gain, slice_gain,
-indentation_gain, retension_rate_hz) from the documented start below; the other phantom
-parameters stay at their physical values. ``--write`` stores the result in the FITTED block of
-``backend/forceskill/robot/phantom.py``.
+out-of-sample check) in BOTH settings modes, and sums over the two modes (:func:`mode_cost`):
+
+* per feature ``(r - r*)^2 + 4 max(0, |r - r*| - 0.15)^2`` (r* = 0 for Amplitude): squared
+  distance, steeper once a value nears the 0.25 tolerance;
+* per expert a smooth stand-in for the optimum checks (:func:`optimum_cost`): the 1-NN score
+  relaxed to a soft nearest neighbour, its soft arg-max over rho pushed to rho >= 4.5 (to 6 for
+  expert A) and its gain over rho = 1 to at least half a point;
+* 0.25 per failed discrete optimum check of the report.
+
+Search: :data:`START` and a scrambled Sobol design (seeded, so a rerun repeats it) over the box
+:data:`BOUNDS` in the logarithm of the fitted parameters, then Nelder-Mead from the best design
+point. The two
+settings modes of a point run in ``--workers`` processes; costs are cached, so Nelder-Mead never
+re-simulates a point. ``--write`` stores the best parameters in the FITTED
+block of ``backend/forceskill/robot/phantom.py``.
 """
 
 from __future__ import annotations
@@ -23,54 +33,155 @@ import argparse
 import json
 import re
 import time
+from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.optimize import minimize
+from scipy.stats import qmc
 
-from forceskill.robot.phantom import FITTED, PhantomParameters
+from forceskill.analysis.experts import NEAREST
+from forceskill.robot.phantom import PhantomParameters
 from forceskill.services.assessment.fitting import shipped_reference
 from forceskill.services.robot import phantom_report
 from forceskill.services.robot.objectives import SETTINGS_MODES
 
-NAMES = ("cutting_gain", "slice_gain", "indentation_gain", "retension_rate_hz")
-START = {"cutting_gain": 2.0, "slice_gain": 0.5, "indentation_gain": 1.5, "retension_rate_hz": 0.2}
-"""Start of the search: force level near the cohort's, mild slicing, an edge loaded by the
-vertical speed, the previous phantom's re-tensioning rate."""
+BOUNDS = {
+    "cutting_gain": (0.5, 3.0),
+    "slice_gain": (0.1, 2.0),
+    "indentation_gain": (0.3, 4.0),
+    "retension_rate_hz": (0.02, 0.8),
+    "depth_exponent": (0.2, 1.2),
+}
+"""Search box of the fitted parameters (log-uniform): force level, Atkins slicing, edge loading
+by the vertical speed, re-tensioning rate, and how the engaged edge grows with depth (1: a
+straight edge, 0.5: a round belly whose chord grows as the square root of the depth)."""
+NAMES = tuple(BOUNDS)
+START = {
+    "cutting_gain": 2.084,
+    "slice_gain": 0.6811,
+    "indentation_gain": 1.495,
+    "retension_rate_hz": 0.1886,
+    "depth_exponent": 1.0,
+}
+"""First design point: the previous fit (four parameters, a straight edge). A fixed start, not
+the stored FITTED values, so a rerun repeats the same search."""
 FIT_RHOS = tuple(float(r) for r in range(1, 8))
 CHECK_PENALTY = 0.25
+HINGE_R = 0.15
+HINGE_WEIGHT = 4.0
+SOFT_NN_SCALE = 0.05
+"""Squared-distance scale of the soft nearest neighbour (standardised units squared)."""
+SOFT_ARGMAX_SHARPNESS = 4.0
+"""Inverse temperature of the soft arg-max over rho (per score point)."""
+TARGET_RHO = {"A": 6.0}
+HIGH_RHO_TARGET = 4.5
+MIN_GAIN = 0.5
 PHANTOM_SOURCE = Path(__file__).resolve().parents[1] / "backend/forceskill/robot/phantom.py"
 
 
-def mode_cost(report: dict) -> float:
-    """Squared distance of one mode's r values from the thesis', plus failed optimum checks."""
-    features = report["features"]
-    cost = sum(
-        (features[name]["r"] - (target if target is not None else 0.0)) ** 2
-        for name, target in phantom_report.THESIS_CORRELATIONS.items()
-    )
+def r_cost(report: dict) -> float:
+    """Distance of one mode's r values from the thesis' (Amplitude's target is r = 0)."""
+    cost = 0.0
+    for name, target in phantom_report.THESIS_CORRELATIONS.items():
+        miss = abs(report["features"][name]["r"] - (target if target is not None else 0.0))
+        cost += miss**2 + HINGE_WEIGHT * max(0.0, miss - HINGE_R) ** 2
+    return cost
+
+
+def soft_scores(points: np.ndarray, scores: np.ndarray, path: np.ndarray) -> np.ndarray:
+    """Soft 1-NN scores of the path's (Amplitude, Consistency) points, shape (len(path),)."""
+    distance = ((path[:, None, :] - points[None, :, :]) ** 2).sum(axis=-1)
+    weights = np.exp(-(distance - distance.min(axis=1, keepdims=True)) / SOFT_NN_SCALE)
+    return (weights * scores[None, :]).sum(axis=1) / weights.sum(axis=1)
+
+
+def optimum_cost(measurements: phantom_report.Measurements, reference: Any) -> float:
+    """Smooth stand-in of the expert optimum checks on the seed-averaged coordinates."""
+    rhos = np.array(measurements.rhos)
+    means = [measurements.mean(i) for i in range(len(rhos))]
+    path = np.array([[m["amplitude"], m["consistency"]] for m in means])
+    cost = 0.0
+    for expert, predictors in reference.predictors.items():
+        nearest = next((p for p in predictors if p.method == NEAREST), None)
+        if nearest is None or tuple(nearest.space) != ("amplitude", "consistency"):
+            continue
+        values = soft_scores(np.array(nearest.points), np.array(nearest.scores), path)
+        weights = np.exp(SOFT_ARGMAX_SHARPNESS * (values - values.max()))
+        best_rho = float((weights * rhos).sum() / weights.sum())
+        span = rhos[-1] - rhos[0]
+        if expert in TARGET_RHO:
+            cost += ((best_rho - TARGET_RHO[expert]) / span) ** 2
+        else:
+            cost += (max(0.0, HIGH_RHO_TARGET - best_rho) / span) ** 2
+        cost += max(0.0, MIN_GAIN - (values.max() - values[0])) ** 2
+    return cost
+
+
+def mode_cost(measurements: phantom_report.Measurements, reference: Any) -> tuple[float, dict]:
+    """Cost of one settings mode and the report it came from."""
+    report = phantom_report.report_of(measurements, reference)
     failed = [k for k, ok in report["checks"].items() if k.startswith("expert_") and not ok]
-    return cost + CHECK_PENALTY * len(failed)
+    cost = r_cost(report) + optimum_cost(measurements, reference) + CHECK_PENALTY * len(failed)
+    return cost, report
 
 
-def evaluate(values: dict[str, float], reference, seeds: tuple[int, ...]) -> tuple[float, dict]:
-    """Cost of phantom parameters ``values`` and the per-mode reports it came from."""
-    parameters = PhantomParameters(**values)
-    reports = {}
-    for mode in SETTINGS_MODES:
-        measured = phantom_report.measure(reference, FIT_RHOS, seeds, mode, parameters)
-        reports[mode] = phantom_report.report_of(measured, reference)
-    return sum(mode_cost(r) for r in reports.values()), reports
+def _measure(task: tuple[dict[str, float], str, tuple[int, ...]]) -> phantom_report.Measurements:
+    """Worker: one settings mode's measurements for one parameter set."""
+    values, mode, seeds = task
+    return phantom_report.measure(
+        shipped_reference(), FIT_RHOS, seeds, mode, PhantomParameters(**values)
+    )
+
+
+class Fit:
+    """Cached, parallel cost evaluations and their history."""
+
+    def __init__(self, seeds: tuple[int, ...], workers: int) -> None:
+        self.seeds = seeds
+        self.reference = shipped_reference()
+        self.pool = get_context("fork").Pool(workers) if workers > 1 else None
+        self.cache: dict[tuple[float, ...], tuple[float, dict]] = {}
+        self.history: list[tuple[float, dict[str, float], dict]] = []
+
+    def evaluate(self, values: dict[str, float]) -> float:
+        """Cost of one parameter set (cached; its two modes simulated in parallel)."""
+        key = tuple(round(values[n], 6) for n in NAMES)
+        if key not in self.cache:
+            tasks = [(values, mode, self.seeds) for mode in SETTINGS_MODES]
+            measured = (self.pool.map if self.pool else map)(_measure, tasks)
+            reports, total = {}, 0.0
+            for mode, measurements in zip(SETTINGS_MODES, measured, strict=True):
+                cost, reports[mode] = mode_cost(measurements, self.reference)
+                total += cost
+            self.cache[key] = (total, reports)
+            self.history.append((total, values, reports))
+            shown = ", ".join(f"{k} {v:.3g}" for k, v in values.items())
+            print(f"#{len(self.history):>3} cost {total:.4f} ({shown})", flush=True)
+            print(summary(reports), flush=True)
+        return self.cache[key][0]
+
+    def close(self) -> None:
+        if self.pool:
+            self.pool.close()
+            self.pool.join()
 
 
 def summary(reports: dict) -> str:
-    """One line per mode: r per feature and the failed checks."""
+    """One line per mode: r per feature, the experts' optima and the failed checks."""
     lines = []
     for mode, report in reports.items():
         rs = " ".join(f"{n[:5]} {f['r']:+.2f}" for n, f in report["features"].items())
+        optima = " ".join(f"{e} {x['optimum_rho']:.1f}" for e, x in report["experts"].items())
         failed = [k for k, ok in report["checks"].items() if not ok]
-        lines.append(f"    {mode:<10} {rs}; failed: {', '.join(failed) or 'none'}")
+        lines.append(f"    {mode:<10} {rs}; optima {optima}; failed: {', '.join(failed) or '-'}")
     return "\n".join(lines)
+
+
+def values_of(x: np.ndarray) -> dict[str, float]:
+    """Parameter values of a point in log space."""
+    return dict(zip(NAMES, np.exp(x).tolist(), strict=True))
 
 
 def write_fitted(values: dict[str, float]) -> None:
@@ -87,35 +198,34 @@ def write_fitted(values: dict[str, float]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--evaluations", type=int, default=40, help="Nelder-Mead budget")
-    parser.add_argument("--seeds", type=int, default=3, help="phantom seeds per rho")
-    parser.add_argument("--from-fitted", action="store_true", help="start at the stored fit")
+    parser.add_argument("--sobol", type=int, default=48, help="Sobol design points (0: none)")
+    parser.add_argument("--evaluations", type=int, default=120, help="Nelder-Mead budget")
+    parser.add_argument("--seeds", type=int, default=5, help="phantom seeds per rho")
+    parser.add_argument("--workers", type=int, default=2, help="simulation processes")
     parser.add_argument("--write", action="store_true", help="store the result in phantom.py")
     args = parser.parse_args()
     started = time.perf_counter()
-    reference = shipped_reference()
-    seeds = tuple(100 + i for i in range(args.seeds))
-    start = FITTED if args.from_fitted else START
-    x0 = np.log([start[name] for name in NAMES])
-    history: list[tuple[float, dict[str, float], dict]] = []
-
-    def cost(x: np.ndarray) -> float:
-        values = dict(zip(NAMES, np.exp(x).tolist(), strict=True))
-        value, reports = evaluate(values, reference, seeds)
-        history.append((value, values, reports))
-        shown = ", ".join(f"{k} {v:.3g}" for k, v in values.items())
-        print(f"#{len(history):>3} cost {value:.4f} ({shown})\n{summary(reports)}", flush=True)
-        return value
-
-    simplex = np.array([x0] + [x0 + np.log(1.6) * np.eye(len(NAMES))[i] for i in range(len(NAMES))])
+    fit = Fit(tuple(100 + i for i in range(args.seeds)), args.workers)
+    low = np.log([BOUNDS[n][0] for n in NAMES])
+    high = np.log([BOUNDS[n][1] for n in NAMES])
+    design = [np.log([START[n] for n in NAMES])]
+    if args.sobol:
+        unit = qmc.Sobol(len(NAMES), scramble=True, seed=0).random(args.sobol)
+        design += list(qmc.scale(unit, low, high))
+    costs = [fit.evaluate(values_of(np.clip(x, low, high))) for x in design]
+    x0 = np.clip(design[int(np.argmin(costs))], low, high)
+    print(f"\nNelder-Mead from design point cost {min(costs):.4f}", flush=True)
+    step = 0.15 * (high - low)
+    simplex = np.array([x0] + [np.clip(x0 + step * e, low, high) for e in np.eye(len(NAMES))])
     minimize(
-        cost,
+        lambda x: fit.evaluate(values_of(np.clip(x, low, high))),
         x0,
         method="Nelder-Mead",
-        options={"maxfev": args.evaluations, "initial_simplex": simplex, "xatol": 0.02},
+        options={"maxfev": args.evaluations, "initial_simplex": simplex, "xatol": 0.01},
     )
-    best_cost, best, reports = min(history, key=lambda h: h[0])
-    print(f"\nbest of {len(history)} evaluations: cost {best_cost:.4f}")
+    fit.close()
+    best_cost, best, reports = min(fit.history, key=lambda h: h[0])
+    print(f"\nbest of {len(fit.history)} evaluations: cost {best_cost:.4f}")
     print(json.dumps({k: float(f"{v:.4g}") for k, v in best.items()}, indent=2))
     print(summary(reports))
     print(f"fit took {time.perf_counter() - started:.0f} s")

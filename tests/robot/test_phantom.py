@@ -66,14 +66,16 @@ def test_more_sawing_raises_the_slice_push_ratio_and_modulates_the_force(
 
 
 def test_sinking_loads_and_rising_unloads_the_edge() -> None:
-    """With indentation gain g the drive is push - g dz/dt (never negative), slice aside."""
-    quiet = PhantomParameters(retension_rate_hz=0, noise_n=0, slice_gain=0, indentation_gain=0.5)
+    """Drive push - g dz/dt (never negative) on an edge engaged as (depth / 8 mm) ** gamma."""
+    quiet = PhantomParameters(
+        retension_rate_hz=0, noise_n=0, slice_gain=0, indentation_gain=0.5, depth_exponent=0.5
+    )
     t = np.arange(151) / SAMPLE_RATE_HZ
     bob = -4.0 + 2.0 * np.sin(2 * np.pi * t)
     push = PoseTrajectory(t=t, x=10.0 * t, y=0 * t, z=bob, pitch=0 * t + 45)
     result = simulate_excision(push, 0, quiet)
     dz_cm_s = np.gradient(bob, 1 / SAMPLE_RATE_HZ) * 0.1
-    expected = quiet.cutting_gain * (-bob / 8.0) * np.maximum(1.0 - 0.5 * dz_cm_s, 0.0)
+    expected = quiet.cutting_gain * np.sqrt(-bob / 8.0) * np.maximum(1.0 - 0.5 * dz_cm_s, 0.0)
     np.testing.assert_allclose(result.cutting_velocity[1:-1], expected[1:-1], rtol=1e-9)
 
 
@@ -108,5 +110,7 @@ def test_bad_input_is_rejected(model: SawingModel) -> None:
         PhantomParameters(retension_drop=(0.2, 1.5))
     with pytest.raises(ValueError, match="indentation_gain"):
         PhantomParameters(indentation_gain=-1.0)
+    with pytest.raises(ValueError, match="depth_exponent"):
+        PhantomParameters(depth_exponent=0.0)
     with pytest.raises(TrajectoryError, match="at least one"):
         simulate_trial([])

@@ -43,14 +43,27 @@ def test_report_puts_the_thesis_values_beside_the_simulated_ones(report: dict[st
             assert expert["best_score"] == max(expert["scores"])
 
 
-def test_forceskill_settings_are_significant_and_put_the_optima_at_higher_rho(
-    report: dict[str, Any],
-) -> None:
-    """Fig. 6.5: predicted scores best at higher rho, A's near 6 (B's is flat: not reproduced)."""
+def test_forceskill_settings_are_significant(report: dict[str, Any]) -> None:
+    """Fig. 6.4/6.6: every positive relationship is significant in forceskill settings."""
     result = report["modes"]["forceskill"]
     for name in FIG_6_4_POSITIVE:
         assert result["features"][name]["p"] < phantom_report.THESIS_SIGNIFICANCE, name
-    checks = result["checks"]
+
+
+@pytest.mark.parametrize("mode", ["thesis", "forceskill"])
+def test_smoothness_and_consistency_come_within_the_tolerance(
+    report: dict[str, Any], mode: str
+) -> None:
+    """The two relationships the thesis reports first (r = 0.74, 0.82) are within 0.25."""
+    checks = report["modes"][mode]["checks"]
+    tolerance = phantom_report.TOLERANCE_R
+    assert checks[f"smoothness_within_{tolerance}"] and checks[f"consistency_within_{tolerance}"]
+
+
+@pytest.mark.parametrize("mode", ["thesis", "forceskill"])
+def test_expert_optima_are_at_higher_rho_with_a_near_6(report: dict[str, Any], mode: str) -> None:
+    """Fig. 6.5: predicted scores best at higher rho, A's near 6 (B's is flat: not reproduced)."""
+    checks = report["modes"][mode]["checks"]
     for expert in "ACD":
         assert checks[f"expert_{expert}_higher_rho_better"], expert
     assert checks["expert_A_near_6"]

@@ -9,21 +9,26 @@ Model, per sample at 30 Hz:
 * the blade's push speed ``v_p`` is its planar tip speed and its slice speed ``v_s`` the sliding
   of the edge produced by vertical and pitch motion; their ratio ``xi = v_s / v_p`` is the
   slice/push ratio of thesis 2.2.3;
+* the engaged share of the edge grows with depth as ``(depth / reference depth) ** gamma``
+  (force is proportional to contact length, 2.5; ``gamma = 1`` a straight edge, ``0.5`` a round
+  belly whose chord grows as the square root of the depth);
+* the blade's vertical speed loads the edge: sinking presses it into the tissue, rising unloads
+  it (the drive is ``v_p - g dz/dt``, never below zero), so each sawing stroke alternates high
+  and low force;
 * slicing lowers the resistance to cutting by ``1 / sqrt(1 + (k xi)^2)`` (the Atkins slice/push
-  effect), so the effective cutting velocity is ``v = e * v_p / sqrt(1 + (k xi)^2)`` with ``e``
-  the engaged depth fraction of the edge (force is proportional to contact length, 2.5);
+  effect), so the effective cutting velocity is ``v = G e drive / sqrt(1 + (k xi)^2)`` with ``e``
+  the engaged share and ``G`` the tissue's resistance relative to the damper;
 * the force follows the Maxwell body ``(eta/E) f' + f = eta v`` (5.1, 6.5), integrated exactly
   for piecewise-constant ``v``;
-* pushing without slicing stores strain until the tissue ruptures (2.3: deformation-rupture
-  events): ruptures switch on when the strain-averaged ``xi`` falls below a critical value,
-  and each releases a fraction of the force within ``event_duration_s``;
-* random tissue re-tensioning events by the (simulated) assistant's hand briefly relax the force;
+* random tissue re-tensioning events by the (simulated) assistant's hand briefly relax the force
+  (trial-to-trial variation that does not depend on the trajectory);
 * additive Gaussian sensor noise.
 
-So sawing lowers the mean force but modulates it, while a perfectly smooth push ruptures often:
-the force model's Smoothness then has an interior optimum over rho. Randomness is drawn up front
-from one seeded generator, so the same seed gives the same uniform draws for every trajectory
-(common random numbers: differences between trajectories are not re-sampled noise).
+The free parameters (G, k, g, gamma and the re-tensioning rate) are fitted to the thesis'
+published chapter 6 numbers by ``scripts/fit_phantom.py`` (the FITTED block below). Randomness
+is drawn up front from one seeded generator, so the same seed gives the same uniform draws for
+every trajectory (common random numbers: differences between trajectories are not re-sampled
+noise).
 """
 
 from __future__ import annotations
@@ -46,10 +51,11 @@ MIN_SAMPLES = 120
 # `python3 scripts/fit_phantom.py --write` to refit. Do not edit by hand.
 # BEGIN FITTED
 FITTED: dict[str, float] = {
-    "cutting_gain": 2.084,
-    "slice_gain": 0.6811,
-    "indentation_gain": 1.495,
-    "retension_rate_hz": 0.1886,
+    "cutting_gain": 1.757,
+    "slice_gain": 0.7228,
+    "indentation_gain": 1.993,
+    "retension_rate_hz": 0.2338,
+    "depth_exponent": 0.9115,
 }
 # END FITTED
 
@@ -70,8 +76,10 @@ class PhantomParameters:
         the engaged, slice-reduced push speed (sets the force level; fitted).
     reference_depth_mm : float
         Insertion depth at which the whole cutting edge would be engaged: twice the nominal
-        4 mm, so the nominal cut engages half the edge and sawing excursions of the depth stay
-        in the range where the engaged fraction, and the force, follow ``z`` linearly.
+        4 mm, so sawing excursions of the depth never engage the whole edge.
+    depth_exponent : float
+        ``gamma`` in the engaged share ``(depth / reference_depth) ** gamma``: 1 for a straight
+        edge, 0.5 for a round belly; how strongly depth excursions modulate the force (fitted).
     slice_gain : float
         ``k`` in the slice/push resistance factor ``1 / sqrt(1 + (k xi)^2)`` (fitted).
     indentation_gain : float
@@ -97,6 +105,7 @@ class PhantomParameters:
     damping_n_s_per_cm: float = 0.5
     cutting_gain: float = FITTED["cutting_gain"]
     reference_depth_mm: float = 8.0
+    depth_exponent: float = FITTED["depth_exponent"]
     slice_gain: float = FITTED["slice_gain"]
     indentation_gain: float = FITTED["indentation_gain"]
     edge_lever_cm: float = 1.0
@@ -114,6 +123,7 @@ class PhantomParameters:
             "reference_depth_mm": self.reference_depth_mm,
             "retension_recovery_s": self.retension_recovery_s,
             "event_duration_s": self.event_duration_s,
+            "depth_exponent": self.depth_exponent,
         }
         for name, value in positive.items():
             if not value > 0:
@@ -219,7 +229,7 @@ def simulate_excision(
     slide = np.abs(np.gradient(z, dt)) * mm_to_cm
     slide += p.edge_lever_cm * np.abs(np.gradient(np.deg2rad(pitch), dt))
     ratio = slide / np.maximum(push, 1e-3)
-    engaged = np.clip(-z / p.reference_depth_mm, 0.0, 1.0)
+    engaged = np.clip(-z / p.reference_depth_mm, 0.0, 1.0) ** p.depth_exponent
     drive = np.maximum(push - p.indentation_gain * np.gradient(z, dt) * mm_to_cm, 0.0)
     velocity = p.cutting_gain * engaged * drive / np.sqrt(1.0 + (p.slice_gain * ratio) ** 2)
 
