@@ -1,6 +1,6 @@
 """Fit the SIMULATED phantom's free parameters to the thesis' chapter 6 numbers.
 
-Run: ``nice -n 10 python3 scripts/fit_phantom.py [--sobol 48] [--evaluations 120] [--seeds 5]
+Run: ``nice -n 10 python3 scripts/fit_phantom.py [--sobol 40] [--evaluations 90] [--seeds 4]
 [--workers 2] [--write]``.
 
 Targets (thesis 6.4, Figs. 6.4-6.6, measured on the real robot): Pearson r of rho against
@@ -198,9 +198,9 @@ def write_fitted(values: dict[str, float]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sobol", type=int, default=48, help="Sobol design points (0: none)")
-    parser.add_argument("--evaluations", type=int, default=120, help="Nelder-Mead budget")
-    parser.add_argument("--seeds", type=int, default=5, help="phantom seeds per rho")
+    parser.add_argument("--sobol", type=int, default=40, help="Sobol design points (0: none)")
+    parser.add_argument("--evaluations", type=int, default=90, help="Nelder-Mead budget")
+    parser.add_argument("--seeds", type=int, default=4, help="phantom seeds per rho")
     parser.add_argument("--workers", type=int, default=2, help="simulation processes")
     parser.add_argument("--write", action="store_true", help="store the result in phantom.py")
     args = parser.parse_args()
