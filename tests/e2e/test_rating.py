@@ -144,3 +144,17 @@ def test_an_instructor_rates_a_trial_and_sees_icc_change(
         "leaving out A on G", timeout=60_000
     )
     expect(instructor.locator("#agreement-hint")).to_contain_text("13 trials")
+
+    # the admin unlinks the instructor on the admin page: rating stops, the rating stays
+    row.get_by_label("Account that rates as expert A").select_option(label="nobody")
+    row.get_by_role("button", name="Save who rates as expert A").click()
+    expect(page.locator("#experts-feedback")).to_have_text(
+        "Nobody rates as expert A now; its ratings stay."
+    )
+    instructor.goto(f"{demo_server.url}/trial?id={trial['id']}")
+    wait_ready(instructor)
+    expect(instructor.locator("#my-rating-hint")).to_contain_text("ask an admin to link")
+    expect(instructor.locator("#my-rating-form")).to_be_hidden()
+    expect(instructor.locator("#ratings li").filter(has_text=expert["name"])).to_contain_text(
+        "0 / 3"
+    )
