@@ -7,13 +7,17 @@ import asyncio
 import itertools
 import json
 import os
+import threading
 import time
 import uuid
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 import redis
+from fastapi.testclient import TestClient
 
+from forceskill.api.app import create_app
 from forceskill.api.ratelimit import LoginBackoff
 from forceskill.services.broker import redis_client
 from forceskill.services.broker.live import (
@@ -28,6 +32,7 @@ from forceskill.services.broker.login_limiter import RedisLoginBackoff
 from forceskill.services.broker.runtime import Broker
 from forceskill.services.ingest.live import LiveHub, Subscription
 from forceskill.settings import Settings
+from forceskill.storage.migrate import upgrade
 
 REDIS_URL = os.environ.get("FORCESKILL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 
@@ -166,8 +171,39 @@ def test_events_and_samples_reach_the_other_process_in_order_and_once_here(
             for i in incision_at
         ] == [19, 39, 59]
     assert late == []
-    assert here.subscriber.delivered == 0  # its own envelopes are not delivered again
+    deadline = time.monotonic() + 30
+    while here.subscriber.delivered < 1:  # the reply is counted just after it is delivered
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+    assert here.subscriber.delivered == 1  # only the reply: its own envelopes were dropped
     assert there.subscriber.delivered > 0 and there.publisher.lost == 0
+
+
+def test_a_stream_whose_analysis_moves_repeats_no_sample_to_any_browser(
+    brokers: tuple[Broker, Broker],
+) -> None:
+    """Process A analyses seq 0-29 of a stream, then B takes the stream over and (resuming from
+    what was flushed) publishes 20-49 again and on: every browser sees 0-49 once, in order; a
+    new stream of the same trial starting again at 0 is not held back."""
+    here, there = brokers
+
+    def piece(first: int, last: int) -> tuple[list[int], list[float], list[float]]:
+        seq = list(range(first, last + 1))
+        return seq, [s / 30 for s in seq], [0.1 * s for s in seq]
+
+    async def scenario() -> tuple[list[dict], list[dict]]:
+        on_a, on_b = here.hub.subscribe(11), there.hub.subscribe(11)
+        here.hub.publish_samples(11, *piece(0, 29), "bridge-1")
+        seen_b = await _collect(on_b, lambda r: sum(len(m["seq"]) for m in r) >= 30)
+        there.hub.publish_samples(11, *piece(20, 49), "bridge-1")
+        there.hub.publish_samples(11, *piece(0, 4), "bridge-2")
+        there.hub.publish(11, {"type": "trial_complete", "trial_id": 11})
+        seen_b += await _collect(on_b, _until_type("trial_complete"))
+        return await _collect(on_a, _until_type("trial_complete")), seen_b
+
+    for received in asyncio.run(scenario()):
+        seq = [s for m in received if m["type"] == "samples" for s in m["seq"]]
+        assert seq[:50] == list(range(50)) and seq[50:] == list(range(5)), seq
 
 
 def test_a_large_piece_of_samples_is_split_into_bounded_envelopes(
@@ -320,6 +356,36 @@ def test_the_redis_limiter_uses_the_redis_clock_by_default(
     assert 0 < limiter.wait_s("a@x|10.0.0.1") <= 600.0
     limiter.succeed("a@x|10.0.0.1")
     assert limiter.wait_s("a@x|10.0.0.1") == 0
+
+
+# -- the app ---------------------------------------------------------------------------------
+
+
+def _broker_threads() -> int:
+    return sum(t.name in ("live-publisher", "live-subscriber") for t in threading.enumerate())
+
+
+def test_the_app_runs_its_broker_for_its_lifetime_and_none_when_embedded(
+    tmp_path: Path, prefix: str
+) -> None:
+    url = f"sqlite:///{tmp_path / 'app.db'}"
+    upgrade(url)
+    before = _broker_threads()
+    app = create_app(
+        Settings(database_url=url, secret_key="k" * 48, broker_url=REDIS_URL, broker_prefix=prefix)
+    )
+    broker = app.state.broker
+    assert app.state.live_hub is broker.hub and broker.hub.relay is broker.publisher
+    assert isinstance(app.state.login_limiter, RedisLoginBackoff)
+    with TestClient(app):
+        assert broker.subscriber.ready.wait(30)
+        assert _broker_threads() == before + 2
+    assert _broker_threads() == before  # the lifespan stopped both
+    app.state.engine.dispose()
+    embedded = create_app(Settings(database_url=url, secret_key="k" * 48))
+    assert embedded.state.broker is None and embedded.state.live_hub.relay is None
+    assert isinstance(embedded.state.login_limiter, LoginBackoff)
+    embedded.state.engine.dispose()
 
 
 # -- settings --------------------------------------------------------------------------------

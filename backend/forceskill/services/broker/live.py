@@ -6,15 +6,16 @@ thread on the channel ``<prefix>:live:<trial_id>`` as a JSON envelope::
 
     {"v": 1, "origin": "<process id>", "n": 42, "trial_id": 7, "event": {...}}
     {"v": 1, "origin": "<process id>", "n": 43, "trial_id": 7,
-     "samples": {"seq": [...], "t": [...], "force_n": [...]}}
+     "samples": {"seq": [...], "t": [...], "force_n": [...], "stream": "<stream id>"}}
 
 ``n`` counts one origin's envelopes: a :class:`LiveSubscriber` (one thread per process) drops
 its own origin's envelopes (its browsers already had them) and any envelope not newer than the
-last one it saw from that origin, so a browser never receives a message twice or out of order;
-the samples keep their stream sequence numbers. It delivers the rest to the local hub, where
-each browser keeps its bounded queue and display rate. Live data is not durable: during a
-broker outage envelopes are lost (counted and logged) and ingest goes on; the database keeps
-every acknowledged sample.
+last one it saw from that origin, so a browser never receives a message twice or out of order.
+The samples keep their stream's id and sequence numbers, so the hub passes each sample of a
+stream on once even when the stream's analysis moves to another process. The subscriber
+delivers the rest to the local hub, where each browser keeps its bounded queue and display
+rate. Live data is not durable: during a broker outage envelopes are lost (counted and logged)
+and ingest goes on; the database keeps every acknowledged sample.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ MAX_ENVELOPE_BYTES = 512 * 1024
 SAMPLES_PER_ENVELOPE = 1000
 """Samples per envelope; a larger piece (a bridge batch holds up to 10,000) is split."""
 MAX_TRIAL_ID = 2**31 - 1
+MAX_STREAM_ID_CHARS = 64
 PUBLISH_BATCH = 200
 """Envelopes sent in one Redis round trip."""
 REMEMBERED_ORIGINS = 1024
@@ -70,6 +72,7 @@ class Envelope:
     trial_id: int
     event: Message | None
     samples: tuple[list[int], list[float], list[float]] | None
+    stream: str | None = None
 
 
 def encode_envelope(origin: str, n: int, trial_id: int, body: dict[str, Any]) -> bytes | None:
@@ -113,13 +116,15 @@ def decode_envelope(payload: bytes) -> Envelope | None:
         return Envelope(origin, n, trial_id, event, None)
     if isinstance(samples, dict):
         seq, t, force = samples.get("seq"), samples.get("t"), samples.get("force_n")
+        stream = samples.get("stream")
         if (
             _numbers(seq, int)
             and _numbers(t, (int, float))
             and _numbers(force, (int, float))
             and 0 < len(seq) == len(t) == len(force) <= SAMPLES_PER_ENVELOPE
+            and (stream is None or (isinstance(stream, str) and len(stream) <= MAX_STREAM_ID_CHARS))
         ):
-            return Envelope(origin, n, trial_id, None, (seq, t, force))
+            return Envelope(origin, n, trial_id, None, (seq, t, force), stream)
     return None
 
 
@@ -165,12 +170,18 @@ class LivePublisher:
         self._enqueue(trial_id, {"event": message})
 
     def send_samples(
-        self, trial_id: int, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
+        self,
+        trial_id: int,
+        seq: Sequence[int],
+        t: Sequence[float],
+        force_n: Sequence[float],
+        stream: str | None = None,
     ) -> None:
         """Queue samples for the other processes, split into envelopes of bounded size."""
+        named = {} if stream is None else {"stream": stream}
         for start in range(0, len(seq), SAMPLES_PER_ENVELOPE):
             end = start + SAMPLES_PER_ENVELOPE
-            piece = {"seq": list(seq[start:end]), "t": list(t[start:end])}
+            piece = {"seq": list(seq[start:end]), "t": list(t[start:end]), **named}
             self._enqueue(trial_id, {"samples": {**piece, "force_n": list(force_n[start:end])}})
 
     def _enqueue(self, trial_id: int, body: dict[str, Any]) -> None:
@@ -279,7 +290,7 @@ class LiveSubscriber:
         if envelope.event is not None:
             self.hub.deliver(envelope.trial_id, envelope.event)
         elif envelope.samples is not None:
-            self.hub.deliver_samples(envelope.trial_id, *envelope.samples)
+            self.hub.deliver_samples(envelope.trial_id, *envelope.samples, envelope.stream)
         self.delivered += 1
 
     def _is_new(self, envelope: Envelope) -> bool:

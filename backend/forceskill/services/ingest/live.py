@@ -29,6 +29,7 @@ import logging
 import math
 import threading
 import time
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -36,6 +37,9 @@ from typing import Any, Protocol
 logger = logging.getLogger(__name__)
 
 Message = dict[str, Any]
+
+MAX_STREAMS_PER_CLIENT = 64
+"""Streams whose newest sequence number a subscription remembers (least recent forgotten)."""
 
 
 class LiveSettingsError(ValueError):
@@ -49,9 +53,14 @@ class LiveRelay(Protocol):
         """Pass an event on."""
 
     def send_samples(
-        self, trial_id: int, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
+        self,
+        trial_id: int,
+        seq: Sequence[int],
+        t: Sequence[float],
+        force_n: Sequence[float],
+        stream: str | None,
     ) -> None:
-        """Pass samples on."""
+        """Pass samples (of ``stream``, when known) on."""
 
 
 @dataclass(slots=True)
@@ -105,6 +114,7 @@ class Subscription:
         self._tokens = float(hub.burst)
         self._refilled = time.monotonic()
         self._timer: asyncio.TimerHandle | None = None
+        self._newest: OrderedDict[str, int] = OrderedDict()
 
     async def get(self) -> Message:
         """The next message (waits)."""
@@ -126,8 +136,16 @@ class Subscription:
         self.queue.put_nowait(message)
 
     def _offer_samples(
-        self, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
+        self,
+        seq: Sequence[int],
+        t: Sequence[float],
+        force_n: Sequence[float],
+        stream: str | None = None,
     ) -> None:
+        if stream is not None:
+            seq, t, force_n = self._unseen(stream, seq, t, force_n)
+            if not seq:
+                return
         self._buffer.extend(seq, t, force_n)
         if self._timer is not None:
             return
@@ -138,6 +156,20 @@ class Subscription:
             self._flush()
         else:
             self._timer = self.loop.call_later((1.0 - tokens) / rate, self._flush)
+
+    def _unseen(
+        self, stream: str, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]
+    ) -> tuple[Sequence[int], Sequence[float], Sequence[float]]:
+        """The samples newer than the newest of ``stream`` already passed on: when a stream's
+        analysis moves to another process, the new holder may repeat what the old one sent."""
+        newest = self._newest.pop(stream, -1)
+        keep = [i for i, s in enumerate(seq) if s > newest]
+        self._newest[stream] = seq[keep[-1]] if keep else newest
+        while len(self._newest) > MAX_STREAMS_PER_CLIENT:
+            self._newest.popitem(last=False)
+        if len(keep) == len(seq):
+            return seq, t, force_n
+        return [seq[i] for i in keep], [t[i] for i in keep], [force_n[i] for i in keep]
 
     def _offer(self, message: Message) -> None:
         self._flush()
@@ -240,13 +272,18 @@ class LiveHub:
         seq: Sequence[int],
         t: Sequence[float],
         force_n: Sequence[float],
+        stream: str | None = None,
     ) -> None:
-        """Offer samples (sequence numbers, device time in s, force in N), here and relayed."""
+        """Offer samples (sequence numbers, device time in s, force in N), here and relayed.
+
+        Given the ``stream`` they belong to, each subscriber passes on only samples newer than
+        that stream's newest it has passed on, so none reaches a browser twice.
+        """
         if not seq:
             return
-        self.deliver_samples(trial_id, seq, t, force_n)
+        self.deliver_samples(trial_id, seq, t, force_n, stream)
         if self.relay is not None:
-            self.relay.send_samples(trial_id, seq, t, force_n)
+            self.relay.send_samples(trial_id, seq, t, force_n, stream)
 
     def deliver(self, trial_id: int, message: Message) -> None:
         """Send an event to this process's subscribers of the trial (thread-safe, never blocks)."""
@@ -259,12 +296,13 @@ class LiveHub:
         seq: Sequence[int],
         t: Sequence[float],
         force_n: Sequence[float],
+        stream: str | None = None,
     ) -> None:
         """Offer samples to this process's subscribers of the trial at display rate."""
         if not seq:
             return
         for subscription in self.subscribers(trial_id):
-            self._call(subscription, subscription._offer_samples, seq, t, force_n)
+            self._call(subscription, subscription._offer_samples, seq, t, force_n, stream)
 
     def _call(self, subscription: Subscription, method: Any, *args: Any) -> None:
         try:

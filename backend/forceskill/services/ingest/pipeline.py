@@ -328,7 +328,8 @@ class StreamPipeline:
         self._recent.extend(zip(seq.tolist(), chunk.newtons.tolist(), strict=True))
         if self._live and self.hub is not None:
             t = [r[1] / 1e6 if r[1] is not None else r[0] / self.sample_rate_hz for r in good]
-            self.hub.publish_samples(self.trial_id, seq.tolist(), t, chunk.newtons.tolist())
+            newtons = chunk.newtons.tolist()
+            self.hub.publish_samples(self.trial_id, seq.tolist(), t, newtons, self.stream_id)
         if self.complete:
             return
         for event in self.segmenter.push(chunk.newtons, seq):
