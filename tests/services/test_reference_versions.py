@@ -17,6 +17,7 @@ from forceskill.storage.models import (
     Cohort,
     Expert,
     Job,
+    JobState,
     ModelFit,
     Rating,
     ReanalysisState,
@@ -231,3 +232,10 @@ def test_reanalysis_is_an_audited_batch_that_keeps_old_fits(
     assert actions["reanalyse"]["trials"] == 3
     assert (actions["reanalysed"]["reanalysed"], actions["reanalysed"]["failed"]) == (2, 1)
     assert reanalysis.pending_trial_ids(session, site.id) == [broken.id]
+
+    # A batch whose job ended without finishing it (a killed worker) no longer blocks the next.
+    stuck = reanalysis.request_reanalysis(session, admin, site.id)
+    session.get_one(Job, stuck.job_id).state = JobState.FAILED
+    session.flush()
+    after = reanalysis.request_reanalysis(session, admin, site.id)
+    assert (stuck.state, after.state) == (ReanalysisState.FAILED, ReanalysisState.RUNNING)

@@ -10,6 +10,7 @@ and how many failed (with the first reasons).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
 from sqlalchemy import select
@@ -23,6 +24,8 @@ from forceskill.services.jobs import Progress, job_handler, submit_job
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import (
+    Job,
+    JobState,
     ModelFit,
     ReanalysisState,
     ReferenceModel,
@@ -55,6 +58,27 @@ def pending_trial_ids(
     return list(session.scalars(stmt.order_by(Trial.id)))
 
 
+def _running_batch(session: Session, reference_id: int) -> int | None:
+    """The batch against `reference_id` whose job is still queued or running, if any; batches
+    whose job ended without finishing them (a worker killed) are marked failed."""
+    batches = session.execute(
+        select(ReferenceReanalysis, Job.state)
+        .outerjoin(Job, Job.id == ReferenceReanalysis.job_id)
+        .where(
+            ReferenceReanalysis.reference_model_id == reference_id,
+            ReferenceReanalysis.state == ReanalysisState.RUNNING,
+        )
+    )
+    running = None
+    for batch, job_state in batches:
+        if job_state in (JobState.QUEUED, JobState.RUNNING):
+            running = batch.id
+        else:
+            batch.state = ReanalysisState.FAILED
+            batch.finished_at = utcnow()
+    return running
+
+
 def request_reanalysis(
     session: Session, principal: Principal, reference_id: int
 ) -> ReferenceReanalysis:
@@ -71,12 +95,7 @@ def request_reanalysis(
         raise Conflict(
             f"reference {target.name or target.version} is not active; activate it first"
         )
-    running = session.scalar(
-        select(ReferenceReanalysis.id).where(
-            ReferenceReanalysis.reference_model_id == target.id,
-            ReferenceReanalysis.state == ReanalysisState.RUNNING,
-        )
-    )
+    running = _running_batch(session, target.id)
     if running is not None:
         raise Conflict(f"re-analysis batch {running} against this version is still running")
     batch = ReferenceReanalysis(
@@ -127,23 +146,38 @@ def _reanalyse_one(
         )
 
 
+@dataclass
+class BatchCounts:
+    """What a running batch has done: trials re-analysed, failed, and the first reasons."""
+
+    done: int = 0
+    failed: int = 0
+    failures: dict[str, str] = field(default_factory=dict)
+
+    def fail(self, label: str, reason: str) -> None:
+        self.failed += 1
+        if len(self.failures) < MAX_FAILURES_KEPT:
+            self.failures[label] = reason
+
+
 def _finish(
     session_factory: sessionmaker[Session],
     batch_id: int,
     state: ReanalysisState,
-    counts: dict[str, Any],
+    counts: BatchCounts,
 ) -> None:
+    """Record the batch's outcome and counts, audited, in its own transaction."""
     with transaction(session_factory) as session:
         batch = session.get_one(ReferenceReanalysis, batch_id)
         batch.state = state
-        batch.n_reanalysed = counts["done"]
-        batch.n_failed = counts["failed"]
-        batch.failures = counts["failures"]
+        batch.n_reanalysed = counts.done
+        batch.n_failed = counts.failed
+        batch.failures = dict(counts.failures)
         batch.finished_at = utcnow()
         actor = session.get(User, batch.requested_by_id) if batch.requested_by_id else None
         audit.record(
             session, actor, "reanalysed", "reference_model", batch.reference_model_id,
-            batch=batch.id, state=state.value, reanalysed=counts["done"], failed=counts["failed"],
+            batch=batch.id, state=state.value, reanalysed=counts.done, failed=counts.failed,
         )  # fmt: skip
 
 
@@ -160,16 +194,14 @@ def run_reanalysis(
         named = select(Trial.id, Trial.label).where(Trial.id.in_(trial_ids))
         labels = {trial_id: label for trial_id, label in session.execute(named)}
         batch.n_trials = len(trial_ids)
-    counts: dict[str, Any] = {"done": 0, "failed": 0, "failures": {}}
+    counts = BatchCounts()
     try:
         for number, trial_id in enumerate(trial_ids, start=1):
             try:
                 _reanalyse_one(session_factory, trial_id, target_id, actor_id)
-                counts["done"] += 1
+                counts.done += 1
             except InvalidInput as exc:
-                counts["failed"] += 1
-                if len(counts["failures"]) < MAX_FAILURES_KEPT:
-                    counts["failures"][labels[trial_id]] = exc.message
+                counts.fail(labels[trial_id], exc.message)
             progress(number / len(trial_ids), f"re-analysed {number} of {len(trial_ids)} trials")
     except BaseException:
         _finish(session_factory, batch_id, ReanalysisState.FAILED, counts)
@@ -179,8 +211,8 @@ def run_reanalysis(
         "batch_id": batch_id,
         "reference_id": target_id,
         "n_trials": len(trial_ids),
-        "n_reanalysed": counts["done"],
-        "n_failed": counts["failed"],
+        "n_reanalysed": counts.done,
+        "n_failed": counts.failed,
         "result_url": f"/api/v1/references/reanalyses/{batch_id}",
     }
 

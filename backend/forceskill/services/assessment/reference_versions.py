@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -268,7 +268,7 @@ def store_version(
     return row, True
 
 
-def _fractions(total_steps: int, progress: Progress) -> Any:
+def _fractions(total_steps: int, progress: Progress) -> Callable[[str], None]:
     """Turn the pipeline's step messages into job progress (fits, then folds, up to 95 %)."""
     done = [0]
 
