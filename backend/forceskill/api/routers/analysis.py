@@ -4,11 +4,14 @@ pooled subject fits, cohort analytics and the active reference."""
 from __future__ import annotations
 
 from datetime import date
+from typing import Any
 
 from fastapi import APIRouter, Query
 from fastapi.responses import JSONResponse
+from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.job_results import result_reader
 from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.analysis import (
     CohortAnalyticsRead,
@@ -17,11 +20,13 @@ from forceskill.api.schemas.analysis import (
     PredictionsRead,
     ReferenceRead,
     SubjectFitCreate,
+    SubjectFitRead,
     SyntheticRead,
     TrialFitRead,
 )
 from forceskill.api.schemas.jobs import JobRead
 from forceskill.api.schemas.ratings import ExcludeRatings
+from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import analytics, feedback, fitting, score_exclusions, stored
 from forceskill.services.assessment.fitting import FitOutcome
 from forceskill.services.catalog import trials
@@ -145,6 +150,14 @@ def fit_subject(
     """A job fitting one model to the pooled incisions of the chosen trials of a subject; its
     result (SubjectFitRead) is not stored elsewhere."""
     return accepted(fit_jobs.submit_subject_fit(session, principal, subject_id, body.trial_ids))
+
+
+@result_reader(fit_jobs.SUBJECT_FIT)
+def subject_fit_result(
+    _session: Session, _principal: Principal, result: dict[str, Any]
+) -> SubjectFitRead:
+    """A pooled fit's result: one model fitted to the chosen trials' incisions."""
+    return SubjectFitRead(**{k: result[k] for k in SubjectFitRead.model_fields})
 
 
 @router.get(

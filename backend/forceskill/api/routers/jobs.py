@@ -15,6 +15,7 @@ from fastapi.responses import JSONResponse
 from starlette.concurrency import run_in_threadpool
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.job_results import read_result
 from forceskill.api.schemas.jobs import JobRead
 from forceskill.services import jobs
 from forceskill.services.errors import Conflict
@@ -59,4 +60,4 @@ def read_job_result(job_id: JobId, principal: CurrentPrincipal, session: DbSessi
     job = jobs.get_job(session, principal, job_id)
     if job.state is not JobState.SUCCEEDED or job.result is None:
         raise Conflict(f"job {job_id} has no result: it is {job.state.value}")
-    return job.result
+    return read_result(session, principal, job.kind, job.result)

@@ -4,12 +4,14 @@ admins with the 'robot' scope only."""
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import JSONResponse
+from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.job_results import result_reader
 from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.common import Page
 from forceskill.api.schemas.jobs import JobRead
@@ -17,10 +19,13 @@ from forceskill.api.schemas.robot import (
     DemonstrationCreate,
     DemonstrationDetail,
     DemonstrationRead,
+    ExpertOptimumRead,
     ExpertSweepCreate,
+    ExpertSweepRead,
     FigureRead,
     HistoryRead,
     MediumCreate,
+    MediumRead,
     ObservationDetail,
     ObservationRead,
     PhantomReportRead,
@@ -29,6 +34,7 @@ from forceskill.api.schemas.robot import (
     RolloutSummary,
     RolloutTrajectory,
     RunCreate,
+    RunRead,
     StudyCreate,
     StudyFiguresRead,
     StudyRead,
@@ -38,6 +44,7 @@ from forceskill.api.schemas.robot import (
     study_read,
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
+from forceskill.services.accounts.access import Principal
 from forceskill.services.errors import InvalidInput, NotFound
 from forceskill.services.jobs import robot_jobs
 from forceskill.services.robot import lab, objectives, phantom_report, studies
@@ -375,3 +382,52 @@ def read_phantom_report(
     """
     report = phantom_report.active_phantom_report(session, principal, settings=settings)
     return PhantomReportRead(**report)
+
+
+@result_reader(robot_jobs.STUDY_RUN)
+def run_result(session: Session, principal: Principal, result: dict[str, Any]) -> RunRead:
+    """A study run's result: the study and the observations the run added."""
+    study = studies.get_study(session, principal, int(result["study_id"]))
+    added = set(result["observation_ids"])
+    return RunRead(
+        study=study_read(study),
+        observations=[
+            ObservationRead.model_validate(o) for o in study.observations if o.id in added
+        ],
+    )
+
+
+@result_reader(robot_jobs.EXPERT_SWEEP)
+def sweep_result(
+    _session: Session, _principal: Principal, result: dict[str, Any]
+) -> ExpertSweepRead:
+    """The expert sweep's optimal rho per expert (thesis 6.3.2, Fig. 6.5)."""
+    return ExpertSweepRead(
+        simulated_label=studies.SIMULATED_LABEL,
+        items=[ExpertOptimumRead(**item) for item in result["items"]],
+    )
+
+
+@result_reader(robot_jobs.MEDIUM)
+def medium_result(_session: Session, _principal: Principal, stored: dict[str, Any]) -> MediumRead:
+    """The SIMULATED two-medium cut: open- against closed-loop success with CIs and figure."""
+    result = robot_jobs.medium_result(stored)
+    return MediumRead(
+        simulated_label=lab.MEDIUM_LABEL,
+        seed=int(stored["seed"]),
+        n_boundaries=result.n_boundaries,
+        open_loop_successes=result.open_loop_successes,
+        closed_loop_successes=result.closed_loop_successes,
+        open_loop_rate=result.open_loop_rate,
+        closed_loop_rate=result.closed_loop_rate,
+        open_loop_ci=list(result.open_loop_ci),
+        closed_loop_ci=list(result.closed_loop_ci),
+        only_closed_succeeded=result.only_closed_succeeded,
+        only_open_succeeded=result.only_open_succeeded,
+        paired_p_value=result.paired_p_value,
+        n_training_traces=result.n_training_traces,
+        training_stuck_fraction=result.training_stuck_fraction,
+        classifier_C=result.classifier_C,
+        validation_confusion=result.validation_confusion.tolist(),
+        figure=figures.medium_figure(result),
+    )

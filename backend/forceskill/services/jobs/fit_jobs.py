@@ -12,7 +12,6 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload, sessionmaker
 
-from forceskill.api.schemas.analysis import SubjectFitRead
 from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import analytics, fitting
 from forceskill.services.catalog.subjects import get_subject
@@ -129,9 +128,6 @@ def fit_subject_pooled(
     progress(0.1, "fitting the pooled incisions")
     with read_transaction(session_factory) as session:
         principal = principal_from(session, params["principal"])
-        result = analytics.pooled_subject_fit(
+        return analytics.pooled_subject_fit(
             session, principal, int(params["subject_id"]), list(params["trial_ids"])
         )
-    return SubjectFitRead(**{k: result[k] for k in SubjectFitRead.model_fields}).model_dump(
-        mode="json"
-    )

@@ -2,23 +2,18 @@
 
 Each simulated iteration is its own short transaction (the study row locked), so a long run
 never holds SQLite's write lock for its whole length and reports progress between iterations.
-Results are the REST representations the routes answered with before they became jobs.
+Results are plain data (ids, numbers); the robot router shows them as its REST resources.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
+import numpy as np
 from sqlalchemy.orm import Session, sessionmaker
 
-from forceskill.api.schemas.robot import (
-    ExpertOptimumRead,
-    ExpertSweepRead,
-    MediumRead,
-    ObservationRead,
-    RunRead,
-    study_read,
-)
+from forceskill.robot.medium import MediumExperimentResult
 from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import fitting
 from forceskill.services.errors import Conflict
@@ -28,7 +23,6 @@ from forceskill.services.jobs.submit import submit_job
 from forceskill.services.robot import lab, objectives, studies
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import Job, RobotStudy, StudyMode, StudyStatus
-from forceskill.views import robot as figures
 
 STUDY_RUN = "robot.study-run"
 EXPERT_SWEEP = "robot.expert-sweep"
@@ -132,19 +126,10 @@ def run_study(
 ) -> dict[str, Any]:
     """Run a simulated study for some iterations; the study with its new observations."""
     study_id = int(params["study_id"])
-    new_ids = set(
-        _run_iterations(factory, params["principal"], study_id, int(params["iterations"]), progress)
+    new_ids = _run_iterations(
+        factory, params["principal"], study_id, int(params["iterations"]), progress
     )
-    with transaction(factory) as session:
-        principal = principal_from(session, params["principal"])
-        study = studies.get_study(session, principal, study_id)
-        run = RunRead(
-            study=study_read(study),
-            observations=[
-                ObservationRead.model_validate(o) for o in study.observations if o.id in new_ids
-            ],
-        )
-    return run.model_dump(mode="json")
+    return {"study_id": study_id, "observation_ids": sorted(new_ids)}
 
 
 @job_handler(EXPERT_SWEEP)
@@ -179,12 +164,9 @@ def sweep_experts(
                 studies.get_study(session, principal, study_id)
             ).best
         items.append(
-            ExpertOptimumRead(
-                expert=expert, study_id=study_id, best_rho=best_rho, best_value=best_value
-            )
+            {"expert": expert, "study_id": study_id, "best_rho": best_rho, "best_value": best_value}
         )
-    sweep = ExpertSweepRead(simulated_label=studies.SIMULATED_LABEL, items=items)
-    return sweep.model_dump(mode="json")
+    return {"items": items}
 
 
 @job_handler(MEDIUM)
@@ -197,23 +179,25 @@ def medium_experiment(
     result = lab.medium_experiment(
         seed, int(params["n_boundaries"]), int(params["n_training_traces"])
     )
-    read = MediumRead(
-        simulated_label=lab.MEDIUM_LABEL,
-        seed=seed,
-        n_boundaries=result.n_boundaries,
-        open_loop_successes=result.open_loop_successes,
-        closed_loop_successes=result.closed_loop_successes,
-        open_loop_rate=result.open_loop_rate,
-        closed_loop_rate=result.closed_loop_rate,
-        open_loop_ci=list(result.open_loop_ci),
-        closed_loop_ci=list(result.closed_loop_ci),
-        only_closed_succeeded=result.only_closed_succeeded,
-        only_open_succeeded=result.only_open_succeeded,
-        paired_p_value=result.paired_p_value,
-        n_training_traces=result.n_training_traces,
-        training_stuck_fraction=result.training_stuck_fraction,
-        classifier_C=result.classifier_C,
-        validation_confusion=result.validation_confusion.tolist(),
-        figure=figures.medium_figure(result),
+    fields = {name: _plain(value) for name, value in dataclasses.asdict(result).items()}
+    return fields | {"seed": seed}
+
+
+def _plain(value: Any) -> Any:
+    """JSON-able: numpy scalars and arrays become Python numbers and lists."""
+    if isinstance(value, np.ndarray | tuple | list):
+        return [_plain(v) for v in value]
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def medium_result(stored: dict[str, Any]) -> MediumExperimentResult:
+    """The experiment's result object again from a medium job's stored result."""
+    fields = {f.name: stored[f.name] for f in dataclasses.fields(MediumExperimentResult)}
+    return MediumExperimentResult(
+        **fields
+        | {
+            "open_loop_ci": tuple(stored["open_loop_ci"]),
+            "closed_loop_ci": tuple(stored["closed_loop_ci"]),
+            "validation_confusion": np.array(stored["validation_confusion"]),
+        }
     )
-    return read.model_dump(mode="json")
