@@ -19,7 +19,7 @@ from fastapi.testclient import TestClient
 
 from forceskill.api.app import create_app
 from forceskill.api.ratelimit import LoginBackoff
-from forceskill.services.broker import redis_client
+from forceskill.services.broker import broker_for, redis_client
 from forceskill.services.broker.live import (
     MAX_ENVELOPE_BYTES,
     SAMPLES_PER_ENVELOPE,
@@ -407,5 +407,5 @@ def test_the_broker_prefix_is_a_short_code(prefix: str) -> None:
 
 def test_an_empty_broker_url_means_embedded() -> None:
     assert Settings(broker_url="").broker_url is None
-    assert Broker.from_settings(Settings(broker_url=" ")) is None
+    assert broker_for(Settings(broker_url=" ")) is None
     assert Settings(broker_url="rediss://h:6380/1").broker_url == "rediss://h:6380/1"

@@ -37,7 +37,7 @@ from forceskill.api.routers import (
 from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
 from forceskill.services.accounts.token_use import TokenUseRecorder
-from forceskill.services.broker.runtime import Broker
+from forceskill.services.broker import broker_for
 from forceskill.services.ingest.live import LiveHub
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
@@ -76,7 +76,7 @@ def document_scopes(app: FastAPI) -> None:
 @contextlib.asynccontextmanager
 async def _broker_lifespan(app: FastAPI) -> AsyncIterator[None]:
     """Run the broker's live threads while the app serves (after ingest stops, close them)."""
-    broker: Broker | None = app.state.broker
+    broker = app.state.broker
     if broker is not None:
         broker.start()
     try:
@@ -106,7 +106,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
     app.state.secret_key = settings.resolved_secret_key()
-    app.state.broker = broker = Broker.from_settings(settings)
+    app.state.broker = broker = broker_for(settings)
     app.state.live_hub = broker.hub if broker is not None else LiveHub()
     app.state.login_limiter = login_limiter(settings, broker)
     app.state.token_use = TokenUseRecorder()

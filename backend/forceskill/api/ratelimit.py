@@ -16,11 +16,13 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 from forceskill.services.broker.login_limiter import RedisLoginBackoff, backoff_wait_s
-from forceskill.services.broker.runtime import Broker
 from forceskill.settings import Settings
+
+if TYPE_CHECKING:
+    from forceskill.services.broker.runtime import Broker
 
 
 class LoginLimiter(Protocol):

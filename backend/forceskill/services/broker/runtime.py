@@ -5,13 +5,12 @@ from __future__ import annotations
 from forceskill.services.broker import redis_client
 from forceskill.services.broker.live import LivePublisher, LiveSubscriber, new_origin
 from forceskill.services.ingest.live import LiveHub
-from forceskill.settings import Settings
 
 
 class Broker:
     """Redis for one process: the live hub it relays through, and the threads that run it.
 
-    Build it with :meth:`from_settings`; ``start`` at application start-up, ``close`` at
+    Build it with :func:`forceskill.services.broker.broker_for`; ``start`` at start-up, ``close`` at
     shutdown (after ingest has stopped, so its last messages go out).
     """
 
@@ -22,13 +21,6 @@ class Broker:
         self.publisher = LivePublisher(self.client, prefix, self.origin)
         self.hub = LiveHub(relay=self.publisher)
         self.subscriber = LiveSubscriber(self.client, prefix, self.origin, self.hub)
-
-    @classmethod
-    def from_settings(cls, settings: Settings) -> Broker | None:
-        """The broker of ``FORCESKILL_BROKER_URL``, or None when unset (embedded)."""
-        if settings.broker_url is None:
-            return None
-        return cls(settings.broker_url, settings.broker_prefix)
 
     def start(self) -> None:
         """Start relaying and receiving live messages."""
