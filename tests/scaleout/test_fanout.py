@@ -7,6 +7,8 @@ import asyncio
 import itertools
 import json
 import os
+import subprocess
+import sys
 import threading
 import time
 import uuid
@@ -409,3 +411,27 @@ def test_an_empty_broker_url_means_embedded() -> None:
     assert Settings(broker_url="").broker_url is None
     assert broker_for(Settings(broker_url=" ")) is None
     assert Settings(broker_url="rediss://h:6380/1").broker_url == "rediss://h:6380/1"
+
+
+BLOCKED_REDIS = """
+import sys
+sys.modules["redis"] = None  # as if the scale extra were not installed
+from forceskill.api.app import create_app
+from forceskill.services.broker import BrokerUnavailable
+from forceskill.settings import Settings
+url = sys.argv[1]
+create_app(Settings(database_url=url, secret_key="k" * 48))
+try:
+    create_app(Settings(database_url=url, secret_key="k" * 48, broker_url="redis://h:6379/0"))
+except BrokerUnavailable as refused:
+    print(refused)
+"""
+
+
+def test_the_embedded_app_needs_no_redis_client(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'plain.db'}"
+    ran = subprocess.run(
+        [sys.executable, "-c", BLOCKED_REDIS, url], capture_output=True, text=True, timeout=300
+    )
+    assert ran.returncode == 0, ran.stderr
+    assert "pip install 'forceskill[scale]'" in ran.stdout
