@@ -25,7 +25,7 @@ NAME = "Site reference e2e"
 JOB_DEADLINE_S = 300
 RECORD_MESSAGES = """() => {
   window.jobMessages = [];
-  const target = document.getElementById("reference-job-message");
+  const target = document.getElementById("reference-job");
   new MutationObserver(() => window.jobMessages.push(target.textContent))
     .observe(target, { childList: true, characterData: true, subtree: true });
 }"""
@@ -75,11 +75,12 @@ def test_admin_builds_activates_and_a_new_fit_names_the_version(page, own_demo):
     page.get_by_label("Version name").fill(NAME)
     expect(page.get_by_label("Reference cohort (Straizys 2022)")).to_be_checked()
     page.get_by_role("button", name="Build version").click()
-    message = page.locator("#reference-job-message")
-    expect(message).to_contain_text(f"Built “{NAME}”", timeout=JOB_DEADLINE_S * 1000)
+    result = page.locator("#reference-job-result")
+    expect(result).to_contain_text(f"Built “{NAME}”", timeout=JOB_DEADLINE_S * 1000)
     seen = page.evaluate("window.jobMessages")
-    assert any(re.match(r"Building: \d+ % · ", m) for m in seen), seen
-    assert page.locator("#reference-job-progress").evaluate("p => p.value") == 1
+    assert any(re.match(r"Building: \s*\d+ % · ", m) for m in seen), seen
+    expect(page.locator("#reference-job")).to_contain_text("Building:  100 % · ")
+    assert page.locator("#reference-job progress").evaluate("p => p.value") == 1
     expect(versions).to_have_count(2)
     site = versions.filter(has_text=NAME)
     expect(site).to_contain_text("17 trials (15 rated, 2 surgeons')")
@@ -91,7 +92,7 @@ def test_admin_builds_activates_and_a_new_fit_names_the_version(page, own_demo):
     )
     expect(site.locator(".badge-active")).to_have_text("active")
     site.get_by_role("button", name=f"Re-analyse old trials against {NAME}").click()
-    expect(message).to_contain_text(
+    expect(result).to_contain_text(
         re.compile(r"Re-analysed ([1-9]\d*) of \1 trials; 0 failed\."),
         timeout=JOB_DEADLINE_S * 1000,
     )

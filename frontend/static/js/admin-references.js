@@ -2,10 +2,9 @@
 // activate one, and re-analyse old trials against the active version as a batch.
 import { api, ApiError, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
+import { followJob, showJob } from "./jobs.js";
 
 const $ = (id) => document.getElementById(id);
-const POLL_MS = 400;
-const DONE = new Set(["succeeded", "failed"]);
 
 let versions = [];
 
@@ -31,21 +30,10 @@ function builtFrom(provenance) {
   return `${names} · ${provenance.n_trials} trials (${provenance.n_rated} rated, ${provenance.n_surgeon} surgeons')`;
 }
 
-// Follow a job until it ends, showing its progress; resolves with the finished job.
-async function follow(jobId, what) {
-  const box = $("reference-job");
-  const bar = $("reference-job-progress");
-  const text = $("reference-job-message");
-  box.hidden = false;
-  for (;;) {
-    const job = await api(`/jobs/${jobId}`);
-    bar.value = job.progress;
-    text.textContent = job.state === "failed"
-      ? `${what} failed: ${job.error ?? job.message}`
-      : `${what}: ${Math.round(100 * job.progress)} % · ${job.message}`;
-    if (DONE.has(job.state)) return job;
-    await new Promise((resolve) => setTimeout(resolve, POLL_MS));
-  }
+// Follow a job in the status line until it ends: the succeeded job (JobFailed otherwise).
+function follow(job, label) {
+  show($("reference-job-result"), "");
+  return followJob(job, (current) => showJob($("reference-job"), current, label));
 }
 
 function versionRow(version) {
@@ -116,14 +104,12 @@ async function build(event) {
   button.disabled = true;
   try {
     const body = { name, cohort_ids: cohortIds, include_unrated: $("reference-include-unrated").checked };
-    const job = await follow((await api("/references/builds", { method: "POST", body })).id, "Building");
-    if (job.state === "succeeded") {
-      const result = await api(`/jobs/${job.id}/result`);
-      $("reference-job-message").textContent = result.created
-        ? `Built “${result.name}” (${result.version}); activate it to use it for new fits.`
-        : `Nothing new: these trials and ratings give the stored version “${result.name}” (${result.version}).`;
-      await loadVersions();
-    }
+    const job = await follow(await api("/references/builds", { method: "POST", body }), "Building");
+    const result = await api(`/jobs/${job.id}/result`);
+    show($("reference-job-result"), result.created
+      ? `Built “${result.name}” (${result.version}); activate it to use it for new fits.`
+      : `Nothing new: these trials and ratings give the stored version “${result.name}” (${result.version}).`);
+    await loadVersions();
   } catch (failure) {
     show(error, `Could not build: ${message(failure)}`, { error: true });
   } finally {
@@ -145,13 +131,14 @@ async function onVersionsClick(event) {
       const body = { reference_id: Number(button.dataset.reanalyse) };
       const batch = await api("/references/reanalyses", { method: "POST", body });
       await loadBatches();
-      const job = await follow(batch.job_id, `Re-analysing ${batch.n_trials} trials`);
-      if (job.state === "succeeded") {
+      try {
+        await follow(await api(`/jobs/${batch.job_id}`), `Re-analysing ${batch.n_trials} trials`);
         const done = await api(`/references/reanalyses/${batch.id}`);
-        $("reference-job-message").textContent =
-          `Re-analysed ${done.n_reanalysed} of ${done.n_trials} trials; ${done.n_failed} failed.`;
+        show($("reference-job-result"),
+          `Re-analysed ${done.n_reanalysed} of ${done.n_trials} trials; ${done.n_failed} failed.`);
+      } finally {
+        await loadBatches();
       }
-      await loadBatches();
     }
   } catch (error) {
     show(feedback, message(error), { error: true });
