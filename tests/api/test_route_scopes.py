@@ -136,3 +136,24 @@ def test_job_routes_declare_read_and_refuse_a_token_without_it(app, client, toke
     assert _refused_for_scope(client.get(f"/api/v1/jobs/{ABSENT_ID}", headers=ingest))
     read = {"Authorization": f"Bearer {tokens['read']}"}
     assert client.get(f"/api/v1/jobs/{ABSENT_ID}", headers=read).status_code == 404
+
+
+REFERENCE_ROUTES = {
+    ("GET", "/api/v1/references"): "admin",
+    ("POST", "/api/v1/references/builds"): "admin",
+    ("GET", "/api/v1/references/reanalyses"): "admin",
+    ("POST", "/api/v1/references/reanalyses"): "admin",
+    ("GET", "/api/v1/references/reanalyses/{batch_id}"): "admin",
+    ("GET", "/api/v1/references/{reference_id}"): "admin",
+    ("POST", "/api/v1/references/{reference_id}/activate"): "admin",
+}
+"""Issue 12 item 7: building, activating and re-analysing reference versions is an admin's."""
+
+
+def test_reference_routes_are_all_admin_and_refuse_a_read_token(app, client, tokens):
+    declared = {(m, p): s for m, p, s in _operations(app) if p.startswith("/api/v1/references")}
+    assert declared == REFERENCE_ROUTES
+    read = {"Authorization": f"Bearer {tokens['read']}"}
+    assert _refused_for_scope(client.get("/api/v1/references", headers=read))
+    admin = {"Authorization": f"Bearer {tokens['admin']}"}
+    assert client.get(f"/api/v1/references/{ABSENT_ID}", headers=admin).status_code == 404
