@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 from scipy import stats
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from forceskill.analysis import pipeline
@@ -38,6 +39,7 @@ from forceskill.services.robot.objectives import (
     ObjectiveSpec,
 )
 from forceskill.services.robot.studies import require_robot_access
+from forceskill.storage.models import ReferenceModel
 
 REPORT_FEATURES = ("smoothness", "consistency", "confidence", "energy", "amplitude")
 THESIS_CORRELATIONS: dict[str, float | None] = {
@@ -291,9 +293,11 @@ def active_phantom_report(
 ) -> dict[str, Any]:
     """The phantom report on the active reference, for the Robot lab (robot scope).
 
-    ``settings`` is "both" or one settings mode.
+    ``settings`` is "both" or one settings mode. Read-only: before any reference is stored it
+    reports on the shipped one, which is what the first use would store and activate.
     """
     require_robot_access(principal)
     modes = SETTINGS_MODES if settings == "both" else (settings,)
-    reference = fitting.reference_of(fitting.active_reference(session))
+    row = session.scalar(select(ReferenceModel).where(ReferenceModel.is_active.is_(True)))
+    reference = fitting.shipped_reference() if row is None else fitting.reference_of(row)
     return phantom_report(reference, settings_modes=modes, size=size)
