@@ -297,3 +297,13 @@ def test_a_new_0_to_3_score_drops_the_raw_score_it_came_from(as_admin, reference
     assert (entry.details["old"]["raw_score"], entry.details["new"]["raw_score"]) == (3.0, None)
     comment_only = as_admin.patch(f"/api/v1/ratings/{rating.id}", json={"comment": "noted"})
     assert comment_only.json()["score"] == 1
+
+
+def test_an_export_carries_each_experts_scale_and_an_import_checks_it(as_admin, reference):
+    exported = as_admin.get(f"/api/v1/cohorts/{reference['cohort_id']}/export").json()
+    assert {e["code"]: e["scale_max"] for e in exported["experts"]} == {
+        "A": 3, "B": 5, "C": 3, "D": 3,
+    }  # fmt: skip
+    exported["experts"][0]["scale_max"] = 11
+    refused = as_admin.post("/api/v1/import", json=exported)
+    assert refused.status_code == 422 and "scale_max" in refused.text, refused.text

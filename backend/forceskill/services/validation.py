@@ -13,6 +13,7 @@ MAX_RATE_HZ = 100_000.0
 MAX_REFERENCE_FORCE_N = 1_000.0
 MAX_ATTEMPT = 10_000
 MAX_TEXT = 10_000
+MAX_EXPERT_SCALE = 10  # an expert scores whole points 0..scale_max, scale_max <= this
 _CODE = re.compile(CODE_PATTERN)
 
 

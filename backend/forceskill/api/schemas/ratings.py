@@ -9,9 +9,8 @@ from fastapi import Query
 from pydantic import BaseModel, Field
 
 from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
-from forceskill.services.assessment.ratings import MAX_SCALE
 from forceskill.services.assessment.score_exclusions import ExclusionName
-from forceskill.services.validation import CODE_PATTERN, MAX_TEXT
+from forceskill.services.validation import CODE_PATTERN, MAX_EXPERT_SCALE, MAX_TEXT
 
 MAX_ID = 2**63 - 1  # database ids are signed 64-bit integers
 
@@ -27,7 +26,7 @@ ExcludeRatings = Annotated[
 class ExpertCreate(StrictInput):
     code: str = Field(min_length=1, max_length=32, pattern=CODE_PATTERN)
     name: str = Field(min_length=1, max_length=120)
-    scale_max: int = Field(default=3, ge=1, le=MAX_SCALE, description="scores are 0..scale_max")
+    scale_max: int = Field(default=3, ge=1, le=MAX_EXPERT_SCALE, description="0..scale_max")
 
 
 class ExpertUpdate(PartialUpdate):

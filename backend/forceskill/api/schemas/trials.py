@@ -8,6 +8,7 @@ from typing import Literal
 from pydantic import BaseModel, Field
 
 from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
+from forceskill.services.validation import MAX_EXPERT_SCALE
 from forceskill.storage.models import Side, SubjectRole, Trial, TrialStatus
 
 
@@ -80,6 +81,7 @@ class ExportSubject(BaseModel):
 class ExportExpert(BaseModel):
     code: str = Field(min_length=1, max_length=32)
     name: str = Field(min_length=1, max_length=120)
+    scale_max: int = Field(default=3, ge=1, le=MAX_EXPERT_SCALE, description="0..scale_max")
 
 
 class ExportIncision(BaseModel):

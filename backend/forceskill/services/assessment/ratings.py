@@ -29,8 +29,6 @@ from forceskill.storage.models import Expert, Rating, Subject, Trial, UserRole
 
 ANALYSIS_SCALE_MAX = SCORE_SCALE[1]
 """The 0-3 scale every analysis reads scores on (thesis Table A.1)."""
-MAX_SCALE = 10
-"""The largest expert scale accepted (0..10 whole points)."""
 
 
 def list_experts(session: Session, principal: Principal) -> list[Expert]:

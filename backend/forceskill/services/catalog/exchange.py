@@ -23,6 +23,7 @@ from forceskill.services.catalog.trials import excision_of, side_of
 from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.validation import (
     MAX_ATTEMPT,
+    MAX_EXPERT_SCALE,
     MAX_RATE_HZ,
     MAX_REFERENCE_FORCE_N,
     MAX_TEXT,
@@ -102,7 +103,7 @@ def export_document(cohort: Cohort, trials: list[Trial]) -> dict[str, Any]:
             "is_reference": cohort.is_reference,
         },
         "subjects": [{"code": s.code, "role": s.role.value} for s in subjects],
-        "experts": [{"code": e.code, "name": e.name} for e in experts],
+        "experts": [{"code": e.code, "name": e.name, "scale_max": e.scale_max} for e in experts],
         "trials": [_trial_doc(t) for t in sorted(trials, key=lambda t: t.label)],
     }
 
@@ -232,6 +233,7 @@ def validate_document(doc: dict[str, Any]) -> None:
     for expert in experts:
         code = check_code("an expert code", expert.get("code"), 32)
         check_text(f"expert {code}: name", expert.get("name", code), 120, min_length=1)
+        check_int(f"expert {code}: scale_max", expert.get("scale_max", 3), 1, MAX_EXPERT_SCALE)
     trials = _require(doc, "trials", list)
     _unique("subject", (s["code"] for s in subjects))
     _unique("expert", (e["code"] for e in experts))
@@ -301,7 +303,9 @@ def import_document(session: Session, principal: Principal, doc: dict[str, Any])
     for e in experts_doc:
         expert = session.scalar(select(Expert).where(Expert.code == e["code"]))
         if expert is None:
-            expert = Expert(code=e["code"], name=e.get("name", e["code"]))
+            expert = Expert(
+                code=e["code"], name=e.get("name", e["code"]), scale_max=e.get("scale_max", 3)
+            )
             session.add(expert)
         experts[e["code"]] = expert
     session.flush()
