@@ -32,6 +32,7 @@ METRIC_NAMES = (
 )
 _EXACT_SPEARMAN_MAX_N = 9  # n! permutations enumerated exactly up to this n
 _SPEARMAN_DRAWS = 200_000
+_PERMUTED_SPEARMAN_MAX_N = 100  # above: the t approximation (permutations grow as n x draws)
 
 
 class InsufficientGroupsError(ValueError):
@@ -139,7 +140,9 @@ def group_tests(
     if x.shape != (len(labels),):
         raise ValueError("values and groups must have the same length")
     keys = sorted(set(labels))
-    samples = [x[[lab == key for lab in labels]] for key in keys]
+    position = {key: i for i, key in enumerate(keys)}
+    codes = np.fromiter((position[lab] for lab in labels), dtype=int, count=len(labels))
+    samples = [x[codes == i] for i in range(len(keys))]
     usable = [(k, s) for k, s in zip(keys, samples, strict=True) if s.size >= 2]
     if len(usable) < 2:
         raise InsufficientGroupsError(
@@ -176,9 +179,10 @@ def group_tests(
 def spearman_critical_value(n: int, alpha: float = 0.05, tails: int = 1) -> float:
     """Critical |rho| of Spearman's rank correlation under the null of no association.
 
-    Exact (all permutations) for ``n <= 9``; above, the quantile of 200,000 seeded random
-    permutations (reproducible, within about 0.005 of the tables). The thesis uses the
-    one-tailed 5 % value 0.446 for n = 15 (ref. [172]).
+    Exact (all permutations) for ``n <= 9``; up to ``n = 100`` the quantile of 200,000 seeded
+    random permutations (reproducible, within about 0.005 of the tables); above, the
+    t approximation ``t / sqrt(n - 2 + t^2)`` with t on n - 2 degrees of freedom (cohorts of
+    thousands). The thesis uses the one-tailed 5 % value 0.446 for n = 15 (ref. [172]).
 
     Parameters
     ----------
@@ -198,6 +202,9 @@ def spearman_critical_value(n: int, alpha: float = 0.05, tails: int = 1) -> floa
     if tails not in (1, 2):
         raise ValueError("tails must be 1 or 2")
     level = alpha / tails
+    if n > _PERMUTED_SPEARMAN_MAX_N:  # 200,000 permutations of n ranks would not fit in memory
+        t = float(stats.t.ppf(1.0 - level, n - 2))
+        return t / math.sqrt(n - 2 + t * t)
     ranks = np.arange(n, dtype=float)
     if n <= _EXACT_SPEARMAN_MAX_N:
         perms = np.array(list(itertools.permutations(range(n))), dtype=float)

@@ -20,6 +20,11 @@ from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import ORMExecuteState, Session, sessionmaker
 
+POOL_SIZE = 5
+POOL_OVERFLOW = 45  # up to 50 connections: the 40 request threads and the background threads
+# never queue for a connection (SQLAlchemy's default 5 + 10 made the 16th concurrent request wait
+# 30 s for one, then fail)
+
 READ_ONLY = "forceskill_read_only"
 """Session info / connection execution option marking a unit of work that only reads."""
 
@@ -57,14 +62,19 @@ def make_engine(url: str) -> Engine:
     """Create an engine; SQLite files get their folder created and the durability pragmas."""
     url = normalise_url(url)
     parsed = make_url(url)
+    pool = {"pool_size": POOL_SIZE, "max_overflow": POOL_OVERFLOW}
     if parsed.get_backend_name() == "sqlite":
         if parsed.database and parsed.database != ":memory:":
             Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, connect_args={"check_same_thread": False, "timeout": 15})
+        else:
+            pool = {}  # one in-memory database per connection: SQLAlchemy's own pool
+        engine = create_engine(
+            url, connect_args={"check_same_thread": False, "timeout": 15}, **pool
+        )
         event.listen(engine, "connect", _apply_sqlite_pragmas)
         event.listen(engine, "begin", _begin_sqlite)
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    return create_engine(url, pool_pre_ping=True, **pool)
 
 
 def make_session_factory(engine: Engine) -> sessionmaker[Session]:

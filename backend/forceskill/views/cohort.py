@@ -1,6 +1,11 @@
 """Figures of the cohort view: v_L against v_U and the PCA planes with interpolated expert-score
 contours (thesis Fig. 5.13), force samples by expert score (Fig. 5.8), inter-rater agreement and
-the Spearman correlations of model parameters with each expert."""
+the Spearman correlations of model parameters with each expert.
+
+Past `DENSITY_ABOVE` trials a plane draws each role as density contours instead of one labelled
+marker per trial, and the score layer is the mean score per grid cell instead of an
+interpolation; the title says so. The figure's size then no longer grows with the cohort.
+"""
 
 from __future__ import annotations
 
@@ -18,6 +23,7 @@ from forceskill.views.style import FigureInputError
 from forceskill.views.trial import FEATURE_LABELS
 
 GRID_SIZE = 40
+DENSITY_ABOVE = 2000  # trials on a plane past which it is drawn as densities
 ARROW_LENGTH = 1.6  # standardised units along a feature direction
 CONTOUR_MIN_POINTS = 3
 PC_TITLE = "{} (standardised units)"
@@ -63,6 +69,90 @@ def score_surface(
     return grid_x, grid_y, z
 
 
+def binned_score_surface(
+    x: Sequence[float], y: Sequence[float], scores: Sequence[float], size: int = GRID_SIZE
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The mean score per cell of a regular ``size`` x ``size`` grid over the rated points.
+
+    Returns (cell centres x (size,), y (size,), z (size, size)) with ``z[i, j]`` the mean score
+    at ``(x[j], y[i])``, NaN in empty cells; None when the points span no area.
+    """
+    xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if xs.size < CONTOUR_MIN_POINTS or np.ptp(xs) == 0 or np.ptp(ys) == 0:
+        return None
+    edges = (np.linspace(xs.min(), xs.max(), size + 1), np.linspace(ys.min(), ys.max(), size + 1))
+    weights = np.asarray(scores, dtype=float)
+    total, _, _ = np.histogram2d(xs, ys, bins=edges, weights=weights)
+    count, _, _ = np.histogram2d(xs, ys, bins=edges)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = np.where(count > 0, total / count, np.nan).T
+    centres = [(e[:-1] + e[1:]) / 2 for e in edges]
+    return centres[0], centres[1], z
+
+
+def _trial_markers(
+    fig: go.Figure, points: Sequence[Mapping[str, Any]], x: list[float], y: list[float]
+) -> None:
+    """One labelled marker per trial, one trace per role (the page finds them by ``meta``)."""
+    for role in sorted({p["role"] for p in points}):
+        chosen = [i for i, p in enumerate(points) if p["role"] == role]
+        fig.add_trace(
+            go.Scatter(
+                x=[x[i] for i in chosen],
+                y=[y[i] for i in chosen],
+                mode="markers+text",
+                text=[points[i]["label"] for i in chosen],
+                textposition="top center",
+                customdata=[points[i]["label"] for i in chosen],
+                meta="trials",
+                name=f"{role} ({len(chosen)})",
+                marker={
+                    "color": style.ROLE_COLOURS.get(role, style.GREY),
+                    "size": 10,
+                    "line": {"color": "white", "width": 1},
+                },
+                hovertemplate="%{customdata}: (%{x:.2f}, %{y:.2f})<extra>" + role + "</extra>",
+            )
+        )
+
+
+def _edges(values: Sequence[float]) -> np.ndarray:
+    """`GRID_SIZE` equal bins over the values (a unit-wide one around a constant)."""
+    low, high = min(values), max(values)
+    if high <= low:
+        low, high = low - 0.5, high + 0.5
+    return np.linspace(low, high, GRID_SIZE + 1)
+
+
+def _trial_densities(
+    fig: go.Figure, points: Sequence[Mapping[str, Any]], x: list[float], y: list[float]
+) -> None:
+    """Each role's trials as contour lines of its trial count per grid cell, in its colour: the
+    counts are binned here, so the figure's size does not grow with the cohort."""
+    edges = (_edges(x), _edges(y))
+    centres = [(e[:-1] + e[1:]) / 2 for e in edges]
+    for role in sorted({p["role"] for p in points}):
+        chosen = [i for i, p in enumerate(points) if p["role"] == role]
+        counts, _, _ = np.histogram2d([x[i] for i in chosen], [y[i] for i in chosen], bins=edges)
+        colour = style.ROLE_COLOURS.get(role, style.GREY)
+        fig.add_trace(
+            go.Contour(
+                x=centres[0],
+                y=centres[1],
+                z=counts.T,
+                ncontours=8,
+                contours={"coloring": "lines"},
+                colorscale=[[0, colour], [1, colour]],
+                showscale=False,
+                line={"width": 1.5},
+                meta="trial-density",
+                name=f"{role} ({len(chosen)} trials, density)",
+                showlegend=True,
+                hovertemplate=f"{role}: %{{z:.0f}} trials in this cell<extra></extra>",
+            )
+        )
+
+
 def plane_figure(
     points: Sequence[Mapping[str, Any]],
     x_name: str,
@@ -81,18 +171,21 @@ def plane_figure(
     x_name, y_name : names of the plotted coordinates (``pc1``, ``v_L``, ...)
 
     The contour of the first expert is visible; the page switches experts by toggling
-    ``visible`` on traces whose ``meta`` is ``{"expert": code}``.
+    ``visible`` on traces whose ``meta`` is ``{"expert": code}``. Past `DENSITY_ABOVE` points
+    the trials are density contours and the scores binned means (the title says so).
     """
     if not points:
         raise FigureInputError("no trials to plot on this plane")
     x = [float(p["coordinates"][x_name]) for p in points]
     y = [float(p["coordinates"][y_name]) for p in points]
+    dense = len(points) > DENSITY_ABOVE
+    surface_of = binned_score_surface if dense else score_surface
     experts = sorted({e for p in points for e, s in p["scores"].items() if s is not None})
     fig = go.Figure()
     shown = False
     for expert in experts:
         rated = [i for i, p in enumerate(points) if p["scores"].get(expert) is not None]
-        surface = score_surface(
+        surface = surface_of(
             [x[i] for i in rated],
             [y[i] for i in rated],
             [points[i]["scores"][expert] for i in rated],
@@ -119,25 +212,11 @@ def plane_figure(
             )
         )
         shown = True
-    for role in sorted({p["role"] for p in points}):
-        chosen = [i for i, p in enumerate(points) if p["role"] == role]
-        fig.add_trace(
-            go.Scatter(
-                x=[x[i] for i in chosen],
-                y=[y[i] for i in chosen],
-                mode="markers+text",
-                text=[points[i]["label"] for i in chosen],
-                textposition="top center",
-                customdata=[points[i]["label"] for i in chosen],
-                meta="trials",
-                name=f"{role} ({len(chosen)})",
-                marker={
-                    "color": style.ROLE_COLOURS.get(role, style.GREY),
-                    "size": 10,
-                    "line": {"color": "white", "width": 1},
-                },
-                hovertemplate="%{customdata}: (%{x:.2f}, %{y:.2f})<extra>" + role + "</extra>",
-            )
+    (_trial_densities if dense else _trial_markers)(fig, points, x, y)
+    if dense:
+        title += (
+            f" ({len(points):,} trials, more than {DENSITY_ABOVE:,}: drawn as density contours "
+            "and mean score per cell)"
         )
     annotations = [
         {
@@ -172,7 +251,8 @@ def force_by_score_figure(
 
     Parameters
     ----------
-    force_by_score : expert -> {"by_score": score -> {"n", "mean", "q1", "median", "q3"}}
+    force_by_score : expert -> {"by_score": score -> {"n", "mean", "q1", "median", "q3"},
+        optionally "n_trials" (trials whose samples are used) of "n_rated" (rated trials)}
     trial_counts : expert -> score -> number of trials given that score
     """
     experts = sorted(e for e, v in force_by_score.items() if v.get("by_score"))
@@ -215,9 +295,14 @@ def force_by_score_figure(
                 col=col,
             )
     y_title = style.force_title("normalised")
+    title = "Force samples by expert score (box: quartiles and median, dashed: mean)"
+    sampled = [v for v in force_by_score.values() if v.get("n_trials", 0) < v.get("n_rated", 0)]
+    if sampled:
+        used, rated = max(v["n_trials"] for v in sampled), max(v["n_rated"] for v in sampled)
+        title += f"; from {used:,} of {rated:,} rated trials, evenly spaced"
     fig.update_layout(
         style.base_layout(
-            "Force samples by expert score (box: quartiles and median, dashed: mean)",
+            title,
             style.SCORE_TITLE,
             y_title,
         )

@@ -31,7 +31,7 @@ from forceskill.services.assessment.fitting import (
 from forceskill.services.assessment.score_exclusions import NONE, Exclusion, without_excluded
 from forceskill.services.assessment.stored import (
     NOT_FITTED,
-    stored_analyses,
+    stored_coordinates,
     stored_reference,
     unfitted_reasons,
 )
@@ -40,7 +40,7 @@ from forceskill.services.errors import InvalidInput
 from forceskill.storage.models import Expert, Incision, Rating, Subject, Trial, User
 
 FIG_WINDOW = 120
-FORCE_SAMPLE_TRIALS = 500  # rated trials whose force samples the box plots read, at most
+FORCE_SAMPLE_TRIALS = 300  # rated trials whose force samples the box plots read, at most
 
 Scores = dict[int, dict[str, float | None]]
 
@@ -217,7 +217,7 @@ def cohort_analytics(
         .where(Trial.id.in_(ids))
         .order_by(Trial.performed_on.is_(None), Trial.performed_on, Trial.id)
     ).all()
-    analyses = stored_analyses(session, ids, reference_row)
+    analyses = stored_coordinates(session, ids, reference_row)
     scores = without_excluded(_ratings(session, ids), {t[0]: t[3] for t in trials}, excluded)
     points, skipped = [], []
     for trial_id, label, performed_on, subject, role in trials:

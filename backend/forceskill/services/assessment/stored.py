@@ -107,6 +107,33 @@ def stored_analyses(
     }
 
 
+COORDINATES = ("parameters", "principal_components", "features")
+"""The parts of a stored analysis a cohort view needs (of a few kB of stored features)."""
+
+
+def stored_coordinates(
+    session: Session, trial_ids: Select[Any], reference: ReferenceModel
+) -> dict[int, dict[str, dict[str, float]]]:
+    """Trial id -> its newest fit's parameters, principal components and features on
+    `reference`, for any number of trials in one query that reads only those JSON members."""
+    newest = (
+        select(func.max(ModelFit.id).label("fit_id"))
+        .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(TrialFeatures.reference_model_id == reference.id, ModelFit.trial_id.in_(trial_ids))
+        .group_by(ModelFit.trial_id)
+    )
+    rows = session.execute(
+        select(ModelFit.trial_id, *(TrialFeatures.features[name] for name in COORDINATES))
+        .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(
+            ModelFit.id.in_(newest),
+            TrialFeatures.reference_model_id == reference.id,
+            TrialFeatures.predictions["format"].as_string() == PREDICTIONS_FORMAT,
+        )
+    )
+    return {row[0]: dict(zip(COORDINATES, row[1:], strict=True)) for row in rows}
+
+
 def unfitted_reason(trial: Trial, reference: Reference) -> str:
     """Why a trial has no fit: what keeps its profiles from being fitted (checked on the loaded
     incisions without fitting), else `NOT_FITTED`."""
