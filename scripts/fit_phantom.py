@@ -90,10 +90,16 @@ def r_cost(report: dict) -> float:
     return cost
 
 
-def soft_scores(points: np.ndarray, scores: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """Soft 1-NN scores of the path's (Amplitude, Consistency) points, shape (len(path),)."""
+def soft_scores(
+    points: np.ndarray, scores: np.ndarray, path: np.ndarray, scale: float = SOFT_NN_SCALE
+) -> np.ndarray:
+    """Soft 1-NN scores of the path's (Amplitude, Consistency) points, shape (len(path),).
+
+    Reference trials are weighted by ``exp(-squared distance / scale)`` relative to the
+    nearest; as ``scale`` goes to 0 this is the 1-NN score.
+    """
     distance = ((path[:, None, :] - points[None, :, :]) ** 2).sum(axis=-1)
-    weights = np.exp(-(distance - distance.min(axis=1, keepdims=True)) / SOFT_NN_SCALE)
+    weights = np.exp(-(distance - distance.min(axis=1, keepdims=True)) / scale)
     return (weights * scores[None, :]).sum(axis=1) / weights.sum(axis=1)
 
 
