@@ -71,6 +71,7 @@ def _database() -> str:
 
 
 def _drop(url: str) -> None:
+    """Drop the benchmark's database."""
     with psycopg.connect(f"{POSTGRES}/postgres", autocommit=True) as conn:
         conn.execute(f'DROP DATABASE IF EXISTS "{url.rsplit("/", 1)[1]}" WITH (FORCE)')
 
@@ -132,6 +133,7 @@ def _serve(url: str, prefix: str, log: Path) -> tuple[subprocess.Popen[bytes], i
 
 
 def _wait_ready(port: int, process: subprocess.Popen[bytes]) -> None:
+    """Wait until the server on ``port`` answers its health route."""
     deadline = time.monotonic() + 180
     while True:
         try:
@@ -155,6 +157,7 @@ class LiveClient(threading.Thread):
         self.stop = threading.Event()
 
     def run(self) -> None:
+        """Receive until stopped, noting the arrival time of every sample."""
         with connect(self.url, additional_headers=self.headers) as live:
             assert json.loads(live.recv(timeout=60))["type"] == "hello"
             while not self.stop.is_set():
@@ -171,6 +174,7 @@ class LiveClient(threading.Thread):
 
 
 def _percentiles(values_ms: np.ndarray) -> dict[str, float]:
+    """p50, p99 and the largest of ``values_ms``."""
     return {
         "p50_ms": float(np.percentile(values_ms, 50)),
         "p99_ms": float(np.percentile(values_ms, 99)),
@@ -179,6 +183,7 @@ def _percentiles(values_ms: np.ndarray) -> dict[str, float]:
 
 
 def _summary(sent: dict[int, float], arrivals: dict[int, float]) -> dict[str, Any]:
+    """Latency percentiles of one client, and how many samples it received and missed."""
     latencies = np.array([arrivals[s] - t for s, t in sent.items() if s in arrivals]) * 1000.0
     return {
         **_percentiles(latencies),
@@ -272,6 +277,7 @@ def measure_live_latency(seconds: float = 20.0, rate: float = 30.0) -> dict[str,
 
 
 def main() -> None:
+    """Run the measurement and print its dict and a one-line summary."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--rate", type=float, default=30.0)

@@ -136,6 +136,7 @@ class ServerProcess:
 
     @property
     def url(self) -> str:
+        """The HTTP base URL."""
         return f"http://127.0.0.1:{self.port}"
 
     def ws(self, path: str) -> str:

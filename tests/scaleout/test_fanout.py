@@ -87,6 +87,7 @@ async def _collect(subscription: Subscription, done: Callable[[list[dict]], bool
 
 
 def _until_type(kind: str) -> Callable[[list[dict]], bool]:
+    """A stop condition: the last message received is of type ``kind``."""
     return lambda received: bool(received) and received[-1]["type"] == kind
 
 
@@ -363,8 +364,9 @@ def test_the_redis_limiter_uses_the_redis_clock_by_default(
 # -- the app ---------------------------------------------------------------------------------
 
 
-def _broker_threads() -> int:
-    return sum(t.name in ("live-publisher", "live-subscriber") for t in threading.enumerate())
+def _broker_threads() -> set[threading.Thread]:
+    """Live publisher and subscriber threads running in this process."""
+    return {t for t in threading.enumerate() if t.name in ("live-publisher", "live-subscriber")}
 
 
 def test_the_app_runs_its_broker_for_its_lifetime_and_none_when_embedded(
@@ -381,8 +383,9 @@ def test_the_app_runs_its_broker_for_its_lifetime_and_none_when_embedded(
     assert isinstance(app.state.login_limiter, RedisLoginBackoff)
     with TestClient(app):
         assert broker.subscriber.ready.wait(30)
-        assert _broker_threads() == before + 2
-    assert _broker_threads() == before  # the lifespan stopped both
+        started = _broker_threads() - before
+        assert len(started) == 2
+    assert not any(thread.is_alive() for thread in started)  # the lifespan stopped both
     app.state.engine.dispose()
     embedded = create_app(Settings(database_url=url, secret_key="k" * 48))
     assert embedded.state.broker is None and embedded.state.live_hub.relay is None

@@ -38,6 +38,8 @@ FREE_FAILURES = 4
 
 @dataclass
 class TwoServers:
+    """Both processes, the seeded site and the Redis prefix they share."""
+
     site: Site
     a: ServerProcess
     b: ServerProcess
@@ -148,6 +150,7 @@ def test_a_live_client_on_b_sees_the_samples_bridged_to_a_in_order_once(two: Two
 
 
 def _login(server: ServerProcess, email: str, password: str) -> tuple[int, dict]:
+    """POST a login to ``server``: status and body."""
     body = json.dumps({"email": email, "password": password}).encode()
     request = urllib.request.Request(
         f"{server.url}/api/v1/auth/login", body, {"Content-Type": "application/json"}

@@ -77,6 +77,7 @@ def _children(pid: int) -> list[int]:
 
 
 def _fail_login(server: ServerProcess, email: str) -> int:
+    """A login with a wrong password: its status."""
     body = json.dumps({"email": email, "password": "wrong password!"}).encode()
     request = urllib.request.Request(
         f"{server.url}/api/v1/auth/login", body, {"Content-Type": "application/json"}

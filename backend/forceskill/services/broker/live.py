@@ -185,6 +185,7 @@ class LivePublisher:
             self._enqueue(trial_id, {"samples": {**piece, "force_n": list(force_n[start:end])}})
 
     def _enqueue(self, trial_id: int, body: dict[str, Any]) -> None:
+        """Queue one envelope body, dropping the oldest when the queue is full."""
         with self._ready:
             if len(self._queue) == self._queue.maxlen:
                 self.dropped += 1
@@ -192,6 +193,7 @@ class LivePublisher:
             self._ready.notify()
 
     def _take(self) -> list[tuple[int, dict[str, Any]]] | None:
+        """The next bodies to publish (waits for some); None once closed and drained."""
         with self._ready:
             while not self._queue and not self._closed:
                 self._ready.wait()
@@ -200,6 +202,7 @@ class LivePublisher:
             return [self._queue.popleft() for _ in range(min(PUBLISH_BATCH, len(self._queue)))]
 
     def _run(self) -> None:
+        """Publish queued envelopes in pipelined batches until closed."""
         while (batch := self._take()) is not None:
             pipe = self.client.pipeline(transaction=False)
             for trial_id, body in batch:
@@ -256,6 +259,7 @@ class LiveSubscriber:
             self._thread.join(timeout)
 
     def _run(self) -> None:
+        """Subscribe and deliver until closed, resubscribing after Redis errors."""
         wait = 0.5
         while not self._stop.is_set():
             pubsub = self.client.pubsub()
@@ -294,6 +298,7 @@ class LiveSubscriber:
         self.delivered += 1
 
     def _is_new(self, envelope: Envelope) -> bool:
+        """Whether ``envelope`` is newer than the last seen from its origin (and remember it)."""
         last = self._last.pop(envelope.origin, 0)
         self._last[envelope.origin] = max(last, envelope.n)
         while len(self._last) > REMEMBERED_ORIGINS:

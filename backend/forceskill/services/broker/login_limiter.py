@@ -122,9 +122,11 @@ class RedisLoginBackoff:
         self._wait = client.register_script(WAIT_SCRIPT)
 
     def _now(self) -> str:
+        """The injected clock's time for the scripts, or '' for Redis's own clock."""
         return "" if self.clock is None else repr(float(self.clock()))
 
     def __len__(self) -> int:
+        """Keys with recent failures."""
         return int(self.client.zcard(self._keys[1]))
 
     def wait_s(self, *keys: str) -> float:
