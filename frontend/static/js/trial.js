@@ -1,7 +1,8 @@
 // The trial report: figures from /figures/trials/{id}, ratings (and the caller's own, as their
 // linked expert), downloads, print.
-import { api, requireUser } from "./api.js";
+import { api, ApiError, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
+import { runJob } from "./jobs.js";
 import { renderHeader } from "./shell.js";
 import { setupMyRating } from "./trial-rating.js";
 import {
@@ -108,6 +109,18 @@ function showHeader(trial, report) {
     `Reference ${reference} · fitted forces in ${report.unit === "newton" ? "newtons" : "normalised units"}`;
 }
 
+// The trial's report; a trial not yet fitted on the active reference is fitted first, as a job
+// whose progress the status line shows.
+async function reportOf(id) {
+  try {
+    return await api(`/figures/trials/${id}`);
+  } catch (error) {
+    if (!(error instanceof ApiError) || error.code !== "fit_needed") throw error;
+    await runJob(`/trials/${id}/fit`, undefined, status, "Fitting the force model");
+    return api(`/figures/trials/${id}`);
+  }
+}
+
 async function main() {
   const me = await requireUser();
   renderHeader(me);
@@ -126,7 +139,7 @@ async function main() {
       setStatus(status, "This trial has no incisions yet: its report appears once incisions are recorded.");
       return;
     }
-    report = await api(`/figures/trials/${id}`);
+    report = await reportOf(id);
   } catch (error) {
     setStatus(status, explainError(error, "trial report"), "error");
     return;
