@@ -95,6 +95,10 @@ def accept_batch(
     """
     if not samples or samples[0][0] != first_seq:
         raise InvalidInput("a batch needs samples, the first one at first_seq")
+    try:
+        validate_rows(samples, None)  # before the stream row is locked: nothing waits on it
+    except SampleRowError as exc:
+        raise InvalidInput(f"batch at seq {first_seq}: {exc}") from None
     batch = _Batch(stream_id, trial_id, first_seq, samples, gaps, device or {}, counters)
     with registry.stream_lock(stream_id):
         try:
@@ -179,10 +183,11 @@ def _store(
                     "first_seq; nothing was changed"
                 )
             return _Stored(replace(ack, duplicate=True), [], stream.trial_id)
-        try:
-            validate_rows(batch.samples, stream.last_seq)
-        except SampleRowError as exc:
-            raise InvalidInput(f"batch at seq {batch.first_seq}: {exc}") from None
+        if stream.last_seq is not None and batch.first_seq <= stream.last_seq:
+            raise InvalidInput(
+                f"batch at seq {batch.first_seq}: sample 0: sequence number {batch.first_seq} "
+                f"does not increase (seq {stream.last_seq} is stored)"
+            )
         new_gaps = _reconcile_gaps(session, stream, batch.samples, batch.gaps)
         _store_batch(session, stream, batch.samples, new_gaps, batch.counters)
         return _Stored(ack, new_gaps, stream.trial_id)

@@ -6,8 +6,9 @@ Any API process may store a bridge batch (``bridge.accept_batch``), but a stream
 conditional UPDATE (free, expired or already the caller's), so concurrent takers cannot both
 win; the holder renews it with every flush and releases it when it has caught up, and a
 holder that dies simply stops renewing, so another process takes over once it expires.
-Expiry is compared with the taking process's clock: hosts must keep their clocks within a
-fraction of the lease time (NTP).
+Expiry is judged by the taking process's clock, so hosts should keep their clocks within a
+fraction of the lease time (NTP); a skew can only make a takeover early, never let two
+processes write: a holder writes only while the lease row, locked, still bears its name.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import socket
 from datetime import datetime, timedelta
 from uuid import uuid4
 
-from sqlalchemy import case, or_, select, update
+from sqlalchemy import case, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from forceskill.storage.base import utcnow
@@ -57,20 +58,20 @@ def take(session: Session, stream_pk: int, owner: str, ttl_s: float) -> bool:
 
 
 def holds(session: Session, stream_pk: int, owner: str) -> bool:
-    """Whether ``owner`` holds the unexpired lease; locks the row until the transaction ends,
-    so nobody can take it between this check and the caller's commit."""
+    """Whether the lease still names ``owner``; locks the row until the transaction ends, so
+    nobody can take it between this check and the caller's commit.
+
+    Only the name is compared, not the expiry: a process that took an expired lease over
+    wrote its own name, whatever the clocks say, while a lease that ran out unnoticed (a slow
+    step) and was taken by nobody is still safely the caller's.
+    """
     lease = session.scalar(
         select(IngestLease)
         .where(IngestLease.stream_pk == stream_pk)
         .with_for_update()
         .execution_options(populate_existing=True)
     )
-    return (
-        lease is not None
-        and lease.owner == owner
-        and lease.expires_at is not None
-        and lease.expires_at > utcnow()
-    )
+    return lease is not None and lease.owner == owner
 
 
 def extend(session: Session, stream_pk: int, owner: str, ttl_s: float | None) -> None:
@@ -84,6 +85,18 @@ def extend(session: Session, stream_pk: int, owner: str, ttl_s: float | None) ->
         )
         .execution_options(synchronize_session=False)
     )
+
+
+def recomputable_commit(session: Session) -> None:
+    """Let this transaction commit without waiting for its WAL flush (PostgreSQL only).
+
+    For the analysis' writes: they are recomputed from the stored chunks if a database crash
+    loses them (processed_seq reverts with them, atomically), and the stream row they update
+    is then locked for less time, so batches being stored wait less. Stored batches and
+    everything acknowledged keep their synchronous commit.
+    """
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(text("SET LOCAL synchronous_commit TO OFF"))
 
 
 def expiry(session: Session, stream_pk: int) -> datetime | None:

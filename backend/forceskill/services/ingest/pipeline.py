@@ -232,6 +232,8 @@ class StreamPipeline:
             )
         )
         self.last_seq: int | None = None
+        self.stored_seq: int | None = None
+        """The ``processed_seq`` this state was last written (or rebuilt) at."""
         self.complete = False
         self.sensor_errors = 0
         self._pending = Pending()
@@ -409,6 +411,7 @@ class StreamPipeline:
         stream = session.get(IngestStream, self.stream_pk)
         assert stream is not None
         self._stored_incisions = stream.incisions
+        self.stored_seq = stream.processed_seq
         if stream.processed_seq is None:
             return 0
         self._live = False
@@ -464,11 +467,6 @@ class StreamPipeline:
         counters : dict, optional
             Reader counters to store on the stream (``crc_errors``, ``garbage_bytes``, ...).
         """
-        stream = session.get(
-            IngestStream, self.stream_pk, with_for_update=True, populate_existing=True
-        )  # locked: a batch stored meanwhile by another process must not be overwritten
-        trial = session.get(Trial, self.trial_id)
-        assert stream is not None and trial is not None
         if pending.rows:
             session.add(
                 StreamChunk(
@@ -479,14 +477,24 @@ class StreamPipeline:
                     samples={"columns": list(ROW_COLUMNS), "rows": pending.rows},
                 )
             )
-            stream.samples += len(pending.rows)
-            stream.last_seq = pending.rows[-1][0]
         for incision in pending.incisions:
             self._store_incision(session, incision)
-            stream.incisions = incision.number
         for gap in pending.gaps:
             session.add(IngestGap(stream_pk=self.stream_pk, **gap))
-        stream.processed_seq = pending.last_seq
+        session.flush()
+        # the stream row last, locked until the commit: batches stored meanwhile (by any
+        # process) are neither overwritten nor kept waiting while the rows above are written
+        stream = session.get(
+            IngestStream, self.stream_pk, with_for_update=True, populate_existing=True
+        )
+        trial = session.get(Trial, self.trial_id)
+        assert stream is not None and trial is not None
+        if pending.rows:
+            stream.samples += len(pending.rows)
+            stream.last_seq = pending.rows[-1][0]
+        if pending.incisions:
+            stream.incisions = pending.incisions[-1].number
+        stream.processed_seq = self.stored_seq = pending.last_seq
         stream.dropped_samples += sum(g["count"] for g in pending.gaps)
         if pending.warnings:
             stream.warnings = [*stream.warnings, *pending.warnings][-MAX_STORED_WARNINGS:]

@@ -79,6 +79,10 @@ class IngestRegistry:
     sweep_s : float
         How often the worker looks for streams left unanalysed by a dead process (stored
         chunks beyond ``processed_seq``, no activity for ``lease_s``, lease free or expired).
+    flush_interval_s : float
+        Shortest time between two writes of a caught-up stream's analysis: batches are
+        analysed (and pushed live) as they arrive, but their results are written together,
+        so the stream row that storing batches also locks is written less often.
     """
 
     def __init__(
@@ -95,6 +99,7 @@ class IngestRegistry:
         lease_s: float = lease.LEASE_SECONDS,
         retry_s: float = 0.5,
         sweep_s: float = 2.0,
+        flush_interval_s: float = 0.1,
     ) -> None:
         if not 0 < retry_s < lease_s or sweep_s <= 0:
             raise ValueError("need 0 < retry_s < lease_s and sweep_s > 0")
@@ -109,6 +114,7 @@ class IngestRegistry:
         self.lease_s = lease_s
         self.retry_s = retry_s
         self.sweep_s = sweep_s
+        self.flush_interval_s = flush_interval_s
         self.owner = lease.new_owner()
         self._lock = threading.Lock()
         self._serial: dict[int, SerialIngest] = {}
@@ -116,7 +122,8 @@ class IngestRegistry:
         self._stream_locks: dict[str, threading.Lock] = {}
         self._workers: list[threading.Thread] = []
         self._dirty: set[str] = set()
-        self._retry: dict[str, float] = {}  # stream -> monotonic time to try its lease again
+        self._retry: dict[str, float] = {}  # stream -> monotonic time to look at it again
+        self._flushed_at: dict[str, float] = {}  # stream -> monotonic time of its last flush
         self._wake = threading.Condition(self._lock)
         self._busy = False
         self._closed = False
@@ -237,12 +244,15 @@ class IngestRegistry:
 
     def _process_step(self, stream_id: str) -> float | None:
         """Process up to ``chunks_per_step`` chunks under the stream's lease; returns 0 if more
-        are waiting, the seconds after which to try again if another process holds the
-        lease, or None when the stream is caught up (or ended).
+        are waiting, the seconds after which to look again (another process holds the lease,
+        or the analysis is written at ``flush_interval_s``), or None when the stream is caught
+        up and written (or ended).
 
         The lease is taken and the chunks read in one short transaction; they are processed
-        outside any transaction; the flush checks (:meth:`_still_ours`) that the lease is still
-        held, then renews it, or releases it when nothing more is stored.
+        outside any transaction; the flush first locks the lease row and checks that it still
+        names this process (whatever the clocks say, another process that took the lease over
+        has put its own name there), then writes, renews the lease or releases it when nothing
+        more is stored, and commits.
         """
         with transaction(self.session_factory) as session:
             stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
@@ -254,7 +264,6 @@ class IngestRegistry:
             if not lease.take(session, stream.id, self.owner, self.lease_s):
                 return self.retry_s
             pipeline = self._resumed_pipeline(session, stream)
-            resumed_from = stream.processed_seq
             after = -1 if pipeline.last_seq is None else pipeline.last_seq
             batches = list(
                 session.scalars(
@@ -267,39 +276,42 @@ class IngestRegistry:
                     .limit(self.chunks_per_step + 1)
                 )
             )
-            if not batches:
+            if not batches and pipeline.last_seq == pipeline.stored_seq:
                 lease.extend(session, stream.id, self.owner, None)
                 return None
         for samples in batches[: self.chunks_per_step]:
             pipeline.feed(samples["rows"], store=False)
         more = len(batches) > self.chunks_per_step
+        if batches and not more and (wait := self._flush_wait(stream_id)) > 0:
+            return wait  # analysed and pushed live; written with what comes next
         with transaction(self.session_factory) as session:
-            if not self._still_ours(session, pipeline.stream_pk, resumed_from):
+            lease.recomputable_commit(session)
+            if not lease.holds(session, pipeline.stream_pk, self.owner):
                 logger.warning("stream %s: its lease passed on while processing", stream_id)
                 self.drop_pipeline(stream_id)
                 return None
             completed = pipeline.flush(session).completed
             lease.extend(session, pipeline.stream_pk, self.owner, self.lease_s if more else None)
+        with self._lock:
+            if more:
+                self._flushed_at[stream_id] = time.monotonic()
+            else:
+                self._flushed_at.pop(stream_id, None)
         if completed:
             self.fit_in_background(pipeline.trial_id)
         return 0.0 if more else None
 
-    def _still_ours(self, session: Session, stream_pk: int, resumed_from: int | None) -> bool:
-        """Whether this process still holds the lease and nobody analysed the stream since it
-        was read (both rows stay locked until the commit). The lease keeps the analysis in
-        one place; this check also stops a holder that stalled past its lease from writing."""
-        if not lease.holds(session, stream_pk, self.owner):
-            return False
-        processed = session.scalar(
-            select(IngestStream.processed_seq).where(IngestStream.id == stream_pk).with_for_update()
-        )
-        return processed == resumed_from
+    def _flush_wait(self, stream_id: str) -> float:
+        """Seconds until a caught-up stream's analysis is due to be written (0: now)."""
+        with self._lock:
+            last = self._flushed_at.setdefault(stream_id, time.monotonic())
+        return max(0.0, last + self.flush_interval_s - time.monotonic())
 
     def _resumed_pipeline(self, session: Session, stream: IngestStream) -> StreamPipeline:
         """This process's pipeline of the stream if the stored state is where it left it,
         else one rebuilt from the stored chunks up to ``processed_seq`` (its tares included)."""
         pipeline = self.pipeline(stream.stream_id)
-        if pipeline is None or pipeline.last_seq != stream.processed_seq:
+        if pipeline is None or pipeline.stored_seq != stream.processed_seq:
             pipeline = StreamPipeline(stream, stream.trial, self.hub)
             replayed = pipeline.replay(session)
             if replayed:
