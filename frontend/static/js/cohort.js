@@ -109,9 +109,11 @@ function criticalValues(correlations) {
   return [...values].join("; ");
 }
 
+const LISTED = 100; // trials named on the page at most (a cohort may hold thousands)
+
 async function load() {
   const token = ++loading;
-  setStatus(status, "Loading the cohort (fitting trials that have no fit yet)…", "busy");
+  setStatus(status, "Loading the cohort…", "busy");
   let report;
   try {
     report = await api(`/figures/cohort?${query()}`);
@@ -131,7 +133,8 @@ async function load() {
     `${n} trial${n === 1 ? "" : "s"} · ${report.experts.length} experts · reference ${report.reference_version}`;
   showExperts(report.experts);
   const skipped = document.getElementById("skipped");
-  fill(skipped, report.skipped.map((s) => el("li", {}, `Left out: ${s}`)));
+  fill(skipped, ...report.skipped.slice(0, LISTED).map((s) => el("li", {}, `Left out: ${s}`)),
+    ...(report.skipped.length > LISTED ? [el("li", {}, `… and ${report.skipped.length - LISTED} more left out`)] : []));
   skipped.hidden = report.skipped.length === 0;
   if (empty) {
     setStatus(status, "");
@@ -155,7 +158,8 @@ async function load() {
     : emptyFigure(id, missing[id] || "No data for this figure."))));
   showContours();
   document.getElementById("provenance").textContent =
-    `Trials: ${report.trials.map((t) => t.label).join(", ")}`;
+    `Trials: ${report.trials.slice(0, LISTED).map((t) => t.label).join(", ")}${
+      report.trials.length > LISTED ? `, … and ${report.trials.length - LISTED} more` : ""}`;
   setStatus(status, "");
 }
 

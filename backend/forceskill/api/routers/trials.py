@@ -39,7 +39,9 @@ def list_trials(
     date_to: date | None = None,
     page: int = Query(1, ge=1, le=10**6),
     page_size: int = Query(50, ge=1, le=500),
+    after: str | None = Query(None, max_length=200, description="a page's next_after"),
 ) -> Page[TrialRead]:
+    """Visible trials by date then id; follow ``next_after`` (keyset) or number the pages."""
     result = trials.list_trials(
         session,
         principal,
@@ -50,12 +52,14 @@ def list_trials(
         date_to=date_to,
         page=page,
         page_size=page_size,
+        after=after,
     )
     return Page[TrialRead](
         items=[trial_read(t) for t in result.items],
         total=result.total,
         page=result.page,
         page_size=result.page_size,
+        next_after=result.next_after,
     )
 
 

@@ -22,10 +22,14 @@ class ErrorBody(BaseModel):
 
 
 class Page(BaseModel, Generic[T]):
+    """One page of a list; ``next_after`` (where a list offers it) is the cursor of the next
+    page, to pass as ``after`` (null on the last page)."""
+
     items: list[T]
     total: int
     page: int
     page_size: int
+    next_after: str | None = None
 
 
 class ORMModel(BaseModel):

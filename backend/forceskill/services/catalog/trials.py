@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from datetime import date
 
-from sqlalchemy import delete, exists, select
+from sqlalchemy import delete, exists, func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -38,7 +38,9 @@ from forceskill.storage.models import (
     Trial,
     TrialStatus,
 )
-from forceskill.storage.queries import Page, paginate
+from forceskill.storage.queries import BadCursor, Page, paginate
+
+UNDATED = date(9999, 12, 31)  # sorts undated trials after every dated one
 
 
 def side_of(index: int) -> Side:
@@ -60,13 +62,11 @@ def list_trials(
     date_to: date | None = None,
     page: int = 1,
     page_size: int = 50,
+    after: str | None = None,
 ) -> Page[Trial]:
-    stmt = (
-        select(Trial)
-        .join(Subject)
-        .where(subject_visibility(principal))
-        .order_by(Trial.performed_on.is_(None), Trial.performed_on, Trial.id)
-    )
+    """The visible trials by date (undated last) then id: numbered pages, or keyset pages
+    continuing `after` a previous page's ``next_after``."""
+    stmt = select(Trial).join(Subject).where(subject_visibility(principal))
     if subject_id is not None:
         stmt = stmt.where(Trial.subject_id == subject_id)
     if cohort_id is not None:
@@ -77,7 +77,11 @@ def list_trials(
         stmt = stmt.where(Trial.performed_on >= date_from)
     if date_to is not None:
         stmt = stmt.where(Trial.performed_on <= date_to)
-    return paginate(session, stmt, page, page_size)
+    keys = (func.coalesce(Trial.performed_on, UNDATED), Trial.id)
+    try:
+        return paginate(session, stmt, page, page_size, keys=keys, after=after)
+    except BadCursor as exc:
+        raise InvalidInput(str(exc)) from None
 
 
 def get_trial(session: Session, principal: Principal, trial_id: int) -> Trial:
