@@ -62,16 +62,6 @@ class Suggestion:
     chosen_by: str
 
 
-@dataclass(frozen=True)
-class ExpertOptimum:
-    """The best rho a simulated study found for one expert's predicted score."""
-
-    expert: str
-    study_id: int
-    best_rho: float
-    best_value: float
-
-
 def require_robot_access(principal: Principal) -> None:
     """Robot studies and experiments are for instructors and admins with the 'robot' scope."""
     principal.require_scope("robot")
@@ -469,36 +459,6 @@ def run_simulated(
 def history(study: RobotStudy) -> list[Posterior]:
     """GP posterior, acquisition and choice after each observation (thesis Figs. 6.4 / 6.5)."""
     return optimiser_of(study).history()
-
-
-def expert_sweep(
-    session: Session,
-    principal: Principal,
-    *,
-    iterations: int = 6,
-    seed: int = 0,
-    phantom_seeds: int = 3,
-) -> list[ExpertOptimum]:
-    """One simulated study per expert's predicted 1-NN score; the optimal rho of each (6.3.2)."""
-    require_robot_access(principal)
-    reference = fitting.reference_of(fitting.active_reference(session))
-    optima = []
-    for expert in objectives.expert_codes(reference):
-        study = create_study(
-            session,
-            principal,
-            name=f"Expert {expert} score (simulated sweep, seed {seed})",
-            mode=StudyMode.SIMULATED.value,
-            objective="expert",
-            target=expert,
-            seed=seed,
-            phantom_seeds=phantom_seeds,
-            max_iterations=iterations,
-        )
-        run_simulated(session, principal, study, iterations)
-        best_rho, best_value = optimiser_of(study).best
-        optima.append(ExpertOptimum(expert, study.id, best_rho, best_value))
-    return optima
 
 
 def offline_study(
