@@ -10,13 +10,12 @@ import logging
 import os
 import socket
 import threading
-from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.services.errors import DomainError
 from forceskill.services.jobs import states
-from forceskill.services.jobs.registry import UnknownJobKind, handler_for
+from forceskill.services.jobs.registry import Progress, UnknownJobKind, handler_for
 from forceskill.services.jobs.states import JobTiming
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import Job, JobState
@@ -63,7 +62,9 @@ class _Heartbeat:
                 log.exception("heartbeat of job %s failed", self._job_id)
 
 
-def _progress_reporter(factory: sessionmaker[Session], job_id: int, worker: str) -> Any:
+def _progress_reporter(factory: sessionmaker[Session], job_id: int, worker: str) -> Progress:
+    """The ``progress(fraction, message)`` a handler calls: stored on the row at once."""
+
     def progress(fraction: float, message: str) -> None:
         with transaction(factory) as session:
             states.beat(session, job_id, worker, progress=fraction, message=message)
