@@ -65,17 +65,38 @@ def new_database_url(kind: str, folder: Path) -> str:
     return _create_postgres_database()
 
 
+class MigratedDatabases:
+    """One migrated database per backend, made on first use and kept until the session ends:
+    a worker whose files alternate between backends (pytest-xdist) migrates each only once."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+        self.urls: dict[str, str] = {}
+
+    def url(self, kind: str) -> str:
+        if kind not in self.urls:
+            url = new_database_url(kind, self.folder)
+            upgrade(url)
+            self.urls[kind] = url
+        return self.urls[kind]
+
+    def drop(self) -> None:
+        if "postgres" in self.urls:
+            _drop_postgres_database(self.urls.pop("postgres"))
+
+
+@pytest.fixture(scope="session")
+def migrated_databases(tmp_path_factory: pytest.TempPathFactory) -> Iterator[MigratedDatabases]:
+    databases = MigratedDatabases(tmp_path_factory.mktemp("db"))
+    yield databases
+    databases.drop()
+
+
 @pytest.fixture(
     scope="session", params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
 )
-def database_url(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[str]:
-    url = new_database_url(request.param, tmp_path_factory.mktemp("db"))
-    upgrade(url)
-    yield url
-    if request.param == "postgres":
-        _drop_postgres_database(url)
+def database_url(request: pytest.FixtureRequest, migrated_databases: MigratedDatabases) -> str:
+    return migrated_databases.url(request.param)
 
 
 @pytest.fixture(scope="session")
@@ -137,6 +158,29 @@ def world(session: Session) -> factories.World:
     world = factories.build_world(session)
     session.commit()
     return world
+
+
+SLOW_FIRST = ("tests/packaging/", "tests/e2e/", "tests/scaleout/")  # long waits: hand out first
+
+
+@pytest.hookimpl(trylast=True)  # after pytest's own reordering, before xdist reads the groups
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Under pytest-xdist (``--dist loadgroup``): a file's tests stay on one worker, so its
+    module fixtures (servers, fitted models) are made once; all packaging tests share the one
+    wheel venv. The slow folders come first (with ``--no-loadscope-reorder``)."""
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        return
+    root = Path(str(config.rootpath))
+
+    def folder_rank(item: pytest.Item) -> int:
+        path = item.path.relative_to(root).as_posix()
+        return next((i for i, f in enumerate(SLOW_FIRST) if path.startswith(f)), len(SLOW_FIRST))
+
+    for item in items:
+        path = item.path.relative_to(root).as_posix()
+        group = "tests/packaging" if path.startswith(SLOW_FIRST[0]) else path
+        item.add_marker(pytest.mark.xdist_group(group))
+    items.sort(key=folder_rank)
 
 
 def login_client(app, email: str) -> TestClient:  # type: ignore[no-untyped-def]

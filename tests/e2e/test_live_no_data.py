@@ -18,6 +18,10 @@ pytestmark = pytest.mark.e2e
 
 TRAINEE = "trainee@forceskill.local"
 TRIAL = "() => window.forceskillLive.trial"
+DISCARD_SAID = (
+    "() => document.getElementById('setup-status').textContent"
+    ".includes('does not count as an attempt')"
+)
 STARTED_OR_REFUSED = (
     "() => !document.getElementById('live').hidden"
     " || document.getElementById('setup-status').classList.contains('error')"
@@ -87,7 +91,8 @@ def test_the_empty_trial_is_discarded_and_the_next_trial_keeps_attempt_1(
     page.locator("#discard-trial").wait_for(state="visible", timeout=30_000)
     page.locator("#discard-trial").click()  # while the session may still be running
     page.wait_for_url("**/live?discarded=*", timeout=30_000)
-    assert "does not count as an attempt" in page.locator("#setup-status").inner_text()
+    # the page says so once its script has run, which is after the load event under load
+    page.wait_for_function(DISCARD_SAID, timeout=30_000)
     assert api(page, "GET", f"/trials/{empty['id']}").status == 404
 
     start_on(page, port_server, "emulator")
