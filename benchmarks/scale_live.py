@@ -270,8 +270,9 @@ def measure_live_latency(seconds: float = 20.0, rate: float = 30.0) -> dict[str,
         for process, _ in servers:
             process.terminate()
             process.wait(60)
-        for key in client.scan_iter(match=f"{prefix}:*"):
-            client.delete(key)
+        for pattern in (f"{prefix}:*", f"{prefix}-jobs:*"):  # live, limiter; Dramatiq's queues
+            for key in client.scan_iter(match=pattern):
+                client.delete(key)
         client.close()
         _drop(url)
 

@@ -61,8 +61,9 @@ def redis_prefix() -> Iterator[tuple[redis.Redis, str]]:
     try:
         yield client, prefix
     finally:
-        for key in client.scan_iter(match=f"{prefix}:*"):
-            client.delete(key)
+        for pattern in (f"{prefix}:*", f"{prefix}-jobs:*"):  # live, limiter; Dramatiq's queues
+            for key in client.scan_iter(match=pattern):
+                client.delete(key)
         client.close()
 
 
