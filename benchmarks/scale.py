@@ -65,6 +65,8 @@ def _median_time(call: Callable[[], Any], repeats: int) -> float:
 
 
 def _get(client: TestClient, path: str) -> Callable[[], None]:
+    """A call GETting `path`, raising on anything but 200."""
+
     def call() -> None:
         response = client.get(path)
         if response.status_code != 200:
@@ -97,6 +99,7 @@ def _seed(app: Any) -> tuple[str, int, int]:
 
 
 def _ratio_line(name: str, size: int, seconds: float, baseline: float) -> str:
+    """One printed line: time, ratio to the baseline and whether the goal is met."""
     ratio = seconds / baseline
     goal = GOALS.get(size)
     verdict = f"goal <= {goal:g}x: {'met' if ratio <= goal else 'NOT met'}" if goal else "no goal"
@@ -119,6 +122,7 @@ def _run_optional(script: str, function: str) -> None:
 
 
 def main() -> None:
+    """Parse the flags, run the chosen parts, print their numbers."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000])
     parser.add_argument("--repeats", type=int, default=3)

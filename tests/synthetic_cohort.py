@@ -90,6 +90,7 @@ def templates() -> tuple[Template, ...]:
 
 
 def _jitter(values: dict[str, float], rng: np.random.Generator, scale: float) -> dict[str, float]:
+    """The values with seeded Gaussian noise of sd `scale` added."""
     return {k: float(v) + scale * float(rng.normal()) for k, v in values.items()}
 
 
@@ -103,6 +104,7 @@ def _insert(session: Session, model: Any, rows: list[dict[str, Any]]) -> list[in
 
 
 def _experts(session: Session, codes: set[str]) -> dict[str, int]:
+    """Expert code -> id, creating the experts not stored yet."""
     known = {e.code: e.id for e in session.scalars(select(Expert).where(Expert.code.in_(codes)))}
     for code in sorted(codes - set(known)):
         expert = Expert(code=code, name=f"Expert {code}")

@@ -228,3 +228,25 @@ def test_fifty_clients_get_no_error_while_a_10000_trial_cohort_report_computes(
     assert "density" in response.json()["figures"]["pc12_plane"]["layout"]["title"]["text"]
     assert seen.failures == []
     assert min(seen.ended) < answer["ended"]  # clients were served while the report computed
+
+
+def test_trial_lists_page_by_keyset_each_trial_once_in_order(
+    session: Session, as_admin: Any
+) -> None:
+    cohort = add_synthetic_cohort(session, 120, name="Paged", seed=3)
+    session.commit()
+    url = f"/api/v1/trials?cohort_id={cohort.cohort_id}&page_size=50"
+    first = as_admin.get(url).json()
+    assert first["total"] == 120 and first["next_after"]
+    seen, page = [], first
+    while True:
+        seen += [(t["performed_on"], t["id"]) for t in page["items"]]
+        if page["next_after"] is None:
+            break
+        page = as_admin.get(f"{url}&after={page['next_after']}").json()
+    assert len(seen) == 120 and seen == sorted(seen)
+    assert {trial_id for _, trial_id in seen} == set(cohort.trial_ids)
+    numbered = as_admin.get(f"{url}&page=2").json()["items"]  # numbered pages still work
+    assert [t["id"] for t in numbered] == [trial_id for _, trial_id in seen[50:100]]
+    refused = as_admin.get(f"{url}&after=not-a-cursor")
+    assert refused.status_code == 422 and "cursor" in refused.json()["error"]["message"]

@@ -4,17 +4,21 @@ authenticated principal, CSRF, and the scope every route declares (`require_scop
 from __future__ import annotations
 
 import hmac
-from collections.abc import Callable, Iterator
+from collections.abc import AsyncIterator, Callable, Iterator
 from typing import Annotated, Any
 
+import anyio
+from anyio import CapacityLimiter
 from fastapi import BackgroundTasks, Depends, Request
 from fastapi.routing import APIRoute
+from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import users
 from forceskill.services.accounts.access import SCOPES, Principal
 from forceskill.services.errors import Forbidden, NotAuthenticated
 from forceskill.settings import Settings
+from forceskill.storage import write_gate
 from forceskill.storage.engine import read_transaction, transaction
 
 SESSION_COOKIE = "forceskill_session"
@@ -26,19 +30,48 @@ def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def get_session(request: Request) -> Iterator[Session]:
+async def take_turn(request: Request) -> AsyncIterator[write_gate.Turn | None]:
+    """A writing request's turn among this process's SQLite writers, waited for in a thread of
+    its own (never one of the request threadpool, which the holder needs to finish)."""
+    bind = request.app.state.session_factory.kw.get("bind")
+    if request.method in SAFE_METHODS or not isinstance(bind, Engine) or bind.name != "sqlite":
+        yield None  # reads, PostgreSQL, and sessions joined to a test's connection
+        return
+    database = str(bind.url.database)
+    turn = await anyio.to_thread.run_sync(write_gate.Turn, database, limiter=CapacityLimiter(1))
+    try:
+        yield turn
+    finally:
+        turn.give_back()
+
+
+def get_session(
+    request: Request,
+    turn: Annotated[write_gate.Turn | None, Depends(take_turn, scope="function")],
+) -> Iterator[Session]:
     """The request's unit of work: committed if the route returns, rolled back if it raises.
 
     GET, HEAD and OPTIONS get a read transaction instead: it never waits for a writer on SQLite
     and refuses to write, so reading can neither block nor fail another request.
     """
-    unit = read_transaction if request.method in SAFE_METHODS else transaction
-    with unit(request.app.state.session_factory) as session:
+    factory = request.app.state.session_factory
+    if request.method in SAFE_METHODS:
+        with read_transaction(factory) as session:
+            yield session
+        return
+    options = {write_gate.TURN: turn} if turn is not None else {}
+    with transaction(factory, execution_options=options) as session:
         yield session
 
 
 # scope="function": commit before the response is sent, so an acknowledged write is durable.
 DbSession = Annotated[Session, Depends(get_session, scope="function")]
+
+
+async def _record_use(request: Request, token_id: int) -> None:
+    """Write a token's use in a thread of its own (it may wait for SQLite's writers)."""
+    recorder, factory = request.app.state.token_use, request.app.state.session_factory
+    await anyio.to_thread.run_sync(recorder.record, factory, token_id, limiter=CapacityLimiter(1))
 
 
 def get_principal(request: Request, session: DbSession, later: BackgroundTasks) -> Principal:
@@ -55,9 +88,7 @@ def get_principal(request: Request, session: DbSession, later: BackgroundTasks) 
         principal = users.resolve_token(session, secret, token.strip())
         recorder = request.app.state.token_use
         if principal.credential_id is not None and recorder.due(principal.credential_id):
-            later.add_task(
-                recorder.record, request.app.state.session_factory, principal.credential_id
-            )
+            later.add_task(_record_use, request, principal.credential_id)
         return principal
     cookie = request.cookies.get(SESSION_COOKIE)
     if not cookie:

@@ -5,7 +5,8 @@ commit is fsynced to the WAL before it returns, so an acknowledged write survive
 process and of the machine (NORMAL would survive only a process crash). A unit of work that may
 write (`transaction`) starts with ``BEGIN IMMEDIATE`` on SQLite: in WAL mode a deferred
 transaction that reads and then writes fails at once ("database is locked") when another
-connection committed in between, whereas an immediate one waits for the write lock. A read
+connection committed in between, whereas an immediate one waits for the write lock (after its
+turn among this process's writers, `write_gate`). A read
 (`read_transaction`) starts with a deferred ``BEGIN``: a WAL reader reads its snapshot and never
 waits for a writer; it may not write (`ReadOnlyViolation`, on both databases).
 """
@@ -15,10 +16,13 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import ORMExecuteState, Session, sessionmaker
+
+from forceskill.storage import write_gate
 
 POOL_SIZE = 5
 POOL_OVERFLOW = 45  # up to 50 connections: the 40 request threads and the background threads
@@ -45,6 +49,7 @@ def normalise_url(url: str) -> str:
 
 
 def _apply_sqlite_pragmas(dbapi_connection, _record) -> None:  # type: ignore[no-untyped-def]
+    """Durability and concurrency pragmas on each new SQLite connection."""
     # Let SQLAlchemy, not the sqlite3 module, open transactions, so SAVEPOINT works.
     dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
@@ -54,8 +59,16 @@ def _apply_sqlite_pragmas(dbapi_connection, _record) -> None:  # type: ignore[no
 
 
 def _begin_sqlite(connection) -> None:  # type: ignore[no-untyped-def]
-    read_only = connection.get_execution_options().get(READ_ONLY, False)
-    connection.exec_driver_sql("BEGIN" if read_only else "BEGIN IMMEDIATE")
+    """A deferred BEGIN for reads; a writer takes its turn (`write_gate`), then the lock."""
+    if connection.get_execution_options().get(READ_ONLY, False):
+        connection.exec_driver_sql("BEGIN")
+        return
+    write_gate.acquire(connection)
+    try:
+        connection.exec_driver_sql("BEGIN IMMEDIATE")
+    except BaseException:
+        write_gate.release(connection.info)
+        raise
 
 
 def make_engine(url: str) -> Engine:
@@ -73,6 +86,7 @@ def make_engine(url: str) -> Engine:
         )
         event.listen(engine, "connect", _apply_sqlite_pragmas)
         event.listen(engine, "begin", _begin_sqlite)
+        write_gate.install(engine)
         return engine
     return create_engine(url, pool_pre_ping=True, **pool)
 
@@ -83,9 +97,11 @@ def make_session_factory(engine: Engine) -> sessionmaker[Session]:
 
 
 @contextmanager
-def transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
+def transaction(
+    factory: sessionmaker[Session], execution_options: dict[str, Any] | None = None
+) -> Iterator[Session]:
     """One unit of work: commit on success, roll back on any error."""
-    session = factory()
+    session = factory(execution_options=execution_options) if execution_options else factory()
     try:
         yield session
         session.commit()
@@ -102,6 +118,7 @@ class ReadOnlyViolation(RuntimeError):
 
 @event.listens_for(Session, "before_flush")
 def _refuse_read_only_flush(session: Session, _context, _instances) -> None:  # type: ignore[no-untyped-def]
+    """Refuse to flush changes of a read transaction."""
     if session.info.get(READ_ONLY) and (session.new or session.dirty or session.deleted):
         changed = sorted(
             {type(o).__name__ for o in [*session.new, *session.dirty, *session.deleted]}
@@ -111,6 +128,7 @@ def _refuse_read_only_flush(session: Session, _context, _instances) -> None:  # 
 
 @event.listens_for(Session, "do_orm_execute")
 def _refuse_read_only_dml(state: ORMExecuteState) -> None:
+    """Refuse INSERT/UPDATE/DELETE statements in a read transaction."""
     if state.session.info.get(READ_ONLY) and (
         state.is_insert or state.is_update or state.is_delete
     ):

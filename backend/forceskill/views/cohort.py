@@ -399,6 +399,7 @@ def correlation_figure(correlations: Mapping[str, Sequence[Mapping[str, Any]]]) 
 
 
 def _trial_counts(points: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, int]]:
+    """Expert -> score -> how many trials got that score."""
     counts: dict[str, dict[str, int]] = {}
     for point in points:
         for expert, score in point["scores"].items():

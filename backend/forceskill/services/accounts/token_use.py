@@ -29,6 +29,7 @@ class TokenUseRecorder:
     """Decides whether a token's use is due to be written, and writes it."""
 
     def __init__(self, every_s: float = RECORD_EVERY_S, capacity: int = CAPACITY) -> None:
+        """Record a token at most once per `every_s`; remember at most `capacity` tokens."""
         self.every_s = every_s
         self.capacity = capacity
         self._recorded: dict[int, float] = {}
@@ -47,6 +48,7 @@ class TokenUseRecorder:
             return True
 
     def _forget_before(self, moment: float) -> None:
+        """Drop tokens recorded before `moment`, then the oldest while still at capacity."""
         self._recorded = {k: v for k, v in self._recorded.items() if v >= moment}
         while len(self._recorded) >= self.capacity:
             self._recorded.pop(next(iter(self._recorded)))

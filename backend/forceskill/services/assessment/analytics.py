@@ -96,6 +96,7 @@ def _ratings(session: Session, ids: Select[tuple[int]]) -> Scores:
 
 
 def _agreement(scores: Sequence[dict[str, float | None]]) -> dict[str, Any]:
+    """Intraclass correlations of the trials every expert rated (the message says when too few)."""
     experts = sorted({e for s in scores for e in s})
     table = [
         [s[e] for e in experts] for s in scores if s and all(s.get(e) is not None for e in experts)
@@ -114,6 +115,7 @@ def _agreement(scores: Sequence[dict[str, float | None]]) -> dict[str, Any]:
 
 
 def _correlations(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Per expert with four or more rated trials: Spearman rho of each parameter and feature."""
     experts = sorted({e for p in points for e, s in p["scores"].items() if s is not None})
     table = {}
     for expert in experts:
