@@ -164,20 +164,22 @@ SLOW_FIRST = ("tests/packaging/", "tests/e2e/", "tests/scaleout/")  # long waits
 
 
 @pytest.hookimpl(trylast=True)  # after pytest's own reordering, before xdist reads the groups
-def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     """Under pytest-xdist (``--dist loadgroup``): a file's tests stay on one worker, so its
     module fixtures (servers, fitted models) are made once; all packaging tests share the one
     wheel venv. The slow folders come first (with ``--no-loadscope-reorder``)."""
     if not os.environ.get("PYTEST_XDIST_WORKER"):
         return
-    root = Path(str(config.rootpath))
+
+    def file_of(item: pytest.Item) -> str:
+        return item.nodeid.split("::", 1)[0]  # relative to the rootdir, like SLOW_FIRST
 
     def folder_rank(item: pytest.Item) -> int:
-        path = item.path.relative_to(root).as_posix()
+        path = file_of(item)
         return next((i for i, f in enumerate(SLOW_FIRST) if path.startswith(f)), len(SLOW_FIRST))
 
     for item in items:
-        path = item.path.relative_to(root).as_posix()
+        path = file_of(item)
         group = "tests/packaging" if path.startswith(SLOW_FIRST[0]) else path
         item.add_marker(pytest.mark.xdist_group(group))
     items.sort(key=folder_rank)
