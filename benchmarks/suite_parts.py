@@ -7,7 +7,8 @@ Run: ``python3 benchmarks/suite_parts.py [--parts venv,toolchain,xdist] [--repea
 - ``toolchain``: ``scripts/test``'s install of the checkout with the test extras at the lock's
   versions into a fresh venv, by pip (cache warm) against the locked uv with an empty cache.
 - ``xdist``: a selection of the suite (``SUITE_PARTS_TESTS``, default the browser and CLI tests)
-  in one pytest process against two pytest-xdist workers grouped by file, as scripts/test runs.
+  in one pytest process against two pytest-xdist workers grouped by file, as scripts/test runs
+  (``SUITE_PARTS_WORKERS``, default ``1,2``, says which numbers of processes to compare).
 - ``venv``: the packaging tests' fresh venv (base interpreter) holding the wheel and the lock's
   dependencies, installed by pip (its cache warm, as in earlier suite runs) against the locked
   uv with an empty cache (a new machine) and with its cache filled (every later run).
@@ -79,18 +80,22 @@ def toolchain_part(work: Path) -> dict[str, float]:
 
 
 XDIST_TESTS = os.environ.get("SUITE_PARTS_TESTS", "tests/e2e tests/test_cli.py").split()
+XDIST_WORKERS = [int(n) for n in os.environ.get("SUITE_PARTS_WORKERS", "1,2").split(",")]
 
 
 def xdist_part(work: Path) -> dict[str, float]:
-    """``SUITE_PARTS_TESTS`` (default: the browser tests and the CLI tests) run by one pytest
-    process, then by two pytest-xdist workers as scripts/test runs them; both must pass."""
+    """``SUITE_PARTS_TESTS`` (default: the browser tests and the CLI tests) run by each number of
+    processes in ``SUITE_PARTS_WORKERS`` (1: one pytest process; more: pytest-xdist workers
+    grouped as scripts/test runs them); every run must pass."""
     pytest = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *XDIST_TESTS]
-    workers = ["-n", "2", "--dist", "loadgroup", "--no-loadscope-reorder"]
+
+    def suite(workers: int) -> None:
+        spread = ["-n", str(workers), "--dist", "loadgroup", "--no-loadscope-reorder"]
+        options = spread if workers > 1 else []
+        run([*pytest, *options, "--basetemp", work / f"n{workers}"], cwd=ROOT)
+
     return {
-        "one process": timed(lambda: run([*pytest, "--basetemp", work / "serial"], cwd=ROOT)),
-        "two xdist workers": timed(
-            lambda: run([*pytest, *workers, "--basetemp", work / "xdist"], cwd=ROOT)
-        ),
+        f"{n} process{'es' if n > 1 else ''}": timed(lambda n=n: suite(n)) for n in XDIST_WORKERS
     }
 
 
