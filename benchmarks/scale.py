@@ -14,8 +14,10 @@ with ratings). Through the API in process (FastAPI's test client, an admin token
 - the report of one reference trial (``GET /api/v1/figures/trials/{id}``) after each cohort was
   added against before any (it should stay flat: a trial's report reads nothing of the cohort).
 
-Each time is the median of ``--repeats`` calls after one warm-up call. Then the live latency
-(`benchmarks/scale_live.py`) and the durable ingest (`benchmarks/scale_ingest.py`) parts run
+Each time is the median of ``--repeats`` calls after one warm-up call; a cohort's calls
+alternate with the reference cohort's, so its ratio is against a baseline measured alongside
+(the first baseline lines are the times before any synthetic trial was stored). Then the live
+latency (`benchmarks/scale_live.py`) and the durable ingest (`benchmarks/scale_ingest.py`) parts run
 when those scripts exist (both need PostgreSQL and Redis on 127.0.0.1). Times depend on the
 machine and its load; the ratios are what this run measured.
 """
@@ -64,6 +66,22 @@ def _median_time(call: Callable[[], Any], repeats: int) -> float:
     return statistics.median(times)
 
 
+def _paired_times(
+    baseline: Callable[[], Any], call: Callable[[], Any], repeats: int
+) -> tuple[float, float]:
+    """Median times of `baseline` and `call`, run alternately (so a change of the machine's
+    load weighs on both alike), each after one warm-up."""
+    baseline()
+    call()
+    times: tuple[list[float], list[float]] = ([], [])
+    for _ in range(repeats):
+        for measured, which in ((baseline, 0), (call, 1)):
+            start = time.perf_counter()
+            measured()
+            times[which].append(time.perf_counter() - start)
+    return statistics.median(times[0]), statistics.median(times[1])
+
+
 def _get(client: TestClient, path: str) -> Callable[[], None]:
     """A call GETting `path`, raising on anything but 200."""
 
@@ -99,11 +117,14 @@ def _seed(app: Any) -> tuple[str, int, int]:
 
 
 def _ratio_line(name: str, size: int, seconds: float, baseline: float) -> str:
-    """One printed line: time, ratio to the baseline and whether the goal is met."""
+    """One printed line: time, the paired baseline, their ratio and whether the goal is met."""
     ratio = seconds / baseline
     goal = GOALS.get(size)
     verdict = f"goal <= {goal:g}x: {'met' if ratio <= goal else 'NOT met'}" if goal else "no goal"
-    return f"  {name:<18} {size:>6} trials: {seconds:8.3f} s  ratio {ratio:6.2f}x  ({verdict})"
+    return (
+        f"  {name:<18} {size:>6} trials: {seconds:8.3f} s  (18 trials alongside: "
+        f"{baseline:.3f} s)  ratio {ratio:6.2f}x  ({verdict})"
+    )
 
 
 def _run_optional(script: str, function: str) -> None:
@@ -167,12 +188,13 @@ def main() -> None:
             stored += size
             print(f"inserted {size} synthetic fitted trials in {time.perf_counter() - start:.1f} s")
             if not args.skip_cohort:
-                seconds = _median_time(_get(client, figures.format(cohort.cohort_id)), args.repeats)
-                print(_ratio_line("cohort figures", size, seconds, base["figures"]))
-                seconds = _median_time(
-                    _get(client, analytics.format(cohort.cohort_id)), args.repeats
-                )
-                print(_ratio_line("cohort analytics", size, seconds, base["analytics"]))
+                for name, path in (("cohort figures", figures), ("cohort analytics", analytics)):
+                    baseline, seconds = _paired_times(
+                        _get(client, path.format(reference_cohort)),
+                        _get(client, path.format(cohort.cohort_id)),
+                        args.repeats,
+                    )
+                    print(_ratio_line(name, size, seconds, baseline))
             if not args.skip_trial_report:
                 seconds = _median_time(_get(client, report), args.repeats)
                 print(
