@@ -75,7 +75,10 @@ class IngestRegistry:
     lease_s : float
         How long a stream's lease lasts unrenewed (how long a dead holder's streams wait).
     retry_s : float
-        How soon a stream whose lease another process holds is tried again.
+        Shortest wait before a stream whose lease another process holds is looked at again
+        (otherwise: when that lease runs out). If its analysis moved meanwhile, the holder
+        is alive and the stream is left to it, so two live processes never pass it back
+        and forth.
     sweep_s : float
         How often the worker looks for streams left unanalysed by a dead process (stored
         chunks beyond ``processed_seq``, no activity for ``lease_s``, lease free or expired).
@@ -124,6 +127,7 @@ class IngestRegistry:
         self._dirty: set[str] = set()
         self._retry: dict[str, float] = {}  # stream -> monotonic time to look at it again
         self._flushed_at: dict[str, float] = {}  # stream -> monotonic time of its last flush
+        self._waiting: dict[str, int | None] = {}  # stream -> processed_seq its holder was at
         self._wake = threading.Condition(self._lock)
         self._busy = False
         self._closed = False
@@ -254,6 +258,8 @@ class IngestRegistry:
         has put its own name there), then writes, renews the lease or releases it when nothing
         more is stored, and commits.
         """
+        with self._lock:
+            waited, seen = stream_id in self._waiting, self._waiting.pop(stream_id, None)
         with transaction(self.session_factory) as session:
             stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
             if stream is None or stream.state not in (IngestState.RUNNING, IngestState.COMPLETE):
@@ -262,7 +268,9 @@ class IngestRegistry:
             if stream.last_seq is None or stream.processed_seq == stream.last_seq:
                 return None
             if not lease.take(session, stream.id, self.owner, self.lease_s):
-                return self.retry_s
+                if waited and seen != stream.processed_seq:
+                    return None  # its holder is alive and analysing it
+                return self._wait_for_holder(session, stream)
             pipeline = self._resumed_pipeline(session, stream)
             after = -1 if pipeline.last_seq is None else pipeline.last_seq
             batches = list(
@@ -300,6 +308,15 @@ class IngestRegistry:
         if completed:
             self.fit_in_background(pipeline.trial_id)
         return 0.0 if more else None
+
+    def _wait_for_holder(self, session: Session, stream: IngestStream) -> float:
+        """Note where the holder's analysis stands; returns when to look again (its lease's
+        end, within ``retry_s`` .. ``lease_s``)."""
+        with self._lock:
+            self._waiting[stream.stream_id] = stream.processed_seq
+        expires = lease.expiry(session, stream.id)
+        left = 0.0 if expires is None else (expires - utcnow()).total_seconds()
+        return min(max(left, self.retry_s), self.lease_s)
 
     def _flush_wait(self, stream_id: str) -> float:
         """Seconds until a caught-up stream's analysis is due to be written (0: now)."""
