@@ -12,7 +12,8 @@ with ratings). Through the API in process (FastAPI's test client, an admin token
   (``GET /api/v1/analytics/cohort``) of each cohort against the reference cohort's; goals:
   at most 3x at 1,000 trials and 10x at 10,000;
 - the report of one reference trial (``GET /api/v1/figures/trials/{id}``) after each cohort was
-  added against before any (it should stay flat: a trial's report reads nothing of the cohort).
+  added, alternating with the same report on a second site that holds only the 18 trials (it
+  should stay flat: a trial's report reads nothing of the cohort).
 
 Each time is the median of ``--repeats`` calls after one warm-up call; a cohort's calls
 alternate with the reference cohort's, so its ratio is against a baseline measured alongside
@@ -167,6 +168,14 @@ def main() -> None:
         figures = "/api/v1/figures/cohort?cohort_id={}"
         analytics = "/api/v1/analytics/cohort?cohort_id={}"
         report = f"/api/v1/figures/trials/{trial_id}"
+        # A second site that keeps only the 18 trials: the trial report's paired baseline.
+        small_url = f"sqlite:///{tempfile.mkdtemp(prefix='scale-small-')}/small.db"
+        upgrade(small_url)
+        small_app = create_app(Settings(database_url=small_url, secret_key=settings.secret_key))
+        small_token, _, small_trial = _seed(small_app)
+        small = TestClient(small_app)
+        small.headers["Authorization"] = f"Bearer {small_token}"
+        small_report = _get(small, f"/api/v1/figures/trials/{small_trial}")
         base: dict[str, float] = {}
         if not args.skip_cohort:
             base["figures"] = _median_time(
@@ -196,13 +205,15 @@ def main() -> None:
                     )
                     print(_ratio_line(name, size, seconds, baseline))
             if not args.skip_trial_report:
-                seconds = _median_time(_get(client, report), args.repeats)
+                baseline, seconds = _paired_times(small_report, _get(client, report), args.repeats)
                 print(
-                    f"  trial report with {stored:>6} trials stored: {seconds:8.3f} s  ratio "
-                    f"{seconds / base['report']:6.2f}x against 18 stored (flat is 1x)"
+                    f"  trial report with {stored:>6} trials stored: {seconds:8.3f} s  (a site of "
+                    f"18 alongside: {baseline:.3f} s)  ratio {seconds / baseline:6.2f}x (flat: 1x)"
                 )
         client.close()
+        small.close()
         app.state.engine.dispose()
+        small_app.state.engine.dispose()
     if not args.skip_live:
         _run_optional("scale_live", "measure_live_latency")
     if not args.skip_ingest:
