@@ -10,6 +10,7 @@ from tests import factories
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.assessment import fitting, reanalysis, reference_versions
 from forceskill.services.assessment.reference_cohort import import_reference
+from forceskill.services.assessment.stored import FitNeeded, stored_fit
 from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.jobs.registry import handler_for
 from forceskill.storage.models import (
@@ -239,3 +240,24 @@ def test_reanalysis_is_an_audited_batch_that_keeps_old_fits(
     session.flush()
     after = reanalysis.request_reanalysis(session, admin, site.id)
     assert (stuck.state, after.state) == (ReanalysisState.FAILED, ReanalysisState.RUNNING)
+
+
+def test_a_trial_analysed_on_an_earlier_version_names_it_and_is_not_refitted_by_reading(
+    session, session_factory, admin, reference_cohort
+):
+    shipped = fitting.active_reference(session)
+    analysed, never = (session.scalar(select(Trial).where(Trial.label == x)) for x in ("E", "G"))
+    fitting.fit_trial(session, analysed)
+    site, _ = build_and_store(session, session_factory, admin, [reference_cohort], "Site v3")
+    reference_versions.activate_version(session, admin, site.id)
+    session.expire_all()
+    fits_before = count(session, ModelFit)
+
+    with pytest.raises(FitNeeded) as moved:
+        stored_fit(session, analysed)
+    assert moved.value.details["analysed_on"] == {"version": shipped.version, "name": shipped.name}
+    assert "re-analyses trials against the active reference" in moved.value.message
+    with pytest.raises(FitNeeded) as fresh:
+        stored_fit(session, never)
+    assert "analysed_on" not in fresh.value.details
+    assert count(session, ModelFit) == fits_before  # reading fitted nothing

@@ -109,13 +109,15 @@ function showHeader(trial, report) {
     `Reference ${reference} · fitted forces in ${report.unit === "newton" ? "newtons" : "normalised units"}`;
 }
 
-// The trial's report; a trial not yet fitted on the active reference is fitted first, as a job
+// The trial's report; a trial never analysed is fitted first, as a job
 // whose progress the status line shows.
 async function reportOf(id) {
   try {
     return await api(`/figures/trials/${id}`);
   } catch (error) {
     if (!(error instanceof ApiError) || error.code !== "fit_needed") throw error;
+    // A trial analysed on an earlier reference moves only through the admin's re-analysis batch.
+    if (error.details && error.details.analysed_on) throw error;
     await runJob(`/trials/${id}/fit`, undefined, status, "Fitting the force model");
     return api(`/figures/trials/${id}`);
   }

@@ -72,12 +72,37 @@ def stored_fit(
     ).first()
     analysis = analysis_of(pair[0], pair[1]) if pair is not None else None
     if pair is None or analysis is None:
-        raise FitNeeded(
+        raise _fit_needed(session, trial, reference)
+    return FitOutcome(fit=pair[0], features=pair[1], analysis=analysis)
+
+
+def _fit_needed(session: Session, trial: Trial, reference: ReferenceModel) -> FitNeeded:
+    """FitNeeded for `trial` on `reference`, naming the version it was last analysed on, if
+    any: moving analysed trials to a new version is the admin's audited re-analysis batch, so
+    a page offers to fit only a trial that was never analysed."""
+    earlier = session.execute(
+        select(ReferenceModel.version, ReferenceModel.name)
+        .join(TrialFeatures, TrialFeatures.reference_model_id == ReferenceModel.id)
+        .join(ModelFit, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(ModelFit.trial_id == trial.id, ReferenceModel.id != reference.id)
+        .order_by(ModelFit.id.desc())
+        .limit(1)
+    ).first()
+    details: dict[str, Any] = {"trial_id": trial.id, "reference_version": reference.version}
+    if earlier is None:
+        return FitNeeded(
             f"trial {trial.label} has no fit on reference {reference.version} yet: "
             f"POST /api/v1/trials/{trial.id}/fit computes it",
-            details={"trial_id": trial.id, "reference_version": reference.version},
+            details=details,
         )
-    return FitOutcome(fit=pair[0], features=pair[1], analysis=analysis)
+    details["analysed_on"] = {"version": earlier.version, "name": earlier.name}
+    return FitNeeded(
+        f"trial {trial.label} was analysed on reference {earlier.name or earlier.version}, "
+        f"not on the active reference {reference.name or reference.version}: an admin "
+        "re-analyses trials against the active reference (Admin, Reference versions), or "
+        f"POST /api/v1/trials/{trial.id}/fit fits this one",
+        details=details,
+    )
 
 
 def stored_analyses(
