@@ -10,7 +10,7 @@ from tests import factories
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.assessment import fitting, reanalysis, reference_versions
 from forceskill.services.assessment.reference_cohort import import_reference
-from forceskill.services.assessment.stored import FitNeeded, stored_fit
+from forceskill.services.assessment.stored import FitNeeded, fit_state, stored_fit
 from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.jobs.registry import handler_for
 from forceskill.storage.models import (
@@ -261,3 +261,21 @@ def test_a_trial_analysed_on_an_earlier_version_names_it_and_is_not_refitted_by_
         stored_fit(session, never)
     assert "analysed_on" not in fresh.value.details
     assert count(session, ModelFit) == fits_before  # reading fitted nothing
+
+
+def test_the_fit_state_says_fitted_on_an_earlier_version_or_not_fitted(
+    session, session_factory, admin, reference_cohort
+):
+    analysed, never = (session.scalar(select(Trial).where(Trial.label == x)) for x in ("E", "G"))
+    fitting.fit_trial(session, analysed)
+    shipped = fitting.active_reference(session)
+    assert fit_state(session, analysed)["state"] == "fitted"
+    assert fit_state(session, never)["state"] == "not_fitted"
+    site, _ = build_and_store(session, session_factory, admin, [reference_cohort], "Site v4")
+    reference_versions.activate_version(session, admin, site.id)
+    session.expire_all()
+    moved = fit_state(session, analysed)
+    assert moved["state"] == "analysed_on_other"
+    assert moved["analysed_on"] == {"version": shipped.version, "name": shipped.name}
+    assert (moved["reference_version"], moved["reference_name"]) == (site.version, "Site v4")
+    assert fit_state(session, never)["state"] == "not_fitted"

@@ -1,6 +1,6 @@
 // The trial report: figures from /figures/trials/{id}, ratings (and the caller's own, as their
 // linked expert), downloads, print.
-import { api, ApiError, requireUser } from "./api.js";
+import { api, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
 import { runJob } from "./jobs.js";
 import { renderHeader } from "./shell.js";
@@ -109,18 +109,21 @@ function showHeader(trial, report) {
     `Reference ${reference} · fitted forces in ${report.unit === "newton" ? "newtons" : "normalised units"}`;
 }
 
-// The trial's report; a trial never analysed is fitted first, as a job
-// whose progress the status line shows.
+// The trial's report; a trial never analysed is fitted first, as a job whose progress the status
+// line shows. One analysed on an earlier reference moves only through the admin's re-analysis
+// batch: the status line says so and there is no report (null).
 async function reportOf(id) {
-  try {
-    return await api(`/figures/trials/${id}`);
-  } catch (error) {
-    if (!(error instanceof ApiError) || error.code !== "fit_needed") throw error;
-    // A trial analysed on an earlier reference moves only through the admin's re-analysis batch.
-    if (error.details && error.details.analysed_on) throw error;
-    await runJob(`/trials/${id}/fit`, undefined, status, "Fitting the force model");
-    return api(`/figures/trials/${id}`);
+  const fit = await api(`/trials/${id}/fit-state`);
+  if (fit.state === "analysed_on_other") {
+    const earlier = fit.analysed_on.name || fit.analysed_on.version;
+    const active = fit.reference_name || fit.reference_version;
+    setStatus(status, `This trial was analysed on the reference “${earlier}”, not on the active reference “${active}”. An admin re-analyses trials against the active reference (Admin, Reference versions).`);
+    return null;
   }
+  if (fit.state === "not_fitted") {
+    await runJob(`/trials/${id}/fit`, undefined, status, "Fitting the force model");
+  }
+  return api(`/figures/trials/${id}`);
 }
 
 async function main() {
@@ -142,6 +145,7 @@ async function main() {
       return;
     }
     report = await reportOf(id);
+    if (report === null) return;
   } catch (error) {
     setStatus(status, explainError(error, "trial report"), "error");
     return;

@@ -16,6 +16,7 @@ from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.analysis import (
     CohortAnalyticsRead,
     FeaturesRead,
+    FitStateRead,
     IncisionFeedbackRead,
     PredictionsRead,
     ReferenceRead,
@@ -58,6 +59,17 @@ def read_fit(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> 
     """The trial's stored fit on the active reference; 409 ``fit_needed`` while it has none."""
     trial = trials.get_trial(session, principal, trial_id)
     return _fit_read(trial.id, stored.stored_fit(session, trial))
+
+
+@router.get(
+    "/trials/{trial_id}/fit-state",
+    response_model=FitStateRead,
+    dependencies=[require_scope("read")],
+)
+def read_fit_state(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> FitStateRead:
+    """Whether the trial is fitted on the active reference, only on an earlier version, or not."""
+    trial = trials.get_trial(session, principal, trial_id)
+    return FitStateRead.model_validate(stored.fit_state(session, trial))
 
 
 @router.post(

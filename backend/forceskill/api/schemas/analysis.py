@@ -2,11 +2,26 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
 from forceskill.api.schemas.common import StrictInput
+
+
+class AnalysedOn(BaseModel):
+    version: str
+    name: str
+
+
+class FitStateRead(BaseModel):
+    """Whether a trial is analysed on the active reference, and if not, on which version."""
+
+    trial_id: int
+    state: Literal["fitted", "analysed_on_other", "not_fitted"]
+    reference_version: str | None
+    reference_name: str | None
+    analysed_on: AnalysedOn | None
 
 
 class TrialFitRead(BaseModel):

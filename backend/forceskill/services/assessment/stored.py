@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import Select, func, select
+from sqlalchemy import Row, Select, func, select
 from sqlalchemy.orm import Session, selectinload
 
 from forceskill.analysis.force_model import InvalidProfilesError, prepare_profiles
@@ -76,18 +76,28 @@ def stored_fit(
     return FitOutcome(fit=pair[0], features=pair[1], analysis=analysis)
 
 
+def _earlier_analysis(
+    session: Session, trial: Trial, reference: ReferenceModel | None
+) -> Row[tuple[str, str]] | None:
+    """(version, name) of the newest other reference `trial` was analysed on, or None."""
+    query = (
+        select(ReferenceModel.version, ReferenceModel.name)
+        .join(TrialFeatures, TrialFeatures.reference_model_id == ReferenceModel.id)
+        .join(ModelFit, TrialFeatures.model_fit_id == ModelFit.id)
+        .where(ModelFit.trial_id == trial.id)
+        .order_by(ModelFit.id.desc())
+        .limit(1)
+    )
+    if reference is not None:
+        query = query.where(ReferenceModel.id != reference.id)
+    return session.execute(query).first()
+
+
 def _fit_needed(session: Session, trial: Trial, reference: ReferenceModel) -> FitNeeded:
     """FitNeeded for `trial` on `reference`, naming the version it was last analysed on, if
     any: moving analysed trials to a new version is the admin's audited re-analysis batch, so
     a page offers to fit only a trial that was never analysed."""
-    earlier = session.execute(
-        select(ReferenceModel.version, ReferenceModel.name)
-        .join(TrialFeatures, TrialFeatures.reference_model_id == ReferenceModel.id)
-        .join(ModelFit, TrialFeatures.model_fit_id == ModelFit.id)
-        .where(ModelFit.trial_id == trial.id, ReferenceModel.id != reference.id)
-        .order_by(ModelFit.id.desc())
-        .limit(1)
-    ).first()
+    earlier = _earlier_analysis(session, trial, reference)
     details: dict[str, Any] = {"trial_id": trial.id, "reference_version": reference.version}
     if earlier is None:
         return FitNeeded(
@@ -103,6 +113,30 @@ def _fit_needed(session: Session, trial: Trial, reference: ReferenceModel) -> Fi
         f"POST /api/v1/trials/{trial.id}/fit fits this one",
         details=details,
     )
+
+
+def fit_state(session: Session, trial: Trial) -> dict[str, Any]:
+    """Whether `trial` is analysed on the active reference: ``fitted``, ``analysed_on_other``
+    (naming that version) or ``not_fitted``; pages ask this before a report instead of taking a
+    409 as their normal path."""
+    reference = session.scalar(select(ReferenceModel).where(ReferenceModel.is_active.is_(True)))
+    state: dict[str, Any] = {
+        "trial_id": trial.id,
+        "reference_version": reference.version if reference else None,
+        "reference_name": reference.name if reference else None,
+        "analysed_on": None,
+    }
+    if reference is not None:
+        try:
+            stored_fit(session, trial, reference)
+            return state | {"state": "fitted"}
+        except FitNeeded:
+            pass
+    earlier = _earlier_analysis(session, trial, reference)
+    if earlier is None:
+        return state | {"state": "not_fitted"}
+    analysed_on = {"version": earlier.version, "name": earlier.name}
+    return state | {"state": "analysed_on_other", "analysed_on": analysed_on}
 
 
 def stored_analyses(
