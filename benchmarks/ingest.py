@@ -51,7 +51,6 @@ from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     Cohort,
-    IngestStream,
     StreamChunk,
     Subject,
     SubjectRole,
@@ -60,6 +59,7 @@ from forceskill.storage.models import (
     User,
     UserRole,
 )
+from forceskill.storage.models_ingest import IngestStream
 
 SECRET = "benchmark-secret-" + "x" * 32
 GOAL_SAMPLES_PER_S = 50_000

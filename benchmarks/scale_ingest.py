@@ -56,7 +56,6 @@ from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     Cohort,
-    IngestStream,
     StreamChunk,
     Subject,
     SubjectRole,
@@ -65,6 +64,7 @@ from forceskill.storage.models import (
     User,
     UserRole,
 )
+from forceskill.storage.models_ingest import IngestStream
 
 POSTGRES = os.environ.get("FORCESKILL_BENCH_POSTGRES_URL", "postgresql://postgres@127.0.0.1:5432")
 SECRET = "scale-ingest-benchmark-" + "x" * 32

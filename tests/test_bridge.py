@@ -39,13 +39,13 @@ from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     ApiToken,
     Incision,
-    IngestStream,
     StreamChunk,
     Trial,
     TrialStatus,
     User,
     UserRole,
 )
+from forceskill.storage.models_ingest import IngestStream
 from tests import factories
 
 SECRET = "bridge-test-secret-" + "x" * 32

@@ -28,12 +28,8 @@ from forceskill.instrument import ports as port_listing
 from forceskill.instrument.reader import ScalpelReader
 from forceskill.settings import Settings
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import (
-    IngestGap,
-    IngestStream,
-    Instrument,
-    StreamChunk,
-)
+from forceskill.storage.models import Instrument, StreamChunk
+from forceskill.storage.models_ingest import IngestGap, IngestStream
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -16,7 +16,8 @@ from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import CohortInstructor, Job, ModelFit, Trial
+from forceskill.storage.models import CohortInstructor, ModelFit, Trial
+from forceskill.storage.models_jobs import Job
 
 
 def _fittable_trial(session, client, world) -> int:  # type: ignore[no-untyped-def]

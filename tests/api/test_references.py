@@ -6,7 +6,8 @@ from sqlalchemy import func, select
 
 from forceskill.services.assessment import fitting
 from forceskill.services.assessment.reference_cohort import import_reference
-from forceskill.storage.models import Job, ReferenceModel, ReferenceReanalysis
+from forceskill.storage.models import ReferenceModel, ReferenceReanalysis
+from forceskill.storage.models_jobs import Job
 
 BUILDS = "/api/v1/references/builds"
 

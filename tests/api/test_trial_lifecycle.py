@@ -8,13 +8,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from forceskill.services.catalog.trials import side_of
-from forceskill.storage.models import (
-    Incision,
-    IngestSource,
-    IngestState,
-    IngestStream,
-    Trial,
-)
+from forceskill.storage.models import Incision, Trial
+from forceskill.storage.models_ingest import IngestSource, IngestState, IngestStream
 
 
 def _new_trial(client, subject_id: int) -> dict:  # type: ignore[no-untyped-def]

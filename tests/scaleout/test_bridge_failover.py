@@ -34,16 +34,9 @@ from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.reference_data import data_dir
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.models import (
-    Incision,
-    IngestGap,
-    IngestStream,
-    Job,
-    ModelFit,
-    StreamChunk,
-    Trial,
-    TrialStatus,
-)
+from forceskill.storage.models import Incision, ModelFit, StreamChunk, Trial, TrialStatus
+from forceskill.storage.models_ingest import IngestGap, IngestStream
+from forceskill.storage.models_jobs import Job
 
 pytestmark = [pytest.mark.postgres, pytest.mark.timeout(900)]
 

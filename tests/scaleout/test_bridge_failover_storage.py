@@ -26,17 +26,8 @@ from forceskill.services.ingest.live import LiveHub
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import (
-    Incision,
-    IngestLease,
-    IngestState,
-    IngestStream,
-    ModelFit,
-    StreamChunk,
-    Trial,
-    TrialStatus,
-    UserRole,
-)
+from forceskill.storage.models import Incision, ModelFit, StreamChunk, Trial, TrialStatus, UserRole
+from forceskill.storage.models_ingest import IngestLease, IngestState, IngestStream
 
 pytestmark = [pytest.mark.postgres, pytest.mark.timeout(600)]
 

@@ -32,7 +32,8 @@ from forceskill.services.jobs.submit import install_dispatcher
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import Job, JobState, ModelFit, Trial
+from forceskill.storage.models import ModelFit, Trial
+from forceskill.storage.models_jobs import Job, JobState
 
 REDIS_URL = os.environ.get("FORCESKILL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 HEARTBEAT_S = 0.5

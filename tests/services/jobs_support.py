@@ -15,7 +15,7 @@ from forceskill.services.jobs.embedded import run_ready_jobs
 from forceskill.services.jobs.states import JobTiming
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import Job, JobState
+from forceskill.storage.models_jobs import Job, JobState
 
 DEADLINE_S = 120.0
 TEST_TIMING = JobTiming(heartbeat_s=1.0, backoff_s=0.05)

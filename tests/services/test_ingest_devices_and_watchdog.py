@@ -26,16 +26,8 @@ from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.watchdog import NoDataWatchdog, WatchdogSettings, classify
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import (
-    Calibration,
-    Incision,
-    IngestState,
-    IngestStream,
-    Instrument,
-    Side,
-    Trial,
-    UserRole,
-)
+from forceskill.storage.models import Calibration, Incision, Instrument, Side, Trial, UserRole
+from forceskill.storage.models_ingest import IngestState, IngestStream
 
 pytestmark = pytest.mark.timeout(120)
 

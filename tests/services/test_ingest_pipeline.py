@@ -27,14 +27,13 @@ from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     Calibration,
     Incision,
-    IngestState,
-    IngestStream,
     Instrument,
     StreamChunk,
     Trial,
     TrialStatus,
     UserRole,
 )
+from forceskill.storage.models_ingest import IngestState, IngestStream
 
 SCALE_N = 4.0
 PAUSE = 100

@@ -25,8 +25,6 @@ from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     Incision,
-    IngestState,
-    IngestStream,
     ModelFit,
     StreamChunk,
     Trial,
@@ -34,6 +32,7 @@ from forceskill.storage.models import (
     TrialStatus,
     UserRole,
 )
+from forceskill.storage.models_ingest import IngestState, IngestStream
 
 pytestmark = pytest.mark.timeout(180)
 

@@ -26,7 +26,7 @@ from forceskill.services.jobs.states import JobTiming, succeed
 from forceskill.services.jobs.submit import install_dispatcher
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import Job, JobState
+from forceskill.storage.models_jobs import Job, JobState
 
 FAST = JobTiming(heartbeat_s=0.2, backoff_s=0.05)
 FAILURES_LEFT: dict[str, int] = {}

@@ -17,8 +17,6 @@ from forceskill.storage.models import (
     AuditEntry,
     Cohort,
     Expert,
-    Job,
-    JobState,
     ModelFit,
     Rating,
     ReanalysisState,
@@ -30,6 +28,7 @@ from forceskill.storage.models import (
     TrialFeatures,
     UserRole,
 )
+from forceskill.storage.models_jobs import Job, JobState
 
 
 @pytest.fixture

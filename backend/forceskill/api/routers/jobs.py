@@ -20,7 +20,7 @@ from forceskill.api.schemas.jobs import JobRead
 from forceskill.services import jobs
 from forceskill.services.errors import Conflict
 from forceskill.services.jobs.runtime import start_job_runtime
-from forceskill.storage.models import Job, JobState
+from forceskill.storage.models_jobs import Job, JobState
 
 JOB_PATH = "/api/v1/jobs/{job_id}"
 STOP_TIMEOUT_S = 30.0

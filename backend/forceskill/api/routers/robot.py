@@ -49,7 +49,7 @@ from forceskill.services.errors import InvalidInput, NotFound
 from forceskill.services.jobs import robot_jobs
 from forceskill.services.robot import lab, objectives, phantom_report, studies
 from forceskill.services.robot.objectives import ObjectiveSpec
-from forceskill.storage.models import StudyMode
+from forceskill.storage.models_robot import StudyMode
 from forceskill.views import robot as figures
 
 router = APIRouter(prefix="/robot", tags=["robot"])

@@ -11,7 +11,7 @@ from forceskill.api.schemas.common import ORMModel, StrictInput
 from forceskill.services.ingest import StreamStatus
 from forceskill.services.ingest.bridge import MAX_BATCH_SAMPLES
 from forceskill.services.ingest.pipeline import MAX_SEQ
-from forceskill.storage.models import IngestSource, IngestState
+from forceskill.storage.models_ingest import IngestSource, IngestState
 
 Seq = Annotated[int, Field(strict=True, ge=0, le=MAX_SEQ)]
 """A sequence number or counter: what the stream's INTEGER columns hold (see ``MAX_SEQ``)."""

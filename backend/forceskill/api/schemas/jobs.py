@@ -7,7 +7,7 @@ from datetime import datetime
 from pydantic import Field
 
 from forceskill.api.schemas.common import ORMModel
-from forceskill.storage.models import JobState
+from forceskill.storage.models_jobs import JobState
 
 
 class JobRead(ORMModel):

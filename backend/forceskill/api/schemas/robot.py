@@ -11,7 +11,7 @@ from forceskill.api.schemas.common import ORMModel, StrictInput
 from forceskill.robot.bayesopt import Posterior
 from forceskill.services.robot import studies
 from forceskill.services.robot.objectives import ObjectiveSpec
-from forceskill.storage.models import RobotStudy, StudyMode
+from forceskill.storage.models_robot import RobotStudy, StudyMode
 
 RolloutKind = Literal["regular", "constrained", "optimised"]
 SettingsMode = Literal["forceskill", "thesis"]

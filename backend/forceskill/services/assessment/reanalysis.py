@@ -24,8 +24,6 @@ from forceskill.services.jobs import Progress, job_handler, submit_job
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import (
-    Job,
-    JobState,
     ModelFit,
     ReanalysisState,
     ReferenceModel,
@@ -35,6 +33,7 @@ from forceskill.storage.models import (
     User,
     UserRole,
 )
+from forceskill.storage.models_jobs import Job, JobState
 
 REANALYSIS_JOB = "reference.reanalyse"
 MAX_FAILURES_KEPT = 20

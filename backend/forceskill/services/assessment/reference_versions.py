@@ -31,7 +31,6 @@ from forceskill.services.jobs import Progress, job_handler, submit_job
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import (
     Cohort,
-    Job,
     Rating,
     ReferenceModel,
     Subject,
@@ -41,6 +40,7 @@ from forceskill.storage.models import (
     User,
     UserRole,
 )
+from forceskill.storage.models_jobs import Job
 
 BUILD_JOB = "reference.build"
 MIN_RATED_TRIALS = 8

@@ -30,14 +30,13 @@ from forceskill.services.errors import Conflict, InvalidInput, NotFound
 from forceskill.storage.models import (
     Calibration,
     Incision,
-    IngestState,
-    IngestStream,
     Instrument,
     Side,
     Subject,
     Trial,
     TrialStatus,
 )
+from forceskill.storage.models_ingest import IngestState, IngestStream
 from forceskill.storage.queries import BadCursor, Page, paginate
 
 UNDATED = date(9999, 12, 31)  # sorts undated trials after every dated one

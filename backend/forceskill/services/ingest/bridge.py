@@ -40,13 +40,8 @@ from forceskill.services.ingest.registry import IngestRegistry
 from forceskill.services.ingest.streams import ensure_can_ingest, new_stream, trial_for_ingest
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import (
-    IngestGap,
-    IngestSource,
-    IngestState,
-    IngestStream,
-    StreamChunk,
-)
+from forceskill.storage.models import StreamChunk
+from forceskill.storage.models_ingest import IngestGap, IngestSource, IngestState, IngestStream
 
 UNREPORTED = "unreported"
 

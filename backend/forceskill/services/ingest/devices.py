@@ -18,7 +18,8 @@ from sqlalchemy.orm import Session
 
 from forceskill.instrument.calibration import NOMINAL_SENSITIVITY, CalibrationError, check_plausible
 from forceskill.services.errors import Conflict
-from forceskill.storage.models import Calibration, IngestStream, Instrument, Trial
+from forceskill.storage.models import Calibration, Instrument, Trial
+from forceskill.storage.models_ingest import IngestStream
 
 NOMINAL_NOTE = (
     "Recorded with the nominal calibration ({:.0f} counts/N): {}; forces are approximate."

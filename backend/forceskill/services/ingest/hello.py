@@ -13,7 +13,8 @@ from forceskill.services.assessment.feedback import decimate, target_band_n
 from forceskill.services.catalog.trials import get_trial
 from forceskill.services.ingest.devices import stream_calibration
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import Calibration, IngestState, IngestStream, Trial
+from forceskill.storage.models import Calibration, Trial
+from forceskill.storage.models_ingest import IngestState, IngestStream
 
 
 def _incision(incision: Any) -> dict[str, Any]:

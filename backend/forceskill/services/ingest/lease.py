@@ -22,7 +22,7 @@ from sqlalchemy import case, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from forceskill.storage.base import utcnow
-from forceskill.storage.models import IngestLease
+from forceskill.storage.models_ingest import IngestLease
 
 LEASE_SECONDS = 10.0
 """How long a lease lasts without renewal: how long a dead holder's streams wait."""

@@ -48,15 +48,8 @@ from forceskill.services.assessment.feedback import decimate
 from forceskill.services.catalog.trials import excision_of, side_of
 from forceskill.services.ingest.live import LiveHub
 from forceskill.storage.base import utcnow
-from forceskill.storage.models import (
-    Incision,
-    IngestGap,
-    IngestState,
-    IngestStream,
-    StreamChunk,
-    Trial,
-    TrialStatus,
-)
+from forceskill.storage.models import Incision, StreamChunk, Trial, TrialStatus
+from forceskill.storage.models_ingest import IngestGap, IngestState, IngestStream
 
 logger = logging.getLogger(__name__)
 

@@ -30,15 +30,8 @@ from forceskill.services.ingest.serial import ReaderFactory, SerialIngest
 from forceskill.services.ingest.watchdog import WatchdogSettings
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import (
-    IngestLease,
-    IngestSource,
-    IngestState,
-    IngestStream,
-    StreamChunk,
-    Trial,
-    TrialStatus,
-)
+from forceskill.storage.models import StreamChunk, Trial, TrialStatus
+from forceskill.storage.models_ingest import IngestLease, IngestSource, IngestState, IngestStream
 
 logger = logging.getLogger(__name__)
 

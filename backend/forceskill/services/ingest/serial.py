@@ -31,7 +31,7 @@ from forceskill.services.ingest.pipeline import Row, StreamPipeline
 from forceskill.services.ingest.watchdog import NoDataWatchdog, WatchdogSettings
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import IngestState, IngestStream
+from forceskill.storage.models_ingest import IngestState, IngestStream
 
 logger = logging.getLogger(__name__)
 

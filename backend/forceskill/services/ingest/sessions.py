@@ -45,7 +45,7 @@ from forceskill.services.ingest.streams import (
 )
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import IngestSource, IngestState, IngestStream
+from forceskill.storage.models_ingest import IngestSource, IngestState, IngestStream
 
 logger = logging.getLogger(__name__)
 

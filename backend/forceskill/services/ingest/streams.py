@@ -17,14 +17,8 @@ from forceskill.services.accounts.access import Principal, can_read_subject, mis
 from forceskill.services.errors import Conflict, NotFound
 from forceskill.services.ingest.devices import DeviceCalibration
 from forceskill.services.ingest.pipeline import PipelineSettings
-from forceskill.storage.models import (
-    IngestLease,
-    IngestSource,
-    IngestState,
-    IngestStream,
-    Trial,
-    TrialStatus,
-)
+from forceskill.storage.models import Trial, TrialStatus
+from forceskill.storage.models_ingest import IngestLease, IngestSource, IngestState, IngestStream
 
 EMULATOR_PORT = "emulator"
 """The pseudo-port that makes the server start ``scalpel-emu`` and read its pty."""

@@ -17,7 +17,7 @@ from forceskill.services.jobs.states import JobTiming
 from forceskill.services.jobs.submit import DISPATCHER_INFO
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import read_transaction, transaction
-from forceskill.storage.models import Job, JobState
+from forceskill.storage.models_jobs import Job, JobState
 
 POLL_S = 0.25
 STANDALONE_TIMING = JobTiming(heartbeat_s=5.0, backoff_s=2.0)

@@ -37,7 +37,7 @@ from forceskill.storage.engine import (
     read_transaction,
     transaction,
 )
-from forceskill.storage.models import Job, JobState
+from forceskill.storage.models_jobs import Job, JobState
 
 log = logging.getLogger(__name__)
 

@@ -20,7 +20,8 @@ from forceskill.services.jobs.principals import principal_from, principal_params
 from forceskill.services.jobs.registry import Progress, job_handler
 from forceskill.services.jobs.submit import submit_job
 from forceskill.storage.engine import read_transaction, transaction
-from forceskill.storage.models import Job, ModelFit, ReferenceModel, Trial, TrialFeatures, User
+from forceskill.storage.models import ModelFit, ReferenceModel, Trial, TrialFeatures, User
+from forceskill.storage.models_jobs import Job
 
 TRIAL_FIT = "fit.trial"
 SUBJECT_FIT = "fit.subject"

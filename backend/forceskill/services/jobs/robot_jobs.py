@@ -22,7 +22,8 @@ from forceskill.services.jobs.registry import Progress, job_handler
 from forceskill.services.jobs.submit import submit_job
 from forceskill.services.robot import lab, objectives, studies
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import Job, RobotStudy, StudyMode, StudyStatus
+from forceskill.storage.models_jobs import Job
+from forceskill.storage.models_robot import RobotStudy, StudyMode, StudyStatus
 
 STUDY_RUN = "robot.study-run"
 EXPERT_SWEEP = "robot.expert-sweep"

@@ -18,7 +18,7 @@ from forceskill.services.jobs import states
 from forceskill.services.jobs.registry import Progress, UnknownJobKind, handler_for
 from forceskill.services.jobs.states import JobTiming
 from forceskill.storage.engine import transaction
-from forceskill.storage.models import Job, JobState
+from forceskill.storage.models_jobs import Job, JobState
 
 log = logging.getLogger(__name__)
 

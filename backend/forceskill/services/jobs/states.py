@@ -16,7 +16,7 @@ from sqlalchemy.orm import Session
 
 from forceskill.settings import Settings
 from forceskill.storage.base import utcnow
-from forceskill.storage.models import Job, JobState
+from forceskill.storage.models_jobs import Job, JobState
 
 STALE_HEARTBEATS = 3
 """A running job whose heartbeat is older than this many heartbeat intervals is abandoned."""

@@ -16,7 +16,8 @@ from sqlalchemy.orm import Session, SessionTransaction, sessionmaker
 
 from forceskill.services.accounts.access import Principal, missing, subject_visibility
 from forceskill.services.errors import InvalidInput
-from forceskill.storage.models import Job, JobState, Subject, UserRole
+from forceskill.storage.models import Subject, UserRole
+from forceskill.storage.models_jobs import Job, JobState
 
 DEFAULT_MAX_ATTEMPTS = 3
 MAX_KEY_LENGTH = 255

@@ -36,7 +36,8 @@ from forceskill.services.accounts.access import Principal, missing
 from forceskill.services.csv_tables import csv_rows
 from forceskill.services.errors import InvalidInput
 from forceskill.services.robot.studies import require_robot_access
-from forceskill.storage.models import RobotDemonstration, UserRole
+from forceskill.storage.models import UserRole
+from forceskill.storage.models_robot import RobotDemonstration
 from forceskill.storage.queries import Page, paginate
 
 CSV_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")

@@ -35,15 +35,8 @@ from forceskill.services.robot.objectives import (
     ObjectiveSpec,
 )
 from forceskill.storage.base import utcnow
-from forceskill.storage.models import (
-    RobotObservation,
-    RobotStudy,
-    StudyMode,
-    StudyStatus,
-    Subject,
-    Trial,
-    UserRole,
-)
+from forceskill.storage.models import Subject, Trial, UserRole
+from forceskill.storage.models_robot import RobotObservation, RobotStudy, StudyMode, StudyStatus
 from forceskill.storage.queries import Page, paginate
 
 log = logging.getLogger(__name__)
