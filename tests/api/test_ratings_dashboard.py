@@ -307,3 +307,31 @@ def test_an_export_carries_each_experts_scale_and_an_import_checks_it(as_admin, 
     exported["experts"][0]["scale_max"] = 11
     refused = as_admin.post("/api/v1/import", json=exported)
     assert refused.status_code == 422 and "scale_max" in refused.text, refused.text
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        {"scale_max": 10.0},  # read as 0-3 by every analysis: refused
+        {"scale_min": 1.0},
+        {"raw_score": 4.0},  # a raw score needs its scale
+        {"raw_score": 6.0, "raw_scale_max": 5.0},
+    ],
+    ids=["other-scale", "other-minimum", "raw-without-scale", "raw-off-its-scale"],
+)
+def test_a_data_entry_rating_off_the_analysis_scale_is_refused(extra, as_admin, reference, session):
+    a, g = reference["experts"]["A"], reference["trials"]["G"]
+    mine = session.scalar(select(Rating).where(Rating.expert_id == a.id, Rating.trial_id == g.id))
+    session.delete(mine)
+    session.commit()
+    before = session.scalar(select(func.count()).select_from(Rating))
+    body = {"expert_id": a.id, "trial_id": g.id, "score": 2} | extra
+    refused = as_admin.post("/api/v1/ratings", json=body)
+    assert refused.status_code == 422, refused.text
+    assert refused.json()["error"]["message"]
+    session.expire_all()
+    assert session.scalar(select(func.count()).select_from(Rating)) == before
+    accepted = as_admin.post(
+        "/api/v1/ratings", json={"expert_id": a.id, "trial_id": g.id, "score": 2}
+    )
+    assert accepted.status_code == 201, accepted.text

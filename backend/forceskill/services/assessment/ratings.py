@@ -123,6 +123,27 @@ def list_ratings(
     return list(session.scalars(stmt))
 
 
+def _check_entry_scales(
+    expert: Expert,
+    scale_min: float,
+    scale_max: float,
+    raw_score: float | None,
+    raw_scale_max: float | None,
+) -> None:
+    """A data-entry score is on the 0-3 scale the analyses read; a score on the expert's own
+    scale goes in ``raw_score`` on 0..``raw_scale_max`` (422 otherwise, nothing stored)."""
+    if (scale_min, scale_max) != (0.0, float(ANALYSIS_SCALE_MAX)):
+        raise InvalidInput(
+            f"score is read on the 0-{ANALYSIS_SCALE_MAX} scale of every analysis "
+            f"(scale_min 0, scale_max {ANALYSIS_SCALE_MAX}); a score on expert {expert.code}'s "
+            "own scale goes in raw_score with raw_scale_max"
+        )
+    if (raw_score is None) != (raw_scale_max is None):
+        raise InvalidInput("raw_score and raw_scale_max go together")
+    if raw_score is not None and raw_scale_max is not None:
+        check_score(raw_score, 0.0, raw_scale_max)
+
+
 def create_rating(
     session: Session,
     principal: Principal,
@@ -142,6 +163,7 @@ def create_rating(
     expert = get_expert(session, principal, expert_id)
     require_rates_as(session, principal, expert)
     check_score(score, scale_min, scale_max)
+    _check_entry_scales(expert, scale_min, scale_max, raw_score, raw_scale_max)
     taken = session.scalar(
         select(Rating.id).where(Rating.expert_id == expert_id, Rating.trial_id == trial.id)
     )
