@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import http.client
 import json
 import os
@@ -16,6 +15,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import func, select
 from starlette.types import Message
+from tests.event_loop import run_coroutine
 
 from forceskill.api.body_limit import BodyLimit
 from forceskill.services.accounts.security import hash_password
@@ -161,7 +161,7 @@ async def _run(headers: list[tuple[bytes, bytes]], parts: list[bytes]) -> tuple[
 
 def test_finding_4_the_middleware_stops_reading_at_the_limit():
     parts = [b"x" * 400] * 10  # 4000 bytes offered, 1000 allowed
-    sent, pulled, completed = asyncio.run(_run([(b"transfer-encoding", b"chunked")], parts))
+    sent, pulled, completed = run_coroutine(_run([(b"transfer-encoding", b"chunked")], parts))
     assert sent[0]["status"] == 413
     assert pulled == 3  # 1200 bytes read; the remaining 7 parts were never pulled
     assert not completed
@@ -170,10 +170,10 @@ def test_finding_4_the_middleware_stops_reading_at_the_limit():
 
 
 def test_finding_4_a_declared_length_over_the_limit_is_refused_unread():
-    sent, pulled, completed = asyncio.run(_run([(b"content-length", b"5000")], [b"x" * 5000]))
+    sent, pulled, completed = run_coroutine(_run([(b"content-length", b"5000")], [b"x" * 5000]))
     assert (sent[0]["status"], pulled, completed) == (413, 0, False)
 
 
 def test_a_body_within_the_limit_passes_through():
-    sent, pulled, completed = asyncio.run(_run([], [b"x" * 500, b"y" * 500]))
+    sent, pulled, completed = run_coroutine(_run([], [b"x" * 500, b"y" * 500]))
     assert (sent[0]["status"], pulled, completed) == (200, 2, True)

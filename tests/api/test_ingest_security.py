@@ -5,7 +5,6 @@ no token in a URL (17)."""
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 import os
@@ -21,6 +20,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.websockets import WebSocketDisconnect
 from tests import factories
+from tests.event_loop import run_coroutine
 
 from forceskill.api import sockets
 from forceskill.api.app import create_app
@@ -452,5 +452,5 @@ def test_finding_9_a_message_with_a_non_finite_number_is_never_sent() -> None:
             await sockets.send(socket, {"type": "samples", "force_n": [1.0]}),  # type: ignore[arg-type]
         ]
 
-    assert asyncio.run(send_all()) == [False, False, True]
+    assert run_coroutine(send_all()) == [False, False, True]
     assert [json.loads(t) for t in socket.sent] == [{"type": "samples", "force_n": [1.0]}]

@@ -13,6 +13,7 @@ import pytest
 from fastapi.testclient import TestClient
 from starlette.websockets import WebSocketDisconnect
 from tests import factories
+from tests.event_loop import run_coroutine
 
 from forceskill.api.app import create_app
 from forceskill.reference_data import load_trials
@@ -45,7 +46,7 @@ def test_a_stalled_subscriber_stays_bounded_and_others_get_everything() -> None:
         kept = [stalled.queue.get_nowait()["n"] for _ in range(stalled.queue.qsize())]
         return stalled.queue.maxsize, stalled.dropped, reader.dropped, kept, received
 
-    maxsize, dropped, reader_dropped, kept, received = asyncio.run(scenario())
+    maxsize, dropped, reader_dropped, kept, received = run_coroutine(scenario())
     assert received == list(range(1000)) and reader_dropped == 0
     assert len(kept) == maxsize == 8 and dropped == 992
     assert kept == list(range(992, 1000))  # the oldest were dropped
@@ -65,7 +66,7 @@ def test_samples_go_out_at_display_rate_with_the_samples_since_the_last_message(
         messages = [sub.queue.get_nowait() for _ in range(sub.queue.qsize())]
         return messages, elapsed
 
-    messages, elapsed = asyncio.run(scenario())
+    messages, elapsed = run_coroutine(scenario())
     assert len(messages) <= 3 + elapsed * 30.0  # a burst of 3, then 30 a second
     assert [s for m in messages for s in m["seq"]] == list(range(3000))
     assert all(m["type"] == "samples" and m["stride"] == 1 for m in messages)
@@ -79,7 +80,7 @@ def test_a_message_with_too_many_samples_is_decimated_keeping_the_newest() -> No
         hub.publish_samples(3, seq, [s / 1000 for s in seq], [float(s) for s in seq])
         return await sub.get()
 
-    message = asyncio.run(scenario())
+    message = run_coroutine(scenario())
     assert message["stride"] == 10 and len(message["seq"]) == 100
     assert message["seq"][-1] == 999 and message["force_n"][-1] == 999.0
     assert np.all(np.diff(message["seq"]) == 10)

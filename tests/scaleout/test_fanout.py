@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 import redis
 from fastapi.testclient import TestClient
+from tests.event_loop import run_coroutine
 
 from forceskill.api.app import create_app
 from forceskill.api.ratelimit import LoginBackoff
@@ -162,7 +163,7 @@ def test_events_and_samples_reach_the_other_process_in_order_and_once_here(
             [local.queue.get_nowait() for _ in range(local.queue.qsize())],
         )
 
-    got_local, got_remote, late = asyncio.run(scenario())
+    got_local, got_remote, late = run_coroutine(scenario())
     for received in (got_local, got_remote):
         seq = [s for m in received if m["type"] == "samples" for s in m["seq"]]
         assert seq == list(range(60))  # every sample once, in order
@@ -204,7 +205,7 @@ def test_a_stream_whose_analysis_moves_repeats_no_sample_to_any_browser(
         seen_b += await _collect(on_b, _until_type("trial_complete"))
         return await _collect(on_a, _until_type("trial_complete")), seen_b
 
-    for received in asyncio.run(scenario()):
+    for received in run_coroutine(scenario()):
         seq = [s for m in received if m["type"] == "samples" for s in m["seq"]]
         assert seq[:50] == list(range(50)) and seq[50:] == list(range(5)), seq
 
@@ -222,7 +223,7 @@ def test_a_large_piece_of_samples_is_split_into_bounded_envelopes(
         here.hub.publish(9, {"type": "trial_complete", "trial_id": 9})
         return await _collect(remote, _until_type("trial_complete"))
 
-    received = asyncio.run(scenario())
+    received = run_coroutine(scenario())
     samples = [m for m in received if m["type"] == "samples"]
     assert samples[-1]["seq"][-1] == n - 1 and samples[-1]["force_n"][-1] == float(n - 1)
     assert all(b["seq"][0] > a["seq"][-1] for a, b in itertools.pairwise(samples))
@@ -252,7 +253,7 @@ def test_a_subscriber_whose_connection_is_killed_resubscribes_and_delivers_again
                 await asyncio.sleep(0.2)
         return await remote.get()
 
-    assert asyncio.run(scenario())["type"] == "incision"
+    assert run_coroutine(scenario())["type"] == "incision"
     again = [c for c in client.client_list() if c["name"] == name and int(c["psub"]) > 0]
     assert len(again) == 1 and again[0]["id"] != subscribed[0]["id"]
 
@@ -272,7 +273,7 @@ def test_a_subscriber_drops_its_own_old_and_repeated_envelopes(prefix: str) -> N
         await asyncio.sleep(0)
         return [watching.queue.get_nowait() for _ in range(watching.queue.qsize())]
 
-    assert [m["index"] for m in asyncio.run(scenario())] == [1, 2, 3]
+    assert [m["index"] for m in run_coroutine(scenario())] == [1, 2, 3]
     assert subscriber.delivered == 3 and subscriber.refused == 1
 
 
