@@ -46,11 +46,15 @@ API_PREFIX = "/api/v1"
 
 
 def api_router() -> APIRouter:
+    """Every REST router under /api/v1. A router's lifespan is entered in this order and left in
+    the reverse, so `jobs` (the job worker) comes first: it stops last, after ingest has closed
+    and the fits of trials completed while stopping have run."""
     router = APIRouter(prefix=API_PREFIX)
     for module in (
+        jobs,
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, jobs, references,
+        analysis, audit, figures, robot, references,
     ):  # fmt: skip
         router.include_router(module.router)
     return router
