@@ -188,6 +188,31 @@ def test_bridge_rows_give_the_twelve_reference_incisions(db, world, registries) 
         assert session.scalar(select(func.count(StreamChunk.id))) == len(acks)
 
 
+class StatusAtCompletion(LiveHub):
+    """A hub noting the trial's stored status when ``trial_complete`` is published."""
+
+    def __init__(self, db: sessionmaker[Session]) -> None:
+        super().__init__()
+        self.db = db
+        self.seen: list[TrialStatus] = []
+
+    def publish(self, trial_id: int, message: dict) -> None:
+        if message["type"] == "trial_complete":
+            with self.db() as session:
+                self.seen.append(session.get(Trial, trial_id).status)
+        super().publish(trial_id, message)
+
+
+def test_trial_complete_goes_live_only_once_the_trial_is_stored_complete(db, world) -> None:
+    trial = recording_trial(db, world, calibrated=True)
+    hub = StatusAtCompletion(db)
+    registry = IngestRegistry(db, hub, default_settings=PipelineSettings(12, 180))
+    rows, _ = reference_rows(sensitivity=3000.0)
+    post(registry, trainee(world), trial.id, rows, device={"serial_number": "SC-1"})
+    registry.close(timeout=60)
+    assert hub.seen == [TrialStatus.COMPLETE]
+
+
 def test_resent_batches_are_acknowledged_without_a_second_insert(db, world, registries) -> None:
     trial = recording_trial(db, world, calibrated=False)
     registry = registries()

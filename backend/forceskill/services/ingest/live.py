@@ -9,8 +9,9 @@ its WebSocket and receives:
   by sample without waiting), each holding the samples since the previous one (decimated by a
   stride when there are more than ``max_samples_per_message``); a 1 kHz stream costs a browser
   30 messages a second;
-* every other event (incision, warning, gap, trial_complete, ...) as it happens, after the
-  samples that precede it.
+* every other event (incision, warning, gap, ...) as it happens, after the samples that
+  precede it; ``trial_complete`` once the trial is stored complete, so a page reading the
+  trial on it finds it so.
 
 A subscriber's queue holds at most ``queue_size`` messages; when a client stops reading, the
 oldest message is dropped (and counted) instead of waiting, so a stalled tab never slows ingest

@@ -230,6 +230,7 @@ class StreamPipeline:
         self.complete = False
         self.sensor_errors = 0
         self._pending = Pending()
+        self._completion: dict[str, Any] | None = None
         self._stored_incisions = 0
         self._applied_tares = 0
         self._live = True
@@ -376,12 +377,17 @@ class StreamPipeline:
             )
         else:
             self.complete = True
-            self.publish(
-                {
-                    "type": "trial_complete",
-                    "incisions": self.incision_offset + len(event.incisions),
-                }
-            )
+            self._completion = {
+                "type": "trial_complete",
+                "incisions": self.incision_offset + len(event.incisions),
+            }
+
+    def announce_completion(self) -> None:
+        """Push ``trial_complete`` live, once; called after the commit that marked the trial
+        complete, so a page reading the trial on this message finds it complete."""
+        if self._completion is not None:
+            self.publish(self._completion)
+            self._completion = None
 
     def _whole_cut(self, incision: DetectedIncision) -> list[float]:
         """The force from onset to end (not only the stored window), at most 400 points."""

@@ -283,7 +283,8 @@ class IngestRegistry:
         for samples in batches[: self.chunks_per_step]:
             pipeline.feed(samples["rows"], store=False)
         more = len(batches) > self.chunks_per_step
-        if batches and not more and (wait := self._flush_wait(stream_id)) > 0:
+        caught_up = batches and not more and not pipeline.complete
+        if caught_up and (wait := self._flush_wait(stream_id)) > 0:
             return wait  # analysed and pushed live; written with what comes next
         with transaction(self.session_factory) as session:
             lease.recomputable_commit(session)
@@ -299,6 +300,7 @@ class IngestRegistry:
             else:
                 self._flushed_at.pop(stream_id, None)
         if completed:
+            pipeline.announce_completion()
             self.fit_in_background(pipeline.trial_id)
         return 0.0 if more else None
 

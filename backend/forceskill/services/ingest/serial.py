@@ -214,7 +214,9 @@ class SerialIngest:
                     pending = self.pipeline.take_pending()
                     counters = self._counters()
                 with transaction(self.session_factory) as session:
-                    self.pipeline.write(session, pending, counters)
+                    completed = self.pipeline.write(session, pending, counters).completed
+                if completed:
+                    self.pipeline.announce_completion()
                 if done:
                     return
         except Exception as exc:  # reported by the reading thread and in the stream's error
