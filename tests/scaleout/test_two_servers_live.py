@@ -1,6 +1,6 @@
 """Two real `forceskill serve` processes on one PostgreSQL database and one Redis prefix: a
-bridge streams to process A while live clients watch on B (and on A), and failed logins on
-either process count together."""
+bridge streams to process A while live clients (a WebSocket client, and chromium on the live
+page) watch on B (and on A), and failed logins on either process count together."""
 
 from __future__ import annotations
 
@@ -30,6 +30,8 @@ from websockets.sync.client import ClientConnection, connect
 from forceskill.reference_data import load_trials
 from forceskill.services.broker.live import encode_envelope, live_channel
 from forceskill.services.broker.login_limiter import RedisLoginBackoff, key_digest
+from forceskill.storage.engine import make_engine, make_session_factory
+from forceskill.storage.models import Trial
 
 pytestmark = [pytest.mark.postgres, pytest.mark.timeout(600)]
 
@@ -74,7 +76,7 @@ def until(socket: ClientConnection, kind: str, timeout: float = 180.0) -> list[d
     return messages
 
 
-def reference_batches(trial_id: int, size: int = 250) -> list[dict]:
+def reference_batches(trial_id: int, stream_id: str = "two-servers", size: int = 250) -> list[dict]:
     """Bridge batches replaying reference trial B at 4 N with rests between cuts."""
     profiles = next(t for t in load_trials() if t.label == "B").profiles * 4.0
     force = np.concatenate([np.zeros(100)] + [np.r_[p, np.zeros(100)] for p in profiles])
@@ -83,7 +85,7 @@ def reference_batches(trial_id: int, size: int = 250) -> list[dict]:
     rows = [[k, k * 33_333, int(c), 5_000_000, 0] for k, c in enumerate(counts)]
     return [
         {
-            "stream_id": "two-servers",
+            "stream_id": stream_id,
             "trial_id": trial_id,
             "first_seq": k,
             "samples": rows[k : k + size],
@@ -147,6 +149,80 @@ def test_a_live_client_on_b_sees_the_samples_bridged_to_a_in_order_once(two: Two
     # A's own browsers got everything from its hub; B's the same events through Redis
     events = {w: [m for m in ms if m["type"] == "incision"] for w, ms in seen.items()}
     assert events["b"] == events["a"]
+
+
+def another_recording_trial(two: TwoServers, label: str) -> int:
+    """A new recording trial of the site's subject (the module's first one is used up)."""
+    engine = make_engine(two.site.database_url)
+    try:
+        with make_session_factory(engine)() as session:
+            subject_id = session.get(Trial, two.site.trial_id).subject_id
+            trial = factories.recording_trial(session, subject_id, label=label, attempt=3)
+            session.commit()
+            return trial.id
+    finally:
+        engine.dispose()
+
+
+def browser_login(page, server: ServerProcess, email: str) -> None:  # type: ignore[no-untyped-def]
+    page.goto(server.url + "/login")
+    page.get_by_label("Email").fill(email)
+    page.get_by_label("Password").fill(factories.PASSWORD)
+    page.get_by_role("button", name="Log in").click()
+    page.wait_for_url(lambda url: "/login" not in url)
+
+
+def page_listening(two: TwoServers, page, trial: int, frames: list[dict]) -> None:  # type: ignore[no-untyped-def]
+    """Publish probes as a third process would until the page's socket has received one."""
+    channel = live_channel(two.prefix, trial)
+    deadline = time.monotonic() + 120
+    n = 0
+    while not any(f["type"] == "probe" for f in frames):
+        assert time.monotonic() < deadline, "B's subscriber never delivered a probe to the page"
+        n += 1
+        two.redis.publish(channel, encode_envelope("probe", n, trial, {"event": {"type": "probe"}}))
+        page.wait_for_timeout(500)
+
+
+CARDS_AND_TRACE = """() => {
+  const live = window.forceskillLive;
+  return document.querySelectorAll("#incisions .mini-plot").length === 12
+    && document.getElementById("incision-count").textContent === "12"
+    && live.force.length > 100;
+}"""
+
+
+def test_chromium_on_b_draws_the_trace_and_cards_of_a_trial_bridged_to_a(
+    two: TwoServers, page
+) -> None:  # type: ignore[no-untyped-def]
+    trial = another_recording_trial(two, "S01-browser")
+    frames: list[dict] = []
+    page.on("websocket", lambda ws: ws.on("framereceived", lambda f: frames.append(json.loads(f))))
+    browser_login(page, two.b, two.site.emails["trainee"])
+    page.goto(f"{two.b.url}/live?trial={trial}")
+    page.wait_for_function("() => window.forceskillLive.messages > 0", timeout=60_000)
+    page_listening(two, page, trial, frames)
+    headers = bearer(two.site.token)
+    with connect(two.a.ws("/api/v1/ingest/bridge"), additional_headers=headers) as bridge:
+        for body in reference_batches(trial, stream_id="two-servers-browser"):
+            bridge.send(json.dumps(body))
+            assert json.loads(bridge.recv(timeout=60))["type"] == "ack"
+    page.wait_for_function(CARDS_AND_TRACE, timeout=120_000)
+    page.wait_for_function(
+        "() => document.getElementById('live-status').textContent.startsWith('All incisions')",
+        timeout=60_000,
+    )
+    cards = page.evaluate(
+        """() => [...document.querySelectorAll("#incisions .mini-plot")].map((plot) => ({
+          points: plot.data[0].y.length,
+          unit: plot.layout.yaxis.title.text,
+          range: plot.layout.yaxis.range.join(" "),
+        }))"""
+    )
+    assert all(c["points"] > 10 and c["unit"] == "force (N)" for c in cards), cards
+    assert len({c["range"] for c in cards}) == 1, "the cards do not share one y-scale"
+    seq = [s for f in frames if f["type"] == "samples" for s in f["seq"]]
+    assert seq == sorted(set(seq)) and seq, "samples on B repeated or out of order"
 
 
 def _login(server: ServerProcess, email: str, password: str) -> tuple[int, dict]:
