@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 import time
 from collections.abc import Callable, Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -24,8 +23,6 @@ from forceskill.services.ingest import IngestRegistry, start_serial, stop
 from forceskill.services.ingest.devices import calibration_for_device
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.watchdog import NoDataWatchdog, WatchdogSettings, classify
-from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import Calibration, Incision, Instrument, Side, Trial, UserRole
 from forceskill.storage.models_ingest import IngestState, IngestStream
 
@@ -95,23 +92,6 @@ def test_watchdog_settings_are_checked() -> None:
 
 
 # -- real ports ------------------------------------------------------------------------------
-
-
-@pytest.fixture
-def db(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
-    url = f"sqlite:///{tmp_path / 'ingest.db'}"
-    upgrade(url)
-    engine = make_engine(url)
-    yield make_session_factory(engine)
-    engine.dispose()
-
-
-@pytest.fixture
-def world(db: sessionmaker[Session]) -> factories.World:
-    with db() as session:
-        world = factories.build_world(session)
-        session.commit()
-    return world
 
 
 def recording_trial(db: sessionmaker[Session], world: factories.World, **fields: Any) -> int:

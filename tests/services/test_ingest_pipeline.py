@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,8 +21,6 @@ from forceskill.services.ingest.pipeline import (
     StreamPipeline,
     validate_rows,
 )
-from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     Calibration,
     Incision,
@@ -38,23 +35,6 @@ from forceskill.storage.models_ingest import IngestState, IngestStream
 SCALE_N = 4.0
 PAUSE = 100
 BASE = 10_000_000
-
-
-@pytest.fixture
-def db(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
-    url = f"sqlite:///{tmp_path / 'ingest.db'}"
-    upgrade(url)
-    engine = make_engine(url)
-    yield make_session_factory(engine)
-    engine.dispose()
-
-
-@pytest.fixture
-def world(db: sessionmaker[Session]) -> factories.World:
-    with db() as session:
-        world = factories.build_world(session)
-        session.commit()
-    return world
 
 
 def recording_trial(db: sessionmaker[Session], world: factories.World, calibrated: bool) -> Trial:

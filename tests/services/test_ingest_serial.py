@@ -21,8 +21,6 @@ from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.ingest import IngestRegistry, start_serial, stop
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings
-from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     Incision,
     ModelFit,
@@ -39,15 +37,6 @@ pytestmark = pytest.mark.timeout(180)
 RATE_HZ = 1000  # time-compressed replay: the 30 Hz profiles, one script sample per tick
 SCALE_N = 4.0
 TOLERANCE_N = 0.06
-
-
-@pytest.fixture
-def db(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
-    url = f"sqlite:///{tmp_path / 'ingest.db'}"
-    upgrade(url)
-    engine = make_engine(url)
-    yield make_session_factory(engine)
-    engine.dispose()
 
 
 @pytest.fixture
