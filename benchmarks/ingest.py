@@ -32,11 +32,11 @@ import tempfile
 import threading
 import time
 import urllib.request
-from datetime import date
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from bench_site import add_recording_trials, seed_trainee
 from sqlalchemy import func, select
 from websockets.sync.client import connect
 
@@ -44,24 +44,16 @@ from forceskill.bridge import BridgeClient
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.instrument.protocol import ChannelError, Protocol
 from forceskill.instrument.reader import ReaderStats, Sample
-from forceskill.services.accounts.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts.security import hash_password
-from forceskill.services.accounts.users import create_token
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
-    Cohort,
     StreamChunk,
-    Subject,
-    SubjectRole,
-    Trial,
-    TrialStatus,
-    User,
-    UserRole,
 )
 from forceskill.storage.models_ingest import IngestStream
 
 SECRET = "benchmark-secret-" + "x" * 32
+PTY_PORTS = {"FORCESKILL_SERIAL_PORTS": "/dev/pts/*"}
+"""The emulator's pseudo-terminals, which the server does not offer as serial ports by default."""
 GOAL_SAMPLES_PER_S = 50_000
 GOAL_P99_MS_30HZ = 50.0
 
@@ -74,24 +66,8 @@ class Site:
         upgrade(f"sqlite:///{self.path}")
         self.db = make_session_factory(make_engine(f"sqlite:///{self.path}"))
         with self.db() as session:
-            cohort = Cohort(name="bench")
-            user = User(
-                email="t@bench",
-                display_name="t",
-                role=UserRole.TRAINEE,
-                password_hash=hash_password("x" * 12),
-            )
-            session.add_all([cohort, user])
-            session.flush()
-            self.subject = Subject(
-                code="B01", cohort_id=cohort.id, role=SubjectRole.STUDENT, user_id=user.id
-            )
-            session.add(self.subject)
-            principal = Principal(user, ROLE_SCOPES[UserRole.TRAINEE], "session")
-            self.token = create_token(
-                session, SECRET, principal, name="bench", scopes=["ingest", "read"]
-            ).token
-            session.commit()
+            trainee = seed_trainee(session, SECRET, ["ingest", "read"])
+        self.subject_id, self.token = trainee.subject_id, trainee.token
         with socket.socket() as probe:
             probe.bind(("127.0.0.1", 0))
             self.port = probe.getsockname()[1]
@@ -100,7 +76,7 @@ class Site:
         self.process = subprocess.Popen(
             [sys.executable, "-m", "forceskill.cli", "serve", "--database", str(self.path),
              "--port", str(self.port)],
-            env={**os.environ, "FORCESKILL_SECRET_KEY": SECRET},
+            env={**os.environ, "FORCESKILL_SECRET_KEY": SECRET, **PTY_PORTS},
             stdout=self.log,
             stderr=self.log,
         )  # fmt: skip
@@ -118,18 +94,9 @@ class Site:
     def new_trial(self) -> int:
         self._attempt += 1
         with self.db() as session:
-            trial = Trial(
-                label=f"B01-{self._attempt}",
-                subject_id=self.subject.id,
-                attempt=self._attempt,
-                performed_on=date.today(),
-                status=TrialStatus.RECORDING,
-                sample_rate_hz=30.0,
-                reference_force_n=10.0,
-            )
-            session.add(trial)
-            session.commit()
-            return trial.id
+            return add_recording_trials(
+                session, self.subject_id, range(self._attempt, self._attempt + 1)
+            )[0]
 
     def stored_samples(self, stream_id: str) -> int:
         with self.db() as session:

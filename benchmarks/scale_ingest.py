@@ -39,51 +39,23 @@ import urllib.request
 import uuid
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from datetime import date
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import psycopg
+from bench_site import add_recording_trials, fresh_postgres_database, seed_trainee
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from websockets.asyncio.client import connect
 
-from forceskill.services.accounts.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts.security import hash_password
-from forceskill.services.accounts.users import create_token
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
-    Cohort,
     StreamChunk,
-    Subject,
-    SubjectRole,
-    Trial,
-    TrialStatus,
-    User,
-    UserRole,
 )
 from forceskill.storage.models_ingest import IngestStream
 
-POSTGRES = os.environ.get("FORCESKILL_BENCH_POSTGRES_URL", "postgresql://postgres@127.0.0.1:5432")
 SECRET = "scale-ingest-benchmark-" + "x" * 32
 BRIDGE = "/api/v1/ingest/bridge"
-
-
-@contextmanager
-def fresh_database() -> Iterator[str]:
-    """A fresh, migrated PostgreSQL database, dropped afterwards."""
-    name = f"forceskill_bench_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(f"{POSTGRES}/postgres", autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    try:
-        url = f"{POSTGRES.replace('postgresql://', 'postgresql+psycopg://')}/{name}"
-        upgrade(url)
-        yield url
-    finally:
-        with psycopg.connect(f"{POSTGRES}/postgres", autocommit=True) as conn:
-            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
 class Site:
@@ -93,44 +65,14 @@ class Site:
         self.db = db
         self._attempts = 0
         with db() as session:
-            cohort = Cohort(name="bench")
-            user = User(
-                email="t@bench",
-                display_name="t",
-                role=UserRole.TRAINEE,
-                password_hash=hash_password("x" * 12),
-            )
-            session.add_all([cohort, user])
-            session.flush()
-            subject = Subject(
-                code="B01", cohort_id=cohort.id, role=SubjectRole.STUDENT, user_id=user.id
-            )
-            session.add(subject)
-            principal = Principal(user, ROLE_SCOPES[UserRole.TRAINEE], "session")
-            self.token = create_token(session, SECRET, principal, name="b", scopes=["ingest"]).token
-            session.commit()
-            self.subject_id = subject.id
+            trainee = seed_trainee(session, SECRET, ["ingest"])
+        self.subject_id, self.token = trainee.subject_id, trainee.token
 
     def new_trials(self, n: int) -> list[int]:
         """``n`` new recording trials (30 Hz)."""
+        first, self._attempts = self._attempts + 1, self._attempts + n
         with self.db() as session:
-            trials = []
-            for _ in range(n):
-                self._attempts += 1
-                trials.append(
-                    Trial(
-                        label=f"B01-{self._attempts}",
-                        subject_id=self.subject_id,
-                        attempt=self._attempts,
-                        performed_on=date.today(),
-                        status=TrialStatus.RECORDING,
-                        sample_rate_hz=30.0,
-                        reference_force_n=10.0,
-                    )
-                )
-            session.add_all(trials)
-            session.commit()
-            return [trial.id for trial in trials]
+            return add_recording_trials(session, self.subject_id, range(first, first + n))
 
     def wait_analysed(self, timeout: float = 600.0) -> None:
         """Wait until every stored sample is analysed, so no run pays for another's backlog."""
@@ -291,7 +233,7 @@ def measure_scale_ingest(
         raise ValueError("need a window of 1-64 batches and 1-10 rounds")
     order = [n for k in range(rounds) for n in ((1, 2) if k % 2 == 0 else (2, 1))]  # ABBA
     rates: dict[int, list[tuple[float, float]]] = {1: [], 2: []}
-    with tempfile.TemporaryDirectory() as folder, fresh_database() as url:
+    with tempfile.TemporaryDirectory() as folder, fresh_postgres_database() as url:
         engine = make_engine(url)
         site = Site(make_session_factory(engine))
         with servers(url, Path(folder), 2) as (a, b):

@@ -29,87 +29,30 @@ import threading
 import time
 import urllib.request
 import uuid
-from datetime import date
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import psycopg
+from bench_site import add_recording_trials, fresh_postgres_database, seed_trainee
 from websockets.sync.client import connect
 
-from forceskill.services.accounts.access import ROLE_SCOPES, Principal
-from forceskill.services.accounts.security import hash_password
-from forceskill.services.accounts.users import create_token
 from forceskill.services.broker import redis_client
 from forceskill.services.broker.live import encode_envelope, live_channel
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
-from forceskill.storage.models import (
-    Cohort,
-    Subject,
-    SubjectRole,
-    Trial,
-    TrialStatus,
-    User,
-    UserRole,
-)
 
-POSTGRES = os.environ.get("FORCESKILL_BENCH_POSTGRES_URL", "postgresql://postgres@127.0.0.1:5432")
 REDIS = os.environ.get("FORCESKILL_BENCH_REDIS_URL", "redis://127.0.0.1:6379/0")
 SECRET = "scale-live-benchmark-" + "x" * 32
 GOAL_P99_MS = 100.0
-
-
-def _database() -> str:
-    """A fresh, migrated PostgreSQL database (dropped by :func:`_drop`)."""
-    name = f"forceskill_bench_{uuid.uuid4().hex[:10]}"
-    with psycopg.connect(f"{POSTGRES}/postgres", autocommit=True) as conn:
-        conn.execute(f'CREATE DATABASE "{name}"')
-    url = f"{POSTGRES.replace('postgresql://', 'postgresql+psycopg://')}/{name}"
-    upgrade(url)
-    return url
-
-
-def _drop(url: str) -> None:
-    """Drop the benchmark's database."""
-    with psycopg.connect(f"{POSTGRES}/postgres", autocommit=True) as conn:
-        conn.execute(f'DROP DATABASE IF EXISTS "{url.rsplit("/", 1)[1]}" WITH (FORCE)')
 
 
 def _seed(url: str) -> tuple[int, str]:
     """A trainee's recording trial (30 Hz) and an ingest + read token for it."""
     engine = make_engine(url)
     with make_session_factory(engine)() as session:
-        cohort = Cohort(name="bench")
-        user = User(
-            email="t@bench",
-            display_name="t",
-            role=UserRole.TRAINEE,
-            password_hash=hash_password("x" * 12),
-        )
-        session.add_all([cohort, user])
-        session.flush()
-        subject = Subject(
-            code="B01", cohort_id=cohort.id, role=SubjectRole.STUDENT, user_id=user.id
-        )
-        session.add(subject)
-        session.flush()
-        trial = Trial(
-            label="B01-1",
-            subject_id=subject.id,
-            attempt=1,
-            performed_on=date.today(),
-            status=TrialStatus.RECORDING,
-            sample_rate_hz=30.0,
-            reference_force_n=10.0,
-        )
-        session.add(trial)
-        principal = Principal(user, ROLE_SCOPES[UserRole.TRAINEE], "session")
-        token = create_token(session, SECRET, principal, name="bench", scopes=["ingest", "read"])
-        session.commit()
-        trial_id = trial.id
+        trainee = seed_trainee(session, SECRET, ["ingest", "read"])
+        trial_id = add_recording_trials(session, trainee.subject_id, range(1, 2))[0]
     engine.dispose()
-    return trial_id, token.token
+    return trial_id, trainee.token
 
 
 def _serve(url: str, prefix: str, log: Path) -> tuple[subprocess.Popen[bytes], int]:
@@ -220,9 +163,14 @@ def _stream(
 
 def measure_live_latency(seconds: float = 20.0, rate: float = 30.0) -> dict[str, Any]:
     """Live latency on B (through Redis) and on A (in process) in one run; see the docstring."""
+    with fresh_postgres_database() as url:
+        return _measure(url, seconds, rate)
+
+
+def _measure(url: str, seconds: float, rate: float) -> dict[str, Any]:
+    """:func:`measure_live_latency` on the fresh database ``url``."""
     prefix = f"bench-{uuid.uuid4().hex[:12]}"
     client = redis_client(REDIS)
-    url = _database()
     folder = Path(tempfile.mkdtemp(prefix="scale-live-"))
     servers = []
     try:
@@ -274,7 +222,6 @@ def measure_live_latency(seconds: float = 20.0, rate: float = 30.0) -> dict[str,
             for key in client.scan_iter(match=pattern):
                 client.delete(key)
         client.close()
-        _drop(url)
 
 
 def main() -> None:
