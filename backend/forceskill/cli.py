@@ -506,7 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference-model", help="REF.json from `forceskill reference build` (default: shipped)"
     )
     analyse.set_defaults(func=cmd_analyse)
-    add_reference_commands(commands)
+    add_reference_commands(commands, _add_database)
 
     user = commands.add_parser("user", help="accounts")
     user.add_argument("action", choices=["password"], help="'password': set a new random one")

@@ -52,3 +52,11 @@ class InvalidInput(DomainError):
 class TooManyRequests(DomainError):
     status_code = 429
     code = "too_many_requests"
+
+
+class ServiceUnavailable(DomainError):
+    """A shared service the request needs (the broker) is unreachable; nothing was changed
+    unless the message says otherwise, and the same request may be sent again later."""
+
+    status_code = 503
+    code = "service_unavailable"

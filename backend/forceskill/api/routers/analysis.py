@@ -198,10 +198,14 @@ def cohort_analytics(
 
 @router.get("/reference", response_model=ReferenceRead, dependencies=[require_scope("read")])
 def read_reference(session: DbSession) -> ReferenceRead:
-    """The active reference: its version, trials and score predictors with their LOO errors."""
+    """The active reference: which version (id, name, shipped or site-built), its trials and
+    score predictors with their LOO errors."""
     row = stored.stored_reference(session)
     model = fitting.reference_of(row)
     return ReferenceRead(
+        id=row.id,
+        name=row.name,
+        is_shipped=row.provenance.get("source") == "shipped",
         version=row.version,
         code_version=row.code_version,
         labels=list(model.labels),

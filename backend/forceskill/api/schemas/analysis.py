@@ -106,6 +106,12 @@ class SubjectFitRead(BaseModel):
 
 
 class ReferenceRead(BaseModel):
+    """The active reference: which stored version it is (id, name, shipped or the site's own),
+    its trials, settings and score predictors."""
+
+    id: int
+    name: str
+    is_shipped: bool = Field(description="the shipped cohort's reference, not a site-built one")
     version: str
     code_version: str
     labels: list[str]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from forceskill.services.errors import ServiceUnavailable
 from forceskill.settings import Settings
 
 if TYPE_CHECKING:
@@ -29,6 +30,15 @@ CONNECT_TIMEOUT_S = 5.0
 
 class BrokerUnavailable(RuntimeError):
     """A broker is configured but the Redis client is not installed."""
+
+
+def broker_down(refused: str) -> ServiceUnavailable:
+    """The 503 of a request the broker's outage refuses: ``refused`` says what, and whether
+    anything was changed; it never holds the broker's URL (which may carry its password)."""
+    return ServiceUnavailable(
+        f"the broker (Redis) is unavailable: {refused}; try again when it is back",
+        {"service": "broker"},
+    )
 
 
 def broker_for(settings: Settings) -> Broker | None:

@@ -9,16 +9,27 @@ Lua scripts: a hash ``<prefix>:login:count`` (failures per key) and a sorted set
 ``<prefix>:login:last`` (time of the last failure). Keys are stored as SHA-256 digests, so
 Redis holds no email address. Times are Redis's own clock (``TIME``), the one clock every
 process shares, unless a test injects one.
+
+While Redis is unreachable every call raises :class:`~forceskill.services.errors.ServiceUnavailable`
+(503): login fails closed, since skipping the limiter would let password guessing through
+unchecked, and the request's transaction (a login session it opened) is rolled back. The outage
+is logged once when it starts and once when it ends, not per attempt.
 """
 
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable
+import logging
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
+
+from forceskill.services.broker import broker_down
 
 if TYPE_CHECKING:
     import redis
+
+logger = logging.getLogger(__name__)
 
 _EXPIRE = """
 local cutoff = now - tonumber(ARGV[2])
@@ -120,6 +131,23 @@ class RedisLoginBackoff:
         self._keys = [f"{prefix}:login:count", f"{prefix}:login:last"]
         self._fail = client.register_script(FAIL_SCRIPT)
         self._wait = client.register_script(WAIT_SCRIPT)
+        self._outage = False
+
+    @contextmanager
+    def _on_redis(self) -> Iterator[None]:
+        """Run Redis commands; a Redis error becomes the 503 of an unavailable broker."""
+        from redis import RedisError  # the 'scale' extra, installed when a broker is configured
+
+        try:
+            yield
+        except RedisError as exc:
+            if not self._outage:
+                logger.warning("login limiter: Redis unavailable (%s); logins refused", exc)
+            self._outage = True
+            raise broker_down("logins are refused while failed ones cannot be counted") from exc
+        if self._outage:
+            logger.info("login limiter: Redis reachable again")
+        self._outage = False
 
     def _now(self) -> str:
         """The injected clock's time for the scripts, or '' for Redis's own clock."""
@@ -127,12 +155,14 @@ class RedisLoginBackoff:
 
     def __len__(self) -> int:
         """Keys with recent failures."""
-        return int(self.client.zcard(self._keys[1]))
+        with self._on_redis():
+            return int(self.client.zcard(self._keys[1]))
 
     def wait_s(self, *keys: str) -> float:
         """Seconds before any of ``keys`` may try again (0 when all may)."""
         digests = [key_digest(k) for k in keys]
-        reply = self._wait(self._keys, [self._now(), self.forget_after_s, *digests])
+        with self._on_redis():
+            reply = self._wait(self._keys, [self._now(), self.forget_after_s, *digests])
         now = float(reply[0])
         waits = [
             backoff_wait_s(
@@ -151,12 +181,13 @@ class RedisLoginBackoff:
     def fail(self, *keys: str) -> None:
         """Count a failure of each of ``keys`` now."""
         digests = [key_digest(k) for k in keys]
-        self._fail(self._keys, [self._now(), self.forget_after_s, self.max_keys, *digests])
+        with self._on_redis():
+            self._fail(self._keys, [self._now(), self.forget_after_s, self.max_keys, *digests])
 
     def succeed(self, *keys: str) -> None:
         """Clear ``keys`` (a successful login)."""
         digests = [key_digest(k) for k in keys]
-        with self.client.pipeline(transaction=True) as pipe:
+        with self._on_redis(), self.client.pipeline(transaction=True) as pipe:
             pipe.hdel(self._keys[0], *digests)
             pipe.zrem(self._keys[1], *digests)
             pipe.execute()

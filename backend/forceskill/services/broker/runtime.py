@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import redis
+
 from forceskill.services.broker import redis_client
 from forceskill.services.broker.live import LivePublisher, LiveSubscriber, new_origin
 from forceskill.services.ingest.live import LiveHub
@@ -26,6 +28,13 @@ class Broker:
         """Start relaying and receiving live messages."""
         self.publisher.start()
         self.subscriber.start()
+
+    def reachable(self) -> bool:
+        """Whether Redis answers a ping now (within the client's timeouts)."""
+        try:
+            return bool(self.client.ping())
+        except redis.RedisError:
+            return False
 
     def close(self, timeout: float = 5.0) -> None:
         """Send what is queued, stop both threads and release the connections."""

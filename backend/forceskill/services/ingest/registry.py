@@ -22,7 +22,7 @@ from sqlalchemy import or_, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.instrument.reader import ScalpelReader
-from forceskill.services.errors import InvalidInput
+from forceskill.services.errors import InvalidInput, ServiceUnavailable
 from forceskill.services.ingest import lease
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings, StreamPipeline
@@ -454,7 +454,7 @@ def fit_completed_trial(
         if job.result is None:
             raise InvalidInput(job.error or "the fit failed")
         fit_id = int(job.result["model_fit_id"])
-    except InvalidInput as exc:
+    except (InvalidInput, ServiceUnavailable) as exc:  # a bad fit, or the broker is down
         logger.warning("trial %d was not fitted: %s", trial_id, exc.message)
         hub.publish(trial_id, {"type": "fit_failed", "trial_id": trial_id, "message": exc.message})
         return

@@ -24,6 +24,7 @@ from dramatiq.brokers.redis import RedisBroker
 from dramatiq.middleware import AgeLimit, Retries, ShutdownNotifications, TimeLimit
 from sqlalchemy.orm import Session, sessionmaker
 
+from forceskill.services.broker import broker_down, redis_client
 from forceskill.services.jobs import states
 from forceskill.services.jobs.embedded import requeue_abandoned_jobs
 from forceskill.services.jobs.registry import load_handlers
@@ -50,6 +51,10 @@ MAX_MESSAGE_RETRIES = 50
 TIME_LIMIT_MS = 60 * 60 * 1000
 
 
+UNSENT = "not sent to the job workers: the broker (Redis) was unavailable; submit it again"
+"""The error of a job whose message could not be sent at submission."""
+
+
 @dataclass(frozen=True)
 class JobQueue:
     """The broker, the job actor and what it needs to run a job."""
@@ -57,13 +62,28 @@ class JobQueue:
     broker: RedisBroker
     actor: dramatiq.Actor[[int], None]
     timing: JobTiming
+    factory: sessionmaker[Session]
 
     def send(self, job_id: int) -> None:
-        """Announce a committed job (the dispatcher); a lost message is resent at worker start."""
+        """Send a queued job's message; a lost one stays queued on its row (worker start
+        resends every queued job)."""
         try:
             self.actor.send(job_id)
         except Exception:  # Redis unreachable: the job stays queued on its row
             log.exception("could not send job %s to the broker", job_id)
+
+    def announce(self, job_id: int) -> None:
+        """Send a just committed job's message (the dispatcher). When the broker is down the
+        row is failed with :data:`UNSENT`, never left queued with no message, and the
+        submitter gets a 503; its key queues the job again once the broker is back."""
+        try:
+            self.actor.send(job_id)
+        except Exception as exc:  # Redis unreachable (redis.RedisError, or a closed pool)
+            log.warning("could not send job %s to the broker (%s); marked failed", job_id, exc)
+            with transaction(self.factory) as session:
+                unsent = states.refuse_unsent(session, job_id, UNSENT)
+            refused = f"job {job_id} was not queued" + (" and is marked failed" if unsent else "")
+            raise broker_down(refused) from exc
 
 
 def make_broker(settings: Settings, timing: JobTiming) -> RedisBroker:
@@ -71,7 +91,8 @@ def make_broker(settings: Settings, timing: JobTiming) -> RedisBroker:
     if settings.broker_url is None:
         raise ValueError("scale-out jobs need FORCESKILL_BROKER_URL")
     return RedisBroker(
-        url=settings.broker_url,
+        # the shared client's bounded timeouts: an unreachable Redis is an outage, not a hang
+        client=redis_client(settings.broker_url, name="forceskill-jobs"),
         namespace=f"{settings.broker_prefix}-jobs",
         heartbeat_timeout=int(timing.stale_after_s * 1000),
         maintenance_chance=MAINTENANCE_CHANCE,
@@ -138,7 +159,7 @@ def job_queue(settings: Settings, factory: sessionmaker[Session]) -> JobQueue:
         priority=0,
         options={},
     )
-    return JobQueue(broker=broker, actor=actor, timing=timing)
+    return JobQueue(broker=broker, actor=actor, timing=timing, factory=factory)
 
 
 def resend_waiting(queue: JobQueue, factory: sessionmaker[Session]) -> int:

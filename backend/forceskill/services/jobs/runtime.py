@@ -32,7 +32,7 @@ def start_job_runtime(
         from forceskill.services.jobs.dramatiq_queue import job_queue  # the 'scale' extra
 
         queue = job_queue(settings, worker_factory)
-        install_dispatcher(request_factory, queue.send)
+        install_dispatcher(request_factory, queue.announce)
         return JobRuntime(stop=lambda _timeout: queue.broker.close())
     worker = EmbeddedWorker(worker_factory, JobTiming.from_settings(settings))
     install_dispatcher(request_factory, worker.wake)

@@ -98,6 +98,19 @@ def claim(session: Session, job_id: int, worker: str, now: datetime) -> bool:
     return result.rowcount == 1
 
 
+def refuse_unsent(session: Session, job_id: int, error: str) -> bool:
+    """Fail the queued, unclaimed job `job_id` whose message could not be sent (the caller is
+    told to submit again; its key then queues it anew). False if a worker already has it."""
+    now = utcnow()
+    result = session.execute(
+        update(Job)
+        .where(Job.id == job_id, Job.state == JobState.QUEUED, Job.worker.is_(None))
+        .values(state=JobState.FAILED, error=error[:MAX_ERROR], message="not sent", finished_at=now)
+        .execution_options(synchronize_session=False)
+    )
+    return result.rowcount == 1
+
+
 def _mine(job_id: int, worker: str) -> Any:
     return and_(Job.id == job_id, Job.worker == worker, Job.state == JobState.RUNNING)
 

@@ -2,7 +2,9 @@
 
 A new job is announced to the configured dispatcher (the embedded worker's wake-up, or a
 Dramatiq message carrying only the job id) only AFTER the submitting transaction commits, so a
-worker never looks for a job that is not (yet, or ever) in the table.
+worker never looks for a job that is not (yet, or ever) in the table. A dispatcher that cannot
+send (the broker is down) fails the row and raises a 503 out of the commit: the job never
+claims to be queued with no message on its way.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, SessionTransaction, sessionmaker
 
 from forceskill.services.accounts.access import Principal, missing, subject_visibility
-from forceskill.services.errors import InvalidInput
+from forceskill.services.errors import InvalidInput, ServiceUnavailable
 from forceskill.storage.models import Subject, UserRole
 from forceskill.storage.models_jobs import Job, JobState
 
@@ -24,6 +26,7 @@ MAX_KEY_LENGTH = 255
 DISPATCHER_INFO = "job_dispatcher"
 """Key of the session-factory ``info`` entry holding the ``(job_id) -> None`` dispatcher."""
 _PENDING_INFO = "jobs_to_dispatch"
+_REFUSED_INFO = "job_dispatch_refused"
 
 Dispatcher = Callable[[int], None]
 
@@ -36,11 +39,24 @@ def install_dispatcher(factory: sessionmaker[Session], dispatcher: Dispatcher | 
 
 
 def _dispatch_after_commit(session: Session) -> None:
+    """Announce every job the commit stored; a dispatcher's refusal (the broker is down) is
+    kept for :func:`_raise_refusal`, once all were tried (none is left unannounced)."""
     pending: list[int] = session.info.pop(_PENDING_INFO, [])
     dispatcher: Dispatcher | None = session.info.get(DISPATCHER_INFO)
-    if dispatcher is not None:
-        for job_id in pending:
+    if dispatcher is None:
+        return
+    for job_id in pending:
+        try:
             dispatcher(job_id)
+        except ServiceUnavailable as exc:
+            session.info.setdefault(_REFUSED_INFO, exc)
+
+
+def _raise_refusal(session: Session, transaction: SessionTransaction) -> None:
+    """Raise a dispatcher's refusal out of ``commit`` once the committed transaction is closed
+    (raised from ``after_commit`` it would leave the session half-committed)."""
+    if transaction.parent is None and _REFUSED_INFO in session.info:
+        raise session.info.pop(_REFUSED_INFO)
 
 
 def _forget_after_rollback(session: Session, _previous: SessionTransaction) -> None:
@@ -53,6 +69,7 @@ def _announce_after_commit(session: Session, job: Job) -> None:
     session.info.setdefault(_PENDING_INFO, []).append(job.id)
     if not event.contains(session, "after_commit", _dispatch_after_commit):
         event.listen(session, "after_commit", _dispatch_after_commit)
+        event.listen(session, "after_transaction_end", _raise_refusal)
         event.listen(session, "after_soft_rollback", _forget_after_rollback)
 
 
