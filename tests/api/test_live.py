@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import select
 from starlette.websockets import WebSocketDisconnect
 from tests import factories
 from tests.event_loop import run_coroutine
@@ -20,6 +21,7 @@ from forceskill.reference_data import load_trials
 from forceskill.services.ingest.live import LiveHub, LiveSettingsError
 from forceskill.settings import Settings
 from forceskill.storage.migrate import upgrade
+from forceskill.storage.models import ApiToken
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -186,6 +188,22 @@ def test_a_browser_sees_samples_incisions_and_completion_live(site: Site) -> Non
     samples = [s for m in messages if m["type"] == "samples" for s in m["seq"]]
     assert samples == sorted(samples) and samples[-1] > 3000
     assert messages[-1] == {"type": "trial_complete", "incisions": 12, "trial_id": site.trial_id}
+
+
+def test_a_socket_opened_with_a_token_records_its_use(site: Site) -> None:
+    token = ingest_token(site)  # created with the session cookie: never used yet
+
+    def last_used() -> object:
+        with site.client.app.state.session_factory() as session:
+            return session.scalar(select(ApiToken.last_used_at))
+
+    assert last_used() is None
+    bearer = {"Authorization": f"Bearer {token}"}
+    with site.client.websocket_connect(
+        f"/api/v1/live/trials/{site.trial_id}", headers=bearer
+    ) as live:
+        assert live.receive_json()["type"] == "hello"
+        assert last_used() is not None  # recorded when the socket opened, before its hello
 
 
 def test_live_sockets_need_a_login_that_may_see_the_trial(site: Site) -> None:

@@ -82,6 +82,7 @@ async def open_socket(
     try:
         principal, credential = await authenticate(websocket, allow_cookie=allow_cookie)
         principal.require_scope(scope)  # a socket has no route declaration; its scope is here
+        await run_in_threadpool(_note_use, websocket, credential)
     except DomainError as exc:
         await refuse(websocket, exc)
         return None
@@ -92,9 +93,20 @@ async def open_socket(
     return principal, credential
 
 
+def _note_use(websocket: WebSocket, credential: SocketCredential) -> None:
+    """Record a token's use while its socket is open: at most once a minute, in a transaction
+    of its own (as for HTTP requests; a failure is logged, never the socket's error)."""
+    recorder = websocket.app.state.token_use
+    if credential.token_id is not None and recorder.due(credential.token_id):
+        recorder.record(websocket.app.state.session_factory, credential.token_id)
+
+
 def _ended(websocket: WebSocket, credential: SocketCredential) -> str | None:
     with transaction(websocket.app.state.session_factory) as session:
-        return credential_ended(session, credential)
+        reason = credential_ended(session, credential)
+    if reason is None:
+        _note_use(websocket, credential)
+    return reason
 
 
 async def _watch(websocket: WebSocket, credential: SocketCredential) -> str:

@@ -38,11 +38,13 @@ ACCOUNT_DEACTIVATED = "account deactivated"
 
 @dataclass(frozen=True)
 class SocketCredential:
-    """The credential a socket was opened with: its kind and keyed hash (never the secret)."""
+    """The credential a socket was opened with: its kind and keyed hash (never the secret),
+    and a token's row id (its use is recorded as for HTTP requests)."""
 
     kind: Literal["token", "session"]
     digest: str
     user_id: int
+    token_id: int | None = None
 
 
 def authenticate_socket(
@@ -69,7 +71,8 @@ def authenticate_socket(
         if scheme.lower() != "bearer" or not token:
             raise NotAuthenticated("use 'Authorization: Bearer <token>'")
         principal = users.resolve_token(session, secret_key, token)
-        credential = SocketCredential("token", token_digest(secret_key, token), principal.user.id)
+        digest = token_digest(secret_key, token)
+        credential = SocketCredential("token", digest, principal.user.id, principal.credential_id)
         return principal, credential
     if not allow_cookie or not cookie:
         raise NotAuthenticated("send an API token in the 'Authorization: Bearer' header")
