@@ -1,4 +1,6 @@
-"""Fixtures of the service tests: a real SQLite file migrated to head, and the test world in it."""
+"""Fixtures of the ingest service tests: a real SQLite file migrated to head, and the test
+world in it (ingest threads open sessions of their own, so these tests cannot use the suite's
+shared, rolled-back session and its ``world``)."""
 
 from __future__ import annotations
 
