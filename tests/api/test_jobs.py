@@ -54,6 +54,39 @@ def test_a_trial_fit_is_one_job_and_one_fit(app, session, world, as_trainee, as_
     assert as_trainee.get(url).json()["model_fit_id"] == fit.json()["model_fit_id"]
 
 
+def test_replacing_the_incisions_drops_the_old_fit_and_fits_the_new_ones(
+    app, session, world, as_trainee
+):
+    trial_id = _fittable_trial(session, as_trainee, world)  # reference trial B's incisions
+    url = f"/api/v1/trials/{trial_id}/fit"
+    first = finish_job(app, as_trainee.post(url))
+    old_fit = as_trainee.get(url).json()
+    source = session.scalars(select(Trial).where(Trial.label == "C1")).one()
+    profiles = [incision.force_normalised for incision in source.incisions]
+    uploaded = as_trainee.put(f"/api/v1/trials/{trial_id}/incisions", json={"profiles": profiles})
+    assert uploaded.status_code == 200, uploaded.text
+    assert _fits(session, trial_id) == 0  # the fit of the replaced incisions is gone
+    assert as_trainee.get(f"/api/v1/trials/{trial_id}/fit-state").json()["state"] == "not_fitted"
+    second = finish_job(app, as_trainee.post(url))
+    assert second["id"] != first["id"] and second["state"] == "succeeded", second
+    new_fit = as_trainee.get(url).json()
+    assert _fits(session, trial_id) == 1  # (SQLite may give it the dropped fit's id again)
+    assert new_fit["parameters"] != old_fit["parameters"]
+
+
+def test_a_fit_asked_before_the_incisions_were_replaced_stores_nothing(
+    app, session, world, as_trainee
+):
+    trial_id = _fittable_trial(session, as_trainee, world)
+    asked = as_trainee.post(f"/api/v1/trials/{trial_id}/fit")
+    source = session.scalars(select(Trial).where(Trial.label == "C1")).one()
+    profiles = [incision.force_normalised for incision in source.incisions]
+    as_trainee.put(f"/api/v1/trials/{trial_id}/incisions", json={"profiles": profiles})
+    job = finish_job(app, asked)
+    assert job["state"] == "failed" and "incisions were replaced" in job["error"], job
+    assert _fits(session, trial_id) == 0
+
+
 def test_a_job_is_seen_by_its_subjects_readers_only(app, session, world, as_trainee, as_admin):
     trial_id = _fittable_trial(session, as_trainee, world)
     instructor = login_client(app, world.instructor.email)

@@ -8,6 +8,7 @@ it, so new data never moves old results. A new reference is an explicit act
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from dataclasses import dataclass
 from functools import cache
@@ -97,6 +98,15 @@ def trial_profiles(trial: Trial) -> tuple[np.ndarray, float]:
         return np.array(rows, dtype=float), trial.reference_force_n
     rows = [i.force_normalised[:shortest] for i in trial.incisions]
     return np.array(rows, dtype=float), 1.0
+
+
+def profiles_digest(trial: Trial) -> str:
+    """A short hash of what a fit of ``trial`` reads (its profiles and their scale): a fit job
+    keyed by it is redone when the incisions are replaced, and only then."""
+    profiles, scale = trial_profiles(trial)
+    digest = hashlib.sha256(np.ascontiguousarray(profiles, dtype="<f8").tobytes())
+    digest.update(repr((profiles.shape, float(scale))).encode())
+    return digest.hexdigest()[:16]
 
 
 @dataclass(frozen=True)

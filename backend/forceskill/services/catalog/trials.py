@@ -31,6 +31,7 @@ from forceskill.storage.models import (
     Calibration,
     Incision,
     Instrument,
+    ModelFit,
     Side,
     Subject,
     Trial,
@@ -181,13 +182,16 @@ def replace_incisions(
     *,
     sample_rate_hz: float | None = None,
 ) -> Trial:
-    """Store a trial's complete set of profiles (replacing any), in newtons and normalised."""
+    """Store a trial's complete set of profiles (replacing any, and dropping the fits of the
+    ones replaced), in newtons and normalised."""
     trial = get_trial(session, principal, trial_id)
     ensure_can_write_subject(session, principal, trial.subject)
     if upload.unit == "newton" and not trial.calibrated:
         raise InvalidInput("this trial holds normalised forces only; upload with unit=normalised")
     rate = sample_rate_hz or trial.sample_rate_hz
     trial.incisions.clear()
+    # the fits (and their features, by cascade) were of the replaced incisions
+    session.execute(delete(ModelFit).where(ModelFit.trial_id == trial.id))
     session.flush()
     for index, profile in enumerate(upload.profiles, start=1):
         if upload.unit == "newton":

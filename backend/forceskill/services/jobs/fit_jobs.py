@@ -1,8 +1,10 @@
-"""Fit jobs: a trial's fit on one reference, exactly once, and a subject's pooled fit.
+"""Fit jobs: a trial's fit on one reference, exactly once per set of incisions, and a
+subject's pooled fit.
 
 A trial fit reads the trial in one short transaction, computes outside any transaction, and
 writes in another that first re-checks (under a lock on the trial row) that no fit of the trial
-on that reference exists, so a redone job (a worker died) never stores a second fit.
+on that reference exists, so a redone job (a worker died) never stores a second fit, and that
+the incisions are still those it fitted (an upload replacing them drops the trial's fits).
 """
 
 from __future__ import annotations
@@ -27,23 +29,24 @@ TRIAL_FIT = "fit.trial"
 SUBJECT_FIT = "fit.subject"
 
 
-def trial_fit_key(trial_id: int, reference_id: int) -> str:
-    """The idempotency key of the one fit of a trial on a reference."""
-    return f"fit:trial:{trial_id}:ref:{reference_id}"
+def trial_fit_key(trial_id: int, reference_id: int, digest: str) -> str:
+    """The idempotency key of the one fit of a trial's incisions (``digest``) on a reference."""
+    return f"fit:trial:{trial_id}:ref:{reference_id}:data:{digest}"
 
 
 def submit_trial_fit(session: Session, trial: Trial, principal: Principal | None) -> Job:
-    """The job fitting `trial` on the active reference (the existing one if already asked);
-    a trial without incisions is refused at once."""
-    fitting.trial_profiles(trial)
+    """The job fitting `trial` on the active reference (the existing one if already asked for
+    the same incisions); a trial without incisions is refused at once."""
+    digest = fitting.profiles_digest(trial)
     reference = fitting.active_reference(session)
     return submit_job(
         session,
         kind=TRIAL_FIT,
-        key=trial_fit_key(trial.id, reference.id),
+        key=trial_fit_key(trial.id, reference.id, digest),
         params={
             "trial_id": trial.id,
             "reference_id": reference.id,
+            "profiles_digest": digest,
             "actor_id": principal.user.id if principal is not None else None,
         },
         principal=principal,
@@ -112,9 +115,13 @@ def fit_trial_once(
     analysis = fitting.analyse_trial(trial, fitting.reference_of(reference_row))
     progress(0.9, "storing the fit")
     with transaction(session_factory) as session:
-        trial = session.get_one(Trial, trial_id, with_for_update=True)
+        trial = session.get_one(Trial, trial_id, with_for_update=True, populate_existing=True)
         if (stored := _stored_fit_id(session, trial_id, reference_id)) is not None:
             return _fit_result(trial_id, stored)
+        if fitting.profiles_digest(trial) != params.get("profiles_digest", ""):
+            raise InvalidInput(
+                f"trial {trial.label}'s incisions were replaced while it was fitted; fit it again"
+            )
         actor = session.get(User, params["actor_id"]) if params.get("actor_id") else None
         reference_row = session.get_one(ReferenceModel, reference_id)
         outcome = fitting.store_fit(session, trial, reference_row, analysis, actor)
