@@ -425,8 +425,8 @@ FIT_WAIT_S = 900.0
 def fit_completed_trial(
     session_factory: sessionmaker[Session], hub: LiveHub, trial_id: int
 ) -> None:
-    """Fit a complete trial as a job (once per trial and reference), wait for it and publish
-    the outcome on the live hub.
+    """Fit a complete trial as a job (once per trial, reference and incisions), wait for it
+    and publish the outcome on the live hub.
 
     The reference model is computed before any transaction and stored in its own short one;
     the job worker computes the fit outside any transaction (without a job runtime, this
