@@ -1,10 +1,11 @@
 """Acceptance of ingest on any worker (issue 13 item 4): two real `forceskill serve` processes
 and one `forceskill worker` on one fresh PostgreSQL database and Redis prefix; the real
-`forceskill bridge --server A,B` reads the emulated scalpel on a pty and streams to A; A is
-SIGKILLed mid-trial. The bridge fails over to B and resends what A did not acknowledge, B takes
-the stream's analysis over from the stored chunks, the trial completes with all its incisions,
-every acknowledged sample is stored exactly once and the trial is fitted exactly once (by the
-job worker). Deadlines and polling only."""
+`forceskill bridge --server A,B` reads the emulated scalpel on a pty and streams to A while
+chromium watches the trial's live page on B; A is SIGKILLed mid-trial. The bridge fails over to
+B and resends what A did not acknowledge, B takes the stream's analysis over from the stored
+chunks, the trial completes with all its incisions, every acknowledged sample is stored exactly
+once and the trial is fitted exactly once (by the job worker); the page on B drew the trace and
+cards before and after the kill and opens the fitted trial's report. Deadlines and polling only."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
+from tests.scaleout.live_browser import browser_login, open_live_page
 from tests.scaleout.servers import (
     ServerProcess,
     broker_env,
@@ -102,10 +104,19 @@ def stored(db: sessionmaker[Session], trial_id: int, after: datetime) -> tuple[l
         return seqs, sum(chunk.received_at > after for chunk in chunks)
 
 
+LIVE_DRAWN = """(n) => document.querySelectorAll("#incisions .mini-plot").length >= n
+  && window.forceskillLive.force.length > 0"""
+
+
+def samples_seen(frames: list[dict]) -> list[int]:
+    """The sequence numbers of every live sample the page received (0 before the first)."""
+    return [0, *(seq for f in frames if f["type"] == "samples" for seq in f["seq"])]
+
+
 def test_a_killed_server_fails_over_and_the_trial_is_stored_and_fitted_exactly_once(
-    tmp_path: Path,
-) -> None:
-    with redis_prefix() as (_, prefix), postgres_database() as url:
+    tmp_path: Path, page
+) -> None:  # type: ignore[no-untyped-def]
+    with redis_prefix() as (client, prefix), postgres_database() as url:
         site = seed_site(url)
         engine = make_engine(url)
         db = make_session_factory(engine)
@@ -117,6 +128,8 @@ def test_a_killed_server_fails_over_and_the_trial_is_stored_and_fitted_exactly_o
         try:
             with running([a, b]):
                 wait_until(lambda: "job worker started" in worker_log.read_text(), 180, "worker")
+                browser_login(page, b, site.emails["trainee"])
+                frames = open_live_page(page, b, site.trial_id, client, prefix)
                 replay = EmulatorOptions(
                     rate_hz=RATE_HZ, script=data_dir() / "forces.csv", trial="B",
                     force_scale=4.0, script_rate_hz=RATE_HZ, pause_s=1.0, lossless=True,
@@ -126,14 +139,22 @@ def test_a_killed_server_fails_over_and_the_trial_is_stored_and_fitted_exactly_o
                         emulator.path, f"{a.url},{b.url}", site.token, site.trial_id
                     )
                     wait_until(lambda: len(incisions(db, site.trial_id)) >= 2, 180, "two cuts")
+                    page.wait_for_function(LIVE_DRAWN, arg=1, timeout=120_000)  # through Redis
                     a.stop(signal.SIGKILL)
                     killed_at = utcnow()
                     assert trial_status(db, site.trial_id) is TrialStatus.RECORDING  # mid-trial
+                    seen_before_kill = max(samples_seen(frames))
                     output, _ = bridge.communicate(timeout=BRIDGE_SECONDS + 120)
                 assert bridge.returncode == 0, output
                 wait_until(
                     lambda: trial_status(db, site.trial_id) is TrialStatus.FITTED, 300, "the fit"
                 )
+                # the page on B kept drawing after A died (B's own analysis now), and on
+                # `fitted` it opens the report; live messages are at most once, so a card A
+                # analysed just before it died may be missing, the report has them all
+                report = f"/trial?id={site.trial_id}"
+                page.wait_for_url(lambda address: address.endswith(report), timeout=120_000)
+                assert max(samples_seen(frames)) > seen_before_kill
         finally:
             worker.send_signal(signal.SIGTERM)
             worker.wait(timeout=60)

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import redis
 from tests import factories
+from tests.scaleout.live_browser import browser_login, open_live_page
 from tests.scaleout.servers import (
     ServerProcess,
     Site,
@@ -164,26 +165,6 @@ def another_recording_trial(two: TwoServers, label: str) -> int:
         engine.dispose()
 
 
-def browser_login(page, server: ServerProcess, email: str) -> None:  # type: ignore[no-untyped-def]
-    page.goto(server.url + "/login")
-    page.get_by_label("Email").fill(email)
-    page.get_by_label("Password").fill(factories.PASSWORD)
-    page.get_by_role("button", name="Log in").click()
-    page.wait_for_url(lambda url: "/login" not in url)
-
-
-def page_listening(two: TwoServers, page, trial: int, frames: list[dict]) -> None:  # type: ignore[no-untyped-def]
-    """Publish probes as a third process would until the page's socket has received one."""
-    channel = live_channel(two.prefix, trial)
-    deadline = time.monotonic() + 120
-    n = 0
-    while not any(f["type"] == "probe" for f in frames):
-        assert time.monotonic() < deadline, "B's subscriber never delivered a probe to the page"
-        n += 1
-        two.redis.publish(channel, encode_envelope("probe", n, trial, {"event": {"type": "probe"}}))
-        page.wait_for_timeout(500)
-
-
 CARDS_AND_TRACE = """() => {
   const live = window.forceskillLive;
   return document.querySelectorAll("#incisions .mini-plot").length === 12
@@ -196,12 +177,8 @@ def test_chromium_on_b_draws_the_trace_and_cards_of_a_trial_bridged_to_a(
     two: TwoServers, page
 ) -> None:  # type: ignore[no-untyped-def]
     trial = another_recording_trial(two, "S01-browser")
-    frames: list[dict] = []
-    page.on("websocket", lambda ws: ws.on("framereceived", lambda f: frames.append(json.loads(f))))
     browser_login(page, two.b, two.site.emails["trainee"])
-    page.goto(f"{two.b.url}/live?trial={trial}")
-    page.wait_for_function("() => window.forceskillLive.messages > 0", timeout=60_000)
-    page_listening(two, page, trial, frames)
+    frames = open_live_page(page, two.b, trial, two.redis, two.prefix)
     headers = bearer(two.site.token)
     with connect(two.a.ws("/api/v1/ingest/bridge"), additional_headers=headers) as bridge:
         for body in reference_batches(trial, stream_id="two-servers-browser"):
