@@ -42,6 +42,7 @@ class Site:
     app: Any
     token: str
     write_token: str
+    robot_token: str
     cohort_id: int
     trial_id: int
 
@@ -57,7 +58,8 @@ def site(tmp_path: Path) -> Iterator[Site]:
         principal = Principal(world.admin, ROLE_SCOPES[UserRole.ADMIN], "session")
         token = create_token(session, SECRET, principal, name="reads", scopes=["read"]).token
         writes = create_token(session, SECRET, principal, name="writes", scopes=["write"]).token
-    yield Site(app, token, writes, cohort.cohort_id, cohort.trial_ids[0])
+        robot = create_token(session, SECRET, principal, name="robot", scopes=["robot"]).token
+    yield Site(app, token, writes, robot, cohort.cohort_id, cohort.trial_ids[0])
     app.state.engine.dispose()
 
 
@@ -100,6 +102,30 @@ def test_reads_succeed_while_a_writer_holds_the_write_lock(site: Site) -> None:
     with read_transaction(site.app.state.session_factory) as session:
         names = set(session.scalars(select(Cohort.name)))
     assert {"held by the writer", "after the writer"} <= names
+
+
+def test_a_post_that_only_computes_runs_while_a_writer_holds_the_write_lock(site: Site) -> None:
+    """DMP rollouts store nothing: they compute in a read transaction, so a held write lock
+    neither delays them nor fails them (in a write transaction they waited for it: past the
+    client's 120 s)."""
+    robot = {"Authorization": f"Bearer {site.robot_token}"}
+    with serve(site.app) as base, httpx.Client(base_url=base, timeout=120) as client:
+        example = client.post("/api/v1/robot/demonstrations/example", headers=robot)
+        assert example.status_code == 201, example.text
+        writer = site.app.state.engine.connect()
+        held = writer.begin()  # BEGIN IMMEDIATE: the database's one write lock
+        writer.execute(text("DELETE FROM cohort WHERE name = 'nobody'"))
+        try:
+            rollout = client.post(
+                f"/api/v1/robot/demonstrations/{example.json()['id']}/rollouts",
+                json={"kinds": ["regular"], "figures": False},
+                headers=robot,
+            )
+            assert rollout.status_code == 200, rollout.text
+            assert rollout.json()["summaries"][0]["kind"] == "regular"
+        finally:
+            held.rollback()
+            writer.close()
 
 
 def test_a_read_transaction_refuses_to_write_and_stores_nothing(

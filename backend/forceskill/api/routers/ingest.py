@@ -7,14 +7,13 @@ import logging
 import threading
 from collections.abc import AsyncIterator
 from dataclasses import asdict
-from typing import Annotated
 
-from fastapi import APIRouter, BackgroundTasks, Depends, FastAPI, Query, Request, WebSocket
+from fastapi import APIRouter, FastAPI, Query, Request, WebSocket
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
 from forceskill.api import sockets
-from forceskill.api.deps import get_principal, require_scope
+from forceskill.api.deps import ReadPrincipal, read_principal, require_scope
 from forceskill.api.schemas.ingest import (
     BridgeAck,
     BridgeBatch,
@@ -30,7 +29,6 @@ from forceskill.services.errors import DomainError, InvalidInput
 from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings
-from forceskill.storage.engine import read_transaction
 
 logger = logging.getLogger(__name__)
 
@@ -69,18 +67,7 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
 router = APIRouter(prefix="/ingest", tags=["ingest"], lifespan=_lifespan)
 
 
-def ingest_principal(request: Request, later: BackgroundTasks) -> Principal:
-    """The caller, resolved in a short read transaction of its own.
-
-    The ingest use cases open their own transactions through the registry (they also run on
-    background threads); a request transaction held open around them would hold SQLite's write
-    lock and block them.
-    """
-    with read_transaction(request.app.state.session_factory) as session:
-        return get_principal(request, session, later)
-
-
-CurrentPrincipal = Annotated[Principal, Depends(ingest_principal)]
+CurrentPrincipal = ReadPrincipal  # ingest use cases open their own transactions
 
 
 # -- REST ------------------------------------------------------------------------------------
@@ -89,7 +76,7 @@ CurrentPrincipal = Annotated[Principal, Depends(ingest_principal)]
 @router.get(
     "/ports",
     response_model=list[SerialPortRead],
-    dependencies=[require_scope("ingest", ingest_principal)],
+    dependencies=[require_scope("ingest", read_principal)],
 )
 def list_ports(request: Request, principal: CurrentPrincipal) -> list[SerialPortRead]:
     return [
@@ -102,7 +89,7 @@ def list_ports(request: Request, principal: CurrentPrincipal) -> list[SerialPort
     "/sessions",
     response_model=IngestSessionRead,
     status_code=201,
-    dependencies=[require_scope("ingest", ingest_principal)],
+    dependencies=[require_scope("ingest", read_principal)],
 )
 def start_session(
     body: IngestSessionCreate, request: Request, principal: CurrentPrincipal
@@ -122,7 +109,7 @@ def start_session(
 @router.get(
     "/sessions",
     response_model=list[IngestSessionRead],
-    dependencies=[require_scope("ingest", ingest_principal)],
+    dependencies=[require_scope("ingest", read_principal)],
 )
 def list_sessions(
     request: Request,
@@ -137,7 +124,7 @@ def list_sessions(
 @router.get(
     "/sessions/{session_id}",
     response_model=IngestSessionRead,
-    dependencies=[require_scope("ingest", ingest_principal)],
+    dependencies=[require_scope("ingest", read_principal)],
 )
 def read_session(
     session_id: int, request: Request, principal: CurrentPrincipal
@@ -149,7 +136,7 @@ def read_session(
 @router.post(
     "/sessions/{session_id}/tare",
     response_model=IngestSessionRead,
-    dependencies=[require_scope("ingest", ingest_principal)],
+    dependencies=[require_scope("ingest", read_principal)],
 )
 def tare_session(
     session_id: int, request: Request, principal: CurrentPrincipal
@@ -161,7 +148,7 @@ def tare_session(
 @router.post(
     "/sessions/{session_id}/stop",
     response_model=IngestSessionRead,
-    dependencies=[require_scope("ingest", ingest_principal)],
+    dependencies=[require_scope("ingest", read_principal)],
 )
 def stop_session(
     session_id: int, request: Request, principal: CurrentPrincipal

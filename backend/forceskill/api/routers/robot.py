@@ -10,7 +10,14 @@ from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy.orm import Session
 
-from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.deps import (
+    CurrentPrincipal,
+    DbSession,
+    ReadPrincipal,
+    ReadSession,
+    read_principal,
+    require_scope,
+)
 from forceskill.api.job_results import result_reader
 from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.common import Page
@@ -310,12 +317,13 @@ def read_demonstration(
 @router.post(
     "/demonstrations/{demonstration_id}/rollouts",
     response_model=RolloutRead,
-    dependencies=[require_scope("robot")],
+    dependencies=[require_scope("robot", read_principal)],
 )
 def rollouts(
-    demonstration_id: RowId, body: RolloutCreate, principal: CurrentPrincipal, session: DbSession
+    demonstration_id: RowId, body: RolloutCreate, principal: ReadPrincipal, session: ReadSession
 ) -> RolloutRead:
-    """Fit the DMP and roll it out regular / constrained / optimised (thesis 4.3, 4.4.1)."""
+    """Fit the DMP and roll it out regular / constrained / optimised (thesis 4.3, 4.4.1); it
+    stores nothing, so it computes in a read transaction (no write lock held meanwhile)."""
     row = lab.get_demonstration(session, principal, demonstration_id)
     experiment = lab.run_rollouts(
         row, body.kinds, start=body.start, goal=body.goal, tau=body.tau, dt=body.dt
