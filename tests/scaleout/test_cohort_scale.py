@@ -184,7 +184,11 @@ def _client(base: str, site: BigSite, number: int, done: threading.Event, seen: 
     ]
     report = ("GET", f"/api/v1/figures/trials/{trial_id}", None)  # the costly read: once
     headers = {"Authorization": f"Bearer {token}"}
-    with httpx.Client(base_url=base, timeout=600, headers=headers) as client:
+    # a connection per request: a kept-alive one that the server closes after its 5 s idle
+    # timeout just as the next request goes out is reset, whatever the application does
+    # (HTTP's own race; a fresh run under load once saw "Connection reset by peer" here)
+    fresh = httpx.Limits(max_keepalive_connections=0)
+    with httpx.Client(base_url=base, timeout=600, headers=headers, limits=fresh) as client:
         for round_ in range(MAX_ROUNDS):
             for method, path, body in [*calls, report] if round_ == 0 else calls:
                 response, error = None, None
