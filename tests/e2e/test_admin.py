@@ -80,6 +80,33 @@ def test_admin_creates_user_and_token_then_revokes_it(page, demo_server):
     screenshot(page, "admin-audit")
 
 
+def test_an_older_audit_answer_arriving_late_does_not_replace_the_filtered_one(page, demo_server):
+    login(page, demo_server, "admin@forceskill.local", "/admin")
+    audit = page.locator("#audit-table tbody tr")
+    expect(audit.first).to_be_visible()
+    held = []  # the unfiltered reload, answered only after the filtered one
+
+    def hold_unfiltered(route) -> None:  # type: ignore[no-untyped-def]
+        if "entity=" in route.request.url:
+            route.continue_()
+        else:
+            held.append(route)
+
+    info = page.locator("#audit-page-info")
+    unfiltered = info.inner_text()
+    page.route("**/api/v1/audit?*", hold_unfiltered)
+    page.get_by_role("button", name="Refresh").click()
+    page.get_by_label("Entity").select_option("user")
+    expect(info).not_to_have_text(unfiltered)  # the filtered answer is shown
+    filtered = info.inner_text()
+    assert held, "the unfiltered reload was not held"
+    held[0].continue_()
+    expect(page.locator("#audit-status")).to_have_text("")
+    page.wait_for_load_state("networkidle")
+    assert info.inner_text() == filtered
+    assert all("user" in row for row in audit.all_inner_texts())
+
+
 def test_instructor_is_turned_away(page, demo_server):
     login(page, demo_server, "instructor@forceskill.local", "/admin")
     expect(page.locator("#admin-denied")).to_contain_text("for administrators")

@@ -272,7 +272,10 @@ function details(entry) {
     .map(([k, v]) => `${k}=${typeof v === "object" ? JSON.stringify(v) : v}`).join(" ");
 }
 
+let auditRequest = 0; // the newest audit request: an older answer arriving after it is dropped
+
 async function loadAudit() {
+  const request = ++auditRequest;
   const status = $("audit-status");
   show(status, "Loading the audit log…", { busy: true });
   const params = new URLSearchParams({ page: auditPage, page_size: AUDIT_PAGE_SIZE });
@@ -280,6 +283,7 @@ async function loadAudit() {
   if (entity) params.set("entity", entity);
   try {
     const result = await api(`/audit?${params}`);
+    if (request !== auditRequest) return; // another filter or page was asked for meanwhile
     const table = $("audit-table");
     fill(table.querySelector("tbody"), result.items.map((e) => el("tr", {},
       el("td", { class: "date" }, when(e.at)),
@@ -294,7 +298,7 @@ async function loadAudit() {
     $("audit-prev").disabled = auditPage <= 1;
     $("audit-next").disabled = auditPage >= pages;
   } catch (error) {
-    show(status, `Could not load the audit log: ${message(error)}`, { error: true });
+    if (request === auditRequest) show(status, `Could not load the audit log: ${message(error)}`, { error: true });
   }
 }
 
