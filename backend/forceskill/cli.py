@@ -8,29 +8,11 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
+from forceskill.cli_options import add_database, settings_from
 from forceskill.cli_reference import add_reference_commands
 from forceskill.settings import Settings
 
 log = logging.getLogger("forceskill")
-
-
-def _settings(args: argparse.Namespace) -> Settings:
-    """Environment settings with the command line's --database/--host/--port on top."""
-    overrides = {
-        key: value
-        for key, value in (
-            ("database_url", getattr(args, "database", None)),
-            ("host", getattr(args, "host", None)),
-            ("port", getattr(args, "port", None)),
-        )
-        if value is not None
-    }
-    return Settings(**overrides)
-
-
-def _database_url(value: str) -> str:
-    """Accept a URL or a plain SQLite file path for --database."""
-    return value if "://" in value else f"sqlite:///{value}"
 
 
 def _prepare(settings: Settings) -> None:
@@ -105,7 +87,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from forceskill.services.demo import ensure_demo
     from forceskill.storage.engine import make_engine, make_session_factory, transaction
 
-    settings = _settings(args)
+    settings = settings_from(args)
     _prepare(settings)
     factory = make_session_factory(make_engine(settings.database_url))
     with transaction(factory) as session:
@@ -182,7 +164,7 @@ def cmd_analyse(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    settings = _settings(args)
+    settings = settings_from(args)
     if problem := scale_out_problem(settings, args.workers):
         print(f"forceskill serve: {problem}", file=sys.stderr)
         return 2
@@ -205,7 +187,7 @@ def _job_threads(value: str) -> int:
 
 def cmd_worker(args: argparse.Namespace) -> int:
     """Run jobs (fits, simulations) from the broker: the scale-out job worker."""
-    settings = _settings(args)
+    settings = settings_from(args)
     if settings.broker_url is None:
         print(
             "forceskill worker: FORCESKILL_BROKER_URL is not set; without a broker "
@@ -222,7 +204,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
 def cmd_db(args: argparse.Namespace) -> int:
     from forceskill.storage.migrate import current, upgrade
 
-    settings = _settings(args)
+    settings = settings_from(args)
     if args.action == "upgrade":
         upgrade(settings.database_url)
     print(f"database at revision {current(settings.database_url)}")
@@ -233,7 +215,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     from forceskill.services.assessment.reference_cohort import import_reference
     from forceskill.storage.engine import make_engine, make_session_factory, transaction
 
-    settings = _settings(args)
+    settings = settings_from(args)
     _prepare(settings)
     with transaction(make_session_factory(make_engine(settings.database_url))) as session:
         summary = import_reference(session, None, settings.reference_force_n)
@@ -249,7 +231,7 @@ def cmd_user_password(args: argparse.Namespace) -> int:
     from forceskill.storage.engine import make_engine, make_session_factory, transaction
     from forceskill.storage.models import User
 
-    settings = _settings(args)
+    settings = settings_from(args)
     with transaction(make_session_factory(make_engine(settings.database_url))) as session:
         user = session.scalar(select(User).where(User.email == args.email.lower()))
         if user is None:
@@ -438,16 +420,8 @@ def cmd_robot_phantom_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_database(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--database",
-        type=_database_url,
-        help="database URL or SQLite file (default: FORCESKILL_DATABASE_URL or ./forceskill.db)",
-    )
-
-
 def _add_server(parser: argparse.ArgumentParser) -> None:
-    _add_database(parser)
+    add_database(parser)
     parser.add_argument("--host", help="address to listen on (default 127.0.0.1)")
     parser.add_argument("--port", type=int, help="port to listen on (default 8000)")
 
@@ -472,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
     serve.set_defaults(func=cmd_serve)
 
     worker = commands.add_parser("worker", help="run jobs from FORCESKILL_BROKER_URL (scale-out)")
-    _add_database(worker)
+    add_database(worker)
     worker.add_argument(
         "--threads",
         type=_job_threads,
@@ -483,12 +457,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     db = commands.add_parser("db", help="database schema")
     db.add_argument("action", choices=["upgrade", "current"])
-    _add_database(db)
+    add_database(db)
     db.set_defaults(func=cmd_db)
 
     imp = commands.add_parser("import", help="import data")
     imp.add_argument("what", choices=["reference"], help="'reference': the built-in cohort")
-    _add_database(imp)
+    add_database(imp)
     imp.set_defaults(func=cmd_import)
 
     analyse = commands.add_parser("analyse", help="fit the force model and print features")
@@ -506,12 +480,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference-model", help="REF.json from `forceskill reference build` (default: shipped)"
     )
     analyse.set_defaults(func=cmd_analyse)
-    add_reference_commands(commands, _add_database)
+    add_reference_commands(commands)
 
     user = commands.add_parser("user", help="accounts")
     user.add_argument("action", choices=["password"], help="'password': set a new random one")
     user.add_argument("email")
-    _add_database(user)
+    add_database(user)
     user.set_defaults(func=cmd_user_password)
     bridge = commands.add_parser("bridge", help="stream a local scalpel to a server")
     bridge.add_argument("--port", required=True, help="serial device, e.g. /dev/ttyACM0")

@@ -8,8 +8,9 @@ import argparse
 import json
 import sys
 import time
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
+
+from forceskill.cli_options import add_database, settings_from
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session, sessionmaker
@@ -94,12 +95,10 @@ def _row_id(value: str) -> int:
 
 
 def _session_factory(args: argparse.Namespace) -> sessionmaker[Session]:
-    """Sessions on --database, else FORCESKILL_DATABASE_URL (as `forceskill user` opens it)."""
-    from forceskill.settings import Settings
+    """Sessions on --database, else FORCESKILL_DATABASE_URL."""
     from forceskill.storage.engine import make_engine, make_session_factory
 
-    settings = Settings(database_url=args.database) if args.database else Settings()
-    return make_session_factory(make_engine(settings.database_url))
+    return make_session_factory(make_engine(settings_from(args).database_url))
 
 
 def _admin(session: Session, email: str) -> Principal:
@@ -182,10 +181,7 @@ def cmd_reference_activate(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_reference_commands(
-    commands: argparse._SubParsersAction,
-    add_database: Callable[[argparse.ArgumentParser], None],
-) -> None:
+def add_reference_commands(commands: argparse._SubParsersAction) -> None:
     """Register `reference build | report | versions | activate` on the command parser."""
     reference = commands.add_parser(
         "reference", help="reference models: build, assess, list, activate"
