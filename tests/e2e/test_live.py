@@ -49,3 +49,23 @@ def test_trainee_records_a_trial_live_and_sees_its_report(page, demo_server):
     assert all(n > 0 for n in plots), plots
     assert "12 incisions" in page.locator("body").inner_text()
     screenshot(page, "live-report")
+
+
+def test_an_instructor_can_pick_a_subject_beyond_the_first_page_of_subjects(page, demo_server):
+    """The subject list follows next_after: a subject on a second page is offered too (the
+    server's answer is given a cursor and a second page here, so no rows are added)."""
+    later = {"id": 10**6, "code": "ON-PAGE-2", "cohort_id": 1, "role": "student"}
+
+    def subjects(route):  # type: ignore[no-untyped-def]
+        if "after=" in route.request.url:
+            assert "after=CURSOR" in route.request.url
+            body = {"items": [later], "total": 1, "page": 1, "page_size": 500}
+            route.fulfill(json=body | {"next_after": None})
+        else:
+            route.fulfill(json=route.fetch().json() | {"next_after": "CURSOR"})
+
+    page.route("**/api/v1/subjects?*", subjects)
+    login(page, demo_server, "instructor@forceskill.local")
+    page.goto(demo_server.url + "/live")
+    page.wait_for_selector("#subject option:text('ON-PAGE-2')", state="attached")
+    assert page.locator("#subject option:text('DEMO-01')").count() == 1

@@ -64,20 +64,24 @@ def paginate(
     *,
     keys: Sequence[ColumnElement[Any]] | None = None,
     after: str | None = None,
+    descending: bool = False,
 ) -> Page[Any]:
     """Run `stmt` for one page and count all its rows.
 
     Without `keys`, page `page` (1-based) in the statement's order. With `keys` (the sort key,
-    unique together, e.g. ``(date, id)``), the rows are ordered by them, ``next_after`` names
-    the next page, and `after` (a previous ``next_after``) continues there instead of `page`.
+    unique together, e.g. ``(date, id)``), the rows are ordered by them (all ascending, or all
+    `descending`), ``next_after`` names the next page, and `after` (a previous ``next_after``)
+    continues there instead of `page`.
     """
     total = session.scalar(select(func.count()).select_from(stmt.order_by(None).subquery())) or 0
     if keys is None:
         items = list(session.scalars(stmt.limit(page_size).offset((page - 1) * page_size)))
         return Page(items=items, total=total, page=page, page_size=page_size)
-    ordered = stmt.order_by(None).order_by(*keys).add_columns(*keys)
+    order = [key.desc() for key in keys] if descending else list(keys)
+    ordered = stmt.order_by(None).order_by(*order).add_columns(*keys)
     if after is not None:
-        ordered = ordered.where(tuple_(*keys) > tuple_(*_decode(after, keys)))
+        last, seen = tuple_(*keys), tuple_(*_decode(after, keys))
+        ordered = ordered.where(last < seen if descending else last > seen)
     else:
         ordered = ordered.offset((page - 1) * page_size)
     rows = list(session.execute(ordered.limit(page_size + 1)))

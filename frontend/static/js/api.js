@@ -26,6 +26,18 @@ export async function api(path, { method = "GET", body, headers = {} } = {}) {
   return data;
 }
 
+// Every item of a paged list, following its next_after cursors (500 per request).
+export async function apiAll(path) {
+  const join = path.includes("?") ? "&" : "?";
+  let page = await api(`${path}${join}page_size=500`);
+  const items = [...page.items];
+  while (page.next_after) {
+    page = await api(`${path}${join}page_size=500&after=${encodeURIComponent(page.next_after)}`);
+    items.push(...page.items);
+  }
+  return items;
+}
+
 export function setCsrf(token) {
   csrfToken = token;
 }

@@ -3,7 +3,7 @@
 // WINDOW_S seconds, so memory stays bounded however long the trial runs. Nothing fails silently:
 // "Live" turns green only once samples arrive, a silent or wrong port is named in a warning, and
 // an empty trial can be discarded or resumed on another port.
-import { api, ApiError, requireUser } from "./api.js";
+import { api, apiAll, ApiError, requireUser } from "./api.js";
 import { el } from "./dom.js";
 import { IncisionCards } from "./live-cards.js";
 import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.js";
@@ -122,8 +122,7 @@ async function loadChoices() {
     subjects.add(new Option(`${mine.code} (you)`, mine.id));
     state.alarm = mine.force_alarm_n;
   } else {
-    const page = await api("/subjects?page_size=500");
-    for (const s of page.items) subjects.add(new Option(s.code, s.id));
+    for (const s of await apiAll("/subjects")) subjects.add(new Option(s.code, s.id));
     $("alarm-setting").hidden = false;
     $("cue-fade-setting").hidden = false;
     subjects.addEventListener("change", showAlarmOf);

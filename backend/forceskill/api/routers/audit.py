@@ -5,9 +5,11 @@ from __future__ import annotations
 from fastapi import APIRouter, Query
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.paging import PageParams, page_response
 from forceskill.api.schemas.audit import AuditRead
 from forceskill.api.schemas.common import Page
 from forceskill.services.accounts import audit_log
+from forceskill.storage.models import AuditEntry
 
 router = APIRouter(prefix="/audit", tags=["audit"])
 
@@ -16,33 +18,35 @@ router = APIRouter(prefix="/audit", tags=["audit"])
 def list_audit(
     principal: CurrentPrincipal,
     session: DbSession,
+    paging: PageParams,
     entity: str | None = Query(None, max_length=32),
     action: str | None = Query(None, max_length=32),
     user_id: int | None = None,
-    page: int = Query(1, ge=1, le=10**6),
-    page_size: int = Query(50, ge=1, le=500),
 ) -> Page[AuditRead]:
-    """Newest first; filter by entity (e.g. ``user``), action (e.g. ``revoke``) or user id."""
+    """Newest first; filter by entity (e.g. ``user``), action (e.g. ``revoke``) or user id;
+    follow ``next_after`` (keyset) or number the pages."""
     result = audit_log.list_entries(
         session,
         principal,
         entity=entity,
         action=action,
         user_id=user_id,
-        page=page,
-        page_size=page_size,
+        page=paging.page,
+        page_size=paging.page_size,
+        after=paging.after,
     )
-    items = [
-        AuditRead(
-            id=e.id,
-            at=e.at,
-            user_id=e.user_id,
-            user_email=email,
-            action=e.action,
-            entity=e.entity,
-            entity_id=e.entity_id,
-            details=e.details or {},
-        )
-        for e, email in result.items
-    ]
-    return Page(items=items, total=result.total, page=result.page, page_size=result.page_size)
+    return page_response(result, _audit_read)
+
+
+def _audit_read(row: tuple[AuditEntry, str | None]) -> AuditRead:
+    e, email = row
+    return AuditRead(
+        id=e.id,
+        at=e.at,
+        user_id=e.user_id,
+        user_email=email,
+        action=e.action,
+        entity=e.entity,
+        entity_id=e.entity_id,
+        details=e.details or {},
+    )

@@ -19,6 +19,7 @@ from forceskill.api.deps import (
     require_scope,
 )
 from forceskill.api.job_results import result_reader
+from forceskill.api.paging import PageParams, page_response
 from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.common import Page
 from forceskill.api.schemas.jobs import JobRead
@@ -71,16 +72,13 @@ DEMONSTRATION_BODY = json_or_csv_body(DemonstrationCreate, "t,x,y,z,qx,qy,qz,qw"
 def list_studies(
     principal: CurrentPrincipal,
     session: DbSession,
-    page: int = Query(1, ge=1, le=10**6),
-    page_size: int = Query(50, ge=1, le=500),
+    paging: PageParams,
 ) -> Page[StudyRead]:
-    result = studies.list_studies(session, principal, page, page_size)
-    return Page[StudyRead](
-        items=[study_read(s) for s in result.items],
-        total=result.total,
-        page=result.page,
-        page_size=result.page_size,
+    """The caller's studies, newest first; follow ``next_after`` or number the pages."""
+    result = studies.list_studies(
+        session, principal, page=paging.page, page_size=paging.page_size, after=paging.after
     )
+    return page_response(result, study_read)
 
 
 @router.post(
@@ -290,16 +288,13 @@ def create_example(principal: CurrentPrincipal, session: DbSession) -> Demonstra
 def list_demonstrations(
     principal: CurrentPrincipal,
     session: DbSession,
-    page: int = Query(1, ge=1, le=10**6),
-    page_size: int = Query(50, ge=1, le=500),
+    paging: PageParams,
 ) -> Page[DemonstrationRead]:
-    result = lab.list_demonstrations(session, principal, page, page_size)
-    return Page[DemonstrationRead](
-        items=[DemonstrationRead.model_validate(d) for d in result.items],
-        total=result.total,
-        page=result.page,
-        page_size=result.page_size,
+    """The caller's demonstrations, newest first; follow ``next_after`` or number the pages."""
+    result = lab.list_demonstrations(
+        session, principal, page=paging.page, page_size=paging.page_size, after=paging.after
     )
+    return page_response(result, DemonstrationRead.model_validate)
 
 
 @router.get(

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.paging import PageParams, page_response
 from forceskill.api.schemas.catalog import SubjectCreate, SubjectRead, SubjectUpdate
 from forceskill.api.schemas.common import Page
 from forceskill.services.catalog import subjects
@@ -16,19 +17,19 @@ router = APIRouter(prefix="/subjects", tags=["subjects"])
 def list_subjects(
     principal: CurrentPrincipal,
     session: DbSession,
+    paging: PageParams,
     cohort_id: int | None = None,
-    page: int = Query(1, ge=1, le=10**6),
-    page_size: int = Query(50, ge=1, le=500),
 ) -> Page[SubjectRead]:
+    """Visible subjects by code; follow ``next_after`` (keyset) or number the pages."""
     result = subjects.list_subjects(
-        session, principal, cohort_id=cohort_id, page=page, page_size=page_size
+        session,
+        principal,
+        cohort_id=cohort_id,
+        page=paging.page,
+        page_size=paging.page_size,
+        after=paging.after,
     )
-    return Page[SubjectRead](
-        items=[SubjectRead.model_validate(s) for s in result.items],
-        total=result.total,
-        page=result.page,
-        page_size=result.page_size,
-    )
+    return page_response(result, SubjectRead.model_validate)
 
 
 @router.post("", response_model=SubjectRead, status_code=201, dependencies=[require_scope("write")])

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import PlainTextResponse
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.paging import PageParams, page_response
 from forceskill.api.schemas.common import Page
 from forceskill.api.schemas.trials import (
     ExportDocument,
@@ -32,14 +33,12 @@ UPLOAD_BODY = json_or_csv_body(ProfilesUpload, "incision,sample,force")
 def list_trials(
     principal: CurrentPrincipal,
     session: DbSession,
+    paging: PageParams,
     subject_id: int | None = None,
     cohort_id: int | None = None,
     status: TrialStatus | None = None,
     date_from: date | None = None,
     date_to: date | None = None,
-    page: int = Query(1, ge=1, le=10**6),
-    page_size: int = Query(50, ge=1, le=500),
-    after: str | None = Query(None, max_length=200, description="a page's next_after"),
 ) -> Page[TrialRead]:
     """Visible trials by date then id; follow ``next_after`` (keyset) or number the pages."""
     result = trials.list_trials(
@@ -50,17 +49,11 @@ def list_trials(
         status=status,
         date_from=date_from,
         date_to=date_to,
-        page=page,
-        page_size=page_size,
-        after=after,
+        page=paging.page,
+        page_size=paging.page_size,
+        after=paging.after,
     )
-    return Page[TrialRead](
-        items=[trial_read(t) for t in result.items],
-        total=result.total,
-        page=result.page,
-        page_size=result.page_size,
-        next_after=result.next_after,
-    )
+    return page_response(result, trial_read)
 
 
 @router.post("", response_model=TrialRead, status_code=201, dependencies=[require_scope("write")])

@@ -14,8 +14,9 @@ from forceskill.services.accounts.access import (
     subject_visibility,
 )
 from forceskill.services.errors import Conflict, InvalidInput, NotFound
+from forceskill.services.pages import keyset_page
 from forceskill.storage.models import Cohort, Subject, SubjectRole, User, UserRole
-from forceskill.storage.queries import Page, paginate
+from forceskill.storage.queries import Page
 
 
 def list_subjects(
@@ -25,11 +26,14 @@ def list_subjects(
     cohort_id: int | None = None,
     page: int = 1,
     page_size: int = 50,
+    after: str | None = None,
 ) -> Page[Subject]:
-    stmt = select(Subject).where(subject_visibility(principal)).order_by(Subject.code)
+    """The visible subjects by code: numbered pages, or keyset pages continuing `after`."""
+    stmt = select(Subject).where(subject_visibility(principal))
     if cohort_id is not None:
         stmt = stmt.where(Subject.cohort_id == cohort_id)
-    return paginate(session, stmt, page, page_size)
+    keys = (Subject.code, Subject.id)
+    return keyset_page(session, stmt, keys, page=page, page_size=page_size, after=after)
 
 
 def get_subject(session: Session, principal: Principal, subject_id: int) -> Subject:

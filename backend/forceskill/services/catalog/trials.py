@@ -27,6 +27,7 @@ from forceskill.services.accounts.access import (
 )
 from forceskill.services.catalog.profiles import UploadedProfiles
 from forceskill.services.errors import Conflict, InvalidInput, NotFound
+from forceskill.services.pages import keyset_page
 from forceskill.storage.models import (
     Calibration,
     Incision,
@@ -38,7 +39,7 @@ from forceskill.storage.models import (
     TrialStatus,
 )
 from forceskill.storage.models_ingest import IngestState, IngestStream
-from forceskill.storage.queries import BadCursor, Page, paginate
+from forceskill.storage.queries import Page
 
 UNDATED = date(9999, 12, 31)  # sorts undated trials after every dated one
 
@@ -78,10 +79,7 @@ def list_trials(
     if date_to is not None:
         stmt = stmt.where(Trial.performed_on <= date_to)
     keys = (func.coalesce(Trial.performed_on, UNDATED), Trial.id)
-    try:
-        return paginate(session, stmt, page, page_size, keys=keys, after=after)
-    except BadCursor as exc:
-        raise InvalidInput(str(exc)) from None
+    return keyset_page(session, stmt, keys, page=page, page_size=page_size, after=after)
 
 
 def get_trial(session: Session, principal: Principal, trial_id: int) -> Trial:

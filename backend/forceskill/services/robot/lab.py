@@ -35,10 +35,11 @@ from forceskill.services.accounts import audit
 from forceskill.services.accounts.access import Principal, missing
 from forceskill.services.csv_tables import csv_rows
 from forceskill.services.errors import InvalidInput
+from forceskill.services.pages import keyset_page
 from forceskill.services.robot.studies import require_robot_access
 from forceskill.storage.models import UserRole
 from forceskill.storage.models_robot import RobotDemonstration
-from forceskill.storage.queries import Page, paginate
+from forceskill.storage.queries import Page
 
 CSV_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 ROLLOUT_KINDS = ("regular", "constrained", "optimised")
@@ -145,14 +146,22 @@ def create_numerical_example(
 
 
 def list_demonstrations(
-    session: Session, principal: Principal, page: int = 1, page_size: int = 50
+    session: Session,
+    principal: Principal,
+    *,
+    page: int = 1,
+    page_size: int = 50,
+    after: str | None = None,
 ) -> Page[RobotDemonstration]:
-    """The caller's demonstrations (all for admins), newest first."""
+    """The caller's demonstrations (all for admins), newest first; keyset pages `after`."""
     require_robot_access(principal)
-    stmt = select(RobotDemonstration).order_by(RobotDemonstration.id.desc())
+    stmt = select(RobotDemonstration)
     if principal.role is not UserRole.ADMIN:
         stmt = stmt.where(RobotDemonstration.owner_id == principal.user.id)
-    return paginate(session, stmt, page, page_size)
+    keys = (RobotDemonstration.id,)
+    return keyset_page(
+        session, stmt, keys, page=page, page_size=page_size, after=after, descending=True
+    )
 
 
 def get_demonstration(

@@ -28,6 +28,7 @@ from forceskill.services.accounts.access import Principal, ensure_can_read_subje
 from forceskill.services.assessment import analytics, fitting
 from forceskill.services.catalog import profiles
 from forceskill.services.errors import Conflict, InvalidInput
+from forceskill.services.pages import keyset_page
 from forceskill.services.robot import objectives
 from forceskill.services.robot.objectives import (
     PHANTOM_REFERENCE_FORCE_N,
@@ -37,7 +38,7 @@ from forceskill.services.robot.objectives import (
 from forceskill.storage.base import utcnow
 from forceskill.storage.models import Subject, Trial, UserRole
 from forceskill.storage.models_robot import RobotObservation, RobotStudy, StudyMode, StudyStatus
-from forceskill.storage.queries import Page, paginate
+from forceskill.storage.queries import Page
 
 log = logging.getLogger(__name__)
 
@@ -187,14 +188,27 @@ def _visible(principal: Principal, study: RobotStudy) -> bool:
 
 
 def list_studies(
-    session: Session, principal: Principal, page: int = 1, page_size: int = 50
+    session: Session,
+    principal: Principal,
+    *,
+    page: int = 1,
+    page_size: int = 50,
+    after: str | None = None,
 ) -> Page[RobotStudy]:
-    """The caller's studies (every study for admins), newest first."""
+    """The caller's studies (every study for admins), newest first; keyset pages `after`."""
     require_robot_access(principal)
-    stmt = select(RobotStudy).order_by(RobotStudy.id.desc())
+    stmt = select(RobotStudy)
     if principal.role is not UserRole.ADMIN:
         stmt = stmt.where(RobotStudy.owner_id == principal.user.id)
-    return paginate(session, stmt, page, page_size)
+    return keyset_page(
+        session,
+        stmt,
+        (RobotStudy.id,),
+        page=page,
+        page_size=page_size,
+        after=after,
+        descending=True,
+    )
 
 
 def get_study(
