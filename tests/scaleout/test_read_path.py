@@ -3,6 +3,7 @@ transaction refuses to write, and a token's use is written apart, at most once a
 
 from __future__ import annotations
 
+import sqlite3
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -11,16 +12,19 @@ from typing import Any
 
 import httpx
 import pytest
+from fastapi.testclient import TestClient
 from sqlalchemy import select, text
 from sqlalchemy.orm import Session, sessionmaker
 from tests import factories
 from tests.scaleout.uvicorn_thread import serve
+from tests.services.jobs_support import finished, wait_for
 from tests.synthetic_cohort import add_synthetic_cohort
 
 from forceskill.api.app import create_app
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.accounts.users import create_token
+from forceskill.services.robot import studies
 from forceskill.settings import Settings
 from forceskill.storage.engine import (
     ReadOnlyViolation,
@@ -170,3 +174,41 @@ def test_recording_a_use_never_raises(tmp_path: Path) -> None:
     assert recorder.due(7) and not recorder.due(7)
     recorder.record(make_session_factory(empty), 7)  # logs the failure, raises nothing
     empty.dispose()
+
+
+def test_a_simulated_study_iteration_computes_without_holding_the_write_lock(
+    site: Site, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A study run's phantom simulation and fit run in a read transaction: while they compute,
+    another writer takes SQLite's write lock at once (inside the write transaction it was
+    'database is locked'); the run still stores each iteration."""
+    database = site.app.state.engine.url.database
+    evaluate = studies.simulated_evaluation
+    lock_taken: list[bool] = []
+
+    def evaluate_and_try_the_lock(*args: Any, **kwargs: Any) -> Any:
+        other = sqlite3.connect(database, timeout=0)  # fails at once if the lock is held
+        try:
+            other.execute("BEGIN IMMEDIATE")
+            other.rollback()
+            lock_taken.append(True)
+        except sqlite3.OperationalError:
+            lock_taken.append(False)
+        finally:
+            other.close()
+        return evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(studies, "simulated_evaluation", evaluate_and_try_the_lock)
+    with TestClient(site.app) as client:
+        client.headers["Authorization"] = f"Bearer {site.robot_token}"
+        body = {"name": "sim", "mode": "simulated", "objective": "feature",
+                "target": "smoothness", "phantom_seeds": 1, "max_iterations": 3}  # fmt: skip
+        study = client.post("/api/v1/robot/studies", json=body)
+        assert study.status_code == 201, study.text
+        run = client.post(f"/api/v1/robot/studies/{study.json()['id']}/run", json={"iterations": 3})
+        assert run.status_code == 202, run.text
+        job = wait_for(site.app.state.session_factory, run.json()["id"], finished, "finished")
+        assert job.state == "succeeded", job.error
+        stored = client.get(f"/api/v1/robot/studies/{study.json()['id']}").json()
+    assert lock_taken == [True, True, True]
+    assert len(stored["observations"]) == 3

@@ -219,12 +219,30 @@ def test_simulated_study_matches_the_offline_study(session, world):
         phantom_seeds=1,
         max_iterations=4,
     )
-    stored = studies.run_simulated(session, principal, study, 4)
+    stored = [studies.store_simulated(session, principal, study, studies.plan_simulated(study))
+              for _ in range(4)]  # fmt: skip
     offline = studies.offline_study("feature", "smoothness", iterations=4, seed=2, phantom_seeds=1)
     assert [(o.rho, o.value) for o in stored] == [
         (o["rho"], o["value"]) for o in offline["observations"]
     ]
     assert offline["simulated"] and offline["label"].startswith("SIMULATED")
+
+
+def test_a_simulated_iteration_overtaken_by_an_ask_is_not_stored(session, world):
+    """A run computes an iteration from a snapshot; if the study changed before it is stored
+    (here an ask stored a pending rho), nothing is stored and planning again continues."""
+    principal = principal_of(world.instructor)
+    study = studies.create_study(
+        session, principal, name="sim", mode="simulated", objective="feature",
+        target="smoothness", seed=2, phantom_seeds=1, max_iterations=3,
+    )  # fmt: skip
+    step = studies.plan_simulated(study)
+    asked = studies.ask(session, study)
+    assert studies.store_simulated(session, principal, study, step) is None
+    assert study.observations == [] and study.state["observations"] == []
+    again = studies.store_simulated(session, principal, study, studies.plan_simulated(study))
+    assert again is not None and again.rho == asked.rho == step.rho
+    assert again.iteration == 1 and len(study.state["observations"]) == 1
 
 
 @pytest.mark.parametrize(

@@ -1,7 +1,8 @@
 """Robot lab jobs: simulated study runs, the expert sweep and the two-medium experiment.
 
-Each simulated iteration is its own short transaction (the study row locked), so a long run
-never holds SQLite's write lock for its whole length and reports progress between iterations.
+Each simulated iteration is computed in a read transaction and stored in a short write
+transaction of its own (the study row locked), so no simulation runs while the write lock is
+held, and progress is reported between iterations.
 Results are plain data (ids, numbers); the robot router shows them as its REST resources.
 """
 
@@ -21,13 +22,14 @@ from forceskill.services.jobs.principals import principal_from, principal_params
 from forceskill.services.jobs.registry import Progress, job_handler
 from forceskill.services.jobs.submit import submit_job
 from forceskill.services.robot import lab, objectives, studies
-from forceskill.storage.engine import transaction
+from forceskill.storage.engine import read_transaction, transaction
 from forceskill.storage.models_jobs import Job
 from forceskill.storage.models_robot import RobotStudy, StudyMode, StudyStatus
 
 STUDY_RUN = "robot.study-run"
 EXPERT_SWEEP = "robot.expert-sweep"
 MEDIUM = "robot.medium"
+MAX_OVERTAKEN = 5  # times in a row an iteration may be overtaken by a tell before the run stops
 
 
 def submit_study_run(
@@ -97,17 +99,32 @@ def _run_iterations(
     iterations: int,
     progress: Progress,
 ) -> list[int]:
-    """Run up to `iterations` simulated iterations, one transaction each; the new ids."""
+    """Run up to `iterations` simulated iterations; the new observation ids.
+
+    Each iteration is planned and evaluated in a read transaction and stored in a short write
+    transaction of its own; one that a concurrent tell overtook is planned again.
+    """
     observation_ids: list[int] = []
-    for number in range(1, iterations + 1):
+    number = overtaken = 0
+    while number < iterations:
+        if overtaken > MAX_OVERTAKEN:
+            raise Conflict(f"study {study_id} kept changing while this run computed; run it again")
+        with read_transaction(factory) as session:
+            principal = principal_from(session, principal_data)
+            study = studies.get_study(session, principal, study_id)
+            if study.status is StudyStatus.COMPLETE:
+                break
+            step = studies.plan_simulated(study)
         with transaction(factory) as session:
             principal = principal_from(session, principal_data)
             study = studies.get_study(session, principal, study_id, for_update=True)
-            if study.status is StudyStatus.COMPLETE:
-                break
-            new = studies.run_simulated(session, principal, study, 1)
+            stored = studies.store_simulated(session, principal, study, step)
+            if stored is None:
+                overtaken += 1
+                continue
             session.flush()
-            observation_ids.extend(o.id for o in new)
+            observation_ids.append(stored.id)
+        number, overtaken = number + 1, 0
         progress(number / iterations, f"iteration {number} of {iterations}")
     return observation_ids
 

@@ -414,53 +414,62 @@ def simulated_evaluation(
     return value, [trial.tolist() for trial, _ in runs], coordinates
 
 
-def run_simulated(
-    session: Session,
-    principal: Principal,
-    study: RobotStudy,
-    iterations: int,
-) -> list[RobotObservation]:
-    """Run ``iterations`` ask / simulate / tell rounds of a simulated study (or until complete).
+@dataclass(frozen=True)
+class SimulatedStep:
+    """One simulated iteration computed from a snapshot of its study's optimiser state; it is
+    stored only if the study still has that state (no tell or other run came in between)."""
 
-    Every observation is marked simulated and stores the phantom's forces.
-    """
+    state: dict[str, Any]
+    optimiser: BayesianOptimiser
+    rho: float
+    value: float
+    trials: list[list[list[float]]]
+    coordinates: dict[str, float]
+
+
+def plan_simulated(study: RobotStudy) -> SimulatedStep:
+    """Ask for the next rho of a simulated study and evaluate it on the phantom; writes nothing,
+    so the slow part (simulate, fit, score) runs outside any write transaction."""
     if study.mode is not StudyMode.SIMULATED:
         raise Conflict(f"study {study.id} is a robot study; run it with ask and tell")
     _require_active(study)
-    _bounded("iterations", iterations, 1, MAX_ITERATIONS)
-    spec = ObjectiveSpec.from_dict(study.objective_spec)
-    reference = reference_of(study)
-    phantom_seeds = int(study.settings["phantom_seeds"])
-    observations = []
-    for _ in range(iterations):
-        if study.status is StudyStatus.COMPLETE:
-            break
-        optimiser = optimiser_of(study)
-        rho = optimiser.ask()
-        value, trials, coordinates = simulated_evaluation(
-            rho, spec, reference, phantom_seeds, study_settings_mode(study)
-        )
-        observations.append(
-            _record(
-                session,
-                study,
-                optimiser,
-                rho,
-                value,
-                source="simulated",
-                simulated=True,
-                unit="newton",
-                reference_force_n=PHANTOM_REFERENCE_FORCE_N,
-                sample_rate_hz=PHANTOM_SAMPLE_RATE_HZ,
-                profiles=trials,
-                coordinates=coordinates,
-            )
-        )
-    audit.record(
-        session, principal.user, "run", "robot_study", study.id, iterations=len(observations)
+    state = study.state
+    optimiser = BayesianOptimiser.from_state(state)
+    rho = optimiser.ask()
+    value, trials, coordinates = simulated_evaluation(
+        rho,
+        ObjectiveSpec.from_dict(study.objective_spec),
+        reference_of(study),
+        int(study.settings["phantom_seeds"]),
+        study_settings_mode(study),
     )
-    log.info("study %d: %d simulated iterations", study.id, len(observations))
-    return observations
+    return SimulatedStep(state, optimiser, rho, value, trials, coordinates)
+
+
+def store_simulated(
+    session: Session, principal: Principal, study: RobotStudy, step: SimulatedStep
+) -> RobotObservation | None:
+    """Store `step` as the study's next observation (marked simulated, with the phantom's
+    forces); None, storing nothing, if the study has moved on since `step` was planned."""
+    if study.status is StudyStatus.COMPLETE or study.state != step.state:
+        return None
+    observation = _record(
+        session,
+        study,
+        step.optimiser,
+        step.rho,
+        step.value,
+        source="simulated",
+        simulated=True,
+        unit="newton",
+        reference_force_n=PHANTOM_REFERENCE_FORCE_N,
+        sample_rate_hz=PHANTOM_SAMPLE_RATE_HZ,
+        profiles=step.trials,
+        coordinates=step.coordinates,
+    )
+    audit.record(session, principal.user, "run", "robot_study", study.id, iterations=1)
+    log.info("study %d: simulated iteration %d", study.id, observation.iteration)
+    return observation
 
 
 def history(study: RobotStudy) -> list[Posterior]:
