@@ -2,20 +2,33 @@
 
 from __future__ import annotations
 
+from sqlalchemy import func, select
+from tests.services.jobs_support import finish_job
+
+from forceskill.storage.models_jobs import Job
+
 REPORT = "/api/v1/robot/phantom-report"
 STUDIES = "/api/v1/robot/studies"
 
 
-def test_trainees_cannot_read_the_phantom_report(as_trainee):
-    response = as_trainee.get(REPORT)
+def test_trainees_cannot_ask_for_the_phantom_report(as_trainee):
+    response = as_trainee.post(REPORT, json={})
     assert response.status_code == 403, response.text
     assert response.json()["error"]["code"] == "forbidden"
 
 
-def test_phantom_report_beside_the_thesis_values(as_instructor):
-    response = as_instructor.get(REPORT, params={"settings": "thesis"})
-    assert response.status_code == 200, response.text
-    report = response.json()
+def test_phantom_report_is_a_job_beside_the_thesis_values(app, as_instructor, session):
+    """The report is computed by a job (not in a request); asking again is the same job."""
+    jobs_before = session.scalar(select(func.count()).select_from(Job))
+    bad = as_instructor.post(REPORT, json={"settings": "paper"})
+    assert bad.status_code == 422 and "error" in bad.json()
+    assert session.scalar(select(func.count()).select_from(Job)) == jobs_before
+
+    response = as_instructor.post(REPORT, json={"settings": "thesis"})
+    job = finish_job(app, response)
+    assert job["state"] == "succeeded", job
+    assert as_instructor.post(REPORT, json={"settings": "thesis"}).json()["id"] == job["id"]
+    report = as_instructor.get(job["result_url"]).json()
     assert report["simulated"] is True and "SIMULATED" in report["label"]
     assert report["thesis"]["correlations"]["smoothness"] == 0.74
     assert list(report["modes"]) == ["thesis"]
@@ -23,8 +36,6 @@ def test_phantom_report_beside_the_thesis_values(as_instructor):
     assert thesis["trials"] == 21 and thesis["rhos"][0] == 1.0 and thesis["rhos"][-1] == 7.0
     assert thesis["features"]["smoothness"]["r"] > 0
     assert set(thesis["experts"]) == {"A", "B", "C", "D"}
-    bad = as_instructor.get(REPORT, params={"settings": "paper"})
-    assert bad.status_code == 422 and "error" in bad.json()
 
 
 def test_thesis_settings_study_starts_at_rho_one_with_a_raw_epsilon(as_instructor):

@@ -428,7 +428,8 @@ async function loadPhantomReport() {
   busy([button], true);
   setStatus($("phantom-status"), "Cutting simulated trials at ρ = 1 … 7 in both settings (about a minute the first time)…", { busy: true });
   try {
-    showPhantomReport(await api("/robot/phantom-report?settings=both&size=small"));
+    showPhantomReport(await runJob("/robot/phantom-report", { settings: "both" }, $("phantom-status"),
+      "Cutting simulated trials at ρ = 1 … 7"));
     setStatus($("phantom-status"), "");
   } catch (error) {
     setStatus($("phantom-status"), `Could not compute the phantom report: ${message(error)}`, { error: true });

@@ -4,7 +4,7 @@ admins with the 'robot' scope only."""
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import JSONResponse
@@ -36,6 +36,7 @@ from forceskill.api.schemas.robot import (
     MediumRead,
     ObservationDetail,
     ObservationRead,
+    PhantomReportCreate,
     PhantomReportRead,
     RolloutCreate,
     RolloutRead,
@@ -55,7 +56,7 @@ from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services.accounts.access import Principal
 from forceskill.services.errors import InvalidInput, NotFound
 from forceskill.services.jobs import robot_jobs
-from forceskill.services.robot import lab, objectives, phantom_report, studies
+from forceskill.services.robot import lab, objectives, studies
 from forceskill.services.robot.objectives import ObjectiveSpec
 from forceskill.storage.models_robot import StudyMode
 from forceskill.views import robot as figures
@@ -371,20 +372,19 @@ def medium_experiment(
     return accepted(robot_jobs.submit_medium_experiment(session, principal, **body.model_dump()))
 
 
-@router.get(
-    "/phantom-report", response_model=PhantomReportRead, dependencies=[require_scope("robot")]
+@router.post(
+    "/phantom-report",
+    response_model=JobRead,
+    status_code=202,
+    dependencies=[require_scope("robot")],
 )
-def read_phantom_report(
-    principal: CurrentPrincipal,
-    session: DbSession,
-    settings: Literal["both", "forceskill", "thesis"] = Query("both"),
-) -> PhantomReportRead:
-    """The SIMULATED phantom's rho -> feature r and expert optima beside the thesis' (6.4).
-
-    The small size (7 rhos x 3 phantom seeds per mode), cached per reference in the process.
-    """
-    report = phantom_report.active_phantom_report(session, principal, settings=settings)
-    return PhantomReportRead(**report)
+def phantom_report_job(
+    body: PhantomReportCreate, principal: CurrentPrincipal, session: DbSession
+) -> JSONResponse:
+    """A job comparing the SIMULATED phantom's rho -> feature r and expert optima with the
+    thesis' (6.4), 7 rhos x 3 phantom seeds per mode; its result is a PhantomReportRead. One
+    job per reference, phantom and settings: asking again returns it (with its result)."""
+    return accepted(robot_jobs.submit_phantom_report(session, principal, body.settings))
 
 
 @result_reader(robot_jobs.STUDY_RUN)
@@ -409,6 +409,14 @@ def sweep_result(
         simulated_label=studies.SIMULATED_LABEL,
         items=[ExpertOptimumRead(**item) for item in result["items"]],
     )
+
+
+@result_reader(robot_jobs.PHANTOM_REPORT)
+def phantom_report_result(
+    _session: Session, _principal: Principal, result: dict[str, Any]
+) -> PhantomReportRead:
+    """The phantom report a job computed."""
+    return PhantomReportRead(**result)
 
 
 @result_reader(robot_jobs.MEDIUM)

@@ -337,6 +337,12 @@ class PhantomModeRead(BaseModel):
     checks: dict[str, bool]
 
 
+class PhantomReportCreate(StrictInput):
+    """Which settings modes the phantom report compares with the thesis."""
+
+    settings: Literal["both", "forceskill", "thesis"] = "both"
+
+
 class PhantomReportRead(BaseModel):
     """The SIMULATED phantom's chapter 6 relationships beside the thesis' published values."""
 

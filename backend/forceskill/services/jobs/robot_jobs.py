@@ -21,7 +21,7 @@ from forceskill.services.errors import Conflict
 from forceskill.services.jobs.principals import principal_from, principal_params
 from forceskill.services.jobs.registry import Progress, job_handler
 from forceskill.services.jobs.submit import submit_job
-from forceskill.services.robot import lab, objectives, studies
+from forceskill.services.robot import lab, objectives, phantom_report, studies
 from forceskill.storage.engine import read_transaction, transaction
 from forceskill.storage.models_jobs import Job
 from forceskill.storage.models_robot import RobotStudy, StudyMode, StudyStatus
@@ -29,6 +29,7 @@ from forceskill.storage.models_robot import RobotStudy, StudyMode, StudyStatus
 STUDY_RUN = "robot.study-run"
 EXPERT_SWEEP = "robot.expert-sweep"
 MEDIUM = "robot.medium"
+PHANTOM_REPORT = "robot.phantom-report"
 MAX_OVERTAKEN = 5  # times in a row an iteration may be overtaken by a tell before the run stops
 
 
@@ -87,6 +88,21 @@ def submit_medium_experiment(session: Session, principal: Principal, **settings:
         kind=MEDIUM,
         key=f"robot:medium:user:{principal.user.id}:{named}",
         params=dict(settings),
+        principal=principal,
+        retry=True,
+    )
+
+
+def submit_phantom_report(session: Session, principal: Principal, settings: str) -> Job:
+    """The job computing the phantom report (small size) on the report's reference: one job
+    per reference, phantom and settings, so its stored result serves every later request."""
+    reference = phantom_report.report_reference(session, principal)
+    return submit_job(
+        session,
+        kind=PHANTOM_REPORT,
+        key=f"robot:phantom-report:ref:{reference.version}:"
+        f"phantom:{phantom_report.parameters_digest()}:settings:{settings}:size:small",
+        params={"settings": settings, "principal": principal_params(principal)},
         principal=principal,
         retry=True,
     )
@@ -185,6 +201,20 @@ def sweep_experts(
             {"expert": expert, "study_id": study_id, "best_rho": best_rho, "best_value": best_value}
         )
     return {"items": items}
+
+
+@job_handler(PHANTOM_REPORT)
+def compute_phantom_report(
+    factory: sessionmaker[Session], params: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """The SIMULATED phantom's rho -> feature r and expert optima beside the thesis' (6.4)."""
+    with read_transaction(factory) as session:
+        reference = phantom_report.report_reference(
+            session, principal_from(session, params["principal"])
+        )
+    settings = str(params["settings"])
+    modes = objectives.SETTINGS_MODES if settings == "both" else (settings,)
+    return phantom_report.phantom_report(reference, settings_modes=modes, progress=progress)
 
 
 @job_handler(MEDIUM)

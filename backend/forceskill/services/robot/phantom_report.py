@@ -16,7 +16,9 @@ same functions.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import hashlib
+import json
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import pairwise
 from typing import Any
@@ -105,23 +107,31 @@ def measure(
     seeds: Sequence[int],
     settings_mode: str = objectives.FORCESKILL,
     parameters: PhantomParameters | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> Measurements:
-    """Simulate and fit one trial per (rho, seed): generator -> phantom -> HMM -> features."""
+    """Simulate and fit one trial per (rho, seed): generator -> phantom -> HMM -> features;
+    `progress` gets the fraction of the rhos done after each."""
     objectives.check_settings_mode(settings_mode)
-    coordinates = tuple(
-        tuple(
-            objectives.profile_coordinates(
-                objectives.simulated_trial(rho, seed, settings_mode, parameters),
-                reference,
-                PHANTOM_REFERENCE_FORCE_N,
-                PHANTOM_SAMPLE_RATE_HZ,
+    coordinates = []
+    for done, rho in enumerate(rhos, start=1):
+        coordinates.append(
+            tuple(
+                objectives.profile_coordinates(
+                    objectives.simulated_trial(rho, seed, settings_mode, parameters),
+                    reference,
+                    PHANTOM_REFERENCE_FORCE_N,
+                    PHANTOM_SAMPLE_RATE_HZ,
+                )
+                for seed in seeds
             )
-            for seed in seeds
         )
-        for rho in rhos
-    )
+        if progress is not None:
+            progress(done / len(rhos))
     return Measurements(
-        settings_mode, tuple(float(r) for r in rhos), tuple(int(s) for s in seeds), coordinates
+        settings_mode,
+        tuple(float(r) for r in rhos),
+        tuple(int(s) for s in seeds),
+        tuple(coordinates),
     )
 
 
@@ -235,11 +245,17 @@ _REPORTS: dict[tuple[str, str, int, int], dict[str, Any]] = {}
 
 
 def _cached_report(
-    reference: pipeline.ReferenceModel, settings_mode: str, points: int, seeds: int
+    reference: pipeline.ReferenceModel,
+    settings_mode: str,
+    points: int,
+    seeds: int,
+    progress: Callable[[float], None] | None,
 ) -> dict[str, Any]:
     key = (reference.version, settings_mode, points, seeds)
     if key not in _REPORTS:
-        measurements = measure(reference, rho_grid(points), range(seeds), settings_mode)
+        measurements = measure(
+            reference, rho_grid(points), range(seeds), settings_mode, progress=progress
+        )
         _REPORTS[key] = report_of(measurements, reference)
     return _REPORTS[key]
 
@@ -251,10 +267,12 @@ def phantom_report(
     size: str = "small",
     rho_points: int | None = None,
     seeds: int | None = None,
+    progress: Callable[[float, str], None] | None = None,
 ) -> dict[str, Any]:
     """The SIMULATED phantom against the thesis' chapter 6 numbers, per settings mode.
 
-    Deterministic, so cached per (reference version, mode, size) in the process.
+    Deterministic, so cached per (reference version, mode, size) in the process; `progress`
+    gets the fraction done and what is being simulated.
 
     Parameters
     ----------
@@ -273,6 +291,15 @@ def phantom_report(
     if not modes:
         raise InvalidInput("choose at least one settings mode")
     points, count = _size(size, rho_points, seeds)
+
+    def part(index: int, mode: str) -> Callable[[float], None] | None:
+        if progress is None:
+            return None
+        return lambda done: progress((index + done) / len(modes), f"{mode} settings")
+
+    reports = {
+        m: _cached_report(reference, m, points, count, part(i, m)) for i, m in enumerate(modes)
+    }
     return {
         "simulated": True,
         "label": SIMULATED_LABEL,
@@ -284,20 +311,20 @@ def phantom_report(
             "optima": dict(THESIS_OPTIMA),
             "tolerance_r": TOLERANCE_R,
         },
-        "modes": {m: _cached_report(reference, m, points, count) for m in modes},
+        "modes": reports,
     }
 
 
-def active_phantom_report(
-    session: Session, principal: Principal, *, settings: str = "both", size: str = "small"
-) -> dict[str, Any]:
-    """The phantom report on the active reference, for the Robot lab (robot scope).
-
-    ``settings`` is "both" or one settings mode. Read-only: before any reference is stored it
-    reports on the shipped one, which is what the first use would store and activate.
-    """
+def report_reference(session: Session, principal: Principal) -> pipeline.ReferenceModel:
+    """The reference the Robot lab's phantom report is computed on (robot scope): the active
+    one; before any reference is stored, the shipped one, which the first use would activate.
+    Read-only."""
     require_robot_access(principal)
-    modes = SETTINGS_MODES if settings == "both" else (settings,)
     row = session.scalar(select(ReferenceModel).where(ReferenceModel.is_active.is_(True)))
-    reference = fitting.shipped_reference() if row is None else fitting.reference_of(row)
-    return phantom_report(reference, settings_modes=modes, size=size)
+    return fitting.shipped_reference() if row is None else fitting.reference_of(row)
+
+
+def parameters_digest() -> str:
+    """A short digest of the phantom's parameters: a stored report names the phantom it is of."""
+    text = json.dumps(PhantomParameters().to_dict(), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
