@@ -1,6 +1,6 @@
 // Admin: users (create, role, deactivate, reset password shown once), API tokens (create shown
 // once, list, revoke) and the audit log, page by page.
-import { api, ApiError, requireUser } from "./api.js";
+import { api, ApiError, newestOnly, requireUser, STALE } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
 
@@ -272,18 +272,17 @@ function details(entry) {
     .map(([k, v]) => `${k}=${typeof v === "object" ? JSON.stringify(v) : v}`).join(" ");
 }
 
-let auditRequest = 0; // the newest audit request: an older answer arriving after it is dropped
+const newestAudit = newestOnly(); // an older answer arriving after a newer request is dropped
 
 async function loadAudit() {
-  const request = ++auditRequest;
   const status = $("audit-status");
   show(status, "Loading the audit log…", { busy: true });
   const params = new URLSearchParams({ page: auditPage, page_size: AUDIT_PAGE_SIZE });
   const entity = $("audit-entity").value;
   if (entity) params.set("entity", entity);
   try {
-    const result = await api(`/audit?${params}`);
-    if (request !== auditRequest) return; // another filter or page was asked for meanwhile
+    const result = await newestAudit(() => api(`/audit?${params}`));
+    if (result === STALE) return; // another filter or page was asked for meanwhile
     const table = $("audit-table");
     fill(table.querySelector("tbody"), result.items.map((e) => el("tr", {},
       el("td", { class: "date" }, when(e.at)),
@@ -298,7 +297,7 @@ async function loadAudit() {
     $("audit-prev").disabled = auditPage <= 1;
     $("audit-next").disabled = auditPage >= pages;
   } catch (error) {
-    if (request === auditRequest) show(status, `Could not load the audit log: ${message(error)}`, { error: true });
+    show(status, `Could not load the audit log: ${message(error)}`, { error: true });
   }
 }
 

@@ -38,6 +38,25 @@ export async function apiAll(path) {
   return items;
 }
 
+// Of overlapping requests for one view only the newest answer counts: `newest(fetcher)` resolves
+// to fetcher()'s answer, or to STALE (an error dropped too) once a newer call has started, so a
+// slow old answer never replaces what the user asked for since.
+export const STALE = Symbol("stale answer");
+
+export function newestOnly() {
+  let latest = 0;
+  return async (fetcher) => {
+    const mine = ++latest;
+    try {
+      const answer = await fetcher();
+      return mine === latest ? answer : STALE;
+    } catch (error) {
+      if (mine === latest) throw error;
+      return STALE;
+    }
+  };
+}
+
 export function setCsrf(token) {
   csrfToken = token;
 }

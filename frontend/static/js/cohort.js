@@ -1,6 +1,6 @@
 // The cohort view (instructors, admins): planes with score contours, force by score,
 // agreement, correlations and group tests, filtered by cohort and date.
-import { api, requireUser } from "./api.js";
+import { api, newestOnly, requireUser, STALE } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
 import {
@@ -10,7 +10,7 @@ import {
 const PLANES = { "fig-velocity": "velocity_plane", "fig-pc12": "pc12_plane", "fig-pc13": "pc13_plane" };
 const status = document.getElementById("report-status");
 const expertSelect = document.getElementById("filter-expert");
-let loading = 0;
+const newestReport = newestOnly(); // a filter changed while a report computed: its answer is dropped
 
 function query() {
   const params = new URLSearchParams();
@@ -112,18 +112,16 @@ function criticalValues(correlations) {
 const LISTED = 100; // trials named on the page at most (a cohort may hold thousands)
 
 async function load() {
-  const token = ++loading;
   setStatus(status, "Loading the cohort…", "busy");
   let report;
   try {
-    report = await api(`/figures/cohort?${query()}`);
+    report = await newestReport(() => api(`/figures/cohort?${query()}`));
   } catch (error) {
-    if (token !== loading) return;
     setStatus(status, explainError(error, "cohort view"), "error");
     document.getElementById("report-body").hidden = true;
     return;
   }
-  if (token !== loading) return;
+  if (report === STALE) return; // a filter changed while this report computed
   document.getElementById("report-body").hidden = false;
   const empty = report.n_trials === 0;
   document.getElementById("no-trials").hidden = !empty;

@@ -3,7 +3,7 @@
 // WINDOW_S seconds, so memory stays bounded however long the trial runs. Nothing fails silently:
 // "Live" turns green only once samples arrive, a silent or wrong port is named in a warning, and
 // an empty trial can be discarded or resumed on another port.
-import { api, apiAll, ApiError, requireUser } from "./api.js";
+import { api, apiAll, ApiError, newestOnly, requireUser, STALE } from "./api.js";
 import { el } from "./dom.js";
 import { IncisionCards } from "./live-cards.js";
 import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.js";
@@ -145,8 +145,11 @@ async function loadPorts() {
   for (const i of instruments) $("instrument").add(new Option(`${i.serial} · ${i.name}`, i.id));
 }
 
+const newestSubject = newestOnly(); // switching subjects quickly: only the last one's alarm shows
+
 async function showAlarmOf() {
-  const subject = await api(`/subjects/${$("subject").value}`);
+  const subject = await newestSubject(() => api(`/subjects/${$("subject").value}`));
+  if (subject === STALE) return;
   state.alarm = subject.force_alarm_n;
   $("alarm").value = subject.force_alarm_n ?? "";
   $("cue-fade").value = fadeAfterOf(subject.id) ?? "";

@@ -1,6 +1,6 @@
 // The Robot lab: DMP rollouts of a demonstration, simulated rho studies (watched iteration by
 // iteration), the optimal rho per expert, generated trajectories and the medium experiment.
-import { api, ApiError, requireUser } from "./api.js";
+import { api, ApiError, newestOnly, requireUser, STALE } from "./api.js";
 import { renderFigure } from "./plots.js";
 import { el, fill } from "./dom.js";
 import { runJob } from "./jobs.js";
@@ -199,8 +199,12 @@ function observationRows(observations) {
     el("td", { class: "num" }, fmt(o.value, 3)), el("td", {}, o.simulated ? "SIMULATED phantom" : o.source)));
 }
 
+const newestFigures = newestOnly(); // moving the slider or opening another study drops older figures
+const newestStudy = newestOnly();
+
 async function showIteration(iteration) {
-  const figures = await api(`/robot/studies/${currentStudy.id}/figures?iteration=${iteration}`);
+  const figures = await newestFigures(() => api(`/robot/studies/${currentStudy.id}/figures?iteration=${iteration}`));
+  if (figures === STALE) return;
   $("study-iteration-value").textContent = `${iteration} of ${currentStudy.iteration}`;
   await renderFigure("study-gp", figures.posterior);
   if (figures.features) await renderFigure("study-features", figures.features);
@@ -229,8 +233,9 @@ async function showStudy(study, observations) {
 async function openStudy(id) {
   setStatus($("study-status"), "Loading the study…", { busy: true });
   try {
-    const study = await api(`/robot/studies/${id}`);
-    const history = await api(`/robot/studies/${id}/history`);
+    const answer = await newestStudy(() => Promise.all([api(`/robot/studies/${id}`), api(`/robot/studies/${id}/history`)]));
+    if (answer === STALE) return; // another study was opened meanwhile
+    const [study, history] = answer;
     await showStudy(study, history.observations);
     setStatus($("study-status"), "");
   } catch (error) {

@@ -1,5 +1,5 @@
 // The trials list: what the user may see, filtered by cohort and date, page by page.
-import { api, requireUser } from "./api.js";
+import { api, newestOnly, requireUser, STALE } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
 
@@ -7,6 +7,7 @@ const PAGE_SIZE = 25;
 let page = 1;
 const status = document.getElementById("trials-status");
 const table = document.getElementById("trials-table");
+const newest = newestOnly(); // a filter or page asked for since drops an older answer
 
 function query() {
   const params = new URLSearchParams({ page, page_size: PAGE_SIZE });
@@ -23,7 +24,8 @@ async function load() {
   status.textContent = "Loading trials…";
   status.hidden = false;
   try {
-    const result = await api(`/trials?${query()}`);
+    const result = await newest(() => api(`/trials?${query()}`));
+    if (result === STALE) return;
     const rows = result.items.map((t) => el("tr", { "data-trial": t.id },
       el("td", {}, el("a", { href: `/trial?id=${t.id}` }, t.label)),
       el("td", {}, t.subject_code),
