@@ -1,7 +1,7 @@
 """Cohorts of 10,000 trials and scale-out (issue 13), one run, ratios against a same-run baseline.
 
 Run: ``python3 benchmarks/scale.py [--sizes 1000 10000] [--repeats 3] [--database URL]
-[--skip-cohort] [--skip-trial-report] [--skip-live] [--skip-ingest]``.
+[--skip-cohort] [--skip-lists] [--skip-trial-report] [--skip-live] [--skip-ingest]``.
 
 On one fresh database (a temporary SQLite file unless ``--database`` names an empty one) the
 18-trial reference cohort is imported and fitted: the baseline. Then a synthetic cohort of
@@ -11,6 +11,8 @@ with ratings). Through the API in process (FastAPI's test client, an admin token
 - cohort figures (``GET /api/v1/figures/cohort``) and cohort analytics
   (``GET /api/v1/analytics/cohort``) of each cohort against the reference cohort's; goals:
   at most 3x at 1,000 trials and 10x at 10,000;
+- the trials list of each cohort, 50 a page: its last page by keyset (``after``) and by offset
+  (``page``) against its first page (keyset should stay flat);
 - the report of one reference trial (``GET /api/v1/figures/trials/{id}``) after each cohort was
   added, alternating with the same report on a second site that holds only the 18 trials (it
   should stay flat: a trial's report reads nothing of the cohort).
@@ -117,6 +119,33 @@ def _seed(app: Any) -> tuple[str, int, int]:
         return token, summary.cohort_id, trial_id
 
 
+def _last_cursor(client: TestClient, path: str) -> str:
+    """The ``after`` cursor of a list's last page, found by following every page once."""
+    page, cursor = client.get(path).json(), ""
+    while page["next_after"] is not None:
+        cursor = page["next_after"]
+        page = client.get(f"{path}&after={cursor}").json()
+    return cursor
+
+
+def _list_lines(client: TestClient, cohort_id: int, size: int, repeats: int) -> list[str]:
+    """The trials list's last page by keyset and by offset, each against its first page."""
+    path = f"/api/v1/trials?cohort_id={cohort_id}&page_size=50"
+    first = _get(client, path)
+    last_page = -(-size // 50)
+    lines = []
+    for how, last in (
+        ("keyset", _get(client, f"{path}&after={_last_cursor(client, path)}")),
+        ("offset", _get(client, f"{path}&page={last_page}")),
+    ):
+        baseline, seconds = _paired_times(first, last, repeats)
+        lines.append(
+            f"  trials list page {last_page:>4} by {how}: {seconds:8.4f} s  (page 1 alongside: "
+            f"{baseline:.4f} s)  ratio {seconds / baseline:6.2f}x"
+        )
+    return lines
+
+
 def _ratio_line(name: str, size: int, seconds: float, baseline: float) -> str:
     """One printed line: time, the paired baseline, their ratio and whether the goal is met."""
     ratio = seconds / baseline
@@ -150,6 +179,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--database", help="an empty database URL (default: a temporary SQLite)")
     parser.add_argument("--skip-cohort", action="store_true")
+    parser.add_argument("--skip-lists", action="store_true")
     parser.add_argument("--skip-trial-report", action="store_true")
     parser.add_argument("--skip-live", action="store_true")
     parser.add_argument("--skip-ingest", action="store_true")
@@ -157,7 +187,7 @@ def main() -> None:
     if not all(1 <= n <= 100_000 for n in args.sizes) or not 1 <= args.repeats <= 20:
         parser.error("sizes must be 1-100,000 trials and repeats 1-20")
 
-    if not (args.skip_cohort and args.skip_trial_report):
+    if not (args.skip_cohort and args.skip_lists and args.skip_trial_report):
         url = args.database or f"sqlite:///{tempfile.mkdtemp(prefix='scale-')}/scale.db"
         upgrade(url)
         settings = Settings(database_url=url, secret_key="benchmark-secret-" + "x" * 32)
@@ -204,6 +234,9 @@ def main() -> None:
                         args.repeats,
                     )
                     print(_ratio_line(name, size, seconds, baseline))
+            if not args.skip_lists:
+                for line in _list_lines(client, cohort.cohort_id, size, args.repeats):
+                    print(line)
             if not args.skip_trial_report:
                 baseline, seconds = _paired_times(small_report, _get(client, report), args.repeats)
                 print(
