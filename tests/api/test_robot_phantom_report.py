@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from sqlalchemy import func, select
 from tests.services.jobs_support import finish_job
 
+from forceskill.services.assessment.fitting import shipped_reference
+from forceskill.services.robot import phantom_report
 from forceskill.storage.models_jobs import Job
 
 REPORT = "/api/v1/robot/phantom-report"
@@ -52,3 +56,16 @@ def test_thesis_settings_study_starts_at_rho_one_with_a_raw_epsilon(as_instructo
     default = as_instructor.post(STUDIES, json=body).json()
     assert default["settings"]["settings_mode"] == "forceskill"
     assert default["settings"]["bayesopt"]["epsilon_units"] == "standardised"
+
+
+def test_a_report_asked_on_one_reference_is_not_computed_on_another(
+    app, as_instructor, monkeypatch
+):
+    """The job names the reference it was asked on; if another is active when it runs, it
+    fails saying so instead of storing a report of the wrong reference under its key."""
+    response = as_instructor.post(REPORT, json={"settings": "thesis"})
+    assert response.status_code == 202, response.text
+    other = dataclasses.replace(shipped_reference(), version="another-reference")
+    monkeypatch.setattr(phantom_report, "report_reference", lambda *_: other)
+    job = finish_job(app, response)
+    assert job["state"] == "failed" and "active reference changed" in job["error"], job

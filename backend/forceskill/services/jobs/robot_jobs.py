@@ -102,7 +102,11 @@ def submit_phantom_report(session: Session, principal: Principal, settings: str)
         kind=PHANTOM_REPORT,
         key=f"robot:phantom-report:ref:{reference.version}:"
         f"phantom:{phantom_report.parameters_digest()}:settings:{settings}:size:small",
-        params={"settings": settings, "principal": principal_params(principal)},
+        params={
+            "settings": settings,
+            "reference_version": reference.version,
+            "principal": principal_params(principal),
+        },
         principal=principal,
         retry=True,
     )
@@ -212,6 +216,8 @@ def compute_phantom_report(
         reference = phantom_report.report_reference(
             session, principal_from(session, params["principal"])
         )
+    if reference.version != params["reference_version"]:
+        raise Conflict("the active reference changed after this report was asked for; ask again")
     settings = str(params["settings"])
     modes = objectives.SETTINGS_MODES if settings == "both" else (settings,)
     return phantom_report.phantom_report(reference, settings_modes=modes, progress=progress)
