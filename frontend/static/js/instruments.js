@@ -1,6 +1,6 @@
 // Instruments: each scalpel with its calibrations, a new instrument, and the guided load test
 // (plan -> readings step by step, typed or simulated -> fit -> plot).
-import { api, ApiError, requireUser } from "./api.js";
+import { api, ApiError, newestOnly, requireUser, STALE } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
 
@@ -174,6 +174,8 @@ function openPlotPanel(instrument) {
   panel.scrollIntoView({ block: "start" });
 }
 
+const newestPlot = newestOnly(); // opening another stored plot drops the older one's answer
+
 async function showStoredPlot(instrumentId, calibrationId) {
   const instrument = instruments.find((i) => i.id === instrumentId);
   const status = $("plot-status");
@@ -182,7 +184,8 @@ async function showStoredPlot(instrumentId, calibrationId) {
   container.hidden = true;
   setStatus(status, "Loading the plot…", { busy: true });
   try {
-    const stored = await api(`/instruments/${instrumentId}/calibrations/${calibrationId}/load-test`);
+    const stored = await newestPlot(() => api(`/instruments/${instrumentId}/calibrations/${calibrationId}/load-test`));
+    if (stored === STALE) return;
     setStatus(status, "");
     await drawFigure(container, stored.figure);
   } catch (error) {
