@@ -45,6 +45,8 @@ def test_simulated_study_is_watched_and_labelled(page, demo_server):
         "document.querySelector('#study-status').textContent.startsWith('Done')", timeout=180_000
     )
     assert "SIMULATED" in page.locator("#study-banner").inner_text()
+    reference = page.request.get(demo_server.url + "/api/v1/reference").json()
+    assert f"“{reference['name']}”" in page.locator("#study-reference").inner_text()
     assert page.locator("#study-table tbody tr").count() == 4
     page.locator("#study-gp[data-rendered='true']").wait_for()
     slider = page.get_by_label("Iteration shown")

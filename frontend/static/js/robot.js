@@ -445,6 +445,8 @@ async function loadPhantomReport() {
 
 async function loadExperts() {
   const reference = await api("/reference");
+  $("study-reference").textContent = `New studies use the active reference “${reference.name}”`
+    + ` (${reference.is_shipped ? "shipped" : "built on this site"}, version ${reference.version.slice(0, 12)}).`;
   const experts = [...new Set(reference.predictors.filter((p) => p.method === "nearest_neighbour").map((p) => p.expert))].sort();
   const group = $("expert-options");
   for (const expert of experts) {
