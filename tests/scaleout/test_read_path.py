@@ -211,4 +211,4 @@ def test_a_simulated_study_iteration_computes_without_holding_the_write_lock(
         assert job.state == "succeeded", job.error
         stored = client.get(f"/api/v1/robot/studies/{study.json()['id']}").json()
     assert lock_taken == [True, True, True]
-    assert len(stored["observations"]) == 3
+    assert stored["iteration"] == 3

@@ -30,6 +30,7 @@ def page_query(
         None, max_length=200, description="a page's next_after: continue there (keyset)"
     ),
 ) -> PageQuery:
+    """The bounded paging parameters every list endpoint takes."""
     return PageQuery(page=page, page_size=page_size, after=after)
 
 

@@ -30,7 +30,7 @@ STUDY_RUN = "robot.study-run"
 EXPERT_SWEEP = "robot.expert-sweep"
 MEDIUM = "robot.medium"
 PHANTOM_REPORT = "robot.phantom-report"
-MAX_OVERTAKEN = 5  # times in a row an iteration may be overtaken by a tell before the run stops
+MAX_OVERTAKEN = 5  # times in a row an ask or tell may overtake an iteration before the run stops
 
 
 def submit_study_run(
@@ -122,7 +122,7 @@ def _run_iterations(
     """Run up to `iterations` simulated iterations; the new observation ids.
 
     Each iteration is planned and evaluated in a read transaction and stored in a short write
-    transaction of its own; one that a concurrent tell overtook is planned again.
+    transaction of its own; one that a concurrent ask or tell overtook is planned again.
     """
     observation_ids: list[int] = []
     number = overtaken = 0

@@ -10,6 +10,7 @@ next rho; the objective and the reference model are fixed when the study is crea
 
 from __future__ import annotations
 
+import copy
 import logging
 from collections import OrderedDict
 from collections.abc import Sequence
@@ -433,7 +434,7 @@ def plan_simulated(study: RobotStudy) -> SimulatedStep:
     if study.mode is not StudyMode.SIMULATED:
         raise Conflict(f"study {study.id} is a robot study; run it with ask and tell")
     _require_active(study)
-    state = study.state
+    state = copy.deepcopy(study.state)  # the snapshot compared when storing
     optimiser = BayesianOptimiser.from_state(state)
     rho = optimiser.ask()
     value, trials, coordinates = simulated_evaluation(
