@@ -37,6 +37,7 @@ from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import ApiToken, Cohort, UserRole
 
 SECRET = "read-path-test-secret-" + "x" * 32
+LOCK_WAIT_S = 30.0  # past any short write of the app; a lock held by this thread never frees
 
 
 @dataclass(frozen=True)
@@ -180,14 +181,16 @@ def test_a_simulated_study_iteration_computes_without_holding_the_write_lock(
     site: Site, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A study run's phantom simulation and fit run in a read transaction: while they compute,
-    another writer takes SQLite's write lock at once (inside the write transaction it was
-    'database is locked'); the run still stores each iteration."""
+    another writer gets SQLite's write lock (inside the write transaction it never could: the
+    job held the lock while it waited here, so it was 'database is locked' after the timeout);
+    the run still stores each iteration. The timeout only lets the job's own short writes
+    (heartbeat, progress, token use) finish; nothing here measures time."""
     database = site.app.state.engine.url.database
     evaluate = studies.simulated_evaluation
     lock_taken: list[bool] = []
 
     def evaluate_and_try_the_lock(*args: Any, **kwargs: Any) -> Any:
-        other = sqlite3.connect(database, timeout=0)  # fails at once if the lock is held
+        other = sqlite3.connect(database, timeout=LOCK_WAIT_S)
         try:
             other.execute("BEGIN IMMEDIATE")
             other.rollback()
