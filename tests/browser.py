@@ -66,3 +66,13 @@ def page(browser):  # type: ignore[no-untyped-def]
 def screenshot(page, name: str) -> None:  # type: ignore[no-untyped-def]
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(ARTIFACTS / f"{name}.png"), full_page=True)
+
+
+def release(page, route) -> None:  # type: ignore[no-untyped-def]
+    """Let a held request (a Playwright route) through and give the page's script time to handle
+    its answer: a page that drops a stale answer shows no change to wait for, one that does not
+    shows the old answer by the time this returns."""
+    with page.expect_response(lambda r: r.request == route.request) as answer:
+        route.continue_()
+    answer.value.finished()
+    page.evaluate("() => new Promise((done) => setTimeout(done, 250))")

@@ -6,6 +6,7 @@ import re
 
 import pytest
 from playwright.sync_api import expect
+from tests.browser import release
 from tests.e2e.conftest import screenshot
 
 pytestmark = pytest.mark.e2e
@@ -100,9 +101,8 @@ def test_an_older_audit_answer_arriving_late_does_not_replace_the_filtered_one(p
     expect(info).not_to_have_text(unfiltered)  # the filtered answer is shown
     filtered = info.inner_text()
     assert held, "the unfiltered reload was not held"
-    held[0].continue_()
+    release(page, held[0])
     expect(page.locator("#audit-status")).to_have_text("")
-    page.wait_for_load_state("networkidle")
     assert info.inner_text() == filtered
     assert all("user" in row for row in audit.all_inner_texts())
 

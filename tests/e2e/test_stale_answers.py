@@ -7,21 +7,13 @@ from __future__ import annotations
 
 import pytest
 from playwright.sync_api import expect
+from tests.browser import release
 from tests.e2e.live_support import api
 from tests.e2e.test_shell import login
 
 pytestmark = pytest.mark.e2e
 
 INSTRUCTOR = "instructor@forceskill.local"
-
-
-def release(page, route) -> None:  # type: ignore[no-untyped-def]
-    """Let a held request through and give the page's script time to handle its answer (a page
-    that drops it shows no change to wait for; without the fix the old answer lands here)."""
-    with page.expect_response(lambda r: r.request == route.request) as answer:
-        route.continue_()
-    answer.value.finished()
-    page.evaluate("() => new Promise((done) => setTimeout(done, 250))")
 
 
 def test_an_unfiltered_trials_answer_arriving_late_does_not_replace_the_filtered_one(
