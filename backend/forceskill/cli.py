@@ -388,10 +388,10 @@ def cmd_robot_phantom_report(args: argparse.Namespace) -> int:
 
     from forceskill.services.assessment.fitting import shipped_reference
     from forceskill.services.errors import InvalidInput
-    from forceskill.services.robot.objectives import SETTINGS_MODES
+    from forceskill.services.robot.objectives import modes_of
     from forceskill.services.robot.phantom_report import phantom_report
 
-    modes = SETTINGS_MODES if args.settings == "both" else (args.settings,)
+    modes = modes_of(args.settings)
     try:
         report = phantom_report(
             shipped_reference(),

@@ -218,8 +218,7 @@ def compute_phantom_report(
         )
     if reference.version != params["reference_version"]:
         raise Conflict("the active reference changed after this report was asked for; ask again")
-    settings = str(params["settings"])
-    modes = objectives.SETTINGS_MODES if settings == "both" else (settings,)
+    modes = objectives.modes_of(str(params["settings"]))
     return phantom_report.phantom_report(reference, settings_modes=modes, progress=progress)
 
 

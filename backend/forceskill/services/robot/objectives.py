@@ -210,6 +210,11 @@ def check_settings_mode(settings_mode: str) -> str:
     return settings_mode
 
 
+def modes_of(choice: str) -> tuple[str, ...]:
+    """The settings modes a report choice names: "both", or one mode (checked)."""
+    return SETTINGS_MODES if choice == "both" else (check_settings_mode(choice),)
+
+
 def simulated_trial(
     rho: float,
     phantom_seed: int,
