@@ -75,7 +75,7 @@ def compare(
         rhos = np.array(rhos)
         distance = np.min(np.abs(rhos[:, None] - on_max[None, :]), axis=1)
         within = float(np.mean(distance <= TOLERANCE + 1e-9))
-        regret = best - float(np.mean([objective(r) for r in rhos]))
+        regret = float(np.mean([best - objective(r) for r in rhos]))  # each term >= 0
         result[f"{method}_within"], result[f"{method}_regret"] = within, regret
         print(
             f"    {method:>6} ({N_ITER} evaluations): mean regret {regret:.3f}, within "

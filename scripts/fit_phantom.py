@@ -1,7 +1,9 @@
 """Fit the SIMULATED phantom's free parameters to the thesis' chapter 6 numbers.
 
-Run: ``nice -n 10 python3 scripts/fit_phantom.py [--sobol 40] [--evaluations 90] [--seeds 4]
-[--workers 2] [--write]``.
+Run: ``nice -n 10 python3 scripts/fit_phantom.py [--seeds 20] [--sobol 0] [--evaluations 60]
+[--workers 2] [--write]``. The defaults repeat the search that gave the stored FITTED values
+(about 8 minutes on two idle cores); ``--sobol 40`` adds a global design, as in the run that
+found :data:`START`.
 
 Targets (thesis 6.4, Figs. 6.4-6.6, measured on the real robot): Pearson r of rho against
 Smoothness +0.74, Consistency +0.82, Confidence +0.78, Energy +0.58 and Amplitude ~ 0 (not
@@ -19,12 +21,11 @@ out-of-sample check) in BOTH settings modes, and sums over the two modes (:func:
   expert A) and its gain over rho = 1 to at least half a point;
 * 0.25 per failed discrete optimum check of the report.
 
-Search: :data:`START` and a scrambled Sobol design (seeded, so a rerun repeats it) over the box
-:data:`BOUNDS` in the logarithm of the fitted parameters, then Nelder-Mead from the best design
-point. The two
-settings modes of a point run in ``--workers`` processes; costs are cached, so Nelder-Mead never
-re-simulates a point. ``--write`` stores the best parameters in the FITTED
-block of ``backend/forceskill/robot/phantom.py``.
+Search: :data:`START`, with ``--sobol`` also a scrambled Sobol design (seeded, so a rerun
+repeats it) over the box :data:`BOUNDS` in the logarithm of the fitted parameters, then
+Nelder-Mead from the best design point. The two settings modes of a point run in ``--workers``
+processes; costs are cached, so Nelder-Mead never re-simulates a point. ``--write`` stores the
+best parameters in the FITTED block of ``backend/forceskill/robot/phantom.py``.
 """
 
 from __future__ import annotations
@@ -59,14 +60,16 @@ by the vertical speed, re-tensioning rate, and how the engaged edge grows with d
 straight edge, 0.5: a round belly whose chord grows as the square root of the depth)."""
 NAMES = tuple(BOUNDS)
 START = {
-    "cutting_gain": 2.084,
-    "slice_gain": 0.6811,
-    "indentation_gain": 1.495,
-    "retension_rate_hz": 0.1886,
-    "depth_exponent": 1.0,
+    "cutting_gain": 1.568,
+    "slice_gain": 0.875,
+    "indentation_gain": 2.256,
+    "retension_rate_hz": 0.4237,
+    "depth_exponent": 0.8049,
 }
-"""First design point: the previous fit (four parameters, a straight edge). A fixed start, not
-the stored FITTED values, so a rerun repeats the same search."""
+"""First design point, fixed so that a rerun repeats the same search: the best of a global run
+with onset-aligned profiles (``--seeds 12 --sobol 40 --evaluations 90``, 128 evaluations, cost
+0.81) that started from the fit before the alignment (cutting gain 1.757, slice gain 0.7228,
+indentation gain 1.993, re-tensioning 0.2338 Hz, gamma 0.9115)."""
 FIT_RHOS = tuple(float(r) for r in range(1, 8))
 CHECK_PENALTY = 0.25
 HINGE_R = 0.15
@@ -126,8 +129,15 @@ def optimum_cost(measurements: phantom_report.Measurements, reference: Any) -> f
 
 
 def mode_cost(measurements: phantom_report.Measurements, reference: Any) -> tuple[float, dict]:
-    """Cost of one settings mode and the report it came from."""
-    report = phantom_report.report_of(measurements, reference)
+    """Cost of one settings mode and the r, optima and checks it came from (the report's
+    functions, without its seed bootstrap, which the cost does not use)."""
+    correlation = phantom_report.correlations(measurements)
+    optima = phantom_report.expert_optima(measurements, reference)
+    report = {
+        "features": correlation,
+        "experts": optima,
+        "checks": phantom_report.checks(correlation, optima),
+    }
     failed = [k for k, ok in report["checks"].items() if k.startswith("expert_") and not ok]
     cost = r_cost(report) + optimum_cost(measurements, reference) + CHECK_PENALTY * len(failed)
     return cost, report
@@ -204,9 +214,9 @@ def write_fitted(values: dict[str, float]) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sobol", type=int, default=40, help="Sobol design points (0: none)")
-    parser.add_argument("--evaluations", type=int, default=90, help="Nelder-Mead budget")
-    parser.add_argument("--seeds", type=int, default=4, help="phantom seeds per rho")
+    parser.add_argument("--sobol", type=int, default=0, help="Sobol design points (0: none)")
+    parser.add_argument("--evaluations", type=int, default=60, help="Nelder-Mead budget")
+    parser.add_argument("--seeds", type=int, default=20, help="phantom seeds per rho")
     parser.add_argument("--workers", type=int, default=2, help="simulation processes")
     parser.add_argument("--write", action="store_true", help="store the result in phantom.py")
     args = parser.parse_args()

@@ -409,14 +409,25 @@ def cmd_robot_phantom_report(args: argparse.Namespace) -> int:
     print(report["label"])
     for mode, result in report["modes"].items():
         print(f"{mode} settings, {result['trials']} simulated trials:")
+        level = round(100 * result["interval_level"])
         for name, feature in result["features"].items():
             thesis = feature["thesis_r"]
             published = "not significant" if thesis is None else f"{thesis:+.2f}"
-            print(f"  {name:<12} r {feature['r']:+.2f} (p {feature['p']:.1e}); thesis {published}")
+            interval = feature["r_interval"]
+            spread = f" [{interval[0]:+.2f}, {interval[1]:+.2f}]" if interval else ""
+            print(
+                f"  {name:<12} r {feature['r']:+.2f}{spread} (p {feature['p']:.1e}); "
+                f"thesis {published}"
+            )
         for expert, optimum in result["experts"].items():
             print(f"  expert {expert}: optimum rho {optimum['optimum_rho']:.1f}")
-        failed = [name for name, ok in result["checks"].items() if not ok]
-        print(f"  not reproduced: {', '.join(failed) or 'none'}")
+        support = result["check_support"]
+        failed = [f"{n} ({support[n]:.0%})" for n, ok in result["checks"].items() if not ok]
+        print(
+            "  not reproduced (share of seed resamples in which it holds): "
+            + (", ".join(failed) or "none")
+        )
+        print(f"  [r intervals: {level} % over resamples of the phantom seeds]")
     return 0
 
 
@@ -547,9 +558,14 @@ def build_parser() -> argparse.ArgumentParser:
     report = robot_commands.add_parser(
         "phantom-report", help="SIMULATED phantom's rho -> feature r and optima vs the thesis"
     )
-    report.add_argument("--size", choices=["small", "full"], default="small")
+    report.add_argument(
+        "--size",
+        choices=["small", "full"],
+        default="small",
+        help="small: 7 rhos x 3 phantom seeds (about 15 s); full: 13 rhos x 20 (about 45 s)",
+    )
     report.add_argument("--rhos", type=int, help="rho grid points over [1, 7] (3-25)")
-    report.add_argument("--seeds", type=int, help="phantom seeds per rho (1-10)")
+    report.add_argument("--seeds", type=int, help="phantom seeds per rho (1-20)")
     report.add_argument("--settings", choices=["forceskill", "thesis", "both"], default="both")
     report.add_argument("--json", action="store_true", help="print JSON")
     report.set_defaults(func=cmd_robot_phantom_report)

@@ -3,6 +3,8 @@ watched iteration by iteration, the medium experiment; trainees are kept out."""
 
 from __future__ import annotations
 
+import re
+
 import pytest
 from tests.e2e.conftest import screenshot
 from tests.e2e.test_shell import login
@@ -88,9 +90,17 @@ def test_phantom_report_beside_the_thesis_values(page, demo_server):
     assert rows.count() == 5
     consistency = page.locator("#phantom-features tbody tr[data-feature='consistency'] td")
     assert consistency.nth(0).inner_text() == "0.82"  # the thesis' r beside the simulated ones
+    heads = page.locator("#phantom-features thead th.interval-head")
+    assert heads.all_inner_texts() == ["90 % interval of r"] * 2
     for mode in ("thesis", "forceskill"):
         smoothness = page.locator("#phantom-features tr[data-feature='smoothness']")
         assert float(smoothness.locator(f"td[data-mode='{mode}']").inner_text()) > 0
+        interval = smoothness.locator(f"td[data-interval='{mode}']").inner_text()
+        assert re.fullmatch(r"-?\d\.\d\d to -?\d\.\d\d", interval), interval
+    failed = page.locator("#phantom-failed").inner_text()
+    assert failed == "Every checked chapter 6 finding is reproduced." or (
+        failed.startswith("Not reproduced: ") and "% of seed resamples" in failed
+    )
     amplitude = page.locator("#phantom-features tbody tr[data-feature='amplitude'] td").nth(0)
     assert amplitude.inner_text() == "not significant"
     assert page.locator("#phantom-experts tbody tr").count() == 4

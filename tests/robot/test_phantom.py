@@ -7,10 +7,14 @@ import pytest
 
 from forceskill.robot.phantom import (
     FITTED,
+    FOOT_SHARE,
+    LEAD_SAMPLES,
     MIN_SAMPLES,
+    ONSET_SHARE,
     SAMPLE_RATE_HZ,
     SIMULATED_LABEL,
     PhantomParameters,
+    onset_start,
     simulate_excision,
     simulate_trial,
 )
@@ -114,3 +118,35 @@ def test_bad_input_is_rejected(model: SawingModel) -> None:
         PhantomParameters(depth_exponent=0.0)
     with pytest.raises(TrajectoryError, match="at least one"):
         simulate_trial([])
+
+
+def test_the_window_opens_at_the_foot_of_the_rise_like_a_recorded_incision() -> None:
+    """The segmenter's rule in shares of the peak: lead-in before the foot of the onset's rise."""
+    force = np.concatenate([np.zeros(20), [0.01, 0.02, 0.03], np.linspace(0.05, 1.0, 10)])
+    force = np.concatenate([force, np.ones(150)])
+    # a blip above the foot threshold before the rise is not the rise's foot
+    force[5] = 0.05
+    assert force[22] <= FOOT_SHARE < force[23] and force[23] <= ONSET_SHARE  # the foot: 23
+    assert onset_start(force) == 23 - LEAD_SAMPLES
+    late = np.concatenate([np.zeros(130), np.ones(100)])
+    assert onset_start(late) == len(late) - MIN_SAMPLES  # never fewer than the window left
+    assert onset_start(np.zeros(200)) == 0
+
+
+def test_trial_profiles_are_onset_aligned(model: SawingModel) -> None:
+    """Each profile is its excision's window from the foot's lead-in, not from the start."""
+    trajectories = [model.generate(rho, elliptical_arc(), 3) for rho in (1.0, 4.0, 7.0)]
+    seeds = np.random.SeedSequence(8).spawn(len(trajectories))
+    whole = [
+        simulate_excision(t, np.random.default_rng(seed)).force
+        for t, seed in zip(trajectories, seeds, strict=True)
+    ]
+    trial = simulate_trial(trajectories, random_state=8)
+    for profile, force in zip(trial, whole, strict=True):
+        start = onset_start(force)
+        assert start > 0  # the blade's slow sinking before the rise is cut away
+        np.testing.assert_array_equal(profile, force[start : start + MIN_SAMPLES])
+        peak = profile.max()
+        onset = int(np.argmax(profile > ONSET_SHARE * peak))
+        assert LEAD_SAMPLES <= onset < 40
+        assert np.all(profile[:LEAD_SAMPLES] <= FOOT_SHARE * peak + 0.02)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 
@@ -38,6 +39,16 @@ def test_phantom_report_json_structure_with_the_thesis_values() -> None:
         assert len(expert["scores"]) == 3 and 1.0 <= expert["optimum_rho"] <= 7.0
         assert expert["plateau"] and all(low <= high for low, high in expert["plateau"])
     assert "smoothness_sign" in mode["checks"] and "expert_A_near_6" in mode["checks"]
+
+
+def test_phantom_report_text_gives_each_r_its_seed_interval() -> None:
+    args = ("robot", "phantom-report", "--settings", "forceskill", "--rhos", "3")
+    result = run(*args, "--seeds", "2")
+    assert result.returncode == 0, result.stderr
+    smoothness = next(line for line in result.stdout.splitlines() if "smoothness" in line)
+    assert re.search(r"r [+-]\d\.\d\d \[[+-]\d\.\d\d, [+-]\d\.\d\d\] \(p ", smoothness)
+    assert "share of seed resamples in which it holds" in result.stdout
+    assert "[r intervals: 90 % over resamples of the phantom seeds]" in result.stdout
 
 
 def test_phantom_report_refuses_a_grid_out_of_range() -> None:

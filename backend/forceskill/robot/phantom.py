@@ -22,7 +22,9 @@ Model, per sample at 30 Hz:
   for piecewise-constant ``v``;
 * random tissue re-tensioning events by the (simulated) assistant's hand briefly relax the force
   (trial-to-trial variation that does not depend on the trajectory);
-* additive Gaussian sensor noise.
+* additive Gaussian sensor noise;
+* a trial's profiles are windows opened at each excision's force onset, by the segmenter's
+  rule for recorded incisions (:func:`onset_start`), not at the start of the trajectory.
 
 The free parameters (G, k, g, gamma and the re-tensioning rate) are fitted to the thesis'
 published chapter 6 numbers by ``scripts/fit_phantom.py`` (the FITTED block below). Randomness
@@ -45,17 +47,23 @@ from forceskill.robot.sawing import PoseTrajectory, TrajectoryError
 SIMULATED_LABEL = "SIMULATED phantom (forceskill.robot.phantom), not a measurement"
 SAMPLE_RATE_HZ = 30.0
 MIN_SAMPLES = 120
+ONSET_SHARE = 0.5 / 4.0
+"""Onset threshold as a share of the peak: the segmenter's 0.5 N on the reference's 4 N scale."""
+FOOT_SHARE = 0.15 / 4.0
+"""Foot of the rise as a share of the peak: the segmenter's 0.15 N rest threshold, same scale."""
+LEAD_SAMPLES = 6
+"""Samples of lead-in before the foot: the segmenter's 0.2 s at 30 Hz."""
 
 # Fitted to the thesis' published chapter 6 numbers (Pearson r of rho against each feature,
 # Fig. 6.4/6.6, and the experts' optima, Fig. 6.5) by scripts/fit_phantom.py; rerun
 # `python3 scripts/fit_phantom.py --write` to refit. Do not edit by hand.
 # BEGIN FITTED
 FITTED: dict[str, float] = {
-    "cutting_gain": 1.757,
-    "slice_gain": 0.7228,
-    "indentation_gain": 1.993,
-    "retension_rate_hz": 0.2338,
-    "depth_exponent": 0.9115,
+    "cutting_gain": 1.524,
+    "slice_gain": 0.9482,
+    "indentation_gain": 2.351,
+    "retension_rate_hz": 0.4207,
+    "depth_exponent": 0.7291,
 }
 # END FITTED
 
@@ -263,21 +271,41 @@ def simulate_excision(
     )
 
 
+def onset_start(force: np.ndarray, n_samples: int = MIN_SAMPLES) -> int:
+    """First sample of an excision's window, aligned at onset like a recorded profile.
+
+    The rule of the live segmenter (``analysis/segmentation.py``) in shares of the excision's
+    peak, as the reference profiles are scaled to a 4 N peak: the onset is the first sample
+    above :data:`ONSET_SHARE` of the peak, the window opens :data:`LEAD_SAMPLES` before the
+    foot of that rise (the first sample of the run above :data:`FOOT_SHARE` that contains the
+    onset), and never so late that fewer than ``n_samples`` remain.
+    """
+    peak = float(np.max(force))
+    if not peak > 0:
+        return 0
+    onset = int(np.argmax(force > ONSET_SHARE * peak))
+    below = np.flatnonzero(force[: onset + 1] <= FOOT_SHARE * peak)
+    foot = int(below[-1]) + 1 if below.size else 0
+    return int(np.clip(foot - LEAD_SAMPLES, 0, len(force) - n_samples))
+
+
 def simulate_trial(
     trajectories: Sequence[PoseTrajectory],
     random_state: int | None = None,
     parameters: PhantomParameters | None = None,
     n_samples: int = MIN_SAMPLES,
 ) -> np.ndarray:
-    """SIMULATED force profiles of a trial (one profile per incision), cropped to a window.
+    """SIMULATED force profiles of a trial (one profile per incision), onset-aligned windows.
 
-    Incision ``i`` uses the seed sequence child ``i`` of ``random_state``, so a trial is
-    reproducible and incisions are independent.
+    Each excision's window of ``n_samples`` opens where :func:`onset_start` puts it, as the
+    segmenter aligns a recorded incision, so the slow sinking of the blade before the force
+    rises is not part of the profile. Incision ``i`` uses the seed sequence child ``i`` of
+    ``random_state``, so a trial is reproducible and incisions are independent.
 
     Returns
     -------
     ndarray, shape (len(trajectories), n_samples)
-        Force in newtons at 30 Hz, the first ``n_samples`` of each excision.
+        Force in newtons at 30 Hz.
     """
     if not trajectories:
         raise TrajectoryError("a trial needs at least one trajectory")
@@ -291,5 +319,6 @@ def simulate_trial(
             raise TrajectoryError(
                 f"trajectory gives {len(force)} samples, fewer than the window of {n_samples}"
             )
-        profiles.append(force[:n_samples])
+        start = onset_start(force, n_samples)
+        profiles.append(force[start : start + n_samples])
     return np.array(profiles)

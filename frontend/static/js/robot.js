@@ -385,6 +385,8 @@ const FEATURE_LABEL = {
   energy: "Energy", amplitude: "Amplitude",
 };
 
+const FIRM_SUPPORT = 0.8; // a check that holds in fewer seed resamples is shown as not firm
+
 function plateauText(plateau) {
   return plateau.map(([low, high]) => (low === high ? fmt(low, 1) : `${fmt(low, 1)}–${fmt(high, 1)}`)).join(", ");
 }
@@ -395,10 +397,17 @@ function phantomFeatureRow(name, report) {
     el("td", { class: "num" }, thesisR === null ? "not significant" : fmt(thesisR, 2))];
   for (const mode of ["thesis", "forceskill"]) {
     const feature = report.modes[mode]?.features[name];
+    const interval = feature?.r_interval ?? [];
     cells.push(el("td", { class: "num", "data-mode": mode }, feature ? fmt(feature.r, 2) : "—"),
+      el("td", { class: "num", "data-interval": mode },
+        interval.length ? `${fmt(interval[0], 2)} to ${fmt(interval[1], 2)}` : "—"),
       el("td", { class: "num" }, feature ? sci(feature.p) : "—"));
   }
   return el("tr", { "data-feature": name }, cells);
+}
+
+function checkText(mode, result) {
+  return ([check]) => `${check} (${mode}; holds in ${fmt(100 * result.check_support[check], 0)} % of seed resamples)`;
 }
 
 function phantomExpertRow(expert, report) {
@@ -418,13 +427,21 @@ function showPhantomReport(report) {
     + `mode (ρ ${modes[0].rhos[0]}–${modes[0].rhos.at(-1)}, ${modes[0].phantom_seeds.length} phantom seeds), `
     + `reference ${report.reference_version}.`;
   const features = Object.keys(report.thesis.correlations);
+  for (const head of $("phantom-features").querySelectorAll(".interval-head")) {
+    head.textContent = `${fmt(100 * modes[0].interval_level, 0)} % interval of r`;
+  }
   fill($("phantom-features").querySelector("tbody"), features.map((name) => phantomFeatureRow(name, report)));
   const experts = Object.keys(modes[0].experts);
   fill($("phantom-experts").querySelector("tbody"), experts.map((expert) => phantomExpertRow(expert, report)));
-  const failed = Object.entries(report.modes).flatMap(([mode, result]) => Object.entries(result.checks)
-    .filter(([, ok]) => !ok).map(([check]) => `${check} (${mode})`));
+  const entries = Object.entries(report.modes);
+  const failed = entries.flatMap(([mode, result]) => Object.entries(result.checks)
+    .filter(([, ok]) => !ok).map(checkText(mode, result)));
+  const fragile = entries.flatMap(([mode, result]) => Object.entries(result.checks)
+    .filter(([check, ok]) => ok && result.check_support[check] < FIRM_SUPPORT).map(checkText(mode, result)));
   $("phantom-failed").textContent = failed.length
     ? `Not reproduced: ${failed.join(", ")}.` : "Every checked chapter 6 finding is reproduced.";
+  $("phantom-fragile").textContent = fragile.length
+    ? `Reproduced on these seeds, but not firmly: ${fragile.join(", ")}.` : "";
   $("phantom-view").hidden = false;
 }
 

@@ -314,6 +314,10 @@ class PhantomFeatureRead(BaseModel):
 
     r: float
     p: float
+    r_interval: list[float] = Field(
+        description="percentile interval of r over resamples of the phantom seeds (at the "
+        "mode's interval_level); empty with one seed"
+    )
     thesis_r: float | None = Field(description="None: the thesis found no significant r")
 
 
@@ -335,6 +339,10 @@ class PhantomModeRead(BaseModel):
     features: dict[str, PhantomFeatureRead]
     experts: dict[str, PhantomExpertRead]
     checks: dict[str, bool]
+    check_support: dict[str, float] = Field(
+        description="share of resamples of the phantom seeds in which each check holds"
+    )
+    interval_level: float
 
 
 class PhantomReportCreate(StrictInput):

@@ -12,6 +12,11 @@ the correlation, as each excision trial was one point in the thesis. The expert 
 each expert's 1-NN predicted score of the seed-averaged coordinates, as a simulated study
 computes them. ``scripts/fit_phantom.py`` fits the phantom to these published numbers with the
 same functions.
+
+A phantom seed fixes every random number of its trials at every rho (common random numbers), so
+the seed, not the trial, is the independent unit: each r carries a percentile interval from
+resampling the seeds with replacement, and each check the share of those resamples in which it
+holds (:func:`seed_bootstrap`). On a few seeds an r moves by tenths; the interval says how much.
 """
 
 from __future__ import annotations
@@ -66,10 +71,12 @@ HIGH_RHO = 4.0
 """An expert's optimum counts as "higher rho better" when it is at or above this rho (the
 upper half of the range studied) and beats the score at rho = 1."""
 RHO_RANGE = (1.0, 7.0)
-SIZES = {"small": (7, 3), "full": (13, 5)}
+SIZES = {"small": (7, 3), "full": (13, 20)}
 """Report sizes: (rho grid points over [1, 7], phantom seeds)."""
 MAX_RHOS = 25
-MAX_SEEDS = 10
+MAX_SEEDS = 20
+BOOTSTRAP_RESAMPLES = 200
+INTERVAL_LEVEL = 0.9
 
 
 @dataclass(frozen=True)
@@ -94,6 +101,15 @@ class Measurements:
     def mean(self, index: int) -> dict[str, float]:
         """Seed-averaged coordinates at ``rhos[index]`` (what a study's objective uses)."""
         return objectives.mean_coordinates(self.coordinates[index])
+
+    def of_seeds(self, picks: Sequence[int]) -> Measurements:
+        """The measurements of the seeds at positions ``picks`` (repeats allowed)."""
+        return Measurements(
+            self.settings_mode,
+            self.rhos,
+            tuple(self.seeds[i] for i in picks),
+            tuple(tuple(runs[i] for i in picks) for runs in self.coordinates),
+        )
 
 
 def rho_grid(points: int) -> tuple[float, ...]:
@@ -210,21 +226,54 @@ def checks(
     return result
 
 
+def seed_bootstrap(
+    measurements: Measurements, reference: pipeline.ReferenceModel
+) -> tuple[dict[str, list[float]], dict[str, float]]:
+    """Per feature the :data:`INTERVAL_LEVEL` percentile interval of r, and per check the share
+    of :data:`BOOTSTRAP_RESAMPLES` seed resamples in which it holds (seeded: deterministic).
+
+    With one seed there is nothing to resample: the intervals are empty and the shares 0 or 1.
+    """
+    count = len(measurements.seeds)
+    rng = np.random.default_rng(0)
+    draws = [rng.integers(0, count, count) for _ in range(BOOTSTRAP_RESAMPLES if count > 1 else 1)]
+    samples = [measurements.of_seeds(picks) for picks in draws]
+    rs = {name: [] for name in REPORT_FEATURES}
+    held: dict[str, int] = {}
+    for sample in samples:
+        correlation = correlations(sample)
+        for name in REPORT_FEATURES:
+            rs[name].append(correlation[name]["r"])
+        for name, ok in checks(correlation, expert_optima(sample, reference)).items():
+            held[name] = held.get(name, 0) + ok
+    tail = 50 * (1 - INTERVAL_LEVEL)
+    intervals = {
+        name: np.percentile(values, [tail, 100 - tail]).tolist() if count > 1 else []
+        for name, values in rs.items()
+    }
+    return intervals, {name: n / len(samples) for name, n in held.items()}
+
+
 def report_of(measurements: Measurements, reference: pipeline.ReferenceModel) -> dict[str, Any]:
-    """The JSON-safe report of one settings mode: r, p, optima, thesis values, checks."""
+    """The JSON-safe report of one settings mode: r, p, optima, thesis values, checks, and
+    how firmly the seeds support each r and check (:func:`seed_bootstrap`)."""
     correlation = correlations(measurements)
     optima = expert_optima(measurements, reference)
+    intervals, support = seed_bootstrap(measurements, reference)
     return {
         "settings_mode": measurements.settings_mode,
         "rhos": list(measurements.rhos),
         "phantom_seeds": list(measurements.seeds),
         "trials": len(measurements.rhos) * len(measurements.seeds),
         "features": {
-            name: correlation[name] | {"thesis_r": THESIS_CORRELATIONS[name]}
+            name: correlation[name]
+            | {"r_interval": intervals[name], "thesis_r": THESIS_CORRELATIONS[name]}
             for name in REPORT_FEATURES
         },
         "experts": optima,
         "checks": checks(correlation, optima),
+        "check_support": support,
+        "interval_level": INTERVAL_LEVEL,
     }
 
 
@@ -278,9 +327,9 @@ def phantom_report(
     ----------
     settings_modes : sequence of {"forceskill", "thesis"}
     size : {"small", "full"}
-        ``small``: 7 rhos x 3 seeds; ``full``: 13 rhos x 5 seeds (per mode).
+        ``small``: 7 rhos x 3 seeds; ``full``: 13 rhos x 20 seeds (per mode).
     rho_points, seeds : int, optional
-        Override the size's grid (3-25 rhos over [1, 7], 1-10 phantom seeds).
+        Override the size's grid (3-25 rhos over [1, 7], 1-20 phantom seeds).
 
     Raises
     ------
