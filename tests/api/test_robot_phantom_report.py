@@ -40,6 +40,17 @@ def test_phantom_report_is_a_job_beside_the_thesis_values(app, as_instructor, se
     assert thesis["trials"] == 21 and thesis["rhos"][0] == 1.0 and thesis["rhos"][-1] == 7.0
     assert thesis["features"]["smoothness"]["r"] > 0
     assert set(thesis["experts"]) == {"A", "B", "C", "D"}
+    assert len(thesis["features"]["smoothness"]["r_interval"]) == 2
+
+
+def test_a_report_of_an_older_format_is_not_served_again(app, as_instructor, monkeypatch):
+    """A stored report names the report format it was computed in: new code, new job."""
+    first = finish_job(app, as_instructor.post(REPORT, json={"settings": "thesis"}))
+    assert first["state"] == "succeeded", first
+    monkeypatch.setattr(phantom_report, "REPORT_FORMAT", phantom_report.REPORT_FORMAT + 1)
+    again = as_instructor.post(REPORT, json={"settings": "thesis"})
+    assert again.status_code == 202, again.text
+    assert again.json()["id"] != first["id"]
 
 
 def test_thesis_settings_study_starts_at_rho_one_with_a_raw_epsilon(as_instructor):

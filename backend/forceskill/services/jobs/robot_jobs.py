@@ -95,13 +95,15 @@ def submit_medium_experiment(session: Session, principal: Principal, **settings:
 
 def submit_phantom_report(session: Session, principal: Principal, settings: str) -> Job:
     """The job computing the phantom report (small size) on the report's reference: one job
-    per reference, phantom and settings, so its stored result serves every later request."""
+    per reference, phantom, report format and settings, so its stored result serves every later
+    request of the same code."""
     reference = phantom_report.report_reference(session, principal)
     return submit_job(
         session,
         kind=PHANTOM_REPORT,
         key=f"robot:phantom-report:ref:{reference.version}:"
-        f"phantom:{phantom_report.parameters_digest()}:settings:{settings}:size:small",
+        f"phantom:{phantom_report.parameters_digest()}:format:{phantom_report.REPORT_FORMAT}:"
+        f"settings:{settings}:size:small",
         params={
             "settings": settings,
             "reference_version": reference.version,

@@ -76,6 +76,9 @@ SIZES = {"small": (7, 3), "full": (13, 20)}
 MAX_RHOS = 25
 MAX_SEEDS = 20
 BOOTSTRAP_RESAMPLES = 200
+REPORT_FORMAT = 2
+"""Bumped when the report's content or the phantom's code changes (2: onset-aligned profiles,
+seed intervals): a stored report of an older format is not served for a new request."""
 INTERVAL_LEVEL = 0.9
 
 
