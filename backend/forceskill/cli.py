@@ -389,10 +389,11 @@ def cmd_robot_phantom_report(args: argparse.Namespace) -> int:
     from forceskill.services.assessment.fitting import shipped_reference
     from forceskill.services.errors import InvalidInput
     from forceskill.services.robot.objectives import modes_of
-    from forceskill.services.robot.phantom_report import phantom_report
+    from forceskill.services.robot.phantom_report import phantom_report, report_grid
 
     modes = modes_of(args.settings)
     try:
+        report_grid(args.size, args.rhos, args.seeds)  # refuse before the reference is built
         report = phantom_report(
             shipped_reference(),
             settings_modes=modes,

@@ -91,7 +91,7 @@ def test_phantom_report_beside_the_thesis_values(page, demo_server):
     consistency = page.locator("#phantom-features tbody tr[data-feature='consistency'] td")
     assert consistency.nth(0).inner_text() == "0.82"  # the thesis' r beside the simulated ones
     heads = page.locator("#phantom-features thead th.interval-head")
-    assert heads.all_inner_texts() == ["90 % interval of r"] * 2
+    assert heads.all_text_contents() == ["90 % interval of r"] * 2  # shown in capitals by CSS
     for mode in ("thesis", "forceskill"):
         smoothness = page.locator("#phantom-features tr[data-feature='smoothness']")
         assert float(smoothness.locator(f"td[data-mode='{mode}']").inner_text()) > 0

@@ -280,7 +280,8 @@ def report_of(measurements: Measurements, reference: pipeline.ReferenceModel) ->
     }
 
 
-def _size(size: str, rho_points: int | None, seeds: int | None) -> tuple[int, int]:
+def report_grid(size: str, rho_points: int | None, seeds: int | None) -> tuple[int, int]:
+    """(rho grid points, phantom seeds) of a report size with its overrides, or InvalidInput."""
     if size not in SIZES:
         raise InvalidInput(f"unknown report size {size!r}; choose one of {', '.join(SIZES)}")
     default_rhos, default_seeds = SIZES[size]
@@ -342,7 +343,7 @@ def phantom_report(
     modes = [objectives.check_settings_mode(m) for m in settings_modes]
     if not modes:
         raise InvalidInput("choose at least one settings mode")
-    points, count = _size(size, rho_points, seeds)
+    points, count = report_grid(size, rho_points, seeds)
 
     def part(index: int, mode: str) -> Callable[[float], None] | None:
         if progress is None:
