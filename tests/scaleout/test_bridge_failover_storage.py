@@ -306,6 +306,41 @@ def test_two_processes_receiving_every_batch_concurrently_store_and_analyse_it_o
         assert session.get(Trial, trial_id).status is TrialStatus.FITTED
 
 
+def test_a_process_whose_lease_frees_after_another_wrote_resumes_from_what_was_written(
+    db, principal, trial_id, registries, monkeypatch
+) -> None:
+    """A reads the stream, B writes more of its analysis and frees the lease, then A takes the
+    lease (on PostgreSQL its take waits for B's commit, then wins): A must continue from what B
+    stored, not from its own older pipeline, or it writes B's incisions a second time."""
+    a, b = registries(flush_interval_s=0.0), registries(flush_interval_s=0.0)
+    for registry in (a, b):
+        registry.close()  # no background worker: the test runs each process's steps itself
+    stream_id, rows = f"{STREAM}-{trial_id}", reference_rows()
+    for start in range(0, 500, 100):
+        post(a, principal, trial_id, rows[start : start + 100])
+    while a._process_step(stream_id) is not None:
+        pass  # A analysed and wrote 0..499 and still has that pipeline
+    for start in range(500, 1000, 100):
+        post(a, principal, trial_id, rows[start : start + 100])
+    take = lease.take
+
+    def b_writes_first(session: Session, stream_pk: int, owner: str, ttl_s: float) -> bool:
+        if owner == a.owner:
+            monkeypatch.setattr(lease, "take", take)
+            while b._process_step(stream_id) is not None:
+                pass  # B analyses and writes 500..999 between A's read and A's take
+        return take(session, stream_pk, owner, ttl_s)
+
+    monkeypatch.setattr(lease, "take", b_writes_first)
+    assert a._process_step(stream_id) is None  # caught up: nothing of B's is written again
+    indices, _ = incisions_and_fits(db, trial_id)
+    assert indices == list(range(1, len(indices) + 1)) and len(indices) >= 3
+    with db() as session:
+        stream = session.scalar(select(IngestStream).where(IngestStream.trial_id == trial_id))
+        assert stream.processed_seq == 999 and stream.error is None
+        assert session.get(IngestLease, stream.id).owner is None
+
+
 def test_a_dead_holders_lease_expires_and_another_process_resumes_from_the_stored_state(
     db, principal, trial_id, registries
 ) -> None:

@@ -245,11 +245,11 @@ class IngestRegistry:
         or the analysis is written at ``flush_interval_s``), or None when the stream is caught
         up and written (or ended).
 
-        The lease is taken and the chunks read in one short transaction; they are processed
-        outside any transaction; the flush first locks the lease row and checks that it still
-        names this process (whatever the clocks say, another process that took the lease over
-        has put its own name there), then writes, renews the lease or releases it when nothing
-        more is stored, and commits.
+        The lease is taken, the stream read again under it, and the chunks read in one short
+        transaction; they are processed outside any transaction; the flush first locks the
+        lease row and checks that it still names this process (whatever the clocks say, another
+        process that took the lease over has put its own name there), then writes, renews the
+        lease or releases it when nothing more is stored, and commits.
         """
         with self._lock:
             waited, seen = stream_id in self._waiting, self._waiting.pop(stream_id, None)
@@ -264,6 +264,9 @@ class IngestRegistry:
                 if waited and seen != stream.processed_seq:
                     return None  # its holder is alive and analysing it
                 return self._wait_for_holder(session, stream)
+            # read again: the previous holder may have committed more between the read above
+            # and the take (on PostgreSQL the take waits for its commit, then wins)
+            session.refresh(stream)
             pipeline = self._resumed_pipeline(session, stream)
             after = -1 if pipeline.last_seq is None else pipeline.last_seq
             batches = list(
