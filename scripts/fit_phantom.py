@@ -129,15 +129,9 @@ def optimum_cost(measurements: phantom_report.Measurements, reference: Any) -> f
 
 
 def mode_cost(measurements: phantom_report.Measurements, reference: Any) -> tuple[float, dict]:
-    """Cost of one settings mode and the r, optima and checks it came from (the report's
-    functions, without its seed bootstrap, which the cost does not use)."""
-    correlation = phantom_report.correlations(measurements)
-    optima = phantom_report.expert_optima(measurements, reference)
-    report = {
-        "features": correlation,
-        "experts": optima,
-        "checks": phantom_report.checks(correlation, optima),
-    }
+    """Cost of one settings mode and the report's findings it came from (without the seed
+    bootstrap, which the cost does not use)."""
+    report = phantom_report.findings(measurements, reference)
     failed = [k for k, ok in report["checks"].items() if k.startswith("expert_") and not ok]
     cost = r_cost(report) + optimum_cost(measurements, reference) + CHECK_PENALTY * len(failed)
     return cost, report
@@ -186,13 +180,9 @@ class Fit:
 
 def summary(reports: dict) -> str:
     """One line per mode: r per feature, the experts' optima and the failed checks."""
-    lines = []
-    for mode, report in reports.items():
-        rs = " ".join(f"{n[:5]} {f['r']:+.2f}" for n, f in report["features"].items())
-        optima = " ".join(f"{e} {x['optimum_rho']:.1f}" for e, x in report["experts"].items())
-        failed = [k for k, ok in report["checks"].items() if not ok]
-        lines.append(f"    {mode:<10} {rs}; optima {optima}; failed: {', '.join(failed) or '-'}")
-    return "\n".join(lines)
+    return "\n".join(
+        f"    {mode:<10} {phantom_report.findings_line(report)}" for mode, report in reports.items()
+    )
 
 
 def values_of(x: np.ndarray) -> dict[str, float]:

@@ -1,11 +1,15 @@
-"""How far the SIMULATED phantom's report moves between disjoint sets of phantom seeds.
+"""How far the SIMULATED phantom's report moves between seed sets, and why thesis settings move
+little (docs/reproduction.md, chapter 6).
 
-Run: ``python3 scripts/phantom_seed_sets.py [--sets 4] [--size 20] [--workers 2]``. Prints, per
-settings mode and per seed set (0-19, 20-39, ... by default), each feature's r against rho on
-the fit's grid (rho = 1, 2, ..., 7), the experts' optima and the report's failed checks. The
-report (``forceskill robot phantom-report``) uses seeds 0, 1, ...; the fit
-(``scripts/fit_phantom.py``) seeds 100 and up, so the sets here past the report's say what a
-fresh draw of the same phantom gives.
+Run: ``python3 scripts/phantom_seed_sets.py [--sets 4] [--size 20] [--workers 2]``. Prints:
+
+* per settings mode and disjoint seed set (0-19, 20-39, ... by default) each feature's r against
+  rho on the fit's grid (rho = 1, 2, ..., 7), the experts' optima and the failed checks. The
+  report (``forceskill robot phantom-report``) uses seeds 0, 1, ..., the fit
+  (``scripts/fit_phantom.py``) 100 and up, so the sets past the report's are fresh draws;
+* per settings mode the sawing generator's z_b at rho = 1, 4, 7, 10 (its spread, speed and the
+  AR(2) coefficients; 200 draws), and the seed-averaged (Amplitude, Consistency) path of the
+  first seed set at rho = 1, 4, 7, on which the experts' 1-NN scores are read.
 """
 
 from __future__ import annotations
@@ -13,27 +17,51 @@ from __future__ import annotations
 import argparse
 from multiprocessing import get_context
 
+import numpy as np
+
+from forceskill.robot.sawing import elliptical_arc
 from forceskill.services.assessment.fitting import shipped_reference
 from forceskill.services.robot import phantom_report
-from forceskill.services.robot.objectives import SETTINGS_MODES
+from forceskill.services.robot.objectives import SETTINGS_MODES, sawing_model
 
-RHOS = tuple(float(r) for r in range(1, 8))
+RHOS = phantom_report.rho_grid(7)
+SPREAD_RHOS = (1.0, 4.0, 7.0, 10.0)
+PATH_RHOS = (1.0, 4.0, 7.0)
+DRAWS = 200
 
 
 def seed_set_line(task: tuple[str, tuple[int, ...]]) -> str:
-    """Worker: one line of r, optima and failed checks for one mode and seed set."""
+    """Worker: the findings of one mode and seed set on one line."""
     mode, seeds = task
     reference = shipped_reference()
     measurements = phantom_report.measure(reference, RHOS, seeds, mode)
-    correlation = phantom_report.correlations(measurements)
-    optima = phantom_report.expert_optima(measurements, reference)
-    failed = [name for name, ok in phantom_report.checks(correlation, optima).items() if not ok]
-    rs = " ".join(f"{name[:5]} {value['r']:+.2f}" for name, value in correlation.items())
-    best = " ".join(f"{expert} {value['optimum_rho']:.1f}" for expert, value in optima.items())
-    return (
-        f"{mode:<10} seeds {seeds[0]:>3}-{seeds[-1]:<3} {rs}; optima {best}; "
-        f"failed: {', '.join(failed) or '-'}"
+    found = phantom_report.findings(measurements, reference)
+    return f"{mode:<10} seeds {seeds[0]:>3}-{seeds[-1]:<3} {phantom_report.findings_line(found)}"
+
+
+def spread_line(mode: str) -> str:
+    """The generator's z_b per rho: mean standard deviation (mm), RMS speed (mm/s), a1, a2."""
+    model, t = sawing_model(mode), elliptical_arc("upper").t
+    parts = []
+    for rho in SPREAD_RHOS:
+        draws = [model.sample_behaviour(rho, t, seed) for seed in range(DRAWS)]
+        spread = np.mean([np.std(z) for z in draws])
+        speed = np.mean([np.sqrt(np.mean(np.gradient(z, t) ** 2)) for z in draws])
+        code = model.behaviour_parameters(rho)
+        ar2 = f"a1 {code.a1:+.2f} a2 {code.a2:+.2f}"
+        parts.append(f"rho {rho:g}: sd {spread:.2f} mm, {speed:.1f} mm/s, {ar2}")
+    return f"{mode:<10} z_b " + "; ".join(parts)
+
+
+def path_line(mode: str, seeds: tuple[int, ...]) -> str:
+    """Seed-averaged (Amplitude, Consistency) at :data:`PATH_RHOS` (standardised units)."""
+    measurements = phantom_report.measure(shipped_reference(), PATH_RHOS, seeds, mode)
+    points = [measurements.mean(i) for i in range(len(PATH_RHOS))]
+    shown = ", ".join(
+        f"rho {rho:g} ({p['amplitude']:+.2f}, {p['consistency']:+.2f})"
+        for rho, p in zip(PATH_RHOS, points, strict=True)
     )
+    return f"{mode:<10} path (Amplitude, Consistency), seeds {seeds[0]}-{seeds[-1]}: {shown}"
 
 
 def main() -> None:
@@ -52,6 +80,9 @@ def main() -> None:
     with get_context("spawn").Pool(args.workers) as pool:
         for line in pool.imap(seed_set_line, tasks):
             print(line, flush=True)
+    for mode in SETTINGS_MODES:
+        print(spread_line(mode), flush=True)
+        print(path_line(mode, tuple(range(args.size))), flush=True)
 
 
 if __name__ == "__main__":

@@ -76,10 +76,10 @@ SIZES = {"small": (7, 3), "full": (13, 20)}
 MAX_RHOS = 25
 MAX_SEEDS = 20
 BOOTSTRAP_RESAMPLES = 200
+INTERVAL_LEVEL = 0.9
 REPORT_FORMAT = 2
 """Bumped when the report's content or the phantom's code changes (2: onset-aligned profiles,
 seed intervals): a stored report of an older format is not served for a new request."""
-INTERVAL_LEVEL = 0.9
 
 
 @dataclass(frozen=True)
@@ -229,6 +229,21 @@ def checks(
     return result
 
 
+def findings(measurements: Measurements, reference: pipeline.ReferenceModel) -> dict[str, Any]:
+    """One settings mode's r and p per feature, optima per expert and the checks of both."""
+    correlation = correlations(measurements)
+    optima = expert_optima(measurements, reference)
+    return {"features": correlation, "experts": optima, "checks": checks(correlation, optima)}
+
+
+def findings_line(found: dict[str, Any]) -> str:
+    """:func:`findings` on one line (r per feature, optima, failed checks), for the scripts."""
+    rs = " ".join(f"{name[:5]} {value['r']:+.2f}" for name, value in found["features"].items())
+    best = " ".join(f"{e} {value['optimum_rho']:.1f}" for e, value in found["experts"].items())
+    failed = [name for name, ok in found["checks"].items() if not ok]
+    return f"{rs}; optima {best}; failed: {', '.join(failed) or '-'}"
+
+
 def seed_bootstrap(
     measurements: Measurements, reference: pipeline.ReferenceModel
 ) -> tuple[dict[str, list[float]], dict[str, float]]:
@@ -240,28 +255,27 @@ def seed_bootstrap(
     count = len(measurements.seeds)
     rng = np.random.default_rng(0)
     draws = [rng.integers(0, count, count) for _ in range(BOOTSTRAP_RESAMPLES if count > 1 else 1)]
-    samples = [measurements.of_seeds(picks) for picks in draws]
-    rs = {name: [] for name in REPORT_FEATURES}
-    held: dict[str, int] = {}
-    for sample in samples:
-        correlation = correlations(sample)
-        for name in REPORT_FEATURES:
-            rs[name].append(correlation[name]["r"])
-        for name, ok in checks(correlation, expert_optima(sample, reference)).items():
-            held[name] = held.get(name, 0) + ok
+    resampled = [findings(measurements.of_seeds(picks), reference) for picks in draws]
     tail = 50 * (1 - INTERVAL_LEVEL)
     intervals = {
-        name: np.percentile(values, [tail, 100 - tail]).tolist() if count > 1 else []
-        for name, values in rs.items()
+        name: np.percentile(
+            [f["features"][name]["r"] for f in resampled], [tail, 100 - tail]
+        ).tolist()
+        if count > 1
+        else []
+        for name in REPORT_FEATURES
     }
-    return intervals, {name: n / len(samples) for name, n in held.items()}
+    support = {
+        name: sum(f["checks"][name] for f in resampled) / len(resampled)
+        for name in resampled[0]["checks"]
+    }
+    return intervals, support
 
 
 def report_of(measurements: Measurements, reference: pipeline.ReferenceModel) -> dict[str, Any]:
     """The JSON-safe report of one settings mode: r, p, optima, thesis values, checks, and
     how firmly the seeds support each r and check (:func:`seed_bootstrap`)."""
-    correlation = correlations(measurements)
-    optima = expert_optima(measurements, reference)
+    found = findings(measurements, reference)
     intervals, support = seed_bootstrap(measurements, reference)
     return {
         "settings_mode": measurements.settings_mode,
@@ -269,12 +283,12 @@ def report_of(measurements: Measurements, reference: pipeline.ReferenceModel) ->
         "phantom_seeds": list(measurements.seeds),
         "trials": len(measurements.rhos) * len(measurements.seeds),
         "features": {
-            name: correlation[name]
+            name: found["features"][name]
             | {"r_interval": intervals[name], "thesis_r": THESIS_CORRELATIONS[name]}
             for name in REPORT_FEATURES
         },
-        "experts": optima,
-        "checks": checks(correlation, optima),
+        "experts": found["experts"],
+        "checks": found["checks"],
         "check_support": support,
         "interval_level": INTERVAL_LEVEL,
     }
