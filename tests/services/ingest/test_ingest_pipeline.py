@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import logging
+import threading
+import time
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -21,6 +24,7 @@ from forceskill.services.ingest.pipeline import (
     StreamPipeline,
     validate_rows,
 )
+from forceskill.services.jobs.submit import install_dispatcher
 from forceskill.storage.models import (
     Calibration,
     Incision,
@@ -31,6 +35,7 @@ from forceskill.storage.models import (
     UserRole,
 )
 from forceskill.storage.models_ingest import IngestState, IngestStream
+from forceskill.storage.models_jobs import Job, JobState
 
 SCALE_N = 4.0
 PAUSE = 100
@@ -191,6 +196,38 @@ def test_trial_complete_goes_live_only_once_the_trial_is_stored_complete(db, wor
     post(registry, trainee(world), trial.id, rows, device={"serial_number": "SC-1"})
     registry.close(timeout=60)
     assert hub.seen == [TrialStatus.COMPLETE]
+
+
+def await_fit_job(db: sessionmaker[Session]) -> None:
+    """Wait until the completed trial's fit job is submitted (the reference is built first)."""
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline:
+        with db() as session:
+            if session.scalar(select(func.count(Job.id))):
+                return
+        time.sleep(0.05)
+    raise AssertionError("no fit job was submitted")
+
+
+def test_closing_leaves_a_fit_no_worker_takes_queued_and_says_so(db, world, caplog) -> None:
+    trial = recording_trial(db, world, calibrated=True)
+    install_dispatcher(db, lambda job_id: None)  # a job runtime elsewhere that never takes it
+    registry = IngestRegistry(db, LiveHub(), default_settings=PipelineSettings(12, 180))
+    rows, _ = reference_rows(sensitivity=3000.0)
+    post(registry, trainee(world), trial.id, rows, device={"serial_number": "SC-1"})
+    await_fit_job(db)
+    with caplog.at_level(logging.WARNING, logger="forceskill.services.ingest.registry"):
+        registry.close(timeout=0.5)
+    assert f"fit-trial-{trial.id}" in caplog.text and "stay queued" in caplog.text
+    with db() as session:
+        job = session.scalar(select(Job))
+        assert job.state is JobState.QUEUED
+        assert session.get(Trial, trial.id).status is TrialStatus.COMPLETE
+        job.state, job.error = JobState.FAILED, "failed by the test"  # lets the waiter return
+        session.commit()
+    waiter = next(t for t in threading.enumerate() if t.name == f"fit-trial-{trial.id}")
+    waiter.join(timeout=30)
+    assert not waiter.is_alive()
 
 
 def test_resent_batches_are_acknowledged_without_a_second_insert(db, world, registries) -> None:

@@ -400,7 +400,12 @@ class IngestRegistry:
         worker.start()
 
     def close(self, timeout: float = 5.0) -> None:
-        """Stop serial sessions (each commits what it has), finish processing, wait for fits."""
+        """Stop serial sessions (each commits what it has), finish processing, then wait for
+        the processor and the fits together for at most ``timeout``.
+
+        A fit still waiting then is left: its job is durable, so a worker runs it (or queues it
+        again once its heartbeat is stale); only its live announcement from here is lost.
+        """
         with self._lock:
             sessions = list(self._serial.values())
         for ingest in sessions:
@@ -409,12 +414,14 @@ class IngestRegistry:
         with self._lock:
             self._closed = True
             self._wake.notify_all()
-            processor = self._processor
-            workers = list(self._workers)
-        if processor is not None:
-            processor.join(timeout)
-        for worker in workers:
-            worker.join(timeout)
+            threads = [self._processor, *self._workers]
+        deadline = time.monotonic() + timeout
+        for thread in threads:
+            if thread is not None:
+                thread.join(max(0.0, deadline - time.monotonic()))
+        waiting = [t.name for t in threads if t is not None and t.is_alive()]
+        if waiting:
+            logger.warning("closed with %s still running; their jobs stay queued", waiting)
 
 
 class _Closed(Exception):
