@@ -1,9 +1,10 @@
 """Fit the SIMULATED phantom's free parameters to the thesis' chapter 6 numbers.
 
-Run: ``nice -n 10 python3 scripts/fit_phantom.py [--seeds 20] [--sobol 0] [--evaluations 60]
-[--workers 2] [--write]``. The defaults repeat the search that gave the stored FITTED values
-(about 8 minutes on two idle cores); ``--sobol 40`` adds a global design, as in the run that
-found :data:`START`.
+Run: ``nice -n 10 python3 scripts/fit_phantom.py [--seeds 20] [--from start] [--sobol 0]
+[--evaluations 60] [--holdout 80] [--workers 2] [--write]``. The defaults repeat the search that
+gave the stored FITTED values (about 6 minutes on two idle cores, then about 1 minute judging);
+``--sobol 40`` adds a global design, as in the run that found :data:`START`. ``--seeds 40 --from
+fitted`` is the refit that was not better on fresh seeds (docs/reproduction.md, chapter 6).
 
 Targets (thesis 6.4, Figs. 6.4-6.6, measured on the real robot): Pearson r of rho against
 Smoothness +0.74, Consistency +0.82, Confidence +0.78, Energy +0.58 and Amplitude ~ 0 (not
@@ -24,8 +25,10 @@ out-of-sample check) in BOTH settings modes, and sums over the two modes (:func:
 Search: :data:`START`, with ``--sobol`` also a scrambled Sobol design (seeded, so a rerun
 repeats it) over the box :data:`BOUNDS` in the logarithm of the fitted parameters, then
 Nelder-Mead from the best design point. The two settings modes of a point run in ``--workers``
-processes; costs are cached, so Nelder-Mead never re-simulates a point. ``--write`` stores the
-best parameters in the FITTED block of ``backend/forceskill/robot/phantom.py``.
+processes; costs are cached, so Nelder-Mead never re-simulates a point. The best point and the
+stored FITTED are then costed on ``--holdout`` fresh seeds (200, 201, ...); ``--write`` stores the
+best in the FITTED block of ``backend/forceskill/robot/phantom.py`` only if it costs less there
+(with ``--holdout 0``, always).
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 
 from forceskill.analysis.experts import NEAREST
-from forceskill.robot.phantom import PhantomParameters
+from forceskill.robot.phantom import FITTED, PhantomParameters
 from forceskill.services.assessment.fitting import shipped_reference
 from forceskill.services.robot import phantom_report
 from forceskill.services.robot.objectives import SETTINGS_MODES
@@ -70,6 +73,8 @@ START = {
 with onset-aligned profiles (``--seeds 12 --sobol 40 --evaluations 90``, 128 evaluations, cost
 0.81) that started from the fit before the alignment (cutting gain 1.757, slice gain 0.7228,
 indentation gain 1.993, re-tensioning 0.2338 Hz, gamma 0.9115)."""
+FIT_FIRST_SEED = 100
+HOLDOUT_FIRST_SEED = 200
 FIT_RHOS = tuple(float(r) for r in range(1, 8))
 CHECK_PENALTY = 0.25
 HINGE_R = 0.15
@@ -206,15 +211,28 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sobol", type=int, default=0, help="Sobol design points (0: none)")
     parser.add_argument("--evaluations", type=int, default=60, help="Nelder-Mead budget")
-    parser.add_argument("--seeds", type=int, default=20, help="phantom seeds per rho")
+    parser.add_argument("--seeds", type=int, default=20, help="phantom seeds per rho (2-100)")
+    parser.add_argument(
+        "--from", dest="origin", choices=("start", "fitted"), default="start",
+        help="first design point: START, or the stored FITTED values",
+    )  # fmt: skip
     parser.add_argument("--workers", type=int, default=2, help="simulation processes")
-    parser.add_argument("--write", action="store_true", help="store the result in phantom.py")
+    parser.add_argument(
+        "--holdout", type=int, default=80, help="fresh seeds judging the result (0: none)"
+    )
+    parser.add_argument(
+        "--write", action="store_true", help="store the result in phantom.py if it judges better"
+    )
     args = parser.parse_args()
+    if not 2 <= args.seeds <= HOLDOUT_FIRST_SEED - FIT_FIRST_SEED or args.holdout < 0:
+        parser.error("--seeds must be 2-100 (the fit's seeds end before the fresh ones), "
+                     "--holdout at least 0")  # fmt: skip
     started = time.perf_counter()
-    fit = Fit(tuple(100 + i for i in range(args.seeds)), args.workers)
+    fit = Fit(tuple(FIT_FIRST_SEED + i for i in range(args.seeds)), args.workers)
     low = np.log([BOUNDS[n][0] for n in NAMES])
     high = np.log([BOUNDS[n][1] for n in NAMES])
-    design = [np.log([START[n] for n in NAMES])]
+    origin = START if args.origin == "start" else FITTED
+    design = [np.log([origin[n] for n in NAMES])]
     if args.sobol:
         unit = qmc.Sobol(len(NAMES), scramble=True, seed=0).random(args.sobol)
         design += list(qmc.scale(unit, low, high))
@@ -235,8 +253,23 @@ def main() -> None:
     print(json.dumps({k: float(f"{v:.4g}") for k, v in best.items()}, indent=2))
     print(summary(reports))
     print(f"fit took {time.perf_counter() - started:.0f} s")
-    if args.write:
+    better = judge(best, args.holdout, args.workers) if args.holdout else True
+    if args.write and better:
         write_fitted(best)
+    elif args.write:
+        print("not written: the fit's best is not better than FITTED on the fresh seeds")
+
+
+def judge(best: dict[str, float], count: int, workers: int) -> bool:
+    """Whether ``best`` has a lower cost than the stored :data:`FITTED` it would replace, on
+    ``count`` fresh seeds (200, 201, ...: seen by neither the fit nor the report)."""
+    seeds = tuple(HOLDOUT_FIRST_SEED + i for i in range(count))
+    print(f"\njudged on seeds {seeds[0]}-{seeds[-1]}:")
+    fit = Fit(seeds, workers)
+    stored, found = fit.evaluate(dict(FITTED)), fit.evaluate(best)
+    fit.close()
+    print(f"FITTED cost {stored:.4f}, best cost {found:.4f}")
+    return bool(found < stored)
 
 
 if __name__ == "__main__":

@@ -66,3 +66,8 @@ def test_optimum_cost_prefers_a_path_that_rises_into_the_high_scores(fit: Module
 
     upward = fit.optimum_cost(measurements(rising), reference)
     assert upward < fit.optimum_cost(measurements(rising[::-1]), reference)
+
+
+def test_the_judge_keeps_the_stored_values_when_the_fit_is_no_better(fit: ModuleType) -> None:
+    """On fresh seeds a tie is not an improvement, so ``--write`` leaves FITTED alone."""
+    assert fit.judge(dict(fit.FITTED), count=2, workers=1) is False
