@@ -1,6 +1,6 @@
 // Admin: the site's reference versions. Build one from chosen cohorts (a job, with its progress),
 // activate one, and re-analyse old trials against the active version as a batch.
-import { api, ApiError, requireUser } from "./api.js";
+import { api, ApiError, newestOnly, requireUser, STALE } from "./api.js";
 import { el, fill } from "./dom.js";
 import { followJob, showJob } from "./jobs.js";
 
@@ -51,10 +51,15 @@ function versionRow(version) {
     el("td", { class: "row-actions" }, action));
 }
 
+const newestVersions = newestOnly(); // two actions reloading at once: the older list is dropped
+const newestBatches = newestOnly();
+
 async function loadVersions() {
   const status = $("references-status");
   try {
-    versions = await api("/references");
+    const answer = await newestVersions(() => api("/references"));
+    if (answer === STALE) return;
+    versions = answer;
     const table = $("references-table");
     fill(table.querySelector("tbody"), versions.map(versionRow));
     table.hidden = versions.length === 0;
@@ -67,7 +72,8 @@ async function loadVersions() {
 async function loadBatches() {
   const status = $("reanalyses-status");
   try {
-    const batches = await api("/references/reanalyses");
+    const batches = await newestBatches(() => api("/references/reanalyses"));
+    if (batches === STALE) return;
     const names = new Map(versions.map((v) => [v.id, v.name || v.version]));
     const table = $("reanalyses-table");
     fill(table.querySelector("tbody"), batches.map((b) => el("tr", { "data-batch": b.id },
