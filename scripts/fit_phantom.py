@@ -4,8 +4,8 @@ Run: ``nice -n 10 python3 scripts/fit_phantom.py [--seeds 20] [--from start] [--
 [--evaluations 60] [--holdout 80] [--workers 2] [--write]``. The defaults repeat the search that
 gave the stored FITTED values (about 6 minutes on two idle cores, then about 1 minute judging);
 ``--sobol 40`` adds a global design, as in the run that found :data:`START`. ``--seeds 40 --from
-fitted`` and ``--seeds 40 --sobol 40 --evaluations 90`` are the refits that were not better on
-fresh seeds (docs/reproduction.md, chapter 6).
+fitted``, ``--seeds 40 --sobol 40 --evaluations 90`` and ``--seeds 100 --from fitted`` are the
+refits that were not better on fresh seeds (docs/reproduction.md, chapter 6).
 
 Targets (thesis 6.4, Figs. 6.4-6.6, measured on the real robot): Pearson r of rho against
 Smoothness +0.74, Consistency +0.82, Confidence +0.78, Energy +0.58 and Amplitude ~ 0 (not
