@@ -2,7 +2,7 @@
 
 Run: ``nice -n 10 python3 scripts/fit_phantom.py [--seeds 20] [--from start] [--sobol 0]
 [--evaluations 60] [--holdout 80] [--workers 2] [--write]``. The defaults repeat the search that
-gave the stored FITTED values (about 6 minutes on two idle cores, then about 1 minute judging);
+gave the stored FITTED values (471 s on two cores in that run), then judge the result;
 ``--sobol 40`` adds a global design, as in the run that found :data:`START`. ``--seeds 40 --from
 fitted``, ``--seeds 40 --sobol 40 --evaluations 90`` and ``--seeds 100 --from fitted`` are the
 refits that were not better on fresh seeds (docs/reproduction.md, chapter 6).
