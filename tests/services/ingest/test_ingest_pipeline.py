@@ -218,14 +218,14 @@ def test_closing_leaves_a_fit_no_worker_takes_queued_and_says_so(db, world, capl
     await_fit_job(db)
     with caplog.at_level(logging.WARNING, logger="forceskill.services.ingest.registry"):
         registry.close(timeout=0.5)
-    assert f"fit-trial-{trial.id}" in caplog.text and "stay queued" in caplog.text
+    assert f"fit-trial-{trial.id}" in caplog.text and "stays stored" in caplog.text
+    waiter = next(t for t in threading.enumerate() if t.name == f"fit-trial-{trial.id}")
     with db() as session:
         job = session.scalar(select(Job))
         assert job.state is JobState.QUEUED
         assert session.get(Trial, trial.id).status is TrialStatus.COMPLETE
         job.state, job.error = JobState.FAILED, "failed by the test"  # lets the waiter return
         session.commit()
-    waiter = next(t for t in threading.enumerate() if t.name == f"fit-trial-{trial.id}")
     waiter.join(timeout=30)
     assert not waiter.is_alive()
 

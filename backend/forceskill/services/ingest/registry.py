@@ -403,8 +403,9 @@ class IngestRegistry:
         """Stop serial sessions (each commits what it has), finish processing, then wait for
         the processor and the fits together for at most ``timeout``.
 
-        A fit still waiting then is left: its job is durable, so a worker runs it (or queues it
-        again once its heartbeat is stale); only its live announcement from here is lost.
+        A thread still running then is left: a fit's job is durable, so a worker runs it (or
+        queues it again once its heartbeat is stale), and stored batches are processed by the
+        next process; only a fit's live announcement from here is lost.
         """
         with self._lock:
             sessions = list(self._serial.values())
@@ -421,7 +422,11 @@ class IngestRegistry:
                 thread.join(max(0.0, deadline - time.monotonic()))
         waiting = [t.name for t in threads if t is not None and t.is_alive()]
         if waiting:
-            logger.warning("closed with %s still running; their jobs stay queued", waiting)
+            logger.warning(
+                "stopped waiting for %s: their work stays stored (queued jobs, stored batches) "
+                "for a worker or the next start",
+                waiting,
+            )
 
 
 class _Closed(Exception):
