@@ -7,10 +7,13 @@ import re
 import pytest
 from playwright.sync_api import expect
 from tests.e2e.conftest import screenshot
+from tests.e2e.live_support import api
 
 pytestmark = pytest.mark.e2e
 
 AXIS_TITLES = "text.xtitle, text.x2title, text.ytitle, text.y2title"
+READINGS_DRAWN = "(document.getElementById('calibration-plot').data?.[0]?.x?.length ?? 0)"
+"""How many readings the plot's first trace (the load test's readings) was drawn with."""
 FITS_820 = """document.documentElement.scrollWidth <= 820
   && document.querySelector('#calibration-plot .main-svg').getBoundingClientRect().right <= 820"""
 
@@ -74,7 +77,7 @@ def test_instructor_runs_simulated_load_test(page, demo_server):
     axes = page.locator("#calibration-plot").locator(AXIS_TITLES).all_text_contents()
     assert set(axes) == {"Load (N)", "Reading (counts)", "Residual (counts)"}
     points = page.locator("#calibration-plot .scatterlayer .trace").first.locator(".point")
-    assert points.count() == 19 * 5
+    assert page.evaluate(f"() => {READINGS_DRAWN}") == 19 * 5
     rows = card.locator("tbody tr")
     expect(rows).to_have_count(1)
     assert "Simulated" in rows.first.inner_text()
@@ -100,3 +103,44 @@ def test_trainee_sees_instruments_without_actions(page, demo_server):
     assert page.get_by_role("button", name="New instrument").is_hidden()
     assert page.get_by_role("button", name="Run load test").count() == 0
     assert page.get_by_role("link", name="Instruments").count() == 0
+
+
+def test_a_stored_plot_answered_late_does_not_replace_the_one_opened_since(page, demo_server):
+    """The older plot's answer is held (as the server gave it) until the newer one is drawn."""
+    login(page, demo_server, "instructor@forceskill.local", "/instruments")
+    loaded(page)
+    created = api(page, "POST", "/instruments", {"serial": "E2E-STALE-1", "name": "Two tests"})
+    assert created.status == 201, created.text()
+    for readings in (3, 5):  # two stored load tests, told apart by their number of points
+        simulated = api(
+            page, "GET", f"/instruments/load-test/simulated?readings_per_step={readings}"
+        ).json()
+        body = {"masses_kg": simulated["masses_kg"], "readings_per_step": readings,
+                "steps": simulated["readings"], "source": "simulated"}  # fmt: skip
+        stored = api(page, "POST", f"/instruments/{created.json()['id']}/load-tests", body)
+        assert stored.status == 201, stored.text()
+    page.reload()
+    loaded(page)
+    rows = page.locator("article", has_text="E2E-STALE-1").locator("tbody tr")
+    expect(rows).to_have_count(2)  # newest first: 5 readings per step, then 3
+    held: list = []  # (route, its answer as the server gave it when asked)
+    asked: list = []  # every request routed so far (a handler may run while another fetches)
+
+    def hold_first(route) -> None:  # type: ignore[no-untyped-def]
+        asked.append(route.request)
+        if len(asked) > 1:
+            route.continue_()
+        else:
+            held.append((route, route.fetch()))
+
+    page.route("**/api/v1/instruments/*/calibrations/*/load-test", hold_first)
+    plot = re.compile("^Plot the load test")
+    rows.nth(1).get_by_role("button", name=plot).click()  # 3 readings per step: held
+    rows.nth(0).get_by_role("button", name=plot).click()  # 5 readings per step: drawn
+    page.wait_for_function(f"() => {READINGS_DRAWN} === 19 * 5")
+    assert held, "the older plot's answer was not held"
+    route, answer = held[0]
+    with page.expect_response(lambda r: r.request == route.request):
+        route.fulfill(response=answer)
+    page.evaluate("() => new Promise((done) => setTimeout(done, 250))")
+    assert page.evaluate(f"() => {READINGS_DRAWN}") == 19 * 5
