@@ -69,12 +69,17 @@ def an_older_list_answered_late_is_dropped(page, server: DemoServer) -> None:  #
     held while the shipped one is activated again and a rebuild (the same job, answered at once)
     reloads the list, then given: the page keeps the newer list (the shipped version active)."""
     held: list = []  # (route, its answer as the server gave it when asked)
+    asked: list = []  # the lists asked so far (a handler may run while another fetches)
 
     def hold_first(route) -> None:  # type: ignore[no-untyped-def]
-        if route.request.method == "GET" and not held:
-            held.append((route, route.fetch()))
-        else:
+        if route.request.method != "GET":
             route.continue_()
+            return
+        asked.append(route.request)
+        if len(asked) > 1:
+            route.continue_()
+        else:
+            held.append((route, route.fetch()))
 
     versions = page.locator("#references-table tbody tr")
     shipped = versions.filter(has_text="Shipped reference")
