@@ -563,7 +563,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--size",
         choices=["small", "full"],
         default="small",
-        help="small: 7 rhos x 3 phantom seeds (about 15 s); full: 13 rhos x 20 (about 45 s)",
+        help="small: 7 rhos x 3 phantom seeds (5-15 s); full: 13 rhos x 20 (15-45 s)",
     )
     report.add_argument("--rhos", type=int, help="rho grid points over [1, 7] (3-25)")
     report.add_argument("--seeds", type=int, help="phantom seeds per rho (1-20)")
