@@ -77,7 +77,7 @@ def test_instructor_runs_simulated_load_test(page, demo_server):
     axes = page.locator("#calibration-plot").locator(AXIS_TITLES).all_text_contents()
     assert set(axes) == {"Load (N)", "Reading (counts)", "Residual (counts)"}
     points = page.locator("#calibration-plot .scatterlayer .trace").first.locator(".point")
-    assert page.evaluate(f"() => {READINGS_DRAWN}") == 19 * 5
+    assert points.count() == 19 * 5
     rows = card.locator("tbody tr")
     expect(rows).to_have_count(1)
     assert "Simulated" in rows.first.inner_text()
