@@ -26,17 +26,18 @@ from forceskill.services.robot.objectives import SETTINGS_MODES, sawing_model
 
 RHOS = phantom_report.rho_grid(7)
 SPREAD_RHOS = (1.0, 4.0, 7.0, 10.0)
-PATH_RHOS = (1.0, 4.0, 7.0)
+PATH_RHOS = (1.0, 4.0, 7.0)  # points of RHOS: the path is read off the seed sets measured
 DRAWS = 200
 
 
-def seed_set_line(task: tuple[str, tuple[int, ...]]) -> str:
-    """Worker: the findings of one mode and seed set on one line."""
+def seed_set_lines(task: tuple[str, tuple[int, ...]]) -> tuple[str, str]:
+    """Worker: the findings of one mode and seed set on one line, and its path line."""
     mode, seeds = task
     reference = shipped_reference()
     measurements = phantom_report.measure(reference, RHOS, seeds, mode)
     found = phantom_report.findings(measurements, reference)
-    return f"{mode:<10} seeds {seeds[0]:>3}-{seeds[-1]:<3} {phantom_report.findings_line(found)}"
+    line = f"{mode:<10} seeds {seeds[0]:>3}-{seeds[-1]:<3} {phantom_report.findings_line(found)}"
+    return line, path_line(measurements)
 
 
 def spread_line(mode: str) -> str:
@@ -53,15 +54,18 @@ def spread_line(mode: str) -> str:
     return f"{mode:<10} z_b " + "; ".join(parts)
 
 
-def path_line(mode: str, seeds: tuple[int, ...]) -> str:
+def path_line(measurements: phantom_report.Measurements) -> str:
     """Seed-averaged (Amplitude, Consistency) at :data:`PATH_RHOS` (standardised units)."""
-    measurements = phantom_report.measure(shipped_reference(), PATH_RHOS, seeds, mode)
-    points = [measurements.mean(i) for i in range(len(PATH_RHOS))]
+    points = [measurements.mean(measurements.rhos.index(rho)) for rho in PATH_RHOS]
     shown = ", ".join(
         f"rho {rho:g} ({p['amplitude']:+.2f}, {p['consistency']:+.2f})"
         for rho, p in zip(PATH_RHOS, points, strict=True)
     )
-    return f"{mode:<10} path (Amplitude, Consistency), seeds {seeds[0]}-{seeds[-1]}: {shown}"
+    seeds = measurements.seeds
+    return (
+        f"{measurements.settings_mode:<10} path (Amplitude, Consistency), "
+        f"seeds {seeds[0]}-{seeds[-1]}: {shown}"
+    )
 
 
 def main() -> None:
@@ -77,12 +81,14 @@ def main() -> None:
         for start in range(0, args.sets * args.size, args.size)
         for mode in SETTINGS_MODES
     ]
+    paths = {}  # per mode, the path of its first seed set
     with get_context("spawn").Pool(args.workers) as pool:
-        for line in pool.imap(seed_set_line, tasks):
+        for (mode, _), (line, path) in zip(tasks, pool.imap(seed_set_lines, tasks), strict=True):
             print(line, flush=True)
+            paths.setdefault(mode, path)
     for mode in SETTINGS_MODES:
         print(spread_line(mode), flush=True)
-        print(path_line(mode, tuple(range(args.size))), flush=True)
+        print(paths[mode], flush=True)
 
 
 if __name__ == "__main__":
