@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -75,4 +76,42 @@ def release(page, route) -> None:  # type: ignore[no-untyped-def]
     with page.expect_response(lambda r: r.request == route.request) as answer:
         route.continue_()
     answer.value.finished()
+    _settle(page)
+
+
+def _settle(page) -> None:  # type: ignore[no-untyped-def]
     page.evaluate("() => new Promise((done) => setTimeout(done, 250))")
+
+
+class StaleAnswer:
+    """The first GET matching ``pattern``, answered by the server when it was asked (so it says
+    what was true then) and held until :meth:`deliver`; later requests pass through."""
+
+    def __init__(self, page, pattern: str) -> None:  # type: ignore[no-untyped-def]
+        self.page, self.pattern = page, pattern
+        self.asked = False
+        self.route = self.answer = None
+        page.route(pattern, self._handle)
+
+    def _handle(self, route) -> None:  # type: ignore[no-untyped-def]
+        if route.request.method != "GET" or self.asked:
+            route.continue_()
+            return
+        self.asked = True  # before fetching: another request's handler may run meanwhile
+        self.answer = route.fetch()
+        self.route = route
+
+    def wait_held(self, timeout_s: float = 30.0) -> None:
+        """Wait until the first request is held (Playwright runs the handler meanwhile)."""
+        deadline = time.monotonic() + timeout_s
+        while self.route is None and time.monotonic() < deadline:
+            self.page.wait_for_timeout(50)
+        assert self.route is not None, f"no request to {self.pattern} was held"
+
+    def deliver(self) -> None:
+        """Give the held answer now, let the page handle it (see :func:`release`), unroute."""
+        self.wait_held()
+        with self.page.expect_response(lambda r: r.request == self.route.request):
+            self.route.fulfill(response=self.answer)
+        _settle(self.page)
+        self.page.unroute(self.pattern)

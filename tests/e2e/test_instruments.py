@@ -6,6 +6,7 @@ import re
 
 import pytest
 from playwright.sync_api import expect
+from tests.browser import StaleAnswer
 from tests.e2e.conftest import screenshot
 from tests.e2e.live_support import api
 
@@ -123,24 +124,11 @@ def test_a_stored_plot_answered_late_does_not_replace_the_one_opened_since(page,
     loaded(page)
     rows = page.locator("article", has_text="E2E-STALE-1").locator("tbody tr")
     expect(rows).to_have_count(2)  # newest first: 5 readings per step, then 3
-    held: list = []  # (route, its answer as the server gave it when asked)
-    asked: list = []  # every request routed so far (a handler may run while another fetches)
-
-    def hold_first(route) -> None:  # type: ignore[no-untyped-def]
-        asked.append(route.request)
-        if len(asked) > 1:
-            route.continue_()
-        else:
-            held.append((route, route.fetch()))
-
-    page.route("**/api/v1/instruments/*/calibrations/*/load-test", hold_first)
+    older = StaleAnswer(page, "**/api/v1/instruments/*/calibrations/*/load-test")
     plot = re.compile("^Plot the load test")
     rows.nth(1).get_by_role("button", name=plot).click()  # 3 readings per step: held
+    older.wait_held()
     rows.nth(0).get_by_role("button", name=plot).click()  # 5 readings per step: drawn
     page.wait_for_function(f"() => {READINGS_DRAWN} === 19 * 5")
-    assert held, "the older plot's answer was not held"
-    route, answer = held[0]
-    with page.expect_response(lambda r: r.request == route.request):
-        route.fulfill(response=answer)
-    page.evaluate("() => new Promise((done) => setTimeout(done, 250))")
+    older.deliver()
     assert page.evaluate(f"() => {READINGS_DRAWN}") == 19 * 5

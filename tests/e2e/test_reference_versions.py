@@ -16,6 +16,7 @@ from collections.abc import Iterator
 
 import pytest
 from playwright.sync_api import expect
+from tests.browser import StaleAnswer
 from tests.e2e.conftest import DemoServer, screenshot, serving_demo
 
 pytestmark = pytest.mark.e2e
@@ -68,28 +69,12 @@ def an_older_list_answered_late_is_dropped(page, server: DemoServer) -> None:  #
     """Activating the new version reloads the list; that answer (the new version active) is
     held while the shipped one is activated again and a rebuild (the same job, answered at once)
     reloads the list, then given: the page keeps the newer list (the shipped version active)."""
-    held: list = []  # (route, its answer as the server gave it when asked)
-    asked: list = []  # the lists asked so far (a handler may run while another fetches)
-
-    def hold_first(route) -> None:  # type: ignore[no-untyped-def]
-        if route.request.method != "GET":
-            route.continue_()
-            return
-        asked.append(route.request)
-        if len(asked) > 1:
-            route.continue_()
-        else:
-            held.append((route, route.fetch()))
-
     versions = page.locator("#references-table tbody tr")
     shipped = versions.filter(has_text="Shipped reference")
-    page.route(server.url + "/api/v1/references", hold_first)
+    older = StaleAnswer(page, server.url + "/api/v1/references")
     versions.filter(has_text=NAME).get_by_role("button", name=f"Activate {NAME}").click()
     expect(page.locator("#references-feedback")).to_contain_text(f"“{NAME}” is active")
-    deadline = time.monotonic() + 30
-    while not held and time.monotonic() < deadline:
-        page.wait_for_timeout(50)  # lets Playwright run the route handler
-    assert held, "the list after activating was not held"
+    older.wait_held()
     rows = page.request.get(server.url + "/api/v1/references").json()
     shipped_id = next(r["id"] for r in rows if r["name"].startswith("Shipped reference"))
     csrf = page.request.get(server.url + "/api/v1/auth/status").json()["user"]["csrf_token"]
@@ -101,12 +86,8 @@ def an_older_list_answered_late_is_dropped(page, server: DemoServer) -> None:  #
     site_button = versions.filter(has_text=NAME).get_by_role("button", name=f"Activate {NAME}")
     expect(site_button).to_be_enabled(timeout=JOB_DEADLINE_S * 1000)  # drawn anew, not waiting
     expect(shipped.locator(".badge-active")).to_have_text("active")
-    route, answer = held[0]
-    with page.expect_response(lambda r: r.request == route.request):
-        route.fulfill(response=answer)
-    page.evaluate("() => new Promise((done) => setTimeout(done, 250))")
+    older.deliver()
     assert shipped.locator(".badge-active").count() == 1 and site_button.is_enabled()
-    page.unroute(server.url + "/api/v1/references")
 
 
 def test_admin_builds_activates_and_a_new_fit_names_the_version(page, own_demo):

@@ -415,12 +415,11 @@ class IngestRegistry:
         with self._lock:
             self._closed = True
             self._wake.notify_all()
-            threads = [self._processor, *self._workers]
+            threads = [t for t in (self._processor, *self._workers) if t is not None]
         deadline = time.monotonic() + timeout
         for thread in threads:
-            if thread is not None:
-                thread.join(max(0.0, deadline - time.monotonic()))
-        waiting = [t.name for t in threads if t is not None and t.is_alive()]
+            thread.join(max(0.0, deadline - time.monotonic()))
+        waiting = [t.name for t in threads if t.is_alive()]
         if waiting:
             logger.warning(
                 "stopped waiting for %s: their work stays stored (queued jobs, stored batches) "
