@@ -1,4 +1,5 @@
-"""The `forceskill` command: demo, serve, db, import, user (and the later issues' commands)."""
+"""The `forceskill` command: demo, serve, worker, db, import, analyse, reference, user, bridge,
+emulate and robot."""
 
 from __future__ import annotations
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import secrets
 from functools import lru_cache
 from pathlib import Path
@@ -11,7 +12,15 @@ from urllib.parse import urlsplit
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from forceskill.services.validation import (
+    MAX_RATE_HZ,
+    MAX_REFERENCE_FORCE_N,
+    MIN_RATE_HZ,
+    MIN_REFERENCE_FORCE_N,
+)
+
 INSECURE_DEFAULT_KEY = "change-me"
+log = logging.getLogger(__name__)
 
 
 class Settings(BaseSettings):
@@ -26,9 +35,17 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
     reference_force_n: float = Field(
-        default=10.0, gt=0, description="Fixed force (N) that new trials are normalised against."
+        default=10.0,
+        ge=MIN_REFERENCE_FORCE_N,
+        le=MAX_REFERENCE_FORCE_N,
+        description="Fixed force (N) that new trials are normalised against.",
     )
-    sample_rate_hz: float = Field(default=30.0, gt=0, description="Default scalpel sample rate.")
+    sample_rate_hz: float = Field(
+        default=30.0,
+        ge=MIN_RATE_HZ,
+        le=MAX_RATE_HZ,
+        description="Default scalpel sample rate (Hz), in the range every trial's rate must be.",
+    )
     max_upload_bytes: int = Field(default=5_000_000, gt=0)
     login_attempts_per_minute: int = Field(
         default=10,
@@ -41,11 +58,30 @@ class Settings(BaseSettings):
         "X-Forwarded-Proto are believed; empty (the default): no proxy header is trusted.",
     )
     session_hours: float = Field(default=12.0, gt=0)
-    cookie_secure: bool = False
+    cookie_secure: bool = Field(
+        default=False,
+        description="Send the session cookie only over HTTPS; in production mode true unless "
+        "set false explicitly (which is logged as a warning).",
+    )
     serial_ports: str = Field(
         default="",
         description="Comma-separated serial device paths (glob patterns allowed) that ingest "
-        "sessions may open besides the machine's listed serial ports.",
+        "sessions may open besides the emulator and this machine's USB serial devices (a "
+        "built-in UART such as /dev/ttyS0 only when listed here).",
+    )
+    max_emulators: int = Field(
+        default=4,
+        ge=1,
+        le=64,
+        description="Emulated scalpels (a process each) one server process runs at once; a "
+        "further start is refused with 429.",
+    )
+    max_emulators_per_user: int = Field(
+        default=1,
+        ge=1,
+        le=16,
+        description="Emulated scalpels one account runs at once; a further start is refused "
+        "with 409 naming the running session to stop.",
     )
     broker_url: str | None = Field(
         default=None,
@@ -73,6 +109,20 @@ class Settings(BaseSettings):
         description="Delay before a failed job's first retry; each further retry waits twice "
         "as long (at most 10 minutes).",
     )
+    heavy_reads: int = Field(
+        default=2,
+        ge=1,
+        le=32,
+        description="Heavy reports (the cohort figures and analytics) one server process "
+        "computes at once, each in a worker process of its own.",
+    )
+    heavy_read_queue: int = Field(
+        default=8,
+        ge=0,
+        le=256,
+        description="Heavy reports that may wait for a free worker; a further one is refused "
+        "with 503 and Retry-After.",
+    )
 
     def trusted_proxy_list(self) -> list[str]:
         """The entries of ``trusted_proxies``."""
@@ -98,6 +148,20 @@ class Settings(BaseSettings):
         if self.mode == "production" and self.secret_key in ("", INSECURE_DEFAULT_KEY):
             raise ValueError(
                 "FORCESKILL_SECRET_KEY must be set to a long random value in production mode"
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _secure_cookies_in_production(self) -> Settings:
+        """Production sends the session cookie only over HTTPS unless explicitly told not to."""
+        if self.mode != "production":
+            return self
+        if "cookie_secure" not in self.model_fields_set:
+            self.cookie_secure = True
+        elif not self.cookie_secure:
+            log.warning(
+                "FORCESKILL_COOKIE_SECURE is false in production mode: the session cookie "
+                "is also sent over plain HTTP"
             )
         return self
 

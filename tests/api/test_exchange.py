@@ -30,6 +30,23 @@ def test_import_of_existing_labels_conflicts_and_changes_nothing(as_admin, world
     assert len(as_admin.get("/api/v1/trials").json()["items"]) == 2
 
 
+def test_issue_21_an_export_imports_under_new_subject_codes_with_its_labels(as_admin, world):
+    """Was 409 "a trial labelled 'S01-1' already exists": labels are unique per subject only,
+    so a copy needs new subject codes (site-wide) but keeps its trial labels."""
+    exported = as_admin.get(f"/api/v1/trials/{world.trial.id}/export").json()
+    copy = {
+        **_rename(exported, "copy-"),
+        "trials": [{**t, "subject": "copy-S01"} for t in exported["trials"]],
+    }
+    imported = as_admin.post("/api/v1/import", json=copy)
+    assert imported.status_code == 201, imported.text
+    assert [(t["subject_code"], t["label"]) for t in imported.json()["trials"]] == [
+        ("copy-S01", "S01-1")
+    ]
+    again = as_admin.get(f"/api/v1/trials/{imported.json()['trials'][0]['id']}/export").json()
+    assert again["trials"] == copy["trials"]
+
+
 def test_import_refuses_unknown_format(as_admin, world):
     exported = as_admin.get(f"/api/v1/trials/{world.trial.id}/export").json()
     exported["format"] = "something/2"

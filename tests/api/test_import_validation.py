@@ -12,6 +12,9 @@ from typing import Any
 import pytest
 from tests.api.test_bad_input import assert_error, snapshot
 
+from forceskill.services.catalog.exchange import validate_document
+from forceskill.services.errors import InvalidInput
+
 
 def _document() -> dict[str, Any]:
     """A valid export document: one subject, one expert, one rated trial of two incisions."""
@@ -99,6 +102,12 @@ REFUSED = [
     ("duplicate expert", _duplicate(lambda d: d["experts"]), 409),
     ("duplicate incision index", _duplicate(lambda d: _trial(d)["incisions"]), 409),
     ("duplicate rating by one expert", _duplicate(lambda d: _trial(d)["ratings"]), 409),
+    ("a trial label that is a list", _set(_trial, "label", ["IMP-01-1"]), 422),
+    ("an incision index that is a list", _set(_incision, "index", [1]), 422),
+    ("a rating's expert that is a list", _set(lambda d: _trial(d)["ratings"][0], "expert", ["IMPX"]), 422),
+    ("a trial that is not an object", lambda d: d["trials"].append("IMP-01-2"), 422),
+    ("a subject that is not an object", lambda d: d["subjects"].append(["IMP-02"]), 422),
+    ("an incision that is not an object", lambda d: _trial(d)["incisions"].append(3), 422),
     ("duplicate attempt of one subject", lambda d: d["trials"].append({**copy.deepcopy(_trial(d)), "label": "IMP-01-other"}), 409),
 ]  # fmt: skip
 
@@ -135,3 +144,29 @@ def test_finding_8_import_refuses_an_attempt_the_subject_already_has(as_admin, s
     before = snapshot(session)
     assert_error(_post(as_admin, doc), 409)
     assert snapshot(session) == before
+
+
+def test_issue_21_two_subjects_of_one_document_may_share_a_trial_label(as_admin, session):
+    """Was 409 "the document lists trial 'IMP-01-1' twice": labels are unique per subject."""
+    doc = _document()
+    doc["subjects"].append({"code": "IMP-02", "role": "student"})
+    doc["trials"].append({**copy.deepcopy(_trial(doc)), "subject": "IMP-02"})
+    response = _post(as_admin, doc)
+    assert response.status_code == 201, response.text
+    assert [(t["subject_code"], t["label"]) for t in response.json()["trials"]] == [
+        ("IMP-01", "IMP-01-1"),
+        ("IMP-02", "IMP-01-1"),
+    ]
+
+
+SHAPES = [c for c in REFUSED if "list" in c[0] or "not an object" in c[0]]
+
+
+@pytest.mark.parametrize(("name", "change", "status"), SHAPES, ids=[c[0] for c in SHAPES])
+def test_issue_21_the_import_service_refuses_a_malformed_shape_itself(name, change, status):
+    """The service is the rule, not the route's schema: a list where text or an object belongs
+    is a 422 from `validate_document`, never a TypeError or AttributeError (a 500)."""
+    doc = _document()
+    change(doc)
+    with pytest.raises(InvalidInput):
+        validate_document(doc)

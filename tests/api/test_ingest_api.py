@@ -3,6 +3,7 @@ to it, so the rolled-back test transaction of the shared fixtures cannot be used
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -39,10 +40,16 @@ def recording(session: Session, subject_id: int, label: str) -> Trial:
 
 
 @pytest.fixture
-def site(tmp_path: Path) -> Iterator[Site]:
+def overrides() -> dict[str, object]:
+    """Settings of the site beyond its database and key (a test parametrizes it)."""
+    return {}
+
+
+@pytest.fixture
+def site(tmp_path: Path, overrides: dict[str, object]) -> Iterator[Site]:
     url = f"sqlite:///{tmp_path / 'site.db'}"
     upgrade(url)
-    app = create_app(Settings(database_url=url, secret_key="k" * 48))
+    app = create_app(Settings(database_url=url, secret_key="k" * 48, **overrides))
     db = app.state.session_factory
     with db() as session:
         world = factories.build_world(session)
@@ -251,3 +258,79 @@ def test_bridge_refusals_say_why_and_store_nothing(
     assert closed == code and error["type"] == "error" and error["message"]
     with site.db() as session:
         assert session.scalar(select(func.count(StreamChunk.id))) == 0
+
+
+# -- issue 21 row 8: emulated scalpels are bounded per user and per site ---------------------
+
+
+def emulator_processes() -> list[int]:
+    """Pids of the running ``scalpel-emu`` processes this test process started (from /proc)."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+        except OSError:  # ended meanwhile
+            continue
+        name, fields = text[text.index("(") + 1 : text.rindex(")")], text.rsplit(")", 1)[1].split()
+        if name == "scalpel-emu" and int(fields[1]) == os.getpid() and fields[0] != "Z":
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+def start_emulator(site: Site, headers: dict[str, str], trial_id: int):  # type: ignore[no-untyped-def]
+    return site.client.post(
+        "/api/v1/ingest/sessions", json={"trial_id": trial_id, "port": "emulator"}, headers=headers
+    )
+
+
+def stop_and_wait(site: Site, session_id: int, headers: dict[str, str]) -> None:
+    """Stop a session and wait until it has ended (its emulator process is gone)."""
+    site.client.post(f"/api/v1/ingest/sessions/{session_id}/stop", headers=headers)
+    wait_for(site, session_id, headers, lambda body: not body["live"])
+
+
+def test_a_trainee_runs_one_emulator_at_a_time_and_a_refused_start_starts_nothing(
+    site: Site,
+) -> None:
+    with site.db() as session:
+        second = factories.recording_trial(session, site.world.subject.id, "S01-live-2", 3)
+        session.commit()
+    headers = login(site, site.world.trainee.email)
+    first = start_emulator(site, headers, site.trial_id)
+    assert first.status_code == 201, first.text
+    running = emulator_processes()
+    assert len(running) == 1
+    refused_ = start_emulator(site, headers, second.id)
+    assert refused_.status_code == 409, refused_.text
+    error = refused_.json()["error"]
+    assert error["code"] == "conflict" and "FORCESKILL_MAX_EMULATORS_PER_USER" in error["message"]
+    assert f"session {first.json()['id']}" in error["message"]
+    assert error["details"] == {
+        "setting": "FORCESKILL_MAX_EMULATORS_PER_USER",
+        "limit": 1,
+        "running": [{"session_id": first.json()["id"], "trial_id": site.trial_id}],
+    }
+    assert emulator_processes() == running  # nothing was started
+    listed = site.client.get("/api/v1/ingest/sessions", headers=headers).json()
+    assert [s["id"] for s in listed] == [first.json()["id"]]
+    stop_and_wait(site, first.json()["id"], headers)
+    assert emulator_processes() == []
+    again = start_emulator(site, headers, second.id)  # the stopped one freed its place
+    assert again.status_code == 201, again.text
+    stop_and_wait(site, again.json()["id"], headers)
+
+
+@pytest.mark.parametrize("overrides", [{"max_emulators": 1}])
+def test_the_site_runs_at_most_max_emulators_and_says_which_limit(site: Site) -> None:
+    headers = login(site, site.world.trainee.email)
+    first = start_emulator(site, headers, site.trial_id)
+    assert first.status_code == 201, first.text
+    running = emulator_processes()
+    other = login(site, site.world.other_trainee.email)
+    refused_ = start_emulator(site, other, site.other_trial_id)
+    assert refused_.status_code == 429, refused_.text
+    error = refused_.json()["error"]
+    assert error["code"] == "too_many_requests" and "FORCESKILL_MAX_EMULATORS" in error["message"]
+    assert error["details"] == {"setting": "FORCESKILL_MAX_EMULATORS", "limit": 1, "running": []}
+    assert emulator_processes() == running
+    assert site.client.get("/api/v1/ingest/sessions", headers=other).json() == []

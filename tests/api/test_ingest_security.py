@@ -11,6 +11,7 @@ import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import pytest
@@ -196,6 +197,31 @@ def test_finding_3_a_port_the_operator_allows_is_listed_and_opened_as_a_device(
         os.close(master)
         os.close(slave)
     assert opened and set(opened) == {port}
+
+
+def comport(device: str, vid: int | None, description: str) -> SimpleNamespace:
+    """An entry as pyserial's ``comports()`` gives it (a built-in UART has no USB vendor id)."""
+    return SimpleNamespace(
+        device=device, description=description, hwid="hwid", vid=vid, pid=None if vid is None
+        else 0x6001, serial_number=None, manufacturer=None, product=None,
+    )  # fmt: skip
+
+
+def test_issue_21_row_8_a_built_in_uart_is_neither_listed_nor_opened_unless_configured(
+    site: Site, opened: list[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    machine = [comport("/dev/ttyS0", None, "ttyS0"), comport("/dev/ttyUSB0", 0x0403, "FT232R")]
+    monkeypatch.setattr(port_listing.list_ports, "comports", lambda include_links=False: machine)
+    headers = login(site, site.world.trainee.email)
+    listed = [p["device"] for p in site.client.get("/api/v1/ingest/ports", headers=headers).json()]
+    assert "/dev/ttyUSB0" in listed and "/dev/ttyS0" not in listed
+    response = site.client.post(
+        SESSIONS, json={"trial_id": site.trial_id, "port": "/dev/ttyS0"}, headers=headers
+    )
+    assert response.status_code == 422, response.text
+    assert "not a serial port of the server" in response.json()["error"]["message"]
+    assert opened == []
+    assert site.client.get(SESSIONS, headers=headers).json() == []
 
 
 # -- findings 5 and 17: credentials, revocation ---------------------------------------------

@@ -138,5 +138,5 @@ def test_unknown_instrument_and_calibration_are_404(as_instructor, scalpel):
     response = as_instructor.get(
         f"/api/v1/instruments/{scalpel['id']}/calibrations/{manual['id']}/load-test"
     )
-    assert response.status_code == 404
+    assert response.status_code == 409  # the calibration exists; it has no load test
     assert "without a load test" in response.json()["error"]["message"]

@@ -227,7 +227,7 @@ def test_who_may_rate_what(as_admin, as_instructor, as_trainee, world, reference
     ).status_code == 200  # fmt: skip
     # unlinked again: the ratings stay, rating stops
     assert as_admin.delete(f"/api/v1/experts/{a.id}/link").status_code == 204
-    assert as_admin.delete(f"/api/v1/experts/{a.id}/link").status_code == 404
+    assert as_admin.delete(f"/api/v1/experts/{a.id}/link").status_code == 409  # nothing linked
     assert as_instructor.put(
         f"/api/v1/trials/{g.id}/my-rating", json={"score": 2}
     ).status_code == 403  # fmt: skip

@@ -1,23 +1,29 @@
-"""A bounded schemathesis run over the OpenAPI spec, as the demo instructor and the demo trainee:
-no generated request, alone or in a linked sequence, gets a 5xx or a response that violates the
-response schema.
+"""schemathesis with every check of `--checks all` (server errors, undocumented statuses,
+response schemas and headers, invalid data accepted, unsupported methods and `Allow`, created
+resources not found, use after free, ignored auth, ...; all but the 10 s response-time limit,
+see `tests/api/fuzzing.py`) on every operation, tokens and users included, against a real
+uvicorn, as the demo admin and as the demo trainee (issue 21 row 10).
 
 It runs against its own migrated SQLite database holding the fitted reference cohort, built once
-for the module, so every operation meets real data (the per-test rollback fixtures would refit
-the cohort for each operation). The stateful part follows the links schemathesis infers from the
-spec (a created resource's id feeds the operations on it), since the spec declares none itself.
-Everything is derandomised and bounded by max_examples and the number of steps.
+for the module, so every operation meets real data. The run is schemathesis' command line
+(`tests/api/fuzzing.py`: positive and negative data, the coverage, fuzzing and stateful phases,
+a fixed seed), bounded by examples per operation to about the cost of the run it replaced;
+`scripts/schemathesis_nightly.py` runs the same for 5 minutes. The admin's run may revoke
+tokens and change users, but not its own token or account (`tests/api/schemathesis_hooks.py`
+sends those requests to a missing id), and the token is checked to still work afterwards.
 """
 
 from __future__ import annotations
 
+import json
+import urllib.request
+from collections.abc import Iterator
+from pathlib import Path
+
 import pytest
-import schemathesis
-from hypothesis import HealthCheck, Phase, given, settings
-from schemathesis.checks import not_a_server_error
-from schemathesis.core.failures import FailureGroup
-from schemathesis.specs.openapi.checks import response_schema_conformance
 from sqlalchemy import select
+from tests.api import fuzzing
+from tests.scaleout.uvicorn_thread import serve
 
 from forceskill.api.app import create_app
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
@@ -29,83 +35,56 @@ from forceskill.storage.engine import transaction
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import User
 
-ROLES = {"instructor": "instructor@forceskill.local", "trainee": "trainee@forceskill.local"}
-CHECKS = [not_a_server_error, response_schema_conformance]
-# The two simulated robot experiments and the phantom report take tens of seconds per call; their
-# own tests cover them (tests/api/test_robot.py, test_robot_phantom_report.py), and every other
-# operation is fuzzed here.
-SLOW = r"/robot/(medium/experiments|studies/expert-sweep|phantom-report)$"
-# No shrinking: a failure is reported as found, which keeps a failing run as short as a passing one.
-BOUNDED = {
-    "phases": [Phase.explicit, Phase.generate],
-    "deadline": None,
-    "derandomize": True,
-    "database": None,
-    "suppress_health_check": list(HealthCheck),
-}
+ROLES = {"admin": "admin@forceskill.local", "trainee": "trainee@forceskill.local"}
+# Examples per operation in the fuzzing phase; the coverage phase enumerates its own cases
+# (every undeclared method, every kind of invalid value) whatever this bound.
+BOUNDS = ["--max-examples", "3"]
 
 
 @pytest.fixture(scope="module")
-def fuzzed(tmp_path_factory):  # type: ignore[no-untyped-def]
-    """The app's schema (bound to the app) and a bearer token per role."""
+def site(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, dict]]:
+    """A real uvicorn on the fuzzing database, and a credential per role."""
     url = f"sqlite:///{tmp_path_factory.mktemp('fuzz') / 'fuzz.db'}"
     upgrade(url)
     app = create_app(Settings(database_url=url, secret_key="fuzz-" + "k" * 40))
-    tokens = {}
+    credentials = {}
     with transaction(app.state.session_factory) as session:
         ensure_demo(session, reference_force_n=10.0)
         fit_unfitted(session)
         for role, email in ROLES.items():
             user = session.scalar(select(User).where(User.email == email))
             principal = Principal(user=user, scopes=ROLE_SCOPES[user.role], via="session")
-            scopes = sorted(principal.scopes)
-            tokens[role] = create_token(
-                session, app.state.secret_key, principal, name=f"fuzz {role}", scopes=scopes
-            ).token
-    # Loaded from the app object, not over ASGI: building the spec can take longer than the
-    # loader's 10 s read timeout on a busy machine.
-    schema = schemathesis.openapi.from_dict(app.openapi()).exclude(path_regex=SLOW)
-    schema.app = app
-    yield schema, tokens
+            made = create_token(
+                session, app.state.secret_key, principal, name=f"fuzz {role}",
+                scopes=sorted(principal.scopes),
+            )  # fmt: skip
+            credentials[role] = fuzzing.Credential(made.token, made.row.id, user.id)
+    with serve(app) as base_url:
+        yield base_url, credentials
     app.state.engine.dispose()
 
 
-@pytest.mark.timeout(900)  # one test for every operation: longer than the suite's 600 s per test
-def test_no_server_errors_or_schema_violations(fuzzed):  # type: ignore[no-untyped-def]
-    """Every operation, each generated request sent once per role; all failures reported.
-
-    The operations are walked here rather than through schemathesis' pytest plugin, whose
-    fixture-loaded schemas break on pytest 9.2 ('Function' object has no attribute '_nodeid').
-    """
-    api, tokens = fuzzed
-    failures = {}
-    for result in api.get_all_operations():
-        operation = result.ok()
-
-        @given(case=operation.as_strategy())
-        @settings(max_examples=6, **BOUNDED)
-        def send(case):  # type: ignore[no-untyped-def]
-            for token in tokens.values():
-                case.call_and_validate(headers={"Authorization": f"Bearer {token}"}, checks=CHECKS)
-
-        try:
-            send()
-        except (Exception, FailureGroup) as exc:  # every operation's failures are collected
-            failures[operation.label] = str(exc)[:2000]
-    assert not failures, "\n\n".join(f"{label}: {text}" for label, text in failures.items())
+def _me(base_url: str, token: str) -> int:
+    request = urllib.request.Request(
+        f"{base_url}/api/v1/auth/me", headers={"Authorization": f"Bearer {token}"}
+    )
+    with urllib.request.urlopen(request, timeout=60) as response:
+        return int(json.loads(response.read())["id"])
 
 
-@pytest.mark.parametrize("role", sorted(ROLES))
-def test_linked_sequences_keep_to_the_schema(fuzzed, role):  # type: ignore[no-untyped-def]
-    api, tokens = fuzzed
-    headers = {"Authorization": f"Bearer {tokens[role]}"}
-
-    class Workflow(api.as_state_machine()):  # type: ignore[misc]
-        def get_call_kwargs(self, case):  # type: ignore[no-untyped-def]
-            return {"headers": headers}
-
-        def validate_response(self, response, case, additional_checks=None, **kwargs):  # type: ignore[no-untyped-def]
-            case.validate_response(response, checks=CHECKS)
-
-    assert api.statistic.transitions.total > 100, "schemathesis inferred (almost) no links"
-    Workflow.run(settings=settings(max_examples=12, stateful_step_count=6, **BOUNDED))
+@pytest.mark.timeout(900)  # every operation in one run: longer than the suite's 600 s per test
+@pytest.mark.parametrize("role", list(ROLES))  # admin first: its run makes rows for the trainee's
+def test_every_check_passes_on_every_operation(site, role: str, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    base_url, credentials = site
+    credential = credentials[role]
+    others = tuple(c for r, c in credentials.items() if r != role)
+    code, found = fuzzing.run(base_url, credential, tmp_path, BOUNDS, spared=others)
+    failed = [f for f in found if f.check not in fuzzing.REPORTED_ONLY]
+    assert not failed, "\n".join(
+        f"{f.check} {f.operation} [{f.status}] {f.title}: {f.message}" for f in failed
+    )
+    assert fuzzing.errors(tmp_path / "events.ndjson") == []
+    output = (tmp_path / "output.txt").read_text()
+    assert "Test cases:" in output, output[-3000:]
+    assert code in (0, 1), output[-3000:]  # 1: only the reported-only failures
+    assert _me(base_url, credential.token) == credential.user_id  # the run's token survived

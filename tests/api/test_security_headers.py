@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import http.client
+import json
+import logging
 import re
 
 import pytest
+from tests.scaleout.uvicorn_thread import serve
 
+from forceskill.api.app import create_app
+from forceskill.api.security_headers import COMMON_HEADERS, OTHER_POLICY
 from forceskill.api.static import PAGES
+from forceskill.settings import Settings
 
 PAGE_ROUTES = [f"/{page}" for page in PAGES]
 
@@ -89,3 +96,41 @@ def test_finding_2_docs_allow_only_their_own_inline_script(client) -> None:
         digest = base64.b64encode(hashlib.sha256(block.encode()).digest()).decode()
         assert f"'sha256-{digest}'" in policy["script-src"]
     assert policy["object-src"] == ["'none'"] and policy["frame-ancestors"] == ["'none'"]
+
+
+def test_issue_21_row_5_a_crash_has_the_headers_and_keeps_the_connection(
+    migrated_databases, caplog
+) -> None:  # type: ignore[no-untyped-def]
+    """A route that raises gets the error body and every security header, the traceback is
+    logged, and the next request on the same keep-alive connection is answered."""
+    app = create_app(
+        Settings(database_url=migrated_databases.url("sqlite"), secret_key="crash-" + "k" * 40)
+    )
+
+    def crash() -> None:
+        raise RuntimeError("a bug in a route")
+
+    app.add_api_route("/api/v1/test-crash", crash, methods=["GET"])
+    with serve(app) as base_url, caplog.at_level(logging.ERROR):
+        connection = http.client.HTTPConnection(base_url.removeprefix("http://"), timeout=30)
+        connection.request("GET", "/api/v1/test-crash")
+        crashed = connection.getresponse()
+        body = json.loads(crashed.read())
+        assert crashed.status == 500
+        assert body == {
+            "error": {
+                "code": "internal_error",
+                "message": "the server failed; this is logged",
+                "details": None,
+            }
+        }
+        for name, value in COMMON_HEADERS.items():
+            assert crashed.getheader(name) == value
+        assert crashed.getheader("content-security-policy") == OTHER_POLICY
+        connection.request("GET", "/api/v1/health")
+        after = connection.getresponse()
+        after.read()
+        connection.close()
+    assert after.status == 200
+    logged = [r for r in caplog.records if r.exc_info and r.exc_info[0] is RuntimeError]
+    assert logged, "the crash's traceback is logged"

@@ -4,6 +4,7 @@ calls tests use to set up and clean up."""
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -31,9 +32,17 @@ def api(page, method: str, path: str, body: dict | None = None):  # type: ignore
     )
 
 
-def stop_live_sessions(page, trial_id: int) -> None:  # type: ignore[no-untyped-def]
-    """Stop whatever still records into the trial (a test's cleanup; errors are ignored)."""
+def live_sessions(page, trial_id: int) -> list[int]:  # type: ignore[no-untyped-def]
+    """Ids of the sessions still recording into the trial."""
     sessions = api(page, "GET", f"/ingest/sessions?trial_id={trial_id}")
-    for session in sessions.json() if sessions.ok else []:
-        if session["live"]:
-            api(page, "POST", f"/ingest/sessions/{session['id']}/stop")
+    return [s["id"] for s in sessions.json() if s["live"]] if sessions.ok else []
+
+
+def stop_live_sessions(page, trial_id: int) -> None:  # type: ignore[no-untyped-def]
+    """Stop whatever still records into the trial and wait until it has ended, so its emulator
+    no longer counts against the account's limit (a test's cleanup; errors are ignored)."""
+    for session_id in live_sessions(page, trial_id):
+        api(page, "POST", f"/ingest/sessions/{session_id}/stop")
+    deadline = time.monotonic() + 60
+    while live_sessions(page, trial_id) and time.monotonic() < deadline:
+        time.sleep(0.1)

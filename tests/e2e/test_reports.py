@@ -166,3 +166,27 @@ def test_trainee_cannot_open_another_subjects_report(page, demo_server):
     page.wait_for_function(FAILED)
     assert "instructors and admins" in page.locator("#report-status").inner_text()
     assert page.get_by_role("link", name="Cohort").count() == 0
+
+
+def test_the_cohort_page_asks_again_when_the_server_is_busy(page, demo_server):
+    """Issue 21 row 9: a heavy report refused while the server's slots are full (503
+    `heavy_reads_busy` with Retry-After, as `api/heavy.py` answers; tests/api/test_heavy_reads.py
+    makes the real server refuse) is asked again after Retry-After, so the person sees the
+    figures, not the error."""
+    busy = '{"error":{"code":"heavy_reads_busy","message":"busy","details":{"retry_after_s":1}}}'
+    refused: list[str] = []
+
+    def refuse_twice(route) -> None:  # type: ignore[no-untyped-def]
+        if len(refused) < 2:
+            refused.append(route.request.url)
+            route.fulfill(status=503, headers={"Retry-After": "1"}, body=busy,
+                          content_type="application/json")  # fmt: skip
+        else:
+            route.continue_()
+
+    page.route("**/api/v1/figures/cohort*", refuse_twice)
+    page.expected_errors = ["503"]  # chromium logs each refused fetch as a console error
+    open_as(page, demo_server, "instructor@forceskill.local", "/cohort")
+    wait_ready(page)
+    assert len(refused) == 2
+    assert len(plotted_trials(page, "fig-pc12")) == REFERENCE_TRIALS

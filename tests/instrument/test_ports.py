@@ -43,3 +43,10 @@ def test_ports_are_records_with_scalpels_first(monkeypatch: pytest.MonkeyPatch) 
 
 def test_real_listing_returns_records() -> None:
     assert all(isinstance(p, ports.SerialPortInfo) for p in ports.list_serial_ports())
+
+
+def test_only_ports_with_a_usb_vendor_id_are_usb(monkeypatch: pytest.MonkeyPatch) -> None:
+    machine = [fake_port("/dev/ttyS0"), fake_port("/dev/ttyUSB0", 0x0403, 0x6001)]
+    monkeypatch.setattr(ports.list_ports, "comports", lambda include_links: machine)
+    listed = ports.list_serial_ports()
+    assert [(p.device, p.is_usb) for p in listed] == [("/dev/ttyS0", False), ("/dev/ttyUSB0", True)]

@@ -7,7 +7,7 @@ from sqlalchemy import func, select
 
 from forceskill.instrument.calibration import NOMINAL_SENSITIVITY, simulate_load_test
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
-from forceskill.services.errors import Forbidden, InvalidInput, NotFound
+from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from forceskill.services.instruments import calibration, instruments
 from forceskill.storage.models import AuditEntry, Calibration
 
@@ -159,5 +159,5 @@ def test_unknown_instrument_and_manual_calibration_are_not_found(session, instru
     )
     assert calibration.source_of(manual) == "manual"
     assert calibration.report_of(manual) is None
-    with pytest.raises(NotFound, match="without a load test"):
+    with pytest.raises(Conflict, match="without a load test"):
         calibration.stored_load_test(session, instructor, scalpel.id, manual.id)

@@ -3,9 +3,18 @@
 from __future__ import annotations
 
 from sqlalchemy import func, select
+from tests import factories
 
 from forceskill.services.assessment.reference_cohort import import_reference
-from forceskill.storage.models import Expert, Incision, Rating, Subject, Trial
+from forceskill.storage.models import (
+    Cohort,
+    Expert,
+    Incision,
+    Rating,
+    Subject,
+    SubjectRole,
+    Trial,
+)
 
 
 def count(session, model) -> int:  # type: ignore[no-untyped-def]
@@ -41,3 +50,23 @@ def test_reference_import_keeps_scores_comments_and_roles(session):
         max(max(i.force_normalised) for t in session.scalars(select(Trial)) for i in t.incisions)
         == 1.0
     )
+
+
+def test_a_site_trial_labelled_like_a_reference_trial_keeps_its_identity(session):
+    """Was: the import looked reference trial "F" up by label alone, so a site trial labelled
+    "F" of another subject was taken for it (given its ratings, the reference trial never
+    added)."""
+    cohort = Cohort(name="Site cohort")
+    session.add(cohort)
+    session.flush()
+    subject = Subject(code="S01", cohort_id=cohort.id, role=SubjectRole.STUDENT)
+    session.add(subject)
+    session.flush()
+    site = factories.trial(session, subject, 1)
+    site.label = "F"
+    session.flush()
+    summary = import_reference(session, None, reference_force_n=10.0)
+    assert (summary.trials_added, summary.ratings_added) == (18, 60)
+    assert site.ratings == [] and site.subject_id == subject.id
+    reference_f = session.scalars(select(Trial).where(Trial.label == "F", Trial.id != site.id))
+    assert [t.subject.code for t in reference_f] == ["F"]

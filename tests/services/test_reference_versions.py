@@ -112,6 +112,32 @@ def test_a_build_learns_from_rated_and_surgeon_trials_only(session, reference_co
     assert plan.left_out == {"T": "expert Z's 4 on 0-5 is not a whole score on 0-3"}
 
 
+def test_trials_of_two_subjects_sharing_a_label_keep_apart_in_a_build(session, reference_cohort):
+    """Labels are unique per subject only, and a reference keys its trials by name: the shared
+    label was given twice (the pipeline refuses a build with repeated labels)."""
+    site = Cohort(name="Site cohort")
+    session.add(site)
+    session.flush()
+    subject = Subject(code="S01", cohort_id=site.id, role=SubjectRole.STUDENT)
+    session.add(subject)
+    session.flush()
+    factories.trial(session, subject, 1).label = "F"
+    factories.trial(session, subject, 2).label = "T"
+    session.flush()
+    plan = reference_versions.plan_build(session, [reference_cohort, site.id], True)
+    labels = [t.label for t in plan.trials]
+    assert len(labels) == len(set(labels)) == 20
+    assert {"F/F", "S01/F", "T/T", "S01/T", "A1"} <= set(labels) and "F" not in labels
+    scores = {t.label: dict(t.scores) for t in plan.trials}
+    assert scores["S01/F"] == {} and scores["F/F"] == {"A": 0, "B": 0, "C": 0, "D": 0}
+    plan = reference_versions.plan_build(session, [reference_cohort, site.id], False)
+    assert plan.left_out == {
+        "S01/F": "neither rated nor a surgeon's",
+        "S01/T": "neither rated nor a surgeon's",
+        "T/T": "neither rated nor a surgeon's",
+    }
+
+
 def test_a_build_of_too_many_trials_is_refused(session, reference_cohort, monkeypatch):
     monkeypatch.setattr(reference_versions, "MAX_BUILD_TRIALS", 16)
     with pytest.raises(InvalidInput) as refused:

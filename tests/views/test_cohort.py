@@ -55,7 +55,8 @@ def test_plane_labels_every_trial_and_shows_one_expert_at_a_time():
     assert sorted(labels) == [f"P{i}" for i in range(8)]
     contours = [t for t in figure["data"] if t["type"] == "contour"]
     assert [(t["meta"]["expert"], t["visible"]) for t in contours] == [("A", True), ("B", False)]
-    assert figure["layout"]["annotations"][0]["text"] == "<b>Abruptness</b>"
+    arrow = figure["layout"]["annotations"][0]
+    assert (arrow["text"], arrow["font"]["weight"]) == ("Abruptness", "bold")  # no markup
     with pytest.raises(FigureInputError):
         cohort.plane_figure([], "pc1", "pc2", title="t", x_title="x (1)", y_title="y (1)")
 

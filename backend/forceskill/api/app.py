@@ -12,7 +12,10 @@ from starlette.routing import BaseRoute
 from forceskill import __version__
 from forceskill.api.body_limit import BodyLimit
 from forceskill.api.deps import declared_scope
+from forceskill.api.error_responses import document_error_responses
 from forceskill.api.errors import install_error_handlers
+from forceskill.api.heavy import HeavyReads
+from forceskill.api.methods import MethodGate
 from forceskill.api.ratelimit import login_limiter
 from forceskill.api.routers import (
     analysis,
@@ -79,7 +82,8 @@ def document_scopes(app: FastAPI) -> None:
 
 @contextlib.asynccontextmanager
 async def _broker_lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Run the broker's live threads while the app serves (after ingest stops, close them)."""
+    """Run the broker's live threads while the app serves (after ingest stops, close them,
+    and stop the heavy-read worker processes)."""
     broker = app.state.broker
     if broker is not None:
         broker.start()
@@ -88,6 +92,7 @@ async def _broker_lifespan(app: FastAPI) -> AsyncIterator[None]:
     finally:
         if broker is not None:
             broker.close()
+        app.state.heavy_reads.close()
 
 
 def app_from_environment() -> FastAPI:
@@ -114,10 +119,13 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.live_hub = broker.hub if broker is not None else LiveHub()
     app.state.login_limiter = login_limiter(settings, broker)
     app.state.token_use = TokenUseRecorder()
+    app.state.heavy_reads = HeavyReads(settings.heavy_reads, settings.heavy_read_queue)
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
-    install_security_headers(app)
+    app.add_middleware(MethodGate)
     install_error_handlers(app)
+    install_security_headers(app)
     app.include_router(api_router())
     document_scopes(app)
+    document_error_responses(app)
     mount_frontend(app)
     return app

@@ -3,10 +3,14 @@
 * Authentication (:func:`authenticate`): a bearer token in the ``Authorization`` header, or,
   for browsers, the session cookie from the same origin
   (:mod:`forceskill.services.accounts.socket_auth`).
-* Revocation (:func:`run_guarded`): while a socket is open its credential is re-checked every
-  0.5 s; when the token is revoked, the session ends (logout, password change, expiry) or the
-  account is deactivated, the socket gets an ``error`` message and is closed with code 4401
-  and the reason (``token revoked`` / ``session ended`` / ``account deactivated``).
+* Revocation and access (:func:`run_guarded`): while a socket is open its credential is
+  re-checked every 0.5 s; when the token is revoked, the session ends (logout, password
+  change, expiry) or the account is deactivated, the socket gets an ``error`` message and is
+  closed with code 4401 and the reason (``token revoked`` / ``session ended`` /
+  ``account deactivated``). In the same read the socket's :data:`Access` re-decides, with the
+  account as it stands now, whether the caller may still have what the socket serves (a role,
+  a cohort's instructors, a subject's account or cohort, a trial's subject changed): if not,
+  the socket is refused as HTTP would answer (4404 for a trial it may no longer see).
 * Refusals (:func:`refuse`): an ``error`` message, then close code 4000 + the HTTP status of the
   error (4401, 4403, 4404, 4409, 4413, 4422); a crash is 1011. The HTTP error handlers never run
   for sockets: every failure is answered here.
@@ -20,12 +24,13 @@ import asyncio
 import contextlib
 import json
 import logging
-from collections.abc import Awaitable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any
 
 import anyio
 from fastapi import WebSocket
+from sqlalchemy.orm import Session
 from starlette.concurrency import run_in_threadpool
 
 from forceskill.api.deps import SESSION_COOKIE
@@ -34,19 +39,22 @@ from forceskill.services.accounts.socket_auth import (
     RECHECK_S,
     SocketCredential,
     authenticate_socket,
-    credential_ended,
+    current_principal,
 )
 from forceskill.services.errors import (
     DomainError,
     InvalidInput,
-    NotAuthenticated,
     PayloadTooLarge,
 )
-from forceskill.storage.engine import transaction
+from forceskill.storage.engine import read_transaction, transaction
 
 logger = logging.getLogger(__name__)
 
 INTERNAL_ERROR = 1011
+
+Access = Callable[[Session, Principal], None]
+"""A socket's right to its data, re-decided at every re-check for the caller as they stand
+now; raises the :class:`DomainError` the socket is refused with."""
 
 
 class SocketClosed(Exception):
@@ -101,21 +109,29 @@ def _note_use(websocket: WebSocket, credential: SocketCredential) -> None:
         recorder.record(websocket.app.state.session_factory, credential.token_id)
 
 
-def _ended(websocket: WebSocket, credential: SocketCredential) -> str | None:
-    with transaction(websocket.app.state.session_factory) as session:
-        reason = credential_ended(session, credential)
-    if reason is None:
-        _note_use(websocket, credential)
-    return reason
+def _refusal(
+    websocket: WebSocket, credential: SocketCredential, access: Access
+) -> DomainError | None:
+    """Why the socket may no longer stay open (its credential ended, or its access), or None:
+    one read transaction (on SQLite a deferred one: it never takes or waits for the write lock),
+    so both see the rows as committed now by any server process."""
+    try:
+        with read_transaction(websocket.app.state.session_factory) as session:
+            access(session, current_principal(session, credential))
+    except DomainError as exc:
+        return exc
+    _note_use(websocket, credential)
+    return None
 
 
-async def _watch(websocket: WebSocket, credential: SocketCredential) -> str:
-    """Return the reason once the credential has ended (checks every ``RECHECK_S``)."""
+async def _watch(websocket: WebSocket, credential: SocketCredential, access: Access) -> DomainError:
+    """Return the refusal once the credential or the access has ended (checks every
+    ``RECHECK_S``)."""
     while True:
         await asyncio.sleep(RECHECK_S)
-        reason = await run_in_threadpool(_ended, websocket, credential)
-        if reason is not None:
-            return reason
+        refusal = await run_in_threadpool(_refusal, websocket, credential, access)
+        if refusal is not None:
+            return refusal
 
 
 @dataclass(frozen=True)
@@ -152,18 +168,19 @@ async def first_to_finish(*works: Awaitable[Any]) -> Outcome:
 
 
 async def run_guarded(
-    websocket: WebSocket, credential: SocketCredential, work: Awaitable[None]
+    websocket: WebSocket, credential: SocketCredential, work: Awaitable[None], *, access: Access
 ) -> None:
-    """Run ``work`` until it ends or the credential does (then close with 4401 and why).
+    """Run ``work`` until it ends, the credential does (then close with 4401 and why) or
+    ``access`` refuses the caller as they stand now (then close as it answers, e.g. 4404).
 
     Errors of ``work`` are answered on the socket (see :func:`refuse`), never re-raised.
     """
-    outcome = await first_to_finish(work, _watch(websocket, credential))
+    outcome = await first_to_finish(work, _watch(websocket, credential, access))
     if outcome.index == 1:
         if outcome.error is None:
-            await refuse(websocket, NotAuthenticated(outcome.result))
+            await refuse(websocket, outcome.result)
         else:
-            logger.error("re-checking a socket's credential failed", exc_info=outcome.error)
+            logger.error("re-checking a socket failed", exc_info=outcome.error)
             await close(websocket, INTERNAL_ERROR, "internal error")
         return
     error = outcome.error

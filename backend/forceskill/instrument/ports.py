@@ -26,6 +26,12 @@ class SerialPortInfo:
     product: str | None
 
     @property
+    def is_usb(self) -> bool:
+        """Whether the port is a USB device (it has a vendor id), where a scalpel plugs in;
+        a built-in UART (``/dev/ttyS0``) is not: it may be a console or other equipment."""
+        return self.vid is not None
+
+    @property
     def looks_like_scalpel(self) -> bool:
         """Whether the USB ids are those of our scalpel firmware."""
         return (self.vid, self.pid) in SCALPEL_USB_IDS

@@ -10,6 +10,8 @@ class DomainError(Exception):
 
     status_code = 400
     code = "bad_request"
+    retry_after_s: int | None = None
+    """Seconds after which the same request may succeed (sent as ``Retry-After``), if known."""
 
     def __init__(self, message: str, details: Any = None) -> None:
         super().__init__(message)

@@ -172,13 +172,18 @@ class Calibration(Base):
 
 
 class Trial(Base):
-    """One sitting of up to 12 incisions by one subject; the unit of fitting."""
+    """One sitting of up to 12 incisions by one subject; the unit of fitting.
+
+    Its label is unique within its subject only, so a clash names no other subject's trial."""
 
     __tablename__ = "trial"
-    __table_args__ = (UniqueConstraint("subject_id", "attempt"),)
+    __table_args__ = (
+        UniqueConstraint("subject_id", "attempt"),
+        UniqueConstraint("subject_id", "label", name="uq_trial_subject_id_label"),
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    label: Mapped[str] = mapped_column(String(64), unique=True)
+    label: Mapped[str] = mapped_column(String(64))
     subject_id: Mapped[int] = mapped_column(ForeignKey("subject.id", ondelete="CASCADE"))
     attempt: Mapped[int] = mapped_column(Integer)
     performed_on: Mapped[date | None] = mapped_column(Date)

@@ -49,9 +49,12 @@ def _decode(cursor: str, keys: Sequence[ColumnElement[Any]]) -> list[Any]:
         if not isinstance(raw, list) or len(raw) != len(keys):
             raise ValueError("wrong length")
         types = [key.type.python_type for key in keys]
-        return [
+        values = [
             date.fromisoformat(v) if t is date else t(v) for v, t in zip(raw, types, strict=True)
         ]
+        if any(isinstance(v, str) and "\x00" in v for v in values):
+            raise ValueError("a NUL, which no stored text holds")  # PostgreSQL would refuse it
+        return values
     except (ValueError, TypeError, binascii.Error, UnicodeDecodeError):
         raise BadCursor("'after' is not a cursor of this list (use a page's next_after)") from None
 

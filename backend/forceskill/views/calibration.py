@@ -9,7 +9,6 @@ value over the full-scale output is the non-linearity.
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
@@ -17,6 +16,7 @@ import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
 from forceskill.instrument.calibration import Calibration, LoadStep, LoadTest
+from forceskill.views.style import to_dict
 
 BLUE = "#0072b2"
 ORANGE = "#e69f00"
@@ -124,8 +124,8 @@ def load_test_figure(
     figure.update_yaxes(title_text="Reading (counts)", row=1, col=1)
     figure.update_yaxes(title_text="Residual (counts)", row=2, col=1, zeroline=False)
     figure.update_layout(
-        title={
-            "text": _title(calibration, simulated),
+        title=_title(calibration, simulated)
+        | {
             "font": {"size": 14},
             "x": 0.01,
             "y": 0.955,
@@ -137,19 +137,20 @@ def load_test_figure(
         hovermode="closest",
         font={"family": "system-ui, sans-serif", "size": 12, "color": INK},
     )
-    return json.loads(figure.to_json())
+    return to_dict(figure)
 
 
-def _title(calibration: Calibration, simulated: bool) -> str:
-    """Sensitivity on the first line, the report's percentages below (short enough for tablets)."""
+def _title(calibration: Calibration, simulated: bool) -> dict[str, Any]:
+    """Sensitivity in the title, the report's percentages as its subtitle (short enough for
+    tablets)."""
     prefix = "Simulated load test" if simulated else "Load test"
     title = f"{prefix}: {calibration.sensitivity_counts_per_n:,.0f} counts/N"
     report = calibration.report
     if report is None:
-        return title
+        return {"text": title}
     parts = [f"non-linearity {report.nonlinearity_pct_fs:.2f} % FS"]
     if report.hysteresis_pct_fs is not None:
         parts.append(f"hysteresis {report.hysteresis_pct_fs:.2f} % FS")
     parts.append(f"accuracy {report.accuracy_pct_fs:.2f} % FS")
     details = " · ".join(parts)
-    return f'{title}<br><span style="font-size:12px;color:{MUTED}">{details}</span>'
+    return {"text": title, "subtitle": {"text": details, "font": {"size": 12, "color": MUTED}}}

@@ -228,13 +228,13 @@ def plane_figure(
             "yref": "y",
             "axref": "x",
             "ayref": "y",
-            "text": f"<b>{name}</b>",
+            "text": name,
             "showarrow": True,
             "arrowside": "start",
             "arrowhead": 3,
             "arrowwidth": 2,
             "arrowcolor": style.VERMILLION,
-            "font": {"color": style.VERMILLION},
+            "font": {"color": style.VERMILLION, "weight": "bold"},
         }
         for name, dx, dy in PLANE_DIRECTIONS.get((x_name, y_name), ())
     ]
@@ -287,7 +287,7 @@ def force_by_score_figure(
                     customdata=[[n_trials, summary["n"]]],
                     meta={"expert": expert, "n_trials": n_trials},
                     hovertemplate=(
-                        f"expert {expert}, score {score}<br>{n_trials} trials, "
+                        f"expert {expert}, score {score}\n{n_trials} trials, "
                         f"{summary['n']} samples<extra></extra>"
                     ),
                 ),
@@ -334,7 +334,7 @@ def agreement_figure(icc: Sequence[Mapping[str, Any]], n_trials: int) -> dict[st
             marker={"size": 12, "color": style.BLUE},
             name="ICC with 95 % CI",
             customdata=[[f["ci_low"], f["ci_high"], f["description"]] for f in icc],
-            hovertemplate="%{y} (%{customdata[2]})<br>ICC %{x:.2f} "
+            hovertemplate="%{y} (%{customdata[2]})\nICC %{x:.2f} "
             "[%{customdata[0]:.2f}, %{customdata[1]:.2f}]<extra></extra>",
         )
     )

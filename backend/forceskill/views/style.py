@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import html
 import math
 from typing import Any
 
@@ -113,9 +114,38 @@ def _plain(value: Any) -> Any:
     return value
 
 
+# Plotly's template syntax: a hover template's secondary box (<extra>...</extra>).
+TEMPLATE_KEYS = frozenset({"hovertemplate", "texttemplate"})
+_TEMPLATE_TAGS = {"&lt;extra&gt;": "<extra>", "&lt;/extra&gt;": "</extra>"}
+
+
+def plotly_text(value: str, *, template: bool = False) -> str:
+    """`value` as plotly.js shows it literally: it renders a subset of HTML in every text
+    (<a href>, <b>, <span style>, ...), so & < > become entities and text from data is never
+    a link or markup; a newline, the one formatting the views write, becomes <br>. In a
+    `template` plotly's own <extra> box stays (data in it is still only text)."""
+    text = html.escape(value, quote=False).replace("\n", "<br>")
+    if template:
+        for escaped, tag in _TEMPLATE_TAGS.items():
+            text = text.replace(escaped, tag)
+    return text
+
+
+def _neutral(value: Any, template: bool = False) -> Any:
+    """Every string of a figure dict through :func:`plotly_text` (templates as templates)."""
+    if isinstance(value, str):
+        return plotly_text(value, template=template)
+    if isinstance(value, dict):
+        return {key: _neutral(item, key in TEMPLATE_KEYS) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_neutral(item, template) for item in value]
+    return value
+
+
 def to_dict(fig: go.Figure) -> dict[str, Any]:
-    """Plain JSON-safe figure dict: arrays become lists, NaN becomes null."""
-    return _plain(fig.to_plotly_json())
+    """Plain JSON-safe figure dict: arrays become lists, NaN becomes null, and every string
+    is plain text for plotly (:func:`plotly_text`), whatever data it came from."""
+    return _neutral(_plain(fig.to_plotly_json()))
 
 
 def as_profiles(profiles: Any, name: str = "profiles") -> np.ndarray:

@@ -74,8 +74,7 @@ def force_profiles_figure(
                 },
                 legendgroup=side,
                 showlegend=False,
-                hovertemplate=f"incision {i + 1} ({side})<br>%{{x:.2f}} s, %{{y:.3f}}"
-                "<extra></extra>",
+                hovertemplate=f"incision {i + 1} ({side})\n%{{x:.2f}} s, %{{y:.3f}}<extra></extra>",
             )
         )
     mean, sd = style.mean_sd(data)
@@ -423,7 +422,7 @@ def predictions_figure(predictions: Mapping[str, Mapping[str, Any]]) -> dict[str
         {
             "x": _target_label(t),
             "y": 1.5,
-            "text": "force does not<br>predict this score",
+            "text": "force does not\npredict this score",
             "showarrow": False,
             "font": {"color": style.GREY, "size": 12},
             "hovertext": predictions[t]["statement"],

@@ -12,6 +12,20 @@ export class ApiError extends Error {
   }
 }
 
+// A heavy report the server is too busy to start now (503 heavy_reads_busy) is asked again
+// after its Retry-After, a few times, so a moment's crowd never reaches the person as an error.
+const BUSY_RETRIES = 5;
+
+async function fetchPatiently(url, init) {
+  for (let attempt = 0; ; attempt += 1) {
+    const response = await fetch(url, init);
+    const busy = response.status === 503 && response.headers.has("Retry-After");
+    if (!busy || init.method !== "GET" || attempt >= BUSY_RETRIES) return response;
+    const seconds = Math.min(Number(response.headers.get("Retry-After")) || 2, 30);
+    await new Promise((resolve) => setTimeout(resolve, seconds * 1000));
+  }
+}
+
 export async function api(path, { method = "GET", body, headers = {} } = {}) {
   const init = { method, headers: { ...headers }, credentials: "same-origin" };
   if (body !== undefined) {
@@ -19,7 +33,7 @@ export async function api(path, { method = "GET", body, headers = {} } = {}) {
     init.body = JSON.stringify(body);
   }
   if (method !== "GET" && csrfToken) init.headers["X-CSRF-Token"] = csrfToken;
-  const response = await fetch(`/api/v1${path}`, init);
+  const response = await fetchPatiently(`/api/v1${path}`, init);
   if (response.status === 204) return null;
   const data = await response.json().catch(() => null);
   if (!response.ok) throw new ApiError(response.status, data);

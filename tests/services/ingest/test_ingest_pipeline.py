@@ -302,7 +302,9 @@ def test_access_and_bad_batches_are_refused_and_change_nothing(db, world, regist
     accept_batch(
         registry, trainee(world), stream_id="x", trial_id=trial.id, first_seq=0, samples=rows[:5]
     )
-    with pytest.raises(Conflict, match="records trial"):
+    # stream x records `trial`: a batch of it for another trial is answered about that trial
+    # as a new stream's would be (it is complete), naming neither `trial` nor its id
+    with pytest.raises(Conflict, match=f"^trial {world.trial.label} is complete"):
         accept_batch(
             registry,
             trainee(world),

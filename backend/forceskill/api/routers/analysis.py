@@ -3,14 +3,15 @@ pooled subject fits, cohort analytics and the active reference."""
 
 from __future__ import annotations
 
-from datetime import date
 from typing import Any
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.error_responses import declare
+from forceskill.api.heavy import heavy_read
 from forceskill.api.job_results import result_reader
 from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.analysis import (
@@ -25,11 +26,13 @@ from forceskill.api.schemas.analysis import (
     SyntheticRead,
     TrialFitRead,
 )
+from forceskill.api.schemas.common import IsoDate
 from forceskill.api.schemas.jobs import JobRead
 from forceskill.api.schemas.ratings import ExcludeRatings
 from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import analytics, feedback, fitting, score_exclusions, stored
 from forceskill.services.assessment.fitting import FitOutcome
+from forceskill.services.assessment.score_exclusions import ExclusionName
 from forceskill.services.catalog import trials
 from forceskill.services.jobs import fit_jobs
 
@@ -173,18 +176,44 @@ def subject_fit_result(
 
 
 @router.get(
-    "/analytics/cohort", response_model=CohortAnalyticsRead, dependencies=[require_scope("read")]
+    "/analytics/cohort",
+    response_model=CohortAnalyticsRead,
+    dependencies=[require_scope("read")],
+    responses=declare(503),
 )
 def cohort_analytics(
+    request: Request,
     principal: CurrentPrincipal,
     session: DbSession,
     cohort_id: int | None = None,
-    date_from: date | None = None,
-    date_to: date | None = None,
+    date_from: IsoDate | None = None,
+    date_to: IsoDate | None = None,
     exclude: ExcludeRatings = None,
 ) -> CohortAnalyticsRead:
     """PCA coordinates of every visible trial, rater agreement, correlations, group tests,
     from the stored fits (a constant number of queries); `exclude` leaves named ratings out."""
+    return heavy_read(
+        request,
+        session,
+        principal,
+        compute_cohort_analytics,
+        cohort_id=cohort_id,
+        date_from=date_from,
+        date_to=date_to,
+        exclude=exclude,
+    )
+
+
+def compute_cohort_analytics(
+    session: Session,
+    principal: Principal,
+    *,
+    cohort_id: int | None,
+    date_from: IsoDate | None,
+    date_to: IsoDate | None,
+    exclude: ExclusionName | None,
+) -> CohortAnalyticsRead:
+    """The cohort analytics (a heavy read: `api.heavy` runs it)."""
     result = analytics.cohort_analytics(
         session,
         principal,
@@ -196,7 +225,12 @@ def cohort_analytics(
     return CohortAnalyticsRead(**result)
 
 
-@router.get("/reference", response_model=ReferenceRead, dependencies=[require_scope("read")])
+@router.get(
+    "/reference",
+    response_model=ReferenceRead,
+    dependencies=[require_scope("read")],
+    responses=declare(409),
+)
 def read_reference(session: DbSession) -> ReferenceRead:
     """The active reference: which version (id, name, shipped or site-built), its trials and
     score predictors with their LOO errors."""

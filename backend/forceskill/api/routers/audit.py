@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Annotated
+
 from fastapi import APIRouter, Query
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.paging import PageParams, page_response
 from forceskill.api.schemas.audit import AuditRead
-from forceskill.api.schemas.common import Page
+from forceskill.api.schemas.common import Page, PlainText
 from forceskill.services.accounts import audit_log
 from forceskill.storage.models import AuditEntry
 
@@ -19,8 +21,8 @@ def list_audit(
     principal: CurrentPrincipal,
     session: DbSession,
     paging: PageParams,
-    entity: str | None = Query(None, max_length=32),
-    action: str | None = Query(None, max_length=32),
+    entity: Annotated[PlainText | None, Query(max_length=32)] = None,
+    action: Annotated[PlainText | None, Query(max_length=32)] = None,
     user_id: int | None = None,
 ) -> Page[AuditRead]:
     """Newest first; filter by entity (e.g. ``user``), action (e.g. ``revoke``) or user id;

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Request, Response
 from pydantic import BaseModel
 
 from forceskill.api.deps import SESSION_COOKIE, CurrentPrincipal, DbSession, public, require_scope
+from forceskill.api.error_responses import declare
 from forceskill.api.schemas.accounts import LoginRequest, MeRead, PasswordChange, UserRead
 from forceskill.services.accounts import users
 from forceskill.services.errors import TooManyRequests
@@ -21,7 +22,9 @@ def _me(principal_user, csrf: str | None) -> MeRead:  # type: ignore[no-untyped-
     return MeRead(**base, subject_id=subject.id if subject else None, csrf_token=csrf)
 
 
-@router.post("/login", response_model=MeRead, dependencies=[public()])
+@router.post(
+    "/login", response_model=MeRead, dependencies=[public()], responses=declare(401, 429, 503)
+)
 def login(body: LoginRequest, request: Request, response: Response, session: DbSession) -> MeRead:
     """Open a browser session. Failed attempts back off exponentially per account + address."""
     settings = request.app.state.settings

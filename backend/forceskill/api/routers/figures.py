@@ -5,9 +5,13 @@ from __future__ import annotations
 from datetime import date
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query
+from fastapi import APIRouter, Path, Query, Request
+from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.error_responses import declare
+from forceskill.api.heavy import heavy_read
+from forceskill.api.schemas.common import IsoDate
 from forceskill.api.schemas.figures import (
     CohortFiguresRead,
     CohortTrialSummary,
@@ -17,7 +21,9 @@ from forceskill.api.schemas.figures import (
     TrialFiguresRead,
 )
 from forceskill.api.schemas.ratings import ExcludeRatings
+from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import reports, score_exclusions
+from forceskill.services.assessment.score_exclusions import ExclusionName
 from forceskill.views import cohort as cohort_views
 from forceskill.views import reading
 from forceskill.views import subject as subject_views
@@ -35,7 +41,8 @@ RowId = Annotated[int, Path(ge=1, le=MAX_ID, description="database id")]
 def trial_figures(
     trial_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> TrialFiguresRead:
-    """The trial report: force, virtual motion, model, synthetic envelope, features, scores."""
+    """The trial report: force, virtual motion, model, synthetic envelope, features, scores
+    (one trial's work, 0.1-0.2 s: computed in the request, not as a heavy read)."""
     report = reports.trial_report(session, principal, trial_id)
     analysis = report.analysis
     damping = float(report.fit["settings"]["damping"])
@@ -74,7 +81,8 @@ def trial_figures(
 def subject_figures(
     subject_id: RowId, principal: CurrentPrincipal, session: DbSession
 ) -> SubjectFiguresRead:
-    """The subject report: learning curves against the surgeons, first against latest trial."""
+    """The subject report: learning curves against the surgeons, first against latest trial
+    (one subject's work: computed in the request, not as a heavy read)."""
     report = reports.subject_report(session, principal, subject_id)
     return SubjectFiguresRead(
         subject_id=report.subject_id,
@@ -102,18 +110,46 @@ def subject_figures(
     )
 
 
-@router.get("/cohort", response_model=CohortFiguresRead, dependencies=[require_scope("read")])
+@router.get(
+    "/cohort",
+    response_model=CohortFiguresRead,
+    dependencies=[require_scope("read")],
+    responses=declare(503),
+)
 def cohort_figures(
+    request: Request,
     principal: CurrentPrincipal,
     session: DbSession,
     cohort_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
-    date_from: date | None = None,
-    date_to: date | None = None,
+    date_from: IsoDate | None = None,
+    date_to: IsoDate | None = None,
     exclude: ExcludeRatings = None,
 ) -> CohortFiguresRead:
     """The cohort view (instructors and admins): planes with score contours, force by score,
     agreement, correlations and group tests of the visible trials; `exclude` leaves named
     ratings out of all of them."""
+    return heavy_read(
+        request,
+        session,
+        principal,
+        compute_cohort_figures,
+        cohort_id=cohort_id,
+        date_from=date_from,
+        date_to=date_to,
+        exclude=exclude,
+    )
+
+
+def compute_cohort_figures(
+    session: Session,
+    principal: Principal,
+    *,
+    cohort_id: int | None,
+    date_from: date | None,
+    date_to: date | None,
+    exclude: ExclusionName | None,
+) -> CohortFiguresRead:
+    """The cohort view's figures and statistics (a heavy read: `api.heavy` runs it)."""
     analytics = reports.cohort_report(
         session,
         principal,

@@ -7,6 +7,7 @@ import logging
 import threading
 from collections.abc import AsyncIterator
 from dataclasses import asdict
+from functools import partial
 
 from fastapi import APIRouter, FastAPI, Query, Request, WebSocket
 from pydantic import ValidationError
@@ -14,6 +15,7 @@ from starlette.concurrency import run_in_threadpool
 
 from forceskill.api import sockets
 from forceskill.api.deps import ReadPrincipal, read_principal, require_scope
+from forceskill.api.error_responses import declare
 from forceskill.api.schemas.ingest import (
     BridgeAck,
     BridgeBatch,
@@ -52,12 +54,18 @@ def ingest_registry(app: FastAPI) -> ingest.IngestRegistry:
                 app.state.session_factory,
                 hub,
                 extra_ports=app.state.settings.serial_port_patterns(),
+                max_emulators=app.state.settings.max_emulators,
+                max_emulators_per_user=app.state.settings.max_emulators_per_user,
             )
         return app.state.ingest_registry
 
 
 @contextlib.asynccontextmanager
 async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """On start, analyse what a previous process stored and left (not only once a batch
+    comes); on stop, close the registry."""
+    scale_out = app.state.settings.broker_url is not None
+    await run_in_threadpool(ingest_registry(app).recover, keep_sweeping=scale_out)
     yield
     registry = getattr(app.state, "ingest_registry", None)
     if registry is not None:
@@ -90,6 +98,7 @@ def list_ports(request: Request, principal: CurrentPrincipal) -> list[SerialPort
     response_model=IngestSessionRead,
     status_code=201,
     dependencies=[require_scope("ingest", read_principal)],
+    responses=declare(429),  # the server runs FORCESKILL_MAX_EMULATORS emulators already
 )
 def start_session(
     body: IngestSessionCreate, request: Request, principal: CurrentPrincipal
@@ -165,12 +174,19 @@ async def bridge_socket(websocket: WebSocket) -> None:
     """Batches in, acknowledgements out; each ack is sent only after its batch is committed.
 
     Authenticated by the ``Authorization: Bearer`` header only; closed with 4401 when the
-    token is revoked (see :mod:`forceskill.api.sockets` for every close code).
+    token is revoked, with 4404 once its caller may no longer record into a trial it has
+    stored batches for (see :mod:`forceskill.api.sockets` for every close code).
     """
     opened = await sockets.open_socket(websocket, allow_cookie=False, scope="ingest")
     if opened is not None:
         principal, credential = opened
-        await sockets.run_guarded(websocket, credential, _bridge(websocket, principal, credential))
+        recorded: list[int] = []  # appended to on the loop; the re-check's thread copies it
+        await sockets.run_guarded(
+            websocket,
+            credential,
+            _bridge(websocket, principal, credential, recorded),
+            access=partial(ingest.ensure_still_visible, trial_ids=recorded, scope="ingest"),
+        )
 
 
 def _batch(raw: str) -> BridgeBatch:
@@ -182,7 +198,10 @@ def _batch(raw: str) -> BridgeBatch:
         raise InvalidInput(f"invalid batch: {where}: {first.get('msg')}") from None
 
 
-async def _bridge(websocket: WebSocket, principal: Principal, credential: SocketCredential) -> None:
+async def _bridge(
+    websocket: WebSocket, principal: Principal, credential: SocketCredential, recorded: list[int]
+) -> None:
+    """Store and acknowledge batches; ``recorded`` gets each trial a batch was stored for."""
     registry = ingest_registry(websocket.app)
     while True:
         batch = _batch(await sockets.receive_text(websocket, MAX_MESSAGE_BYTES))
@@ -203,6 +222,8 @@ async def _bridge(websocket: WebSocket, principal: Principal, credential: Socket
         except DomainError as exc:
             await sockets.refuse(websocket, exc, first_seq=batch.first_seq)
             return
+        if batch.trial_id not in recorded:
+            recorded.append(batch.trial_id)
         reply = BridgeAck(
             stream_id=ack.stream_id,
             first_seq=ack.first_seq,

@@ -2,10 +2,13 @@
 
 Browsers authenticate with their session cookie from the same origin, other clients with the
 ``Authorization`` header (never a token in the URL); the socket closes with 4401 when that
-credential ends (:mod:`forceskill.api.sockets`).
+credential ends, and with 4404 (as a missing trial) once the caller may no longer see the trial
+(:mod:`forceskill.api.sockets`).
 """
 
 from __future__ import annotations
+
+from functools import partial
 
 from fastapi import APIRouter, WebSocket
 from starlette.concurrency import run_in_threadpool
@@ -60,7 +63,10 @@ async def live_trial(websocket: WebSocket, trial_id: int) -> None:
     subscription = hub.subscribe(trial_id)
     try:
         await sockets.run_guarded(
-            websocket, credential, _live(websocket, subscription, principal, trial_id)
+            websocket,
+            credential,
+            _live(websocket, subscription, principal, trial_id),
+            access=partial(ingest.ensure_still_visible, trial_ids=(trial_id,), scope="read"),
         )
     finally:
         hub.unsubscribe(subscription)

@@ -21,7 +21,7 @@ from forceskill.api.deps import (
 from forceskill.api.job_results import result_reader
 from forceskill.api.paging import PageParams, page_response
 from forceskill.api.routers.jobs import accepted
-from forceskill.api.schemas.common import Page
+from forceskill.api.schemas.common import Page, PlainText
 from forceskill.api.schemas.jobs import JobRead
 from forceskill.api.schemas.robot import (
     DemonstrationCreate,
@@ -262,7 +262,7 @@ async def upload_demonstration(
     request: Request,
     principal: CurrentPrincipal,
     session: DbSession,
-    name: str | None = Query(None, min_length=1, max_length=120),
+    name: Annotated[PlainText | None, Query(min_length=1, max_length=120)] = None,
 ) -> DemonstrationRead:
     """Store a demonstration: JSON (DemonstrationCreate) or CSV t,x,y,z,qx,qy,qz,qw (``name``
     as a query parameter)."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from datetime import date
 from typing import Literal
 
 from fastapi import APIRouter, Query, Request
@@ -10,7 +9,7 @@ from fastapi.responses import PlainTextResponse
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.paging import PageParams, page_response
-from forceskill.api.schemas.common import Page
+from forceskill.api.schemas.common import IsoDate, Page
 from forceskill.api.schemas.trials import (
     ExportDocument,
     IncisionRead,
@@ -22,6 +21,7 @@ from forceskill.api.schemas.trials import (
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services.catalog import exchange, profiles, trials
+from forceskill.services.validation import MAX_RATE_HZ, MIN_RATE_HZ
 from forceskill.storage.models import TrialStatus
 
 router = APIRouter(prefix="/trials", tags=["trials"])
@@ -37,8 +37,8 @@ def list_trials(
     subject_id: int | None = None,
     cohort_id: int | None = None,
     status: TrialStatus | None = None,
-    date_from: date | None = None,
-    date_to: date | None = None,
+    date_from: IsoDate | None = None,
+    date_to: IsoDate | None = None,
 ) -> Page[TrialRead]:
     """Visible trials by date then id; follow ``next_after`` (keyset) or number the pages."""
     result = trials.list_trials(
@@ -120,7 +120,7 @@ async def upload_incisions(
     principal: CurrentPrincipal,
     session: DbSession,
     unit: Literal["newton", "normalised"] = "newton",
-    sample_rate_hz: float | None = Query(None, gt=0, le=100_000),
+    sample_rate_hz: float | None = Query(None, ge=MIN_RATE_HZ, le=MAX_RATE_HZ),
 ) -> TrialRead:
     """Replace the trial's incisions with an upload: JSON (ProfilesUpload) or CSV with the
     columns incision, sample, force (`unit` and `sample_rate_hz` as query parameters)."""

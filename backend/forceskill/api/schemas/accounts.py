@@ -6,7 +6,7 @@ from datetime import datetime
 
 from pydantic import Field
 
-from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
+from forceskill.api.schemas.common import Boolean, ORMModel, PartialUpdate, StrictInput
 from forceskill.storage.models import UserRole
 
 
@@ -44,7 +44,7 @@ class UserCreate(StrictInput):
 class UserUpdate(PartialUpdate):
     display_name: str | None = Field(default=None, min_length=1, max_length=120)
     role: UserRole | None = None
-    is_active: bool | None = None
+    is_active: Boolean | None = None
     password: str | None = Field(default=None, min_length=12, max_length=1024)
 
 

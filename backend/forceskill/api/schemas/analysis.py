@@ -6,7 +6,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from forceskill.api.schemas.common import StrictInput
+from forceskill.api.schemas.common import Integer, StrictInput
 
 
 class AnalysedOn(BaseModel):
@@ -90,7 +90,7 @@ class CohortAnalyticsRead(BaseModel):
 
 
 class SubjectFitCreate(StrictInput):
-    trial_ids: list[int] = Field(min_length=1, max_length=100)
+    trial_ids: list[Integer] = Field(min_length=1, max_length=100)
 
 
 class SubjectFitRead(BaseModel):

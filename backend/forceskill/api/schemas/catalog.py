@@ -8,7 +8,14 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, model_validator
 
-from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
+from forceskill.api.schemas.common import (
+    Boolean,
+    Integer,
+    Number,
+    ORMModel,
+    PartialUpdate,
+    StrictInput,
+)
 from forceskill.instrument.calibration import (
     OFFSET_LIMIT,
     SENSITIVITY_MAX,
@@ -23,6 +30,7 @@ from forceskill.storage.models import SubjectRole
 
 class CohortCreate(StrictInput):
     name: str = Field(min_length=1, max_length=120)
+    MULTILINE = frozenset({"description"})
     description: str = Field(default="", max_length=5000)
 
 
@@ -36,19 +44,19 @@ class CohortRead(ORMModel):
 
 class SubjectCreate(StrictInput):
     code: str = Field(min_length=1, max_length=64, pattern=CODE_PATTERN)
-    cohort_id: int
+    cohort_id: Integer
     role: SubjectRole = SubjectRole.STUDENT
-    user_id: int | None = None
+    user_id: Integer | None = None
 
 
 class SubjectUpdate(PartialUpdate):
     NULLABLE = frozenset({"user_id", "force_alarm_n"})
 
     code: str | None = Field(default=None, min_length=1, max_length=64, pattern=CODE_PATTERN)
-    cohort_id: int | None = None
+    cohort_id: Integer | None = None
     role: SubjectRole | None = None
-    user_id: int | None = None
-    force_alarm_n: float | None = Field(
+    user_id: Integer | None = None
+    force_alarm_n: Number | None = Field(
         default=None, gt=0, le=100, allow_inf_nan=False, description="live force alarm, N"
     )
 
@@ -66,29 +74,29 @@ class SubjectRead(ORMModel):
 class InstrumentCreate(StrictInput):
     serial: str = Field(min_length=1, max_length=64, pattern=CODE_PATTERN)
     name: str = Field(min_length=1, max_length=120)
+    MULTILINE = frozenset({"description"})
     description: str = Field(default="", max_length=5000)
 
 
 class InstrumentUpdate(PartialUpdate):
     name: str | None = Field(default=None, min_length=1, max_length=120)
+    MULTILINE = frozenset({"description"})
     description: str | None = Field(default=None, max_length=5000)
 
 
 class CalibrationCreate(StrictInput):
-    sensitivity_counts_per_n: float = Field(
+    sensitivity_counts_per_n: Number = Field(
         ge=SENSITIVITY_MIN,
         le=SENSITIVITY_MAX,
         allow_inf_nan=False,
         description="counts per newton; the physically plausible range of this scalpel "
         "(thesis unit: 3,752)",
     )
-    offset_counts: float = Field(
-        default=0.0, gt=-OFFSET_LIMIT, lt=OFFSET_LIMIT, allow_inf_nan=False
-    )
-    nonlinearity_pct_fs: float | None = Field(default=None, ge=0, allow_inf_nan=False)
-    hysteresis_pct_fs: float | None = Field(default=None, ge=0, allow_inf_nan=False)
-    accuracy_pct_fs: float | None = Field(default=None, ge=0, allow_inf_nan=False)
-    full_scale_n: float | None = Field(default=None, gt=0, allow_inf_nan=False)
+    offset_counts: Number = Field(default=0.0, gt=-OFFSET_LIMIT, lt=OFFSET_LIMIT)
+    nonlinearity_pct_fs: Number | None = Field(default=None, ge=0)
+    hysteresis_pct_fs: Number | None = Field(default=None, ge=0)
+    accuracy_pct_fs: Number | None = Field(default=None, ge=0)
+    full_scale_n: Number | None = Field(default=None, gt=0)
 
 
 class CalibrationRead(ORMModel):
@@ -128,9 +136,9 @@ class InstrumentRead(ORMModel):
 class LoadStepReadings(StrictInput):
     """The readings taken at one step of the plan, in counts."""
 
-    mass_kg: float = Field(ge=0, le=1000, allow_inf_nan=False)
+    mass_kg: Number = Field(ge=0, le=1000)
     direction: Literal["loading", "unloading"]
-    readings: list[float] = Field(min_length=2, max_length=1000)
+    readings: list[Number] = Field(min_length=2, max_length=1000)
 
     @model_validator(mode="after")
     def _finite(self) -> LoadStepReadings:
@@ -142,11 +150,11 @@ class LoadStepReadings(StrictInput):
 class LoadTestSettings(StrictInput):
     """The plan of a load test: cumulative masses on the blade and readings per step."""
 
-    masses_kg: list[float] = Field(
+    masses_kg: list[Number] = Field(
         default_factory=lambda: list(THESIS_MASSES_KG), min_length=2, max_length=50
     )
-    readings_per_step: int = Field(default=10, ge=2, le=1000)
-    unload: bool = True
+    readings_per_step: Integer = Field(default=10, ge=2, le=1000)
+    unload: Boolean = True
 
     @model_validator(mode="after")
     def _finite_masses(self) -> LoadTestSettings:
@@ -160,6 +168,7 @@ class LoadTestCreate(LoadTestSettings):
 
     steps: list[LoadStepReadings] = Field(min_length=2, max_length=100)
     source: Literal["operator", "simulated"] = "operator"
+    MULTILINE = frozenset({"note"})
     note: str = Field(default="", max_length=2000)
 
 

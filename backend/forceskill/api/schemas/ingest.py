@@ -32,11 +32,11 @@ class SerialPortRead(BaseModel):
 class IngestSessionCreate(StrictInput):
     """Start reading a local serial port (or ``"emulator"``) into a recording trial."""
 
-    trial_id: int = Field(ge=1, le=MAX_SEQ)
+    trial_id: int = Field(strict=True, ge=1, le=MAX_SEQ)
     port: str = Field(min_length=1, max_length=255)
     protocol: Literal["auto", "framed", "text"] = "auto"
-    incisions_per_trial: int = Field(default=12, ge=1, le=100)
-    window_samples: int = Field(default=120, ge=10, le=10_000)
+    incisions_per_trial: int = Field(default=12, strict=True, ge=1, le=100)
+    window_samples: int = Field(default=120, strict=True, ge=10, le=10_000)
 
 
 class GapRead(ORMModel):

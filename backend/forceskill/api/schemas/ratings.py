@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import Query
 from pydantic import BaseModel, Field
 
-from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
+from forceskill.api.schemas.common import Integer, Number, ORMModel, PartialUpdate, StrictInput
 from forceskill.services.assessment.score_exclusions import ExclusionName
 from forceskill.services.validation import CODE_PATTERN, MAX_EXPERT_SCALE, MAX_TEXT
 
@@ -26,7 +26,7 @@ ExcludeRatings = Annotated[
 class ExpertCreate(StrictInput):
     code: str = Field(min_length=1, max_length=32, pattern=CODE_PATTERN)
     name: str = Field(min_length=1, max_length=120)
-    scale_max: int = Field(default=3, ge=1, le=MAX_EXPERT_SCALE, description="0..scale_max")
+    scale_max: Integer = Field(default=3, ge=1, le=MAX_EXPERT_SCALE, description="0..scale_max")
 
 
 class ExpertUpdate(PartialUpdate):
@@ -41,20 +41,22 @@ class ExpertRead(ORMModel):
 
 
 class RatingCreate(StrictInput):
-    expert_id: int = Field(ge=1, le=MAX_ID)
-    trial_id: int = Field(ge=1, le=MAX_ID)
-    score: float | None = Field(default=None, allow_inf_nan=False)
-    scale_min: float = Field(default=0.0, allow_inf_nan=False)
-    scale_max: float = Field(default=3.0, allow_inf_nan=False)
-    raw_score: float | None = Field(default=None, allow_inf_nan=False)
-    raw_scale_max: float | None = Field(default=None, allow_inf_nan=False)
+    expert_id: Integer = Field(ge=1, le=MAX_ID)
+    trial_id: Integer = Field(ge=1, le=MAX_ID)
+    score: Number | None = None
+    scale_min: Number = 0.0
+    scale_max: Number = 3.0
+    raw_score: Number | None = None
+    raw_scale_max: Number | None = None
+    MULTILINE = frozenset({"comment"})
     comment: str = Field(default="", max_length=MAX_TEXT)
 
 
 class RatingUpdate(PartialUpdate):
     NULLABLE = frozenset({"score"})
 
-    score: float | None = Field(default=None, allow_inf_nan=False)
+    score: Number | None = None
+    MULTILINE = frozenset({"comment"})
     comment: str | None = Field(default=None, max_length=MAX_TEXT)
 
 
@@ -73,7 +75,7 @@ class RatingRead(ORMModel):
 class ExpertLinkCreate(StrictInput):
     """Which account rates as the expert of the path."""
 
-    user_id: int = Field(ge=1, le=MAX_ID)
+    user_id: Integer = Field(ge=1, le=MAX_ID)
 
 
 class ExpertLinkRead(BaseModel):
@@ -88,7 +90,8 @@ class ExpertLinkRead(BaseModel):
 class MyRatingPut(StrictInput):
     """The caller's rating of a trial as their linked expert, on that expert's scale."""
 
-    score: float = Field(allow_inf_nan=False, description="a whole point 0..the expert's scale_max")
+    score: Number = Field(description="a whole point 0..the expert's scale_max")
+    MULTILINE = frozenset({"comment"})
     comment: str = Field(default="", max_length=MAX_TEXT)
 
 

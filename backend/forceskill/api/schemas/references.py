@@ -7,12 +7,12 @@ from typing import Annotated, Any
 
 from pydantic import Field, StringConstraints
 
-from forceskill.api.schemas.common import ORMModel, StrictInput
+from forceskill.api.schemas.common import Boolean, ORMModel, StrictInput
 from forceskill.services.assessment.reference_versions import MAX_COHORTS
 from forceskill.storage.models import ReanalysisState
 
 MAX_ID = 2**63 - 1
-RowId = Annotated[int, Field(ge=1, le=MAX_ID)]
+RowId = Annotated[int, Field(strict=True, ge=1, le=MAX_ID)]
 VersionName = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=120)]
 
 
@@ -21,7 +21,7 @@ class ReferenceBuildCreate(StrictInput):
 
     name: VersionName
     cohort_ids: list[RowId] = Field(min_length=1, max_length=MAX_COHORTS)
-    include_unrated: bool = Field(
+    include_unrated: Boolean = Field(
         False, description="also the other complete trials (feature axes only, no predictor)"
     )
 

@@ -7,7 +7,15 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from forceskill.api.schemas.common import ORMModel, StrictInput
+from forceskill.api.schemas.common import (
+    Boolean,
+    Integer,
+    Number,
+    ORMModel,
+    ReferenceForce,
+    SampleRate,
+    StrictInput,
+)
 from forceskill.robot.bayesopt import Posterior
 from forceskill.services.robot import studies
 from forceskill.services.robot.objectives import ObjectiveSpec
@@ -25,12 +33,12 @@ class StudyCreate(StrictInput):
     mode: str = Field("simulated", description="simulated (phantom) or robot (ask / tell)")
     objective: str = Field(description="feature, expert or similarity")
     target: str | None = Field(None, max_length=64)
-    subject_id: int | None = None
-    seed: int = Field(0, ge=0, le=2**31 - 1)
-    n_initial: int = Field(3, ge=1, le=10)
-    epsilon: float = Field(0.01, ge=0, le=10, allow_inf_nan=False)
-    phantom_seeds: int = Field(3, ge=1, le=studies.MAX_PHANTOM_SEEDS)
-    max_iterations: int = Field(30, ge=1, le=studies.MAX_ITERATIONS)
+    subject_id: Integer | None = None
+    seed: Integer = Field(0, ge=0, le=2**31 - 1)
+    n_initial: Integer = Field(3, ge=1, le=10)
+    epsilon: Number = Field(0.01, ge=0, le=10)
+    phantom_seeds: Integer = Field(3, ge=1, le=studies.MAX_PHANTOM_SEEDS)
+    max_iterations: Integer = Field(30, ge=1, le=studies.MAX_ITERATIONS)
     settings_mode: SettingsMode = Field(
         "forceskill",
         description="thesis: start at rho = 1, epsilon = 2 in the objective's units and the "
@@ -105,12 +113,12 @@ class TellCreate(StrictInput):
     """The result of running rho (default: the pending ask): the objective ``value``, or the
     trial's force ``profiles`` (12 incisions, at the reference's 30 Hz, >= 120 samples each)."""
 
-    rho: float | None = Field(None, allow_inf_nan=False)
-    value: float | None = Field(None, allow_inf_nan=False)
-    profiles: list[list[float]] | None = None
+    rho: Number | None = None
+    value: Number | None = None
+    profiles: list[list[Number]] | None = None
     unit: Literal["newton", "normalised"] = "normalised"
-    reference_force_n: float | None = Field(None, gt=0, allow_inf_nan=False)
-    sample_rate_hz: float = Field(30.0, gt=0, le=100_000)
+    reference_force_n: ReferenceForce | None = None
+    sample_rate_hz: SampleRate = 30.0
 
 
 class ObservationRead(ORMModel):
@@ -135,7 +143,7 @@ class ObservationDetail(ObservationRead):
 
 
 class RunCreate(StrictInput):
-    iterations: int = Field(6, ge=1, le=studies.MAX_ITERATIONS)
+    iterations: Integer = Field(6, ge=1, le=studies.MAX_ITERATIONS)
 
 
 class RunRead(BaseModel):
@@ -197,9 +205,9 @@ class StudyFiguresRead(BaseModel):
 
 
 class ExpertSweepCreate(StrictInput):
-    iterations: int = Field(6, ge=1, le=20)
-    seed: int = Field(0, ge=0, le=2**31 - 1)
-    phantom_seeds: int = Field(3, ge=1, le=5)
+    iterations: Integer = Field(6, ge=1, le=20)
+    seed: Integer = Field(0, ge=0, le=2**31 - 1)
+    phantom_seeds: Integer = Field(3, ge=1, le=5)
 
 
 class ExpertOptimumRead(BaseModel):
@@ -224,9 +232,9 @@ class DemonstrationCreate(StrictInput):
     """A pose trajectory: t (s, increasing), positions (m), scalar-last unit quaternions."""
 
     name: str = Field(min_length=1, max_length=120)
-    t: list[float]
-    positions: list[list[float]]
-    quaternions: list[list[float]]
+    t: list[Number]
+    positions: list[list[Number]]
+    quaternions: list[list[Number]]
 
 
 class DemonstrationRead(ORMModel):
@@ -249,12 +257,12 @@ class RolloutCreate(StrictInput):
     kinds: list[RolloutKind] = Field(
         default_factory=lambda: ["regular", "constrained", "optimised"], min_length=1
     )
-    start: list[float] | None = Field(None, description="new start position (x, y, z) in m")
-    goal: list[float] | None = Field(None, description="new goal position (x, y, z) in m")
-    tau: float | None = Field(None, ge=0.001, le=100, allow_inf_nan=False, description="seconds")
-    dt: float | None = Field(None, ge=1e-5, le=0.1, allow_inf_nan=False, description="seconds")
-    figures: bool = True
-    trajectories: bool = True
+    start: list[Number] | None = Field(None, description="new start position (x, y, z) in m")
+    goal: list[Number] | None = Field(None, description="new goal position (x, y, z) in m")
+    tau: Number | None = Field(None, ge=0.001, le=100, description="seconds")
+    dt: Number | None = Field(None, ge=1e-5, le=0.1, description="seconds")
+    figures: Boolean = True
+    trajectories: Boolean = True
 
 
 class RolloutSummary(BaseModel):
@@ -283,9 +291,9 @@ class RolloutRead(BaseModel):
 
 
 class MediumCreate(StrictInput):
-    seed: int = Field(0, ge=0, le=2**31 - 1)
-    n_boundaries: int = Field(200, ge=20, le=1000)
-    n_training_traces: int = Field(111, ge=20, le=300)
+    seed: Integer = Field(0, ge=0, le=2**31 - 1)
+    n_boundaries: Integer = Field(200, ge=20, le=1000)
+    n_training_traces: Integer = Field(111, ge=20, le=300)
 
 
 class MediumRead(BaseModel):

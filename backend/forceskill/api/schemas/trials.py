@@ -7,26 +7,38 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
-from forceskill.api.schemas.common import ORMModel, PartialUpdate, StrictInput
+from forceskill.api.schemas.common import (
+    Boolean,
+    Integer,
+    IsoDate,
+    Number,
+    ORMModel,
+    PartialUpdate,
+    ReferenceForce,
+    SampleRate,
+    StrictInput,
+)
 from forceskill.services.validation import MAX_EXPERT_SCALE
 from forceskill.storage.models import Side, SubjectRole, Trial, TrialStatus
 
 
 class TrialCreate(StrictInput):
-    subject_id: int
-    attempt: int | None = Field(default=None, ge=1, le=10_000)
+    subject_id: Integer
+    attempt: Integer | None = Field(default=None, ge=1, le=10_000)
     label: str | None = Field(default=None, min_length=1, max_length=64)
-    performed_on: date | None = None
-    instrument_id: int | None = None
-    sample_rate_hz: float | None = Field(default=None, gt=0, le=100_000, allow_inf_nan=False)
+    performed_on: IsoDate | None = None
+    instrument_id: Integer | None = None
+    sample_rate_hz: SampleRate | None = None
+    MULTILINE = frozenset({"notes"})
     notes: str = Field(default="", max_length=10000)
 
 
 class TrialUpdate(PartialUpdate):
     NULLABLE = frozenset({"performed_on", "instrument_id"})
 
-    performed_on: date | None = None
-    instrument_id: int | None = None
+    performed_on: IsoDate | None = None
+    instrument_id: Integer | None = None
+    MULTILINE = frozenset({"notes"})
     notes: str | None = Field(default=None, max_length=10000)
 
 
@@ -63,14 +75,14 @@ class ProfilesUpload(StrictInput):
     """A trial's incision profiles, one list of force samples per incision, in upload order."""
 
     unit: Literal["newton", "normalised"] = "newton"
-    sample_rate_hz: float | None = Field(default=None, gt=0, le=100_000, allow_inf_nan=False)
-    profiles: list[list[float]] = Field(min_length=1, max_length=64)
+    sample_rate_hz: SampleRate | None = None
+    profiles: list[list[Number]] = Field(min_length=1, max_length=64)
 
 
 class ExportCohort(BaseModel):
     name: str = Field(min_length=1, max_length=120)
     description: str = ""
-    is_reference: bool = False
+    is_reference: Boolean = False
 
 
 class ExportSubject(BaseModel):
@@ -81,36 +93,36 @@ class ExportSubject(BaseModel):
 class ExportExpert(BaseModel):
     code: str = Field(min_length=1, max_length=32)
     name: str = Field(min_length=1, max_length=120)
-    scale_max: int = Field(default=3, ge=1, le=MAX_EXPERT_SCALE, description="0..scale_max")
+    scale_max: Integer = Field(default=3, ge=1, le=MAX_EXPERT_SCALE, description="0..scale_max")
 
 
 class ExportIncision(BaseModel):
-    index: int = Field(ge=1)
-    excision_number: int = Field(ge=1)
+    index: Integer = Field(ge=1)
+    excision_number: Integer = Field(ge=1)
     side: Side
-    sample_rate_hz: float = Field(gt=0, allow_inf_nan=False)
-    force_n: list[float] | None = None
-    force_normalised: list[float] = Field(min_length=2)
+    sample_rate_hz: SampleRate
+    force_n: list[Number] | None = None
+    force_normalised: list[Number] = Field(min_length=2)
 
 
 class ExportRating(BaseModel):
     expert: str
-    score: float | None = Field(default=None, allow_inf_nan=False)
-    scale_min: float = 0.0
-    scale_max: float = 3.0
-    raw_score: float | None = None
-    raw_scale_max: float | None = None
+    score: Number | None = None
+    scale_min: Number = 0.0
+    scale_max: Number = 3.0
+    raw_score: Number | None = None
+    raw_scale_max: Number | None = None
     comment: str = ""
 
 
 class ExportTrial(BaseModel):
     label: str = Field(min_length=1, max_length=64)
     subject: str
-    attempt: int = Field(ge=1)
-    performed_on: date | None = None
-    sample_rate_hz: float = Field(gt=0, allow_inf_nan=False)
-    reference_force_n: float = Field(gt=0, allow_inf_nan=False)
-    calibrated: bool = True
+    attempt: Integer = Field(ge=1)
+    performed_on: IsoDate | None = None
+    sample_rate_hz: SampleRate
+    reference_force_n: ReferenceForce
+    calibrated: Boolean = True
     notes: str = ""
     incisions: list[ExportIncision] = Field(default_factory=list, max_length=64)
     ratings: list[ExportRating] = Field(default_factory=list)

@@ -5,10 +5,12 @@ from the same origin (the ``Origin`` header must name the ``Host``: a WebSocket 
 header, so this stops another site's page from opening a socket with the user's cookie). A
 token in the URL (``?token=``) is never accepted: URLs end up in access logs.
 
-An open socket keeps its :class:`SocketCredential` and re-checks it against the database
-(:func:`credential_ended`) at least every :data:`RECHECK_S` seconds and before each stored
-bridge batch; the database is the one place every server process sees, so a revocation in any
-process reaches sockets in all of them. The reasons are the close reasons of code 4401.
+An open socket keeps its :class:`SocketCredential` and re-reads it from the database
+(:func:`current_principal`) at least every :data:`RECHECK_S` seconds and before each stored
+bridge batch: the credential's row and the account as they stand now, role included, so the
+socket's handler re-decides access with the same rule as HTTP. The database is the one place
+every server process sees, so a revocation or an access change in any process reaches sockets
+in all of them. The reasons are the close reasons of code 4401.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import users
-from forceskill.services.accounts.access import Principal
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.accounts.security import token_digest
 from forceskill.services.errors import NotAuthenticated
 from forceskill.storage.base import utcnow
@@ -88,26 +90,31 @@ def _aware(moment: datetime) -> datetime:
     return moment if moment.tzinfo is not None else moment.replace(tzinfo=UTC)
 
 
-def credential_ended(session: Session, credential: SocketCredential) -> str | None:
-    """Why the credential no longer admits its socket, or ``None`` while it does.
+def current_principal(session: Session, credential: SocketCredential) -> Principal:
+    """The credential's principal as the database holds it now (its role and scopes as an HTTP
+    request would get them), for re-deciding what the socket may still serve.
 
-    Reads two rows (the user, the token or session): cheap enough twice a second per socket.
-    A deactivated account is named as such even when its sessions were deleted with it.
+    Reads two rows by key (the user; the token or session by its unique hash): cheap enough
+    twice a second per socket. A deactivated account is named as such even when its sessions
+    were deleted with it.
+
+    Raises
+    ------
+    NotAuthenticated
+        The credential has ended; the message is the close reason (``token revoked``,
+        ``session ended``, ``account deactivated``).
     """
     user = session.get(User, credential.user_id)
     if user is None or not user.is_active:
-        return ACCOUNT_DEACTIVATED
+        raise NotAuthenticated(ACCOUNT_DEACTIVATED)
     if credential.kind == "token":
         row = session.scalar(select(ApiToken).where(ApiToken.token_hash == credential.digest))
-        return TOKEN_REVOKED if row is None or row.revoked_at is not None else None
+        if row is None or row.revoked_at is not None:
+            raise NotAuthenticated(TOKEN_REVOKED)
+        return Principal(user=user, scopes=frozenset(row.scopes), via="token", credential_id=row.id)
     login = session.scalar(select(LoginSession).where(LoginSession.token_hash == credential.digest))
-    return SESSION_ENDED if login is None or _aware(login.expires_at) < utcnow() else None
-
-
-def ensure_still_valid(session: Session, credential: SocketCredential | None) -> None:
-    """Raise :class:`NotAuthenticated` with the close reason if the credential has ended."""
-    if credential is None:
-        return
-    reason = credential_ended(session, credential)
-    if reason is not None:
-        raise NotAuthenticated(reason)
+    if login is None or _aware(login.expires_at) < utcnow():
+        raise NotAuthenticated(SESSION_ENDED)
+    return Principal(
+        user=user, scopes=ROLE_SCOPES[user.role], via="session", credential_id=login.id
+    )

@@ -37,6 +37,7 @@ from forceskill.services.assessment.stored import (
 )
 from forceskill.services.catalog.subjects import get_subject
 from forceskill.services.errors import InvalidInput
+from forceskill.services.validation import finite
 from forceskill.storage.models import Expert, Incision, Rating, Subject, Trial, User
 
 FIG_WINDOW = 120
@@ -141,7 +142,8 @@ def _correlations(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _force_windows(session: Session, trial_ids: Sequence[int]) -> dict[int, list[float]]:
-    """Trial id -> the first `FIG_WINDOW` normalised samples of each incision, concatenated."""
+    """Trial id -> the first `FIG_WINDOW` normalised samples of each incision, concatenated
+    (finite ones only: a sample stored before uploads were checked is left out)."""
     windows: dict[int, list[float]] = {trial_id: [] for trial_id in trial_ids}
     rows = session.execute(
         select(Incision.trial_id, Incision.force_normalised)
@@ -149,7 +151,7 @@ def _force_windows(session: Session, trial_ids: Sequence[int]) -> dict[int, list
         .order_by(Incision.trial_id, Incision.index)
     )
     for trial_id, force in rows:
-        windows[trial_id] += force[:FIG_WINDOW]
+        windows[trial_id] += [v for v in force[:FIG_WINDOW] if finite(v) is not None]
     return windows
 
 
@@ -219,11 +221,14 @@ def cohort_analytics(
         .where(Trial.id.in_(ids))
         .order_by(Trial.performed_on.is_(None), Trial.performed_on, Trial.id)
     ).all()
-    analyses = stored_coordinates(session, ids, reference_row)
+    analyses, unusable = stored_coordinates(session, ids, reference_row)
     scores = without_excluded(_ratings(session, ids), {t[0]: t[3] for t in trials}, excluded)
     points, skipped = [], []
     for trial_id, label, performed_on, subject, role in trials:
         analysis = analyses.get(trial_id)
+        if trial_id in unusable:
+            skipped.append({"trial_id": trial_id, "label": label, "reason": unusable[trial_id]})
+            continue
         if analysis is None:
             skipped.append({"trial_id": trial_id, "label": label, "reason": NOT_FITTED})
             continue
@@ -240,9 +245,12 @@ def cohort_analytics(
                 "scores": scores.get(trial_id, {}),
             }
         )
-    reasons = unfitted_reasons(session, [s["trial_id"] for s in skipped], reference_row)
+    unfitted = [s["trial_id"] for s in skipped if s["trial_id"] not in unusable]
+    reasons = unfitted_reasons(session, unfitted, reference_row)
     for entry in skipped:
-        entry["reason"] = reasons.get(entry["trial_id"], NOT_FITTED)
+        entry["reason"] = unusable.get(entry["trial_id"]) or reasons.get(
+            entry["trial_id"], NOT_FITTED
+        )
     analysed = [p["trial_id"] for p in points]
     predictors = [p.to_dict() for predictors in reference.predictors.values() for p in predictors]
     return {

@@ -74,8 +74,8 @@ def unlink_expert(session: Session, principal: Principal, expert_id: int) -> Exp
     if expert is None:
         raise NotFound(f"no expert with id {expert_id}")
     current = session.get(ExpertLink, expert.id)
-    if current is None:
-        raise NotFound(f"no account is linked to expert {expert.code}")
+    if current is None:  # the expert exists: nothing to unlink is a state, not a missing row
+        raise Conflict(f"no account is linked to expert {expert.code}")
     previous = current.user_id
     session.delete(current)
     session.flush()

@@ -22,6 +22,7 @@ from forceskill import __version__, reference_data
 from forceskill.analysis import pipeline
 from forceskill.services.accounts import audit
 from forceskill.services.errors import InvalidInput
+from forceskill.services.validation import check_finite_tree, check_rate, coordinates_problem
 from forceskill.storage.models import (
     ModelFit,
     ReferenceModel,
@@ -91,6 +92,7 @@ def trial_profiles(trial: Trial) -> tuple[np.ndarray, float]:
     """
     if not trial.incisions:
         raise InvalidInput(f"trial {trial.label} has no incisions to fit")
+    check_rate(f"trial {trial.label}'s sample_rate_hz", trial.sample_rate_hz)  # older rows
     lengths = {len(i.force_normalised) for i in trial.incisions}
     shortest = min(lengths)
     if trial.calibrated and all(i.force_n is not None for i in trial.incisions):
@@ -141,10 +143,19 @@ def store_fit(
     analysis: pipeline.TrialAnalysis,
     actor: User | None = None,
 ) -> FitOutcome:
-    """Store a computed fit of `trial` on `reference_row` with its features; mark it fitted."""
+    """Store a computed fit of `trial` on `reference_row` with its features; mark it fitted.
+
+    Every write of a fit comes here, so here a fit holding a NaN or an Infinity, or features
+    out of range, is refused (InvalidInput: a fit job fails at once with this reason) and
+    nothing is stored, whatever path (upload, import, ingest, re-analysis) led to it."""
     reference = reference_of(reference_row)
     result = analysis.to_dict() | {"reference_name": reference_row.name or reference_row.version}
     fit = analysis.fit
+    what = f"trial {trial.label} cannot be stored as fitted: the fit"
+    check_finite_tree(what, result | {"log_likelihood": float(fit.loglik)})
+    check_rate(f"trial {trial.label}'s sample_rate_hz", trial.sample_rate_hz)
+    if (problem := coordinates_problem(result)) is not None:
+        raise InvalidInput(f"{what}'s {problem}")
     row = ModelFit(
         trial_id=trial.id,
         settings=dict(reference.fit_settings) | {"dt": 1.0 / trial.sample_rate_hz},

@@ -23,7 +23,7 @@ from forceskill.services.accounts.access import (
 )
 from forceskill.services.assessment.expert_links import link_of, require_linked, require_rates_as
 from forceskill.services.catalog.trials import get_trial
-from forceskill.services.errors import Conflict, InvalidInput, NotFound
+from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from forceskill.services.validation import MAX_TEXT, check_score, check_text
 from forceskill.storage.models import Expert, Rating, Subject, Trial, UserRole
 
@@ -61,9 +61,13 @@ def create_expert(
 
 
 def update_expert(session: Session, principal: Principal, expert_id: int, *, name: str) -> Expert:
-    """Rename an expert (the scale is fixed once ratings may use it)."""
+    """Rename an expert (the scale is fixed once ratings may use it). Experts are site-wide:
+    admins rename any, an instructor only the expert their account rates as (403 otherwise)."""
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     expert = get_expert(session, principal, expert_id)
+    link = link_of(session, principal.user)
+    if principal.role is not UserRole.ADMIN and (link is None or link.expert_id != expert.id):
+        raise Forbidden("only an admin, or the account that rates as this expert, may rename it")
     old = expert.name
     expert.name = name
     session.flush()
@@ -242,7 +246,7 @@ def rate_trial(
     trial = get_trial(session, principal, trial_id)
     expert = require_linked(session, principal.user)
     native = check_native_score(expert, score)
-    check_text("comment", comment, MAX_TEXT)
+    check_text("comment", comment, MAX_TEXT, multiline=True)
     on_scale = expert.scale_max == ANALYSIS_SCALE_MAX
     values = {
         "score": native if on_scale else on_analysis_scale(native, expert.scale_max),

@@ -72,7 +72,9 @@ def import_reference(
             )
             session.add(subject)
             session.flush()
-        trial = session.scalar(select(Trial).where(Trial.label == ref.label))
+        trial = session.scalar(
+            select(Trial).where(Trial.subject_id == subject.id, Trial.label == ref.label)
+        )
         if trial is None:
             trial = Trial(
                 label=ref.label,

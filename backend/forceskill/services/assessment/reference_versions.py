@@ -111,10 +111,10 @@ def _reference_scores(ratings: Sequence[Rating]) -> tuple[dict[str, int | None],
     return scores, skipped
 
 
-def _cohort_trial(trial: Trial, scores: dict[str, int | None]) -> pipeline.CohortTrial:
+def _cohort_trial(trial: Trial, label: str, scores: dict[str, int | None]) -> pipeline.CohortTrial:
     """A stored trial as the pipeline learns from it: normalised profiles, like its fits."""
     profiles, scale = fitting.trial_profiles(trial)
-    return pipeline.CohortTrial(trial.label, trial.subject.role.value, profiles / scale, scores)
+    return pipeline.CohortTrial(label, trial.subject.role.value, profiles / scale, scores)
 
 
 def _candidates(ids: Sequence[int], include_unrated: bool) -> Select[tuple[Trial]]:
@@ -132,6 +132,12 @@ def _candidates(ids: Sequence[int], include_unrated: bool) -> Select[tuple[Trial
         return stmt
     rated = Trial.ratings.any(Rating.score.is_not(None))
     return stmt.where(or_(rated, Subject.role == SubjectRole.SURGEON))
+
+
+def _reference_label(label: str, subject_code: str, shared: set[str]) -> str:
+    """A trial's name in the reference, which keys its trials by name: its label, or
+    ``subject/label`` when trials of other subjects hold the label too (unique per subject)."""
+    return f"{subject_code}/{label}" if label in shared else label
 
 
 def _count(session: Session, stmt: Select[tuple[Trial]]) -> int:
@@ -159,19 +165,22 @@ def plan_build(session: Session, cohort_ids: Sequence[int], include_unrated: boo
             f"the chosen cohorts give {n} trials to learn from; a build takes at most "
             f"{MAX_BUILD_TRIALS}: choose fewer cohorts"
         )
+    labels = _candidates(ids, True).with_only_columns(Trial.label)
+    shared = set(session.scalars(labels.group_by(Trial.label).having(func.count() > 1)))
     unrated = (
         []
         if include_unrated
-        else list(
-            session.scalars(
-                _candidates(ids, True)
-                .where(Trial.id.not_in(candidates.with_only_columns(Trial.id)))
-                .with_only_columns(Trial.label)
-                .order_by(Trial.label)
-            )
-        )
+        else session.execute(
+            _candidates(ids, True)
+            .where(Trial.id.not_in(candidates.with_only_columns(Trial.id)))
+            .with_only_columns(Trial.label, Subject.code)
+            .order_by(Trial.label)
+        ).all()
     )
-    left_out = {label: "neither rated nor a surgeon's" for label in unrated}
+    left_out = {
+        _reference_label(label, code, shared): "neither rated nor a surgeon's"
+        for label, code in unrated
+    }
     rows = session.scalars(
         candidates.options(
             selectinload(Trial.subject),
@@ -183,12 +192,13 @@ def plan_build(session: Session, cohort_ids: Sequence[int], include_unrated: boo
     for trial in rows:
         scores, skipped = _reference_scores(trial.ratings)
         surgeon = trial.subject.role is SubjectRole.SURGEON
+        label = _reference_label(trial.label, trial.subject.code, shared)
         if len(trial.incisions) < 2:
-            left_out[trial.label] = "fewer than 2 incisions"
+            left_out[label] = "fewer than 2 incisions"
         elif not (scores or surgeon or include_unrated):
-            left_out[trial.label] = "; ".join(skipped)
+            left_out[label] = "; ".join(skipped)
         else:
-            trials.append(_cohort_trial(trial, scores))
+            trials.append(_cohort_trial(trial, label, scores))
             rated += bool(scores)
             surgeons += surgeon
     if rated < MIN_RATED_TRIALS or surgeons < MIN_SURGEON_TRIALS:

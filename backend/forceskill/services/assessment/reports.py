@@ -321,7 +321,14 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
         if analysis is None:
             skipped.append(f"{trial.label}: {stored.unfitted_reason(trial, reference)}")
             continue
-        profiles, scale = fitting.trial_profiles(trial)
+        if (unusable := stored.unusable_reason(analysis)) is not None:
+            skipped.append(f"{trial.label}: {unusable}")
+            continue
+        try:
+            profiles, scale = fitting.trial_profiles(trial)
+        except InvalidInput as exc:  # a row stored before its rate was checked
+            skipped.append(f"{trial.label}: {exc.message}")
+            continue
         window = int(reference.fit_settings["window"])
         points.append(
             SubjectTrial(

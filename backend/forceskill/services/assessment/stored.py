@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from sqlalchemy import Row, Select, func, select
+from sqlalchemy import ColumnElement, Row, Select, case, func, select, true
 from sqlalchemy.orm import Session, selectinload
 
 from forceskill.analysis.force_model import InvalidProfilesError, prepare_profiles
@@ -23,10 +23,16 @@ from forceskill.services.assessment.fitting import (
     trial_profiles,
 )
 from forceskill.services.errors import Conflict, InvalidInput
+from forceskill.services.validation import coordinates_problem, non_finite_at
 from forceskill.storage.models import ModelFit, ReferenceModel, Trial, TrialFeatures
 
 NOT_FITTED = "not fitted yet"
 """The reason a report gives for a trial without a stored fit whose data look fittable."""
+UNREADABLE = (
+    "its stored fit is not valid JSON (a NaN or an Infinity stored before fits were checked); "
+    "upload its incisions again to fit it anew"
+)
+"""The reason a cohort view gives for a trial whose stored features SQLite cannot parse."""
 EXPLAINED_AT_MOST = 100  # skipped trials of a cohort whose reason is worked out; others NOT_FITTED
 
 
@@ -34,6 +40,12 @@ class FitNeeded(Conflict):
     """The result asked for has not been computed yet; the message names how to compute it."""
 
     code = "fit_needed"
+
+
+class FitUnusable(Conflict):
+    """The stored fit holds a number that is not finite (stored before fits were checked)."""
+
+    code = "fit_unusable"
 
 
 def stored_reference(session: Session) -> ReferenceModel:
@@ -73,6 +85,11 @@ def stored_fit(
     analysis = analysis_of(pair[0], pair[1]) if pair is not None else None
     if pair is None or analysis is None:
         raise _fit_needed(session, trial, reference)
+    if (reason := unusable_reason(analysis)) is not None:
+        raise FitUnusable(
+            f"trial {trial.label}: {reason}; upload its incisions again to fit it anew",
+            details={"trial_id": trial.id},
+        )
     return FitOutcome(fit=pair[0], features=pair[1], analysis=analysis)
 
 
@@ -170,27 +187,60 @@ COORDINATES = ("parameters", "principal_components", "features")
 """The parts of a stored analysis a cohort view needs (of a few kB of stored features)."""
 
 
+def unusable_reason(analysis: dict[str, Any]) -> str | None:
+    """Why a stored analysis cannot be shown (a number that is not finite, or coordinates out
+    of range: rows stored before fits were checked), or None."""
+    problem = coordinates_problem(analysis)
+    if problem is None and (path := non_finite_at(analysis)) is not None:
+        problem = f"{path} is not a finite number"
+    return f"its stored fit is unusable: {problem}" if problem is not None else None
+
+
+def _parsable(session: Session) -> ColumnElement[bool]:
+    """Whether a row's stored JSON can be read by the database's JSON functions: SQLite's
+    fail on a whole query at a NaN or Infinity that older versions stored; PostgreSQL's JSON
+    never held one."""
+    if session.get_bind().dialect.name != "sqlite":
+        return true()
+    return func.json_valid(TrialFeatures.features) & func.json_valid(TrialFeatures.predictions)
+
+
 def stored_coordinates(
     session: Session, trial_ids: Select[Any], reference: ReferenceModel
-) -> dict[int, dict[str, dict[str, float]]]:
+) -> tuple[dict[int, dict[str, dict[str, float]]], dict[int, str]]:
     """Trial id -> its newest fit's parameters, principal components and features on
-    `reference`, for any number of trials in one query that reads only those JSON members."""
+    `reference`, for any number of trials in one query that reads only those JSON members;
+    and trial id -> why its newest fit cannot be used, for the views to name as skipped."""
     newest = (
         select(func.max(ModelFit.id).label("fit_id"))
         .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
         .where(TrialFeatures.reference_model_id == reference.id, ModelFit.trial_id.in_(trial_ids))
         .group_by(ModelFit.trial_id)
     )
+    parsable = _parsable(session)
+    stored_format = TrialFeatures.predictions["format"].as_string()
     rows = session.execute(
-        select(ModelFit.trial_id, *(TrialFeatures.features[name] for name in COORDINATES))
+        select(
+            ModelFit.trial_id,
+            parsable,
+            *(case((parsable, TrialFeatures.features[name])) for name in COORDINATES),
+        )
         .join(TrialFeatures, TrialFeatures.model_fit_id == ModelFit.id)
         .where(
             ModelFit.id.in_(newest),
             TrialFeatures.reference_model_id == reference.id,
-            TrialFeatures.predictions["format"].as_string() == PREDICTIONS_FORMAT,
+            case((parsable, stored_format), else_=PREDICTIONS_FORMAT) == PREDICTIONS_FORMAT,
         )
     )
-    return {row[0]: dict(zip(COORDINATES, row[1:], strict=True)) for row in rows}
+    coordinates, unusable = {}, {}
+    for trial_id, readable, *values in rows:
+        analysis = dict(zip(COORDINATES, values, strict=True))
+        reason = unusable_reason(analysis) if readable else UNREADABLE
+        if reason is None:
+            coordinates[trial_id] = analysis
+        else:
+            unusable[trial_id] = reason
+    return coordinates, unusable
 
 
 def unfitted_reason(trial: Trial, reference: Reference) -> str:

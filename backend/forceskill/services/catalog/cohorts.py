@@ -30,6 +30,12 @@ def get_cohort(session: Session, principal: Principal, cohort_id: int) -> Cohort
     return cohort
 
 
+def name_taken(name: str) -> Conflict:
+    """The one answer for a cohort name in use, the same whether the caller may see that
+    cohort or not (names are site-wide keys), never its id."""
+    return Conflict(f"a cohort named {name!r} already exists")
+
+
 def create_cohort(
     session: Session,
     principal: Principal,
@@ -41,7 +47,7 @@ def create_cohort(
     """Admins and instructors create cohorts; an instructor teaches the cohort they create."""
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     if session.scalar(select(Cohort.id).where(Cohort.name == name)) is not None:
-        raise Conflict(f"a cohort named {name!r} already exists")
+        raise name_taken(name)
     cohort = Cohort(name=name, description=description, is_reference=is_reference)
     session.add(cohort)
     session.flush()

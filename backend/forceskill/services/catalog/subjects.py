@@ -13,7 +13,7 @@ from forceskill.services.accounts.access import (
     missing,
     subject_visibility,
 )
-from forceskill.services.errors import Conflict, InvalidInput, NotFound
+from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.pages import keyset_page
 from forceskill.storage.models import Cohort, Subject, SubjectRole, User, UserRole
 from forceskill.storage.queries import Page
@@ -44,16 +44,29 @@ def get_subject(session: Session, principal: Principal, subject_id: int) -> Subj
     return subject
 
 
-def _check_trainee_link(session: Session, user_id: int | None, subject_id: int | None) -> None:
+def code_taken(code: str) -> Conflict:
+    """The one answer for a subject code in use, the same whichever cohort holds it and whether
+    the caller may see it (codes are site-wide keys), naming neither."""
+    return Conflict(f"a subject with code {code!r} already exists")
+
+
+def _check_trainee_link(
+    session: Session, principal: Principal, user_id: int | None, subject_id: int | None
+) -> None:
+    """`user_id` must be a trainee account not linked to another subject. Accounts are the
+    admins' to see: to anyone else, an account that is not such a trainee reads as missing."""
     if user_id is None:
         return
     user = session.get(User, user_id)
     if user is None:
-        raise NotFound(f"no user with id {user_id}")
+        raise missing("user", user_id)
+    linked = session.scalar(select(Subject.id).where(Subject.user_id == user_id))
+    taken = linked is not None and linked != subject_id
+    if principal.role is not UserRole.ADMIN and (user.role is not UserRole.TRAINEE or taken):
+        raise missing("user", user_id)
     if user.role is not UserRole.TRAINEE:
         raise InvalidInput("only a trainee account can be linked to a subject")
-    linked = session.scalar(select(Subject.id).where(Subject.user_id == user_id))
-    if linked is not None and linked != subject_id:
+    if taken:
         raise Conflict(f"user {user_id} is already linked to another subject")
 
 
@@ -70,8 +83,8 @@ def create_subject(
         raise missing("cohort", cohort_id)
     ensure_can_manage_cohort(session, principal, cohort_id)
     if session.scalar(select(Subject.id).where(Subject.code == code)) is not None:
-        raise Conflict(f"a subject with code {code!r} already exists")
-    _check_trainee_link(session, user_id, None)
+        raise code_taken(code)
+    _check_trainee_link(session, principal, user_id, None)
     subject = Subject(code=code, cohort_id=cohort_id, role=role, user_id=user_id)
     session.add(subject)
     session.flush()
@@ -92,7 +105,7 @@ def update_subject(
     if "code" in changes and changes["code"] != subject.code:
         taken = session.scalar(select(Subject.id).where(Subject.code == changes["code"]))
         if taken is not None:
-            raise Conflict(f"a subject with code {changes['code']!r} already exists")
+            raise code_taken(str(changes["code"]))
     if "cohort_id" in changes:
         cohort_id = changes["cohort_id"]
         if not isinstance(cohort_id, int) or session.get(Cohort, cohort_id) is None:
@@ -100,7 +113,8 @@ def update_subject(
         ensure_can_manage_cohort(session, principal, cohort_id)
     if "user_id" in changes:
         user_id = changes["user_id"]
-        _check_trainee_link(session, user_id if isinstance(user_id, int) else None, subject.id)
+        linking = user_id if isinstance(user_id, int) else None
+        _check_trainee_link(session, principal, linking, subject.id)
     for field, value in changes.items():
         setattr(subject, field, value)
     session.flush()

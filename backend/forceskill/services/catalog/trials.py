@@ -28,6 +28,7 @@ from forceskill.services.accounts.access import (
 from forceskill.services.catalog.profiles import UploadedProfiles
 from forceskill.services.errors import Conflict, InvalidInput, NotFound
 from forceskill.services.pages import keyset_page
+from forceskill.services.validation import check_rate, check_reference_force
 from forceskill.storage.models import (
     Calibration,
     Incision,
@@ -50,6 +51,18 @@ def side_of(index: int) -> Side:
 
 
 excision_of = segmentation.excision_of
+
+
+def label_taken(label: str) -> Conflict:
+    """The answer for a label another trial of the same subject holds: labels are unique per
+    subject only, so the clash is with a trial the caller may see; it names no id."""
+    return Conflict(f"this subject already has a trial labelled {label!r}")
+
+
+def subject_has_label(session: Session, subject_id: int, label: str) -> bool:
+    """Whether a trial of the subject already holds `label` (other subjects' labels are free)."""
+    held = select(Trial.id).where(Trial.subject_id == subject_id, Trial.label == label)
+    return session.scalar(held) is not None
 
 
 def list_trials(
@@ -118,6 +131,8 @@ def create_trial(
     if subject is None:
         raise missing("subject", subject_id)
     ensure_can_write_subject(session, principal, subject)
+    sample_rate_hz = check_rate("sample_rate_hz", sample_rate_hz)
+    reference_force_n = check_reference_force("reference_force_n", reference_force_n)
     if attempt is None:
         for abandoned in [t for t in subject.trials if is_abandoned(session, t)]:
             _remove(session, principal, abandoned, reason="abandoned")
@@ -125,8 +140,8 @@ def create_trial(
     elif any(t.attempt == attempt for t in subject.trials):
         raise Conflict(f"subject {subject.code} already has attempt {attempt}")
     label = label or f"{subject.code}-{attempt}"
-    if session.scalar(select(Trial.id).where(Trial.label == label)) is not None:
-        raise Conflict(f"a trial labelled {label!r} already exists")
+    if subject_has_label(session, subject.id, label):
+        raise label_taken(label)
     calibration = None
     if instrument_id is not None:
         if session.get(Instrument, instrument_id) is None:
@@ -186,7 +201,7 @@ def replace_incisions(
     ensure_can_write_subject(session, principal, trial.subject)
     if upload.unit == "newton" and not trial.calibrated:
         raise InvalidInput("this trial holds normalised forces only; upload with unit=normalised")
-    rate = sample_rate_hz or trial.sample_rate_hz
+    rate = check_rate("sample_rate_hz", sample_rate_hz or trial.sample_rate_hz)
     trial.incisions.clear()
     # the fits (and their features, by cascade) were of the replaced incisions
     session.execute(delete(ModelFit).where(ModelFit.trial_id == trial.id))

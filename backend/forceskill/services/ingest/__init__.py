@@ -14,7 +14,8 @@ The :class:`~forceskill.services.ingest.registry.IngestRegistry` (one per server
 holds the running sessions and pipelines. Each stream's instrument and calibration follow the
 connected device (:mod:`~forceskill.services.ingest.devices`); :mod:`ingest_live` builds the
 live socket's ``hello``. Access: the ``ingest`` scope, and the subject must be visible to the
-caller (a trainee ingests only into their own subject's trials).
+caller (a trainee ingests only into their own subject's trials); an open socket re-decides it
+for its trials at every re-check (:func:`~forceskill.services.ingest.streams.ensure_still_visible`).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from forceskill.services.ingest.sessions import (
     stop,
     tare,
 )
-from forceskill.services.ingest.streams import EMULATOR_PORT, StreamStatus
+from forceskill.services.ingest.streams import EMULATOR_PORT, StreamStatus, ensure_still_visible
 
 __all__ = [
     "EMULATOR_PORT",
@@ -38,6 +39,7 @@ __all__ = [
     "IngestRegistry",
     "StreamStatus",
     "accept_batch",
+    "ensure_still_visible",
     "fit_completed_trial",
     "get_status",
     "list_ports",

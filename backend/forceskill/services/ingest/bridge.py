@@ -11,8 +11,10 @@ is identified by ``(stream_id, first_seq)``. The stream stays consistent whateve
 * a forward jump of sequence numbers that no gap covers is recorded as a gap with reason
   ``unreported`` (and a warning): every sequence number of a stream is either a stored sample
   or inside a recorded gap;
-* the credential the socket was opened with is re-checked in the storing transaction, so no
-  batch is stored after a revocation.
+* the credential the socket was opened with is re-read in the storing transaction, and the
+  caller's right to the stream's trial re-decided with the account as it stands now (role,
+  cohort, subject link, the trial's subject), so no batch is stored after a revocation or an
+  access change committed by any server process.
 """
 
 from __future__ import annotations
@@ -25,8 +27,8 @@ from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from forceskill.services.accounts.access import Principal
-from forceskill.services.accounts.socket_auth import SocketCredential, ensure_still_valid
+from forceskill.services.accounts.access import Principal, can_read_subject
+from forceskill.services.accounts.socket_auth import SocketCredential, current_principal
 from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.ingest.devices import calibration_for_device
 from forceskill.services.ingest.pipeline import (
@@ -37,7 +39,7 @@ from forceskill.services.ingest.pipeline import (
     validate_rows,
 )
 from forceskill.services.ingest.registry import IngestRegistry
-from forceskill.services.ingest.streams import ensure_can_ingest, new_stream, trial_for_ingest
+from forceskill.services.ingest.streams import new_stream, trial_for_ingest
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import StreamChunk
@@ -142,7 +144,8 @@ def _store(
     PostgreSQL; SQLite's write lock), so batches of one stream arriving at several server
     processes are checked and stored one after the other against committed state."""
     with transaction(registry.session_factory) as session:
-        ensure_still_valid(session, credential)
+        if credential is not None:  # the caller as committed now, not as when the socket opened
+            principal = current_principal(session, credential)
         stream = session.scalar(
             select(IngestStream).where(IngestStream.stream_id == batch.stream_id).with_for_update()
         )
@@ -293,9 +296,13 @@ def _store_batch(
 def _check_stream(
     session: Session, principal: Principal, stream: IngestStream, trial_id: int
 ) -> None:
-    if stream.trial_id != trial_id:
-        raise Conflict(f"stream {stream.stream_id} records trial {stream.trial_id}, not {trial_id}")
-    if stream.user_id != principal.user.id:
-        ensure_can_ingest(session, principal, stream.trial)
+    """A stored stream takes batches for its own trial, from a caller who may record into it,
+    while it runs. Any other batch is answered about the batch's trial as for a new stream (404
+    when the caller may not record into it), else as a stream of another trial: never naming
+    the stream's trial, so a stream of a hidden trial reads like one of a visible other trial."""
+    foreign = not can_read_subject(session, principal, stream.trial.subject)
+    if stream.trial_id != trial_id or foreign:
+        trial_for_ingest(session, principal, trial_id)
+        raise Conflict(f"stream {stream.stream_id} records another trial; start a new stream")
     if stream.state in (IngestState.STOPPED, IngestState.FAILED):
         raise Conflict(f"stream {stream.stream_id} was {stream.state.value}; start a new one")

@@ -16,24 +16,33 @@ import logging
 import threading
 import time
 from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from datetime import timedelta
 
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.instrument.reader import ScalpelReader
-from forceskill.services.errors import InvalidInput, ServiceUnavailable
+from forceskill.services.errors import (
+    Conflict,
+    InvalidInput,
+    ServiceUnavailable,
+    TooManyRequests,
+)
 from forceskill.services.ingest import lease
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings, StreamPipeline
 from forceskill.services.ingest.serial import ReaderFactory, SerialIngest
 from forceskill.services.ingest.watchdog import WatchdogSettings
 from forceskill.storage.base import utcnow
-from forceskill.storage.engine import transaction
+from forceskill.storage.engine import read_transaction, transaction
 from forceskill.storage.models import StreamChunk, Trial, TrialStatus
 from forceskill.storage.models_ingest import IngestLease, IngestSource, IngestState, IngestStream
 
 logger = logging.getLogger(__name__)
+
+SWEEP_LIMIT = 100
+"""Most streams one sweep queues; the next sweep (``sweep_s`` later) queues the rest."""
 
 
 class IngestRegistry:
@@ -79,6 +88,9 @@ class IngestRegistry:
         Shortest time between two writes of a caught-up stream's analysis: batches are
         analysed (and pushed live) as they arrive, but their results are written together,
         so the stream row that storing batches also locks is written less often.
+    max_emulators, max_emulators_per_user : int
+        Emulated scalpels (a ``scalpel-emu`` process each) this process runs at once, in all
+        and for one account (``FORCESKILL_MAX_EMULATORS``, ``..._PER_USER``).
     """
 
     def __init__(
@@ -96,6 +108,8 @@ class IngestRegistry:
         retry_s: float = 0.5,
         sweep_s: float = 2.0,
         flush_interval_s: float = 0.1,
+        max_emulators: int = 4,
+        max_emulators_per_user: int = 1,
     ) -> None:
         if not 0 < retry_s < lease_s or sweep_s <= 0:
             raise ValueError("need 0 < retry_s < lease_s and sweep_s > 0")
@@ -111,6 +125,9 @@ class IngestRegistry:
         self.retry_s = retry_s
         self.sweep_s = sweep_s
         self.flush_interval_s = flush_interval_s
+        self.max_emulators = max_emulators
+        self.max_emulators_per_user = max_emulators_per_user
+        self._emulators: list[EmulatorSlot] = []
         self.owner = lease.new_owner()
         self._lock = threading.Lock()
         self._serial: dict[int, SerialIngest] = {}
@@ -156,6 +173,51 @@ class IngestRegistry:
             self._serial = {k: v for k, v in self._serial.items() if v.running}
             self._serial[ingest.stream_pk] = ingest
 
+    def reserve_emulator(self, user_id: int) -> EmulatorSlot:
+        """Reserve a place for one more emulated scalpel of ``user_id``, before its process
+        is started; :meth:`release_emulator` frees it once the process has ended.
+
+        Raises
+        ------
+        Conflict
+            The account runs ``max_emulators_per_user`` already (the message names them).
+        TooManyRequests
+            This process runs ``max_emulators`` already.
+        """
+        with self._lock:
+            mine = [slot for slot in self._emulators if slot.user_id == user_id]
+            running = [{"session_id": s.stream_pk, "trial_id": s.trial_id} for s in mine]
+            if len(mine) >= self.max_emulators_per_user:
+                names = ", ".join(f"session {s.stream_pk}" for s in mine if s.stream_pk)
+                raise Conflict(
+                    f"you run {len(mine)} emulated scalpel(s), the most one account may "
+                    f"(FORCESKILL_MAX_EMULATORS_PER_USER={self.max_emulators_per_user}); "
+                    f"stop {names or 'it'} first",
+                    details={
+                        "setting": "FORCESKILL_MAX_EMULATORS_PER_USER",
+                        "limit": self.max_emulators_per_user,
+                        "running": running,
+                    },
+                )
+            if len(self._emulators) >= self.max_emulators:
+                raise TooManyRequests(
+                    f"the server runs {len(self._emulators)} emulated scalpels, its most "
+                    f"(FORCESKILL_MAX_EMULATORS={self.max_emulators}); try again once one ends",
+                    details={
+                        "setting": "FORCESKILL_MAX_EMULATORS",
+                        "limit": self.max_emulators,
+                        "running": running,
+                    },
+                )
+            slot = EmulatorSlot(user_id)
+            self._emulators.append(slot)
+            return slot
+
+    def release_emulator(self, slot: EmulatorSlot) -> None:
+        """Free an emulator's place (its process has ended, or it never started)."""
+        with self._lock:
+            self._emulators = [s for s in self._emulators if s is not slot]
+
     # -- bridge processing -----------------------------------------------------------------
 
     def process_soon(self, stream_id: str) -> None:
@@ -166,9 +228,28 @@ class IngestRegistry:
             self._dirty.add(stream_id)
         self.start_worker()
 
+    def recover(self, *, keep_sweeping: bool = False) -> int:
+        """On start: queue every bridge stream with stored chunks beyond ``processed_seq`` at
+        once, and start the worker if there is any (or ``keep_sweeping``: several processes
+        share the database, so a peer may die later); returns how many were queued.
+
+        No quiet period is waited for, and a lease still held is queued too: a process that
+        has just started holds no lease, so a held one is a dead predecessor's (its stream is
+        taken when the lease runs out) or a live peer's (left to it once its analysis moves).
+        """
+        try:
+            queued = self._sweep(quiet_s=None)
+        except Exception:
+            logger.exception("looking for unanalysed streams on start failed; the worker retries")
+            queued, keep_sweeping = 0, True
+        if queued or keep_sweeping:
+            self.start_worker()
+        return queued
+
     def start_worker(self) -> None:
-        """Start the processing worker if it is not running (the first stored batch does);
-        from then on it also sweeps up streams a dead process left unanalysed."""
+        """Start the processing worker if it is not running (the first stored batch or
+        :meth:`recover` does); from then on it also sweeps up streams a dead process left
+        unanalysed."""
         with self._lock:
             if self._closed:
                 return
@@ -220,7 +301,7 @@ class IngestRegistry:
             retry_in: float | None = None
             try:
                 if stream_id is None:
-                    self._sweep()
+                    self._sweep(quiet_s=self.lease_s)
                     next_sweep = time.monotonic() + self.sweep_s
                 else:
                     retry_in = self._process_step(stream_id)
@@ -336,34 +417,41 @@ class IngestRegistry:
         pipeline.adopt_tares(stream.settings.get("tare_seqs", []))
         return pipeline
 
-    def _sweep(self) -> None:
-        """Queue bridge streams a dead process left unanalysed: chunks stored beyond
-        ``processed_seq``, nothing stored or processed for ``lease_s``, lease free or expired."""
+    def _sweep(self, quiet_s: float | None) -> int:
+        """Queue bridge streams a dead process left unanalysed (chunks stored beyond
+        ``processed_seq``); returns how many. With ``quiet_s`` (the worker's sweep) only those
+        with nothing stored or processed for that long and their lease free or expired, so a
+        live peer's stream between two batches is left to it; None (on start): all of them."""
         now = utcnow()
-        quiet_since = now - timedelta(seconds=self.lease_s)
-        with transaction(self.session_factory) as session:
+        conditions = [
+            IngestStream.source == IngestSource.BRIDGE,
+            IngestStream.state.in_((IngestState.RUNNING, IngestState.COMPLETE)),
+            IngestStream.last_seq.is_not(None),
+            or_(
+                IngestStream.processed_seq.is_(None),
+                IngestStream.processed_seq < IngestStream.last_seq,
+            ),
+        ]
+        if quiet_s is not None:
+            conditions += [
+                IngestStream.updated_at < now - timedelta(seconds=quiet_s),
+                or_(IngestLease.owner.is_(None), IngestLease.expires_at < now),
+            ]
+        with read_transaction(self.session_factory) as session:
             orphans = list(
                 session.scalars(
                     select(IngestStream.stream_id)
                     .join(IngestLease, IngestLease.stream_pk == IngestStream.id)
-                    .where(
-                        IngestStream.source == IngestSource.BRIDGE,
-                        IngestStream.state.in_((IngestState.RUNNING, IngestState.COMPLETE)),
-                        IngestStream.last_seq.is_not(None),
-                        or_(
-                            IngestStream.processed_seq.is_(None),
-                            IngestStream.processed_seq < IngestStream.last_seq,
-                        ),
-                        IngestStream.updated_at < quiet_since,
-                        or_(IngestLease.owner.is_(None), IngestLease.expires_at < now),
-                    )
-                    .limit(100)
+                    .where(*conditions)
+                    .order_by(IngestStream.id)
+                    .limit(SWEEP_LIMIT)
                 )
             )
         if orphans:
             logger.info("taking over %d unanalysed streams", len(orphans))
             with self._lock:
                 self._dirty.update(orphans)
+        return len(orphans)
 
     def _fail(self, stream_id: str, error: str) -> None:
         """Record why a stream's processing failed, end it, and tell its live clients."""
@@ -426,6 +514,15 @@ class IngestRegistry:
                 "for a worker or the next start",
                 waiting,
             )
+
+
+@dataclass(eq=False)
+class EmulatorSlot:
+    """A running (or starting) emulated scalpel: whose, and its stream once it has one."""
+
+    user_id: int
+    stream_pk: int | None = None
+    trial_id: int | None = None
 
 
 class _Closed(Exception):

@@ -1,12 +1,16 @@
 """Serial ingest sessions: the server opens one of its own serial ports (or the emulator).
 
-Only a device that :func:`list_ports` offers (a serial port of this machine, a path the operator
-allows with ``FORCESKILL_SERIAL_PORTS``, or ``"emulator"``) is ever opened, and it is opened as a
-device path (``serial.Serial``), never as a pyserial URL: a ``socket://``, ``loop://`` or
-``hwgrep://`` string, a file path or any unlisted device is refused before anything is opened,
-so a caller cannot make the server connect anywhere. On start the firmware's info reply names
-the device; its instrument and calibration are used (:mod:`forceskill.services.ingest.devices`).
-Also here: status, tare and stop of any stream (serial or bridge).
+Only a device that :func:`list_ports` offers (a USB serial device of this machine, where a
+scalpel plugs in, a path the operator allows with ``FORCESKILL_SERIAL_PORTS``, or
+``"emulator"``) is ever opened; a built-in UART (``/dev/ttyS0``: a console, a modem, other
+equipment) only when the operator lists it. A port is opened as a device path
+(``serial.Serial``), never as a pyserial URL: a ``socket://``, ``loop://`` or ``hwgrep://``
+string, a file path or any unlisted device is refused before anything is opened, so a caller
+cannot make the server connect anywhere. Each emulator is a process, so their number is bounded
+per account and per server process (:meth:`IngestRegistry.reserve_emulator`) before one starts.
+On start the firmware's info reply names the device; its instrument and calibration are used
+(:mod:`forceskill.services.ingest.devices`). Also here: status, tare and stop of any stream
+(serial or bridge).
 """
 
 from __future__ import annotations
@@ -66,15 +70,16 @@ def _port_info(device: str, description: str, hwid: str) -> SerialPortInfo:
 
 
 def available_ports(registry: IngestRegistry) -> list[SerialPortInfo]:
-    """This machine's serial ports, the operator's extra paths, and the emulator if built.
+    """This machine's USB serial devices, the operator's extra paths, and the emulator if built.
 
     Extra paths are glob patterns (``/dev/serial/by-id/*``); only existing paths are listed.
     """
-    ports = list_serial_ports()
+    machine = {p.device: p for p in list_serial_ports()}
+    ports = [p for p in machine.values() if p.is_usb]
     listed = {p.device for p in ports}
     configured = {path for pattern in registry.extra_ports for path in glob.glob(pattern)}
     extra = [
-        _port_info(path, "allowed by FORCESKILL_SERIAL_PORTS", "configured")
+        machine.get(path) or _port_info(path, "allowed by FORCESKILL_SERIAL_PORTS", "configured")
         for path in sorted(configured - listed)
     ]
     try:
@@ -123,6 +128,8 @@ def start_serial(
         of another instrument than the one connected.
     InvalidInput
         The port is not one of :func:`list_ports`, or it cannot be opened.
+    Conflict, TooManyRequests
+        An emulator beyond the account's or the server's limit (nothing is started).
     """
     settings = settings or PipelineSettings()
     with transaction(registry.session_factory) as session:
@@ -138,7 +145,10 @@ def start_serial(
         reference_force_n = trial.reference_force_n
     resources = contextlib.ExitStack()
     device_port = port
+    slot = None
     if port == EMULATOR_PORT:
+        slot = registry.reserve_emulator(principal.user.id)
+        resources.callback(registry.release_emulator, slot)  # runs last: the process has ended
         # The emulated scalpel replays a real reference trial, scaled by the trial's reference
         # force so that its normalised forces are the published ones.
         options = EmulatorOptions(
@@ -150,16 +160,21 @@ def start_serial(
         )
         try:
             device_port = resources.enter_context(run_emulator(options)).path
-        except EmulatorError as exc:
-            raise InvalidInput(f"the emulator could not be started: {exc}") from None
-    reader = registry.reader_factory(device_port, protocol=protocol, nominal_rate_hz=rate)
+        except BaseException as exc:
+            resources.close()
+            if isinstance(exc, EmulatorError):
+                raise InvalidInput(f"the emulator could not be started: {exc}") from None
+            raise
     try:
+        reader = registry.reader_factory(device_port, protocol=protocol, nominal_rate_hz=rate)
         reader.open()
-    except ScalpelConnectionError as exc:
+    except BaseException as exc:
         resources.close()
-        raise InvalidInput(f"{exc}; pick another port from /api/v1/ingest/ports") from None
-    info = _identify(reader, registry.identify_timeout_s)
+        if isinstance(exc, ScalpelConnectionError):
+            raise InvalidInput(f"{exc}; pick another port from /api/v1/ingest/ports") from None
+        raise
     try:
+        info = _identify(reader, registry.identify_timeout_s)
         with transaction(registry.session_factory) as session:
             trial = trial_for_ingest(session, principal, trial_id)
             stream = new_stream(
@@ -178,6 +193,8 @@ def start_serial(
                 protocol=protocol.value if protocol else None,
             )
             pipeline = StreamPipeline(stream, trial, registry.hub)
+            if slot is not None:
+                slot.stream_pk, slot.trial_id = stream.id, trial.id
     except BaseException:
         reader.close()
         resources.close()

@@ -7,17 +7,24 @@ actually connected (:mod:`forceskill.services.ingest.devices`), and stored with 
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 from typing import Any
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import audit
-from forceskill.services.accounts.access import Principal, can_read_subject, missing
+from forceskill.services.accounts.access import (
+    Principal,
+    can_read_subject,
+    missing,
+    subject_visibility,
+)
 from forceskill.services.errors import Conflict, NotFound
 from forceskill.services.ingest.devices import DeviceCalibration
 from forceskill.services.ingest.pipeline import PipelineSettings
-from forceskill.storage.models import Trial, TrialStatus
+from forceskill.storage.models import Subject, Trial, TrialStatus
 from forceskill.storage.models_ingest import IngestLease, IngestSource, IngestState, IngestStream
 
 EMULATOR_PORT = "emulator"
@@ -35,19 +42,52 @@ class StreamStatus:
     device: dict[str, Any]
 
 
-def ensure_can_ingest(session: Session, principal: Principal, trial: Trial) -> None:
+def ensure_can_ingest(
+    session: Session, principal: Principal, trial: Trial, *, as_missing: NotFound | None = None
+) -> None:
     """The ``ingest`` scope and a subject the caller may see (trainees: their own); a trial the
-    caller may not see answers as a missing one (404, no names)."""
+    caller may not see answers as a missing one (404 `as_missing`, by default the trial's)."""
     principal.require_scope("ingest")
     if not can_read_subject(session, principal, trial.subject):
-        raise missing("trial", trial.id)
+        raise as_missing or missing("trial", trial.id)
+
+
+def ensure_still_visible(
+    session: Session, principal: Principal, trial_ids: Collection[int], scope: str
+) -> None:
+    """An open socket's right to its trials, re-decided at each of its re-checks: ``scope``,
+    and every trial visible to the caller as they stand now (role, a cohort's instructors, the
+    subject's account and cohort, the trial's subject), by the subject-visibility rule HTTP
+    uses; one query (the trials and their subjects by primary key), cheap enough twice a
+    second per socket.
+
+    Raises
+    ------
+    InsufficientScope, NotFound
+        403 without the scope; 404 as a missing trial (no names) for the first trial the
+        caller may no longer see.
+    """
+    principal.require_scope(scope)
+    wanted = sorted(trial_ids)
+    if not wanted:
+        return
+    visible = set(
+        session.scalars(
+            select(Trial.id)
+            .join(Subject, Trial.subject_id == Subject.id)
+            .where(Trial.id.in_(wanted), subject_visibility(principal))
+        )
+    )
+    for trial_id in wanted:
+        if trial_id not in visible:
+            raise missing("trial", trial_id)
 
 
 def trial_for_ingest(session: Session, principal: Principal, trial_id: int) -> Trial:
     """A recording trial the caller may record into."""
     trial = session.get(Trial, trial_id)
     if trial is None:
-        raise NotFound(f"no trial with id {trial_id}")
+        raise missing("trial", trial_id)
     ensure_can_ingest(session, principal, trial)
     if trial.status is not TrialStatus.RECORDING:
         raise Conflict(f"trial {trial.label} is {trial.status.value}; start a new trial to record")
@@ -55,11 +95,14 @@ def trial_for_ingest(session: Session, principal: Principal, trial_id: int) -> T
 
 
 def stream_for(session: Session, principal: Principal, stream_pk: int) -> IngestStream:
-    """A stream of a trial the caller may record into."""
+    """A stream of a trial the caller may record into; any other reads as a missing stream,
+    never naming its trial."""
     stream = session.get(IngestStream, stream_pk)
     if stream is None:
-        raise NotFound(f"no ingest session with id {stream_pk}")
-    ensure_can_ingest(session, principal, stream.trial)
+        raise missing("ingest session", stream_pk)
+    ensure_can_ingest(
+        session, principal, stream.trial, as_missing=missing("ingest session", stream_pk)
+    )
     return stream
 
 

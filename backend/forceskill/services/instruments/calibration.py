@@ -34,7 +34,7 @@ from forceskill.instrument.calibration import (
 )
 from forceskill.services.accounts import audit
 from forceskill.services.accounts.access import Principal
-from forceskill.services.errors import InvalidInput, NotFound
+from forceskill.services.errors import Conflict, InvalidInput, NotFound
 from forceskill.services.instruments import instruments
 from forceskill.storage.models import Calibration as CalibrationRow
 
@@ -241,7 +241,8 @@ def stored_load_test(
 ) -> StoredLoadTest:
     """A stored calibration of this instrument with its load test, or NotFound.
 
-    Calibrations entered by hand (no readings stored) raise NotFound with that reason.
+    A calibration entered by hand (no readings stored) exists, so it is a Conflict, with that
+    reason: 404 names only a missing row.
     """
     instrument = instruments.get_instrument(session, principal, instrument_id)
     row = session.get(CalibrationRow, calibration_id)
@@ -251,7 +252,7 @@ def stored_load_test(
         )
     document = row.load_test or {}
     if document.get("format") != LOAD_TEST_FORMAT:
-        raise NotFound(
+        raise Conflict(
             f"calibration {calibration_id} was entered without a load test; there are no "
             "readings to show"
         )

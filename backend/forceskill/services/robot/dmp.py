@@ -21,6 +21,7 @@ from forceskill.robot.nonholonomic import NonholonomicDMP, numerical_example, po
 from forceskill.robot.so3 import matrices_to_quaternions
 from forceskill.services.errors import InvalidInput
 from forceskill.services.robot.lab import parse_demonstration_csv
+from forceskill.services.text_out import spreadsheet_row
 
 DEMO_COLUMNS = ("t", "x", "y", "z", "qx", "qy", "qz", "qw")
 CONSTRAINTS = ("nonholonomic",)
@@ -101,5 +102,5 @@ def write_numerical_example_csv(path: str | Path, dt: float = 0.001) -> Path:
         writer = csv.writer(handle)
         writer.writerow(DEMO_COLUMNS)
         for row in np.column_stack([t, positions, quaternions]):
-            writer.writerow([repr(float(value)) for value in row])
+            writer.writerow(spreadsheet_row([float(value) for value in row]))
     return path
