@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import secrets
 from functools import lru_cache
 from pathlib import Path
@@ -110,11 +111,12 @@ class Settings(BaseSettings):
         "as long (at most 10 minutes).",
     )
     heavy_reads: int = Field(
-        default=2,
+        default_factory=lambda: min(max(1, (os.cpu_count() or 2) - 1), 32),
         ge=1,
         le=32,
         description="Heavy reports (the cohort figures and analytics) one server process "
-        "computes at once, each in a worker process of its own.",
+        "computes at once, each in a worker process of its own; by default one less than the "
+        "machine's cores, so one core stays for light requests.",
     )
     heavy_read_queue: int = Field(
         default=8,

@@ -82,11 +82,12 @@ def document_scopes(app: FastAPI) -> None:
 
 @contextlib.asynccontextmanager
 async def _broker_lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Run the broker's live threads while the app serves (after ingest stops, close them,
-    and stop the heavy-read worker processes)."""
+    """Run the broker's live threads and the heavy-read worker processes while the app serves
+    (after ingest stops, close both)."""
     broker = app.state.broker
     if broker is not None:
         broker.start()
+    app.state.heavy_reads.warm(app.state.session_factory)
     try:
         yield
     finally:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.responses import JSONResponse
 from sqlalchemy.orm import Session
 
@@ -189,7 +189,7 @@ def cohort_analytics(
     date_from: IsoDate | None = None,
     date_to: IsoDate | None = None,
     exclude: ExcludeRatings = None,
-) -> CohortAnalyticsRead:
+) -> Response:
     """PCA coordinates of every visible trial, rater agreement, correlations, group tests,
     from the stored fits (a constant number of queries); `exclude` leaves named ratings out."""
     return heavy_read(

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import date
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Query, Request
+from fastapi import APIRouter, Path, Query, Request, Response
 from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
@@ -124,7 +124,7 @@ def cohort_figures(
     date_from: IsoDate | None = None,
     date_to: IsoDate | None = None,
     exclude: ExcludeRatings = None,
-) -> CohortFiguresRead:
+) -> Response:
     """The cohort view (instructors and admins): planes with score contours, force by score,
     agreement, correlations and group tests of the visible trials; `exclude` leaves named
     ratings out of all of them."""
