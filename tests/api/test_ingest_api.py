@@ -219,9 +219,12 @@ def test_a_bridge_session_has_a_status_and_can_be_stopped(site: Site) -> None:
             }
         )
         assert socket.receive_json()["type"] == "ack"
-        (status,) = site.client.get("/api/v1/ingest/sessions", headers=bearer).json()
+        (listed,) = site.client.get("/api/v1/ingest/sessions", headers=bearer).json()
+        # a batch is stored, acknowledged, then analysed by the registry's worker: the stream
+        # is live once its pipeline is built, which may come after the ack (seen under load)
+        status = wait_for(site, listed["id"], bearer, lambda body: body["live"])
         assert status["source"] == "bridge" and status["port"] == "/dev/ttyACM0"
-        assert status["samples"] == 100 and status["last_seq"] == 109 and status["live"]
+        assert status["samples"] == 100 and status["last_seq"] == 109
         assert status["gaps"] == [
             {"first_missing": 50, "count": 10, "reason": "dropped", "estimated": False}
         ]
