@@ -15,9 +15,9 @@ from __future__ import annotations
 from typing import Any
 
 from fastapi import FastAPI
-from pydantic import BaseModel
 
 from forceskill.api.deps import PUBLIC
+from forceskill.api.schemas.common import ErrorBody, ErrorDetail
 
 ERROR_SCHEMA = {"$ref": "#/components/schemas/ErrorBody"}
 DESCRIPTIONS = {
@@ -27,24 +27,10 @@ DESCRIPTIONS = {
     409: "Conflicts with the stored state (a duplicate, a fit or reference not there yet)",
     413: "The body is larger than FORCESKILL_MAX_UPLOAD_BYTES",
     422: "The request is invalid",
-    429: "Too many failed attempts; try again later",
+    429: "Too many: failed logins backing off, or a limit reached (the message says which)",
     503: "A service the request needs (the broker) is unreachable",
 }
 STATE_CHANGES = frozenset({"post", "put", "patch", "delete"})
-
-
-class ErrorDetail(BaseModel):
-    """What failed: a stable code, a sentence, and structured details where there are any."""
-
-    code: str
-    message: str
-    details: Any = None
-
-
-class ErrorBody(BaseModel):
-    """The one body of every failure."""
-
-    error: ErrorDetail
 
 
 def declare(*statuses: int) -> dict[int | str, dict[str, Any]]:

@@ -57,6 +57,8 @@ ReferenceForce = Annotated[
 
 
 class ErrorDetail(BaseModel):
+    """What failed: a stable code, a sentence, and structured details where there are any."""
+
     code: str
     message: str
     details: Any = None
