@@ -80,3 +80,15 @@ def test_robot_study_simulated_is_seeded_and_labelled():
     assert len(first["observations"]) == 4
     assert 1.0 <= first["best_rho"] <= 10.0
     assert first["observations"] == again["observations"]
+
+
+def test_help_names_every_command_and_no_placeholder():
+    """`forceskill --help` once ended "(and the later issues' commands)" (issue 22 item 9)."""
+    import re
+
+    from forceskill.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if a.dest == "command").choices
+    assert set(commands) <= set(re.findall(r"[a-z]+", parser.description or ""))
+    assert "later" not in (parser.description or "")

@@ -85,7 +85,7 @@ def test_a_bad_cohort_directory_is_a_clear_error(tmp_path):
     (tmp_path / "forces.csv").write_text("trial,incision,sample,force\nX,1,0,0.1\n")
     result = run("reference", "build", str(tmp_path), "--out", str(tmp_path / "R.json"))
     assert result.returncode == 1
-    assert "expert_a must be a whole score from 0 to 3" in result.stderr
+    assert "expert_a must be a score from 0 to 3 or blank, got '7'" in result.stderr
     assert "Traceback" not in result.stderr
     missing = run("reference", "build", str(tmp_path / "nowhere"), "--out", "x.json")
     assert missing.returncode == 1 and "does not exist" in missing.stderr

@@ -1,5 +1,5 @@
-"""The `forceskill` command: demo, serve, worker, db, import, analyse, reference, user, bridge,
-emulate and robot."""
+"""The `forceskill` command: demo, serve, worker, db, import, analyse, reference, progression,
+user, bridge, emulate and robot."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from forceskill.cli_options import add_database, settings_from
+from forceskill.cli_progression import add_progression_command
 from forceskill.cli_reference import add_reference_commands
 from forceskill.settings import Settings
 
@@ -494,6 +495,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     analyse.set_defaults(func=cmd_analyse)
     add_reference_commands(commands)
+    add_progression_command(commands)
 
     user = commands.add_parser("user", help="accounts")
     user.add_argument("action", choices=["password"], help="'password': set a new random one")

@@ -84,6 +84,14 @@ class Settings(BaseSettings):
         description="Emulated scalpels one account runs at once; a further start is refused "
         "with 409 naming the running session to stop.",
     )
+    abandoned_after_s: float = Field(
+        default=600.0,
+        ge=5.0,
+        le=86_400.0,
+        description="Seconds a serial session (a port or an emulator) may go without a live "
+        "viewer and without cutting (force beyond the rest band, an incision, a tare) before "
+        "the server stops it, keeping its samples and ending its emulator.",
+    )
     broker_url: str | None = Field(
         default=None,
         max_length=512,

@@ -44,6 +44,7 @@ typedef struct {
     unsigned reopen_ms;
     unsigned incisions;
     int lossless;
+    int wait_for_tare;
 } options_t;
 
 typedef struct {
@@ -96,7 +97,9 @@ static void usage(FILE *out)
             "  --corrupt-rate P         probability of one flipped bit in a sample\n"
             "  --close-after N          close the pty after N streamed samples, once\n"
             "  --reopen-ms MS           reopen that long after the close (default 500)\n"
-            "  --lossless               wait for a slow host instead of dropping samples\n");
+            "  --lossless               wait for a slow host instead of dropping samples\n"
+            "  --wait-for-tare          stream rest until the host's first tare ('t'), then\n"
+            "                           the script, as a trainee waits for the zero\n");
 }
 
 static int parse_double(const char *text, double *out)
@@ -119,7 +122,7 @@ static int parse_options(int argc, char **argv, options_t *o)
         {"garbage-rate", required_argument, 0, 'g'},  {"corrupt-rate", required_argument, 0, 'C'},
         {"close-after", required_argument, 0, 'a'},   {"reopen-ms", required_argument, 0, 'o'},
         {"incisions", required_argument, 0, 'i'},     {"help", no_argument, 0, 'h'},
-        {"lossless", no_argument, 0, 'L'},
+        {"lossless", no_argument, 0, 'L'},   {"wait-for-tare", no_argument, 0, 'W'},
         {0, 0, 0, 0}};
     int c;
     double value = 0.0;
@@ -144,6 +147,7 @@ static int parse_options(int argc, char **argv, options_t *o)
     o->reopen_ms = 500;
     o->incisions = 12;
     o->lossless = 0;
+    o->wait_for_tare = 0;
 
     while ((c = getopt_long(argc, argv, "h", longs, NULL)) != -1) {
         const char *name = NULL;
@@ -166,8 +170,8 @@ static int parse_options(int argc, char **argv, options_t *o)
             *target = optarg;
             continue;
         }
-        if (c == 'L') {
-            o->lossless = 1;
+        if (c == 'L' || c == 'W') {
+            *(c == 'L' ? &o->lossless : &o->wait_for_tare) = 1;
             continue;
         }
         if (c == 'h') {
@@ -403,7 +407,9 @@ static int run(emulator_t *emu, scalpel_t *scalpel, ldc_sim_t *sim, const force_
         }
         {
             int streaming = scalpel_is_streaming(scalpel);
-            double force = streaming ? force_script_at(script, script_pos) : 0.0;
+            /* --wait-for-tare: rest (the script holds) until the host has tared once */
+            int cutting = streaming && (!o->wait_for_tare || scalpel->counters.tares > 0u);
+            double force = cutting ? force_script_at(script, script_pos) : 0.0;
             scalpel_channel_raw_t active, reference;
             fs_status_t status;
             ldc_sim_sample(sim, force, deadline, &active, &reference);
@@ -414,8 +420,10 @@ static int run(emulator_t *emu, scalpel_t *scalpel, ldc_sim_t *sim, const force_
             if (status != FS_OK && status != FS_ERR_NOSPACE && status != FS_ERR_SENSOR) {
                 fprintf(stderr, "scalpel-emu: sample not sent (status %d)\n", (int)status);
             }
-            if (streaming) {
+            if (cutting) {
                 script_pos += script->rate_hz * emu->period_s;
+            }
+            if (streaming) {
                 ++streamed_since_open;
             }
         }

@@ -115,8 +115,10 @@ static void stop_tare_info_and_rate_are_answered(void **state)
     uint8_t payloads[16][64];
     (void)state;
     start(&s, &sink, SCALPEL_PROTOCOL_FRAMED);
+    assert_int_equal(s.counters.tares, 0);
     assert_int_equal(scalpel_receive(&s, (const uint8_t *)"2str500\ni", 9), FS_OK);
     assert_false(scalpel_is_streaming(&s));
+    assert_int_equal(s.counters.tares, 1); /* counted: the emulator's --wait-for-tare reads it */
     assert_int_equal(sink.rate, 500);
     assert_int_equal(scalpel_rate_hz(&s), 500);
     assert_int_equal(frames(&sink, types, payloads), 5);

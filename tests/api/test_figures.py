@@ -122,9 +122,71 @@ def test_subject_report_follows_the_trials(as_instructor, reference):
         "first_latest_profiles",
         "first_latest_features",
     }
-    assert body["feature_benchmarks"]["abruptness"]["sd"] > 0
+    abruptness = body["feature_benchmarks"]["abruptness"]
+    assert abruptness["low"] < abruptness["high"] and abruptness["n"] == 2
     for figure in body["figures"].values():
         assert _axis_titles(figure)
+
+
+def test_every_page_states_one_surgeons_range_for_the_same_trial(as_instructor, reference):
+    """Issue 22 (4): D2's abruptness (0.48) lies beyond both surgeon trials (-2.16, -0.68), yet
+    the subject page counted it inside their mean +- 2 SD. One function now makes the range
+    every page's data carries: trial report (table, figure, reading), subject page
+    (proficiency, curves) and the reference itself agree on low, high, n and definition."""
+    trial = reference["D2"]
+    report = as_instructor.get(f"/api/v1/figures/trials/{trial.id}").json()
+    subject = as_instructor.get(f"/api/v1/figures/subjects/{trial.subject_id}").json()
+    expected = {
+        name: span.to_dict() for name, span in fitting.shipped_reference().surgeon_ranges().items()
+    }
+    assert report["surgeon_ranges"] == expected
+    assert subject["feature_benchmarks"] == expected
+    at = [t["label"] for t in subject["trials"]].index("D2")
+    bars = {
+        t["y"][0].lower(): t["x"]
+        for t in report["figures"]["features"]["data"]
+        if t["name"].startswith("surgeons' range")
+    }
+    bands = [(s["y0"], s["y1"]) for s in subject["figures"]["feature_curve"]["layout"]["shapes"]]
+    for position in report["positions"]:
+        name, span = position["name"], expected[position["name"]]
+        stated = (position["surgeon_min"], position["surgeon_max"], position["n_surgeon_trials"])
+        assert stated == (span["low"], span["high"], span["n"])
+        assert bars[name] == [span["low"], span["high"]]
+        assert (span["low"], span["high"]) in bands
+        level = subject["proficiency"][name]
+        assert level["range"] == span
+        assert level["inside"][at] is position["within_surgeon_range"], name
+    # of the predicted scores only the headline one (the consensus) is counted for proficiency
+    assert set(subject["proficiency"]) == set(expected) | {"consensus"}
+    abruptness = next(p for p in report["positions"] if p["name"] == "abruptness")
+    assert abruptness["toward_surgeons"] is False and abruptness["within_surgeon_range"] is False
+    assert expected["abruptness"]["n"] == 2 and "thin yardstick" in expected["abruptness"]["caveat"]
+    assert expected["abruptness"]["statement"].startswith(
+        "Surgeons' range: the lowest to the highest value of the 2 surgeon trials in the reference."
+    )
+
+
+def test_the_consensus_is_the_headline_only_where_it_holds(as_instructor, reference):
+    """Issue 22 (5): a trial inside the reference gets the consensus score with its interval as
+    the one headline; a surgeon trial beyond the rated trials gets none, with the reason."""
+    a1 = as_instructor.get(f"/api/v1/figures/trials/{reference['A1'].id}").json()
+    consensus = a1["predictions"]["consensus"]
+    headline = a1["prediction_headline"]
+    assert headline["shown"] is True and consensus["beats_baseline"] and consensus["reliable"]
+    assert (headline["score"], headline["low"], headline["high"]) == (
+        consensus["score"],
+        consensus["low"],
+        consensus["high"],
+    )
+    assert f"{consensus['low']:.1f} to {consensus['high']:.1f}" in headline["sentence"]
+    assert f"against {consensus['baseline_mae']:.2f} for always guessing" in headline["basis"]
+    assert "expert C" in a1["expert_answers_note"]  # C does not beat its baseline
+    sb = as_instructor.get(f"/api/v1/figures/trials/{reference['SB'].id}").json()
+    assert sb["predictions"]["consensus"]["extrapolated"] is True
+    headline = sb["prediction_headline"]
+    assert headline["shown"] is False and headline["score"] is None
+    assert "extrapolation" in headline["reason"]
 
 
 def test_subject_without_analysable_trials_says_why(as_trainee, world, active_reference):

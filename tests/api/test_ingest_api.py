@@ -20,6 +20,7 @@ from forceskill.api.app import create_app
 from forceskill.settings import Settings
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import StreamChunk, Trial
+from forceskill.storage.models_ingest import IngestStream
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -153,6 +154,50 @@ def test_a_trainee_records_from_the_emulator_tares_and_stops(site: Site) -> None
     with site.db() as session:
         stored = session.scalar(select(func.sum(StreamChunk.n_samples)))
     assert stored == stopped.json()["samples"] >= 30
+
+
+def live_forces(socket, until) -> list[float]:  # type: ignore[no-untyped-def]
+    """Forces of the live socket's ``samples`` messages, read until ``until(forces)`` holds."""
+    forces: list[float] = []
+    while not until(forces):
+        message = socket.receive_json()
+        if message["type"] == "samples":
+            forces += message["force_n"]
+    return forces
+
+
+def test_issue_22_the_emulator_cuts_once_tared_and_a_tare_mid_cut_is_refused(site: Site) -> None:
+    headers = login(site, site.world.trainee.email)
+    live = f"/api/v1/live/trials/{site.trial_id}"
+    with site.client.websocket_connect(live, headers={"Origin": "http://testserver"}) as socket:
+        assert socket.receive_json()["type"] == "hello"
+        started = site.client.post(
+            "/api/v1/ingest/sessions",
+            json={"trial_id": site.trial_id, "port": "emulator"},
+            headers=headers,
+        )
+        assert started.status_code == 201, started.text
+        session_id = started.json()["id"]
+        # 5 s of samples: the reference trial's first cut starts 2 s in, but the emulated
+        # trainee waits for the tare
+        waiting = live_forces(socket, lambda f: len(f) >= 150)
+        assert max(abs(f) for f in waiting[30:]) < 0.3
+        tare = f"/api/v1/ingest/sessions/{session_id}/tare"
+        assert site.client.post(tare, headers=headers).status_code == 200
+        live_forces(socket, lambda f: bool(f) and f[-1] > 2.0)  # now it cuts
+        refused = site.client.post(tare, headers=headers)
+    assert refused.status_code == 409, refused.text
+    error = refused.json()["error"]
+    assert error["code"] == "tare_refused" and "Nothing was changed" in error["message"]
+    details = error["details"]  # a cut rising through 2 N: pressed, moving, or both
+    assert details["reasons"] and set(details["reasons"]) <= {"pressed", "moving"}
+    assert details["force_n"] > details["max_force_n"] or details["std_n"] > details["max_std_n"]
+    with site.db() as session:
+        stream = session.scalar(select(IngestStream).where(IngestStream.id == session_id))
+        assert len(stream.settings["tare_seqs"]) == 1  # only the accepted one
+    assert site.client.post(
+        f"/api/v1/ingest/sessions/{session_id}/stop", headers=headers
+    ).is_success
 
 
 @pytest.mark.parametrize(

@@ -130,7 +130,7 @@ def test_expert_b_rates_on_the_raw_0_to_5_scale(as_admin, as_instructor, world, 
     body = rated.json()
     assert body["native_score"] == 4
     assert (body["rating"]["raw_score"], body["rating"]["raw_scale_max"]) == (4, 5)
-    assert body["rating"]["score"] == on_analysis_scale(4, 5) == 2  # 4 * 3/5 = 2.4 -> 2
+    assert body["rating"]["score"] == on_analysis_scale(4, 5) == 2.4  # 4 * 3/5, unrounded
     assert as_instructor.put(
         f"/api/v1/trials/{t.id}/my-rating", json={"score": 6}
     ).status_code == 422  # fmt: skip
@@ -138,12 +138,11 @@ def test_expert_b_rates_on_the_raw_0_to_5_scale(as_admin, as_instructor, world, 
     assert a1["rating"]["score"] == 1 and a1["native_score"] is None  # no raw score published
 
 
-def test_the_0_to_3_rounding_gives_every_pair_table_a1_prints():
+def test_the_0_to_3_value_of_a_score_is_its_proportion_unrounded():
     pairs = {(t.expert_b_raw, t.scores["B"]) for t in reference_data.load_trials()
              if t.expert_b_raw is not None}  # fmt: skip
-    assert pairs == {(2, 1), (3, 2)}
-    assert all(on_analysis_scale(raw, 5) == score for raw, score in pairs)
-    assert [on_analysis_scale(r, 5) for r in range(6)] == [0, 1, 1, 2, 2, 3]
+    assert pairs == {(2, 1), (3, 2)}  # the thesis rounded; the shipped cohort keeps its points
+    assert [on_analysis_scale(r, 5) for r in range(6)] == [0, 0.6, 1.2, 1.8, 2.4, 3]
     assert [on_analysis_scale(r, 3) for r in range(4)] == [0, 1, 2, 3]
 
 

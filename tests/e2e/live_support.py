@@ -46,3 +46,14 @@ def stop_live_sessions(page, trial_id: int) -> None:  # type: ignore[no-untyped-
     deadline = time.monotonic() + 60
     while live_sessions(page, trial_id) and time.monotonic() < deadline:
         time.sleep(0.1)
+
+
+def tare_once_streaming(page, session_id: int) -> None:  # type: ignore[no-untyped-def]
+    """Tare a session started through the API once it streams (at rest): the emulated trainee
+    cuts only after the tare, as the live page's guided start does it."""
+    deadline = time.monotonic() + 60
+    while api(page, "GET", f"/ingest/sessions/{session_id}").json()["samples"] < 30:
+        assert time.monotonic() < deadline, "the session never streamed"
+        time.sleep(0.1)
+    tared = api(page, "POST", f"/ingest/sessions/{session_id}/tare")
+    assert tared.ok, tared.text()

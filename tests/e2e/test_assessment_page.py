@@ -15,6 +15,7 @@ def test_trial_report_shows_one_answer_per_expert_or_the_sentence(page, demo_ser
     trial = trial_ids(page, demo_server)["C2"]
     page.goto(f"{demo_server.url}/trial?id={trial['id']}")
     wait_ready(page)
+    page.locator("#expert-predictions summary").click()  # each expert's answer is folded
     rows = page.locator("#predictions-table tbody tr")
     assert rows.count() == 5  # A-D and the consensus
     cells = {rows.nth(i).locator("th").inner_text(): rows.nth(i).inner_text() for i in range(5)}
@@ -28,7 +29,7 @@ def test_trial_report_shows_one_answer_per_expert_or_the_sentence(page, demo_ser
     assert "could not settle on one description" in reading
     features = page.locator("#features-table tbody").inner_text()
     assert "higher: force drops and rises suddenly more often" in features
-    assert "2 surgeon trials: indicative" in features
+    assert "2 surgeon trials in the reference" in page.locator("#surgeon-range-note").inner_text()
     screenshot(page, "trial-report-assessment")
 
 
@@ -38,9 +39,9 @@ def test_subject_report_lists_proficiency_per_measure(page, demo_server):
     page.goto(f"{demo_server.url}/subject?id={subject_id}")
     wait_ready(page)
     items = page.locator("#proficiency li")
-    assert items.count() >= 6  # every feature, plus the scores force predicts
-    text = page.locator("#proficiency").inner_text()
-    assert "Smoothness" in text and "indicative only" in text
+    assert items.count() == 7  # every feature, plus the consensus score (the headline one)
+    assert "Smoothness" in page.locator("#proficiency").inner_text()
+    assert "thin yardstick" in page.locator("#surgeon-range-note").inner_text()
     assert "smoothness" in page.locator("#subject-trials thead").inner_text().lower()
     assert page.locator("#subject-trials tbody tr").first.locator("td").count() == 9
     screenshot(page, "subject-report-proficiency")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 from tests.e2e.conftest import screenshot
-from tests.e2e.live_support import api, stop_live_sessions
+from tests.e2e.live_support import api, stop_live_sessions, tare_once_streaming
 from tests.e2e.test_shell import login
 
 pytestmark = pytest.mark.e2e
@@ -85,6 +85,7 @@ def test_the_cue_fades_after_the_trials_the_instructor_set(page, demo_server):
         body = {"trial_id": trial["id"], "port": "emulator"}
         started = api(page, "POST", "/ingest/sessions", body)
         assert started.ok, started.text()
+        tare_once_streaming(page, started.json()["id"])
         page.evaluate(
             "(id) => localStorage.setItem(`forceskill.live.cueFadeAfter.${id}`, '5000')",
             subject["id"],

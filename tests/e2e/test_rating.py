@@ -1,7 +1,8 @@
 """Ratings in the dashboard in a real browser (issue 12 item 6): an admin links the demo
-instructor to expert A on the admin page; the instructor rates trial G on its report page and
-the cohort page's ICC(2,1) changes to the value the API computes. The demo server is shared, so
-the test puts the rating and the link back as it found them."""
+instructor (unlinked from the demo's own expert first) to expert A on the admin page; the
+instructor rates trial G on its report page and the cohort page's ICC(2,1) changes to the value
+the API computes. The demo server is shared, so the test puts the ratings and links back as it
+found them."""
 
 from __future__ import annotations
 
@@ -66,11 +67,15 @@ def instructor_page(browser) -> Iterator[object]:  # type: ignore[no-untyped-def
 
 @pytest.fixture
 def trial_g(demo_server: DemoServer) -> Iterator[dict]:  # type: ignore[type-arg]
-    """Trial G and expert A as the shipped cohort has them; restored (rating, no link) after."""
+    """Trial G and expert A as the shipped cohort has them, the demo instructor unlinked from
+    the demo's own expert; restored after (rating, A unlinked, the demo expert linked)."""
     admin = api_client(demo_server, ADMIN)
     trials = admin.get("/trials", params={"page_size": 200}).json()["items"]
     trial = next(t for t in trials if t["label"] == "G")
-    expert = next(e for e in admin.get("/experts").json() if e["code"] == "A")
+    experts = {e["code"]: e for e in admin.get("/experts").json()}
+    expert, own = experts["A"], experts["DEMO"]
+    (link,) = [k for k in admin.get("/expert-links").json() if k["expert_id"] == own["id"]]
+    assert admin.delete(f"/experts/{own['id']}/link").status_code == 204
     (rating,) = [r for r in admin.get("/ratings", params={"trial_id": trial["id"]}).json()
                  if r["expert_id"] == expert["id"]]  # fmt: skip
     yield {"trial": trial, "expert": expert, "rating": rating}
@@ -78,8 +83,10 @@ def trial_g(demo_server: DemoServer) -> Iterator[dict]:  # type: ignore[type-arg
         f"/ratings/{rating['id']}", json={"score": rating["score"], "comment": rating["comment"]}
     )
     assert restored.status_code == 200, restored.text
-    if any(link["expert_id"] == expert["id"] for link in admin.get("/expert-links").json()):
+    if any(k["expert_id"] == expert["id"] for k in admin.get("/expert-links").json()):
         assert admin.delete(f"/experts/{expert['id']}/link").status_code == 204
+    relinked = admin.put(f"/experts/{own['id']}/link", json={"user_id": link["user_id"]})
+    assert relinked.status_code == 200, relinked.text
     admin.close()
 
 
@@ -130,7 +137,9 @@ def test_an_instructor_rates_a_trial_and_sees_icc_change(
     wait_ready(instructor)
     after = shown_icc2(instructor)
     cohort_id = instructor.locator("#filter-cohort").input_value()
-    body = instructor.request.get(f"{demo_server.url}/api/v1/figures/cohort?cohort_id={cohort_id}")
+    body = instructor.request.get(  # a heavy read: as long as the page may take (wait_ready)
+        f"{demo_server.url}/api/v1/figures/cohort?cohort_id={cohort_id}", timeout=120_000
+    )
     body = body.json()
     (icc2,) = [f["icc"] for f in body["agreement"]["icc"] if f["form"] == "ICC2"]
     assert after == f"{icc2:.2f}"

@@ -188,6 +188,8 @@ def plant(server: DemoServer) -> Planted:
         )
     )
     rater = created(instructor.get("/auth/status"))["user"]["id"]
+    own = next(e for e in created(admin.get("/experts")) if e["code"] == "DEMO")  # the demo's
+    assert admin.delete(f"/experts/{own['id']}/link").status_code == 204
     created(admin.put(f"/experts/{expert['id']}/link", json={"user_id": rater}))
     created(
         instructor.post(

@@ -92,6 +92,37 @@ def test_script_is_replayed_with_pauses_in_newtons(tmp_path: Path) -> None:
     assert [round(s.compensated / 1000.0, 2) for s in samples[16:]] == expected[16:]
 
 
+def test_wait_for_tare_holds_the_script_at_rest_until_the_host_tares(tmp_path: Path) -> None:
+    options = EmulatorOptions(
+        rate_hz=100,
+        script=write_script(tmp_path, [[1.0, 2.0, 3.0]]),
+        trial="T1",
+        script_rate_hz=100,
+        pause_s=0.2,
+        counts_per_newton=1000.0,
+        wait_for_tare=True,
+        **QUIET,
+        **LOSSLESS,
+    )
+    with run_emulator(options) as emu:
+        port = serial.Serial(emu.path, 9600, timeout=0.2)
+        parser = StreamParser(Protocol.FRAMED)
+        port.write(b"2")
+        waiting = read_records(port, parser, 1 + 100)  # a second: longer than pause + cut
+        port.write(b"t")
+        tared = read_records(port, parser, 1 + 20 + 3 + 20)
+        port.close()
+    before = [r for r in waiting if isinstance(r, SampleRecord)][:100]
+    rest = before[0].active - before[0].reference
+    assert {round((s.active - s.reference - rest) / 1000.0, 2) for s in before} == {0.0}
+    assert Ack("t", 0) in tared
+    after = [r for r in waiting[101:] + tared if isinstance(r, SampleRecord)]
+    newtons = [round((s.active - s.reference - rest) / 1000.0, 2) for s in after]
+    start = newtons.index(1.0)  # samples already queued when the tare arrived are at rest
+    assert newtons[start : start + 3] == [1.0, 2.0, 3.0]
+    assert set(newtons[:start]) == {0.0} and start >= 20  # then the script's pause first
+
+
 def test_text_protocol_matches_the_original_format() -> None:
     options = EmulatorOptions(
         protocol="text", rate_hz=300, counts_per_newton=3752.0, **QUIET, **LOSSLESS

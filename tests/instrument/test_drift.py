@@ -127,9 +127,42 @@ def test_force_that_never_rests_warns() -> None:
     assert [(w.kind, w.sample_index) for w in result.warnings] == [("no_rest", 30 + 150)]
 
 
-def test_retare_starts_a_new_window() -> None:
+def test_a_quiet_retare_replaces_the_baseline_after_its_window() -> None:
     compensator = DriftCompensator(CALIBRATION)
     compensator.push(CALIBRATION.newtons_to_counts(np.zeros(40)))
+    compensator.retare()
+    assert compensator.taring
+    out = compensator.push(CALIBRATION.newtons_to_counts(np.full(40, 0.8)))
+    assert compensator.tare_n == pytest.approx(0.8) and not compensator.taring
+    # the window reads on the previous zero (as the trace showed it), then on the new one
+    np.testing.assert_allclose(out.newtons[:30], 0.8, atol=1e-9)
+    np.testing.assert_allclose(out.newtons[30:], 0.0, atol=1e-9)
+    assert out.warnings == ()
+
+
+@pytest.mark.parametrize(
+    "window",
+    [
+        np.linspace(0.0, 4.0, 30),  # tared while the cut ramps up: not quiet
+        np.full(30, 4.17),  # tared while the blade is held still on the pad: pressed
+    ],
+    ids=["moving", "pressed"],
+)
+def test_a_retare_under_load_keeps_the_previous_zero(window: np.ndarray) -> None:
+    compensator = DriftCompensator(CALIBRATION)
+    compensator.push(CALIBRATION.newtons_to_counts(np.zeros(40)))
+    compensator.retare()
+    out = compensator.push(CALIBRATION.newtons_to_counts(np.concatenate([window, np.zeros(30)])))
+    assert compensator.tare_n == pytest.approx(0.0, abs=1e-9) and not compensator.taring
+    np.testing.assert_allclose(out.newtons[:30], window, atol=1e-9)  # never zeroed
+    np.testing.assert_allclose(out.newtons[30:], 0.0, atol=1e-9)  # rest still reads 0 N
+    assert [(w.kind, w.sample_index) for w in out.warnings] == [("tare", 40 + 29)]
+    assert "not applied" in out.warnings[0].message
+
+
+def test_a_retare_during_the_first_window_restarts_it() -> None:
+    compensator = DriftCompensator(CALIBRATION)
+    compensator.push(CALIBRATION.newtons_to_counts(np.full(10, 2.0)))
     compensator.retare()
     assert compensator.tare_n is None
     out = compensator.push(CALIBRATION.newtons_to_counts(np.full(40, 0.8)))

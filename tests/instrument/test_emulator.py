@@ -100,6 +100,8 @@ def test_options_become_command_line_flags(tmp_path: Path) -> None:
     assert "--rate=1000" in args
     assert "--seed=7" in args
     assert f"--link={tmp_path / 'l'}" in args
+    assert "--wait-for-tare" not in args
+    assert "--wait-for-tare" in EmulatorOptions(wait_for_tare=True).to_args()
 
 
 def test_running_emulator_exposes_a_terminal() -> None:

@@ -59,6 +59,14 @@ def test_the_demo_trainee_records_a_fitted_trial_with_the_emulated_scalpel(
         assert started.status_code == 201, started.text + "".join(wheel_demo.output)
         # scalpel-emu was compiled on first use into the (empty) user cache, not the venv
         assert list(user_cache.glob("forceskill/scalpel-emu-*/scalpel-emu"))
+        # the emulated trainee cuts once tared at rest, as the live page's guided start does
+        session_id = started.json()["id"]
+        deadline = time.monotonic() + 60  # a guard against hanging, not a measurement
+        while client.get(f"/ingest/sessions/{session_id}").json()["samples"] < 30:
+            assert time.monotonic() < deadline, "".join(wheel_demo.output[-40:])
+            time.sleep(0.1)
+        tared = client.post(f"/ingest/sessions/{session_id}/tare")
+        assert tared.status_code == 200, tared.text
 
         body = trial.json()
         deadline = time.monotonic() + 600  # a guard against hanging, not a measurement

@@ -1,17 +1,16 @@
-"""Proficiency (LapSim: two consecutive trials inside the experts' mean +- 2 SD) and benchmarks
-that say what they rest on and stay on each expert's scale."""
+"""Proficiency (LapSim's two consecutive trials, counted inside the surgeons' range every page
+states) and ranges that say what they rest on."""
 
 from __future__ import annotations
 
-import pytest
+from forceskill.analysis.surgeon_range import surgeon_range
+from forceskill.services.assessment.reports import proficiency
 
-from forceskill.services.assessment.reports import _benchmark, proficiency
 
-
-def test_two_consecutive_trials_inside_the_band_make_a_subject_proficient():
-    mark = _benchmark([1.0, 1.2, 0.8, 1.1, 0.9, 1.0])  # n = 6: not indicative
-    assert mark.n == 6 and not mark.indicative
-    assert mark.low == pytest.approx(1.0 - 2 * 0.1414, abs=1e-3)
+def test_two_consecutive_trials_inside_the_range_make_a_subject_proficient():
+    mark = surgeon_range([1.0, 1.2, 0.8, 1.1, 0.9, 1.0])  # n = 6: not indicative
+    assert mark is not None and mark.n == 6 and not mark.indicative
+    assert (mark.low, mark.high) == (0.8, 1.2) and mark.caveat is None
     labels = ["t1", "t2", "t3", "t4"]
     result = proficiency(labels, [3.0, 1.0, 3.0, 1.05], mark, "Energy")
     assert result["inside"] == [False, True, False, True]
@@ -20,19 +19,24 @@ def test_two_consecutive_trials_inside_the_band_make_a_subject_proficient():
     result = proficiency(labels, [3.0, 1.0, 1.05, 3.0], mark, "Energy")
     assert result["proficient"] is True and result["since"] == "t3"
     assert result["sentence"].startswith("Proficient on Energy since trial t3")
-    assert "indicative" not in result["sentence"]
+    assert result["range"] == mark.to_dict()
 
 
-def test_one_trial_is_never_proficient_and_few_surgeon_trials_are_indicative():
-    mark = _benchmark([-1.0, -0.6])
-    assert mark.n == 2 and mark.indicative
+def test_one_trial_is_never_proficient_and_few_surgeon_trials_are_a_thin_yardstick():
+    mark = surgeon_range([-1.0, -0.6])
+    assert mark is not None and mark.n == 2 and mark.indicative
     result = proficiency(["only"], [-0.8], mark, "Abruptness")
     assert result["inside"] == [True] and result["proficient"] is False
-    assert "from 2 surgeon trials, indicative only" in result["sentence"]
+    assert result["sentence"] == (
+        "Not yet proficient on Abruptness: 1 of 1 trials inside the surgeons' range; "
+        "proficiency needs two consecutive ones."
+    )
+    assert mark.caveat is not None and mark.caveat.startswith("Two surgeon trials are a thin")
 
 
-def test_a_score_benchmark_stays_on_the_experts_scale():
-    mark = _benchmark([2.6, 3.0], (0.0, 3.0))
-    assert mark.mean == pytest.approx(2.8)
-    assert mark.high == 3.0 and mark.low >= 0.0
-    assert mark.to_dict()["indicative"] is True
+def test_beyond_both_surgeons_is_outside_however_far_apart_they_are():
+    """Issue 22 (4): with two surgeon trials at -2.16 and -0.68, -0.44 lies beyond both; their
+    mean +- 2 SD (-3.51 to 0.67) called it inside while the trial report said away."""
+    mark = surgeon_range([-2.16, -0.68])
+    assert mark is not None
+    assert proficiency(["a", "b"], [-0.44, -0.44], mark, "Abruptness")["inside"] == [False, False]

@@ -109,7 +109,24 @@ def test_a_build_learns_from_rated_and_surgeon_trials_only(session, reference_co
     session.flush()
     session.expire_all()
     plan = reference_versions.plan_build(session, [reference_cohort], include_unrated=False)
-    assert plan.left_out == {"T": "expert Z's 4 on 0-5 is not a whole score on 0-3"}
+    assert plan.left_out == {"T": "expert Z's 4 on 0-5 is not a score on 0-3"}
+
+
+def test_a_build_learns_a_score_between_whole_points_as_stored(session, reference_cohort):
+    """A rating entered on a 0-5 scale is stored in proportion on 0-3 (4 / 5 as 2.4): a build
+    learns 2.4, not a rounded or truncated 2, and no trial is left out for it."""
+    t = session.scalar(select(Trial).where(Trial.label == "T"))
+    rater = Expert(code="Z", name="Expert Z", scale_max=5)
+    session.add(rater)
+    session.flush()
+    session.add(Rating(expert_id=rater.id, trial_id=t.id, score=2.4, raw_score=4.0,
+                       raw_scale_max=5.0))  # fmt: skip
+    session.flush()
+    session.expire_all()
+    plan = reference_versions.plan_build(session, [reference_cohort], include_unrated=False)
+    assert plan.left_out == {}
+    (learned,) = [trial.scores for trial in plan.trials if trial.label == "T"]
+    assert learned == {"Z": 2.4}
 
 
 def test_trials_of_two_subjects_sharing_a_label_keep_apart_in_a_build(session, reference_cohort):

@@ -145,3 +145,33 @@ def test_missing_ratings_leave_out_rating_figures():
         point["scores"] = {}
     assert set(cohort.cohort_figures(analytics)) == {"velocity_plane", "pc12_plane", "pc13_plane"}
     assert cohort.cohort_figures(analytics | {"points": []}) == {}
+
+
+def test_labels_of_close_trials_go_to_opposite_sides():
+    """F and C2 of the reference cohort (0.24, 0.49) and (0.245, 0.465) printed over each
+    other when every label sat above its marker."""
+    points = [
+        {"label": label, "role": "student", "scores": {}, "coordinates": {"v_L": vl, "v_U": vu}}
+        for label, vl, vu in (
+            ("F", 0.24, 0.49),
+            ("C2", 0.245, 0.465),
+            ("G", -0.54, 1.58),
+            ("I", 0.84, 1.45),
+        )
+    ]
+    figure = cohort.plane_figure(points, "v_L", "v_U", title="t", x_title="x (1)", y_title="y (1)")
+    trace = next(t for t in figure["data"] if t.get("meta") == "trials")
+    where = dict(zip(trace["customdata"], trace["textposition"], strict=True))
+    assert where == {"F": "top center", "C2": "bottom center", "G": "top center", "I": "top center"}
+
+
+def test_no_score_contour_level_equals_a_score():
+    """A level equal to a score drew a stray dash on the plateau between trials of that score."""
+    points = [p | {"coordinates": p["principal_components"]} for p in _points()]
+    figure = cohort.plane_figure(points, "pc1", "pc2", title="t", x_title="x (1)", y_title="y (1)")
+    scores = {s for p in points for s in p["scores"].values()} | {0.5 * k for k in range(7)}
+    for trace in (t for t in figure["data"] if t["type"] == "contour"):
+        levels = trace["contours"]
+        steps = round((levels["end"] - levels["start"]) / levels["size"])
+        values = {levels["start"] + k * levels["size"] for k in range(steps + 1)}
+        assert values and not any(math.isclose(v, s) for v in values for s in scores)

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from forceskill.views.reading import coverage_reading, metric_rows, model_reading
+from forceskill.views.reading import (
+    coverage_reading,
+    expert_answers_note,
+    metric_rows,
+    model_reading,
+    prediction_headline,
+)
 from forceskill.views.style import FigureInputError
 
 FIT = {
@@ -55,7 +61,10 @@ def test_one_concrete_suggestion_compared_with_the_surgeons():
     (advice,) = [s for s in sentences if s.startswith("Try this")]
     assert "keep the blade moving at one even pace" in advice
     assert "Abruptness is where you differ most" in advice
-    assert "yours 1.40, theirs -1.20 to -0.40; 2 surgeon trials, indicative only" in advice
+    assert (
+        "yours 1.40, the surgeons' range -1.20 to -0.40, from 2 surgeon trials, a thin yardstick"
+        in advice
+    )
     inside = [_position("abruptness", -0.8, -1.2, -0.4, True)]
     quiet = model_reading(FIT, damping=0.5, force_scale=1.0, unit="normalised", positions=inside)
     assert not any(s.startswith("Try this") for s in quiet)
@@ -102,3 +111,65 @@ def test_metric_units_follow_the_force_unit():
     assert metric_rows(metrics, "normalised")[0]["unit"] == "F_ref"
     with pytest.raises(FigureInputError):
         metric_rows(metrics, "kg")
+
+
+def _answer(score, *, beats=True, extrapolated=False, outside=(), mae=0.67, base=0.70):
+    return {
+        "score": score,
+        "low": max(score - 0.75, 0.0),
+        "high": min(score + 0.75, 3.0),
+        "level": 0.8,
+        "beats_baseline": beats,
+        "extrapolated": extrapolated,
+        "outside": list(outside),
+        "loo_mae": mae,
+        "baseline_mae": base,
+        "spearman": 0.02,
+        "interval_coverage": 0.67,
+        "statement": None if beats else f"force does not predict this score ({mae} vs {base})",
+    }
+
+
+def test_the_consensus_that_beats_its_baseline_is_the_headline_with_its_interval():
+    headline = prediction_headline({"consensus": _answer(2.0), "A": _answer(1.0)})
+    assert headline["shown"] is True and headline["reason"] is None
+    assert (headline["score"], headline["low"], headline["high"]) == (2.0, 1.25, 2.75)
+    assert headline["sentence"] == "Predicted consensus score 2.0 of 3 (80 % interval 1.2 to 2.8)."
+    assert "off by 0.67 points on average against 0.70 for always guessing" in headline["basis"]
+    assert "held the consensus for 67 %" in headline["basis"]
+    assert "Spearman +0.02 (0 is chance, 1 perfect)" in headline["basis"]
+
+
+def test_a_consensus_that_does_not_hold_is_no_headline_and_says_why():
+    worse = prediction_headline({"consensus": _answer(2.0, beats=False, mae=0.8, base=0.7)})
+    assert worse == {
+        "shown": False,
+        "sentence": "No predicted score is shown.",
+        "reason": "force does not predict this score (0.8 vs 0.7)",
+    }
+    beyond = prediction_headline(
+        {"consensus": _answer(2.0, outside=[{"name": "pc1", "side": "above"}])}
+    )
+    assert beyond["shown"] is False
+    assert beyond["reason"] == (
+        "this trial lies outside the reference trials on pc1 (above), so its predicted score "
+        "would be an extrapolation"
+    )
+    hull = prediction_headline({"consensus": _answer(2.0, extrapolated=True)})
+    assert hull["shown"] is False and "span of the rated reference trials" in hull["reason"]
+    assert "too few rated trials" in prediction_headline({"A": _answer(1.0)})["reason"]
+
+
+def test_the_experts_own_answers_say_why_they_disagree_and_which_say_nothing():
+    note = expert_answers_note(
+        {
+            "consensus": _answer(2.0),
+            "A": _answer(1.0, mae=0.82, base=1.04),
+            "D": _answer(3.0, mae=1.0, base=1.03, extrapolated=True),
+            "C": _answer(2.4, beats=False, mae=1.12, base=1.10),
+        }
+    )
+    assert "They range from 1.0 to 3.0 for this trial" in note
+    assert "off by 0.82 to 1.00 points on average" in note
+    assert "For expert D this trial lies outside the reference" in note
+    assert "Force does not predict the score of expert C better than always guessing" in note

@@ -11,10 +11,10 @@ from forceskill.analysis.features import FEATURE_NAMES
 from forceskill.views import subject
 from forceskill.views.style import FigureInputError
 
-MARK = {"min": -1.0, "max": 1.0, "mean": 0.2, "sd": 0.3}
+MARK = {"low": -1.0, "high": 1.0, "n": 2}
 
 
-def test_learning_curve_draws_range_and_benchmark():
+def test_learning_curve_draws_the_surgeons_range_only():
     figure = subject.learning_curve_figure(
         ["T1", "T2", "T3"],
         {"energy": [0.1, 0.5, 0.9], "confidence": [1.0, 1.1, 1.2]},
@@ -25,11 +25,10 @@ def test_learning_curve_draws_range_and_benchmark():
     assert_units_on_axes(figure)
     trials = [t for t in figure["data"] if t.get("meta") == "trials"]
     assert [t["y"] for t in trials] == [[0.1, 0.5, 0.9], [1.0, 1.1, 1.2]]
-    shapes = figure["layout"]["shapes"]
-    assert len(shapes) == 3  # only energy has a benchmark
-    band, low, high = shapes
+    (band,) = figure["layout"]["shapes"]  # only energy has a range; no second band beside it
     assert (band["y0"], band["y1"]) == (-1.0, 1.0)
-    assert low["y0"] == pytest.approx(0.2 - 0.6) and high["y0"] == pytest.approx(0.2 + 0.6)
+    names = [t["name"] for t in figure["data"] if t.get("meta") != "trials"]
+    assert names == ["subject", "surgeons' range (lowest to highest of 2 surgeon trials)"]
 
 
 def test_learning_curve_refuses_mismatched_series():

@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from forceskill.analysis.surgeon_range import surgeon_range
+
 PARAMETER_NAMES = ("v_L", "v_U", "sigma2_L", "sigma2_U", "q11", "q12", "q21", "q22")
 FEATURE_NAMES = ("abruptness", "smoothness", "energy", "confidence", "amplitude", "consistency")
 # What a higher value of each feature means, in words a trainee can act on (thesis 5.5).
@@ -221,24 +223,24 @@ def feature_positions(
     for j, name in enumerate(FEATURE_NAMES):
         value = float(features[j])
         column = surgeons[:, j]
-        has = column.size > 0
+        span = surgeon_range(column)
         side, toward = None, None
-        if has:
+        if span is not None:
             median = float(np.median(ref[:, j]))
-            if column.min() > median:
-                side, toward = "higher", bool(value >= column.min())
-            elif column.max() < median:
-                side, toward = "lower", bool(value <= column.max())
+            if span.low > median:
+                side, toward = "higher", bool(value >= span.low)
+            elif span.high < median:
+                side, toward = "lower", bool(value <= span.high)
         positions.append(
             FeaturePosition(
                 name=name,
                 value=value,
                 percentile=float(stats.percentileofscore(ref[:, j], value, kind="mean")),
-                surgeon_min=float(column.min()) if has else None,
-                surgeon_max=float(column.max()) if has else None,
-                surgeon_mean=float(column.mean()) if has else None,
-                surgeon_sd=float(column.std()) if has else None,
-                within_surgeon_range=bool(column.min() <= value <= column.max()) if has else None,
+                surgeon_min=None if span is None else span.low,
+                surgeon_max=None if span is None else span.high,
+                surgeon_mean=float(column.mean()) if span is not None else None,
+                surgeon_sd=float(column.std()) if span is not None else None,
+                within_surgeon_range=None if span is None else span.contains(value),
                 meaning=FEATURE_MEANINGS[name],
                 n_surgeon_trials=int(column.size),
                 surgeons_side=side,

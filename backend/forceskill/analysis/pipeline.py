@@ -60,6 +60,7 @@ from forceskill.analysis.force_model import (
     prepare_profiles,
 )
 from forceskill.analysis.metrics import ForceMetrics, force_metrics
+from forceskill.analysis.surgeon_range import SurgeonRange, surgeon_range
 
 SURGEON_ROLE = "surgeon"
 DEFAULT_FIT_SETTINGS: dict[str, Any] = {
@@ -84,7 +85,7 @@ class CohortTrial:
     label: str
     role: str
     profiles: np.ndarray
-    scores: Mapping[str, int | None]
+    scores: Mapping[str, float | None]
 
 
 def _as_cohort_trial(trial: Any) -> CohortTrial:
@@ -115,7 +116,7 @@ class ReferenceModel:
     roles: tuple[str, ...]
     parameters: tuple[tuple[float, ...], ...]
     features: tuple[tuple[float, ...], ...]
-    scores: dict[str, tuple[int | None, ...]]
+    scores: dict[str, tuple[float | None, ...]]
     predictors: dict[str, tuple[ScorePredictor, ...]]
     assessment: ReferenceAssessment
 
@@ -127,6 +128,16 @@ class ReferenceModel:
         """Percentiles and surgeon comparison of a feature vector, shape (6,)."""
         surgeons = np.array([role == SURGEON_ROLE for role in self.roles])
         return feature_positions(features, np.array(self.features), surgeons)
+
+    def surgeon_ranges(self) -> dict[str, SurgeonRange]:
+        """Each feature's surgeons' range on this reference (what ``positions`` compares to)."""
+        surgeons = np.array([role == SURGEON_ROLE for role in self.roles])
+        features = np.asarray(self.features, dtype=float)[surgeons]
+        return {
+            name: span
+            for j, name in enumerate(FEATURE_NAMES)
+            if (span := surgeon_range(features[:, j])) is not None
+        }
 
     def predict(self, coordinates: Mapping[str, float]) -> list[ScorePrediction]:
         """Every stored predictor's prediction for a trial's coordinates (the details)."""
@@ -206,7 +217,7 @@ def _fit_cohort(
     return fitted
 
 
-def _targets(scores: Mapping[str, Sequence[int | None]]) -> dict[str, np.ndarray]:
+def _targets(scores: Mapping[str, Sequence[float | None]]) -> dict[str, np.ndarray]:
     """Each expert's scores (NaN where unrated) and their consensus (mean of those given)."""
     experts = {
         e: np.array([np.nan if v is None else float(v) for v in s]) for e, s in scores.items()
@@ -214,11 +225,20 @@ def _targets(scores: Mapping[str, Sequence[int | None]]) -> dict[str, np.ndarray
     return experts | ({CONSENSUS: consensus_scores(experts)} if experts else {})
 
 
+def _score(value: float | None) -> float | None:
+    """A 0-3 score as the reference keeps it: a whole point as an int (so the version hash of
+    a cohort of whole points is the one it always was), any other value as given (2.4)."""
+    if value is None:
+        return None
+    number = float(value)
+    return int(number) if number.is_integer() else number
+
+
 def reference_from_parameters(
     labels: Sequence[str],
     roles: Sequence[str],
     parameters: np.ndarray,
-    scores: Mapping[str, Sequence[int | None]],
+    scores: Mapping[str, Sequence[float | None]],
     settings: Mapping[str, Any],
     *,
     level: float = DEFAULT_LEVEL,
@@ -234,7 +254,7 @@ def reference_from_parameters(
     transform = fit_reference_transform(parameters)
     coordinates = [_coordinates(transform, p) for p in parameters]
     labels = tuple(labels)
-    scores = {e: tuple(None if v is None else int(v) for v in s) for e, s in sorted(scores.items())}
+    scores = {e: tuple(_score(v) for v in s) for e, s in sorted(scores.items())}
     assessment = assess_reference(labels, parameters, _targets(scores), level, progress)
     predictors = {}
     for expert in scores:

@@ -5,7 +5,12 @@ creeping), so a fixed zero from the load test does not hold over a trial. The co
 
 1. tares: the first ``tare_s`` seconds of a trial must be quiet (no hand on the blade); their
    mean force becomes the baseline. While the window fills, samples are referred to the running
-   mean, so output starts at once and the baseline is the window mean when it closes;
+   mean, so output starts at once and the baseline is the window mean when it closes. A
+   re-tare (:meth:`DriftCompensator.retare`) once a baseline exists keeps the output on the
+   previous baseline while its window fills, and replaces it only if the window was quiet and
+   not pressed (its mean at most ``max_tare_load_n`` above the previous baseline); otherwise
+   the previous baseline stays and a ``tare`` warning says why, so a tare taken mid-cut never
+   zeroes a load;
 2. tracks drift: whenever the compensated force, averaged over ``smoothing_s`` against rest
    noise, has stayed within ``rest_threshold_n`` of zero for ``rest_hold_s``, the baseline
    follows the raw force by a first-order low-pass filter with time constant
@@ -77,6 +82,7 @@ class DriftSettings:
     rest_hold_s: float = 0.5
     time_constant_s: float = 1.0
     max_drift_n: float = 0.5
+    max_tare_load_n: float = 1.0
     max_active_s: float = 30.0
     force_limit_n: float = 15.0
     saturation_margin: float = 0.01
@@ -90,6 +96,7 @@ class DriftSettings:
             "rest_threshold_n": self.rest_threshold_n,
             "time_constant_s": self.time_constant_s,
             "max_drift_n": self.max_drift_n,
+            "max_tare_load_n": self.max_tare_load_n,
             "max_active_s": self.max_active_s,
             "force_limit_n": self.force_limit_n,
         }
@@ -163,6 +170,7 @@ class DriftCompensator:
         self._tare_sq = 0.0
         self._baseline = 0.0
         self._tare_n: float | None = None
+        self._retaring = False
         self._rest_run = 0
         self._recent: deque[float] = deque(maxlen=self.settings.smoothing_samples)
         self._active_run = 0
@@ -183,14 +191,19 @@ class DriftCompensator:
         """How far the baseline has moved since the tare (0 before the tare completes)."""
         return 0.0 if self._tare_n is None else self._baseline - self._tare_n
 
+    @property
+    def taring(self) -> bool:
+        """Whether a tare window is filling (the first one, or a re-tare's)."""
+        return self._tare_n is None or self._retaring
+
     def retare(self) -> None:
-        """Start a new tare window with the next sample (e.g. at the start of a new trial)."""
+        """Start a new tare window with the next sample; the baseline so far, if any, holds
+        until the window closes quiet and unloaded (see the module docstring)."""
         self._tare_sum = self._tare_sq = 0.0
-        self._tare_n = None
         self._tare_start = self._index
+        self._retaring = self._tare_n is not None
         self._rest_run = self._active_run = 0
         self._recent.clear()
-        self._active -= {"drift", "no_rest"}
 
     def push(self, counts: ArrayLike, channel_codes: ArrayLike | None = None) -> CompensatedChunk:
         """Compensate a chunk of differential counts.
@@ -230,7 +243,9 @@ class DriftCompensator:
             force = f_raw - self._baseline
             base[i] = self._baseline
             out[i] = force
-            if self._tare_n is not None:
+            if self._retaring:
+                self._retare_step(f_raw, index, warnings)
+            elif self._tare_n is not None:
                 self._track(f_raw, force, index, warnings)
             over_force = abs(force) > s.force_limit_n
             saturated = over_force or abs(c) >= count_limit
@@ -270,6 +285,33 @@ class DriftCompensator:
                 " keep the blade untouched at trial start and tare again",
                 warnings,
             )
+
+    def _retare_step(self, f_raw: float, index: int, warnings: list[InstrumentWarning]) -> None:
+        """Add a sample to a re-tare window; when full, apply its mean only if quiet and
+        unloaded, else keep the previous baseline and say why."""
+        s = self.settings
+        n = index - self._tare_start + 1
+        self._tare_sum += f_raw
+        self._tare_sq += f_raw * f_raw
+        if n < s.tare_samples:
+            return
+        self._retaring = False
+        mean = self._tare_sum / n
+        spread = math.sqrt(max(self._tare_sq / n - mean**2, 0.0))
+        load = mean - self._baseline
+        if spread > s.quiet_std_n or load > s.max_tare_load_n:
+            self._emit(
+                "tare",
+                index,
+                spread if spread > s.quiet_std_n else load,
+                f"tare not applied: the force moved (std {spread:.3g} N, limit {s.quiet_std_n} N)"
+                f" or pressed the blade ({load:+.3g} N, limit {s.max_tare_load_n} N) while it "
+                "was taken; the previous zero is kept: lift the blade and tare again",
+                warnings,
+            )
+            return
+        self._baseline = self._tare_n = mean
+        self._active -= {"drift", "no_rest"}
 
     def _track(
         self, f_raw: float, force: float, index: int, warnings: list[InstrumentWarning]

@@ -72,6 +72,8 @@ class EmulatorOptions:
     reopens it ``reopen_ms`` later (at ``link`` if given, else at a new path it prints).
     ``lossless`` makes the emulator wait for a slow reader instead of dropping samples, for
     tests of what is read whatever the machine's load (the device itself drops).
+    ``wait_for_tare`` streams rest until the host's first tare command, then the script, as a
+    trainee waits for the zero before cutting (the server's emulator sessions use it).
     """
 
     protocol: Literal["framed", "text"] = "framed"
@@ -94,6 +96,7 @@ class EmulatorOptions:
     close_after: int = 0
     reopen_ms: int = 500
     lossless: bool = False
+    wait_for_tare: bool = False
     extra_args: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
@@ -143,6 +146,8 @@ class EmulatorOptions:
             args.append(f"--link={self.link}")
         if self.lossless:
             args.append("--lossless")
+        if self.wait_for_tare:
+            args.append("--wait-for-tare")
         return [*args, *self.extra_args]
 
 

@@ -1,4 +1,5 @@
-"""The demo site: reference cohort, an admin, an instructor and a trainee with their subject."""
+"""The demo site: reference cohort, an admin, an instructor rating as an expert of their own,
+and a trainee with their subject."""
 
 from __future__ import annotations
 
@@ -10,11 +11,22 @@ from sqlalchemy.orm import Session
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.accounts.security import new_password
 from forceskill.services.accounts.users import create_user
+from forceskill.services.assessment.expert_links import link_expert, link_of
+from forceskill.services.assessment.ratings import create_expert
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.services.catalog.cohorts import assign_instructor
 from forceskill.services.instruments import calibration
 from forceskill.services.instruments.instruments import create_instrument
-from forceskill.storage.models import Cohort, Instrument, Subject, SubjectRole, User, UserRole
+from forceskill.storage.models import (
+    Cohort,
+    Expert,
+    ExpertLink,
+    Instrument,
+    Subject,
+    SubjectRole,
+    User,
+    UserRole,
+)
 
 DEMO_COHORT = "Demo cohort"
 DEMO_INSTRUMENT = "EMU-0001"  # the serial number scalpel-emu reports
@@ -24,6 +36,9 @@ DEMO_ACCOUNTS = (
     ("instructor@forceskill.local", "Demo instructor", UserRole.INSTRUCTOR),
     ("trainee@forceskill.local", "Demo trainee", UserRole.TRAINEE),
 )
+# The demo instructor's own expert, never one of the shipped cohort's (whose Table A.1 ratings
+# stay as published); on 0-5 like expert B, so the trial page shows the conversion to 0-3.
+DEMO_EXPERT = ("DEMO", "Demo instructor", 5)
 
 
 @dataclass
@@ -68,8 +83,24 @@ def ensure_demo(session: Session, reference_force_n: float) -> DemoSetup:
         )
     if session.scalar(select(Instrument).where(Instrument.serial == DEMO_INSTRUMENT)) is None:
         _add_demo_instrument(session, users[UserRole.ADMIN])
+    _link_demo_instructor(session, users[UserRole.ADMIN], users[UserRole.INSTRUCTOR])
     session.flush()
     return setup
+
+
+def _link_demo_instructor(session: Session, admin: User, instructor: User) -> None:
+    """The demo admin creates the demo expert and links the instructor to it (both audited),
+    unless the instructor already rates as an expert or another account rates as that one."""
+    if link_of(session, instructor) is not None:
+        return
+    principal = Principal(user=admin, scopes=ROLE_SCOPES[UserRole.ADMIN], via="session")
+    code, name, scale_max = DEMO_EXPERT
+    expert = session.scalar(select(Expert).where(Expert.code == code))
+    if expert is None:
+        expert = create_expert(session, principal, code=code, name=name, scale_max=scale_max)
+    elif session.get(ExpertLink, expert.id) is not None:
+        return  # an admin gave the demo expert to another account: theirs to keep
+    link_expert(session, principal, expert.id, instructor.id)
 
 
 def _add_demo_instrument(session: Session, admin: User) -> None:

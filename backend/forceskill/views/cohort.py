@@ -26,6 +26,11 @@ GRID_SIZE = 40
 DENSITY_ABOVE = 2000  # trials on a plane past which it is drawn as densities
 ARROW_LENGTH = 1.6  # standardised units along a feature direction
 CONTOUR_MIN_POINTS = 3
+LABEL_CLEARANCE = 0.05  # a label moves off a neighbour nearer than this share of the plot
+SCORE_STEP = 0.5  # the score contours' spacing (points)
+SCORE_LEVELS = {"start": SCORE_STEP / 2, "end": 3 - SCORE_STEP / 2, "size": SCORE_STEP}
+"""Levels between the half points: a contour level equal to a score drew a stray dash on every
+plateau of trials with that score (issue 22)."""
 PC_TITLE = "{} (standardised units)"
 VELOCITY_TITLE = "{} (virtual velocity, a.u./s)"
 _R2 = 1 / math.sqrt(2)
@@ -94,6 +99,7 @@ def _trial_markers(
     fig: go.Figure, points: Sequence[Mapping[str, Any]], x: list[float], y: list[float]
 ) -> None:
     """One labelled marker per trial, one trace per role (the page finds them by ``meta``)."""
+    positions = label_positions(x, y)
     for role in sorted({p["role"] for p in points}):
         chosen = [i for i, p in enumerate(points) if p["role"] == role]
         fig.add_trace(
@@ -102,7 +108,7 @@ def _trial_markers(
                 y=[y[i] for i in chosen],
                 mode="markers+text",
                 text=[points[i]["label"] for i in chosen],
-                textposition="top center",
+                textposition=[positions[i] for i in chosen],
                 customdata=[points[i]["label"] for i in chosen],
                 meta="trials",
                 name=f"{role} ({len(chosen)})",
@@ -114,6 +120,31 @@ def _trial_markers(
                 hovertemplate="%{customdata}: (%{x:.2f}, %{y:.2f})<extra>" + role + "</extra>",
             )
         )
+
+
+def label_positions(x: Sequence[float], y: Sequence[float]) -> list[str]:
+    """Where each marker's label goes: above it, unless a neighbour lies nearer than
+    `LABEL_CLEARANCE` of the plot (axes scaled to their ranges), then on the side away from it,
+    so two close trials' labels (F and C2 of the reference cohort) do not print over each
+    other."""
+    xy = np.column_stack([x, y]).astype(float)
+    spans = np.ptp(xy, axis=0)
+    xy = xy / np.where(spans > 0, spans, 1.0)
+    positions = []
+    for i, point in enumerate(xy):
+        offsets = xy - point
+        distances = np.hypot(offsets[:, 0], offsets[:, 1])
+        distances[i] = np.inf
+        nearest = int(np.argmin(distances))  # itself (at infinity) when it is alone
+        if distances[nearest] >= LABEL_CLEARANCE:
+            positions.append("top center")
+            continue
+        dx, dy = offsets[nearest]
+        if abs(dy) >= abs(dx):
+            positions.append("bottom center" if dy > 0 else "top center")
+        else:
+            positions.append("middle left" if dx > 0 else "middle right")
+    return positions
 
 
 def _edges(values: Sequence[float]) -> np.ndarray:
@@ -201,7 +232,7 @@ def plane_figure(
                 zmin=0,
                 zmax=3,
                 colorscale="Cividis",
-                contours={"start": 0, "end": 3, "size": 0.5},
+                contours=SCORE_LEVELS,
                 opacity=0.75,
                 visible=not shown,
                 name=f"expert {expert} score",

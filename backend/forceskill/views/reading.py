@@ -12,10 +12,11 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from forceskill.analysis.surgeon_range import INDICATIVE_BELOW
 from forceskill.views.style import FigureInputError
 
 STABLE_SHARE = 0.5  # a fit is stable when at least half of the starts reach its optimum
-INDICATIVE_BELOW = 5  # surgeon trials: fewer make any comparison indicative only
+CONSENSUS = "consensus"
 
 FEATURE_WORDS = {
     "abruptness": "Abruptness",
@@ -104,13 +105,13 @@ def suggestion(positions: Sequence[Mapping[str, Any]]) -> str | None:
     higher = worst["value"] > worst["surgeon_max"]
     advice = ADVICE[worst["name"]][0 if higher else 1]
     n = int(worst.get("n_surgeon_trials", 0))
-    basis = f"{n} surgeon trial{'s' if n != 1 else ''}"
+    basis = f"from {n} surgeon trial{'s' if n != 1 else ''}"
     if n < INDICATIVE_BELOW:
-        basis += ", indicative only"
+        basis += ", a thin yardstick"
     return (
         f"Try this: {advice}. {FEATURE_WORDS[worst['name']]} is where you differ most from the "
-        f"surgeons (yours {worst['value']:.2f}, theirs {worst['surgeon_min']:.2f} to "
-        f"{worst['surgeon_max']:.2f}; {basis})."
+        f"surgeons (yours {worst['value']:.2f}, the surgeons' range {worst['surgeon_min']:.2f} "
+        f"to {worst['surgeon_max']:.2f}, {basis})."
     )
 
 
@@ -172,6 +173,99 @@ def model_reading(
         stability_reading(int(fit["n_best"]), int(fit["n_starts"]), unstable_incisions)
     )
     return sentences
+
+
+def _who(target: str) -> str:
+    return "the experts' consensus" if target == CONSENSUS else f"expert {target}"
+
+
+def _outside_reason(answer: Mapping[str, Any]) -> str | None:
+    """Why one answer's score would be an extrapolation for this trial, or None."""
+    if answer["outside"]:
+        names = ", ".join(f"{m['name']} ({m['side']})" for m in answer["outside"])
+        return f"this trial lies outside the reference trials on {names}"
+    if answer["extrapolated"]:
+        return "this trial lies outside the span of the rated reference trials"
+    return None
+
+
+def prediction_headline(answers: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The one predicted score a trainee sees first, or why there is none.
+
+    The consensus answer (``ReferenceAssessment.predict``) with its interval is the headline
+    only where its nested leave-one-out error beat always guessing the average and the trial
+    lies inside the reference; otherwise ``shown`` is false and ``reason`` says why in words.
+    ``basis`` states what the leave-one-out measured, so the number comes with its weight.
+    """
+    answer = answers.get(CONSENSUS)
+    if answer is None:
+        reason = "the reference has too few rated trials to predict the experts' consensus"
+    elif not answer["beats_baseline"]:
+        reason = answer["statement"]
+    else:
+        reason = _outside_reason(answer)
+        if reason is not None:
+            reason += ", so its predicted score would be an extrapolation"
+    if reason is not None:
+        return {"shown": False, "sentence": "No predicted score is shown.", "reason": reason}
+    level = 100 * float(answer["level"])
+    spearman = answer["spearman"]
+    ranks = (
+        "too few distinct scores to measure how well it ranks trials"
+        if spearman is None
+        else f"its ranking of those trials agreed with the consensus at Spearman {spearman:+.2f}"
+        " (0 is chance, 1 perfect)"
+    )
+    return {
+        "shown": True,
+        "score": answer["score"],
+        "low": answer["low"],
+        "high": answer["high"],
+        "level": answer["level"],
+        "sentence": (
+            f"Predicted consensus score {answer['score']:.1f} of 3 ({level:.0f} % interval "
+            f"{answer['low']:.1f} to {answer['high']:.1f})."
+        ),
+        "basis": (
+            "On the reference trials, each predicted by a reference built without it, this "
+            f"predictor was off by {answer['loo_mae']:.2f} points on average against "
+            f"{answer['baseline_mae']:.2f} for always guessing the average; its {level:.0f} % "
+            f"interval held the consensus for {100 * answer['interval_coverage']:.0f} % of "
+            f"them, and {ranks}."
+        ),
+        "reason": None,
+    }
+
+
+def expert_answers_note(answers: Mapping[str, Mapping[str, Any]]) -> str:
+    """Why each expert's own prediction is folded away and why they may disagree, in words."""
+    experts = {t: a for t, a in answers.items() if t != CONSENSUS}
+    shown = {t: a for t, a in experts.items() if a["beats_baseline"]}
+    sentences = [
+        "Each expert's predictor learns from that expert's ratings alone, so these are not the "
+        "headline."
+    ]
+    if len(shown) > 1:
+        scores = [a["score"] for a in shown.values()]
+        errors = [a["loo_mae"] for a in shown.values()]
+        sentences.append(
+            f"They range from {min(scores):.1f} to {max(scores):.1f} for this trial; on the "
+            f"reference trials each was off by {min(errors):.2f} to {max(errors):.2f} points on "
+            "average, so one expert's number is too uncertain to read alone."
+        )
+    beyond = [t for t, a in shown.items() if _outside_reason(a) is not None]
+    if beyond:
+        sentences.append(
+            f"For {', '.join(_who(t) for t in beyond)} this trial lies outside the reference, "
+            "so those scores are extrapolations."
+        )
+    silent = [t for t, a in experts.items() if not a["beats_baseline"]]
+    if silent:
+        sentences.append(
+            f"Force does not predict the score of {', '.join(_who(t) for t in silent)} better "
+            "than always guessing the average, so no score is shown for them."
+        )
+    return " ".join(sentences)
 
 
 def coverage_reading(check: Mapping[str, Any]) -> str:

@@ -1,6 +1,6 @@
 """Figures of a subject's report: features and predicted scores over trials (a learning curve)
-against the surgeons' range and the proficiency benchmark (surgeons' mean +- 2 SD), and the first
-and latest trial side by side."""
+against the surgeons' range (``analysis.surgeon_range``: lowest to highest of the surgeon
+trials, the range every page states), and the first and latest trial side by side."""
 
 from __future__ import annotations
 
@@ -18,7 +18,6 @@ from forceskill.views.style import FigureInputError
 from forceskill.views.trial import FEATURE_LABELS, METHOD_LABELS
 
 TRIAL_AXIS = "trial (in the order performed)"
-BENCHMARK_SDS = 2.0
 
 
 def _legend_entry(name: str, line: Mapping[str, Any]) -> go.Scatter:
@@ -26,36 +25,32 @@ def _legend_entry(name: str, line: Mapping[str, Any]) -> go.Scatter:
     return go.Scatter(x=[None], y=[None], mode="lines", line=dict(line), name=name)
 
 
-def _benchmark_shapes(mark: Mapping[str, float], panel: int) -> list[dict[str, Any]]:
-    """The surgeons' range (band) and mean +- 2 SD (dashed lines) on subplot number `panel`.
+def range_label(marks: Mapping[str, Mapping[str, Any]]) -> str:
+    """The legend's name of the surgeons' range, with the trials it rests on."""
+    counts = sorted({int(m["n"]) for m in marks.values()})
+    if not counts:
+        return "surgeons' range"
+    trials = " or ".join(str(n) for n in counts)
+    return f"surgeons' range (lowest to highest of {trials} surgeon trials)"
 
-    Shapes are built as plain dicts: plotly's ``add_hrect`` re-scans the figure per call.
-    """
+
+def _range_shape(mark: Mapping[str, float], panel: int) -> dict[str, Any]:
+    """The surgeons' range as a band on subplot number `panel` (a plain dict: plotly's
+    ``add_hrect`` re-scans the figure per call)."""
     suffix = "" if panel == 1 else str(panel)
-    where = {"xref": f"x{suffix} domain", "yref": f"y{suffix}", "x0": 0, "x1": 1}
-    band = where | {
+    return {
+        "xref": f"x{suffix} domain",
+        "yref": f"y{suffix}",
+        "x0": 0,
+        "x1": 1,
         "type": "rect",
-        "y0": mark["min"],
-        "y1": mark["max"],
+        "y0": mark["low"],
+        "y1": mark["high"],
         "fillcolor": style.GREEN,
-        "opacity": 0.14,
-        "line": {"width": 0},
+        "opacity": 0.18,
+        "line": {"color": style.GREEN, "width": 1},
         "layer": "below",
     }
-    lines = [
-        where
-        | {
-            "type": "line",
-            "y0": bound,
-            "y1": bound,
-            "line": {"color": style.GREEN, "dash": "dash", "width": 1.5},
-        }
-        for bound in (
-            mark.get("low", mark["mean"] - BENCHMARK_SDS * mark["sd"]),
-            mark.get("high", mark["mean"] + BENCHMARK_SDS * mark["sd"]),
-        )
-    ]
-    return [band, *lines]
 
 
 def learning_curve_figure(
@@ -69,14 +64,13 @@ def learning_curve_figure(
     panel_titles: Mapping[str, str] | None = None,
     y_range: Sequence[float] | None = None,
 ) -> dict[str, Any]:
-    """One panel per quantity: its value per trial, the surgeons' range (band) and the
-    proficiency benchmark, surgeons' mean +- 2 SD (dashed lines).
+    """One panel per quantity: its value per trial against the surgeons' range (band).
 
     Parameters
     ----------
     labels : (n_trials,) trial labels in the order performed
     values : name -> (n_trials,) values
-    benchmarks : name -> {"min", "max", "mean", "sd"} of the reference surgeons (may lack names)
+    benchmarks : name -> ``SurgeonRange.to_dict()`` ({"low", "high", "n", ...}; may lack names)
     errors : name -> (n_trials,) symmetric error bars, optional
     """
     if not labels or not values:
@@ -121,15 +115,10 @@ def learning_curve_figure(
         )
         mark = benchmarks.get(name)
         if mark:
-            shapes += _benchmark_shapes(mark, k + 1)
+            shapes.append(_range_shape(mark, k + 1))
     fig.add_trace(_legend_entry("subject", {"color": style.BLUE, "width": 2.5}))
     fig.add_trace(
-        _legend_entry("surgeons' range", {"color": style.rgba(style.GREEN, 0.3), "width": 10})
-    )
-    fig.add_trace(
-        _legend_entry(
-            "proficiency benchmark (surgeons' mean +- 2 SD)", {"color": style.GREEN, "dash": "dash"}
-        )
+        _legend_entry(range_label(benchmarks), {"color": style.rgba(style.GREEN, 0.3), "width": 10})
     )
     height = 300 * rows + 120
     legend = {"orientation": "h", "x": 0, "y": -90 / height, "yanchor": "top"}
@@ -215,11 +204,11 @@ def first_latest_features_figure(
         mark = benchmarks[name]
         fig.add_trace(
             go.Scatter(
-                x=[mark["min"], mark["max"]],
+                x=[mark["low"], mark["high"]],
                 y=[FEATURE_LABELS[name]] * 2,
                 mode="lines",
                 line={"color": style.rgba(style.GREEN, 0.35), "width": 14},
-                name="surgeons' range",
+                name=range_label(benchmarks),
                 legendgroup="surgeons",
                 showlegend=k == 0,
                 hoverinfo="skip",

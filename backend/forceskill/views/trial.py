@@ -318,7 +318,8 @@ def feature_positions_figure(
                     y=[names[j]] * 2,
                     mode="lines",
                     line={"color": style.rgba(style.GREEN, 0.45), "width": 14},
-                    name="surgeons' range",
+                    name="surgeons' range (lowest to highest of "
+                    f"{position.get('n_surgeon_trials', 0)} surgeon trials)",
                     legendgroup="surgeons",
                     showlegend=j == 0,
                     hovertemplate="surgeons' range %{x:.2f}<extra></extra>",

@@ -100,6 +100,9 @@ static fs_status_t execute(scalpel_t *scalpel, const command_t *command)
         return reply_ack(scalpel, CMD_BYTE_STOP, FS_OK);
     case CMD_TARE:
         result = sensor_request_tare(&scalpel->sensor);
+        if (result == FS_OK) {
+            ++scalpel->counters.tares;
+        }
         return reply_ack(scalpel, CMD_BYTE_TARE, result);
     case CMD_INFO:
         return reply_info(scalpel);

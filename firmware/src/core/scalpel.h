@@ -48,6 +48,7 @@ typedef struct {
     uint32_t samples_dropped; /* transport full: the host sees a sequence gap */
     uint32_t sensor_errors;
     uint32_t bad_commands;
+    uint32_t tares; /* tare commands accepted (the emulator's --wait-for-tare reads it) */
 } scalpel_counters_t;
 
 typedef struct {

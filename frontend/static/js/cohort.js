@@ -3,6 +3,7 @@
 import { api, newestOnly, requireUser, STALE } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
+import { points } from "./trial-rating.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, renderFigure, setStatus,
 } from "./plots.js";
@@ -77,7 +78,7 @@ function groupTestBlock(expert, t) {
   const title = el("h3", {}, `Expert ${expert}`);
   if (t.message) return el("div", { class: "panel" }, title, el("p", { class: "empty-state" }, t.message));
   const pairs = t.pairwise.map((p) => el("tr", {},
-    el("td", { class: "nowrap" }, `${formatNumber(p.group_a, 0)} vs ${formatNumber(p.group_b, 0)}`),
+    el("td", { class: "nowrap" }, `${points(p.group_a)} vs ${points(p.group_b)}`),
     el("td", { class: "num" }, formatNumber(p.mean_difference, 3)),
     el("td", { class: "num" }, pValue(p.p_value)),
     el("td", {}, p.significant ? "yes" : "no")));

@@ -1,11 +1,15 @@
 // The force meter, readable from 1.5 m: the current force as a large number in newtons and a
 // vertical bar against the surgeons' band of peak force and the instructor's alarm. The bar's
 // colour and the words under the number say where the force is (not colour alone); crossing the
-// alarm turns it vermillion until the force falls below 90 % of the alarm (no flicker).
+// alarm turns it vermillion until the force falls below 90 % of the alarm (no flicker). The
+// number is the trace's last point, sign included: a zero taken under load reads negative at
+// rest, never "0.00 N, At rest" beside a trace at -4 N.
 import { el, fill } from "./dom.js";
 
 const HYSTERESIS = 0.9;
+const REST_N = 0.1; // within this of zero the words say "At rest"
 const WORDS = {
+  negative: "Below zero: lift the blade and tare",
   alarm: "Above the alarm: ease off",
   above: "Above the surgeons' range",
   band: "In the surgeons' range",
@@ -97,7 +101,7 @@ export class ForceMeter {
   // Show `now` (N); `peak` is the largest force since the last update. Returns true when this
   // update crossed the alarm upwards with a visible cue (the caller may sound it).
   update(now, peak) {
-    this.number.textContent = fmt(Math.max(0, now) < 0.005 ? 0 : now);
+    this.number.textContent = fmt(Math.abs(now) < 0.005 ? 0 : now);
     const clamped = Math.min(Math.max(now, 0), this.top || 1);
     this.fill.style.height = `${(100 * clamped) / (this.top || 1)}%`;
     this.bar.setAttribute("aria-valuenow", now.toFixed(2));
@@ -114,12 +118,14 @@ export class ForceMeter {
     }
     this.root.dataset.alarm = this.alarm === null || this.strength === "off" ? "off" : this.over ? "over" : "under";
     this.root.dataset.level = this.levelOf(now);
-    this.words.textContent = now < 0.1 && !this.over ? "At rest" : WORDS[this.root.dataset.level];
+    const resting = Math.abs(now) < REST_N && !this.over;
+    this.words.textContent = resting ? "At rest" : WORDS[this.root.dataset.level];
     return crossed;
   }
 
   levelOf(now) {
     if (this.over) return "alarm";
+    if (now <= -REST_N) return "negative";
     if (!this.target) return "none";
     if (now > this.target.high) return "above";
     return now >= this.target.low ? "band" : "below";

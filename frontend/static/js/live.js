@@ -2,10 +2,11 @@
 // Samples arrive over /api/v1/live/trials/{id} at display rate; the trace keeps only the last
 // WINDOW_S seconds, so memory stays bounded however long the trial runs. Nothing fails silently:
 // "Live" turns green only once samples arrive, a silent or wrong port is named in a warning, and
-// an empty trial can be discarded or resumed on another port.
+// an empty trial can be discarded, and any stopped one resumed on a port.
 import { api, apiAll, ApiError, newestOnly, requireUser, STALE } from "./api.js";
 import { el } from "./dom.js";
 import { IncisionCards } from "./live-cards.js";
+import { TareCoach } from "./live-coach.js";
 import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.js";
 import { ForceMeter } from "./live-meter.js";
 import { LiveSocket } from "./live-socket.js";
@@ -68,6 +69,9 @@ function wireLiveView() {
   view.resume = $("resume-trial");
   view.discard.addEventListener("click", discard);
   view.resume.addEventListener("click", showResume);
+  const coach = el("div", { id: "tare-coach", class: "coach", hidden: true });
+  $("live").insertBefore(coach, document.querySelector("#live .live-body"));
+  view.coach = new TareCoach(coach, requestTare);
 }
 
 function setConnection(kind, text) {
@@ -197,6 +201,7 @@ async function start(event) {
   say($("setup-status"), "");
   $("incision-target").textContent = state.session.incisions_per_trial;
   enterLive();
+  view.coach.begin(); // hands off, countdown, tare, then "cut now"
 }
 
 // The trial was created a moment ago for a session that could not open: leave no empty trial.
@@ -221,6 +226,7 @@ function enterLive() {
   $("incisions-card").hidden = false;
   $("tare").disabled = $("stop").disabled = !state.session;
   view.problem.hidden = true;
+  view.coach.reset();
   if (!view.cards) view.cards = new IncisionCards($("incisions"), state.trial.id);
   configureGuides();
   drawTrace(true);
@@ -307,8 +313,12 @@ function onMessage(message) {
         state.receiving = true;
         setConnection("ok", state.socket.reconnects ? "Live (reconnected)" : "Live");
         if (view.problem.dataset.kind === "no_data") view.problem.hidden = true;
+        view.coach.ready();
       }
       addSamples(message.t, message.force_n);
+      break;
+    case "incision_started":
+      view.coach.cutting();
       break;
     case "incision":
       state.incisionCount = Math.max(state.incisionCount, message.index);
@@ -370,6 +380,7 @@ function noData(message) {
 function sessionFailed(error) {
   if (state.finished) return;
   state.finished = true;
+  view.coach.reset();
   if (state.socket) state.socket.close();
   setConnection("bad", "Recording stopped");
   showProblem("Recording stopped", /[.!?]$/.test(error) ? error : `${error}.`);
@@ -497,19 +508,24 @@ function finish(url) {
   location.assign(url);
 }
 
-async function tare() {
+// The server applies a tare only at rest; a refusal (409 tare_refused) says why, for the coach.
+async function requestTare() {
   try {
     await api(`/ingest/sessions/${state.session.id}/tare`, { method: "POST" });
-    warn("Tared: the current force is the new zero.");
   } catch (error) {
-    warn(`Tare failed: ${explain(error)}.`);
+    throw error instanceof ApiError ? error : new Error(explain(error));
   }
+}
+
+async function tare() {
+  if (await view.coach.now()) warn("Tare accepted: the next second at rest becomes the new zero.");
 }
 
 async function stop() {
   try {
     await api(`/ingest/sessions/${state.session.id}/stop`, { method: "POST" });
     state.finished = true;
+    view.coach.reset();
     if (state.socket) state.socket.close();
     setConnection("bad", "Stopped");
     say($("live-status"), "Recording stopped. The incisions so far are stored with the trial.");

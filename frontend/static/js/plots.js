@@ -1,5 +1,5 @@
-// Rendering the server's plotly figures (window.Plotly from /vendor/plotly.min.js, offline),
-// with loading, empty and error states shared by the report pages.
+// Rendering the server's plotly figures (window.Plotly from the versioned /vendor/plotly-*.min.js,
+// offline), with loading, empty and error states shared by the report pages.
 import { ApiError } from "./api.js";
 import { el, fill } from "./dom.js";
 
@@ -10,8 +10,50 @@ const CONFIG = {
   toImageButtonOptions: { format: "png", scale: 2 },
 };
 
+// plotly.js: #plotly-js is the deferred script of the pages drawing from the start, or on the
+// report pages a preload (fetched at once, not run), run here when the first figure is drawn:
+// its 0.6-1 s of evaluation then comes after the report's text, also from the cache.
+let plotlyLoaded = null;
+
+function plotly() {
+  plotlyLoaded ??= new Promise((resolve, reject) => {
+    if (window.Plotly) {
+      resolve(window.Plotly);
+      return;
+    }
+    const named = document.getElementById("plotly-js");
+    if (!named) {
+      reject(new Error("this page does not load plotly.js"));
+      return;
+    }
+    const script = named.tagName === "LINK" ? el("script", { src: named.href }) : named;
+    script.addEventListener("load", () => resolve(window.Plotly));
+    script.addEventListener("error", () => reject(new Error("plotly.js did not load")));
+    if (script !== named) document.head.append(script);
+  });
+  return plotlyLoaded;
+}
+
+// A moment for the browser to paint what is on the page before the next figure is drawn.
+function nextPaint() {
+  return new Promise((resolve) => {
+    if (document.hidden) setTimeout(resolve, 0);
+    else requestAnimationFrame(() => setTimeout(resolve, 0));
+  });
+}
+
+// Figures are drawn one at a time in the order asked, each after a paint: the page's text and
+// first figure show while later ones are still drawn.
+let drawing = Promise.resolve();
+
 // Draw `figure` (a figure dict from /api/v1/figures/...) into the element with id `id`.
-export async function renderFigure(id, figure) {
+export function renderFigure(id, figure) {
+  const drawn = drawing.then(nextPaint).then(() => draw(id, figure));
+  drawing = drawn.catch(() => null);
+  return drawn;
+}
+
+async function draw(id, figure) {
   const element = document.getElementById(id);
   if (!element) return null;
   const card = element.closest(".figure-card");
@@ -27,7 +69,8 @@ export async function renderFigure(id, figure) {
   // for use elsewhere (exports, the API).
   const layout = { ...figure.layout, title: { text: "" } };
   layout.margin = { ...(layout.margin || {}), t: 24 };
-  await window.Plotly.newPlot(element, figure.data, layout, CONFIG);
+  const Plotly = await plotly();
+  await Plotly.newPlot(element, figure.data, layout, CONFIG);
   element.dataset.rendered = "true";
   return element;
 }

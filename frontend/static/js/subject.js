@@ -13,7 +13,7 @@ const status = document.getElementById("report-status");
 function fillTrials(report) {
   fill(document.querySelector("#subject-trials tbody"), report.trials.map((t) => el("tr", {},
     el("th", { scope: "row" }, el("a", { href: `/trial?id=${t.trial_id}` }, t.label)),
-    el("td", {}, String(t.attempt)), el("td", {}, t.performed_on ?? "—"),
+    el("td", {}, String(t.attempt)), el("td", {}, t.performed_on ?? `not recorded (added ${t.created_at.slice(0, 10)})`),
     el("td", {}, t.calibrated ? "newtons" : "normalised"),
     FEATURES.map((f) => el("td", { class: "num" }, formatNumber(t.features[f]))))));
 }
@@ -58,6 +58,10 @@ async function main() {
     return;
   }
   fillTrials(report);
+  const range = Object.values(report.feature_benchmarks)[0];
+  const note = document.getElementById("surgeon-range-note");
+  note.hidden = range === undefined;
+  if (range) note.textContent = range.statement;
   fill(document.getElementById("proficiency"), Object.values(report.proficiency ?? {}).map((p) =>
     el("li", { class: p.proficient ? "proficient" : null }, p.sentence)));
   const figures = report.figures;

@@ -22,22 +22,42 @@ function scaleOptions(scaleMax, current) {
   ];
 }
 
-// What was stored, in the expert's own points and, where they differ, on the analyses' 0-3.
+// A score to three decimals at most, marked "≈" where that is not its stored value (3 / 7).
+export function points(value) {
+  const shown = Number(value.toFixed(3));
+  return shown === value ? String(shown) : `≈${shown}`;
+}
+
+// A rating as its rater gave it on their own scale first, then the 0-3 value the analyses
+// read, unrounded ("4 / 5 — 2.4 on the 0-3 scale the analyses read").
+export function ratingText(rating, expertScaleMax) {
+  if (rating.score === null) return "not scored";
+  if (rating.scale_min !== 0 || rating.scale_max !== 3) {
+    return `${points(rating.score)} on ${points(rating.scale_min)}-${points(rating.scale_max)}`;
+  }
+  const analysis = `${points(rating.score)} on the 0-3 scale the analyses read`;
+  if (rating.raw_score !== null && rating.raw_scale_max !== null) {
+    const own = `${points(rating.raw_score)} / ${points(rating.raw_scale_max)}`;
+    const proportion = (rating.raw_score * 3) / rating.raw_scale_max;
+    const entered = Math.abs(proportion - rating.score) < 1e-9 ? "" : `, as entered (in proportion ${points(proportion)})`;
+    return `${own} — ${analysis}${entered}`;
+  }
+  if (expertScaleMax === 3) return `${points(rating.score)} / 3`;
+  return `${analysis} (the score on the expert's 0-${expertScaleMax} scale was not recorded)`;
+}
+
 function savedText(mine) {
-  const { expert, rating, native_score: native } = mine;
-  const own = `${native} / ${expert.scale_max}`;
-  const analysis = rating.raw_scale_max === null ? "" : ` (${rating.score} on the analyses' 0-3 scale)`;
-  return `Saved: expert ${expert.code} scores this trial ${own}${analysis}.`;
+  return `Saved: expert ${mine.expert.code} scores this trial ${ratingText(mine.rating, mine.expert.scale_max)}.`;
 }
 
 function showForm(mine) {
   const { expert, rating, native_score: native } = mine;
-  const scale = expert.scale_max === 3 ? "0-3" : `0-${expert.scale_max}; the analyses read it on 0-3`;
+  const scale = expert.scale_max === 3 ? "0-3" : `0-${expert.scale_max}; the analyses read it in proportion on 0-3, unrounded`;
   $("my-rating-as").textContent = `You rate as ${expert.name} (expert ${expert.code}), whole points ${scale}.`;
   fill($("my-rating-score"), scaleOptions(expert.scale_max, native ?? null));
   $("my-rating-comment").value = rating ? rating.comment : "";
   if (rating && native === null) {
-    show($("my-rating-saved"), `Stored as ${rating.score} / 3 without the raw score; saving records yours on 0-${expert.scale_max}.`);
+    show($("my-rating-saved"), `Stored as ${points(rating.score)} on the 0-3 scale without the score on 0-${expert.scale_max}; saving records yours on 0-${expert.scale_max}.`);
   }
   $("my-rating-form").hidden = false;
 }

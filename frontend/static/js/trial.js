@@ -3,8 +3,9 @@
 import { api, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
 import { runJob } from "./jobs.js";
+import { showTrialRecording } from "./recordings.js";
 import { renderHeader } from "./shell.js";
-import { setupMyRating } from "./trial-rating.js";
+import { ratingText, setupMyRating } from "./trial-rating.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
@@ -25,20 +26,45 @@ function fillList(id, items) {
   list.hidden = items.length === 0;
 }
 
-// Coloured toward / away from the surgeons only where every surgeon trial lies on one side.
+// Coloured toward / away from the surgeons only where every surgeon trial lies on one side; a
+// value past their range on their side says so (it is not inside the range the pages count).
 function percentileCell(p) {
   const text = `P${formatNumber(p.percentile, 0)}`;
   if (p.toward_surgeons === null || p.toward_surgeons === undefined) return text;
+  const where = !p.toward_surgeons ? "away from the surgeons"
+    : p.within_surgeon_range ? "toward the surgeons" : "past the surgeons, on their side";
   return el("span", { class: p.toward_surgeons ? "badge badge-ok" : "badge badge-warn" },
-    `${text} (${p.toward_surgeons ? "toward" : "away from"} the surgeons)`);
+    `${text} (${where})`);
 }
 
 function surgeonsCell(p) {
   if (p.within_surgeon_range === null) return "—";
   const where = p.within_surgeon_range ? "yes" : `no, ${p.value > p.surgeon_max ? "above" : "below"}`;
   const side = p.surgeons_side ? `; surgeons lie ${p.surgeons_side} than most trials` : "";
-  const basis = p.n_surgeon_trials < 5 ? ` (${p.n_surgeon_trials} surgeon trials: indicative)` : "";
-  return `${where}${side}${basis}`;
+  return `${where}${side}`; // what the range rests on is stated once, above the figure
+}
+
+// The one definition of the surgeons' range (the same on every page) and what it supports.
+function showSurgeonRange(report) {
+  const range = Object.values(report.surgeon_ranges)[0];
+  const note = document.getElementById("surgeon-range-note");
+  note.hidden = range === undefined;
+  if (range) note.textContent = range.statement;
+}
+
+// The consensus prediction with its interval as the one headline, or why there is none; each
+// expert's own answer stays folded below with why they are not the headline.
+function showPredictionHeadline(report) {
+  const headline = report.prediction_headline;
+  document.getElementById("prediction-headline-sentence").textContent = headline.sentence;
+  document.getElementById("prediction-headline-detail").textContent =
+    headline.shown ? headline.basis : `Why: ${headline.reason}.`;
+  document.getElementById("expert-answers-note").textContent = report.expert_answers_note;
+  const folded = document.getElementById("expert-predictions");
+  folded.addEventListener("toggle", () => {
+    const figure = document.getElementById("fig-predictions");
+    if (folded.open && figure.dataset.rendered) window.Plotly.Plots.resize(figure);
+  });
 }
 
 function fillTables(report) {
@@ -70,22 +96,20 @@ async function showRatings(trialId) {
     api(`/ratings?trial_id=${trialId}`), api("/experts"),
   ]);
   const names = Object.fromEntries(experts.map((e) => [e.id, e.name]));
+  const scales = Object.fromEntries(experts.map((e) => [e.id, e.scale_max]));
   const rated = ratings.filter((r) => r.score !== null || r.comment);
   document.getElementById("ratings-empty").hidden = rated.length > 0;
   fill(document.getElementById("ratings"), rated.map((r) => el("li", {},
     el("div", { class: "rating-head" },
       el("strong", {}, names[r.expert_id] ?? `expert ${r.expert_id}`), " ",
-      el("span", { class: "score" },
-        r.score === null ? "not scored" : `${formatNumber(r.score, 0)} / ${formatNumber(r.scale_max, 0)}`,
-        r.raw_scale_max === null || r.raw_score === null ? ""
-          : ` (raw ${formatNumber(r.raw_score, 0)} / ${formatNumber(r.raw_scale_max, 0)})`)),
+      el("span", { class: "score" }, ratingText(r, scales[r.expert_id]))),
     r.comment ? el("blockquote", {}, r.comment) : null)));
 }
 
 function showHeader(trial, report) {
   document.title = `Trial ${trial.label} · forceskill`;
   document.getElementById("report-title").textContent = `Trial ${trial.label}`;
-  const when = trial.performed_on ?? "date not recorded";
+  const when = trial.performed_on ?? `date not recorded (added ${trial.created_at.slice(0, 10)})`;
   const units = report.calibrated ? "calibrated, newtons" : "normalised forces only";
   document.getElementById("report-meta").textContent =
     `Subject ${trial.subject_code} · attempt ${trial.attempt} · ${when} · ${trial.incision_count} incisions · ${units}`;
@@ -139,6 +163,7 @@ async function main() {
   let trial, report;
   try {
     trial = await api(`/trials/${id}`);
+    if (trial.status === "recording") showTrialRecording(document.getElementById("recording-panel"), trial.id);
     if (trial.incision_count === 0) {
       document.getElementById("report-title").textContent = `Trial ${trial.label}`;
       setStatus(status, "This trial has no incisions yet: its report appears once incisions are recorded.");
@@ -155,6 +180,10 @@ async function main() {
   fillList("reading", report.reading);
   fillList("fit-messages", report.messages);
   fillTables(report);
+  showSurgeonRange(report);
+  showPredictionHeadline(report);
+  // The ratings are asked for now, while the figures are drawn, not after them.
+  const ratingsShown = showRatings(id).then(() => null, (error) => error);
   const figures = report.figures;
   await Promise.all([
     renderFigure("fig-force-newton", figures.force_newton),
@@ -169,7 +198,8 @@ async function main() {
   ]);
   setStatus(status, "");
   try {
-    await showRatings(id);
+    const failed = await ratingsShown;
+    if (failed) throw failed;
     await setupMyRating(id, me.role, () => showRatings(id));
   } catch (error) {
     document.getElementById("ratings-empty").textContent = explainError(error, "ratings");

@@ -1,6 +1,7 @@
 // The trials list: what the user may see, filtered by cohort and date, page by page.
 import { api, newestOnly, requireUser, STALE } from "./api.js";
 import { el, fill } from "./dom.js";
+import { controlsInCells } from "./recordings.js";
 import { renderHeader } from "./shell.js";
 
 const PAGE_SIZE = 25;
@@ -8,6 +9,12 @@ let page = 1;
 const status = document.getElementById("trials-status");
 const table = document.getElementById("trials-table");
 const newest = newestOnly(); // a filter or page asked for since drops an older answer
+
+// A trial's date; one whose date was never recorded (the reference cohort's) shows the day it
+// was added, saying so.
+function trialDate(t) {
+  return t.performed_on ?? `not recorded (added ${t.created_at.slice(0, 10)})`;
+}
 
 function query() {
   const params = new URLSearchParams({ page, page_size: PAGE_SIZE });
@@ -28,13 +35,15 @@ async function load() {
     if (result === STALE) return;
     const rows = result.items.map((t) => el("tr", { "data-trial": t.id },
       el("td", {}, el("a", { href: `/trial?id=${t.id}` }, t.label)),
-      el("td", {}, t.subject_code),
+      el("td", {}, el("a", { href: `/subject?id=${t.subject_id}` }, t.subject_code)),
       el("td", {}, String(t.attempt)),
-      el("td", {}, t.performed_on ?? "—"),
+      el("td", {}, trialDate(t)),
       el("td", {}, String(t.incision_count)),
-      el("td", {}, el("span", { class: `badge badge-${t.status}` }, t.status)),
+      el("td", {}, el("span", { class: `badge badge-${t.status}` }, t.status),
+        t.status === "recording" ? el("div", { class: "recording-controls", "data-recording-cell": t.id }) : null),
       el("td", {}, t.calibrated ? "newtons" : "normalised")));
     fill(table.querySelector("tbody"), rows);
+    controlsInCells(table, load); // resume, stop or discard the recording trials
     table.hidden = result.items.length === 0;
     if (result.total === 0) {
       status.textContent = "No trials yet. Trials you record or are given access to appear here.";

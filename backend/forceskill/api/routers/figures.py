@@ -67,7 +67,10 @@ def trial_figures(
         reading=[*sentences, reading.coverage_reading(analysis["predictive_check"])],
         metrics=[MetricRead(**m) for m in reading.metric_rows(analysis["metrics"], report.unit)],
         positions=analysis["positions"],
+        surgeon_ranges={k: r.to_dict() for k, r in report.surgeon_ranges.items()},
         predictions=analysis["predictions"],
+        prediction_headline=reading.prediction_headline(analysis["predictions"]),
+        expert_answers_note=reading.expert_answers_note(analysis["predictions"]),
         messages=analysis["messages"],
         figures=trial_views.trial_figures(report),
     )
@@ -96,6 +99,7 @@ def subject_figures(
                 label=t.label,
                 attempt=t.attempt,
                 performed_on=t.performed_on,
+                created_at=t.created_at,
                 calibrated=t.calibrated,
                 features=t.features,
             )

@@ -21,6 +21,8 @@ from forceskill.api.schemas.ingest import (
     BridgeBatch,
     IngestSessionCreate,
     IngestSessionRead,
+    RecordingDiscard,
+    RecordingRead,
     SerialPortRead,
 )
 from forceskill.instrument.protocol import Protocol
@@ -31,6 +33,7 @@ from forceskill.services.errors import DomainError, InvalidInput
 from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings
+from forceskill.services.ingest.recordings import discard_recording, list_recordings
 
 logger = logging.getLogger(__name__)
 
@@ -56,6 +59,7 @@ def ingest_registry(app: FastAPI) -> ingest.IngestRegistry:
                 extra_ports=app.state.settings.serial_port_patterns(),
                 max_emulators=app.state.settings.max_emulators,
                 max_emulators_per_user=app.state.settings.max_emulators_per_user,
+                abandoned_after_s=app.state.settings.abandoned_after_s,
             )
         return app.state.ingest_registry
 
@@ -65,7 +69,10 @@ async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
     """On start, analyse what a previous process stored and left (not only once a batch
     comes); on stop, close the registry."""
     scale_out = app.state.settings.broker_url is not None
-    await run_in_threadpool(ingest_registry(app).recover, keep_sweeping=scale_out)
+    starting = ingest_registry(app)
+    if not scale_out:  # the only process: a serial stream still running was a dead one's
+        await run_in_threadpool(starting.end_orphaned_serial)
+    await run_in_threadpool(starting.recover, keep_sweeping=scale_out)
     yield
     registry = getattr(app.state, "ingest_registry", None)
     if registry is not None:
@@ -164,6 +171,31 @@ def stop_session(
 ) -> IngestSessionRead:
     registry = ingest_registry(request.app)
     return IngestSessionRead.of(ingest.stop(registry, principal, session_id))
+
+
+@router.get(
+    "/recordings",
+    response_model=list[RecordingRead],
+    dependencies=[require_scope("ingest", read_principal)],
+)
+def recordings(request: Request, principal: CurrentPrincipal) -> list[RecordingRead]:
+    """Recording trials the caller may see with their running (else newest) session, newest
+    first: what a station resumes, stops or discards after its browser was closed."""
+    rows = list_recordings(ingest_registry(request.app), principal)
+    return [RecordingRead(**asdict(r)) for r in rows]
+
+
+@router.post(
+    "/recordings/{trial_id}/discard",
+    status_code=204,
+    dependencies=[require_scope("ingest", read_principal)],
+)
+def discard(
+    trial_id: int, body: RecordingDiscard, request: Request, principal: CurrentPrincipal
+) -> None:
+    """Stop the trial's sessions and delete it with its samples and incisions (409 when it
+    holds another number of incisions than ``incisions``, or is no longer recording)."""
+    discard_recording(ingest_registry(request.app), principal, trial_id, incisions=body.incisions)
 
 
 # -- bridge ----------------------------------------------------------------------------------

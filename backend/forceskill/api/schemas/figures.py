@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import date
+from datetime import date, datetime
 from typing import Any
 
 from pydantic import BaseModel
@@ -15,6 +15,32 @@ class MetricRead(BaseModel):
     label: str
     value: float
     unit: str
+
+
+class SurgeonRangeRead(BaseModel):
+    """The surgeons' range every page states (``analysis.surgeon_range``): lowest to highest of
+    ``n`` surgeon trials, its definition and, on few trials, what that supports."""
+
+    low: float
+    high: float
+    n: int
+    definition: str
+    caveat: str | None
+    statement: str  # the definition and the caveat, as the pages show them
+    indicative: bool
+
+
+class PredictionHeadlineRead(BaseModel):
+    """The one predicted score shown first (the consensus with its interval), or why none is."""
+
+    shown: bool
+    sentence: str
+    reason: str | None
+    basis: str | None = None
+    score: float | None = None
+    low: float | None = None
+    high: float | None = None
+    level: float | None = None
 
 
 class TrialFiguresRead(BaseModel):
@@ -31,7 +57,10 @@ class TrialFiguresRead(BaseModel):
     reading: list[str]
     metrics: list[MetricRead]
     positions: list[dict[str, Any]]
+    surgeon_ranges: dict[str, SurgeonRangeRead]  # per feature: what positions compare with
     predictions: dict[str, dict[str, Any]]  # per expert and "consensus": one answer
+    prediction_headline: PredictionHeadlineRead
+    expert_answers_note: str  # why the experts' own answers are folded and may disagree
     messages: list[str]
     figures: dict[str, Figure]
 
@@ -41,6 +70,7 @@ class SubjectTrialSummary(BaseModel):
     label: str
     attempt: int
     performed_on: date | None
+    created_at: datetime
     calibrated: bool
     features: dict[str, float]
 
@@ -55,9 +85,9 @@ class SubjectFiguresRead(BaseModel):
     reference_name: str
     trials: list[SubjectTrialSummary]
     skipped: list[str]
-    feature_benchmarks: dict[str, dict[str, Any]]
+    feature_benchmarks: dict[str, SurgeonRangeRead]
     score_predictors: dict[str, dict[str, Any]]
-    score_benchmarks: dict[str, dict[str, Any]]
+    score_benchmarks: dict[str, SurgeonRangeRead]
     proficiency: dict[str, dict[str, Any]] = {}
     figures: dict[str, Figure]
 

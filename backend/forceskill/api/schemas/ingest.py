@@ -206,3 +206,31 @@ class BridgeAck(BaseModel):
     first_seq: int
     n_samples: int
     duplicate: bool
+
+
+class RecordingRead(BaseModel):
+    """A recording trial with its running (else newest) session: what a station resumes."""
+
+    trial_id: int
+    trial_label: str
+    subject_code: str
+    incisions: int = Field(description="incisions stored so far")
+    incisions_per_trial: int
+    session_id: int = Field(description="the running session, else the newest one")
+    source: IngestSource
+    state: IngestState
+    live: bool = Field(description="this server reads the session now")
+    started_by_you: bool
+    started_at: datetime
+    samples: int = Field(description="samples stored by all the trial's sessions")
+    ended_reason: str | None = Field(
+        description="why the newest session ended (a server's stop of an abandoned one)"
+    )
+
+
+class RecordingDiscard(StrictInput):
+    """Discard a recording trial with what it recorded, confirming how many incisions go."""
+
+    incisions: int = Field(
+        strict=True, ge=0, le=100, description="the trial's incisions as the caller saw them"
+    )

@@ -64,11 +64,14 @@ class RatingRead(ORMModel):
     id: int
     expert_id: int
     trial_id: int
-    score: float | None
+    score: float | None = Field(
+        description="on scale_min..scale_max (0-3, read by every analysis), not rounded: a "
+        "rating given on another scale is raw_score * 3 / raw_scale_max (4 / 5 as 2.4)"
+    )
     scale_min: float
     scale_max: float
-    raw_score: float | None
-    raw_scale_max: float | None
+    raw_score: float | None = Field(description="the score as given on the rater's own scale")
+    raw_scale_max: float | None = Field(description="the top of that scale (0..raw_scale_max)")
     comment: str
 
 

@@ -96,12 +96,32 @@ def _ratings(session: Session, ids: Select[tuple[int]]) -> Scores:
     return scores
 
 
+def _complete_table(
+    scores: Sequence[dict[str, float | None]],
+) -> tuple[list[str], list[list[float]]]:
+    """The experts and the trials all of them rated, as the complete table holding the most
+    ratings: experts are left out fewest-rated first (ties by code) while that keeps more
+    ratings (of three trials or more where any has), so a new rater of a few trials does not
+    shrink the agreement of the others to those trials (ties keep more experts)."""
+    counts: dict[str, int] = {}
+    for s in scores:
+        for e, v in s.items():
+            counts[e] = counts.get(e, 0) + (v is not None)
+    ranked = sorted(counts, key=lambda e: (-counts[e], e))
+    best: tuple[list[str], list[list[float]]] = (sorted(ranked), [])
+    for k in range(len(ranked), 1, -1):
+        experts = sorted(ranked[:k])
+        rows = [[s.get(e) for e in experts] for s in scores]
+        table = [[v for v in row if v is not None] for row in rows if None not in row]
+        if (len(table) >= 3, len(table) * k) > (len(best[1]) >= 3, len(best[1]) * len(best[0])):
+            best = (experts, table)
+    return best
+
+
 def _agreement(scores: Sequence[dict[str, float | None]]) -> dict[str, Any]:
-    """Intraclass correlations of the trials every expert rated (the message says when too few)."""
-    experts = sorted({e for s in scores for e in s})
-    table = [
-        [s[e] for e in experts] for s in scores if s and all(s.get(e) is not None for e in experts)
-    ]
+    """Intraclass correlations of the trials a set of experts all rated (``_complete_table``;
+    the message says when too few)."""
+    experts, table = _complete_table(scores)
     if len(experts) < 2 or len(table) < 3:
         return {"experts": experts, "n_trials": len(table), "icc": [], "message": (
             "agreement needs at least two experts who rated the same three or more trials"

@@ -2,8 +2,9 @@
 
 An expert scores on their own whole-point scale 0..``Expert.scale_max`` (expert B of the shipped
 cohort 0-5, the others 0-3); the analyses read every score on the thesis' 0-3 scale, so a score
-on another scale is kept as ``raw_score`` and its 0-3 value stored beside it. Instructors rate
-only as the expert their account is linked to (``expert_links``), admins as any expert.
+on another scale is kept as given in ``raw_score`` on ``raw_scale_max`` and its exact, unrounded
+0-3 value stored beside it (4 / 5 as 2.4). Instructors rate only as the expert their account is
+linked to (``expert_links``), admins as any expert.
 """
 
 from __future__ import annotations
@@ -77,12 +78,14 @@ def update_expert(session: Session, principal: Principal, expert_id: int, *, nam
 
 
 def on_analysis_scale(score: float, scale_max: int) -> float:
-    """A whole-point score on 0..scale_max as a whole point on 0-3, rounded half up.
+    """A score on 0..scale_max in proportion on 0-3, not rounded (4 / 5 is 2.4).
 
-    The thesis does not publish how it normalised expert B's 0-5 scores; this proportional
-    rounding gives every pair Table A.1 prints (raw 2 -> 1, raw 3 -> 2).
+    Multiplied before dividing, so a value with a short decimal form is the double nearest to
+    it (4 * 3 / 5 is 2.4; 4 * (3 / 5) would be 2.4000000000000004). The shipped cohort keeps
+    the whole 0-3 points Table A.1 prints beside expert B's raw scores (raw 2 -> 1, raw 3 -> 2:
+    the thesis rounded and does not say how); only ratings entered here are converted so.
     """
-    return float(math.floor(score * ANALYSIS_SCALE_MAX / scale_max + 0.5))
+    return score * ANALYSIS_SCALE_MAX / scale_max
 
 
 def native_score(rating: Rating, expert: Expert) -> float | None:

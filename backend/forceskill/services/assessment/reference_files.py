@@ -69,19 +69,20 @@ def _rows(path: Path, limit: int, required: tuple[str, ...]) -> tuple[list[str],
     return header, rows
 
 
-def _score(path: Path, line: int, column: str, text: str) -> int | None:
+def _score(path: Path, line: int, column: str, text: str) -> float | None:
+    """A cell's 0-3 score (2.4 as given, a whole point as an int) or None for a blank cell."""
     if not text.strip():
         return None
     try:
         value = float(text)
     except ValueError:
         value = float("nan")
-    if not (SCORE_RANGE[0] <= value <= SCORE_RANGE[1]) or value != int(value):
+    if not SCORE_RANGE[0] <= value <= SCORE_RANGE[1]:  # NaN fails too
         raise InvalidInput(
-            f"{path} line {line}: {column} must be a whole score from {SCORE_RANGE[0]:g} to "
+            f"{path} line {line}: {column} must be a score from {SCORE_RANGE[0]:g} to "
             f"{SCORE_RANGE[1]:g} or blank, got {text!r}"
         )
-    return int(value)
+    return int(value) if value.is_integer() else value
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,7 @@ def read_cohort(directory: str | Path) -> CohortFiles:
     experts = {m.group(1).upper(): name for name in header if (m := EXPERT_COLUMN.match(name))}
     if len(trial_rows) > MAX_TRIALS:
         raise InvalidInput(f"{trials_path} lists more than {MAX_TRIALS} trials")
-    meta: dict[str, tuple[str, dict[str, int | None]]] = {}
+    meta: dict[str, tuple[str, dict[str, float | None]]] = {}
     for line, row in trial_rows:
         label = row["trial"].strip()
         if not LABEL.match(label):

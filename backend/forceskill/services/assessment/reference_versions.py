@@ -92,26 +92,29 @@ class BuildPlan:
         return digest.hexdigest()[:32]
 
 
-def _reference_scores(ratings: Sequence[Rating]) -> tuple[dict[str, int | None], list[str]]:
-    """Each expert's whole score on the reference's 0-3 scale; other ratings with a reason."""
+def _reference_scores(ratings: Sequence[Rating]) -> tuple[dict[str, float | None], list[str]]:
+    """Each expert's score on the reference's 0-3 scale, as stored (2.4 stays 2.4; a whole
+    point as an int, as the fingerprint always had it); other scales' ratings with a reason."""
     low, high = SCORE_RANGE
-    scores: dict[str, int | None] = {}
+    scores: dict[str, float | None] = {}
     skipped = []
     for rating in ratings:
         if rating.score is None:
             continue
-        if (rating.scale_min, rating.scale_max) != (low, high) or rating.score != int(rating.score):
+        if (rating.scale_min, rating.scale_max) != (low, high):
             skipped.append(
                 f"expert {rating.expert.code}'s {rating.score:g} on "
-                f"{rating.scale_min:g}-{rating.scale_max:g} is not a whole score on "
-                f"{low:g}-{high:g}"
+                f"{rating.scale_min:g}-{rating.scale_max:g} is not a score on {low:g}-{high:g}"
             )
             continue
-        scores[rating.expert.code] = int(rating.score)
+        score = rating.score
+        scores[rating.expert.code] = int(score) if score.is_integer() else score
     return scores, skipped
 
 
-def _cohort_trial(trial: Trial, label: str, scores: dict[str, int | None]) -> pipeline.CohortTrial:
+def _cohort_trial(
+    trial: Trial, label: str, scores: dict[str, float | None]
+) -> pipeline.CohortTrial:
     """A stored trial as the pipeline learns from it: normalised profiles, like its fits."""
     profiles, scale = fitting.trial_profiles(trial)
     return pipeline.CohortTrial(label, trial.subject.role.value, profiles / scale, scores)

@@ -8,18 +8,19 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from datetime import date
+from datetime import date, datetime
 from typing import Any
 
 import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
-from forceskill.analysis.experts import SCORE_RANGE
-from forceskill.analysis.features import FEATURE_NAMES, PARAMETER_NAMES
+from forceskill.analysis.assessment import CONSENSUS
+from forceskill.analysis.features import PARAMETER_NAMES
 from forceskill.analysis.force_model import ForceModelFit, prepare_profiles
 from forceskill.analysis.pipeline import SURGEON_ROLE, ReferenceModel
 from forceskill.analysis.stability import incision_logliks, poorly_described
+from forceskill.analysis.surgeon_range import SurgeonRange, surgeon_range
 from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import analytics, fitting, stored
 from forceskill.services.assessment.score_exclusions import NONE, Exclusion
@@ -56,6 +57,7 @@ class TrialReport:
     reference_features: list[list[float]]
     reference_roles: list[str]
     reference_labels: list[str]
+    surgeon_ranges: dict[str, SurgeonRange] = field(default_factory=dict)
     surgeon_drop_every_s: tuple[float, float] | None = None
     unstable_incisions: list[int] = field(default_factory=list)
 
@@ -76,12 +78,14 @@ def surgeon_drop_interval(reference: ReferenceModel) -> tuple[float, float] | No
     """The surgeons' range of the mean time between sudden drops, ``dt / (1 - q22)`` (s)."""
     dt = float(reference.fit_settings["dt"])
     q22 = PARAMETER_NAMES.index("q22")
-    times = [
-        dt / (1.0 - p[q22])
-        for p, role in zip(reference.parameters, reference.roles, strict=True)
-        if role == SURGEON_ROLE and p[q22] < 1.0
-    ]
-    return (min(times), max(times)) if times else None
+    span = surgeon_range(
+        [
+            dt / (1.0 - p[q22])
+            for p, role in zip(reference.parameters, reference.roles, strict=True)
+            if role == SURGEON_ROLE and p[q22] < 1.0
+        ]
+    )
+    return None if span is None else (span.low, span.high)
 
 
 def _unstable_incisions(fit: dict[str, Any], fitted: np.ndarray) -> list[int]:
@@ -124,6 +128,7 @@ def trial_report(session: Session, principal: Principal, trial_id: int) -> Trial
         reference_features=[list(f) for f in reference.features],
         reference_roles=list(reference.roles),
         reference_labels=list(reference.labels),
+        surgeon_ranges=reference.surgeon_ranges(),
         surgeon_drop_every_s=surgeon_drop_interval(reference),
         unstable_incisions=_unstable_incisions(outcome.fit.parameters, cropped / scale),
     )
@@ -137,6 +142,7 @@ class SubjectTrial:
     label: str
     attempt: int
     performed_on: date | None
+    created_at: datetime  # when it was added: the date a trial without performed_on shows
     calibrated: bool
     features: dict[str, float]
     predictions: dict[str, dict[str, Any]]
@@ -144,79 +150,40 @@ class SubjectTrial:
     profiles_normalised: list[list[float]]
 
 
-INDICATIVE_BELOW = 5  # expert (surgeon) trials: a benchmark on fewer is indicative only
-BENCHMARK_SDS = 2.0  # the LapSim proficiency convention: expert mean +- 2 SD
-
-
-@dataclass(frozen=True)
-class Benchmark:
-    """The surgeons' spread of one quantity: range, mean +- SD and the proficiency band.
-
-    ``low``/``high`` are mean -+ 2 SD (sample SD), clamped to the quantity's scale when it has
-    one (an expert's 0-3); ``n`` is how many surgeon trials it rests on.
-    """
-
-    minimum: float
-    maximum: float
-    mean: float
-    sd: float
-    n: int = 0
-    low: float = 0.0
-    high: float = 0.0
-
-    @property
-    def indicative(self) -> bool:
-        return self.n < INDICATIVE_BELOW
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "min": self.minimum,
-            "max": self.maximum,
-            "mean": self.mean,
-            "sd": self.sd,
-            "n": self.n,
-            "low": self.low,
-            "high": self.high,
-            "indicative": self.indicative,
-        }
-
-
 def proficiency(
-    labels: Sequence[str], values: Sequence[float], mark: Benchmark, name: str
+    labels: Sequence[str], values: Sequence[float], mark: SurgeonRange, name: str
 ) -> dict[str, Any]:
-    """Proficient once two consecutive trials fall inside the benchmark band (LapSim).
+    """Proficient once two consecutive trials fall inside the surgeons' range (the LapSim
+    rule of two consecutive trials, on the range every page states).
 
     Returns the per-trial inside flags, whether and since which trial the subject is
-    proficient, and a sentence that says what the benchmark rests on.
+    proficient, a sentence, and the range with its statement (what it is and rests on, which
+    the page shows once above the sentences).
     """
-    inside = [bool(mark.low <= v <= mark.high) for v in values]
+    inside = [mark.contains(v) for v in values]
     since = next((labels[i] for i in range(1, len(inside)) if inside[i - 1] and inside[i]), None)
-    basis = f"surgeons' mean +- 2 SD from {mark.n} surgeon trial{'s' if mark.n != 1 else ''}"
-    if mark.indicative:
-        basis += ", indicative only"
     if since is not None:
         sentence = (
-            f"Proficient on {name} since trial {since} (two consecutive trials inside the {basis})."
+            f"Proficient on {name} since trial {since} (two consecutive trials inside the "
+            "surgeons' range)."
         )
     else:
         sentence = (
             f"Not yet proficient on {name}: {sum(inside)} of {len(inside)} trials inside the "
-            f"{basis}; proficiency needs two consecutive ones."
+            "surgeons' range; proficiency needs two consecutive ones."
         )
     return {
         "inside": inside,
         "proficient": since is not None,
         "since": since,
-        "band": [mark.low, mark.high],
-        "n_benchmark_trials": mark.n,
-        "indicative": mark.indicative,
+        "range": mark.to_dict(),
         "sentence": sentence,
     }
 
 
 @dataclass(frozen=True)
 class SubjectReport:
-    """A subject's analysed trials with the reference surgeons' benchmarks.
+    """A subject's analysed trials with the reference surgeons' ranges (``surgeon_range``).
 
     ``score_predictors`` names, per expert (and the consensus), the headline predictor drawn on
     the learning curve, only where it beats guessing the average; ``skipped`` lists trials that
@@ -230,33 +197,11 @@ class SubjectReport:
     reference_version: str  # the active version every trial shown is projected on
     reference_name: str
     trials: list[SubjectTrial]
-    feature_benchmarks: dict[str, Benchmark]
+    feature_benchmarks: dict[str, SurgeonRange]
     score_predictors: dict[str, dict[str, Any]]
-    score_benchmarks: dict[str, Benchmark]
+    score_benchmarks: dict[str, SurgeonRange]
     skipped: list[str] = field(default_factory=list)
     proficiency: dict[str, dict[str, Any]] = field(default_factory=dict)
-
-
-def _benchmark(
-    values: Sequence[float], scale: tuple[float, float] | None = None
-) -> Benchmark | None:
-    if not values:
-        return None
-    array = np.asarray(values, dtype=float)
-    mean = float(array.mean())
-    spread = BENCHMARK_SDS * (float(array.std(ddof=1)) if len(array) > 1 else 0.0)
-    low, high = mean - spread, mean + spread
-    if scale is not None:
-        low, high = max(low, scale[0]), min(high, scale[1])
-    return Benchmark(
-        float(array.min()),
-        float(array.max()),
-        mean,
-        float(array.std()),
-        n=len(array),
-        low=low,
-        high=high,
-    )
 
 
 def _score_predictors(reference: ReferenceModel) -> dict[str, dict[str, Any]]:
@@ -277,26 +222,18 @@ def _score_predictors(reference: ReferenceModel) -> dict[str, dict[str, Any]]:
 
 def _surgeon_benchmarks(
     reference: ReferenceModel, targets: Sequence[str]
-) -> tuple[dict[str, Benchmark], dict[str, Benchmark]]:
+) -> tuple[dict[str, SurgeonRange], dict[str, SurgeonRange]]:
+    """The surgeons' range of each feature and of each target's predicted score (each surgeon
+    trial as predicted by a reference built without it)."""
     surgeons = [i for i, role in enumerate(reference.roles) if role == SURGEON_ROLE]
-    features = np.asarray(reference.features, dtype=float)
-    feature_marks = {
-        name: mark
-        for j, name in enumerate(FEATURE_NAMES)
-        if (mark := _benchmark([features[i, j] for i in surgeons])) is not None
-    }
-    loo = reference.assessment.loo  # each surgeon trial as predicted by a reference without it
+    loo = reference.assessment.loo
     score_marks = {
         target: mark
         for target in targets
-        if (
-            mark := _benchmark(
-                [loo[reference.labels[i]][target].score for i in surgeons], SCORE_RANGE
-            )
-        )
+        if (mark := surgeon_range([loo[reference.labels[i]][target].score for i in surgeons]))
         is not None
     }
-    return feature_marks, score_marks
+    return reference.surgeon_ranges(), score_marks
 
 
 def subject_report(session: Session, principal: Principal, subject_id: int) -> SubjectReport:
@@ -336,6 +273,7 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
                 label=trial.label,
                 attempt=trial.attempt,
                 performed_on=trial.performed_on,
+                created_at=trial.created_at,
                 calibrated=_is_calibrated(trial),
                 features=analysis["features"],
                 predictions=analysis["predictions"],
@@ -350,15 +288,12 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
     measures = {
         name: ([p.features[name] for p in points], mark, name.capitalize())
         for name, mark in feature_marks.items()
-    } | {
-        target: (
-            [p.predictions[target]["score"] for p in points],
-            mark,
-            "the consensus score" if target == "consensus" else f"expert {target}'s score",
-        )
-        for target, mark in score_marks.items()
-        if all(target in p.predictions for p in points)
     }
+    consensus = score_marks.get(CONSENSUS)
+    if consensus is not None and all(CONSENSUS in p.predictions for p in points):
+        # of the scores only the headline one: each expert's alone is too uncertain to read
+        scores = [p.predictions[CONSENSUS]["score"] for p in points]
+        measures[CONSENSUS] = (scores, consensus, "the consensus score")
     levels = {
         key: proficiency(labels, values, mark, name)
         for key, (values, mark, name) in measures.items()

@@ -23,6 +23,7 @@ from __future__ import annotations
 import json
 import logging
 import threading
+import time
 import uuid
 from collections import OrderedDict, deque
 from collections.abc import Sequence
@@ -46,6 +47,10 @@ PUBLISH_BATCH = 200
 """Envelopes sent in one Redis round trip."""
 REMEMBERED_ORIGINS = 1024
 """Processes whose last envelope number a subscriber keeps (least recently heard dropped)."""
+PRESENCE_BEAT_S = 5.0
+"""How often a process reports the trials its browsers watch (:class:`ViewerPresence`)."""
+PRESENCE_BEATS_KEPT = 3
+"""Beats a report counts for: a process that stopped reporting has no viewers after them."""
 
 
 def live_channel(prefix: str, trial_id: int) -> str:
@@ -56,6 +61,11 @@ def live_channel(prefix: str, trial_id: int) -> str:
 def live_pattern(prefix: str) -> str:
     """The pattern of every trial's channel (the prefix holds no glob characters)."""
     return f"{prefix}:live:*"
+
+
+def viewers_key(prefix: str, trial_id: int) -> str:
+    """The Redis sorted set of the processes watching a trial (member: origin, score: time)."""
+    return f"{prefix}:viewers:{trial_id}"
 
 
 def new_origin() -> str:
@@ -236,11 +246,20 @@ class LiveSubscriber:
     read and dropped by the hub.
     """
 
-    def __init__(self, client: redis.Redis, prefix: str, origin: str, hub: LiveHub) -> None:
+    def __init__(
+        self,
+        client: redis.Redis,
+        prefix: str,
+        origin: str,
+        hub: LiveHub,
+        presence: ViewerPresence | None = None,
+    ) -> None:
         self.client = client
         self.prefix = prefix
         self.origin = origin
         self.hub = hub
+        self.presence = presence
+        self._beaten = 0.0
         self.ready = threading.Event()
         self.delivered = 0
         self.refused = 0
@@ -266,6 +285,7 @@ class LiveSubscriber:
             try:
                 pubsub.psubscribe(live_pattern(self.prefix))
                 while not self._stop.is_set():
+                    self._beat()
                     message = pubsub.get_message(timeout=0.5)
                     if message is None:
                         continue
@@ -282,6 +302,14 @@ class LiveSubscriber:
             finally:
                 pubsub.close()
         self.ready.clear()
+
+    def _beat(self) -> None:
+        """Report this process's watched trials every ``PRESENCE_BEAT_S`` (raises RedisError)."""
+        now = time.monotonic()
+        if self.presence is None or now - self._beaten < PRESENCE_BEAT_S:
+            return
+        self._beaten = now
+        self.presence.beat(self.hub.watched_trials())
 
     def receive(self, payload: bytes) -> None:
         """Deliver one envelope to the local hub unless it is ours, old, or malformed."""
@@ -304,3 +332,55 @@ class LiveSubscriber:
         while len(self._last) > REMEMBERED_ORIGINS:
             self._last.popitem(last=False)
         return envelope.n > last
+
+
+class ViewerPresence:
+    """Which trials have live viewers in which process, through Redis (the hub's presence).
+
+    Each process's subscriber thread calls :meth:`beat` every ``PRESENCE_BEAT_S`` with the
+    trials its browsers watch: the process's origin is stored in the trial's sorted set with
+    its wall-clock time as the score. A viewer elsewhere is one reported within the last
+    ``PRESENCE_BEATS_KEPT`` beats by another origin (so machines' clocks must agree within a
+    few seconds); a set nobody reports to expires. When Redis cannot be asked, every trial
+    counts as watched: a session is never stopped as abandoned because the broker is down.
+    """
+
+    def __init__(self, client: redis.Redis, prefix: str, origin: str) -> None:
+        self.client = client
+        self.prefix = prefix
+        self.origin = origin
+        self._unreachable = False
+
+    @property
+    def window_s(self) -> float:
+        """How long a report counts."""
+        return PRESENCE_BEAT_S * PRESENCE_BEATS_KEPT
+
+    def beat(self, trial_ids: Sequence[int]) -> None:
+        """Report that this process's browsers watch ``trial_ids`` now (raises RedisError)."""
+        if not trial_ids:
+            return
+        now = time.time()
+        pipe = self.client.pipeline(transaction=False)
+        for trial_id in trial_ids:
+            key = viewers_key(self.prefix, trial_id)
+            pipe.zadd(key, {self.origin: now})
+            pipe.zremrangebyscore(key, "-inf", now - self.window_s)
+            pipe.expire(key, int(self.window_s) + 1)
+        pipe.execute()
+
+    def watched_elsewhere(self, trial_id: int) -> bool:
+        """Whether another process reported a viewer of the trial within the window."""
+        key = viewers_key(self.prefix, trial_id)
+        try:
+            origins = self.client.zrangebyscore(key, time.time() - self.window_s, "+inf")
+        except redis.RedisError as exc:
+            if not self._unreachable:
+                logger.warning(
+                    "viewer presence: Redis unavailable (%s); trials count as watched", exc
+                )
+            self._unreachable = True
+            return True
+        self._unreachable = False
+        names = (o.decode() if isinstance(o, bytes) else o for o in origins)
+        return any(name != self.origin for name in names)

@@ -5,7 +5,12 @@ from __future__ import annotations
 import redis
 
 from forceskill.services.broker import redis_client
-from forceskill.services.broker.live import LivePublisher, LiveSubscriber, new_origin
+from forceskill.services.broker.live import (
+    LivePublisher,
+    LiveSubscriber,
+    ViewerPresence,
+    new_origin,
+)
 from forceskill.services.ingest.live import LiveHub
 
 
@@ -21,8 +26,9 @@ class Broker:
         self.client = redis_client(url, name=f"forceskill:{prefix}:{self.origin[:12]}")
         self.prefix = prefix
         self.publisher = LivePublisher(self.client, prefix, self.origin)
-        self.hub = LiveHub(relay=self.publisher)
-        self.subscriber = LiveSubscriber(self.client, prefix, self.origin, self.hub)
+        self.presence = ViewerPresence(self.client, prefix, self.origin)
+        self.hub = LiveHub(relay=self.publisher, presence=self.presence)
+        self.subscriber = LiveSubscriber(self.client, prefix, self.origin, self.hub, self.presence)
 
     def start(self) -> None:
         """Start relaying and receiving live messages."""

@@ -265,7 +265,9 @@ def is_abandoned(session: Session, trial: Trial) -> bool:
     return bool(states) and IngestState.RUNNING not in states
 
 
-def _remove(session: Session, principal: Principal, trial: Trial, *, reason: str) -> None:
+def _remove(
+    session: Session, principal: Principal, trial: Trial, *, reason: str, **details: int
+) -> None:
     """Delete the trial (its streams and chunks cascade in the database), audited."""
     audit.record(
         session,
@@ -277,11 +279,25 @@ def _remove(session: Session, principal: Principal, trial: Trial, *, reason: str
         attempt=trial.attempt,
         subject_id=trial.subject_id,
         reason=reason,
+        **details,
     )
     subject = trial.subject
     session.execute(delete(Trial).where(Trial.id == trial.id))
     session.expunge(trial)
     session.expire(subject, ["trials"])
+
+
+def discard_recorded_trial(
+    session: Session, principal: Principal, trial: Trial, *, samples: int
+) -> None:
+    """Remove a `recording` trial with what it recorded (streams, samples, incisions), once
+    its ingest sessions have ended (the ingest use case stops them and checks the caller)."""
+    ensure_can_write_subject(session, principal, trial.subject)
+    if IngestState.RUNNING in _streams(session, trial):
+        raise Conflict("an ingest session is recording into this trial; stop it first")
+    incisions = session.scalar(select(func.count()).where(Incision.trial_id == trial.id))
+    details = {"incisions": incisions or 0, "samples": samples}
+    _remove(session, principal, trial, reason="discarded_recording", **details)
 
 
 def discard_trial(session: Session, principal: Principal, trial_id: int) -> None:

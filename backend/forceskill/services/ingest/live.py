@@ -195,6 +195,13 @@ class Subscription:
             self._timer = None
 
 
+class ViewerPresence(Protocol):
+    """Whether a trial has live viewers on other server processes (the broker's presence)."""
+
+    def watched_elsewhere(self, trial_id: int) -> bool:
+        """True if another process reported a viewer of the trial recently."""
+
+
 class LiveHub:
     """Fan-out of one trial's live events to its subscribers (see the module docstring).
 
@@ -212,6 +219,8 @@ class LiveHub:
         Samples held per client between two messages (older ones are skipped, counted).
     relay : LiveRelay or None
         Also receives everything published here, for the other processes (None: embedded).
+    presence : ViewerPresence or None
+        Tells whether other processes have viewers of a trial (None: embedded, only here).
     """
 
     def __init__(
@@ -223,6 +232,7 @@ class LiveHub:
         max_samples_per_message: int = 100,
         max_buffered_samples: int = 20_000,
         relay: LiveRelay | None = None,
+        presence: ViewerPresence | None = None,
     ) -> None:
         if min(queue_size, burst, max_samples_per_message, max_buffered_samples) < 1:
             raise LiveSettingsError("queue_size, burst and the sample limits must be at least 1")
@@ -234,6 +244,7 @@ class LiveHub:
         self.max_samples_per_message = max_samples_per_message
         self.max_buffered_samples = max_buffered_samples
         self.relay = relay
+        self.presence = presence
         self._lock = threading.Lock()
         self._subscribers: dict[int, tuple[Subscription, ...]] = {}
 
@@ -260,6 +271,17 @@ class LiveHub:
         """Current subscriptions of a trial."""
         with self._lock:
             return self._subscribers.get(trial_id, ())
+
+    def watched_trials(self) -> list[int]:
+        """The trials with a subscriber in this process."""
+        with self._lock:
+            return list(self._subscribers)
+
+    def watched(self, trial_id: int) -> bool:
+        """Whether anyone watches the trial live: here, or (with a presence) elsewhere."""
+        if self.subscribers(trial_id):
+            return True
+        return self.presence is not None and self.presence.watched_elsewhere(trial_id)
 
     def publish(self, trial_id: int, message: Message) -> None:
         """Send an event to every subscriber of the trial, here and through the relay."""

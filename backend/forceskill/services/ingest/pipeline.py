@@ -17,12 +17,16 @@ codes and their error bits (``active | reference << 4``). The pipeline
 
 The processing state is a function of the stored rows (and the recorded tare points), so a
 pipeline rebuilt after a server restart, or by another server process taking the stream's
-lease over, replays the chunks up to ``processed_seq`` and carries on exactly.
+lease over, replays the chunks up to ``processed_seq`` and carries on exactly. A tare is
+judged when it is requested (:meth:`StreamPipeline.check_tare`, on the live force) and only an
+accepted one is recorded; the compensator's own rule for a re-tare window (kept if not quiet)
+is a function of the rows, so replay agrees.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections import deque
 from collections.abc import Sequence
@@ -46,6 +50,7 @@ from forceskill.instrument.calibration import Calibration
 from forceskill.instrument.drift import DriftCompensator, DriftSettings, InstrumentWarning
 from forceskill.services.assessment.feedback import decimate
 from forceskill.services.catalog.trials import excision_of, side_of
+from forceskill.services.errors import Conflict
 from forceskill.services.ingest.live import LiveHub
 from forceskill.storage.base import utcnow
 from forceskill.storage.models import Incision, StreamChunk, Trial, TrialStatus
@@ -58,7 +63,15 @@ MAX_SEQ = 2**31 - 1
 """Largest sequence number (and counter) of a stream: the 32-bit INTEGER columns it is stored
 in on PostgreSQL. 2^31 samples are 12 days of continuous recording at 2 kHz."""
 MAX_STORED_WARNINGS = 50
+TARE_CHECK_S = 0.5
+"""Seconds of the latest force a tare request is judged on (:meth:`StreamPipeline.check_tare`)."""
 Row = Sequence[Any]
+
+
+class TareRefused(Conflict):
+    """A tare asked for while the blade is pressed or the force moves; nothing was changed."""
+
+    code = "tare_refused"
 
 
 def _recent_samples(sample_rate_hz: float) -> int:
@@ -229,6 +242,8 @@ class StreamPipeline:
         """The ``processed_seq`` this state was last written (or rebuilt) at."""
         self.complete = False
         self.sensor_errors = 0
+        self.last_active = time.monotonic()
+        """When (monotonic) a force beyond the rest band (the onset threshold) last arrived."""
         self._pending = Pending()
         self._completion: dict[str, Any] | None = None
         self._stored_incisions = 0
@@ -274,8 +289,59 @@ class StreamPipeline:
         if not set(stored) <= set(self.tare_seqs):
             self.tare_seqs = sorted({*self.tare_seqs, *stored})
 
+    def check_tare(self) -> None:
+        """Refuse a tare that would zero a load: the latest ``TARE_CHECK_S`` of tared force must
+        be steady (std within the tare window's quiet limit) and not pressed (mean at most
+        ``max_tare_load_n`` above the current zero). A force far below zero passes: the zero
+        was taken under load and this tare, at rest, corrects it. Without samples yet there is
+        nothing to judge (the stream's first samples are its tare window anyway).
+
+        Raises
+        ------
+        TareRefused
+            With the force, its spread and both limits in the details.
+        """
+        limits = self.compensator.settings
+        n = max(2, round(TARE_CHECK_S * self.sample_rate_hz))
+        recent = [f for _, f in list(self._recent)[-n:]]  # one C-level copy: the bridge
+        # worker may be feeding meanwhile
+        if not recent:
+            return
+        mean = sum(recent) / len(recent)
+        spread = math.sqrt(sum((f - mean) ** 2 for f in recent) / len(recent))
+        moving = spread > limits.quiet_std_n
+        pressed = mean > limits.max_tare_load_n
+        if not (moving or pressed):
+            return
+        raise TareRefused(
+            f"tare refused: over the last {TARE_CHECK_S:g} s the force was {mean:+.2f} N "
+            f"(a tare allows at most {limits.max_tare_load_n:g} N above the zero) and varied by "
+            f"{spread:.2f} N (at most {limits.quiet_std_n:g} N): the blade is pressed or still "
+            "moving. Nothing was changed; lift the scalpel off the pad, hold it still and tare "
+            "again",
+            details={
+                "reasons": [
+                    *(["pressed"] if pressed else []),
+                    *(["moving"] if moving else []),
+                ],
+                "force_n": round(mean, 4),
+                "std_n": round(spread, 4),
+                "max_force_n": limits.max_tare_load_n,
+                "max_std_n": limits.quiet_std_n,
+                "window_s": TARE_CHECK_S,
+            },
+        )
+
     def request_tare(self) -> int:
-        """Re-tare from the next sample on; returns the sequence number it applies from."""
+        """Re-tare from the next sample on, if :meth:`check_tare` allows it; returns the
+        sequence number it applies from.
+
+        Raises
+        ------
+        TareRefused
+            The recent force is pressed or moving; no tare is recorded.
+        """
+        self.check_tare()
         at = 0 if self.last_seq is None else self.last_seq + 1
         self.tare_seqs.append(at)
         return at
@@ -322,6 +388,8 @@ class StreamPipeline:
         for warning in chunk.warnings:
             self._warn(warning, int(seq[min(warning.sample_index, seq.size - 1)]))
         self._recent.extend(zip(seq.tolist(), chunk.newtons.tolist(), strict=True))
+        if np.any(np.abs(chunk.newtons) >= self.segmenter.settings.onset_n):
+            self.last_active = time.monotonic()  # someone cuts: the session is not abandoned
         if self._live and self.hub is not None:
             t = [r[1] / 1e6 if r[1] is not None else r[0] / self.sample_rate_hz for r in good]
             newtons = chunk.newtons.tolist()

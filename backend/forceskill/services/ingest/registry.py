@@ -23,6 +23,7 @@ from sqlalchemy import or_, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.instrument.reader import ScalpelReader
+from forceskill.services.accounts import audit
 from forceskill.services.errors import (
     Conflict,
     InvalidInput,
@@ -30,6 +31,7 @@ from forceskill.services.errors import (
     TooManyRequests,
 )
 from forceskill.services.ingest import lease
+from forceskill.services.ingest.abandon import AbandonWatch
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings, StreamPipeline
 from forceskill.services.ingest.serial import ReaderFactory, SerialIngest
@@ -91,6 +93,9 @@ class IngestRegistry:
     max_emulators, max_emulators_per_user : int
         Emulated scalpels (a ``scalpel-emu`` process each) this process runs at once, in all
         and for one account (``FORCESKILL_MAX_EMULATORS``, ``..._PER_USER``).
+    abandoned_after_s : float
+        Seconds without a live viewer and without activity after which a serial session is
+        stopped by the server (``FORCESKILL_ABANDONED_AFTER_S``; :mod:`.abandon`).
     """
 
     def __init__(
@@ -110,6 +115,7 @@ class IngestRegistry:
         flush_interval_s: float = 0.1,
         max_emulators: int = 4,
         max_emulators_per_user: int = 1,
+        abandoned_after_s: float = 600.0,
     ) -> None:
         if not 0 < retry_s < lease_s or sweep_s <= 0:
             raise ValueError("need 0 < retry_s < lease_s and sweep_s > 0")
@@ -142,6 +148,9 @@ class IngestRegistry:
         self._busy = False
         self._closed = False
         self._processor: threading.Thread | None = None
+        self.abandon_watch = AbandonWatch(
+            self.serial_sessions, hub, session_factory, after_s=abandoned_after_s
+        )
 
     @contextlib.contextmanager
     def stream_lock(self, stream_id: str) -> Iterator[None]:
@@ -155,6 +164,11 @@ class IngestRegistry:
         with self._lock:
             session = self._serial.get(stream_pk)
         return session if session is not None and session.running else None
+
+    def serial_sessions(self) -> list[SerialIngest]:
+        """The serial sessions running now."""
+        with self._lock:
+            return [s for s in self._serial.values() if s.running]
 
     def running_trials(self) -> set[int]:
         with self._lock:
@@ -172,6 +186,7 @@ class IngestRegistry:
         with self._lock:
             self._serial = {k: v for k, v in self._serial.items() if v.running}
             self._serial[ingest.stream_pk] = ingest
+        self.abandon_watch.start()
 
     def reserve_emulator(self, user_id: int) -> EmulatorSlot:
         """Reserve a place for one more emulated scalpel of ``user_id``, before its process
@@ -245,6 +260,37 @@ class IngestRegistry:
         if queued or keep_sweeping:
             self.start_worker()
         return queued
+
+    def end_orphaned_serial(self) -> int:
+        """On start of the only server process: end the serial streams a previous process left
+        ``running`` (it died: nothing reads their port any more) as ``stopped``, their samples
+        kept and the stop audited by the system; returns how many.
+
+        Only without peers (no broker): with several processes, another one may be reading
+        such a port now.
+        """
+        with self._lock:
+            mine = set(self._serial)
+        running = [
+            IngestStream.source == IngestSource.SERIAL,
+            IngestStream.state == IngestState.RUNNING,
+            IngestStream.id.not_in(mine),
+        ]
+        with read_transaction(self.session_factory) as session:
+            if session.scalar(select(IngestStream.id).where(*running).limit(1)) is None:
+                return 0  # the usual start: nothing to write
+        with transaction(self.session_factory) as session:
+            left = list(session.scalars(select(IngestStream).where(*running)))
+            for stream in left:
+                stream.state = IngestState.STOPPED
+                stream.ended_at = utcnow()
+                stream.error = "stopped: the server restarted while it recorded; resume the trial"
+                audit.record(
+                    session, None, "stop", "ingest_stream", stream.id, reason="server_restart"
+                )
+        if left:
+            logger.info("ended %d serial sessions a previous server process left", len(left))
+        return len(left)
 
     def start_worker(self) -> None:
         """Start the processing worker if it is not running (the first stored batch or
@@ -495,6 +541,7 @@ class IngestRegistry:
         queues it again once its heartbeat is stale), and stored batches are processed by the
         next process; only a fit's live announcement from here is lost.
         """
+        self.abandon_watch.close(timeout)
         with self._lock:
             sessions = list(self._serial.values())
         for ingest in sessions:

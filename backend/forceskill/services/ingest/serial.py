@@ -98,6 +98,8 @@ class SerialIngest:
         )
         self._commit_error: BaseException | None = None
         self._device: dict[str, Any] = {}
+        self._stop_reason: str | None = None
+        self._touched = time.monotonic()
 
     @property
     def stream_pk(self) -> int:
@@ -109,23 +111,55 @@ class SerialIngest:
         return self._reader.stats.bytes_read
 
     @property
+    def trial_id(self) -> int:
+        return self.pipeline.trial_id
+
+    @property
     def running(self) -> bool:
         return self._thread.is_alive()
+
+    @property
+    def last_active(self) -> float:
+        """Monotonic time of the last sign of someone at the station: the start, a force
+        beyond the rest band or a live viewer (:mod:`forceskill.services.ingest.abandon`)."""
+        return max(self.pipeline.last_active, self._touched)
+
+    def touch(self) -> None:
+        """Note activity now (someone watches the session)."""
+        self._touched = time.monotonic()
 
     def start(self) -> None:
         """Start the threads (the reader is open already)."""
         self._committer.start()
         self._thread.start()
 
-    def stop(self, timeout: float = 5.0) -> None:
-        """Ask the thread to commit what it has and end; waits up to ``timeout`` seconds."""
+    def stop(self, timeout: float = 5.0, reason: str | None = None) -> None:
+        """Ask the thread to commit what it has and end; waits up to ``timeout`` seconds.
+
+        ``reason`` (the server's stop of an abandoned session) is stored as the stream's
+        ``error`` and sent with ``ingest_ended``, so the pages can say why it stopped.
+        """
+        if reason is not None and self._stop_reason is None:
+            self._stop_reason = reason
         self._stop.set()
         if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout)
 
-    def tare(self) -> None:
-        """Re-tare on the next samples (server-side baseline and the firmware's)."""
+    def tare(self) -> int:
+        """Re-tare from the next sample if the live force allows it (see
+        :meth:`StreamPipeline.check_tare`); the reading thread then sends the device its ``t``
+        (the firmware's baseline; an emulator waiting for the tare starts its trial).
+        Returns the sequence number the tare applies from.
+
+        Raises
+        ------
+        TareRefused
+            The blade is pressed or the force moves; nothing is recorded or sent.
+        """
+        with self._pipeline_lock:
+            at = self.pipeline.request_tare()
         self._tare.set()
+        return at
 
     def _run(self) -> None:
         state = IngestState.STOPPED
@@ -144,6 +178,8 @@ class SerialIngest:
             if self._commit_error is not None and error is None:
                 state = IngestState.FAILED
                 error = f"{type(self._commit_error).__name__}: {self._commit_error}"
+            if state is IngestState.STOPPED and error is None:
+                error = self._stop_reason
             self._finish(state, error)
         if state is IngestState.COMPLETE:
             self.on_complete(self.pipeline.trial_id)
@@ -155,8 +191,6 @@ class SerialIngest:
         while not self._stop.is_set():
             if self._tare.is_set():
                 self._tare.clear()
-                with self._pipeline_lock:
-                    self.pipeline.request_tare()
                 self._reader.tare()
             events = self._reader.poll(0.02)
             if any(isinstance(event, Sample) for event in events):

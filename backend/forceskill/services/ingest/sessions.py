@@ -157,6 +157,7 @@ def start_serial(
             script=reference_data.data_dir() / "forces.csv",
             trial=EMULATOR_REPLAY_TRIAL,
             force_scale=reference_force_n,
+            wait_for_tare=True,  # cuts once tared at rest, as a trainee would (the page tares)
         )
         try:
             device_port = resources.enter_context(run_emulator(options)).path
@@ -267,24 +268,29 @@ def list_streams(
 
 
 def tare(registry: IngestRegistry, principal: Principal, stream_pk: int) -> StreamStatus:
-    """Re-tare a running stream from its next sample."""
+    """Re-tare a running stream from its next sample, unless the live force says the blade is
+    pressed or moving (``TareRefused``, 409, nothing changed). A bridge stream analysed by
+    another process has no live force here and is tared unjudged; its compensator still keeps
+    the previous zero if the tare window is not quiet."""
     with transaction(registry.session_factory) as session:
         stream = stream_for(session, principal, stream_pk)
         serial = registry.serial_session(stream.id)
         if serial is not None:
-            serial.tare()
+            at = serial.tare()
         else:
             if stream.state is not IngestState.RUNNING:
                 raise Conflict(f"ingest session {stream.id} is {stream.state.value}")
             with registry.stream_lock(stream.stream_id):
+                pipeline = registry.pipeline(stream.stream_id)
+                if pipeline is not None:
+                    pipeline.check_tare()
                 at = 0 if stream.last_seq is None else stream.last_seq + 1
                 tares = [*stream.settings.get("tare_seqs", []), at]
                 stream.settings = {**stream.settings, "tare_seqs": tares}
-                pipeline = registry.pipeline(stream.stream_id)
                 if pipeline is not None:
                     pipeline.tare_seqs.append(at)
-            logger.info("stream %s re-tared from seq %d", stream.stream_id, at)
-        audit.record(session, principal.user, "tare", "ingest_stream", stream.id)
+        logger.info("stream %s re-tared from seq %d", stream.stream_id, at)
+        audit.record(session, principal.user, "tare", "ingest_stream", stream.id, seq=at)
     return get_status(registry, principal, stream_pk)
 
 
