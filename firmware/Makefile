@@ -3,6 +3,7 @@
 #   make test      build the core with -Werror and run the unit tests
 #   make emulator  build build/scalpel-emu
 #   make target    build the MSP430 image (needs msp430-elf-gcc and TINYUSB_DIR)
+#   make core-msp430  compile the core for the MSP430 (16-bit int) with clang, warnings as errors
 
 CC      ?= cc
 BUILD   := build
@@ -17,7 +18,7 @@ HOST_HDR := $(wildcard host/*.h)
 TEST_SRC := $(wildcard tests/test_*.c)
 TESTS    := $(patsubst tests/%.c,$(BUILD)/tests/%,$(TEST_SRC))
 
-.PHONY: all test emulator target clean
+.PHONY: all test emulator target core-msp430 clean
 
 all: test emulator
 
@@ -78,6 +79,22 @@ $(TARGET_DIR)/scalpel.elf: $(OWN_OBJ) $(TUSB_OBJ)
 	$(MSP430_CC) $(TARGET_ARCH) $(if $(MSP430_SUPPORT),-L$(MSP430_SUPPORT)) \
 	  -Wl,--gc-sections $^ -o $@
 	@echo "built $@"
+
+# --- the core for the MSP430 with Debian's clang and newlib headers -----------------
+# The board layer needs TI's headers, so only the core is built; a 16-bit int is what this
+# catches: code that assumes 32 bits fails on a conversion warning (the test command runs it).
+CLANG          ?= clang
+NEWLIB_INCLUDE ?= /usr/include/newlib
+MSP430_CORE    := $(BUILD)/msp430-core
+MSP430_CFLAGS  := --target=msp430 -ffreestanding -isystem $(NEWLIB_INCLUDE) -Os $(CSTD) \
+                  $(WARN) -Wconversion -Wsign-conversion
+MSP430_CORE_OBJ = $(patsubst $(CORE_DIR)/%.c,$(MSP430_CORE)/%.o,$(CORE_SRC))
+
+$(MSP430_CORE)/%.o: $(CORE_DIR)/%.c $(CORE_HDR)
+	@mkdir -p $(dir $@)
+	$(CLANG) $(MSP430_CFLAGS) -I$(CORE_DIR) -c $< -o $@
+
+core-msp430: $(MSP430_CORE_OBJ)
 
 clean:
 	rm -rf $(BUILD)

@@ -10,6 +10,7 @@ from fastapi.routing import APIRoute
 from starlette.routing import BaseRoute
 
 from forceskill import __version__
+from forceskill.api.api_docs import DOCS_PATHS, mount_api_docs
 from forceskill.api.body_limit import BodyLimit
 from forceskill.api.deps import declared_scope
 from forceskill.api.error_responses import document_error_responses
@@ -107,7 +108,8 @@ def create_app(settings: Settings) -> FastAPI:
         title="forceskill",
         version=__version__,
         description="Surgical cutting skill from scalpel force: trials, fits, features, reports.",
-        docs_url="/docs",
+        docs_url=None,  # /docs and /redoc come from api_docs: offline, bundles packaged
+        redoc_url=None,
         openapi_url="/openapi.json",
         lifespan=_broker_lifespan,
     )
@@ -124,9 +126,10 @@ def create_app(settings: Settings) -> FastAPI:
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
     app.add_middleware(MethodGate)
     install_error_handlers(app)
-    install_security_headers(app)
+    install_security_headers(app, DOCS_PATHS)
     app.include_router(api_router())
     document_scopes(app)
     document_error_responses(app)
+    mount_api_docs(app)
     mount_frontend(app)
     return app

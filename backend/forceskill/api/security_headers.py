@@ -2,8 +2,8 @@
 
 The pages run only scripts served from this origin (no inline script, no eval), so a value
 that slips into the markup cannot execute. JSON and other responses get a deny-all policy.
-FastAPI's own /docs and /redoc pages carry one inline script or style block and load their
-bundles from jsDelivr; they get a policy that allows exactly those blocks by hash.
+The /docs and /redoc pages (:mod:`forceskill.api.api_docs`) carry an inline script and load
+their bundles from this origin; they get a policy that allows exactly those scripts by hash.
 """
 
 from __future__ import annotations
@@ -35,29 +35,33 @@ PAGE_POLICY = "; ".join(
     )
 )
 OTHER_POLICY = "default-src 'none'; base-uri 'none'; frame-ancestors 'none'"
-DOCS_CDN = "https://cdn.jsdelivr.net"
 COMMON_HEADERS = {
     "x-content-type-options": "nosniff",
     "referrer-policy": "same-origin",
     "x-frame-options": "DENY",
     "cross-origin-opener-policy": "same-origin",
 }
-_INLINE = {tag: re.compile(rf"<{tag}>(.*?)</{tag}>", re.DOTALL) for tag in ("script", "style")}
+_INLINE_SCRIPT = re.compile(r"<script>(.*?)</script>", re.DOTALL)
 
 
-def _hashes(html: str, tag: str) -> str:
-    digests = (hashlib.sha256(block.encode()).digest() for block in _INLINE[tag].findall(html))
+def _script_hashes(html: str) -> str:
+    digests = (hashlib.sha256(block.encode()).digest() for block in _INLINE_SCRIPT.findall(html))
     return "".join(f" 'sha256-{base64.b64encode(d).decode()}'" for d in digests)
 
 
 def docs_policy(html: str) -> str:
-    """The policy of a generated docs page: its inline blocks by hash, bundles from the CDN."""
+    """The policy of a docs page: its inline scripts by hash, its bundles from this origin.
+
+    Styles need ``'unsafe-inline'`` (with no hash beside it, which would void it): ReDoc's
+    styled-components inject ``<style>`` elements built at run time, as plotly.js does on the
+    pages; styles cannot run script.
+    """
     return "; ".join(
         (
             "default-src 'self'",
-            f"script-src 'self' {DOCS_CDN}{_hashes(html, 'script')}",
-            f"style-src 'self' {DOCS_CDN}{_hashes(html, 'style')}",
-            "img-src 'self' data: https://fastapi.tiangolo.com",
+            f"script-src 'self'{_script_hashes(html)}",
+            "style-src 'self' 'unsafe-inline'",
+            "img-src 'self' data:",
             "connect-src 'self'",
             "worker-src blob:",
             "object-src 'none'",
@@ -113,7 +117,6 @@ class SecurityHeaders:
             await send(message)
 
 
-def install_security_headers(app: FastAPI) -> None:
-    """Register the middleware outermost, with the docs pages FastAPI generates."""
-    docs = (app.docs_url, app.redoc_url, app.swagger_ui_oauth2_redirect_url)
-    app.add_middleware(SecurityHeaders, docs_paths=[p for p in docs if p])
+def install_security_headers(app: FastAPI, docs_paths: Iterable[str]) -> None:
+    """Register the middleware outermost, with the docs pages whose inline blocks it hashes."""
+    app.add_middleware(SecurityHeaders, docs_paths=list(docs_paths))

@@ -1,0 +1,1 @@
+"""Proficiency-based progression: trainees' outcomes, sequential tests and learning curves."""
