@@ -99,15 +99,21 @@ def test_a_wrong_plotly_hash_is_not_found(client) -> None:
 def test_plotly_is_compressed_once_per_process(settings, monkeypatch) -> None:
     from fastapi.testclient import TestClient
 
+    plotly = static.plotly_js().read_bytes()
     calls = []
     real = gzip.compress
-    monkeypatch.setattr(static.gzip, "compress", lambda *a, **k: calls.append(1) or real(*a, **k))
+    # counts the compressions of plotly.js (the API docs' bundles are compressed once too)
+    monkeypatch.setattr(
+        static.gzip,
+        "compress",
+        lambda data, *a, **k: calls.append(data == plotly) or real(data, *a, **k),
+    )
     static.plotly_asset.cache_clear()
     for _ in range(2):  # two apps in one process, three requests each
         with TestClient(create_app(settings)) as client:
             for _ in range(3):
                 assert client.get(versioned_url()).status_code == 200
-    assert len(calls) == 1
+    assert calls.count(True) == 1
 
 
 @pytest.mark.parametrize("path", ["/static/js/dom.js", "/static/css/app.css"])

@@ -11,6 +11,7 @@ from collections.abc import Callable, Iterator
 
 import pytest
 import redis
+from tests.event_loop import run_coroutine
 
 from forceskill.services.broker import redis_client
 from forceskill.services.broker.live import ViewerPresence
@@ -64,7 +65,7 @@ def test_a_viewer_on_another_process_counts_until_it_leaves(prefix: str) -> None
             finally:
                 there.hub.unsubscribe(subscription)
 
-        asyncio.run(watch())
+        run_coroutine(watch())
         window = here.presence.window_s
         wait_until(lambda: not here.hub.watched(7), window + 30, "the report to run out")
     finally:

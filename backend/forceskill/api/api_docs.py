@@ -9,6 +9,7 @@ and cached as immutable, like plotly.js. The pages' inline blocks are allowed by
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from importlib.resources import files
 from pathlib import Path
@@ -28,7 +29,9 @@ _BUNDLES = {
 }
 
 
+@functools.cache
 def _bundles() -> dict[str, CompressedAsset]:
+    """The bundles, read and gzipped once per process (every app of it shares them)."""
     folder = Path(str(files("fastapi_offline") / "static"))
     return {
         name: CompressedAsset.of(folder / name, "/api-docs", media)

@@ -4,7 +4,6 @@ one with what it recorded, and ends at start what a dead server process left run
 
 from __future__ import annotations
 
-import asyncio
 import os
 import time
 from collections.abc import Callable, Iterator
@@ -14,6 +13,7 @@ import pytest
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 from tests import factories
+from tests.event_loop import run_coroutine
 from tests.processes import children_named
 
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
@@ -84,7 +84,7 @@ def test_only_a_session_without_viewer_or_activity_for_the_whole_time_is_stopped
     async def browser() -> Subscription:  # a live socket of trial 13 in this process
         return hub.subscribe(13)
 
-    subscription = asyncio.run(browser())
+    subscription = run_coroutine(browser())
     running = lambda: [s for s in sessions if not s.stops]  # noqa: E731  # a stop ends it
     watch = AbandonWatch(running, hub, db, after_s=60.0, clock=lambda: CLOCK[0])
 
