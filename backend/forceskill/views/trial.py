@@ -351,6 +351,7 @@ def feature_positions_figure(
             text=[f"P{p['percentile']:.0f}" for p in positions],
             textposition="top center",
             textfont={"color": [_toward_colour(p.get("toward_surgeons")) for p in positions]},
+            cliponaxis=False,  # the top feature's percentile sits above the plot area
             name="this trial (percentile)",
             marker={
                 "color": style.VERMILLION,
