@@ -1,5 +1,6 @@
 """`forceskill reference build | report`: a reference model from a cohort directory, and its
-honest record (nested leave-one-out against the constant baseline, interval coverage);
+honest record (nested leave-one-out against the constant baseline, interval coverage; the
+evidence of :mod:`forceskill.analysis.evidence`);
 `reference versions | activate`: the site database's stored versions, listed and activated."""
 
 from __future__ import annotations
@@ -8,8 +9,17 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
+from forceskill.analysis.evidence import (
+    DEFAULT_PERMUTATIONS,
+    DEFAULT_SEED,
+    DEFAULT_UNIT,
+    UNITS,
+)
 from forceskill.cli_options import add_database, settings_from
 
 if TYPE_CHECKING:
@@ -51,8 +61,9 @@ def cmd_reference_build(args: argparse.Namespace) -> int:
 
 
 def cmd_reference_report(args: argparse.Namespace) -> int:
-    """Re-learn REF.json's reference from its stored fits and print the nested-LOO record."""
-    from forceskill.analysis import pipeline
+    """Re-learn REF.json's reference from its stored fits, print the nested-LOO record and the
+    evidence (pre-specified predictor, permutation p with Holm, CV+ intervals, yardstick)."""
+    from forceskill.analysis import evidence, pipeline
     from forceskill.services.assessment.reference_files import read_model
     from forceskill.services.errors import InvalidInput
 
@@ -65,15 +76,30 @@ def cmd_reference_report(args: argparse.Namespace) -> int:
             stored.scores,
             stored.fit_settings,
             progress=lambda done, total: _progress(f"leave-one-out fold {done}/{total}"),
+            subjects=stored.subjects,
+        )
+        found = evidence.assess(
+            model.labels,
+            np.array(model.parameters),
+            model.scores,
+            model.subjects,
+            unit=args.unit,
+            permutations=args.permutations,
+            seed=args.seed,
+            progress=lambda done, total: _progress(f"evidence: axes refit {done}/{total}"),
         )
     except (InvalidInput, ValueError) as exc:
-        print(f"reference report: {getattr(exc, 'message', exc)}", file=sys.stderr)
+        print(f"\nreference report: {getattr(exc, 'message', exc)}", file=sys.stderr)
         return 1
     print(file=sys.stderr)
-    report = model.assessment.report()
+    report = model.assessment.report() | {
+        "evidence": found.to_dict(),
+        "yardstick": evidence.yardstick(model.scores),
+    }
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=False))
         return 0
+    print("Per-fold selection, trial-level nested leave-one-out (exploratory):")
     for target, record in report["experts"].items():
         rho = "n/a" if record["spearman"] is None else f"{record['spearman']:+.2f}"
         verdict = "beats" if record["beats_baseline"] else "does NOT beat"
@@ -83,7 +109,51 @@ def cmd_reference_report(args: argparse.Namespace) -> int:
             f"{100 * model.assessment.level:.0f} % interval covers "
             f"{100 * record['interval_coverage']:.0f} %"
         )
+    _print_evidence(report["evidence"], report["yardstick"])
     return 0
+
+
+def _print_evidence(found: dict[str, Any], yardstick: dict[str, Any]) -> None:
+    """The evidence and the yardstick as text: one line per target, the verdict first."""
+    spec = found["prespecified"]
+    print(
+        f"\nEvidence ({found['unit']}-level folds: {found['folds']}; pre-specified "
+        f"{spec['family']}({', '.join(spec['features'])}); {found['permutations']} shuffles, "
+        f"seed {found['seed']}; {found['family']}):"
+    )
+    for target, record in found["targets"].items():
+        interval = record["interval"]
+        verdict = "reliable" if record["reliable"] else record["statement"]
+        print(
+            f"{target:>9}: held-out MAE {record['held_out_mae']:.3f} vs the average's "
+            f"{record['baseline_mae']:.3f}; p {record['permutation_p']:.4f}, Holm "
+            f"{record['permutation_p_holm']:.4f}: {verdict}; {100 * interval['level']:.0f} % "
+            f"{interval['method']} mean width {interval['mean_width']:.2f} (the constant's "
+            f"{interval['constant_mean_width']:.2f}), covers {100 * interval['coverage']:.0f} %; "
+            f"guarantee {interval['guarantee_note']}"
+        )
+    for target, reason in found["skipped"].items():
+        print(f"{target:>9}: not assessed: {reason}")
+    if yardstick["reason"] is not None:
+        print(f"Yardstick: {yardstick['reason']}")
+    for expert, rater in yardstick["raters"].items():
+        kappa = "n/a" if rater["kappa"] is None else f"{rater['kappa']:+.2f}"
+        print(
+            f"Yardstick {expert}: against the other experts' mean MAE {rater['mae']:.3f}, "
+            f"quadratic kappa {kappa} ({rater['n']} trials)"
+        )
+
+
+def _bounded(low: int, high: int) -> Callable[[str], int]:
+    """An argparse type: a whole number from low to high."""
+
+    def parse(value: str) -> int:
+        number = int(value) if value.isdigit() else -1
+        if not low <= number <= high:
+            raise argparse.ArgumentTypeError(f"must be a whole number from {low} to {high}")
+        return number
+
+    return parse
 
 
 def _row_id(value: str) -> int:
@@ -191,9 +261,29 @@ def add_reference_commands(commands: argparse._SubParsersAction) -> None:
     build.add_argument("directory", help="folder with forces.csv and trials.csv")
     build.add_argument("--out", required=True, help="REF.json to write")
     build.set_defaults(func=cmd_reference_build)
-    report = actions.add_parser("report", help="nested leave-one-out record of a reference")
+    report = actions.add_parser(
+        "report", help="nested leave-one-out record and the evidence of a reference"
+    )
     report.add_argument("model", help="REF.json written by `forceskill reference build`")
     report.add_argument("--json", action="store_true", help="print JSON")
+    report.add_argument(
+        "--unit",
+        choices=UNITS,
+        default=DEFAULT_UNIT,
+        help="what the evidence leaves out together: a subject's trials (default) or one trial",
+    )
+    report.add_argument(
+        "--permutations",
+        type=_bounded(1000, 100_000),
+        default=DEFAULT_PERMUTATIONS,
+        help=f"shuffles of the scores (1000-100000, default {DEFAULT_PERMUTATIONS})",
+    )
+    report.add_argument(
+        "--seed",
+        type=_bounded(0, 2**32 - 1),
+        default=DEFAULT_SEED,
+        help=f"seed of the shuffles (default {DEFAULT_SEED})",
+    )
     report.set_defaults(func=cmd_reference_report)
     versions = actions.add_parser("versions", help="the site database's stored versions")
     versions.add_argument("--as", dest="actor", required=True, metavar="EMAIL", help=AS_HELP)

@@ -11,7 +11,8 @@ learning alone from fitted parameters.
 --json`` prints. Everything returned has a JSON-safe ``to_dict()``.
 
 Reference trials are any objects with ``label``, ``role``, ``profiles`` and ``scores``
-attributes (``scores``: expert letter -> 0-3 or None), or ``(label, role, profiles, scores)``
+attributes (``scores``: expert letter -> 0-3 or None) and optionally ``subject`` (who cut it:
+the unit :mod:`forceskill.analysis.evidence` leaves out), or ``(label, role, profiles, scores)``
 tuples. They are sorted by label first, so the result does not depend on their order.
 """
 
@@ -26,14 +27,13 @@ from typing import Any
 import numpy as np
 
 from forceskill.analysis.assessment import (
-    CONSENSUS,
     DEFAULT_LEVEL,
     ReferenceAssessment,
     assess_reference,
     candidate_name,
-    consensus_scores,
     outside_reference,
 )
+from forceskill.analysis.evidence import score_targets
 from forceskill.analysis.experts import (
     CANDIDATES,
     IntraclassCorrelation,
@@ -86,11 +86,19 @@ class CohortTrial:
     role: str
     profiles: np.ndarray
     scores: Mapping[str, float | None]
+    subject: str | None = None
 
 
 def _as_cohort_trial(trial: Any) -> CohortTrial:
     if all(hasattr(trial, name) for name in ("label", "role", "profiles", "scores")):
-        return CohortTrial(trial.label, trial.role, np.asarray(trial.profiles), dict(trial.scores))
+        subject = getattr(trial, "subject", None)
+        return CohortTrial(
+            trial.label,
+            trial.role,
+            np.asarray(trial.profiles),
+            dict(trial.scores),
+            None if subject is None else str(subject),
+        )
     label, role, profiles, scores = trial
     return CohortTrial(str(label), str(role), np.asarray(profiles), dict(scores))
 
@@ -107,7 +115,12 @@ def _coordinates(transform: ReferenceTransform, parameters: np.ndarray) -> dict[
 
 @dataclass(frozen=True)
 class ReferenceModel:
-    """The frozen reference: feature axes, the cohort's positions and the score predictors."""
+    """The frozen reference: feature axes, the cohort's positions and the score predictors.
+
+    ``subjects`` names who cut each trial (None when the cohort did not say). It groups the
+    evidence's leave-subject-out folds only, so it is not part of ``version`` (which hashes
+    what the reference learns and stays what it was for every stored reference).
+    """
 
     version: str
     transform: ReferenceTransform
@@ -119,6 +132,7 @@ class ReferenceModel:
     scores: dict[str, tuple[float | None, ...]]
     predictors: dict[str, tuple[ScorePredictor, ...]]
     assessment: ReferenceAssessment
+    subjects: tuple[str, ...] | None = None
 
     def coordinates(self, parameters: np.ndarray) -> dict[str, float]:
         """PCs, features and parameters of a parameter vector, shape (8,)."""
@@ -164,12 +178,14 @@ class ReferenceModel:
             "scores": {e: list(s) for e, s in self.scores.items()},
             "predictors": {e: [p.to_dict() for p in ps] for e, ps in self.predictors.items()},
             "assessment": self.assessment.to_dict(),
-        }
+        } | ({} if self.subjects is None else {"subjects": list(self.subjects)})
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ReferenceModel:
         """Load a stored reference; one stored before assessments existed is re-learnt from
-        its parameters and scores (deterministic, a few seconds)."""
+        its parameters and scores (deterministic, a few seconds). One stored before subjects
+        were kept has ``subjects`` None."""
+        subjects = data.get("subjects")
         if "assessment" not in data:
             return reference_from_parameters(
                 data["labels"],
@@ -177,6 +193,7 @@ class ReferenceModel:
                 np.array(data["parameters"], dtype=float),
                 data["scores"],
                 data["fit_settings"],
+                subjects=subjects,
             )
         return cls(
             version=str(data["version"]),
@@ -192,6 +209,7 @@ class ReferenceModel:
                 for e, ps in data["predictors"].items()
             },
             assessment=ReferenceAssessment.from_dict(data["assessment"]),
+            subjects=_subjects(subjects, len(data["labels"])),
         )
 
 
@@ -217,14 +235,6 @@ def _fit_cohort(
     return fitted
 
 
-def _targets(scores: Mapping[str, Sequence[float | None]]) -> dict[str, np.ndarray]:
-    """Each expert's scores (NaN where unrated) and their consensus (mean of those given)."""
-    experts = {
-        e: np.array([np.nan if v is None else float(v) for v in s]) for e, s in scores.items()
-    }
-    return experts | ({CONSENSUS: consensus_scores(experts)} if experts else {})
-
-
 def _score(value: float | None) -> float | None:
     """A 0-3 score as the reference keeps it: a whole point as an int (so the version hash of
     a cohort of whole points is the one it always was), any other value as given (2.4)."""
@@ -232,6 +242,16 @@ def _score(value: float | None) -> float | None:
         return None
     number = float(value)
     return int(number) if number.is_integer() else number
+
+
+def _subjects(subjects: Sequence[Any] | None, n: int) -> tuple[str, ...] | None:
+    """Each trial's subject as text, or None; refused unless there is one per trial."""
+    if subjects is None:
+        return None
+    named = tuple(str(s) for s in subjects)
+    if len(named) != n or not all(named):
+        raise ReferenceSetError(f"subjects must name one subject for each of the {n} trials")
+    return named
 
 
 def reference_from_parameters(
@@ -243,19 +263,21 @@ def reference_from_parameters(
     *,
     level: float = DEFAULT_LEVEL,
     progress: Any = None,
+    subjects: Sequence[str] | None = None,
 ) -> ReferenceModel:
     """Everything a reference learns from its trials' fitted parameters (no HMM fit here).
 
     Feature axes, per-expert candidate predictors with their strict leave-one-out record and
     the nested assessment (:func:`~forceskill.analysis.assessment.assess_reference`).
-    ``progress(done, total)`` is called after each outer fold.
+    ``progress(done, total)`` is called after each outer fold. ``subjects`` (one per trial, or
+    None) is kept for the evidence's folds and changes nothing learnt.
     """
     parameters = np.asarray(parameters, dtype=float)
     transform = fit_reference_transform(parameters)
     coordinates = [_coordinates(transform, p) for p in parameters]
     labels = tuple(labels)
     scores = {e: tuple(_score(v) for v in s) for e, s in sorted(scores.items())}
-    assessment = assess_reference(labels, parameters, _targets(scores), level, progress)
+    assessment = assess_reference(labels, parameters, score_targets(scores), level, progress)
     predictors = {}
     for expert in scores:
         headline = assessment.headlines.get(expert)
@@ -295,6 +317,7 @@ def reference_from_parameters(
         scores=scores,
         predictors=predictors,
         assessment=assessment,
+        subjects=_subjects(subjects, len(labels)),
     )
 
 
@@ -304,6 +327,9 @@ def _reference_from_fits(
     progress: Any = None,
 ) -> ReferenceModel:
     experts = sorted({e for t, _ in fitted for e in t.scores})
+    subjects = [t.subject for t, _ in fitted if t.subject is not None]
+    if subjects and len(subjects) != len(fitted):
+        raise ReferenceSetError("either every reference trial names its subject or none does")
     return reference_from_parameters(
         [t.label for t, _ in fitted],
         [t.role for t, _ in fitted],
@@ -311,6 +337,7 @@ def _reference_from_fits(
         {e: [t.scores.get(e) for t, _ in fitted] for e in experts},
         settings,
         progress=progress,
+        subjects=subjects or None,
     )
 
 

@@ -2,7 +2,9 @@
 
 A cohort directory holds ``forces.csv`` (``trial,incision,sample,force``: one row per sample)
 and ``trials.csv`` (``trial,role`` and optionally ``subject,attempt`` and any other columns, plus
-one ``expert_<code>`` column per expert: a score on the 0-3 scale or blank). Everything is
+one ``expert_<code>`` column per expert: a score on the 0-3 scale or blank). A ``subject``
+column names who cut each trial (every row, same rule as a label): the evidence's
+leave-subject-out folds need it. Everything is
 bounded and checked before any fit starts; a problem is an :class:`InvalidInput` naming the
 file and line.
 """
@@ -101,15 +103,18 @@ def read_cohort(directory: str | Path) -> CohortFiles:
     experts = {m.group(1).upper(): name for name in header if (m := EXPERT_COLUMN.match(name))}
     if len(trial_rows) > MAX_TRIALS:
         raise InvalidInput(f"{trials_path} lists more than {MAX_TRIALS} trials")
-    meta: dict[str, tuple[str, dict[str, float | None]]] = {}
+    meta: dict[str, tuple[str, dict[str, float | None], str | None]] = {}
     for line, row in trial_rows:
         label = row["trial"].strip()
         if not LABEL.match(label):
             raise InvalidInput(f"{trials_path} line {line}: trial label {label!r} is not valid")
         if label in meta:
             raise InvalidInput(f"{trials_path} line {line}: trial {label} appears twice")
+        subject = row["subject"].strip() if "subject" in row else None
+        if subject is not None and not LABEL.match(subject):
+            raise InvalidInput(f"{trials_path} line {line}: subject {subject!r} is not valid")
         scores = {e: _score(trials_path, line, c, row[c]) for e, c in experts.items()}
-        meta[label] = (row["role"].strip().lower()[:32], scores)
+        meta[label] = (row["role"].strip().lower()[:32], scores, subject)
     _, force_rows = _rows(forces_path, MAX_FORCES_BYTES, ("trial", "incision", "sample", "force"))
     samples: dict[str, dict[int, dict[int, float]]] = {}
     for line, row in force_rows:
@@ -132,7 +137,7 @@ def read_cohort(directory: str | Path) -> CohortFiles:
             raise InvalidInput(f"{forces_path} line {line}: sample {sample} repeated or negative")
         cut[sample] = force
     trials = []
-    for label, (role, scores) in meta.items():
+    for label, (role, scores, subject) in meta.items():
         cuts = samples.get(label)
         if not cuts or len(cuts) < 2:
             raise InvalidInput(f"{forces_path}: trial {label} needs at least 2 incisions")
@@ -145,7 +150,7 @@ def read_cohort(directory: str | Path) -> CohortFiles:
             profiles.append(check_profile(what, [cuts[incision][i] for i in indices]))
         shortest = min(len(p) for p in profiles)
         array = np.array([p[:shortest] for p in profiles], dtype=float)
-        trials.append(CohortTrial(label, role, array, scores))
+        trials.append(CohortTrial(label, role, array, scores, subject))
     return CohortFiles(trials=trials, experts=sorted(experts))
 
 

@@ -115,9 +115,12 @@ def _reference_scores(ratings: Sequence[Rating]) -> tuple[dict[str, float | None
 def _cohort_trial(
     trial: Trial, label: str, scores: dict[str, float | None]
 ) -> pipeline.CohortTrial:
-    """A stored trial as the pipeline learns from it: normalised profiles, like its fits."""
+    """A stored trial as the pipeline learns from it: normalised profiles, like its fits, and
+    its subject's code (the evidence's leave-subject-out unit)."""
     profiles, scale = fitting.trial_profiles(trial)
-    return pipeline.CohortTrial(label, trial.subject.role.value, profiles / scale, scores)
+    return pipeline.CohortTrial(
+        label, trial.subject.role.value, profiles / scale, scores, trial.subject.code
+    )
 
 
 def _candidates(ids: Sequence[int], include_unrated: bool) -> Select[tuple[Trial]]:
