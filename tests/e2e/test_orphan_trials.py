@@ -106,8 +106,11 @@ def test_the_trials_list_stops_and_the_trial_report_discards_a_recording_trial(p
         page.goto(demo_server.url + "/trials")
         cell = page.locator(f"tr[data-trial='{trial_id}'] .recording-controls")
         cell.locator("[data-action='stop']").click()
-        cell.locator("[data-action='stop']").wait_for(state="detached")  # the list, again
-        assert cell.locator("[data-action='discard']").count() == 1  # stopped: Resume, Discard
+        # the list is drawn again, then its controls are filled in once the recordings arrive:
+        # the Stop goes with the old list, the stopped trial's Discard comes with the new one
+        cell.locator("[data-action='stop']").wait_for(state="detached")
+        cell.locator("[data-action='discard']").wait_for()
+        assert cell.locator("[data-action='stop']").count() == 0  # stopped: Resume, Discard
         (row,) = [r for r in recordings(page) if r["trial_id"] == trial_id]
         assert row["state"] == "stopped" and not row["live"]
         wait_until(lambda: not alive(pid), 30, "the emulator to end on Stop")
