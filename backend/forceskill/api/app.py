@@ -31,6 +31,7 @@ from forceskill.api.routers import (
     instruments,
     jobs,
     live,
+    progression,
     references,
     robot,
     subjects,
@@ -58,7 +59,7 @@ def api_router() -> APIRouter:
         jobs,
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, references,
+        analysis, audit, figures, robot, references, progression,
     ):  # fmt: skip
         router.include_router(module.router)
     return router

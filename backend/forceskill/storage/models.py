@@ -404,4 +404,9 @@ class ReferenceReanalysis(Base):
 
 
 # The tables of the other domains register on the same metadata when this module loads.
-from forceskill.storage import models_ingest, models_jobs, models_robot  # noqa: E402, F401
+from forceskill.storage import (  # noqa: E402, F401
+    models_ingest,
+    models_jobs,
+    models_progression,
+    models_robot,
+)

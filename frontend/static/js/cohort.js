@@ -1,6 +1,7 @@
 // The cohort view (instructors, admins): planes with score contours, force by score,
 // agreement, correlations and group tests, filtered by cohort and date.
 import { api, newestOnly, requireUser, STALE } from "./api.js";
+import { showSchedule } from "./cohort-schedule.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
 import { points } from "./trial-rating.js";
@@ -175,6 +176,13 @@ async function main() {
   for (const c of cohorts) select.add(new Option(c.name, c.id));
   const reference = cohorts.find((c) => c.is_reference);
   if (reference) select.value = String(reference.id);
+  const schedule = document.getElementById("feedback-schedule");
+  const scheduled = () => showSchedule(schedule, select.value).catch((error) => {
+    fill(schedule, el("p", { class: "status error" }, explainError(error, "feedback schedule")));
+    schedule.hidden = false;
+  });
+  select.addEventListener("change", scheduled);
+  scheduled();
   document.getElementById("filter-cohort").addEventListener("change", load);
   document.getElementById("filter-from").addEventListener("change", load);
   document.getElementById("filter-to").addEventListener("change", load);

@@ -123,6 +123,15 @@ export class ForceMeter {
     return crossed;
   }
 
+  // The feedback schedule hides the force now: no number, an empty bar, and why in words.
+  quiet(words) {
+    this.number.textContent = "–";
+    this.fill.style.height = "0%";
+    this.bar.removeAttribute("aria-valuenow");
+    this.root.dataset.level = "quiet";
+    this.words.textContent = words;
+  }
+
   levelOf(now) {
     if (this.over) return "alarm";
     if (now <= -REST_N) return "negative";

@@ -9,6 +9,7 @@ import { IncisionCards } from "./live-cards.js";
 import { TareCoach } from "./live-coach.js";
 import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.js";
 import { ForceMeter } from "./live-meter.js";
+import { FeedbackSchedule } from "./live-schedule.js";
 import { LiveSocket } from "./live-socket.js";
 import { renderHeader } from "./shell.js";
 
@@ -39,6 +40,12 @@ const state = {
   lastError: null, // the last `error` message from the server
   generation: 0, // bumps on every (re)start so an old status poll ends
   messages: 0,
+  received: {}, // messages by type (for the browser tests: no `samples` under a withheld schedule)
+  schedule: new FeedbackSchedule(undefined), // replaced by the hello's
+  lastShown: false, // whether the schedule shows the newest force
+  shown: { points: 0, hidden: 0, lowest: null }, // samples the schedule showed or hid (tests)
+  pending: [], // incisions whose card the schedule keeps until the trial is complete
+  forceAnyway: false, // an instructor chose to see the force on their screen
 };
 window.forceskillLive = state; // read by the browser tests (points plotted, messages)
 
@@ -184,7 +191,7 @@ async function start(event) {
       const instrument = $("instrument").value ? Number($("instrument").value) : null;
       created = await api("/trials", {
         method: "POST",
-        body: { subject_id: Number($("subject").value), instrument_id: instrument },
+        body: { subject_id: Number($("subject").value), instrument_id: instrument, retention_test: $("retention-test").checked },
       });
       state.trial = created;
     }
@@ -302,20 +309,28 @@ function onRefused(code, reason) {
   view.problem.dataset.kind = "refused";
 }
 
+// The scalpel streams (force samples, or under a withheld schedule only their count).
+function markReceiving() {
+  if (state.receiving) return;
+  state.receiving = true;
+  setConnection("ok", state.socket.reconnects ? "Live (reconnected)" : "Live");
+  if (view.problem.dataset.kind === "no_data") view.problem.hidden = true;
+  view.coach.ready();
+}
+
 function onMessage(message) {
   state.messages += 1;
+  state.received[message.type] = (state.received[message.type] || 0) + 1;
   switch (message.type) {
     case "hello":
       onHello(message);
       break;
+    case "streaming":
+      markReceiving();
+      break;
     case "samples":
-      if (!state.receiving) {
-        state.receiving = true;
-        setConnection("ok", state.socket.reconnects ? "Live (reconnected)" : "Live");
-        if (view.problem.dataset.kind === "no_data") view.problem.hidden = true;
-        view.coach.ready();
-      }
-      addSamples(message.t, message.force_n);
+      markReceiving();
+      if (state.schedule.live) addSamples(message.t, message.force_n); // none/summary: never drawn
       break;
     case "incision_started":
       view.coach.cutting();
@@ -323,7 +338,7 @@ function onMessage(message) {
     case "incision":
       state.incisionCount = Math.max(state.incisionCount, message.index);
       $("incision-count").textContent = state.incisionCount;
-      view.cards.add(message);
+      addCard(message, false);
       break;
     case "warning":
       if (message.code === "no_data") noData(message);
@@ -342,6 +357,7 @@ function onMessage(message) {
       break;
     case "trial_complete":
       say($("live-status"), "All incisions recorded. Fitting the force model…");
+      if (state.schedule.kind === "summary") showSummary();
       break;
     case "fitted":
       finish(`/trial?id=${state.trial.id}`);
@@ -360,11 +376,49 @@ function onMessage(message) {
 function onHello(message) {
   if ("target_band_n" in message) state.band = message.target_band_n;
   if ("force_alarm_n" in message) state.alarm = message.force_alarm_n;
+  if (!state.forceAnyway) applySchedule(new FeedbackSchedule(message.feedback));
   showInstrument(message);
-  for (const incision of message.incisions) view.cards.add(incision);
+  const complete = message.status !== "recording";
+  for (const incision of message.incisions) addCard(incision, complete);
   state.incisionCount = Math.max(state.incisionCount, ...message.incisions.map((i) => i.index), 0);
   $("incision-count").textContent = state.incisionCount;
   configureGuides();
+}
+
+// The schedule decides what this page draws while the trial records (see live-schedule.js).
+function applySchedule(schedule) {
+  state.schedule = schedule;
+  const notice = $("feedback-schedule");
+  notice.textContent = schedule.describe();
+  notice.hidden = false;
+  document.querySelector("#live .live-body").hidden = !schedule.live; // the meter and the trace
+  $("sound-toggle").hidden = !schedule.live;
+  $("incisions-card").hidden = !schedule.live;
+  // An instructor or admin watching (their socket keeps the force) may show it on their screen.
+  $("show-force").hidden = state.me.role === "trainee" || schedule.withheld || schedule.kind === "continuous";
+}
+
+function showForceAnyway() {
+  state.forceAnyway = true;
+  applySchedule(new FeedbackSchedule({ kind: "continuous", shown_incisions: null, band_n: null, retention_test: false }));
+  $("feedback-schedule").textContent = "Feedback shown on this screen only (instructor view); the trial keeps its schedule.";
+  $("show-force").hidden = true;
+  for (const incision of state.pending) view.cards.add(incision);
+  state.pending = [];
+  configureGuides();
+}
+
+// A finished incision's card, if the schedule gives it one now (else kept for the summary).
+function addCard(incision, complete) {
+  if (complete || state.schedule.showsCard(incision)) view.cards.add(incision);
+  else state.pending.push(incision);
+}
+
+// Under "summary" the cards come once the trial is complete (their force read from the trial).
+function showSummary() {
+  $("incisions-card").hidden = false;
+  for (const incision of state.pending) view.cards.add(incision);
+  state.pending = [];
 }
 
 function noData(message) {
@@ -402,10 +456,18 @@ function addSamples(times, forces) {
     }
     state.breakAt = null;
   }
+  const next = state.incisionCount + 1; // the incision being cut (or the next one)
   for (let i = 0; i < times.length; i += 1) {
+    const shown = state.schedule.showsNow(forces[i], next);
     state.t.push(times[i] - state.t0);
-    state.force.push(forces[i]);
-    if (forces[i] > state.pendingPeak) state.pendingPeak = forces[i];
+    state.force.push(shown ? forces[i] : null); // a hidden point leaves a gap in the trace
+    if (shown && forces[i] > state.pendingPeak) state.pendingPeak = forces[i];
+    state.lastShown = shown;
+    if (!shown) state.shown.hidden += 1;
+    else {
+      state.shown.points += 1;
+      if (state.shown.lowest === null || forces[i] < state.shown.lowest) state.shown.lowest = forces[i];
+    }
   }
   const cutoff = state.t[state.t.length - 1] - WINDOW_S;
   let drop = 0;
@@ -450,12 +512,14 @@ function traceShapes() {
 function drawTrace(first) {
   state.dirty = false;
   const range = forceRange();
-  if (state.t.length) {
-    let now = state.force[state.force.length - 1];
-    if (now === null) now = 0;
+  if (state.t.length && state.lastShown) {
+    const now = state.force[state.force.length - 1];
     view.meter.scale(range[1]);
     if (view.meter.update(now, state.pendingPeak) && view.meter.strength === "full") view.sound.beep();
     state.pendingPeak = -Infinity;
+  } else if (state.t.length) {
+    view.meter.scale(range[1]);
+    view.meter.quiet(state.schedule.quietWords);
   } else {
     view.meter.scale(range[1]);
   }
@@ -553,6 +617,7 @@ async function main() {
   wireLiveView();
   $("tare").addEventListener("click", tare);
   $("stop").addEventListener("click", stop);
+  $("show-force").addEventListener("click", showForceAnyway);
   $("setup-form").addEventListener("submit", start);
   const query = new URLSearchParams(location.search);
   const watched = query.get("trial");

@@ -3,6 +3,7 @@
 import { api, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
 import { runJob } from "./jobs.js";
+import { FeedbackSchedule } from "./live-schedule.js";
 import { showTrialRecording } from "./recordings.js";
 import { renderHeader } from "./shell.js";
 import { ratingText, setupMyRating } from "./trial-rating.js";
@@ -133,6 +134,15 @@ function showHeader(trial, report) {
     `Reference ${reference} · fitted forces in ${report.unit === "newton" ? "newtons" : "normalised units"}`;
 }
 
+// The feedback schedule the trial was recorded under (stored with it when it was created).
+async function showSchedule(id) {
+  const stored = await api(`/progression/trials/${id}/schedule`);
+  const note = document.getElementById("feedback-note");
+  const text = new FeedbackSchedule(stored).describe();
+  note.textContent = stored.recorded ? text : `${text.slice(0, -1)} (recorded before schedules were stored).`;
+  note.hidden = false;
+}
+
 // The trial's report; a trial never analysed is fitted first, as a job whose progress the status
 // line shows. One analysed on an earlier reference moves only through the admin's re-analysis
 // batch: the status line says so and there is no report (null).
@@ -176,6 +186,11 @@ async function main() {
     return;
   }
   showHeader(trial, report);
+  showSchedule(id).catch((error) => {
+    const note = document.getElementById("feedback-note");
+    note.textContent = explainError(error, "feedback schedule");
+    note.hidden = false;
+  });
   document.getElementById("report-body").hidden = false;
   fillList("reading", report.reading);
   fillList("fit-messages", report.messages);

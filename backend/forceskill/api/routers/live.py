@@ -46,6 +46,7 @@ async def _live(
     hello = await run_in_threadpool(
         ingest.live_snapshot, websocket.app.state.session_factory, principal, trial_id
     )
+    subscription.withhold_force = hello["feedback"]["withheld"]
     await sockets.send(websocket, hello)
     outcome = await sockets.first_to_finish(_pump(subscription, websocket), _drain(websocket))
     if outcome.error is not None:

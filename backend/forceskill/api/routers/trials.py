@@ -21,6 +21,7 @@ from forceskill.api.schemas.trials import (
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services.catalog import exchange, profiles, trials
+from forceskill.services.progression import schedules
 from forceskill.services.validation import MAX_RATE_HZ, MIN_RATE_HZ
 from forceskill.storage.models import TrialStatus
 
@@ -63,9 +64,11 @@ def create_trial(
     settings = request.app.state.settings
     fields = body.model_dump()
     fields["sample_rate_hz"] = fields["sample_rate_hz"] or settings.sample_rate_hz
+    retention_test = fields.pop("retention_test")
     trial = trials.create_trial(
         session, principal, reference_force_n=settings.reference_force_n, **fields
     )
+    schedules.stamp_trial(session, principal, trial, retention_test=retention_test)
     return trial_read(trial)
 
 

@@ -31,6 +31,11 @@ class TrialCreate(StrictInput):
     sample_rate_hz: SampleRate | None = None
     MULTILINE = frozenset({"notes"})
     notes: str = Field(default="", max_length=10000)
+    retention_test: Boolean = Field(
+        default=False,
+        description="a retention test: feedback off, refused (409 retention_too_soon) sooner "
+        "than the cohort's retention days after the last practice trial",
+    )
 
 
 class TrialUpdate(PartialUpdate):

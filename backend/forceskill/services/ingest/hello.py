@@ -12,6 +12,8 @@ from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment.feedback import decimate, target_band_n
 from forceskill.services.catalog.trials import get_trial
 from forceskill.services.ingest.devices import stream_calibration
+from forceskill.services.ingest.live import without_force
+from forceskill.services.progression import schedules
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import Calibration, Trial
 from forceskill.storage.models_ingest import IngestState, IngestStream
@@ -70,7 +72,9 @@ def live_snapshot(
     session_factory: sessionmaker[Session], principal: Principal, trial_id: int
 ) -> dict[str, Any]:
     """The ``hello`` message: the trial, its incisions so far, the surgeons' target band, the
-    subject's force alarm, and the instrument and calibration it records with."""
+    subject's force alarm, the feedback schedule the trial records under (``feedback``; with
+    ``withheld`` the incisions carry no force and the socket sends none), and the instrument and
+    calibration it records with."""
     with transaction(session_factory) as session:
         trial = get_trial(session, principal, trial_id)
         running = session.scalars(
@@ -78,6 +82,10 @@ def live_snapshot(
                 IngestStream.trial_id == trial.id, IngestStream.state == IngestState.RUNNING
             )
         )
+        feedback = schedules.live_feedback(session, principal, trial)
+        incisions = [_incision(i) for i in trial.incisions]
+        if feedback["withheld"]:
+            incisions = [without_force({"type": "incision", **i}) for i in incisions]
         return {
             "type": "hello",
             "trial_id": trial.id,
@@ -85,9 +93,10 @@ def live_snapshot(
             "status": trial.status.value,
             "sample_rate_hz": trial.sample_rate_hz,
             "reference_force_n": trial.reference_force_n,
-            "incisions": [_incision(i) for i in trial.incisions],
+            "incisions": incisions,
             "running_sessions": list(running),
             "target_band_n": target_band_n(trial.reference_force_n),
             "force_alarm_n": trial.subject.force_alarm_n,
+            "feedback": feedback,
             **_device(session, trial),
         }

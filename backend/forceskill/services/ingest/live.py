@@ -42,6 +42,33 @@ Message = dict[str, Any]
 MAX_STREAMS_PER_CLIENT = 64
 """Streams whose newest sequence number a subscription remembers (least recent forgotten)."""
 
+INCISION_KEYS_WITHOUT_FORCE = frozenset(
+    {"type", "trial_id", "index", "side", "excision", "onset_seq", "end_seq", "truncated"}
+)
+"""What a withheld socket keeps of an ``incision`` event: where it is, no force and no time."""
+
+
+def without_force(message: Message) -> Message:
+    """A message as a socket that withholds force sends it (feedback schedules ``none`` and
+    ``summary`` for a trainee): ``samples`` become ``streaming`` (how many arrived and the last
+    sequence number, so the page knows the scalpel streams), an ``incision`` keeps only where it
+    is, a ``warning`` loses its ``value``; every other message passes unchanged."""
+    kind = message["type"]
+    if kind == "samples":
+        seq = message["seq"]
+        return {
+            "type": "streaming",
+            "trial_id": message["trial_id"],
+            "count": len(seq),
+            "last_seq": seq[-1] if seq else None,
+            "dropped": message.get("dropped", 0),
+        }
+    if kind == "incision":
+        return {k: v for k, v in message.items() if k in INCISION_KEYS_WITHOUT_FORCE}
+    if kind == "warning":
+        return {k: v for k, v in message.items() if k != "value"}
+    return message
+
 
 class LiveSettingsError(ValueError):
     """Live hub settings out of range."""
@@ -116,10 +143,14 @@ class Subscription:
         self._refilled = time.monotonic()
         self._timer: asyncio.TimerHandle | None = None
         self._newest: OrderedDict[str, int] = OrderedDict()
+        self.withhold_force = False
+        """Set before the first :meth:`get`: every message then leaves :func:`without_force`
+        (applied on the way out, so nothing queued earlier escapes it)."""
 
     async def get(self) -> Message:
         """The next message (waits)."""
-        return await self.queue.get()
+        message = await self.queue.get()
+        return without_force(message) if self.withhold_force else message
 
     # everything below runs on self.loop
 
