@@ -39,6 +39,7 @@ const state = {
   incisionCount: 0,
   lastError: null, // the last `error` message from the server
   generation: 0, // bumps on every (re)start so an old status poll ends
+  statusRequest: null, // the status poll's request in flight, awaited before a discard
   messages: 0,
   received: {}, // messages by type (for the browser tests: no `samples` under a withheld schedule)
   schedule: new FeedbackSchedule(undefined), // replaced by the hello's
@@ -267,12 +268,16 @@ async function stopQuietly(session) {
 
 async function discard() {
   view.discard.disabled = true;
+  // end the status poll first: its next answer would be a 404 once the trial is gone
+  state.generation += 1;
+  await state.statusRequest?.catch(() => null);
   try {
     if (state.session && state.session.live !== false) await stopQuietly(state.session);
     await api(`/trials/${state.trial.id}/discard`, { method: "POST" });
   } catch (error) {
     view.problemText.textContent = `Could not discard: ${explain(error)}.`;
     view.discard.disabled = false;
+    pollStatus(state.generation);
     return;
   }
   const label = state.trial.label;
@@ -550,7 +555,9 @@ function warn(text) {
 async function pollStatus(generation) {
   while (!state.finished && state.session && generation === state.generation) {
     try {
-      const status = await api(`/ingest/sessions/${state.session.id}`);
+      state.statusRequest = api(`/ingest/sessions/${state.session.id}`);
+      const status = await state.statusRequest;
+      if (generation !== state.generation) break;
       state.session = status;
       $("rate").textContent = status.rate_hz ? status.rate_hz.toFixed(0) : "–";
       if (status.nominal_calibration) {
