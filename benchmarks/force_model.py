@@ -4,10 +4,13 @@ Both are measured in the same run on the 18 reference trials:
 
 - baseline: one unseeded ``GaussianHMM(n_components=2)`` per trial with hmmlearn's defaults
   (k-means init, ``n_iter=10``, ``tol=1e-2``), as the published analysis fitted them;
-- ours: ``fit_force_model`` with its defaults (8 seeded starts, EM to ``tol=1e-4``).
+- ours: ``fit_force_model`` with its defaults (8 seeded starts, EM to ``tol=1e-4``, SQUAREM
+  after the screening).
 
-Prints the median of several alternating repetitions, the ratio (goal <= 1.0), how the
-likelihoods compare, and the throughput of fitting 1,000 synthetic trials on all cores.
+Prints the median of several alternating repetitions, the ratio (goal <= 0.5), how each
+trial's likelihood compares with the best of 20 seeded default hmmlearn fits (the goal: at least
+as good on every trial) and with the best of 20 seeded hmmlearn fits run to our tolerance, and
+the throughput of fitting 1,000 synthetic trials on all cores.
 BLAS/OpenMP pools are limited to one thread for both sides: on a shared machine hmmlearn's
 k-means init otherwise spins threads and the baseline becomes several times slower.
 
@@ -40,6 +43,16 @@ def published_fit(profiles: np.ndarray) -> float:
     v = virtual_velocity(profiles[:, :WINDOW], DT)
     x, lengths = v.reshape(-1, 1), [v.shape[1]] * v.shape[0]
     return GaussianHMM(n_components=2).fit(x, lengths).score(x, lengths)
+
+
+def best_seeded_fit(profiles: np.ndarray, seeds: int, settings: dict[str, float]) -> float:
+    """The best log-likelihood of ``seeds`` seeded hmmlearn fits with ``settings``."""
+    v = virtual_velocity(profiles[:, :WINDOW], DT)
+    x, lengths = v.reshape(-1, 1), [v.shape[1]] * v.shape[0]
+    return max(
+        GaussianHMM(n_components=2, random_state=seed, **settings).fit(x, lengths).score(x, lengths)
+        for seed in range(seeds)
+    )
 
 
 def our_fit(profiles: np.ndarray) -> float:
@@ -106,13 +119,22 @@ def main() -> None:
         print(
             f"  {label}: published (1 unseeded start, hmmlearn defaults) {base:.3f} s, "
             f"forceskill (8 seeded starts, tol 1e-4) {ours:.3f} s, "
-            f"ratio {ours / base:.2f} (goal <= 1.0)"
+            f"ratio {ours / base:.2f} (goal <= 0.5)"
         )
     print(
         f"  log-likelihood gain over the last published run: min {gain.min():.3f}, "
         f"median {np.median(gain):.3f}, max {gain.max():.3f}; "
         f"{int(np.sum(gain >= 0))}/{gain.size} trials at least as good"
     )
+
+    for label, settings in (("default", {}), ("run to tol 1e-4", {"n_iter": 1000, "tol": 1e-4})):
+        with threadpool_limits(limits=1):
+            margin = np.array([our_fit(p) - best_seeded_fit(p, 20, settings) for p in profiles])
+        print(
+            f"  against the best of 20 seeded hmmlearn fits ({label}): "
+            f"{int(np.sum(margin >= 0))}/{margin.size} trials at least as good, "
+            f"worst margin {margin.min():+.4f} nats"
+        )
 
     trials = synthetic_trials(args.synthetic)
     cores = os.cpu_count() or 1

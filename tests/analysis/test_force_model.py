@@ -48,13 +48,24 @@ def single_threaded_quiet_hmmlearn():
 
 
 @pytest.mark.parametrize("trial", TRIALS, ids=[t.label for t in TRIALS])
-def test_fit_is_at_least_the_best_of_ten_published_single_start_fits(fits, trial):
+def test_fit_is_at_least_the_best_of_twenty_published_single_start_fits(fits, trial):
     x, lengths = _velocity(trial.profiles)
     best = max(
         GaussianHMM(n_components=2, random_state=seed).fit(x, lengths).score(x, lengths)
-        for seed in range(10)
+        for seed in range(20)
     )
     assert fits[trial.label].loglik >= best
+
+
+def test_squarem_reaches_plain_ems_optimum_in_fewer_m_steps(fits):
+    # screen_iter beyond n_iter: every start runs plain EM to convergence, nothing screened
+    plain = {t.label: fit_force_model(t.profiles, screen_iter=1000) for t in TRIALS}
+    for label, fit in fits.items():
+        assert fit.converged and plain[label].converged
+        assert fit.loglik >= plain[label].loglik - 1e-4, label
+    assert sum(f.n_iter_run for f in fits.values()) < 0.8 * sum(
+        f.n_iter_run for f in plain.values()
+    )
 
 
 def test_reported_loglik_is_hmmlearns_score_of_the_reported_parameters(fits):

@@ -18,6 +18,7 @@ from sklearn.utils import check_random_state
 _LOG_2PI = math.log(2.0 * math.pi)
 MIN_OCCUPANCY_RATIO = 0.005  # a regime holding less than this share of samples is "empty"
 _MERGE_TOL = 1e-3  # running starts this close in (means, log variances, Q) follow one EM path
+_MAX_EXTRAPOLATION = 3.0  # the longest SQUAREM step, in EM steps' lengths (|a|)
 
 
 @dataclass
@@ -28,6 +29,10 @@ class _Starts:
     transmat: np.ndarray
     means: np.ndarray
     variances: np.ndarray
+
+    def take(self, rows: np.ndarray) -> _Starts:
+        """A copy of some starts' parameters."""
+        return _Starts(*(getattr(self, f.name)[rows] for f in fields(self)))
 
 
 def _kmeans_1d(x: np.ndarray, n_states: int, n_iter: int = 100) -> np.ndarray:
@@ -250,60 +255,257 @@ def multistart_em(
     check hmmlearn's monitor does not make honestly). Reported parameters are those at which
     the reported log-likelihood was evaluated.
 
+    Plain EM runs for the first ``screen_iter`` M-steps; then the starts still running are
+    accelerated by SQUAREM (Varadhan and Roland 2008): two EM steps, a squared extrapolation
+    along them, kept only where it does not lower the likelihood, then one more EM step.
+
     Two cost savers, both reported: running starts whose parameters agree to ``_MERGE_TOL``
     are on one EM path, so the later is followed as the earlier (``merged_into``); and after
     ``screen_iter`` M-steps, starts trailing the best plausible start by more than
     ``screen_margin`` nats per sample are stopped (``screened``) and never count as having
     reached the best optimum.
     """
-    n_starts, k = starts.means.shape
-    n_t = sequences.shape[1]
-    x = sequences.ravel()
-    loglik = np.full(n_starts, -np.inf)
-    occupancy = np.zeros((n_starts, k))
-    converged = np.zeros(n_starts, dtype=bool)
-    screened = np.zeros(n_starts, dtype=bool)
-    iterations = np.zeros(n_starts, dtype=int)
-    merged_into = np.arange(n_starts)
-    active = np.arange(n_starts)
-    for step in range(n_iter + 1):
-        stats = _expectation(x, n_t, starts, active)
-        occupancy[active] = stats.occupancy
-        gain = stats.loglik - loglik[active]
-        loglik[active] = stats.loglik
-        done = gain < tol  # the first pass has an infinite gain
-        converged[active[done]] = True
-        if step == screen_iter:
-            leaders = np.flatnonzero(_plausible(starts.variances, occupancy, floor))
-            if leaders.size:
-                threshold = loglik[leaders].max() - screen_margin * x.size
-                trailing = ~done & (stats.loglik < threshold)
-                screened[active[trailing]] = True
-                done |= trailing
-        if step == n_iter:
-            break
-        keep = np.flatnonzero(~done)
-        active = active[keep]
-        if active.size == 0:
-            break
-        updated = _maximisation(stats.take(keep), floor)
-        starts.startprob[active] = updated.startprob
-        starts.transmat[active] = updated.transmat
-        starts.means[active] = updated.means
-        starts.variances[active] = updated.variances
-        iterations[active] += 1
-        active = _merge_duplicates(starts, active, merged_into)
-    for s in range(n_starts):  # followers take the outcome of the start they joined
-        leader = merged_into[s]
-        if leader != s:
-            loglik[s], converged[s] = loglik[leader], converged[leader]
-            screened[s], occupancy[s] = screened[leader], occupancy[leader]
-            iterations[s] = iterations[leader]
-    return EMOutcome(starts, loglik, occupancy, converged, screened, iterations, merged_into)
+    run = _Run.begin(sequences, starts)
+    active = run.plain_em(n_iter, tol, floor, screen_iter, screen_margin)
+    active = run.squarem(active, n_iter, tol, floor)
+    return run.outcome()
+
+
+@dataclass
+class _Run:
+    """The state of every start through the EM run (leading axis = start)."""
+
+    x: np.ndarray  # (N * T,) the sequences concatenated
+    n_t: int
+    starts: _Starts
+    loglik: np.ndarray  # (S,) at the last accepted evaluation
+    occupancy: np.ndarray  # (S, K)
+    converged: np.ndarray  # (S,) bool
+    screened: np.ndarray  # (S,) bool
+    iterations: np.ndarray  # (S,) M-steps applied
+    merged_into: np.ndarray  # (S,)
+
+    @classmethod
+    def begin(cls, sequences: np.ndarray, starts: _Starts) -> _Run:
+        n_starts, k = starts.means.shape
+        return cls(
+            x=sequences.ravel(),
+            n_t=sequences.shape[1],
+            starts=starts,
+            loglik=np.full(n_starts, -np.inf),
+            occupancy=np.zeros((n_starts, k)),
+            converged=np.zeros(n_starts, dtype=bool),
+            screened=np.zeros(n_starts, dtype=bool),
+            iterations=np.zeros(n_starts, dtype=int),
+            merged_into=np.arange(n_starts),
+        )
+
+    def evaluate(self, active: np.ndarray, tol: float) -> tuple[_Expectation, np.ndarray]:
+        """E-step at the starts' current parameters; records it; returns it and who converged."""
+        stats = _expectation(self.x, self.n_t, self.starts, active)
+        gain = stats.loglik - self.loglik[active]
+        self.loglik[active] = stats.loglik
+        self.occupancy[active] = stats.occupancy
+        done = gain < tol  # a first evaluation has an infinite gain
+        self.converged[active[done]] = True
+        return stats, done
+
+    def step(self, active: np.ndarray, stats: _Expectation, floor: float) -> None:
+        """One M-step of the active starts from their E-step statistics."""
+        self.write(active, _maximisation(stats, floor))
+        self.iterations[active] += 1
+
+    def write(self, active: np.ndarray, updated: _Starts) -> None:
+        """Set the active starts' parameters."""
+        for name in ("startprob", "transmat", "means", "variances"):
+            getattr(self.starts, name)[active] = getattr(updated, name)
+
+    def plain_em(
+        self, n_iter: int, tol: float, floor: float, screen_iter: int, margin: float
+    ) -> np.ndarray:
+        """Plain EM up to M-step ``screen_iter`` (screening there); returns the starts running."""
+        active = np.arange(self.starts.means.shape[0])
+        for step in range(min(screen_iter, n_iter) + 1):
+            stats, done = self.evaluate(active, tol)
+            if step == screen_iter:
+                leaders = np.flatnonzero(_plausible(self.starts.variances, self.occupancy, floor))
+                if leaders.size:
+                    threshold = self.loglik[leaders].max() - margin * self.x.size
+                    trailing = ~done & (stats.loglik < threshold)
+                    self.screened[active[trailing]] = True
+                    done |= trailing
+            rows = self.still_running(active, done, n_iter)
+            active = active[rows]
+            if active.size == 0:
+                break
+            self.step(active, stats.take(rows), floor)
+            active = _merge_duplicates(self.starts, active, self.merged_into)
+        return active
+
+    def squarem(self, active: np.ndarray, n_iter: int, tol: float, floor: float) -> np.ndarray:
+        """SQUAREM cycles until every start converged or used its ``n_iter`` M-steps.
+
+        A cycle: evaluate the origin, one EM step, evaluate, a second EM step, then the
+        extrapolation (``accelerate``). Each start stops at the first evaluation whose gain is
+        below ``tol``, with the parameters evaluated there.
+        """
+        while active.size:
+            stats, done = self.evaluate(active, tol)
+            rows = self.still_running(active, done, n_iter)
+            active, stats = active[rows], stats.take(rows)
+            if active.size == 0:
+                break
+            origin = self.starts.take(active)
+            self.step(active, stats, floor)
+            stats, done = self.evaluate(active, tol)
+            rows = self.still_running(active, done, n_iter)
+            active, stats, origin = active[rows], stats.take(rows), origin.take(rows)
+            if active.size == 0:
+                break
+            first = self.starts.take(active)
+            self.step(active, stats, floor)
+            active = self.accelerate(active, origin, first, stats.loglik, n_iter, tol, floor)
+            active = _merge_duplicates(self.starts, active, self.merged_into)
+        return active
+
+    def still_running(self, active: np.ndarray, done: np.ndarray, n_iter: int) -> np.ndarray:
+        """Rows of the starts neither converged nor out of M-steps."""
+        return np.flatnonzero(~done & (self.iterations[active] < n_iter))
+
+    def accelerate(
+        self,
+        active: np.ndarray,
+        origin: _Starts,
+        first: _Starts,
+        first_loglik: np.ndarray,
+        n_iter: int,
+        tol: float,
+        floor: float,
+    ) -> np.ndarray:
+        """Try the squared extrapolation from ``origin`` through two EM steps.
+
+        Where it does not fall below the first EM step's likelihood it is kept (and stops
+        there when its gain is below ``tol``, or when no M-step is left), else one more EM step
+        is taken from it; elsewhere the second EM step stands. Returns the starts whose
+        current parameters await evaluation.
+        """
+        trial = _squared_extrapolation(origin, first, self.starts.take(active), floor)
+        stats = _tentative_expectation(self.x, self.n_t, trial)
+        rows = np.flatnonzero(np.isfinite(stats.loglik) & (stats.loglik >= first_loglik))
+        kept = active[rows]
+        self.write(kept, trial.take(rows))
+        self.loglik[kept] = stats.loglik[rows]
+        self.occupancy[kept] = stats.occupancy[rows]
+        done = stats.loglik[rows] - first_loglik[rows] < tol
+        self.converged[kept[done]] = True
+        going = np.flatnonzero(~done & (self.iterations[kept] < n_iter))
+        self.step(kept[going], stats.take(rows[going]), floor)
+        awaiting = np.ones(active.size, dtype=bool)
+        awaiting[rows] = False
+        awaiting[rows[going]] = True
+        return active[awaiting]
+
+    def outcome(self) -> EMOutcome:
+        """Where every start ended; followers take the outcome of the start they joined."""
+        for s, leader in enumerate(self.merged_into):
+            if leader != s:
+                self.loglik[s], self.converged[s] = self.loglik[leader], self.converged[leader]
+                self.screened[s], self.occupancy[s] = self.screened[leader], self.occupancy[leader]
+                self.iterations[s] = self.iterations[leader]
+        return EMOutcome(
+            self.starts,
+            self.loglik,
+            self.occupancy,
+            self.converged,
+            self.screened,
+            self.iterations,
+            self.merged_into,
+        )
+
+
+def _tentative_expectation(x: np.ndarray, n_t: int, trial: _Starts) -> _Expectation:
+    """E-step at extrapolated points, any of which may be too far off to evaluate: those
+    get a log-likelihood of -inf (so they are refused) instead of failing the fit."""
+    rows = np.arange(len(trial.means))
+    with np.errstate(all="ignore"):
+        try:
+            return _expectation(x, n_t, trial, rows)
+        except ValueError:  # a forward pass underflowed; find which point it was
+            pass
+        parts = []
+        for s in rows:
+            try:
+                parts.append(_expectation(x, n_t, trial, rows[s : s + 1]))
+            except ValueError:
+                parts.append(_unusable(len(trial.means[s])))
+    return _Expectation(
+        **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(parts[0])}
+    )
+
+
+def _unusable(k: int) -> _Expectation:
+    """The statistics of a point that could not be evaluated (refused by its -inf)."""
+    return _Expectation(
+        loglik=np.array([-np.inf]),
+        occupancy=np.zeros((1, k)),
+        first=np.zeros((1, k)),
+        weighted_sum=np.zeros((1, k)),
+        weighted_square=np.zeros((1, k)),
+        xi_sum=np.zeros((1, k, k)),
+    )
+
+
+def _squared_extrapolation(
+    origin: _Starts, first: _Starts, second: _Starts, floor: float
+) -> _Starts:
+    """SQUAREM's point ``t0 - 2 a r + a^2 v`` (r = t1 - t0, v = t2 - 2 t1 + t0, a = -|r|/|v|
+    in [-_MAX_EXTRAPOLATION, -1], where a = -1 gives t2) in means, log variances and log
+    probabilities."""
+    t0, t1, t2 = (_unconstrained(p) for p in (origin, first, second))
+    r, v = t1 - t0, t2 - 2.0 * t1 + t0
+    r_norm, v_norm = np.linalg.norm(r, axis=1), np.linalg.norm(v, axis=1)
+    alpha = np.where(v_norm > 0, -r_norm / np.where(v_norm > 0, v_norm, 1.0), -1.0)
+    alpha = np.clip(alpha, -_MAX_EXTRAPOLATION, -1.0)[:, None]
+    return _constrained(t0 - 2.0 * alpha * r + alpha * alpha * v, origin.means.shape[1], floor)
+
+
+def _unconstrained(starts: _Starts) -> np.ndarray:
+    """Each start as one free vector, shape (S, 2K + K^2 + K)."""
+    tiny = np.finfo(float).tiny
+    return np.concatenate(
+        [
+            starts.means,
+            np.log(starts.variances),
+            np.log(np.maximum(starts.transmat, tiny)).reshape(len(starts.means), -1),
+            np.log(np.maximum(starts.startprob, tiny)),
+        ],
+        axis=1,
+    )
+
+
+def _constrained(theta: np.ndarray, k: int, floor: float) -> _Starts:
+    """The parameters of free vectors: variances floored, probabilities by a softmax per row."""
+    n = theta.shape[0]
+    log_q = theta[:, 2 * k : 2 * k + k * k].reshape(n, k, k)
+    log_p = theta[:, 2 * k + k * k :]
+    return _Starts(
+        startprob=_softmax(log_p),
+        transmat=_softmax(log_q),
+        means=theta[:, :k].copy(),
+        variances=np.maximum(np.exp(theta[:, k : 2 * k]), floor),
+    )
+
+
+def _softmax(logits: np.ndarray) -> np.ndarray:
+    """Normalised exponentials along the last axis."""
+    weights = np.exp(logits - logits.max(axis=-1, keepdims=True))
+    return weights / weights.sum(axis=-1, keepdims=True)
 
 
 def _merge_duplicates(starts: _Starts, active: np.ndarray, merged_into: np.ndarray) -> np.ndarray:
     """Drop running starts that coincide with an earlier running start; returns the rest."""
+    if active.size < 2:
+        return active
     signatures = _signatures(starts, active)
     distance = np.abs(signatures[:, None, :] - signatures[None, :, :]).max(axis=2)
     keep: list[int] = []
