@@ -74,7 +74,11 @@ def serving_demo(forceskill: list[str], folder: Path, env: dict[str, str]) -> It
         yield DemoServer(url=url, passwords=passwords, process=process, output=output)
     finally:
         process.terminate()
-        process.wait(timeout=20)
+        try:  # a heavy read in flight holds the graceful stop; its result is nobody's now
+            process.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()
 
 
 @pytest.fixture(scope="session")
