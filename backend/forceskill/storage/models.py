@@ -405,6 +405,7 @@ class ReferenceReanalysis(Base):
 
 # The tables of the other domains register on the same metadata when this module loads.
 from forceskill.storage import (  # noqa: E402, F401
+    models_criteria,
     models_ingest,
     models_jobs,
     models_progression,

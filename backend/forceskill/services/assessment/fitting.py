@@ -178,6 +178,10 @@ def store_fit(
     session.add(features)
     trial.status = TrialStatus.FITTED
     session.flush()
+    # progression reads stored fits through this package: imported here, not at the top
+    from forceskill.services.progression.outcomes import record_outcome
+
+    record_outcome(session, trial, row, result)
     audit.record(session, actor, "fit", "trial", trial.id, reference=reference_row.version)
     return FitOutcome(fit=row, features=features, analysis=result)
 

@@ -1,0 +1,316 @@
+"""Each trainee's progression and the cohort's, from their stored outcomes (issue 24 items 3, 5).
+
+The outcomes are read as stored (each judged by the criterion version in force when its trial's
+fit was stored); the sequential tests use the settings of the cohort's criterion in force now.
+Retention tests are kept out of the practice sequence and compared with its end instead.
+Reads only: nothing here writes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from statistics import median
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from forceskill.analysis import cusum
+from forceskill.analysis import progression as analysis
+from forceskill.analysis.assessment import CONSENSUS
+from forceskill.analysis.learning_curve import CurveError, fit_learning_curve
+from forceskill.services.accounts.access import (
+    Principal,
+    can_see_cohort,
+    ensure_can_read_subject,
+    missing,
+    subject_visibility,
+)
+from forceskill.services.assessment.stored import FitNeeded, stored_analyses, stored_reference
+from forceskill.services.progression import criteria
+from forceskill.storage.models import Cohort, Subject, SubjectRole, Trial, UserRole
+from forceskill.storage.models_criteria import ProgressionCriterion, TrialOutcome
+from forceskill.storage.models_progression import FeedbackKind, TrialFeedback
+
+END_OF_PRACTICE = 3
+"""Practice trials before a retention test that stand for the end of practice."""
+
+
+@dataclass(frozen=True)
+class TrialRow:
+    """One trial with its stored schedule and its newest outcome (either may be missing)."""
+
+    trial: Trial
+    outcome: TrialOutcome | None
+    feedback: TrialFeedback | None
+    version: int | None
+
+
+def _rows(session: Session, subject_ids: Sequence[int]) -> dict[int, list[TrialRow]]:
+    """Subject id -> its trials (oldest first) with schedule and newest outcome, in one query."""
+    newest = (
+        select(TrialOutcome.trial_id, func.max(TrialOutcome.id).label("outcome_id"))
+        .group_by(TrialOutcome.trial_id)
+        .subquery()
+    )
+    stmt = (
+        select(Trial, TrialOutcome, TrialFeedback, ProgressionCriterion.version)
+        .outerjoin(newest, newest.c.trial_id == Trial.id)
+        .outerjoin(TrialOutcome, TrialOutcome.id == newest.c.outcome_id)
+        .outerjoin(ProgressionCriterion, ProgressionCriterion.id == TrialOutcome.criterion_id)
+        .outerjoin(TrialFeedback, TrialFeedback.trial_id == Trial.id)
+        .where(Trial.subject_id.in_(subject_ids))
+        .order_by(Trial.created_at, Trial.id)
+    )
+    grouped: dict[int, list[TrialRow]] = {i: [] for i in subject_ids}
+    for trial, outcome, feedback, version in session.execute(stmt):
+        grouped[trial.subject_id].append(TrialRow(trial, outcome, feedback, version))
+    return grouped
+
+
+def _trial_read(row: TrialRow) -> dict[str, Any]:
+    outcome = row.outcome
+    return {
+        "trial_id": row.trial.id,
+        "label": row.trial.label,
+        "attempt": row.trial.attempt,
+        "created_at": row.trial.created_at,
+        "schedule": (row.feedback.kind if row.feedback else FeedbackKind.CONTINUOUS).value,
+        "retention_test": bool(row.feedback and row.feedback.retention_test),
+        "outcome": None
+        if outcome is None
+        else {
+            "success": outcome.success,
+            "score": outcome.score,
+            "score_low": outcome.score_low,
+            "criterion_id": outcome.criterion_id,
+            "criterion_version": row.version,
+            "detail": outcome.detail,
+        },
+    }
+
+
+def _at(judged: list[TrialRow], index: int | None) -> dict[str, Any] | None:
+    """A 1-based position in the judged sequence as {number, trial_id, label}."""
+    if index is None:
+        return None
+    trial = judged[index - 1].trial
+    return {"number": index, "trial_id": trial.id, "label": trial.label}
+
+
+def _chart(score: np.ndarray, limit: float, signal: dict[str, Any] | None) -> dict[str, Any]:
+    return {"score": [float(v) for v in score], "limit": limit, "signal": signal}
+
+
+def _curve(scores: list[float]) -> dict[str, Any]:
+    """The exponential curve of the predicted scores with its intervals, or why there is none."""
+    try:
+        fit = fit_learning_curve(scores, "exponential")
+    except CurveError as exc:
+        return {"fitted": False, "reason": str(exc)}
+    return {
+        "fitted": True,
+        "family": fit.family,
+        "plateau": fit.plateau,
+        "plateau_interval": [fit.plateau_interval.low, fit.plateau_interval.high],
+        "trials_to_plateau": fit.trials_to_plateau,
+        "trials_to_plateau_interval": [
+            fit.trials_to_plateau_interval.low,
+            fit.trials_to_plateau_interval.high,
+        ],
+        "curve": [float(v) for v in fit.fitted],
+    }
+
+
+def _gaussian(criterion: ProgressionCriterion, scores: list[float], judged: list[TrialRow]):  # type: ignore[no-untyped-def]
+    """The Gaussian CUSUM of a drop in the predicted score, when the criterion sets one."""
+    if criterion.gaussian is None or not scores:
+        return None
+    g, limit = criterion.gaussian, criterion.limits["gaussian"]["limit"]
+    chart = cusum.gaussian_cusum(scores, g["target"], g["sd"], g["shift"], limit, direction="down")
+    return _chart(chart.score, limit, _at(judged, chart.signal)) | {"settings": g}
+
+
+def _retention(rows: list[TrialRow]) -> list[dict[str, Any]]:
+    """Each retention test against the last practice trials before it (their scores, successes)."""
+    compared = []
+    for i, row in enumerate(rows):
+        if not (row.feedback and row.feedback.retention_test):
+            continue
+        before = [
+            r
+            for r in rows[:i]
+            if r.outcome is not None and not (r.feedback and r.feedback.retention_test)
+        ][-END_OF_PRACTICE:]
+        scores = [r.outcome.score for r in before if r.outcome.score is not None]  # type: ignore[union-attr]
+        test = row.outcome
+        end = sum(scores) / len(scores) if scores else None
+        compared.append(
+            {
+                "trial_id": row.trial.id,
+                "label": row.trial.label,
+                "score": test.score if test else None,
+                "success": test.success if test else None,
+                "end_of_practice": {
+                    "trial_ids": [r.trial.id for r in before],
+                    "mean_score": end,
+                    "successes": sum(r.outcome.success for r in before),  # type: ignore[union-attr]
+                    "n": len(before),
+                },
+                "difference": None
+                if test is None or test.score is None or end is None
+                else test.score - end,
+                "days_after": None
+                if not before
+                else (row.trial.created_at - before[-1].trial.created_at).total_seconds() / 86400,
+            }
+        )
+    return compared
+
+
+def _alerts(code: str, p: analysis.Progression, judged: list[TrialRow]) -> list[dict[str, Any]]:
+    """The instructor's alerts: a relapse after proficiency, a deterioration before it, stuck."""
+    found = []
+    if p.relapse_at is not None:
+        found.append(("relapse", p.relapse_at, "relapsed after proficiency: the CUSUM signalled"))
+    if p.deterioration_at is not None and p.proficient_at is None:
+        found.append(("deterioration", p.deterioration_at, "failure rate signalled unacceptable"))
+    if p.stuck:
+        found.append(("stuck", len(judged), "is stuck: no new best predicted score lately"))
+    alerts = []
+    for kind, index, what in found:
+        at = _at(judged, index)
+        assert at is not None
+        alerts.append({"kind": kind, "at": at, "message": f"{code} {what} (trial {at['label']})"})
+    return alerts
+
+
+def summarise(
+    subject: Subject, rows: list[TrialRow], criterion: ProgressionCriterion | None
+) -> dict[str, Any]:
+    """One subject's progression from their rows under the criterion's test settings."""
+    judged = [
+        r for r in rows if r.outcome is not None and not (r.feedback and r.feedback.retention_test)
+    ]
+    base: dict[str, Any] = {
+        "subject_id": subject.id,
+        "code": subject.code,
+        "judged": len(judged),
+        "trials": [_trial_read(r) for r in rows],
+        "retention": _retention(rows),
+        "criterion": None if criterion is None else criteria.criterion_read(criterion),
+        "tests": None,
+    }
+    if criterion is None or not judged:
+        return base
+    failures = [0 if r.outcome.success else 1 for r in judged]  # type: ignore[union-attr]
+    scores = [r.outcome.score for r in judged if r.outcome.score is not None]  # type: ignore[union-attr]
+    scores = scores if len(scores) == len(judged) and all(map(math.isfinite, scores)) else []
+    limits = criterion.limits
+    p = analysis.progression(
+        failures,
+        scores,
+        streak=criterion.streak,
+        p0=criterion.acceptable,
+        p1=criterion.unacceptable,
+        cusum_limit=limits["cusum"]["limit"],
+        lc_limit=limits["lc_cusum"]["limit"],
+        window=criterion.stuck_window,
+    )
+    base["tests"] = {
+        "proficient": p.proficient_at is not None,
+        "proficient_at": _at(judged, p.proficient_at),
+        "competence_at": _at(judged, p.competence_at),
+        "deterioration_at": _at(judged, p.deterioration_at),
+        "relapse_at": _at(judged, p.relapse_at),
+        "stuck": p.stuck,
+        "cusum": _chart(
+            p.cusum_score, limits["cusum"]["limit"], _at(judged, p.relapse_at or p.deterioration_at)
+        ),
+        "lc_cusum": _chart(p.lc_score, limits["lc_cusum"]["limit"], _at(judged, p.competence_at)),
+        "gaussian": _gaussian(criterion, scores, judged),
+        "curve": _curve(scores) if scores else {"fitted": False, "reason": "no predicted scores"},
+        "sequence": [r.trial.id for r in judged],
+        "alerts": _alerts(subject.code, p, judged),
+    }
+    return base
+
+
+def experts_level(session: Session) -> dict[str, Any] | None:
+    """The mean predicted consensus score of the site's surgeons' trials, with their number."""
+    try:
+        reference = stored_reference(session)
+    except FitNeeded:
+        return None
+    ids = select(Trial.id).join(Subject, Subject.id == Trial.subject_id)
+    analyses = stored_analyses(session, ids.where(Subject.role == SubjectRole.SURGEON), reference)
+    scores = [
+        float(a["predictions"][CONSENSUS]["score"])
+        for a in analyses.values()
+        if CONSENSUS in a.get("predictions", {})
+    ]
+    return {"mean_score": sum(scores) / len(scores), "n": len(scores)} if scores else None
+
+
+def subject_progress(session: Session, principal: Principal, subject_id: int) -> dict[str, Any]:
+    """A subject's outcomes, sequential tests, learning curve and retention comparison."""
+    subject = session.get(Subject, subject_id)
+    if subject is None:
+        raise missing("subject", subject_id)
+    ensure_can_read_subject(session, principal, subject)
+    criterion = criteria.current(session, subject.cohort_id)
+    summary = summarise(subject, _rows(session, [subject.id])[subject.id], criterion)
+    return summary | {"cohort_id": subject.cohort_id, "experts_level": experts_level(session)}
+
+
+def cohort_progress(session: Session, principal: Principal, cohort_id: int) -> dict[str, Any]:
+    """The cohort's progression table (instructors and admins): per subject proficient,
+    trials-to-proficiency, stuck, relapsed; the instructors' alerts; the medians."""
+    principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
+    if session.get(Cohort, cohort_id) is None or not can_see_cohort(session, principal, cohort_id):
+        raise missing("cohort", cohort_id)
+    subjects = session.scalars(
+        select(Subject)
+        .where(Subject.cohort_id == cohort_id, subject_visibility(principal))
+        .order_by(Subject.code)
+    ).all()
+    criterion = criteria.current(session, cohort_id)
+    rows = _rows(session, [s.id for s in subjects])
+    table, alerts = [], []
+    for subject in subjects:
+        summary = summarise(subject, rows[subject.id], criterion)
+        tests = summary["tests"]
+        table.append(
+            {
+                "subject_id": subject.id,
+                "code": subject.code,
+                "judged": summary["judged"],
+                "proficient": bool(tests and tests["proficient"]),
+                "trials_to_proficiency": tests["proficient_at"]["number"]
+                if tests and tests["proficient_at"]
+                else None,
+                "stuck": bool(tests and tests["stuck"]),
+                "relapsed": bool(tests and tests["relapse_at"]),
+                "competence_at": tests["competence_at"]["number"]
+                if tests and tests["competence_at"]
+                else None,
+            }
+        )
+        alerts += [
+            a | {"subject_id": subject.id, "code": subject.code}
+            for a in (tests or {}).get("alerts", [])
+        ]
+    reached = [r["trials_to_proficiency"] for r in table if r["trials_to_proficiency"] is not None]
+    return {
+        "cohort_id": cohort_id,
+        "criterion": None if criterion is None else criteria.criterion_read(criterion),
+        "subjects": table,
+        "alerts": alerts,
+        "median_trials_to_proficiency": median(reached) if reached else None,
+        "proficient": len(reached),
+        "stuck": sum(r["stuck"] for r in table),
+        "relapsed": sum(r["relapsed"] for r in table),
+    }
