@@ -1,4 +1,5 @@
-"""Feedback schedules: set by a cohort's instructors (or an admin), stored with each trial."""
+"""Progression: feedback schedules and criteria set by a cohort's instructors (or an admin),
+stored with each trial; each trainee's and the cohort's progression under them."""
 
 from __future__ import annotations
 
@@ -6,13 +7,20 @@ from fastapi import APIRouter
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.schemas.progression import (
+    AssessRead,
+    CohortCriterionRead,
+    CohortProgressRead,
     CohortScheduleRead,
     CohortScheduleSet,
+    CriterionRead,
+    CriterionSet,
+    SubjectProgressRead,
     SubjectScheduleRead,
     SubjectScheduleSet,
     TrialScheduleRead,
 )
-from forceskill.services.progression import schedules
+from forceskill.services.progression import criteria, outcomes, progress, schedules
+from forceskill.views import progression as views
 
 router = APIRouter(prefix="/progression", tags=["progression"])
 
@@ -79,3 +87,68 @@ def read_trial_schedule(
 ) -> TrialScheduleRead:
     """The schedule the trial was recorded under (stored when it was created)."""
     return TrialScheduleRead(**schedules.trial_schedule(session, principal, trial_id))
+
+
+@router.get(
+    "/cohorts/{cohort_id}/criterion",
+    response_model=CohortCriterionRead,
+    dependencies=[require_scope("read")],
+)
+def read_cohort_criterion(
+    cohort_id: int, principal: CurrentPrincipal, session: DbSession
+) -> CohortCriterionRead:
+    """The cohort's criterion in force, its earlier versions, and whether features can be used."""
+    return CohortCriterionRead(**criteria.cohort_criterion(session, principal, cohort_id))
+
+
+@router.put(
+    "/cohorts/{cohort_id}/criterion",
+    response_model=CriterionRead,
+    dependencies=[require_scope("write")],
+)
+def set_cohort_criterion(
+    cohort_id: int, body: CriterionSet, principal: CurrentPrincipal, session: DbSession
+) -> CriterionRead:
+    """Add a version of the cohort's criterion; outcomes already stored keep theirs."""
+    return CriterionRead(**criteria.set_criterion(session, principal, cohort_id, body.to_input()))
+
+
+@router.post(
+    "/cohorts/{cohort_id}/outcomes",
+    response_model=AssessRead,
+    dependencies=[require_scope("write")],
+)
+def assess_unjudged(cohort_id: int, principal: CurrentPrincipal, session: DbSession) -> AssessRead:
+    """Judge the cohort's fitted trials without an outcome by the criterion in force."""
+    return AssessRead(**outcomes.assess_unjudged(session, principal, cohort_id))
+
+
+@router.get(
+    "/subjects/{subject_id}",
+    response_model=SubjectProgressRead,
+    dependencies=[require_scope("read")],
+)
+def read_subject_progress(
+    subject_id: int, principal: CurrentPrincipal, session: DbSession
+) -> SubjectProgressRead:
+    """The subject's outcomes, sequential tests, learning curve, retention and figures."""
+    result = progress.subject_progress(session, principal, subject_id)
+    return SubjectProgressRead(**result, figures=views.subject_progress_figures(result))
+
+
+@router.get(
+    "/cohorts/{cohort_id}",
+    response_model=CohortProgressRead,
+    dependencies=[require_scope("read")],
+)
+def read_cohort_progress(
+    cohort_id: int, principal: CurrentPrincipal, session: DbSession
+) -> CohortProgressRead:
+    """The cohort's progression table and alerts (instructors and admins)."""
+    result = progress.cohort_progress(session, principal, cohort_id)
+    figures = (
+        {"trials_to_proficiency": views.trials_to_proficiency_figure(result["subjects"])}
+        if result["subjects"]
+        else {}
+    )
+    return CohortProgressRead(**result, figures=figures)

@@ -3,10 +3,20 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, Field
 
-from forceskill.api.schemas.common import Integer, StrictInput
+from forceskill.analysis.experts import SCORE_RANGE
+from forceskill.analysis.features import FEATURE_NAMES
+from forceskill.api.schemas.common import Boolean, Integer, Number, StrictInput
+from forceskill.services.progression.criteria import (
+    MAX_HORIZON,
+    CriterionInput,
+    FeaturePart,
+    GaussianPart,
+    ScorePart,
+)
 from forceskill.services.progression.schedules import DEFAULT_RETENTION_DAYS, RETENTION_DAYS_RANGE
 from forceskill.storage.models_progression import FeedbackKind, ScheduleSource
 
@@ -60,3 +70,236 @@ class TrialScheduleRead(BaseModel):
     band_n: BandRead | None = Field(description="the band under bandwidth, N")
     retention_test: bool
     shown_incisions: list[int] = Field(description="1-based incisions given live feedback")
+
+
+# --- criteria, outcomes and progression (issue 24 items 1-3, 5) ---
+
+Rate = Annotated[Number, Field(gt=0, lt=1)]
+
+
+class ScorePartSet(StrictInput):
+    """Success needs the predicted consensus score (0-3) at least ``threshold``."""
+
+    threshold: Number = Field(ge=SCORE_RANGE[0], le=SCORE_RANGE[1], description="0-3 score")
+    lower_bound: Boolean = Field(
+        default=False, description="judge the prediction interval's lower bound, not the score"
+    )
+
+
+class FeaturePartSet(StrictInput):
+    """Success needs each named feature to meet the site's proficiency standard."""
+
+    names: list[Literal[FEATURE_NAMES]] = Field(min_length=1, max_length=len(FEATURE_NAMES))  # type: ignore[valid-type]
+    method: Literal["contrasting_groups", "tolerance_interval"] = "tolerance_interval"
+
+
+class GaussianSet(StrictInput):
+    """The Gaussian CUSUM of the predicted score, signalling a drop below ``target``."""
+
+    target: Number = Field(ge=SCORE_RANGE[0], le=SCORE_RANGE[1], description="0-3 score")
+    sd: Number = Field(gt=0, le=3, description="0-3 score")
+    shift: Number = Field(ge=0.1, le=5, description="SDs")
+    limit: Number | None = Field(default=None, gt=0, le=100)
+
+
+class CriterionSet(StrictInput):
+    """A new version of a cohort's criterion and its sequential tests' settings."""
+
+    score: ScorePartSet | None = None
+    features: FeaturePartSet | None = None
+    combine: Literal["all", "any"] = "all"
+    streak: Integer = Field(default=2, ge=1, le=20, description="successes in a row")
+    acceptable: Rate = Field(default=0.1, description="p0, the acceptable failure rate")
+    unacceptable: Rate = Field(default=0.3, description="p1, the unacceptable failure rate")
+    limit: Number | None = Field(default=None, gt=0, le=100, description="h, given")
+    alpha: Number | None = Field(default=None, ge=0.001, le=0.5)
+    horizon: Integer | None = Field(default=None, ge=1, le=MAX_HORIZON, description="trials")
+    gaussian: GaussianSet | None = None
+    stuck_window: Integer = Field(default=5, ge=2, le=50, description="trials")
+
+    def to_input(self) -> CriterionInput:
+        return CriterionInput(
+            score=None
+            if self.score is None
+            else ScorePart(self.score.threshold, self.score.lower_bound),
+            features=None
+            if self.features is None
+            else FeaturePart(tuple(self.features.names), self.features.method),
+            combine=self.combine,
+            streak=self.streak,
+            acceptable=self.acceptable,
+            unacceptable=self.unacceptable,
+            limit=self.limit,
+            alpha=self.alpha,
+            horizon=self.horizon,
+            gaussian=None
+            if self.gaussian is None
+            else GaussianPart(self.gaussian.target, self.gaussian.sd, self.gaussian.shift),
+            gaussian_limit=None if self.gaussian is None else self.gaussian.limit,
+            stuck_window=self.stuck_window,
+        )
+
+
+class CriterionRead(BaseModel):
+    id: int = Field(description="the version's id, stored with each outcome it judged")
+    cohort_id: int
+    version: int
+    rule: dict[str, Any] = Field(description="score part, features with their standards copied")
+    streak: int
+    acceptable: float
+    unacceptable: float
+    limits: dict[str, Any] = Field(description="cusum, lc_cusum (and gaussian): limit and how")
+    gaussian: dict[str, Any] | None
+    stuck_window: int
+    created_by_id: int | None
+    created_at: datetime
+
+
+class FeatureAvailability(BaseModel):
+    usable: bool
+    contrasting_groups: bool
+    n_expert: int
+    n_novice: int
+    min_group: int
+    reason: str | None = Field(description="why features cannot be used, for the page")
+
+
+class CohortCriterionRead(BaseModel):
+    cohort_id: int
+    current: CriterionRead | None
+    history: list[CriterionRead]
+    features: FeatureAvailability
+    campaign_consensus: str
+
+
+class AssessRead(BaseModel):
+    cohort_id: int
+    criterion_id: int | None
+    judged: int = Field(description="trials given an outcome now")
+
+
+class OutcomeRead(BaseModel):
+    success: bool
+    score: float | None = Field(description="predicted consensus score, 0-3")
+    score_low: float | None
+    criterion_id: int
+    criterion_version: int | None
+    detail: dict[str, Any]
+
+
+class ProgressTrial(BaseModel):
+    trial_id: int
+    label: str
+    attempt: int
+    created_at: datetime
+    schedule: FeedbackKind
+    retention_test: bool
+    outcome: OutcomeRead | None
+
+
+class TrialAt(BaseModel):
+    number: int = Field(description="1-based position among the judged practice trials")
+    trial_id: int
+    label: str
+
+
+class ChartRead(BaseModel):
+    score: list[float]
+    limit: float
+    signal: TrialAt | None
+    settings: dict[str, Any] | None = None
+
+
+class CurveRead(BaseModel):
+    fitted: bool
+    reason: str | None = None
+    family: str | None = None
+    plateau: float | None = None
+    plateau_interval: list[float] | None = None
+    trials_to_plateau: float | None = None
+    trials_to_plateau_interval: list[float] | None = None
+    curve: list[float] | None = None
+
+
+class AlertRead(BaseModel):
+    kind: Literal["relapse", "deterioration", "stuck"]
+    at: TrialAt
+    message: str
+
+
+class SequentialTestsRead(BaseModel):
+    proficient: bool
+    proficient_at: TrialAt | None
+    competence_at: TrialAt | None
+    deterioration_at: TrialAt | None
+    relapse_at: TrialAt | None
+    stuck: bool
+    cusum: ChartRead
+    lc_cusum: ChartRead
+    gaussian: ChartRead | None
+    curve: CurveRead
+    sequence: list[int]
+    alerts: list[AlertRead]
+
+
+class EndOfPractice(BaseModel):
+    trial_ids: list[int]
+    mean_score: float | None
+    successes: int
+    n: int
+
+
+class RetentionRead(BaseModel):
+    trial_id: int
+    label: str
+    score: float | None
+    success: bool | None
+    end_of_practice: EndOfPractice
+    difference: float | None = Field(description="retention score minus end-of-practice mean")
+    days_after: float | None = Field(description="days after the last practice trial")
+
+
+class ExpertsLevel(BaseModel):
+    mean_score: float
+    n: int
+
+
+class SubjectProgressRead(BaseModel):
+    subject_id: int
+    code: str
+    cohort_id: int
+    judged: int
+    trials: list[ProgressTrial]
+    retention: list[RetentionRead]
+    criterion: CriterionRead | None
+    tests: SequentialTestsRead | None
+    experts_level: ExpertsLevel | None
+    figures: dict[str, Any] = Field(description="plotly figures")
+
+
+class ProgressRow(BaseModel):
+    subject_id: int
+    code: str
+    judged: int
+    proficient: bool
+    trials_to_proficiency: int | None
+    stuck: bool
+    relapsed: bool
+    competence_at: int | None
+
+
+class CohortAlert(AlertRead):
+    subject_id: int
+    code: str
+
+
+class CohortProgressRead(BaseModel):
+    cohort_id: int
+    criterion: CriterionRead | None
+    subjects: list[ProgressRow]
+    alerts: list[CohortAlert]
+    median_trials_to_proficiency: float | None
+    proficient: int
+    stuck: int
+    relapsed: int
+    figures: dict[str, Any] = Field(description="plotly figures")

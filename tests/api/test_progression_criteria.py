@@ -1,0 +1,271 @@
+"""Progression criteria (issue 24 items 1-3, 5): set per cohort by its instructors, versioned and
+audited; each trial judged when its fit is stored, by the version then in force; proficiency,
+relapse and stuck on the subject report and the cohort page; retention against the end of
+practice. Real fits of reference trials, on SQLite and PostgreSQL."""
+
+from __future__ import annotations
+
+from datetime import timedelta
+
+import pytest
+from sqlalchemy import func, select
+
+from forceskill import reference_data
+from forceskill.services.assessment import fitting
+from forceskill.storage.models import AuditEntry, Trial
+from forceskill.storage.models_criteria import ProgressionCriterion
+
+CRITERION = "/api/v1/progression/cohorts/{}/criterion"
+SUBJECT = "/api/v1/progression/subjects/{}"
+COHORT = "/api/v1/progression/cohorts/{}"
+GOOD, BAD = "E", "F"  # reference trials predicted 2.25 and 0.0 (consensus, 0-3)
+RULE = {
+    "score": {"threshold": 2.0},
+    "streak": 3,
+    "acceptable": 0.1,
+    "unacceptable": 0.5,
+    "limit": 2.0,
+    "stuck_window": 3,
+}
+
+
+@pytest.fixture
+def active_reference(session, world):  # type: ignore[no-untyped-def]
+    fitting.build_reference_model(session, None)
+    session.commit()
+
+
+def _profiles(label: str) -> list[list[float]]:
+    trial = next(t for t in reference_data.load_trials() if t.label == label)
+    return [[10.0 * f for f in p] for p in trial.profiles]
+
+
+def _fitted_trial(client, session, subject_id: int, label: str, **body) -> int:  # type: ignore[no-untyped-def]
+    """A trial of ``label``'s profiles created, uploaded and fitted (the real path); its id."""
+    created = client.post("/api/v1/trials", json={"subject_id": subject_id, **body})
+    assert created.status_code == 201, created.text
+    trial_id = created.json()["id"]
+    upload = client.put(
+        f"/api/v1/trials/{trial_id}/incisions",
+        json={"unit": "newton", "sample_rate_hz": 30.0, "profiles": _profiles(label)},
+    )
+    assert upload.status_code == 200, upload.text
+    fitting.fit_trial(session, session.get_one(Trial, trial_id))
+    session.commit()
+    return trial_id
+
+
+def _count(session, model) -> int:  # type: ignore[no-untyped-def]
+    return session.scalar(select(func.count()).select_from(model))
+
+
+def _audits(session, action: str) -> int:  # type: ignore[no-untyped-def]
+    return session.scalar(
+        select(func.count()).select_from(AuditEntry).where(AuditEntry.action == action)
+    )
+
+
+def test_an_instructor_sets_versions_of_a_criterion_audited(
+    as_instructor, as_trainee, world, session
+):
+    url = CRITERION.format(world.cohort.id)
+    empty = as_trainee.get(url).json()
+    assert empty["current"] is None and empty["history"] == []
+    assert "campaigns are not built" in empty["campaign_consensus"]
+    first = as_instructor.put(url, json=RULE)
+    assert first.status_code == 200, first.text
+    second = as_instructor.put(url, json=RULE | {"score": {"threshold": 2.5, "lower_bound": True}})
+    assert second.status_code == 200, second.text
+    read = as_trainee.get(url).json()
+    assert read["current"]["version"] == 2 and read["current"]["id"] == second.json()["id"]
+    assert read["current"]["rule"]["score"] == {"threshold": 2.5, "lower_bound": True}
+    assert [v["version"] for v in read["history"]] == [2, 1]
+    assert read["current"]["limits"]["cusum"] == {"limit": 2.0, "method": "given"}
+    assert _audits(session, "set_progression_criterion") == 2
+
+
+def test_limits_chosen_by_alpha_and_horizon_hold_their_false_signal_probability(
+    as_instructor, world
+):
+    body = {k: v for k, v in RULE.items() if k != "limit"} | {
+        "alpha": 0.05,
+        "horizon": 50,
+        "gaussian": {"target": 2.0, "sd": 0.5, "shift": 1.0},
+    }
+    response = as_instructor.put(CRITERION.format(world.cohort.id), json=body)
+    assert response.status_code == 200, response.text
+    limits = response.json()["limits"]
+    for chart in ("cusum", "lc_cusum"):
+        assert limits[chart]["method"] == "exact (Markov chain)"
+        assert 0 < limits[chart]["false_signal_probability"] <= 0.05
+    assert limits["gaussian"]["method"] == "simulation"
+    assert limits["gaussian"]["false_signal_probability"] <= 0.05 + 0.005
+
+
+def test_who_may_set_a_criterion(as_instructor, as_trainee, world, session):
+    assert as_trainee.put(CRITERION.format(world.cohort.id), json=RULE).status_code == 403
+    assert as_instructor.put(CRITERION.format(world.other_cohort.id), json=RULE).status_code == 404
+    assert as_instructor.get(CRITERION.format(world.other_cohort.id)).status_code == 404
+    assert _count(session, ProgressionCriterion) == 0
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        {},  # judges nothing
+        RULE | {"score": {"threshold": 3.5}},
+        '{"score": {"threshold": NaN}, "limit": 2.0}',
+        RULE | {"score": {"threshold": "2"}},
+        RULE | {"streak": 0},
+        RULE | {"streak": 21},
+        RULE | {"acceptable": 0.5, "unacceptable": 0.1},
+        RULE | {"acceptable": 0.0},
+        RULE | {"limit": None},  # neither a limit nor alpha and horizon
+        RULE | {"alpha": 0.05, "horizon": 20},  # both
+        RULE | {"limit": None, "alpha": 0.05, "horizon": 201},
+        RULE | {"features": {"names": ["energy", "energy"]}},
+        RULE | {"features": {"names": ["charm"]}},
+        RULE | {"combine": "most"},
+        RULE | {"stuck_window": 1},
+        RULE | {"unknown": 1},
+    ],
+)
+def test_a_bad_criterion_is_refused_and_changes_nothing(as_instructor, world, session, body):
+    url = CRITERION.format(world.cohort.id)
+    if isinstance(body, str):
+        headers = {"content-type": "application/json"}
+        response = as_instructor.put(url, content=body, headers=headers)
+    else:
+        response = as_instructor.put(url, json=body)
+    assert response.status_code == 422, response.text
+    assert "error" in response.json()
+    assert _count(session, ProgressionCriterion) == 0
+    assert _audits(session, "set_progression_criterion") == 0
+
+
+def test_with_too_few_experts_a_criterion_cannot_use_features(
+    as_instructor, world, session, active_reference
+):
+    url = CRITERION.format(world.cohort.id)
+    features = as_instructor.get(url).json()["features"]
+    assert features["usable"] is False and features["n_expert"] == 0
+    assert "needs at least 15 experts' (surgeons') analysed trials" in features["reason"]
+    body = RULE | {"features": {"names": ["energy"], "method": "tolerance_interval"}}
+    response = as_instructor.put(url, json=body)
+    assert response.status_code == 422
+    assert "feature energy cannot be part of a criterion" in response.json()["error"]["message"]
+    assert _count(session, ProgressionCriterion) == 0
+
+
+def test_a_trial_is_judged_when_its_fit_is_stored_and_a_new_criterion_never_rewrites_it(
+    as_instructor, as_trainee, world, session, active_reference
+):
+    subject = world.subject.id
+    before = _fitted_trial(as_trainee, session, subject, GOOD)  # no criterion yet: no outcome
+    first = as_instructor.put(CRITERION.format(world.cohort.id), json=RULE).json()
+    judged = _fitted_trial(as_trainee, session, subject, GOOD)
+    second = as_instructor.put(
+        CRITERION.format(world.cohort.id), json=RULE | {"score": {"threshold": 2.5}}
+    ).json()
+    later = _fitted_trial(as_trainee, session, subject, GOOD)
+    trials = {t["trial_id"]: t for t in as_trainee.get(SUBJECT.format(subject)).json()["trials"]}
+    assert trials[before]["outcome"] is None
+    outcome = trials[judged]["outcome"]
+    assert (outcome["success"], outcome["criterion_id"], outcome["criterion_version"]) == (
+        True, first["id"], 1,
+    )  # fmt: skip
+    assert outcome["score"] == pytest.approx(2.25)
+    assert outcome["detail"]["parts"]["score"]["met"] is True
+    later_outcome = trials[later]["outcome"]
+    assert (later_outcome["success"], later_outcome["criterion_id"]) == (False, second["id"])
+
+    # judging the unjudged fills the trial fitted before any criterion, by the version in force
+    assess = as_instructor.post(f"/api/v1/progression/cohorts/{world.cohort.id}/outcomes")
+    assert assess.json() == {
+        "cohort_id": world.cohort.id,
+        "criterion_id": second["id"],
+        "judged": 1,
+    }
+    trials = {t["trial_id"]: t for t in as_trainee.get(SUBJECT.format(subject)).json()["trials"]}
+    assert trials[before]["outcome"]["criterion_version"] == 2
+    assert trials[judged]["outcome"]["criterion_version"] == 1  # untouched
+    assert _audits(session, "assess_unjudged_trials") == 1
+    assert (
+        as_trainee.post(f"/api/v1/progression/cohorts/{world.cohort.id}/outcomes").status_code
+        == 403
+    )
+
+
+def test_k_successes_in_a_row_make_a_trainee_proficient_and_a_relapse_alerts_the_instructor(
+    as_instructor, as_trainee, world, session, active_reference
+):
+    assert as_instructor.put(CRITERION.format(world.cohort.id), json=RULE).status_code == 200
+    subject = world.subject.id
+    labels = [BAD, BAD, GOOD, GOOD, GOOD]  # the third success in a row: trial 5
+    ids = [_fitted_trial(as_trainee, session, subject, label) for label in labels]
+    report = as_trainee.get(SUBJECT.format(subject)).json()
+    tests = report["tests"]
+    assert tests["proficient"] is True
+    assert tests["proficient_at"] == {
+        "number": 5,
+        "trial_id": ids[4],
+        "label": report["trials"][5]["label"],
+    }
+    assert tests["relapse_at"] is None and tests["alerts"] == []
+    row = as_instructor.get(COHORT.format(world.cohort.id)).json()["subjects"][0]
+    assert (row["proficient"], row["trials_to_proficiency"], row["relapsed"]) == (True, 5, False)
+
+    # two failures after proficiency: the CUSUM restarted at 0 adds ln(0.5/0.1) = 1.61 twice
+    ids += [_fitted_trial(as_trainee, session, subject, BAD) for _ in range(2)]
+    tests = as_trainee.get(SUBJECT.format(subject)).json()["tests"]
+    assert tests["relapse_at"]["trial_id"] == ids[6]
+    assert tests["cusum"]["score"][5:] == pytest.approx([1.6094, 3.2189], abs=1e-4)
+    assert tests["cusum"]["signal"]["number"] == 7
+    cohort = as_instructor.get(COHORT.format(world.cohort.id)).json()
+    row = cohort["subjects"][0]
+    assert (row["proficient"], row["trials_to_proficiency"], row["relapsed"]) == (True, 5, True)
+    assert [(a["kind"], a["at"]["trial_id"]) for a in cohort["alerts"]] == [("relapse", ids[6])]
+    assert cohort["relapsed"] == 1 and cohort["median_trials_to_proficiency"] == 5
+    assert as_trainee.get(COHORT.format(world.cohort.id)).status_code == 403
+
+
+def test_the_subject_report_draws_the_charts_with_units_and_compares_retention(
+    as_instructor, as_trainee, world, session, active_reference
+):
+    assert as_instructor.put(CRITERION.format(world.cohort.id), json=RULE).status_code == 200
+    subject = world.subject.id
+    labels = [BAD, GOOD, BAD, GOOD, GOOD, GOOD]
+    ids = [_fitted_trial(as_trainee, session, subject, label) for label in labels]
+    for back, trial_id in enumerate(reversed([world.trial.id, *ids]), start=8):  # 8 days ago
+        session.get_one(Trial, trial_id).created_at -= timedelta(days=back)
+    session.commit()
+    retention = _fitted_trial(as_trainee, session, subject, BAD, retention_test=True)
+    report = as_trainee.get(SUBJECT.format(subject)).json()
+    assert report["judged"] == 6  # the retention test stays out of the practice sequence
+    (compared,) = report["retention"]
+    assert compared["trial_id"] == retention and compared["success"] is False
+    assert compared["end_of_practice"]["trial_ids"] == ids[-3:]
+    assert compared["end_of_practice"]["mean_score"] == pytest.approx(2.25)
+    assert compared["difference"] == pytest.approx(-2.25)
+    assert compared["days_after"] >= 8
+    curve = report["tests"]["curve"]
+    assert curve["fitted"] is True and len(curve["curve"]) == 6
+    figures = report["figures"]
+    assert set(figures) == {"outcome_strip", "cusum", "curve"}
+    for figure in figures.values():
+        for key, axis in figure["layout"].items():
+            if key.startswith(("xaxis", "yaxis")) and axis.get("title", {}).get("text"):
+                assert "(" in axis["title"]["text"] or axis["title"]["text"] in (
+                    "trial kind", "schedule",
+                ), axis["title"]  # fmt: skip
+    limits = [
+        t
+        for t in figures["cusum"]["data"]
+        if t["name"].startswith(
+            ("LC-CUSUM (competence): limit", "Bernoulli CUSUM (deterioration, relapse): limit")
+        )
+    ]
+    assert [t["y"][0] for t in limits] == [2.0, 2.0]
+    strip = figures["outcome_strip"]["data"]
+    schedules = next(t for t in strip if t["name"] == "schedule")["y"]
+    assert schedules[-1] == "none"  # the retention test recorded without feedback
