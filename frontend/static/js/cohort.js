@@ -1,6 +1,7 @@
 // The cohort view (instructors, admins): planes with score contours, force by score,
 // agreement, correlations and group tests, filtered by cohort and date.
 import { api, newestOnly, requireUser, STALE } from "./api.js";
+import { showProgression } from "./cohort-progression.js";
 import { showSchedule } from "./cohort-schedule.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
@@ -183,6 +184,13 @@ async function main() {
   });
   select.addEventListener("change", scheduled);
   scheduled();
+  const progression = document.getElementById("progression");
+  const progressed = () => showProgression(progression, select.value).catch((error) => {
+    fill(progression, el("p", { class: "status error" }, explainError(error, "progression")));
+    progression.hidden = false;
+  });
+  select.addEventListener("change", progressed);
+  progressed();
   document.getElementById("filter-cohort").addEventListener("change", load);
   document.getElementById("filter-from").addEventListener("change", load);
   document.getElementById("filter-to").addEventListener("change", load);

@@ -3,6 +3,7 @@
 import { api, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
+import { showProgression } from "./subject-progression.js";
 import {
   explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
@@ -71,6 +72,7 @@ async function main() {
     renderFigure("fig-first-latest-profiles", figures.first_latest_profiles),
     renderFigure("fig-first-latest-features", figures.first_latest_features),
   ]);
+  await showProgression(id);
   setStatus(status, "");
 }
 
