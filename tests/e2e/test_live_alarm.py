@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 from tests.e2e.conftest import screenshot
-from tests.e2e.live_support import api, stop_live_sessions, tare_once_streaming
+from tests.e2e.live_support import api, stop_live_sessions
 from tests.e2e.test_shell import login
 
 pytestmark = pytest.mark.e2e
@@ -21,13 +21,6 @@ ALARM_SHOWN = """() => {
   return meter.dataset.alarm === "over" && meter.dataset.level === "alarm"
     && document.getElementById("meter-state").textContent.includes("ease off")
     && fill === "rgb(213, 94, 0)";
-}"""
-# Fading: the alarm state in a paler vermillion, the state's words unchanged.
-FADED_ALARM_SHOWN = """() => {
-  const meter = document.getElementById("force-meter");
-  const fill = getComputedStyle(meter.querySelector(".meter-fill")).backgroundColor;
-  return meter.dataset.cue === "faded" && meter.dataset.alarm === "over"
-    && fill === "rgba(213, 94, 0, 0.45)";
 }"""
 BEEPS = "(n) => Number(document.getElementById('sound-toggle').dataset.beeps) >= n"
 
@@ -66,36 +59,3 @@ def test_the_alarm_colour_and_sound_fire_when_the_force_crosses_the_alarm(page, 
     finally:
         stop_live_sessions(page, trial["id"])
         api(page, "PATCH", f"/subjects/{subject_id}", {"force_alarm_n": before})
-
-
-@pytest.mark.timeout(300)
-def test_the_cue_fades_after_the_trials_the_instructor_set(page, demo_server):
-    """Fading after 5000 trials: attempt 9001 is in the faded range (colour only, no tone)."""
-    login(page, demo_server, INSTRUCTOR)
-    subject = next(
-        s for s in api(page, "GET", "/subjects?page_size=500").json()["items"]
-        if s["code"] == "DEMO-01"
-    )  # fmt: skip
-    before = subject["force_alarm_n"]
-    api(page, "PATCH", f"/subjects/{subject['id']}", {"force_alarm_n": ALARM_N})
-    created = api(page, "POST", "/trials", {"subject_id": subject["id"], "attempt": 9001})
-    assert created.ok, created.text()
-    trial = created.json()
-    try:
-        body = {"trial_id": trial["id"], "port": "emulator"}
-        started = api(page, "POST", "/ingest/sessions", body)
-        assert started.ok, started.text()
-        tare_once_streaming(page, started.json()["id"])
-        page.evaluate(
-            "(id) => localStorage.setItem(`forceskill.live.cueFadeAfter.${id}`, '5000')",
-            subject["id"],
-        )
-        page.goto(f"{demo_server.url}/live?trial={trial['id']}")
-        page.locator("#sound-toggle").click()
-        assert page.locator("#sound-toggle").get_attribute("aria-pressed") == "true"
-        page.wait_for_function(FADED_ALARM_SHOWN, timeout=60_000)
-        # the tone is never started for a faded cue (it would start in the same frame)
-        assert page.locator("#sound-toggle").get_attribute("data-beeps") == "0"
-    finally:
-        stop_live_sessions(page, trial["id"])
-        api(page, "PATCH", f"/subjects/{subject['id']}", {"force_alarm_n": before})

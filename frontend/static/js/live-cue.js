@@ -1,26 +1,8 @@
 // The alarm cue: a short tone when the force crosses the instructor's alarm (off until the user
-// turns it on, as browsers allow sound only after a gesture), and the instructor's fading: full
-// cue for the first N trials of a subject, colour only for the next N, none after that.
-// The fading setting is kept in this browser (localStorage), per subject.
+// turns it on, as browsers allow sound only after a gesture; the choice is kept in this browser).
+// Fading feedback across trials is the server's "faded" schedule (live-schedule.js), the only one.
 
 const SOUND_KEY = "forceskill.live.sound";
-const fadeKey = (subjectId) => `forceskill.live.cueFadeAfter.${subjectId}`;
-
-export function fadeAfterOf(subjectId) {
-  const value = Number(localStorage.getItem(fadeKey(subjectId)));
-  return Number.isInteger(value) && value > 0 ? value : null;
-}
-
-export function setFadeAfter(subjectId, trials) {
-  if (trials === null) localStorage.removeItem(fadeKey(subjectId));
-  else localStorage.setItem(fadeKey(subjectId), String(trials));
-}
-
-// "full" (colour and sound), "faded" (paler colour, no sound) or "off" for a trial's attempt.
-export function cueStrength(attempt, fadeAfter) {
-  if (fadeAfter === null || attempt <= fadeAfter) return "full";
-  return attempt <= 2 * fadeAfter ? "faded" : "off";
-}
 
 export class AlarmSound {
   // button: the toggle; its aria-pressed shows the state, data-beeps counts tones started.

@@ -48,24 +48,19 @@ export class ForceMeter {
     this.alarm = null;
     this.top = null;
     this.over = false;
-    this.strength = "full";
     this.crossings = 0;
     container.dataset.level = "none";
     container.dataset.alarm = "off";
     container.dataset.crossings = "0";
   }
 
-  // band: { low, high, source } | null; alarm: newtons | null; strength: see cueStrength.
-  configure(band, alarm, strength) {
+  // band: { low, high, source } | null; alarm: newtons | null.
+  configure(band, alarm) {
     this.target = band;
     this.alarm = alarm;
-    this.strength = strength;
-    this.root.dataset.cue = strength;
     const main = [];
     if (band) main.push(`Green band: the surgeons' peak force, ${fmt(band.low)}–${fmt(band.high)} N.`);
-    if (alarm !== null) {
-      main.push(strength === "off" ? `Alarm ${fmt(alarm)} N: cue faded out for this trial.` : `Alarm at ${fmt(alarm)} N.`);
-    }
+    if (alarm !== null) main.push(`Alarm at ${fmt(alarm)} N.`);
     fill(this.legend,
       el("span", {}, main.join(" ")),
       band ? el("span", { class: "meter-source" }, band.source) : "",
@@ -91,7 +86,7 @@ export class ForceMeter {
       this.band.style.bottom = `${(100 * Math.min(this.target.low, top)) / top}%`;
       this.band.style.height = `${(100 * (Math.min(this.target.high, top) - Math.min(this.target.low, top))) / top}%`;
     }
-    this.alarmLine.hidden = this.alarm === null || this.strength === "off";
+    this.alarmLine.hidden = this.alarm === null;
     if (this.alarm !== null) {
       this.alarmLine.style.bottom = `${(100 * Math.min(this.alarm, top)) / top}%`;
       this.alarmLine.firstChild.textContent = `alarm ${fmt(this.alarm)} N`;
@@ -99,14 +94,14 @@ export class ForceMeter {
   }
 
   // Show `now` (N); `peak` is the largest force since the last update. Returns true when this
-  // update crossed the alarm upwards with a visible cue (the caller may sound it).
+  // update crossed the alarm upwards (the caller may sound it).
   update(now, peak) {
     this.number.textContent = fmt(Math.abs(now) < 0.005 ? 0 : now);
     const clamped = Math.min(Math.max(now, 0), this.top || 1);
     this.fill.style.height = `${(100 * clamped) / (this.top || 1)}%`;
     this.bar.setAttribute("aria-valuenow", now.toFixed(2));
     let crossed = false;
-    if (this.alarm !== null && this.strength !== "off") {
+    if (this.alarm !== null) {
       if (!this.over && peak > this.alarm) {
         this.over = true;
         crossed = true;
@@ -116,7 +111,7 @@ export class ForceMeter {
         this.over = false;
       }
     }
-    this.root.dataset.alarm = this.alarm === null || this.strength === "off" ? "off" : this.over ? "over" : "under";
+    this.root.dataset.alarm = this.alarm === null ? "off" : this.over ? "over" : "under";
     this.root.dataset.level = this.levelOf(now);
     const resting = Math.abs(now) < REST_N && !this.over;
     this.words.textContent = resting ? "At rest" : WORDS[this.root.dataset.level];

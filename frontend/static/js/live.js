@@ -7,7 +7,7 @@ import { api, apiAll, ApiError, newestOnly, requireUser, STALE } from "./api.js"
 import { el } from "./dom.js";
 import { IncisionCards } from "./live-cards.js";
 import { TareCoach } from "./live-coach.js";
-import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.js";
+import { AlarmSound } from "./live-cue.js";
 import { ForceMeter } from "./live-meter.js";
 import { FeedbackSchedule } from "./live-schedule.js";
 import { LiveSocket } from "./live-socket.js";
@@ -113,8 +113,7 @@ function showInstrument(message) {
 }
 
 function configureGuides() {
-  const strength = cueStrength(state.trial.attempt ?? 1, fadeAfterOf(state.trial.subject_id));
-  view.meter.configure(state.band, state.alarm, strength);
+  view.meter.configure(state.band, state.alarm);
   view.cards.setGuides(state.band, state.alarm);
   state.dirty = true;
   requestAnimationFrame(() => drawTrace(false));
@@ -136,7 +135,6 @@ async function loadChoices() {
   } else {
     for (const s of await apiAll("/subjects")) subjects.add(new Option(s.code, s.id));
     $("alarm-setting").hidden = false;
-    $("cue-fade-setting").hidden = false;
     subjects.addEventListener("change", showAlarmOf);
     await showAlarmOf();
   }
@@ -164,14 +162,11 @@ async function showAlarmOf() {
   if (subject === STALE) return;
   state.alarm = subject.force_alarm_n;
   $("alarm").value = subject.force_alarm_n ?? "";
-  $("cue-fade").value = fadeAfterOf(subject.id) ?? "";
 }
 
 async function saveSettings() {
   if (state.me.role === "trainee") return;
   const subjectId = Number($("subject").value);
-  const fade = $("cue-fade").value;
-  setFadeAfter(subjectId, fade === "" ? null : Math.round(Number(fade)));
   const value = $("alarm").value === "" ? null : Number($("alarm").value);
   if (value === state.alarm) return;
   const subject = await api(`/subjects/${subjectId}`, { method: "PATCH", body: { force_alarm_n: value } });
@@ -520,7 +515,7 @@ function drawTrace(first) {
   if (state.t.length && state.lastShown) {
     const now = state.force[state.force.length - 1];
     view.meter.scale(range[1]);
-    if (view.meter.update(now, state.pendingPeak) && view.meter.strength === "full") view.sound.beep();
+    if (view.meter.update(now, state.pendingPeak)) view.sound.beep();
     state.pendingPeak = -Infinity;
   } else if (state.t.length) {
     view.meter.scale(range[1]);
