@@ -301,9 +301,8 @@ def subject_progress_figures(progress: Mapping[str, Any]) -> dict[str, dict[str,
     )
     if tests["gaussian"] is not None:
         figures["gaussian"] = gaussian_figure(tests["gaussian"])
-    scores = [
-        t["outcome"]["score"] for t in progress["trials"] if t["trial_id"] in set(tests["sequence"])
-    ]
+    judged = set(tests["sequence"])
+    scores = [t["outcome"]["score"] for t in progress["trials"] if t["trial_id"] in judged]
     if scores and all(s is not None for s in scores):
         score_rule = (progress["criterion"] or {}).get("rule", {}).get("score")
         figures["curve"] = curve_figure(

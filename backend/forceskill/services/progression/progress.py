@@ -48,6 +48,16 @@ class TrialRow:
     feedback: TrialFeedback | None
     version: int | None
 
+    @property
+    def retention(self) -> bool:
+        """Whether the trial was recorded as a retention test."""
+        return bool(self.feedback and self.feedback.retention_test)
+
+
+def _judged(rows: Sequence[TrialRow]) -> list[tuple[TrialRow, TrialOutcome]]:
+    """The judged practice trials (an outcome, not a retention test), with their outcomes."""
+    return [(r, r.outcome) for r in rows if r.outcome is not None and not r.retention]
+
 
 def _rows(session: Session, subject_ids: Sequence[int]) -> dict[int, list[TrialRow]]:
     """Subject id -> its trials (oldest first) with schedule and newest outcome, in one query."""
@@ -79,7 +89,7 @@ def _trial_read(row: TrialRow) -> dict[str, Any]:
         "attempt": row.trial.attempt,
         "created_at": row.trial.created_at,
         "schedule": (row.feedback.kind if row.feedback else FeedbackKind.CONTINUOUS).value,
-        "retention_test": bool(row.feedback and row.feedback.retention_test),
+        "retention_test": row.retention,
         "outcome": None
         if outcome is None
         else {
@@ -125,7 +135,9 @@ def _curve(scores: list[float]) -> dict[str, Any]:
     }
 
 
-def _gaussian(criterion: ProgressionCriterion, scores: list[float], judged: list[TrialRow]):  # type: ignore[no-untyped-def]
+def _gaussian(
+    criterion: ProgressionCriterion, scores: list[float], judged: list[TrialRow]
+) -> dict[str, Any] | None:
     """The Gaussian CUSUM of a drop in the predicted score, when the criterion sets one."""
     if criterion.gaussian is None or not scores:
         return None
@@ -138,34 +150,30 @@ def _retention(rows: list[TrialRow]) -> list[dict[str, Any]]:
     """Each retention test against the last practice trials before it (their scores, successes)."""
     compared = []
     for i, row in enumerate(rows):
-        if not (row.feedback and row.feedback.retention_test):
+        if not row.retention:
             continue
-        before = [
-            r
-            for r in rows[:i]
-            if r.outcome is not None and not (r.feedback and r.feedback.retention_test)
-        ][-END_OF_PRACTICE:]
-        scores = [r.outcome.score for r in before if r.outcome.score is not None]  # type: ignore[union-attr]
-        test = row.outcome
+        before = _judged(rows[:i])[-END_OF_PRACTICE:]
+        scores = [o.score for _, o in before if o.score is not None]
         end = sum(scores) / len(scores) if scores else None
+        test = row.outcome
+        score = test.score if test else None
+        last = before[-1][0].trial.created_at if before else None
         compared.append(
             {
                 "trial_id": row.trial.id,
                 "label": row.trial.label,
-                "score": test.score if test else None,
+                "score": score,
                 "success": test.success if test else None,
                 "end_of_practice": {
-                    "trial_ids": [r.trial.id for r in before],
+                    "trial_ids": [r.trial.id for r, _ in before],
                     "mean_score": end,
-                    "successes": sum(r.outcome.success for r in before),  # type: ignore[union-attr]
+                    "successes": sum(o.success for _, o in before),
                     "n": len(before),
                 },
-                "difference": None
-                if test is None or test.score is None or end is None
-                else test.score - end,
+                "difference": None if score is None or end is None else score - end,
                 "days_after": None
-                if not before
-                else (row.trial.created_at - before[-1].trial.created_at).total_seconds() / 86400,
+                if last is None
+                else (row.trial.created_at - last).total_seconds() / 86400,
             }
         )
     return compared
@@ -192,9 +200,8 @@ def summarise(
     subject: Subject, rows: list[TrialRow], criterion: ProgressionCriterion | None
 ) -> dict[str, Any]:
     """One subject's progression from their rows under the criterion's test settings."""
-    judged = [
-        r for r in rows if r.outcome is not None and not (r.feedback and r.feedback.retention_test)
-    ]
+    pairs = _judged(rows)
+    judged = [r for r, _ in pairs]
     base: dict[str, Any] = {
         "subject_id": subject.id,
         "code": subject.code,
@@ -206,8 +213,8 @@ def summarise(
     }
     if criterion is None or not judged:
         return base
-    failures = [0 if r.outcome.success else 1 for r in judged]  # type: ignore[union-attr]
-    scores = [r.outcome.score for r in judged if r.outcome.score is not None]  # type: ignore[union-attr]
+    failures = [0 if o.success else 1 for _, o in pairs]
+    scores = [o.score for _, o in pairs if o.score is not None]
     scores = scores if len(scores) == len(judged) and all(map(math.isfinite, scores)) else []
     limits = criterion.limits
     p = analysis.progression(
