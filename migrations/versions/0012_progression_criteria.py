@@ -1,4 +1,5 @@
-"""Progression criteria: each version an instructor sets per cohort, and each trial's outcome.
+"""Progression criteria: each version an instructor sets per cohort, each trial's outcome, and
+the trainee's goal and self-assessment of a trial.
 
 A criterion is never edited, a new one is a new version; an outcome names the version in force
 when the trial's fit was stored. Trials fitted before this revision have no outcome.
@@ -98,7 +99,32 @@ def upgrade() -> None:
         batch.create_index(batch.f("ix_trial_outcome_trial_id"), ["trial_id"])
         batch.create_index(batch.f("ix_trial_outcome_criterion_id"), ["criterion_id"])
 
+    op.create_table(
+        "trial_goal",
+        sa.Column("trial_id", sa.Integer(), nullable=False),
+        sa.Column("text", sa.String(length=200), nullable=False),
+        sa.Column("metric", sa.String(length=32), nullable=True),
+        sa.Column("comparison", sa.String(length=8), nullable=True),
+        sa.Column("value", sa.Float(), nullable=True),
+        sa.Column("goal_set_at", sa.DateTime(timezone=True), nullable=True),
+        sa.Column("self_score", sa.Integer(), nullable=True),
+        sa.Column("self_comment", sa.Text(), nullable=False),
+        sa.Column("self_rated_at", sa.DateTime(timezone=True), nullable=True),
+        sa.CheckConstraint(
+            "self_score IS NULL OR self_score BETWEEN 0 AND 3",
+            name=op.f("ck_trial_goal_self_score_range"),
+        ),
+        sa.ForeignKeyConstraint(
+            ["trial_id"],
+            ["trial.id"],
+            name=op.f("fk_trial_goal_trial_id_trial"),
+            ondelete="CASCADE",
+        ),
+        sa.PrimaryKeyConstraint("trial_id", name=op.f("pk_trial_goal")),
+    )
+
 
 def downgrade() -> None:
+    op.drop_table("trial_goal")
     op.drop_table("trial_outcome")
     op.drop_table("progression_criterion")

@@ -1,4 +1,5 @@
-"""The tables of progression criteria: each version an instructor sets, and each trial's outcome.
+"""The tables of progression criteria: each version an instructor sets, each trial's outcome, and
+the trainee's goal and self-assessment of a trial.
 
 A criterion is never edited: setting one adds a version (``progression_criterion``), with the
 proficiency standard it uses copied in. A trial's outcome (``trial_outcome``) is computed when
@@ -18,6 +19,8 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Integer,
+    String,
+    Text,
     UniqueConstraint,
 )
 from sqlalchemy.orm import Mapped, mapped_column
@@ -82,3 +85,30 @@ class TrialOutcome(Base):
     score_low: Mapped[float | None] = mapped_column(Float)
     detail: Mapped[dict[str, Any]] = mapped_column(JSON)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class TrialGoal(Base):
+    """A trainee's goal for a trial, set before it records, and their rating of it afterwards.
+
+    ``metric``/``comparison``/``value``: an optional measurable goal (say peak force below 3 N),
+    judged on the trial's stored metrics; ``self_score``: the trainee's 0-3 score of the trial.
+    """
+
+    __tablename__ = "trial_goal"
+    __table_args__ = (
+        CheckConstraint(
+            "self_score IS NULL OR self_score BETWEEN 0 AND 3", name="self_score_range"
+        ),
+    )
+
+    trial_id: Mapped[int] = mapped_column(
+        ForeignKey("trial.id", ondelete="CASCADE"), primary_key=True
+    )
+    text: Mapped[str] = mapped_column(String(200), default="")
+    metric: Mapped[str | None] = mapped_column(String(32))
+    comparison: Mapped[str | None] = mapped_column(String(8))
+    value: Mapped[float | None] = mapped_column(Float)
+    goal_set_at: Mapped[datetime | None]
+    self_score: Mapped[int | None] = mapped_column(Integer)
+    self_comment: Mapped[str] = mapped_column(Text, default="")
+    self_rated_at: Mapped[datetime | None]

@@ -16,6 +16,7 @@ JUDGED_AXIS = "judged practice trial (number)"
 TRIAL_AXIS = "trial (in the order performed)"
 CUSUM_AXIS = "CUSUM score (log-likelihood ratio)"
 SCORE_AXIS = "predicted consensus score (points, 0-3)"
+SCORE_TITLE = "score (points, 0-3)"
 SCHEDULE_ROWS = ("continuous", "bandwidth", "faded", "summary", "none")
 
 
@@ -285,11 +286,45 @@ def trials_to_proficiency_figure(rows: Sequence[Mapping[str, Any]]) -> dict[str,
     return style.to_dict(fig)
 
 
+def self_assessment_figure(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Per trial the trainee's own score, the model's predicted consensus score and the raters'
+    mean, all on 0-3 (gaps where one is missing)."""
+    if not rows:
+        raise style.FigureInputError("a self-assessment figure needs at least one trial")
+    labels = [r["label"] for r in rows]
+    own = [(r["self_assessment"] or {}).get("score") for r in rows]
+    series = (
+        ("self-assessment", own, style.ORANGE, "diamond"),
+        ("model (predicted consensus)", [r["model_score"] for r in rows], style.BLUE, "circle"),
+        ("raters (mean)", [r["raters_mean"] for r in rows], style.GREEN, "square"),
+    )
+    fig = go.Figure()
+    for name, values, colour, symbol in series:
+        fig.add_trace(
+            go.Scatter(
+                x=labels,
+                y=values,
+                mode="lines+markers",
+                name=name,
+                connectgaps=False,
+                line={"color": colour},
+                marker={"symbol": symbol, "size": 10},
+            )
+        )
+    fig.update_layout(style.base_layout("Self against model and raters", TRIAL_AXIS, SCORE_TITLE))
+    fig.update_xaxes(type="category", categoryorder="array", categoryarray=labels)
+    fig.update_yaxes(range=[-0.1, 3.1])
+    return style.to_dict(fig)
+
+
 def subject_progress_figures(progress: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """The subject report's progression figures, keyed by name; those without data are absent."""
     figures: dict[str, dict[str, Any]] = {}
     if progress["trials"]:
         figures["outcome_strip"] = outcome_strip_figure(progress["trials"])
+    assessed = [r for r in progress.get("self_assessment", []) if r["self_assessment"]]
+    if assessed:
+        figures["self_assessment"] = self_assessment_figure(progress["self_assessment"])
     tests = progress.get("tests")
     if tests is None:
         return figures

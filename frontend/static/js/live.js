@@ -131,6 +131,7 @@ async function loadChoices() {
     }
     const mine = await api(`/subjects/${state.me.subject_id}`);
     subjects.add(new Option(`${mine.code} (you)`, mine.id));
+    $("goal-setting").hidden = false;
     state.alarm = mine.force_alarm_n;
   } else {
     for (const s of await apiAll("/subjects")) subjects.add(new Option(s.code, s.id));
@@ -190,6 +191,7 @@ async function start(event) {
         body: { subject_id: Number($("subject").value), instrument_id: instrument, retention_test: $("retention-test").checked },
       });
       state.trial = created;
+      await saveGoal(created.id);
     }
     state.session = await api("/ingest/sessions", {
       method: "POST",
@@ -205,6 +207,16 @@ async function start(event) {
   $("incision-target").textContent = state.session.incisions_per_trial;
   enterLive();
   view.coach.begin(); // hands off, countdown, tare, then "cut now"
+}
+
+// The trainee's goal for the trial just created, if they wrote one (before it records).
+async function saveGoal(trialId) {
+  if (state.me.role !== "trainee") return;
+  const text = $("goal-text").value.trim();
+  const peak = $("goal-peak").value;
+  if (!text && peak === "") return;
+  const target = peak === "" ? {} : { metric: "peak_force", comparison: "below", value: Number(peak) };
+  await api(`/progression/trials/${trialId}/goal`, { method: "PUT", body: { text, ...target } });
 }
 
 // The trial was created a moment ago for a session that could not open: leave no empty trial.

@@ -5,7 +5,7 @@ import { api } from "./api.js";
 import { el, fill } from "./dom.js";
 import { explainError, formatNumber, renderFigure } from "./plots.js";
 
-const FIGURES = ["cusum", "gaussian", "curve", "outcome_strip"];
+const FIGURES = ["cusum", "gaussian", "curve", "outcome_strip", "self_assessment"];
 
 const at = (point) => (point ? `trial ${point.label} (judged trial ${point.number})` : null);
 
@@ -60,5 +60,5 @@ export async function showProgression(id) {
     ? retentionTable(report.retention)
     : el("p", { class: "hint" }, "No retention test yet."));
   section.hidden = false;
-  for (const name of FIGURES) await renderFigure(`fig-progress-${name.replace("_", "-")}`, report.figures[name]);
+  for (const name of FIGURES) await renderFigure(`fig-progress-${name.replaceAll("_", "-")}`, report.figures[name]);
 }

@@ -6,6 +6,7 @@ import { runJob } from "./jobs.js";
 import { FeedbackSchedule } from "./live-schedule.js";
 import { showTrialRecording } from "./recordings.js";
 import { renderHeader } from "./shell.js";
+import { showGoal } from "./trial-goal.js";
 import { ratingText, setupMyRating } from "./trial-rating.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
@@ -192,6 +193,10 @@ async function main() {
     note.hidden = false;
   });
   document.getElementById("report-body").hidden = false;
+  showGoal(trial, me).catch((error) => {
+    document.getElementById("goal-text").textContent = explainError(error, "goal");
+    document.getElementById("goal-panel").hidden = false;
+  });
   fillList("reading", report.reading);
   fillList("fit-messages", report.messages);
   fillTables(report);

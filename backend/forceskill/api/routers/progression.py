@@ -14,12 +14,15 @@ from forceskill.api.schemas.progression import (
     CohortScheduleSet,
     CriterionRead,
     CriterionSet,
+    GoalSet,
+    SelfAssessmentSet,
     SubjectProgressRead,
     SubjectScheduleRead,
     SubjectScheduleSet,
+    TrialGoalRead,
     TrialScheduleRead,
 )
-from forceskill.services.progression import criteria, outcomes, progress, schedules
+from forceskill.services.progression import criteria, goals, outcomes, progress, schedules
 from forceskill.views import progression as views
 
 router = APIRouter(prefix="/progression", tags=["progression"])
@@ -152,3 +155,49 @@ def read_cohort_progress(
         else {}
     )
     return CohortProgressRead(**result, figures=figures)
+
+
+@router.get(
+    "/trials/{trial_id}/goal",
+    response_model=TrialGoalRead,
+    dependencies=[require_scope("read")],
+)
+def read_trial_goal(
+    trial_id: int, principal: CurrentPrincipal, session: DbSession
+) -> TrialGoalRead:
+    """The trainee's goal for the trial (with whether it was met) and their self-assessment."""
+    return TrialGoalRead(**goals.trial_goal(session, principal, trial_id))
+
+
+@router.put(
+    "/trials/{trial_id}/goal",
+    response_model=TrialGoalRead,
+    dependencies=[require_scope("write")],
+)
+def set_trial_goal(
+    trial_id: int, body: GoalSet, principal: CurrentPrincipal, session: DbSession
+) -> TrialGoalRead:
+    """Set the goal of a trial that records (its trainee only; 409 once it has stopped)."""
+    result = goals.set_goal(
+        session,
+        principal,
+        trial_id,
+        text=body.text,
+        metric=body.metric,
+        comparison=body.comparison,
+        value=body.value,
+    )
+    return TrialGoalRead(**result)
+
+
+@router.put(
+    "/trials/{trial_id}/self-assessment",
+    response_model=TrialGoalRead,
+    dependencies=[require_scope("write")],
+)
+def set_self_assessment(
+    trial_id: int, body: SelfAssessmentSet, principal: CurrentPrincipal, session: DbSession
+) -> TrialGoalRead:
+    """The trainee rates their own completed trial, 0-3 (409 while it still records)."""
+    result = goals.rate_self(session, principal, trial_id, score=body.score, comment=body.comment)
+    return TrialGoalRead(**result)

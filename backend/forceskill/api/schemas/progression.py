@@ -9,7 +9,7 @@ from pydantic import BaseModel, Field
 
 from forceskill.analysis.experts import SCORE_RANGE
 from forceskill.analysis.features import FEATURE_NAMES
-from forceskill.api.schemas.common import Boolean, Integer, Number, StrictInput
+from forceskill.api.schemas.common import Boolean, Integer, Number, PlainText, StrictInput
 from forceskill.services.progression.criteria import (
     MAX_HORIZON,
     CriterionInput,
@@ -17,6 +17,7 @@ from forceskill.services.progression.criteria import (
     GaussianPart,
     ScorePart,
 )
+from forceskill.services.progression.goals import GOAL_METRICS, MAX_COMMENT, MAX_TEXT
 from forceskill.services.progression.schedules import DEFAULT_RETENTION_DAYS, RETENTION_DAYS_RANGE
 from forceskill.storage.models_progression import FeedbackKind, ScheduleSource
 
@@ -264,6 +265,52 @@ class ExpertsLevel(BaseModel):
     n: int
 
 
+class GoalSet(StrictInput):
+    """A goal for a trial that records: a sentence, and optionally a measurable target."""
+
+    text: PlainText = Field(default="", max_length=MAX_TEXT)
+    metric: Literal[tuple(GOAL_METRICS)] | None = None  # type: ignore[valid-type]
+    comparison: Literal["below", "above"] | None = None
+    value: Number | None = Field(default=None, gt=0, le=1000, description="the metric's unit")
+
+
+class SelfAssessmentSet(StrictInput):
+    """The trainee's score of their own completed trial, on the analyses' 0-3 scale."""
+
+    score: Integer = Field(ge=0, le=3, description="points, 0-3")
+    comment: PlainText = Field(default="", max_length=MAX_COMMENT)
+
+
+class GoalPart(BaseModel):
+    text: str
+    metric: str | None
+    comparison: Literal["below", "above"] | None
+    value: float | None
+    unit: str | None
+    met: bool | None = Field(description="null: no measurable target, or it cannot be judged")
+    judged: str = Field(description="what was measured, or why it cannot be judged")
+    set_at: datetime
+
+
+class SelfAssessmentPart(BaseModel):
+    score: int | None = Field(description="points, 0-3")
+    comment: str
+    at: datetime
+
+
+class TrialGoalRead(BaseModel):
+    trial_id: int
+    goal: GoalPart | None
+    self_assessment: SelfAssessmentPart | None
+
+
+class SelfAgainstOthers(TrialGoalRead):
+    label: str
+    model_score: float | None = Field(description="predicted consensus score, 0-3")
+    raters_mean: float | None = Field(description="mean of the raters' scores, 0-3")
+    raters_n: int
+
+
 class SubjectProgressRead(BaseModel):
     subject_id: int
     code: str
@@ -274,6 +321,7 @@ class SubjectProgressRead(BaseModel):
     criterion: CriterionRead | None
     tests: SequentialTestsRead | None
     experts_level: ExpertsLevel | None
+    self_assessment: list[SelfAgainstOthers]
     figures: dict[str, Any] = Field(description="plotly figures")
 
 

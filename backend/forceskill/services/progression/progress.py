@@ -30,7 +30,7 @@ from forceskill.services.accounts.access import (
     subject_visibility,
 )
 from forceskill.services.assessment.stored import FitNeeded, stored_analyses, stored_reference
-from forceskill.services.progression import criteria
+from forceskill.services.progression import criteria, goals
 from forceskill.storage.models import Cohort, Subject, SubjectRole, Trial, UserRole
 from forceskill.storage.models_criteria import ProgressionCriterion, TrialOutcome
 from forceskill.storage.models_progression import FeedbackKind, TrialFeedback
@@ -263,14 +263,19 @@ def experts_level(session: Session) -> dict[str, Any] | None:
 
 
 def subject_progress(session: Session, principal: Principal, subject_id: int) -> dict[str, Any]:
-    """A subject's outcomes, sequential tests, learning curve and retention comparison."""
+    """A subject's outcomes, sequential tests, learning curve, retention comparison, and their
+    goals and self-assessments against the model and the raters."""
     subject = session.get(Subject, subject_id)
     if subject is None:
         raise missing("subject", subject_id)
     ensure_can_read_subject(session, principal, subject)
     criterion = criteria.current(session, subject.cohort_id)
-    summary = summarise(subject, _rows(session, [subject.id])[subject.id], criterion)
-    return summary | {"cohort_id": subject.cohort_id, "experts_level": experts_level(session)}
+    rows = _rows(session, [subject.id])[subject.id]
+    return summarise(subject, rows, criterion) | {
+        "cohort_id": subject.cohort_id,
+        "experts_level": experts_level(session),
+        "self_assessment": goals.self_against_others(session, [r.trial for r in rows]),
+    }
 
 
 def cohort_progress(session: Session, principal: Principal, cohort_id: int) -> dict[str, Any]:
