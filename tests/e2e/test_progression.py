@@ -1,6 +1,7 @@
 """A trainee who meets the cohort's criterion k times in a row shows as proficient on their
 subject report and on the cohort page, and a relapse afterwards raises an alert for the
-instructor (a real browser on a demo server of its own, since this adds trials and a criterion)."""
+instructor; the trainee rates a trial of theirs and sees it beside the model (a real browser on
+a demo server of its own, since this adds trials and a criterion)."""
 
 from __future__ import annotations
 
@@ -92,8 +93,8 @@ def test_proficient_after_k_in_a_row_then_a_relapse_alerts_the_instructor(page, 
     assert saved["rule"]["score"]["threshold"] == 2 and saved["streak"] == 2
     limit = saved["limits"]["cusum"]["limit"]
 
-    for label in (BAD, GOOD, GOOD):  # proficient at the second success in a row
-        _fitted_trial(page, subject_id, label)
+    ids = [_fitted_trial(page, subject_id, label) for label in (BAD, GOOD, GOOD)]
+    # proficient at the second success in a row
 
     trainee_context = browser.new_context()
     trainee = trainee_context.new_page()
@@ -105,6 +106,14 @@ def test_proficient_after_k_in_a_row_then_a_relapse_alerts_the_instructor(page, 
         assert "Proficient since trial" in reading and "(judged trial 3)" in reading
         trainee.wait_for_selector("#fig-progress-cusum[data-rendered]")
         assert trainee.locator("#progression-alerts").is_hidden()
+        # the trainee rates their first trial on its report: self against model and raters
+        trainee.goto(f"{own_demo.url}/trial?id={ids[0]}")
+        trainee.select_option("#self-score", "1")
+        trainee.get_by_role("button", name="Save my rating").click()
+        trainee.wait_for_selector("#self-status:text('Saved.')")
+        assert "rated this trial 1 of 3" in trainee.locator("#self-text").inner_text()
+        trainee.goto(own_demo.url + "/subject")
+        trainee.wait_for_selector("#fig-progress-self-assessment[data-rendered]")
     finally:
         trainee_context.close()
     _open_cohort(page, own_demo)
