@@ -122,6 +122,8 @@ def test_who_may_set_a_criterion(as_instructor, as_trainee, world, session):
         RULE | {"acceptable": 0.0},
         RULE | {"limit": None},  # neither a limit nor alpha and horizon
         RULE | {"alpha": 0.05, "horizon": 20},  # both
+        RULE | {"alpha": 0.05},  # a limit and half a choice
+        RULE | {"limit": None, "alpha": 0.05},  # no horizon
         RULE | {"limit": None, "alpha": 0.05, "horizon": 201},
         RULE | {"features": {"names": ["energy", "energy"]}},
         RULE | {"features": {"names": ["charm"]}},

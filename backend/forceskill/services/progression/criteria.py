@@ -152,7 +152,10 @@ def _check(body: CriterionInput) -> None:
             )
         if body.features.method not in site_standard.METHODS:
             raise InvalidInput(f"the method must be one of {', '.join(site_standard.METHODS)}")
-    if (body.limit is None) == (body.alpha is None or body.horizon is None):
+    choosing = (body.alpha, body.horizon)
+    if (body.limit is None) != all(v is not None for v in choosing) or (
+        body.limit is not None and any(v is not None for v in choosing)
+    ):
         raise InvalidInput("give either a limit, or alpha and a horizon to choose it")
     if body.horizon is not None and not 1 <= body.horizon <= MAX_HORIZON:
         raise InvalidInput(f"the horizon must be 1 to {MAX_HORIZON} trials")
