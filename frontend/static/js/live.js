@@ -7,7 +7,7 @@ import { api, apiAll, ApiError, newestOnly, requireUser, STALE } from "./api.js"
 import { el } from "./dom.js";
 import { IncisionCards } from "./live-cards.js";
 import { TareCoach } from "./live-coach.js";
-import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.js";
+import { AlarmSound } from "./live-cue.js";
 import { ForceMeter } from "./live-meter.js";
 import { FeedbackSchedule } from "./live-schedule.js";
 import { LiveSocket } from "./live-socket.js";
@@ -113,8 +113,7 @@ function showInstrument(message) {
 }
 
 function configureGuides() {
-  const strength = cueStrength(state.trial.attempt ?? 1, fadeAfterOf(state.trial.subject_id));
-  view.meter.configure(state.band, state.alarm, strength);
+  view.meter.configure(state.band, state.alarm);
   view.cards.setGuides(state.band, state.alarm);
   state.dirty = true;
   requestAnimationFrame(() => drawTrace(false));
@@ -132,11 +131,11 @@ async function loadChoices() {
     }
     const mine = await api(`/subjects/${state.me.subject_id}`);
     subjects.add(new Option(`${mine.code} (you)`, mine.id));
+    $("goal-setting").hidden = false;
     state.alarm = mine.force_alarm_n;
   } else {
     for (const s of await apiAll("/subjects")) subjects.add(new Option(s.code, s.id));
     $("alarm-setting").hidden = false;
-    $("cue-fade-setting").hidden = false;
     subjects.addEventListener("change", showAlarmOf);
     await showAlarmOf();
   }
@@ -164,14 +163,11 @@ async function showAlarmOf() {
   if (subject === STALE) return;
   state.alarm = subject.force_alarm_n;
   $("alarm").value = subject.force_alarm_n ?? "";
-  $("cue-fade").value = fadeAfterOf(subject.id) ?? "";
 }
 
 async function saveSettings() {
   if (state.me.role === "trainee") return;
   const subjectId = Number($("subject").value);
-  const fade = $("cue-fade").value;
-  setFadeAfter(subjectId, fade === "" ? null : Math.round(Number(fade)));
   const value = $("alarm").value === "" ? null : Number($("alarm").value);
   if (value === state.alarm) return;
   const subject = await api(`/subjects/${subjectId}`, { method: "PATCH", body: { force_alarm_n: value } });
@@ -195,6 +191,7 @@ async function start(event) {
         body: { subject_id: Number($("subject").value), instrument_id: instrument, retention_test: $("retention-test").checked },
       });
       state.trial = created;
+      await saveGoal(created.id);
     }
     state.session = await api("/ingest/sessions", {
       method: "POST",
@@ -210,6 +207,16 @@ async function start(event) {
   $("incision-target").textContent = state.session.incisions_per_trial;
   enterLive();
   view.coach.begin(); // hands off, countdown, tare, then "cut now"
+}
+
+// The trainee's goal for the trial just created, if they wrote one (before it records).
+async function saveGoal(trialId) {
+  if (state.me.role !== "trainee") return;
+  const text = $("goal-text").value.trim();
+  const peak = $("goal-peak").value;
+  if (!text && peak === "") return;
+  const target = peak === "" ? {} : { metric: "peak_force", comparison: "below", value: Number(peak) };
+  await api(`/progression/trials/${trialId}/goal`, { method: "PUT", body: { text, ...target } });
 }
 
 // The trial was created a moment ago for a session that could not open: leave no empty trial.
@@ -520,7 +527,7 @@ function drawTrace(first) {
   if (state.t.length && state.lastShown) {
     const now = state.force[state.force.length - 1];
     view.meter.scale(range[1]);
-    if (view.meter.update(now, state.pendingPeak) && view.meter.strength === "full") view.sound.beep();
+    if (view.meter.update(now, state.pendingPeak)) view.sound.beep();
     state.pendingPeak = -Infinity;
   } else if (state.t.length) {
     view.meter.scale(range[1]);
