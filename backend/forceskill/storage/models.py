@@ -26,6 +26,7 @@ class UserRole(enum.StrEnum):
     ADMIN = "admin"
     INSTRUCTOR = "instructor"
     TRAINEE = "trainee"
+    RATER = "rater"  # an expert who reaches only their campaigns' queues
 
 
 class SubjectRole(enum.StrEnum):
@@ -405,6 +406,7 @@ class ReferenceReanalysis(Base):
 
 # The tables of the other domains register on the same metadata when this module loads.
 from forceskill.storage import (  # noqa: E402, F401
+    models_campaigns,
     models_ingest,
     models_jobs,
     models_progression,

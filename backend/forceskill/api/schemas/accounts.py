@@ -7,6 +7,7 @@ from datetime import datetime
 from pydantic import Field
 
 from forceskill.api.schemas.common import Boolean, ORMModel, PartialUpdate, StrictInput
+from forceskill.services.accounts.access import SCOPES
 from forceskill.storage.models import UserRole
 
 
@@ -50,7 +51,7 @@ class UserUpdate(PartialUpdate):
 
 class TokenCreate(StrictInput):
     name: str = Field(min_length=1, max_length=120)
-    scopes: list[str] = Field(min_length=1, max_length=5)
+    scopes: list[str] = Field(min_length=1, max_length=len(SCOPES))
 
 
 class TokenRead(ORMModel):

@@ -9,17 +9,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from sqlalchemy import ColumnElement, select, true
+from sqlalchemy import ColumnElement, false, select, true
 from sqlalchemy.orm import Session
 
 from forceskill.services.errors import Forbidden, NotFound
 from forceskill.storage.models import CohortInstructor, Subject, User, UserRole
 
-SCOPES = ("read", "write", "ingest", "robot", "admin")
+SCOPES = ("read", "write", "ingest", "robot", "admin", "rate")
 ROLE_SCOPES: dict[UserRole, frozenset[str]] = {
     UserRole.ADMIN: frozenset(SCOPES),
-    UserRole.INSTRUCTOR: frozenset({"read", "write", "ingest", "robot"}),
+    UserRole.INSTRUCTOR: frozenset({"read", "write", "ingest", "robot", "rate"}),
     UserRole.TRAINEE: frozenset({"read", "write", "ingest"}),
+    # A rater holds only `rate`, which only the campaign rater routes declare: their queues.
+    UserRole.RATER: frozenset({"rate"}),
 }
 
 
@@ -61,6 +63,8 @@ def subject_visibility(principal: Principal) -> ColumnElement[bool]:
     if user.role is UserRole.INSTRUCTOR:
         cohorts = select(CohortInstructor.cohort_id).where(CohortInstructor.user_id == user.id)
         return Subject.cohort_id.in_(cohorts)
+    if user.role is UserRole.RATER:
+        return false()  # a rater sees trials only as their campaigns' blinded items
     return Subject.user_id == user.id
 
 
@@ -98,6 +102,8 @@ def can_see_cohort(session: Session, principal: Principal, cohort_id: int) -> bo
         return True
     if principal.role is UserRole.INSTRUCTOR:
         return session.get(CohortInstructor, (cohort_id, principal.user.id)) is not None
+    if principal.role is UserRole.RATER:
+        return False
     subject = principal.user.subject
     return subject is not None and subject.cohort_id == cohort_id
 
