@@ -83,13 +83,17 @@ def upgrade() -> None:
         sa.Column("trial_id", sa.Integer(), nullable=False),
         sa.Column("alias", sa.String(length=16), nullable=False),
         sa.ForeignKeyConstraint(
-            ["campaign_id"], ["campaign.id"],
-            name=op.f("fk_campaign_item_campaign_id_campaign"), ondelete="CASCADE",
-        ),  # fmt: skip
+            ["campaign_id"],
+            ["campaign.id"],
+            name=op.f("fk_campaign_item_campaign_id_campaign"),
+            ondelete="CASCADE",
+        ),
         sa.ForeignKeyConstraint(
-            ["trial_id"], ["trial.id"],
-            name=op.f("fk_campaign_item_trial_id_trial"), ondelete="CASCADE",
-        ),  # fmt: skip
+            ["trial_id"],
+            ["trial.id"],
+            name=op.f("fk_campaign_item_trial_id_trial"),
+            ondelete="CASCADE",
+        ),
         sa.PrimaryKeyConstraint("id", name=op.f("pk_campaign_item")),
         sa.UniqueConstraint("campaign_id", "alias", name="uq_campaign_item_campaign_id_alias"),
         sa.UniqueConstraint(
@@ -101,9 +105,11 @@ def upgrade() -> None:
         sa.Column("campaign_id", sa.Integer(), nullable=False),
         sa.Column("user_id", sa.Integer(), nullable=False),
         sa.ForeignKeyConstraint(
-            ["campaign_id"], ["campaign.id"],
-            name=op.f("fk_campaign_rater_campaign_id_campaign"), ondelete="CASCADE",
-        ),  # fmt: skip
+            ["campaign_id"],
+            ["campaign.id"],
+            name=op.f("fk_campaign_rater_campaign_id_campaign"),
+            ondelete="CASCADE",
+        ),
         _user_fk("campaign_rater", "user_id", "CASCADE"),
         sa.PrimaryKeyConstraint("campaign_id", "user_id", name=op.f("pk_campaign_rater")),
     )
@@ -114,13 +120,17 @@ def upgrade() -> None:
         sa.Column("campaign_id", sa.Integer(), nullable=False),
         sa.Column("position", sa.Integer(), nullable=False),
         sa.ForeignKeyConstraint(
-            ["campaign_id"], ["campaign.id"],
-            name=op.f("fk_campaign_assignment_campaign_id_campaign"), ondelete="CASCADE",
-        ),  # fmt: skip
+            ["campaign_id"],
+            ["campaign.id"],
+            name=op.f("fk_campaign_assignment_campaign_id_campaign"),
+            ondelete="CASCADE",
+        ),
         sa.ForeignKeyConstraint(
-            ["item_id"], ["campaign_item.id"],
-            name=op.f("fk_campaign_assignment_item_id_campaign_item"), ondelete="CASCADE",
-        ),  # fmt: skip
+            ["item_id"],
+            ["campaign_item.id"],
+            name=op.f("fk_campaign_assignment_item_id_campaign_item"),
+            ondelete="CASCADE",
+        ),
         _user_fk("campaign_assignment", "rater_id", "CASCADE"),
         sa.PrimaryKeyConstraint("item_id", "rater_id", name=op.f("pk_campaign_assignment")),
         sa.UniqueConstraint(
@@ -142,13 +152,17 @@ def upgrade() -> None:
         sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
         sa.Column("updated_at", sa.DateTime(timezone=True), nullable=False),
         sa.ForeignKeyConstraint(
-            ["campaign_id"], ["campaign.id"],
-            name=op.f("fk_campaign_rating_campaign_id_campaign"), ondelete="CASCADE",
-        ),  # fmt: skip
+            ["campaign_id"],
+            ["campaign.id"],
+            name=op.f("fk_campaign_rating_campaign_id_campaign"),
+            ondelete="CASCADE",
+        ),
         sa.ForeignKeyConstraint(
-            ["item_id"], ["campaign_item.id"],
-            name=op.f("fk_campaign_rating_item_id_campaign_item"), ondelete="CASCADE",
-        ),  # fmt: skip
+            ["item_id"],
+            ["campaign_item.id"],
+            name=op.f("fk_campaign_rating_item_id_campaign_item"),
+            ondelete="CASCADE",
+        ),
         _user_fk("campaign_rating", "rater_id", "CASCADE"),
         sa.PrimaryKeyConstraint("id", name=op.f("pk_campaign_rating")),
         sa.UniqueConstraint("item_id", "rater_id", name="uq_campaign_rating_item_id_rater_id"),
@@ -163,14 +177,13 @@ def upgrade() -> None:
         sa.Column("reason", sa.Text(), nullable=False),
         sa.Column("saved_at", sa.DateTime(timezone=True), nullable=False),
         sa.ForeignKeyConstraint(
-            ["rating_id"], ["campaign_rating.id"],
+            ["rating_id"],
+            ["campaign_rating.id"],
             name=op.f("fk_campaign_rating_revision_rating_id_campaign_rating"),
             ondelete="CASCADE",
-        ),  # fmt: skip
-        sa.PrimaryKeyConstraint("id", name=op.f("pk_campaign_rating_revision")),
-        sa.UniqueConstraint(
-            "rating_id", "revision", name="uq_campaign_rating_revision_revision"
         ),
+        sa.PrimaryKeyConstraint("id", name=op.f("pk_campaign_rating_revision")),
+        sa.UniqueConstraint("rating_id", "revision", name="uq_campaign_rating_revision_revision"),
     )
 
 
