@@ -22,6 +22,7 @@ from forceskill.api.routers import (
     analysis,
     audit,
     auth,
+    campaigns,
     cohorts,
     exchange,
     experts,
@@ -59,7 +60,7 @@ def api_router() -> APIRouter:
         jobs,
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, references, progression,
+        analysis, audit, figures, robot, references, progression, campaigns,
     ):  # fmt: skip
         router.include_router(module.router)
     return router

@@ -1,0 +1,159 @@
+"""A rater's queue: the next item, an assigned item with their own rating, its force view.
+
+Everything here answers a rater about their own assigned items only, and names an item by its
+alias: never the trial's id, label, subject, group, date, a model output or another rater's
+score. An item not assigned to the caller reads as missing (404).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from forceskill.services.accounts.access import Principal, missing
+from forceskill.services.assessment.fitting import trial_profiles
+from forceskill.services.campaigns.campaigns import get_campaign, is_rater, rater_progress
+from forceskill.services.errors import Forbidden
+from forceskill.storage.models import Trial
+from forceskill.storage.models_campaigns import (
+    Campaign,
+    CampaignAssignment,
+    CampaignItem,
+    CampaignRating,
+)
+from forceskill.views.trial import force_profiles_figure
+
+
+def rater_campaign(session: Session, principal: Principal, campaign_id: int) -> Campaign:
+    """A campaign the caller rates in (a manager who is not one of its raters: 403)."""
+    campaign = get_campaign(session, principal, campaign_id)
+    if not is_rater(session, principal, campaign):
+        raise Forbidden("only the campaign's raters have a queue")
+    return campaign
+
+
+def assigned_item(
+    session: Session, principal: Principal, campaign: Campaign, item_id: int
+) -> tuple[CampaignItem, CampaignAssignment]:
+    """An item of the campaign assigned to the caller, else 404 as missing."""
+    row = session.execute(
+        select(CampaignItem, CampaignAssignment)
+        .join(CampaignAssignment, CampaignAssignment.item_id == CampaignItem.id)
+        .where(
+            CampaignItem.id == item_id,
+            CampaignItem.campaign_id == campaign.id,
+            CampaignAssignment.rater_id == principal.user.id,
+        )
+    ).one_or_none()
+    if row is None:
+        raise missing("item", item_id)
+    return row[0], row[1]
+
+
+def own_rating(session: Session, item_id: int, rater_id: int) -> CampaignRating | None:
+    return session.scalar(
+        select(CampaignRating).where(
+            CampaignRating.item_id == item_id, CampaignRating.rater_id == rater_id
+        )
+    )
+
+
+def rating_view(rating: CampaignRating | None) -> dict[str, Any] | None:
+    """The caller's own rating of an item with its kept revisions."""
+    if rating is None:
+        return None
+    return {
+        "scores": dict(rating.scores),
+        "comment": rating.comment,
+        "final": rating.final,
+        "revision": rating.revision,
+        "form_key": rating.form_key,
+        "form_version": rating.form_version,
+        "updated_at": rating.updated_at,
+        "history": [
+            {
+                "revision": r.revision,
+                "scores": dict(r.scores),
+                "comment": r.comment,
+                "reason": r.reason,
+                "saved_at": r.saved_at,
+            }
+            for r in rating.revisions
+        ],
+    }
+
+
+def item_view(
+    session: Session,
+    principal: Principal,
+    campaign: Campaign,
+    item: CampaignItem,
+    assignment: CampaignAssignment,
+) -> dict[str, Any]:
+    """One queue item as its rater sees it: alias, place, progress, views and own rating."""
+    done, total = rater_progress(session, campaign.id, principal.user.id)
+    base = f"/api/v1/campaigns/{campaign.id}/items/{item.id}"
+    return {
+        "item": item.id,
+        "alias": item.alias,
+        "position": assignment.position,
+        "done": done,
+        "total": total,
+        "force_url": f"{base}/force",
+        "video_url": None,
+        "rating": rating_view(own_rating(session, item.id, principal.user.id)),
+    }
+
+
+def next_item(session: Session, principal: Principal, campaign_id: int) -> dict[str, Any] | None:
+    """The first item of the caller's order without a final rating; None when all are final."""
+    campaign = rater_campaign(session, principal, campaign_id)
+    finals = select(CampaignRating.item_id).where(
+        CampaignRating.rater_id == principal.user.id,
+        CampaignRating.campaign_id == campaign.id,
+        CampaignRating.final.is_(True),
+    )
+    row = session.execute(
+        select(CampaignItem, CampaignAssignment)
+        .join(CampaignAssignment, CampaignAssignment.item_id == CampaignItem.id)
+        .where(
+            CampaignAssignment.campaign_id == campaign.id,
+            CampaignAssignment.rater_id == principal.user.id,
+            CampaignItem.id.not_in(finals),
+        )
+        .order_by(CampaignAssignment.position)
+        .limit(1)
+    ).one_or_none()
+    if row is None:
+        return None
+    return item_view(session, principal, campaign, row[0], row[1])
+
+
+def get_item(
+    session: Session, principal: Principal, campaign_id: int, item_id: int
+) -> dict[str, Any]:
+    """An item assigned to the caller (to review or amend a final rating)."""
+    campaign = rater_campaign(session, principal, campaign_id)
+    item, assignment = assigned_item(session, principal, campaign, item_id)
+    return item_view(session, principal, campaign, item, assignment)
+
+
+def force_view(
+    session: Session, principal: Principal, campaign_id: int, item_id: int
+) -> dict[str, Any]:
+    """The item's force profiles as a figure titled by nothing of the trial, without any model
+    output (no window mark either)."""
+    campaign = rater_campaign(session, principal, campaign_id)
+    item, _ = assigned_item(session, principal, campaign, item_id)
+    trial = session.get_one(Trial, item.trial_id)
+    profiles, _scale = trial_profiles(trial)
+    calibrated = trial.calibrated and all(i.force_n is not None for i in trial.incisions)
+    figure = force_profiles_figure(
+        profiles.tolist(),
+        1.0 / trial.sample_rate_hz,
+        "newton" if calibrated else "normalised",
+        sides=[i.side.value for i in trial.incisions],
+    )
+    return {"item": item.id, "alias": item.alias, "force": figure}
