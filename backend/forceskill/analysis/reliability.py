@@ -122,6 +122,8 @@ def _coincidence(ratings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per item its value counts (n_items, n_values) and 1 / (m_u - 1) for pairable items."""
     x = _as_table(ratings)
     values = np.unique(x[np.isfinite(x)])
+    if values.size == 0:
+        raise RatingsError("there are no ratings yet")
     counts = np.stack([(x == v).sum(axis=1) for v in values], axis=1).astype(float)
     m = counts.sum(axis=1)
     weight = np.where(m >= 2, 1.0 / np.maximum(m - 1, 1), 0.0)

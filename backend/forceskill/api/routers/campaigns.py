@@ -35,7 +35,7 @@ RATE = [require_scope("rate")]
 @router.get("/forms", response_model=list[FormRead], dependencies=[require_scope("read")])
 def list_forms(principal: CurrentPrincipal, session: DbSession) -> list[FormRead]:
     """The built-in forms and the newest version of each site form."""
-    return [FormRead(**f.to_dict()) for f in forms.list_forms(session)]
+    return [FormRead(**f.to_dict()) for f in forms.list_forms(session, principal)]
 
 
 @router.post(

@@ -67,8 +67,15 @@ def is_rater(session: Session, principal: Principal, campaign: Campaign) -> bool
     return session.get(CampaignRater, (campaign.id, principal.user.id)) is not None
 
 
+def require_campaign_role(principal: Principal) -> None:
+    """Trainees take no part in campaigns (403); admins, instructors and raters do."""
+    principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR, UserRole.RATER)
+
+
 def get_campaign(session: Session, principal: Principal, campaign_id: int) -> Campaign:
-    """A campaign its manager or one of its raters may see; 404 to anyone else."""
+    """A campaign its manager or one of its raters may see; 404 to anyone else (403 to a
+    trainee, who takes part in none)."""
+    require_campaign_role(principal)
     campaign = session.get(Campaign, campaign_id)
     if campaign is None or not (
         is_manager(principal, campaign) or is_rater(session, principal, campaign)
@@ -278,6 +285,7 @@ def describe(session: Session, principal: Principal, campaign: Campaign) -> dict
 
 def list_campaigns(session: Session, principal: Principal) -> list[Campaign]:
     """The campaigns the caller manages or rates in, newest first."""
+    require_campaign_role(principal)
     stmt = select(Campaign).order_by(Campaign.id.desc())
     if principal.role is not UserRole.ADMIN:
         rates = select(CampaignRater.campaign_id).where(CampaignRater.user_id == principal.user.id)

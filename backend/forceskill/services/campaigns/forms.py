@@ -214,8 +214,10 @@ def get_form(session: Session, key: str, version: int | None = None) -> Form:
     return _stored(row)
 
 
-def list_forms(session: Session) -> list[Form]:
-    """The built-in forms, then the newest version of every site form, by key."""
+def list_forms(session: Session, principal: Principal) -> list[Form]:
+    """The built-in forms, then the newest version of every site form, by key (instructors
+    and admins, who make campaigns)."""
+    principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     newest = (
         select(RatingForm.key, func.max(RatingForm.version).label("version"))
         .group_by(RatingForm.key)
