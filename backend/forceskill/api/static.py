@@ -28,7 +28,10 @@ from starlette.types import Scope
 
 import forceskill
 
-PAGES = ("login", "trials", "live", "instruments", "admin", "robot", "trial", "subject", "cohort")
+PAGES = (
+    "login", "trials", "live", "instruments", "admin", "robot", "trial", "subject", "cohort",
+    "rate", "campaigns",
+)  # fmt: skip
 IMMUTABLE = "public, max-age=31536000, immutable"
 REVALIDATE = "no-cache"
 UNVERSIONED_PLOTLY = "/vendor/plotly.min.js"

@@ -5,7 +5,7 @@ import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
 
 const $ = (id) => document.getElementById(id);
-const ROLES = ["trainee", "instructor", "admin"];
+const ROLES = ["trainee", "instructor", "rater", "admin"];
 const AUDIT_PAGE_SIZE = 25;
 const PASSWORD_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZabcdefghijkmnopqrstuvwxyz23456789";
 

@@ -9,6 +9,8 @@ const LINKS = [
   { href: "/subject", label: "My progress", roles: ["trainee"] },
   { href: "/instruments", label: "Instruments", roles: ["admin", "instructor"] },
   { href: "/robot", label: "Robot lab", roles: ["admin", "instructor"] },
+  { href: "/campaigns", label: "Campaigns", roles: ["admin", "instructor"] },
+  { href: "/rate", label: "Rate", roles: ["instructor", "rater"] },
   { href: "/admin", label: "Admin", roles: ["admin"] },
 ];
 
@@ -19,7 +21,7 @@ export function renderHeader(me) {
     el("a", { href: l.href, "aria-current": location.pathname === l.href ? "page" : null }, l.label));
   const logout = el("button", { id: "logout", type: "button", class: "link-button" }, "Log out");
   fill(header,
-    el("a", { class: "brand", href: "/trials" }, "force", el("span", {}, "skill")),
+    el("a", { class: "brand", href: me.role === "rater" ? "/rate" : "/trials" }, "force", el("span", {}, "skill")),
     el("nav", { "aria-label": "Main" }, nav),
     el("div", { class: "user" },
       el("span", { id: "user-name" }, me.display_name), " ",

@@ -9,7 +9,7 @@ from pydantic import AwareDatetime, BaseModel, Field, StringConstraints
 
 from forceskill.api.schemas.common import Boolean, Integer, Number, StrictInput
 from forceskill.services.campaigns.campaigns import MAX_RATERS, MAX_SEED, MAX_TRIALS
-from forceskill.services.campaigns.forms import MAX_ANCHOR, MAX_ITEMS, MAX_POINTS
+from forceskill.services.campaigns.forms import MAX_ANCHOR, MAX_ITEMS, MAX_SCORE
 from forceskill.services.campaigns.ratings import MAX_REASON
 from forceskill.services.validation import MAX_TEXT
 from forceskill.storage.models_campaigns import CampaignState
@@ -21,18 +21,18 @@ FormKey = Annotated[str, StringConstraints(min_length=1, max_length=32)]
 
 
 class AnchorIO(StrictInput):
-    value: Integer = Field(ge=0, le=100 + MAX_POINTS)
+    value: Integer = Field(ge=0, le=MAX_SCORE)
     text: str = Field(min_length=1, max_length=MAX_ANCHOR)
 
 
 class FormItemIO(StrictInput):
-    """One item: whole points ``min..max`` (2 to 11 points) and anchors on some of them."""
+    """One item: whole points ``min..max`` within 0-9 (a digit key each) and anchors on some."""
 
     key: ItemKey
     label: str = Field(min_length=1, max_length=120)
-    min: Integer = Field(ge=0, le=100)
-    max: Integer = Field(ge=1, le=100 + MAX_POINTS)
-    anchors: list[AnchorIO] = Field(default_factory=list, max_length=MAX_POINTS)
+    min: Integer = Field(ge=0, le=MAX_SCORE - 1)
+    max: Integer = Field(ge=1, le=MAX_SCORE)
+    anchors: list[AnchorIO] = Field(default_factory=list, max_length=MAX_SCORE + 1)
 
 
 class FormCreate(StrictInput):

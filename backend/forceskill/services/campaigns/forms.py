@@ -25,8 +25,8 @@ from forceskill.storage.models import UserRole
 from forceskill.storage.models_campaigns import RatingForm
 
 MAX_ITEMS = 30
-MAX_POINTS = 11
-"""A scale has at most 11 points (0-10), so every point has a digit key on the rater's page."""
+MAX_SCORE = 9
+"""Points run within 0-9, so every point has its digit key on the rater's page."""
 MAX_ANCHOR = 300
 KEY_PATTERN = re.compile(r"[a-z][a-z0-9_]{0,31}")
 BUILT_IN = ("osats", "thesis", "thesis_rubric")
@@ -232,14 +232,15 @@ def list_forms(session: Session, principal: Principal) -> list[Form]:
 
 
 def _check_item(index: int, raw: dict[str, Any]) -> dict[str, Any]:
-    """A site form's item, checked: key, label, a 2-11 point whole scale, anchors on it."""
+    """A site form's item, checked: key, label, a whole scale of 2+ points within 0-9, anchors
+    on it."""
     where = f"items[{index}]"
     key = raw.get("key")
     if not isinstance(key, str) or not KEY_PATTERN.fullmatch(key):
         raise InvalidInput(f"{where}.key must be 1-32 lower-case letters, digits or '_'")
     check_text(f"{where}.label", raw.get("label"), 120, min_length=1)
-    low = check_int(f"{where}.min", raw.get("min"), 0, 100)
-    high = check_int(f"{where}.max", raw.get("max"), low + 1, low + MAX_POINTS - 1)
+    low = check_int(f"{where}.min", raw.get("min"), 0, MAX_SCORE - 1)
+    high = check_int(f"{where}.max", raw.get("max"), low + 1, MAX_SCORE)
     anchors = []
     for a in raw.get("anchors", []):
         value = check_int(f"{where} anchor value", a.get("value"), low, high)
