@@ -26,8 +26,9 @@ def versioned_url() -> str:
     return f"/vendor/plotly-{hashlib.sha256(plotly_js().read_bytes()).hexdigest()[:16]}.min.js"
 
 
-def test_six_pages_draw_with_plotly() -> None:
-    assert sorted(PLOTTING_PAGES) == ["cohort", "instruments", "live", "robot", "subject", "trial"]
+def test_seven_pages_draw_with_plotly() -> None:
+    expected = ["cohort", "instruments", "live", "rate", "robot", "subject", "trial"]
+    assert sorted(PLOTTING_PAGES) == expected
 
 
 @pytest.mark.parametrize("page", PLOTTING_PAGES)

@@ -25,6 +25,9 @@ function when(timestamp) {
 }
 
 function builtFrom(provenance) {
+  if (provenance.source === "campaign") {
+    return `campaign ${provenance.campaign.name} · ${provenance.n_trials} trials (${provenance.n_rated} rated, ${provenance.n_surgeon} surgeons')`;
+  }
   if (provenance.source !== "site") return "the shipped reference cohort";
   const names = provenance.cohorts.map((c) => c.name).join(", ");
   return `${names} · ${provenance.n_trials} trials (${provenance.n_rated} rated, ${provenance.n_surgeon} surgeons')`;

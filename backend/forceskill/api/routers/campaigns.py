@@ -6,15 +6,17 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Path, Response
-from fastapi.responses import PlainTextResponse
+from fastapi.responses import JSONResponse, PlainTextResponse
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.campaigns import (
     MAX_ID,
     CampaignCreate,
     CampaignRead,
     CampaignStateSet,
     CampaignSummaryRead,
+    CampaignToReference,
     ForceViewRead,
     FormCreate,
     FormRead,
@@ -24,7 +26,16 @@ from forceskill.api.schemas.campaigns import (
     ReliabilityRead,
     SavedRatingRead,
 )
-from forceskill.services.campaigns import campaigns, export, forms, queue, ratings, reliability
+from forceskill.api.schemas.jobs import JobRead
+from forceskill.services.campaigns import (
+    campaigns,
+    export,
+    forms,
+    queue,
+    ratings,
+    reliability,
+    to_reference,
+)
 
 router = APIRouter(prefix="/campaigns", tags=["campaigns"])
 CampaignId = Annotated[int, Path(ge=1, le=MAX_ID, description="campaign id")]
@@ -200,3 +211,18 @@ def export_ratings(
     return PlainTextResponse(
         text, media_type="text/csv", headers={"Content-Disposition": disposition}
     )
+
+
+@router.post(
+    "/{campaign_id}/reference",
+    status_code=202,
+    response_model=JobRead,
+    responses={202: {"description": "the build job (its result links the version)"}},
+    dependencies=[require_scope("admin")],
+)
+def build_reference(
+    campaign_id: CampaignId, body: CampaignToReference, principal: CurrentPrincipal,
+    session: DbSession,
+) -> JSONResponse:  # fmt: skip
+    """Queue a new site reference version learnt from a closed campaign's final ratings."""
+    return accepted(to_reference.request_reference(session, principal, campaign_id, name=body.name))

@@ -75,6 +75,12 @@ class CampaignStateSet(StrictInput):
     state: CampaignState
 
 
+class CampaignToReference(StrictInput):
+    """The name of the reference version to build from a closed campaign."""
+
+    name: str = Field(min_length=1, max_length=120)
+
+
 class ProgressRead(BaseModel):
     done: int = Field(description="final ratings")
     total: int = Field(description="assigned items")

@@ -112,9 +112,7 @@ def _reference_scores(ratings: Sequence[Rating]) -> tuple[dict[str, float | None
     return scores, skipped
 
 
-def _cohort_trial(
-    trial: Trial, label: str, scores: dict[str, float | None]
-) -> pipeline.CohortTrial:
+def cohort_trial(trial: Trial, label: str, scores: dict[str, float | None]) -> pipeline.CohortTrial:
     """A stored trial as the pipeline learns from it: normalised profiles, like its fits, and
     its subject's code (the evidence's leave-subject-out unit)."""
     profiles, scale = fitting.trial_profiles(trial)
@@ -140,7 +138,7 @@ def _candidates(ids: Sequence[int], include_unrated: bool) -> Select[tuple[Trial
     return stmt.where(or_(rated, Subject.role == SubjectRole.SURGEON))
 
 
-def _reference_label(label: str, subject_code: str, shared: set[str]) -> str:
+def reference_label(label: str, subject_code: str, shared: set[str]) -> str:
     """A trial's name in the reference, which keys its trials by name: its label, or
     ``subject/label`` when trials of other subjects hold the label too (unique per subject)."""
     return f"{subject_code}/{label}" if label in shared else label
@@ -184,7 +182,7 @@ def plan_build(session: Session, cohort_ids: Sequence[int], include_unrated: boo
         ).all()
     )
     left_out = {
-        _reference_label(label, code, shared): "neither rated nor a surgeon's"
+        reference_label(label, code, shared): "neither rated nor a surgeon's"
         for label, code in unrated
     }
     rows = session.scalars(
@@ -198,13 +196,13 @@ def plan_build(session: Session, cohort_ids: Sequence[int], include_unrated: boo
     for trial in rows:
         scores, skipped = _reference_scores(trial.ratings)
         surgeon = trial.subject.role is SubjectRole.SURGEON
-        label = _reference_label(trial.label, trial.subject.code, shared)
+        label = reference_label(trial.label, trial.subject.code, shared)
         if len(trial.incisions) < 2:
             left_out[label] = "fewer than 2 incisions"
         elif not (scores or surgeon or include_unrated):
             left_out[label] = "; ".join(skipped)
         else:
-            trials.append(_cohort_trial(trial, label, scores))
+            trials.append(cohort_trial(trial, label, scores))
             rated += bool(scores)
             surgeons += surgeon
     if rated < MIN_RATED_TRIALS or surgeons < MIN_SURGEON_TRIALS:

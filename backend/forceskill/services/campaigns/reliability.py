@@ -29,7 +29,12 @@ from forceskill.services.campaigns.campaigns import campaign_form, managed_campa
 from forceskill.services.campaigns.forms import Form
 from forceskill.storage.base import utcnow
 from forceskill.storage.models import Cohort, ReferenceModel, Subject, Trial, User
-from forceskill.storage.models_campaigns import Campaign, CampaignRater, CampaignRating
+from forceskill.storage.models_campaigns import (
+    Campaign,
+    CampaignItem,
+    CampaignRater,
+    CampaignRating,
+)
 
 TOTAL = "total"
 
@@ -90,15 +95,25 @@ def _coefficients(table: np.ndarray, k: int, seed: int) -> dict[str, Any]:
 
 def _reference_label(session: Session, row: ReferenceModel, trial: Trial) -> str | None:
     """The trial's name among the active reference's own trials, or None when it is not one:
-    the shipped reference learnt from the reference cohort, a site build from its cohorts."""
+    the shipped reference learnt from the reference cohort, a site build from its cohorts, a
+    campaign's from that campaign's trials."""
     provenance = row.provenance or {}
-    if provenance.get("source") == "site":
-        cohorts = {c["id"] for c in provenance.get("cohorts", [])}
-    else:
-        cohorts = set(session.scalars(select(Cohort.id).where(Cohort.is_reference.is_(True))))
     subject = session.get_one(Subject, trial.subject_id)
-    if subject.cohort_id not in cohorts:
-        return None
+    if provenance.get("source") == "campaign":
+        learnt = select(CampaignItem.id).where(
+            CampaignItem.campaign_id == provenance["campaign"]["id"],
+            CampaignItem.trial_id == trial.id,
+        )
+        if session.scalar(learnt) is None:
+            return None
+    else:
+        if provenance.get("source") == "site":
+            cohorts = {c["id"] for c in provenance.get("cohorts", [])}
+        else:
+            shipped = select(Cohort.id).where(Cohort.is_reference.is_(True))
+            cohorts = set(session.scalars(shipped))
+        if subject.cohort_id not in cohorts:
+            return None
     loo = reference_of(row).assessment.loo
     for label in (f"{subject.code}/{trial.label}", trial.label):
         if label in loo:
