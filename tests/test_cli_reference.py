@@ -46,7 +46,8 @@ def test_report_json_has_exactly_the_agreed_structure(built):
     result = run("reference", "report", str(out), "--json")
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert set(report) == {"experts", "trials", "evidence", "yardstick"}
+    assert set(report) == {"experts", "trials", "evidence", "yardstick", "learning_curve"}
+    assert [p["n"] for p in report["learning_curve"]] == [10, 15]
     keys = {
         "predictor",
         "loo_mae",

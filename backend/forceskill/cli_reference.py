@@ -20,6 +20,7 @@ from forceskill.analysis.evidence import (
     DEFAULT_UNIT,
     UNITS,
 )
+from forceskill.analysis.ratings_curve import DEFAULT_REPEATS as DEFAULT_CURVE_REPEATS
 from forceskill.cli_options import add_database, settings_from
 
 if TYPE_CHECKING:
@@ -63,7 +64,9 @@ def cmd_reference_build(args: argparse.Namespace) -> int:
 def cmd_reference_report(args: argparse.Namespace) -> int:
     """Re-learn REF.json's reference from its stored fits, print the nested-LOO record and the
     evidence (pre-specified predictor, permutation p with Holm, CV+ intervals, yardstick)."""
-    from forceskill.analysis import evidence, pipeline
+    from forceskill.analysis import evidence, pipeline, ratings_curve
+    from forceskill.analysis.assessment import CONSENSUS
+    from forceskill.analysis.evidence import score_targets
     from forceskill.services.assessment.reference_files import read_model
     from forceskill.services.errors import InvalidInput
 
@@ -88,6 +91,12 @@ def cmd_reference_report(args: argparse.Namespace) -> int:
             seed=args.seed,
             progress=lambda done, total: _progress(f"evidence: axes refit {done}/{total}"),
         )
+        curve = ratings_curve.learning_curve(
+            np.array(model.parameters),
+            score_targets(model.scores)[CONSENSUS],
+            repeats=args.curve_repeats,
+            seed=args.seed,
+        )
     except (InvalidInput, ValueError) as exc:
         print(f"\nreference report: {getattr(exc, 'message', exc)}", file=sys.stderr)
         return 1
@@ -95,6 +104,7 @@ def cmd_reference_report(args: argparse.Namespace) -> int:
     report = model.assessment.report() | {
         "evidence": found.to_dict(),
         "yardstick": evidence.yardstick(model.scores),
+        "learning_curve": [point.to_dict() for point in curve],
     }
     if args.json:
         print(json.dumps(report, indent=2, allow_nan=False))
@@ -110,7 +120,19 @@ def cmd_reference_report(args: argparse.Namespace) -> int:
             f"{100 * record['interval_coverage']:.0f} %"
         )
     _print_evidence(report["evidence"], report["yardstick"])
+    _print_curve(report["learning_curve"])
     return 0
+
+
+def _print_curve(curve: list[dict[str, Any]]) -> None:
+    """The consensus predictor's learning curve as text: one line per number of rated trials."""
+    print("\nLearning curve (consensus, nested leave-one-out MAE over subsamples of rated trials):")
+    for point in curve:
+        print(
+            f"{point['n']:>5} rated: MAE {point['mae_mean']:.3f} +- {point['mae_sd']:.3f} "
+            f"(range {point['mae_min']:.3f}-{point['mae_max']:.3f}, {point['repeats']} "
+            f"subsamples) vs the average's {point['baseline_mae_mean']:.3f}"
+        )
 
 
 def _print_evidence(found: dict[str, Any], yardstick: dict[str, Any]) -> None:
@@ -283,6 +305,12 @@ def add_reference_commands(commands: argparse._SubParsersAction) -> None:
         type=_bounded(0, 2**32 - 1),
         default=DEFAULT_SEED,
         help=f"seed of the shuffles (default {DEFAULT_SEED})",
+    )
+    report.add_argument(
+        "--curve-repeats",
+        type=_bounded(2, 200),
+        default=DEFAULT_CURVE_REPEATS,
+        help=f"subsamples per size of the learning curve (2-200, default {DEFAULT_CURVE_REPEATS})",
     )
     report.set_defaults(func=cmd_reference_report)
     versions = actions.add_parser("versions", help="the site database's stored versions")
