@@ -8,6 +8,7 @@ import csv
 import io
 import json
 from dataclasses import dataclass
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from tests.conftest import login_client
 from forceskill.analysis.reliability import icc
 from forceskill.storage.models import AuditEntry, Trial, UserRole
 from forceskill.storage.models_campaigns import (
+    Campaign,
     CampaignAssignment,
     CampaignItem,
     CampaignRating,
@@ -411,3 +413,45 @@ def test_create_refuses_bad_designs_and_invisible_trials(as_instructor, setup, w
     assert twice.status_code == 422
     assert _create(as_instructor, setup, form="nope").status_code == 404
     assert _count(session, CampaignAssignment) == before
+
+
+def test_a_passed_deadline_closes_the_campaign_for_ratings(as_instructor, setup, session):
+    past = _create(as_instructor, setup, deadline="2020-01-01T00:00:00Z")
+    assert past.status_code == 422 and "future" in past.json()["error"]["message"]
+    made = _create(as_instructor, setup, deadline="2099-01-01T00:00:00+02:00").json()
+    assert made["deadline"].startswith("2098-12-31T22:00:00")
+    client = setup.clients[0]
+    item = client.get(f"{BASE}/{made['id']}/next").json()["item"]
+    campaign = session.get(Campaign, made["id"])
+    campaign.deadline = datetime(2021, 1, 1, tzinfo=UTC)
+    session.commit()
+    assert client.get(f"{BASE}/{made['id']}").json()["state"] == "closed"
+    late = client.post(
+        f"{BASE}/{made['id']}/ratings", json={"item": item, "scores": _all_scores(3)}
+    )
+    assert late.status_code == 409 and late.json()["error"]["code"] == "campaign_closed"
+    assert _count(session, CampaignRating) == 0
+
+
+def test_an_instructor_rates_too_but_sees_results_only_once_it_is_closed(
+    as_admin, as_instructor, setup, world
+):
+    raters = [world.instructor.id, setup.raters[0].id]
+    made = as_admin.post(
+        BASE,
+        json={"name": "Mixed", "form": "thesis", "trial_ids": [t.id for t in setup.trials],
+              "rater_ids": raters, "ratings_per_trial": 2, "seed": SEED},
+    ).json()  # fmt: skip
+    assert made["manager"] is not None  # an admin manages every campaign
+    mine = as_instructor.get(f"{BASE}/{made['id']}").json()
+    assert mine["manager"] is None and mine["my_progress"] == {"done": 0, "total": 6}
+    assert as_instructor.get(f"{BASE}/{made['id']}/next").status_code == 200
+    own = _create(as_instructor, setup, rater_ids=raters, form="thesis").json()["id"]
+    blind = as_instructor.get(f"{BASE}/{own}/reliability")
+    assert (
+        blind.status_code == 403 and "does not see its results" in blind.json()["error"]["message"]
+    )
+    assert as_instructor.get(f"{BASE}/{own}/export").status_code == 403
+    assert as_instructor.put(f"{BASE}/{own}/state", json={"state": "closed"}).status_code == 200
+    assert as_instructor.get(f"{BASE}/{own}/reliability").status_code == 200
+    assert as_admin.get(f"{BASE}/{made['id']}/reliability").status_code == 200

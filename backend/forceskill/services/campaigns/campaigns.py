@@ -11,7 +11,7 @@ from __future__ import annotations
 import secrets
 from collections import Counter
 from collections.abc import Sequence
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Any
 
 from sqlalchemy import func, select
@@ -149,6 +149,7 @@ def create_campaign(
         raise InvalidInput(f"ratings_per_trial must be from 1 to the {len(raters)} raters")
     if deadline is not None and deadline <= utcnow():
         raise InvalidInput("the deadline must be in the future")
+    deadline = None if deadline is None else deadline.astimezone(UTC)  # stored and read as UTC
     seed = secrets.randbelow(MAX_SEED + 1) if seed is None else seed
     campaign = Campaign(
         name=name,
