@@ -60,10 +60,8 @@ def own_rating(session: Session, item_id: int, rater_id: int) -> CampaignRating 
     )
 
 
-def rating_view(rating: CampaignRating | None) -> dict[str, Any] | None:
+def rating_view(rating: CampaignRating) -> dict[str, Any]:
     """The caller's own rating of an item with its kept revisions."""
-    if rating is None:
-        return None
     return {
         "scores": dict(rating.scores),
         "comment": rating.comment,
@@ -95,6 +93,7 @@ def item_view(
     """One queue item as its rater sees it: alias, place, progress, views and own rating."""
     done, total = rater_progress(session, campaign.id, principal.user.id)
     base = f"/api/v1/campaigns/{campaign.id}/items/{item.id}"
+    rating = own_rating(session, item.id, principal.user.id)
     return {
         "item": item.id,
         "alias": item.alias,
@@ -103,7 +102,7 @@ def item_view(
         "total": total,
         "force_url": f"{base}/force",
         "video_url": None,
-        "rating": rating_view(own_rating(session, item.id, principal.user.id)),
+        "rating": None if rating is None else rating_view(rating),
     }
 
 

@@ -95,6 +95,4 @@ def save_rating(
         item=item.id, form=f"{form.key} v{form.version}", scores=checked,
         **({"reason": reason} if amending else {}),
     )  # fmt: skip
-    view = rating_view(rating)
-    assert view is not None
-    return {"item": item.id, "alias": item.alias} | view
+    return {"item": item.id, "alias": item.alias} | rating_view(rating)
