@@ -112,6 +112,8 @@ def test_three_raters_rate_by_keyboard_and_the_instructor_sees_reliability_updat
             aliases.append(name)
             rater.keyboard.press(str(score_for(name, index)))
             expect(rater.locator(".point[aria-pressed=true]")).to_have_count(1)
+            if index == 0 and done == 0:
+                screenshot(rater, "campaign-rater-item")
             rater.keyboard.press("n")
             expect(rater.locator("#rate-progress")).to_have_text(f"{done + 1} of {N_TRIALS} rated")
         expect(rater.locator("#rate-done")).to_contain_text(f"All done: {N_TRIALS} of {N_TRIALS}")

@@ -24,6 +24,8 @@ READY = {  # what shows a page holds its data (besides no status line still sayi
     "/instruments": "document.querySelector('#site-header nav') !== null",
     "/robot": "document.getElementById('lab-status').hidden",
     "/admin": "document.querySelectorAll('#users-table tbody tr').length > 0",
+    "/campaigns": "!document.getElementById('campaign-new').hidden",
+    "/rate": "!document.getElementById('campaign-list-section').hidden",
 }  # fmt: skip
 WIDTH = "() => [document.documentElement.scrollWidth, document.documentElement.clientWidth]"
 
