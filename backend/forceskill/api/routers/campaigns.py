@@ -5,10 +5,13 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Response
+from fastapi import APIRouter, Path, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
+from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.error_responses import declare
+from forceskill.api.heavy import heavy_read
 from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.campaigns import (
     MAX_ID,
@@ -27,6 +30,7 @@ from forceskill.api.schemas.campaigns import (
     SavedRatingRead,
 )
 from forceskill.api.schemas.jobs import JobRead
+from forceskill.services.accounts.access import Principal
 from forceskill.services.campaigns import (
     campaigns,
     export,
@@ -188,11 +192,20 @@ def save_rating(
     "/{campaign_id}/reliability",
     response_model=ReliabilityRead,
     dependencies=[require_scope("read")],
+    responses=declare(503),
 )
 def read_reliability(
-    campaign_id: CampaignId, principal: CurrentPrincipal, session: DbSession
+    campaign_id: CampaignId, request: Request, principal: CurrentPrincipal, session: DbSession
+) -> Response:
+    """ICC, alpha, rater bias and the model against the consensus, from the final ratings now
+    (a heavy read: its bootstraps take seconds on large campaigns)."""
+    return heavy_read(request, session, principal, compute_reliability, campaign_id=campaign_id)
+
+
+def compute_reliability(
+    session: Session, principal: Principal, *, campaign_id: int
 ) -> ReliabilityRead:
-    """ICC, alpha, rater bias and the model against the consensus, from the final ratings now."""
+    """The reliability report (run by `api.heavy`, in a worker where the data allows)."""
     return ReliabilityRead(**reliability.reliability(session, principal, campaign_id))
 
 
