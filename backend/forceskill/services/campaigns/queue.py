@@ -52,12 +52,15 @@ def assigned_item(
     return row[0], row[1]
 
 
-def own_rating(session: Session, item_id: int, rater_id: int) -> CampaignRating | None:
-    return session.scalar(
-        select(CampaignRating).where(
-            CampaignRating.item_id == item_id, CampaignRating.rater_id == rater_id
-        )
+def own_rating(
+    session: Session, item_id: int, rater_id: int, *, lock: bool = False
+) -> CampaignRating | None:
+    """The rater's rating of an item; ``lock`` holds its row (PostgreSQL) until the save ends,
+    so two saves of one rating apply one after the other."""
+    stmt = select(CampaignRating).where(
+        CampaignRating.item_id == item_id, CampaignRating.rater_id == rater_id
     )
+    return session.scalar(stmt.with_for_update() if lock else stmt)
 
 
 def rating_view(rating: CampaignRating) -> dict[str, Any]:

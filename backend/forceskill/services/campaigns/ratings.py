@@ -8,6 +8,7 @@ is 409.
 
 from __future__ import annotations
 
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import audit
@@ -55,7 +56,7 @@ def save_rating(
     check_text("comment", comment, MAX_TEXT, multiline=True)
     if reason is not None:
         check_text("reason", reason, MAX_REASON, min_length=1, multiline=True)
-    rating = own_rating(session, item.id, principal.user.id)
+    rating = own_rating(session, item.id, principal.user.id, lock=True)
     amending = rating is not None and rating.final
     if amending and not final:
         raise FinalAlready("this item's rating is final: amend it with final and a reason")
@@ -88,7 +89,12 @@ def save_rating(
         )
     else:
         rating.revision = 0
-    session.flush()
+    try:
+        session.flush()
+    except IntegrityError:  # a concurrent first save of this item's rating was stored first
+        raise Conflict(
+            "another save of this rating arrived at the same moment; send it again"
+        ) from None
     action = "amend" if amending else ("rate" if final else "save_draft")
     audit.record(
         session, principal.user, action, "campaign_rating", rating.id, campaign=campaign.id,
