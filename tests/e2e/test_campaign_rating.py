@@ -95,7 +95,10 @@ def test_three_raters_rate_by_keyboard_and_the_instructor_sees_reliability_updat
     page.get_by_role("button", name="Create campaign").click()
     page.wait_for_url(re.compile(r".*/campaigns\?id=\d+$"))
     campaign_id = int(page.url.rsplit("=", 1)[1])
-    expect(page.locator("#reliability-when")).to_have_attribute("data-n-final", "0")
+    # the first heavy read may wait for its worker process to start (docs/architecture.md)
+    expect(page.locator("#reliability-when")).to_have_attribute(
+        "data-n-final", "0", timeout=120_000
+    )
     total = page.locator("#reliability-table tbody tr[data-key=total] td")
     expect(total.nth(2)).to_have_text("—")
 
