@@ -1,5 +1,7 @@
 """Rating campaigns (issue 26): site forms, campaigns, blinded items, queues, ratings and their
 revisions; and the ``rater`` role, whose accounts reach only their campaigns' queues.
+Downgrading deletes the ``rater`` accounts (the old role CHECK cannot hold them) with the
+campaign tables.
 
 Revision ID: 0014
 Revises: 0010
