@@ -18,7 +18,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import audit
-from forceskill.services.accounts.access import Principal, missing
+from forceskill.services.accounts.access import Principal, missing, subject_visibility
 from forceskill.services.campaigns.assignment import (
     aliases,
     balanced_assignment,
@@ -26,10 +26,9 @@ from forceskill.services.campaigns.assignment import (
     rater_order,
 )
 from forceskill.services.campaigns.forms import Form, get_form
-from forceskill.services.catalog.trials import get_trial
 from forceskill.services.errors import Conflict, Forbidden, InvalidInput
 from forceskill.storage.base import utcnow
-from forceskill.storage.models import Trial, TrialStatus, User, UserRole
+from forceskill.storage.models import Incision, Subject, Trial, TrialStatus, User, UserRole
 from forceskill.storage.models_campaigns import (
     Campaign,
     CampaignAssignment,
@@ -109,13 +108,25 @@ def _unique(what: str, ids: Sequence[int], high: int) -> list[int]:
 
 
 def _check_trials(session: Session, principal: Principal, trial_ids: list[int]) -> list[Trial]:
-    trials = []
+    """The trials, in the order given, each visible to the caller (else 404 as missing) and
+    with a completed recording (else 422); two queries whatever their number."""
+    visible = {
+        t.id: t
+        for t in session.scalars(
+            select(Trial)
+            .join(Subject)
+            .where(Trial.id.in_(trial_ids), subject_visibility(principal))
+        )
+    }
+    recorded = set(
+        session.scalars(select(Incision.trial_id).where(Incision.trial_id.in_(visible)).distinct())
+    )
     for trial_id in trial_ids:
-        trial = get_trial(session, principal, trial_id)
-        if trial.status is TrialStatus.RECORDING or not trial.incisions:
+        if trial_id not in visible:
+            raise missing("trial", trial_id)
+        if visible[trial_id].status is TrialStatus.RECORDING or trial_id not in recorded:
             raise InvalidInput(f"trial {trial_id} has no completed recording to rate")
-        trials.append(trial)
-    return trials
+    return [visible[i] for i in trial_ids]
 
 
 def _check_raters(session: Session, rater_ids: list[int]) -> list[User]:
