@@ -93,32 +93,41 @@ def _coefficients(table: np.ndarray, k: int, seed: int) -> dict[str, Any]:
     return out
 
 
-def _reference_label(session: Session, row: ReferenceModel, trial: Trial) -> str | None:
-    """The trial's name among the active reference's own trials, or None when it is not one:
-    the shipped reference learnt from the reference cohort, a site build from its cohorts, a
-    campaign's from that campaign's trials."""
+def _reference_labels(
+    session: Session, row: ReferenceModel, trial_ids: list[int]
+) -> dict[int, str]:
+    """Trial id -> its name among the active reference's own trials, for those it learnt from:
+    the shipped reference the reference cohort's, a site build its cohorts', a campaign's that
+    campaign's trials."""
     provenance = row.provenance or {}
-    subject = session.get_one(Subject, trial.subject_id)
+    rows = session.execute(
+        select(Trial.id, Trial.label, Subject.code, Subject.cohort_id)
+        .join(Subject)
+        .where(Trial.id.in_(trial_ids))
+    ).all()
     if provenance.get("source") == "campaign":
-        learnt = select(CampaignItem.id).where(
-            CampaignItem.campaign_id == provenance["campaign"]["id"],
-            CampaignItem.trial_id == trial.id,
+        learnt = set(
+            session.scalars(
+                select(CampaignItem.trial_id).where(
+                    CampaignItem.campaign_id == provenance["campaign"]["id"]
+                )
+            )
         )
-        if session.scalar(learnt) is None:
-            return None
+        rows = [r for r in rows if r.id in learnt]
     else:
         if provenance.get("source") == "site":
             cohorts = {c["id"] for c in provenance.get("cohorts", [])}
         else:
             shipped = select(Cohort.id).where(Cohort.is_reference.is_(True))
             cohorts = set(session.scalars(shipped))
-        if subject.cohort_id not in cohorts:
-            return None
+        rows = [r for r in rows if r.cohort_id in cohorts]
     loo = reference_of(row).assessment.loo
-    for label in (f"{subject.code}/{trial.label}", trial.label):
-        if label in loo:
-            return label
-    return None
+    labels = {}
+    for r in rows:
+        label = next((n for n in (f"{r.code}/{r.label}", r.label) if n in loo), None)
+        if label is not None:
+            labels[r.id] = label
+    return labels
 
 
 def held_out_predictions(session: Session, trial_ids: list[int]) -> dict[int, float]:
@@ -130,12 +139,11 @@ def held_out_predictions(session: Session, trial_ids: list[int]) -> dict[int, fl
         return {}
     fitted = stored_analyses(session, trial_ids, row)
     loo = reference_of(row).assessment.loo
+    own = _reference_labels(session, row, trial_ids)
     result: dict[int, float] = {}
     for trial_id in trial_ids:
-        trial = session.get_one(Trial, trial_id)
-        label = _reference_label(session, row, trial)
-        if label is not None:
-            answer = loo[label].get("consensus")
+        if trial_id in own:
+            answer = loo[own[trial_id]].get("consensus")
             if answer is not None:
                 result[trial_id] = float(answer.score)
             continue
