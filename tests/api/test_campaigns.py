@@ -185,6 +185,7 @@ def _walk(client, campaign_id: int, score: int) -> list[dict]:  # type: ignore[n
     assert response.status_code == 204 and response.content == b""
     bodies.append(client.get(f"{BASE}/{campaign_id}").json())
     bodies.append(client.get(BASE).json())
+    bodies.append(client.get(f"{BASE}/{campaign_id}/queue").json())
     return bodies
 
 
@@ -333,6 +334,12 @@ def test_drafts_autosave_then_a_final_is_amended_only_with_a_reason_and_kept(
         (2, "re-watched", 3),
     ]
     assert client.get(f"{BASE}/{campaign_id}/next").json()["item"] != item
+    entries = client.get(f"{BASE}/{campaign_id}/queue").json()
+    assert [e["position"] for e in entries] == [1, 2, 3, 4]
+    assert [(e["item"], e["final"], e["revision"]) for e in entries if e["final"]] == [
+        (item, True, 2)
+    ]
+    assert "scores" not in json.dumps(entries)
     actions = list(
         session.scalars(
             select(AuditEntry.action)

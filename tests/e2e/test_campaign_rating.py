@@ -121,6 +121,19 @@ def test_three_raters_rate_by_keyboard_and_the_instructor_sees_reliability_updat
             expect(rater.locator("#rate-progress")).to_have_text(f"{done + 1} of {N_TRIALS} rated")
         expect(rater.locator("#rate-done")).to_contain_text(f"All done: {N_TRIALS} of {N_TRIALS}")
         assert len(set(aliases)) == N_TRIALS
+        if index == 0:  # amend the first trial: Enter on its button, a digit, the reason, Esc, n
+            amend = rater.get_by_role("button", name=f"Amend {aliases[0]}")
+            amend.focus()
+            rater.keyboard.press("Enter")
+            expect(rater.locator("#rate-alias")).to_have_text(aliases[0])
+            expect(rater.locator("#rate-reason-row")).to_be_visible()
+            rater.keyboard.press(str(3 - score_for(aliases[0], index)))
+            rater.locator("#rate-reason").focus()
+            rater.keyboard.type("re-watched the force profile")
+            rater.keyboard.press("Escape")
+            rater.keyboard.press("n")
+            expect(rater.locator("#rate-done")).to_be_visible()
+            expect(rater.get_by_text("revision 2")).to_have_count(1)
         raters.append(aliases)
         # the instructor's page follows the ratings as they land
         page.wait_for_function(

@@ -12,6 +12,7 @@ const API_PREFIX = "/api/v1";
 
 let campaign = null;
 let current = null; // the queue item shown
+let amending = false; // the item shown has a final rating: only an amendment with a reason
 let scores = {};
 let active = 0;
 let saving = Promise.resolve(); // drafts and finals go one after the other, in order
@@ -82,10 +83,12 @@ function score(index, value) {
 
 function post(final) {
   const body = { item: current.item, scores: { ...scores }, final, comment: $("rate-comment").value };
+  if (amending) body.reason = $("rate-reason").value;
   return api(`/campaigns/${campaign.id}/ratings`, { method: "POST", body });
 }
 
 function saveDraft() {
+  if (amending) return saving; // a draft never replaces a final rating
   const item = current.item;
   saving = saving.then(async () => {
     if (!current || current.item !== item) return;
@@ -106,6 +109,11 @@ async function submit() {
     setStatus($("rate-error"), `Score every item first: ${missing.join(", ")}.`, "error");
     return;
   }
+  if (amending && !$("rate-reason").value.trim()) {
+    setStatus($("rate-error"), "Give the reason for the amendment first.", "error");
+    $("rate-reason").focus();
+    return;
+  }
   const button = $("rate-submit");
   button.disabled = true;
   saving = saving.then(() => post(true));
@@ -124,11 +132,16 @@ async function submit() {
 
 async function show(item) {
   current = item;
+  amending = Boolean(item.rating && item.rating.final);
+  $("rate-reason-row").hidden = !amending;
+  $("rate-reason").value = "";
+  $("rate-submit").textContent = amending ? "Amend and next (n)" : "Submit and next (n)";
   scores = { ...(item.rating ? item.rating.scores : {}) };
   active = Math.max(0, items().findIndex((i) => scores[i.key] === undefined));
   $("rate-alias").textContent = item.alias;
   $("rate-comment").value = item.rating ? item.rating.comment : "";
-  $("rate-saved").textContent = item.rating ? "Draft restored." : "";
+  $("rate-saved").textContent = !item.rating ? ""
+    : amending ? `Final rating, revision ${item.rating.revision}.` : "Draft restored.";
   $("rate-error").hidden = true;
   showProgress(item.done, item.total);
   $("rate-item").hidden = false;
@@ -138,7 +151,26 @@ async function show(item) {
   if (current === item) await renderFigure("force-figure", view.force);
 }
 
+async function listRated() {
+  const rated = (await api(`/campaigns/${campaign.id}/queue`)).filter((e) => e.final);
+  fill($("rated-list"), rated.map((e) => el("li", {},
+    el("button", { type: "button", class: "link-button", "data-amend": e.item },
+      `Amend ${e.alias}`), " ",
+    el("span", { class: "hint" }, `revision ${e.revision}`))));
+  $("rated-section").hidden = rated.length === 0;
+}
+
+async function amend(itemId) {
+  try {
+    await show(await api(`/campaigns/${campaign.id}/items/${itemId}`));
+    $("rate-done").hidden = true;
+  } catch (error) {
+    setStatus($("rate-error"), message(error), "error");
+  }
+}
+
 async function loadNext() {
+  await listRated();
   const item = await api(`/campaigns/${campaign.id}/next`);
   if (item === null) {
     current = null;
@@ -153,7 +185,9 @@ async function loadNext() {
 
 function onKey(event) {
   if (!current || event.ctrlKey || event.metaKey || event.altKey) return;
-  if (event.target.closest("textarea, input, select")) return;
+  const typing = event.target.closest("textarea, input, select");
+  if (typing && event.key === "Escape") typing.blur(); // back to the scoring keys
+  if (typing) return;
   if (/^[0-9]$/.test(event.key)) {
     event.preventDefault();
     score(active, Number(event.key));
@@ -194,6 +228,10 @@ async function main() {
         submit();
       });
       $("rate-comment").addEventListener("change", saveDraft);
+      $("rated-list").addEventListener("click", (event) => {
+        const button = event.target.closest("button[data-amend]");
+        if (button) amend(Number(button.dataset.amend));
+      });
       document.addEventListener("keydown", onKey);
       await loadNext();
     }

@@ -23,6 +23,7 @@ from forceskill.api.schemas.campaigns import (
     ForceViewRead,
     FormCreate,
     FormRead,
+    QueueEntryRead,
     QueueItemRead,
     RaterRead,
     RatingSave,
@@ -152,6 +153,14 @@ def next_item(
     """The caller's next item without a final rating, in their own shuffled order."""
     item = queue.next_item(session, principal, campaign_id)
     return Response(status_code=204) if item is None else QueueItemRead(**item)
+
+
+@router.get("/{campaign_id}/queue", response_model=list[QueueEntryRead], dependencies=RATE)
+def read_queue(
+    campaign_id: CampaignId, principal: CurrentPrincipal, session: DbSession
+) -> list[QueueEntryRead]:
+    """The caller's items in their own order, with which are final (to review or amend)."""
+    return [QueueEntryRead(**e) for e in queue.my_queue(session, principal, campaign_id)]
 
 
 @router.get("/{campaign_id}/items/{item_id}", response_model=QueueItemRead, dependencies=RATE)

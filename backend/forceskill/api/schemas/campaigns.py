@@ -166,6 +166,16 @@ class QueueItemRead(BaseModel):
     rating: OwnRatingRead | None
 
 
+class QueueEntryRead(BaseModel):
+    """One item of the caller's queue in their order, without any score."""
+
+    item: int
+    alias: str
+    position: int
+    final: bool
+    revision: int
+
+
 class ForceViewRead(BaseModel):
     item: int
     alias: str

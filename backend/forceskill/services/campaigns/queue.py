@@ -133,6 +133,35 @@ def next_item(session: Session, principal: Principal, campaign_id: int) -> dict[
     return item_view(session, principal, campaign, row[0], row[1])
 
 
+def my_queue(session: Session, principal: Principal, campaign_id: int) -> list[dict[str, Any]]:
+    """The caller's items in their order: alias, place, and whether (and how often) final."""
+    campaign = rater_campaign(session, principal, campaign_id)
+    rows = session.execute(
+        select(CampaignItem, CampaignAssignment, CampaignRating)
+        .join(CampaignAssignment, CampaignAssignment.item_id == CampaignItem.id)
+        .outerjoin(
+            CampaignRating,
+            (CampaignRating.item_id == CampaignItem.id)
+            & (CampaignRating.rater_id == principal.user.id),
+        )
+        .where(
+            CampaignAssignment.campaign_id == campaign.id,
+            CampaignAssignment.rater_id == principal.user.id,
+        )
+        .order_by(CampaignAssignment.position)
+    )
+    return [
+        {
+            "item": item.id,
+            "alias": item.alias,
+            "position": assignment.position,
+            "final": rating is not None and rating.final,
+            "revision": 0 if rating is None else rating.revision,
+        }
+        for item, assignment, rating in rows
+    ]
+
+
 def get_item(
     session: Session, principal: Principal, campaign_id: int, item_id: int
 ) -> dict[str, Any]:
