@@ -134,6 +134,34 @@ class Settings(BaseSettings):
         "with 503 and Retry-After.",
     )
 
+    xapi_endpoint: str | None = Field(
+        default=None,
+        max_length=512,
+        description="Base URL of the xAPI learning record store (ending in /xAPI/ or as the "
+        "LRS names it); unset (the default): no statement is written or sent.",
+    )
+    xapi_username: str = Field(default="", max_length=256, description="LRS basic-auth user.")
+    xapi_password: str = Field(default="", max_length=256, description="LRS basic-auth password.")
+    xapi_site_url: str | None = Field(
+        default=None,
+        max_length=512,
+        description="This site's public URL, the home page of learners' xAPI accounts and the "
+        "base of activity ids; unset: http://<host>:<port>/.",
+    )
+    xapi_timeout_s: float = Field(
+        default=10.0,
+        ge=0.5,
+        le=120.0,
+        description="Seconds the xAPI sender waits for the LRS to answer one statement.",
+    )
+    xapi_retry_backoff_s: float = Field(
+        default=2.0,
+        ge=0.05,
+        le=600.0,
+        description="Delay before a statement's first resend after a failure; each further "
+        "resend waits twice as long (at most 10 minutes).",
+    )
+
     def trusted_proxy_list(self) -> list[str]:
         """The entries of ``trusted_proxies``."""
         return [p.strip() for p in self.trusted_proxies.split(",") if p.strip()]
@@ -152,6 +180,17 @@ class Settings(BaseSettings):
         if parsed.scheme not in ("redis", "rediss") or not parsed.hostname:
             raise ValueError("FORCESKILL_BROKER_URL must be a redis:// or rediss:// URL")
         return value.strip()
+
+    @field_validator("xapi_endpoint", "xapi_site_url")
+    @classmethod
+    def _http_url(cls, value: str | None) -> str | None:
+        """Empty means unset; else an http(s) URL, kept with one trailing slash."""
+        if value is None or not value.strip():
+            return None
+        parsed = urlsplit(value.strip())
+        if parsed.scheme not in ("http", "https") or not parsed.hostname:
+            raise ValueError("the xAPI endpoint and site URL must be http:// or https:// URLs")
+        return value.strip().rstrip("/") + "/"
 
     @model_validator(mode="after")
     def _require_secret_in_production(self) -> Settings:

@@ -38,12 +38,14 @@ from forceskill.api.routers import (
     tokens,
     trials,
     users,
+    xapi,
 )
 from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.broker import broker_for
 from forceskill.services.ingest.live import LiveHub
+from forceskill.services.xapi import config as xapi_config
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
 
@@ -59,7 +61,7 @@ def api_router() -> APIRouter:
         jobs,
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, references, progression,
+        analysis, audit, figures, robot, references, progression, xapi,
     ):  # fmt: skip
         router.include_router(module.router)
     return router
@@ -116,6 +118,7 @@ def create_app(settings: Settings) -> FastAPI:
     )
     engine = make_engine(settings.database_url)
     app.state.settings = settings
+    xapi_config.install(xapi_config.from_settings(settings))
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
     app.state.secret_key = settings.resolved_secret_key()

@@ -409,4 +409,5 @@ from forceskill.storage import (  # noqa: E402, F401
     models_jobs,
     models_progression,
     models_robot,
+    models_xapi,
 )

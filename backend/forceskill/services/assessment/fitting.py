@@ -23,6 +23,7 @@ from forceskill.analysis import pipeline
 from forceskill.services.accounts import audit
 from forceskill.services.errors import InvalidInput
 from forceskill.services.validation import check_finite_tree, check_rate, coordinates_problem
+from forceskill.services.xapi import events as xapi_events
 from forceskill.storage.models import (
     ModelFit,
     ReferenceModel,
@@ -147,7 +148,8 @@ def store_fit(
 
     Every write of a fit comes here, so here a fit holding a NaN or an Infinity, or features
     out of range, is refused (InvalidInput: a fit job fails at once with this reason) and
-    nothing is stored, whatever path (upload, import, ingest, re-analysis) led to it."""
+    nothing is stored, whatever path (upload, import, ingest, re-analysis) led to it. The
+    first analysis of a trial writes its xAPI ``completed`` statement in the same transaction."""
     reference = reference_of(reference_row)
     result = analysis.to_dict() | {"reference_name": reference_row.name or reference_row.version}
     fit = analysis.fit
@@ -176,9 +178,12 @@ def store_fit(
         predictions={"predictions": result["predictions"], "format": PREDICTIONS_FORMAT},
     )
     session.add(features)
+    first_analysis = trial.status is not TrialStatus.FITTED
     trial.status = TrialStatus.FITTED
     session.flush()
     audit.record(session, actor, "fit", "trial", trial.id, reference=reference_row.version)
+    if first_analysis:  # a re-analysis of a fitted trial is not a new completion
+        xapi_events.trial_completed(session, trial, result, reference_row.version)
     return FitOutcome(fit=row, features=features, analysis=result)
 
 

@@ -26,6 +26,7 @@ from forceskill.services.assessment.expert_links import link_of, require_linked,
 from forceskill.services.catalog.trials import get_trial
 from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from forceskill.services.validation import MAX_TEXT, check_score, check_text
+from forceskill.services.xapi import events as xapi_events
 from forceskill.storage.models import Expert, Rating, Subject, Trial, UserRole
 
 ANALYSIS_SCALE_MAX = SCORE_SCALE[1]
@@ -189,12 +190,18 @@ def create_rating(
     session.add(rating)
     session.flush()
     audit.record(session, principal.user, "create", "rating", rating.id, new=_values(rating))
+    xapi_events.trial_rated(session, rating)
     return rating
 
 
 def _values(rating: Rating) -> dict[str, object]:
     """What an audit row keeps of a rating: its score, raw score and comment."""
     return {"score": rating.score, "raw_score": rating.raw_score, "comment": rating.comment}
+
+
+def _score_changed(old: dict[str, object], rating: Rating) -> bool:
+    """Whether an update changed the score (a new xAPI statement), not only the comment."""
+    return (old["score"], old["raw_score"]) != (rating.score, rating.raw_score)
 
 
 def update_rating(
@@ -223,6 +230,8 @@ def update_rating(
     session.flush()
     audit.record(session, principal.user, "update", "rating", rating.id, old=old,
                  new=_values(rating))  # fmt: skip
+    if _score_changed(old, rating):
+        xapi_events.trial_rated(session, rating)
     return rating
 
 
@@ -268,6 +277,7 @@ def rate_trial(
         session.flush()
         audit.record(session, principal.user, "create", "rating", rating.id,
                      expert=expert.code, trial=trial.label, new=_values(rating))  # fmt: skip
+        xapi_events.trial_rated(session, rating)
         return rating, True
     old = _values(rating)
     for field, value in values.items():
@@ -275,4 +285,6 @@ def rate_trial(
     session.flush()
     audit.record(session, principal.user, "update", "rating", rating.id,
                  expert=expert.code, trial=trial.label, old=old, new=_values(rating))  # fmt: skip
+    if _score_changed(old, rating):
+        xapi_events.trial_rated(session, rating)
     return rating, False
