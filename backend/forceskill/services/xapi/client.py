@@ -17,7 +17,9 @@ from urllib.parse import quote
 from forceskill.services.xapi.config import XapiConfig
 
 XAPI_VERSION = "1.0.3"
-REFUSALS = (400, 409)  # the statement itself is refused: sending it again cannot help
+# the statement itself is refused (invalid, too large, a different one under its id): sending
+# it again cannot help. xAPI names 400 for an invalid statement; ralph answers FastAPI's 422.
+REFUSALS = (400, 409, 413, 422)
 Outcome = Literal["acknowledged", "rejected", "failed"]
 
 
@@ -45,7 +47,7 @@ def _request(config: XapiConfig, statement: dict[str, Any]) -> urllib.request.Re
 
 
 def put_statement(config: XapiConfig, statement: dict[str, Any]) -> Delivery:
-    """Send one statement; acknowledged on a 2xx, rejected on 400/409, failed otherwise."""
+    """Send one statement; acknowledged on a 2xx, rejected on a refusal, failed otherwise."""
     try:
         with urllib.request.urlopen(_request(config, statement), timeout=config.timeout_s):
             return Delivery("acknowledged")
