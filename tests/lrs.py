@@ -12,6 +12,7 @@ import base64
 import json
 import signal
 import subprocess
+import sys
 import time
 import urllib.request
 from dataclasses import dataclass, field
@@ -42,7 +43,7 @@ def install_ralph(venv: Path) -> Path:
     """A venv holding ralph's LRS at the lock's versions; returns its interpreter."""
     run([base_python(), "-m", "venv", "--without-pip", venv], env=clean_env())
     python = venv / "bin" / "python"
-    run(["python3", "-m", "uv", "pip", "install", "-q", "--python", python, "-r", RALPH_LOCK],
+    run([sys.executable, "-m", "uv", "pip", "install", "-q", "--python", python, "-r", RALPH_LOCK],
         env=clean_env())  # fmt: skip
     return python
 

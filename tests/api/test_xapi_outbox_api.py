@@ -17,8 +17,8 @@ def test_admins_see_the_outbox_others_are_refused(as_admin, as_instructor, world
     }
     xapi_config.install(XapiConfig("http://127.0.0.1:9/xAPI/", "u", "p", "http://s/", 1.0, 1.0))
     try:
-        rated = as_admin.post("/api/v1/ratings", json={"expert_id": world.expert.id,
-                                                       "trial_id": world.trial.id, "score": 1})  # fmt: skip
+        rating = {"expert_id": world.expert.id, "trial_id": world.trial.id, "score": 1}
+        rated = as_admin.post("/api/v1/ratings", json=rating)
         assert rated.status_code == 201, rated.text
         body = as_admin.get("/api/v1/xapi/outbox").json()
     finally:

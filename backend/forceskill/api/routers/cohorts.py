@@ -8,9 +8,11 @@ from fastapi import APIRouter
 from fastapi.responses import PlainTextResponse
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.downloads import XLSX_RESPONSE, workbook_response
 from forceskill.api.schemas.catalog import CohortCreate, CohortRead
 from forceskill.api.schemas.trials import ExportDocument
 from forceskill.services.catalog import cohorts, exchange, trials
+from forceskill.services.exports import workbook
 
 router = APIRouter(prefix="/cohorts", tags=["cohorts"])
 
@@ -36,18 +38,21 @@ def read_cohort(cohort_id: int, principal: CurrentPrincipal, session: DbSession)
 @router.get(
     "/{cohort_id}/export",
     response_model=ExportDocument,
-    responses={200: {"content": {"text/csv": {}}}},
+    responses=XLSX_RESPONSE,
     dependencies=[require_scope("read")],
 )
 def export_cohort(
     cohort_id: int,
     principal: CurrentPrincipal,
     session: DbSession,
-    format: Literal["json", "csv"] = "json",
+    format: Literal["json", "csv", "xlsx"] = "json",
 ) -> object:
-    """Every trial of the cohort you may see: JSON that imports back unchanged, or CSV."""
+    """Every trial of the cohort you may see: JSON that imports back unchanged, CSV, or an
+    Excel workbook."""
     cohort = cohorts.get_cohort(session, principal, cohort_id)
     rows = trials.list_trials(session, principal, cohort_id=cohort.id, page_size=10**6).items
     if format == "csv":
         return PlainTextResponse(exchange.export_csv(rows), media_type="text/csv")
+    if format == "xlsx":
+        return workbook_response(workbook.trials_workbook(session, rows), f"cohort-{cohort.name}")
     return exchange.export_document(cohort, rows)

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import PlainTextResponse
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.downloads import XLSX_RESPONSE, workbook_response
 from forceskill.api.paging import PageParams, page_response
 from forceskill.api.schemas.common import IsoDate, Page
 from forceskill.api.schemas.trials import (
@@ -21,6 +22,7 @@ from forceskill.api.schemas.trials import (
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services.catalog import exchange, profiles, trials
+from forceskill.services.exports import workbook
 from forceskill.services.progression import schedules
 from forceskill.services.validation import MAX_RATE_HZ, MIN_RATE_HZ
 from forceskill.storage.models import TrialStatus
@@ -135,17 +137,21 @@ async def upload_incisions(
 @router.get(
     "/{trial_id}/export",
     response_model=ExportDocument,
-    responses={200: {"content": {"text/csv": {}}}},
+    responses=XLSX_RESPONSE,
     dependencies=[require_scope("read")],
 )
 def export_trial(
     trial_id: int,
     principal: CurrentPrincipal,
     session: DbSession,
-    format: Literal["json", "csv"] = "json",
+    format: Literal["json", "csv", "xlsx"] = "json",
 ) -> object:
-    """One trial as JSON (imports back unchanged through POST /import) or as CSV."""
+    """One trial as JSON (imports back unchanged through POST /import), as CSV, or as an Excel
+    workbook (trials, incisions, features, predictions, ratings)."""
     trial = trials.get_trial(session, principal, trial_id)
     if format == "csv":
         return PlainTextResponse(exchange.export_csv([trial]), media_type="text/csv")
+    if format == "xlsx":
+        content = workbook.trials_workbook(session, [trial])
+        return workbook_response(content, f"trial-{trial.subject.code}-{trial.label}")
     return exchange.export_document(trial.subject.cohort, [trial])

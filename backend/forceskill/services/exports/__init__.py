@@ -1,0 +1,1 @@
+"""Exports beyond the re-importable JSON and the CSV of samples: Excel workbooks."""
