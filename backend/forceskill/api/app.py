@@ -16,6 +16,7 @@ from forceskill.api.deps import declared_scope
 from forceskill.api.error_responses import document_error_responses
 from forceskill.api.errors import install_error_handlers
 from forceskill.api.heavy import HeavyReads
+from forceskill.api.json_body import JsonBodyGuard
 from forceskill.api.methods import MethodGate
 from forceskill.api.ratelimit import login_limiter
 from forceskill.api.routers import (
@@ -127,6 +128,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.login_limiter = login_limiter(settings, broker)
     app.state.token_use = TokenUseRecorder()
     app.state.heavy_reads = HeavyReads(settings.heavy_reads, settings.heavy_read_queue)
+    app.add_middleware(JsonBodyGuard)  # inside BodyLimit: it reads a body already bounded
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
     app.add_middleware(MethodGate)
     install_error_handlers(app)

@@ -11,6 +11,7 @@ from sqlalchemy.exc import DataError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from forceskill.api.security_headers import COMMON_HEADERS, OTHER_POLICY
 from forceskill.services.errors import DomainError
 
 log = logging.getLogger(__name__)
@@ -71,7 +72,26 @@ def install_error_handlers(app: FastAPI) -> None:
             return error_response(422, "validation_error", message)
         return error_response(422, "validation_error", "a number in the request is out of range")
 
+    @app.exception_handler(Exception)
+    async def _outermost(_: Request, exc: Exception) -> JSONResponse:
+        # Starlette runs this in its ServerErrorMiddleware, outside every middleware: a crash
+        # CrashGuard did not see (one in a middleware outside it) is answered here, and the
+        # security headers are set on the answer itself, since no middleware is left to.
+        log.exception("unhandled error outside the crash guard", exc_info=exc)
+        return _with_security_headers(internal_error())
+
     app.add_middleware(CrashGuard)
+
+
+def internal_error() -> JSONResponse:
+    """The 500 answer of a crash: the error body, naming nothing of the failure."""
+    return error_response(500, "internal_error", "the server failed; this is logged")
+
+
+def _with_security_headers(response: JSONResponse) -> JSONResponse:
+    """``response`` with the headers SecurityHeaders gives every non-page answer."""
+    response.headers.update(COMMON_HEADERS | {"content-security-policy": OTHER_POLICY})
+    return response
 
 
 class CrashGuard:
@@ -104,5 +124,4 @@ class CrashGuard:
             if started:
                 raise
             log.exception("unhandled error", exc_info=exc)
-            crash = error_response(500, "internal_error", "the server failed; this is logged")
-            await crash(scope, receive, send)
+            await internal_error()(scope, receive, send)
