@@ -1,5 +1,5 @@
 """The `forceskill` command: demo, serve, worker, db, import, analyse, reference, progression,
-user, bridge, emulate and robot."""
+backup, restore, user, bridge, emulate and robot."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
+from forceskill.cli_backup import add_backup_commands
 from forceskill.cli_options import add_database, settings_from
 from forceskill.cli_progression import add_progression_command
 from forceskill.cli_reference import add_reference_commands
@@ -496,6 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
     analyse.set_defaults(func=cmd_analyse)
     add_reference_commands(commands)
     add_progression_command(commands)
+    add_backup_commands(commands)
 
     user = commands.add_parser("user", help="accounts")
     user.add_argument("action", choices=["password"], help="'password': set a new random one")
