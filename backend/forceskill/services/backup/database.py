@@ -14,6 +14,7 @@ from pathlib import Path
 
 from sqlalchemy import inspect
 from sqlalchemy.engine import make_url
+from sqlalchemy.exc import OperationalError
 
 from forceskill.storage.engine import make_engine
 
@@ -48,6 +49,8 @@ def has_tables(url: str) -> bool:
     engine = make_engine(url)
     try:
         return bool(inspect(engine).get_table_names())
+    except OperationalError as exc:
+        raise BackupError(f"cannot open the target database: {exc.orig}") from None
     finally:
         engine.dispose()
 
