@@ -9,9 +9,11 @@ import math
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import func, select
 from tests.services.jobs_support import finish_job
 
 from forceskill.services.robot.dmp import write_numerical_example_csv
+from forceskill.storage.models_jobs import Job
 
 STUDIES = "/api/v1/robot/studies"
 DEMOS = "/api/v1/robot/demonstrations"
@@ -180,15 +182,17 @@ def test_expert_sweep_reports_an_optimal_rho_per_expert(as_admin, app):
     assert all(1 <= i["best_rho"] <= 10 and 0 <= i["best_value"] <= 3 for i in items)
 
 
-def test_numerical_example_rollouts_meet_the_acceptance(as_instructor):
+def test_numerical_example_rollouts_meet_the_acceptance(as_instructor, app):
     demo = as_instructor.post(f"{DEMOS}/example")
     assert demo.status_code == 201, demo.text
     assert demo.json()["n_samples"] == 1001
-    response = as_instructor.post(
-        f"{DEMOS}/{demo.json()['id']}/rollouts", json={"kinds": ["regular", "optimised"]}
-    )
-    assert response.status_code == 200, response.text
-    body = response.json()
+    path = f"{DEMOS}/{demo.json()['id']}/rollouts"
+    response = as_instructor.post(path, json={"kinds": ["regular", "optimised"]})
+    assert response.status_code == 202, response.text  # a job, like the other simulations
+    assert response.json()["kind"] == "robot.dmp-rollouts"
+    again = as_instructor.post(path, json={"kinds": ["regular", "optimised"]})
+    assert again.json()["id"] == response.json()["id"]  # asked again before it ran: one job
+    body = job_result(as_instructor, app, response)
     summaries = {s["kind"]: s for s in body["summaries"]}
     assert summaries["optimised"]["position_rmse_m"] <= 0.002
     assert summaries["optimised"]["max_residual_m_per_s"] <= 1e-9
@@ -204,7 +208,7 @@ def csv_text(tmp_path, dt: float = 0.01) -> str:
     return write_numerical_example_csv(tmp_path / "demo.csv", dt).read_text()
 
 
-def test_csv_demonstration_rolls_out_with_new_goal_and_tau(as_instructor, tmp_path):
+def test_csv_demonstration_rolls_out_with_new_goal_and_tau(as_instructor, app, tmp_path):
     response = as_instructor.post(
         DEMOS,
         params={"name": "coarse"},
@@ -215,10 +219,11 @@ def test_csv_demonstration_rolls_out_with_new_goal_and_tau(as_instructor, tmp_pa
     demo_id = response.json()["id"]
     detail = as_instructor.get(f"{DEMOS}/{demo_id}").json()
     assert detail["name"] == "coarse" and len(detail["t"]) == 101
-    rollout = as_instructor.post(
+    started = as_instructor.post(
         f"{DEMOS}/{demo_id}/rollouts",
         json={"kinds": ["optimised"], "goal": [1.0, 1.2, 0.1], "tau": 2.0, "figures": False},
-    ).json()
+    )
+    rollout = job_result(as_instructor, app, started)
     end = rollout["trajectories"][0]
     assert end["t"][-1] == pytest.approx(2.0)
     assert np.allclose(end["positions"][-1], [1.0, 1.2, 0.1], atol=0.01)
@@ -259,7 +264,7 @@ def test_malformed_csv_demonstrations_get_the_error_body(
     assert as_instructor.get(DEMOS).json()["total"] == 0
 
 
-def test_json_demonstration_and_bad_rollout_settings(as_instructor):
+def test_json_demonstration_and_bad_rollout_settings(as_instructor, session):
     t = np.linspace(0.0, 1.0, 50)
     positions = np.column_stack([t, t**2, np.zeros_like(t)])
     quaternions = np.tile([0.0, 0.0, math.sin(0.1), math.cos(0.1)], (50, 1))
@@ -274,8 +279,10 @@ def test_json_demonstration_and_bad_rollout_settings(as_instructor):
     rollouts = f"{DEMOS}/{created.json()['id']}/rollouts"
     assert_error(
         as_instructor.post(rollouts, json={"goal": [1.0, 2.0]}), 422, "invalid_input", "goal"
-    )
+    )  # checked at once: no job is queued for settings that cannot run
+    assert_error(as_instructor.post(rollouts, json={"tau": 0.001}), 422, "invalid_input", "tau")
     assert as_instructor.post(rollouts, json={"kinds": ["sideways"]}).status_code == 422
+    assert session.scalar(select(func.count()).select_from(Job)) == 0
     missing = body | {"positions": positions[:, :2].tolist()}
     assert_error(as_instructor.post(DEMOS, json=missing), 422, "invalid_input", "positions")
     assert_error(

@@ -24,6 +24,8 @@ from forceskill.api.app import create_app
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.accounts.users import create_token
+from forceskill.services.jobs import robot_jobs
+from forceskill.services.jobs.principals import principal_params
 from forceskill.services.robot import studies
 from forceskill.settings import Settings
 from forceskill.storage.engine import (
@@ -109,28 +111,31 @@ def test_reads_succeed_while_a_writer_holds_the_write_lock(site: Site) -> None:
     assert {"held by the writer", "after the writer"} <= names
 
 
-def test_a_post_that_only_computes_runs_while_a_writer_holds_the_write_lock(site: Site) -> None:
-    """DMP rollouts store nothing: they compute in a read transaction, so a held write lock
-    neither delays them nor fails them (in a write transaction they waited for it: past the
-    client's 120 s)."""
+def test_dmp_rollouts_compute_while_a_writer_holds_the_write_lock(site: Site) -> None:
+    """DMP rollouts store nothing but their job's result: the job computes in a read
+    transaction, so a held write lock neither delays nor fails the computation (in a write
+    transaction it waited for it: past the client's 120 s)."""
     robot = {"Authorization": f"Bearer {site.robot_token}"}
+    factory = site.app.state.session_factory
     with serve(site.app) as base, httpx.Client(base_url=base, timeout=120) as client:
         example = client.post("/api/v1/robot/demonstrations/example", headers=robot)
         assert example.status_code == 201, example.text
-        writer = site.app.state.engine.connect()
-        held = writer.begin()  # BEGIN IMMEDIATE: the database's one write lock
-        writer.execute(text("DELETE FROM cohort WHERE name = 'nobody'"))
-        try:
-            rollout = client.post(
-                f"/api/v1/robot/demonstrations/{example.json()['id']}/rollouts",
-                json={"kinds": ["regular"], "figures": False},
-                headers=robot,
-            )
-            assert rollout.status_code == 200, rollout.text
-            assert rollout.json()["summaries"][0]["kind"] == "regular"
-        finally:
-            held.rollback()
-            writer.close()
+        demo_id = example.json()["id"]
+    with read_transaction(factory) as session:
+        robot = session.scalars(select(ApiToken).where(ApiToken.name == "robot")).one()
+        principal = Principal(robot.user, frozenset(robot.scopes), "token")
+        params = {"demonstration_id": demo_id, "principal": principal_params(principal),
+                  "settings": {"kinds": ["regular"], "start": None, "goal": None, "tau": None,
+                               "dt": None, "figures": False, "trajectories": False}}  # fmt: skip
+    writer = site.app.state.engine.connect()
+    held = writer.begin()  # BEGIN IMMEDIATE: the database's one write lock
+    writer.execute(text("DELETE FROM cohort WHERE name = 'nobody'"))
+    try:
+        result = robot_jobs.dmp_rollouts(factory, params, lambda *_: None)
+        assert [r["summary"]["kind"] for r in result["rollouts"]] == ["regular"]
+    finally:
+        held.rollback()
+        writer.close()
 
 
 def test_a_read_transaction_refuses_to_write_and_stores_nothing(

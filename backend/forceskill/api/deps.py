@@ -106,20 +106,12 @@ CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
 
 def read_principal(request: Request, later: BackgroundTasks) -> Principal:
     """The caller, resolved in a short read transaction of its own, for routes that must not
-    hold a write transaction: ingest (which opens its own) and POSTs that only compute."""
+    hold a write transaction: ingest, which opens its own."""
     with read_transaction(request.app.state.session_factory) as session:
         return get_principal(request, session, later)
 
 
-def get_read_session(request: Request) -> Iterator[Session]:
-    """A read transaction whatever the method: a POST that computes from stored rows and
-    stores nothing holds no write lock while it computes."""
-    with read_transaction(request.app.state.session_factory) as session:
-        yield session
-
-
 ReadPrincipal = Annotated[Principal, Depends(read_principal)]
-ReadSession = Annotated[Session, Depends(get_read_session, scope="function")]
 
 
 PUBLIC = "public"

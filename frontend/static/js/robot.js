@@ -148,7 +148,8 @@ async function rollOut(event) {
   busy(buttons, true);
   setStatus($("dmp-status"), "Fitting the DMP and integrating the rollouts…", { busy: true });
   try {
-    const result = await api(`/robot/demonstrations/${id}/rollouts`, { method: "POST", body });
+    const result = await runJob(`/robot/demonstrations/${id}/rollouts`, body, $("dmp-status"),
+      "DMP rollouts");
     const rows = result.summaries.map((s) => el("tr", { "data-kind": s.kind },
       el("th", { scope: "row" }, KIND_LABEL[s.kind]),
       el("td", { class: "num" }, fmt(s.position_rmse_m * 1000, 3)),

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+import numpy as np
 from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import JSONResponse
 from sqlalchemy.orm import Session
@@ -13,9 +14,6 @@ from sqlalchemy.orm import Session
 from forceskill.api.deps import (
     CurrentPrincipal,
     DbSession,
-    ReadPrincipal,
-    ReadSession,
-    read_principal,
     require_scope,
 )
 from forceskill.api.job_results import result_reader
@@ -312,49 +310,18 @@ def read_demonstration(
 
 @router.post(
     "/demonstrations/{demonstration_id}/rollouts",
-    response_model=RolloutRead,
-    dependencies=[require_scope("robot", read_principal)],
+    response_model=JobRead,
+    status_code=202,
+    dependencies=[require_scope("robot")],
 )
 def rollouts(
-    demonstration_id: RowId, body: RolloutCreate, principal: ReadPrincipal, session: ReadSession
-) -> RolloutRead:
-    """Fit the DMP and roll it out regular / constrained / optimised (thesis 4.3, 4.4.1); it
-    stores nothing, so it computes in a read transaction (no write lock held meanwhile)."""
-    row = lab.get_demonstration(session, principal, demonstration_id)
-    experiment = lab.run_rollouts(
-        row, body.kinds, start=body.start, goal=body.goal, tau=body.tau, dt=body.dt
-    )
-    demo = experiment.demonstration
-    demo_t = demo.t - demo.t[0]
-    paths = [("demonstration", demo_t, demo.positions, demo.rotations)] + [
-        (r.kind, r.t, r.positions, r.rotations) for r in experiment.rollouts
-    ]
-    residuals = [("demonstration", demo_t, experiment.demonstration_residual)] + [
-        (r.kind, r.t, r.residual) for r in experiment.rollouts
-    ]
-    return RolloutRead(
-        demonstration_id=row.id,
-        demonstration_max_residual_m_per_s=float(abs(experiment.demonstration_residual).max()),
-        summaries=[RolloutSummary(**r.summary()) for r in experiment.rollouts],
-        trajectories=[
-            RolloutTrajectory(
-                kind=r.kind,  # type: ignore[arg-type]
-                t=r.t.tolist(),
-                positions=r.positions.tolist(),
-                quaternions=lab.quaternions_of(r.rotations).tolist(),
-                residual=r.residual.tolist(),
-            )
-            for r in experiment.rollouts
-        ]
-        if body.trajectories
-        else None,
-        figures={
-            "path_3d": figures.dmp_3d_figure(paths),
-            "traces": figures.dmp_traces_figure(paths),
-            "residual": figures.residual_figure(residuals),
-        }
-        if body.figures
-        else None,
+    demonstration_id: RowId, body: RolloutCreate, principal: CurrentPrincipal, session: DbSession
+) -> JSONResponse:
+    """A job fitting the DMP and rolling it out regular / constrained / optimised (thesis 4.3,
+    4.4.1), like the other simulations; its result (RolloutRead) has the summaries, the
+    trajectories and the figures. Settings are checked at once (422, no job)."""
+    return accepted(
+        robot_jobs.submit_rollouts(session, principal, demonstration_id, body.model_dump())
     )
 
 
@@ -417,6 +384,45 @@ def phantom_report_result(
 ) -> PhantomReportRead:
     """The phantom report a job computed."""
     return PhantomReportRead(**result)
+
+
+@result_reader(robot_jobs.DMP_ROLLOUTS)
+def rollouts_result(
+    _session: Session, _principal: Principal, result: dict[str, Any]
+) -> RolloutRead:
+    """The rollouts a job computed, with their figures drawn from its stored paths."""
+    stored = [("demonstration", result["demonstration"])] + [
+        (r["summary"]["kind"], r) for r in result["rollouts"]
+    ]
+    arrays = [
+        (kind, np.asarray(p["t"]), np.asarray(p["positions"]), lab.rotations_of(p["quaternions"]),
+         np.asarray(p["residual"]))
+        for kind, p in stored
+    ]  # fmt: skip
+    return RolloutRead(
+        demonstration_id=int(result["demonstration_id"]),
+        demonstration_max_residual_m_per_s=float(np.abs(arrays[0][4]).max()),
+        summaries=[RolloutSummary(**r["summary"]) for r in result["rollouts"]],
+        trajectories=[
+            RolloutTrajectory(
+                kind=r["summary"]["kind"],
+                t=r["t"],
+                positions=r["positions"],
+                quaternions=r["quaternions"],
+                residual=r["residual"],
+            )
+            for r in result["rollouts"]
+        ]
+        if result["trajectories"]
+        else None,
+        figures={
+            "path_3d": figures.dmp_3d_figure([(k, t, p, rot) for k, t, p, rot, _ in arrays]),
+            "traces": figures.dmp_traces_figure([(k, t, p, rot) for k, t, p, rot, _ in arrays]),
+            "residual": figures.residual_figure([(k, t, res) for k, t, _, _, res in arrays]),
+        }
+        if result["figures"]
+        else None,
+    )
 
 
 @result_reader(robot_jobs.MEDIUM)

@@ -1,4 +1,5 @@
-"""Robot lab jobs: simulated study runs, the expert sweep and the two-medium experiment.
+"""Robot lab jobs: simulated study runs, the expert sweep, DMP rollouts and the two-medium
+experiment.
 
 Each simulated iteration is computed in a read transaction and stored in a short write
 transaction of its own (the study row locked), so no simulation runs while the write lock is
@@ -9,6 +10,8 @@ Results are plain data (ids, numbers); the robot router shows them as its REST r
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from typing import Any
 
 import numpy as np
@@ -30,6 +33,7 @@ STUDY_RUN = "robot.study-run"
 EXPERT_SWEEP = "robot.expert-sweep"
 MEDIUM = "robot.medium"
 PHANTOM_REPORT = "robot.phantom-report"
+DMP_ROLLOUTS = "robot.dmp-rollouts"
 MAX_OVERTAKEN = 5  # times in a row an ask or tell may overtake an iteration before the run stops
 
 
@@ -88,6 +92,30 @@ def submit_medium_experiment(session: Session, principal: Principal, **settings:
         kind=MEDIUM,
         key=f"robot:medium:user:{principal.user.id}:{named}",
         params=dict(settings),
+        principal=principal,
+        retry=True,
+    )
+
+
+def submit_rollouts(
+    session: Session, principal: Principal, demonstration_id: int, settings: dict[str, Any]
+) -> Job:
+    """The job fitting the DMP to a demonstration and rolling it out (``settings``: kinds,
+    start, goal, tau, dt, figures, trajectories as the route takes them), checked now so a bad
+    setting is refused at once; the same rollouts asked again before they ran are one job."""
+    row = lab.get_demonstration(session, principal, demonstration_id)
+    lab.plan_rollouts(row, settings["kinds"], start=settings["start"], goal=settings["goal"],
+                      tau=settings["tau"], dt=settings["dt"])  # fmt: skip
+    digest = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+    return submit_job(
+        session,
+        kind=DMP_ROLLOUTS,
+        key=f"robot:rollouts:user:{principal.user.id}:demo:{row.id}:{digest}",
+        params={
+            "demonstration_id": row.id,
+            "settings": settings,
+            "principal": principal_params(principal),
+        },
         principal=principal,
         retry=True,
     )
@@ -222,6 +250,46 @@ def compute_phantom_report(
         raise Conflict("the active reference changed after this report was asked for; ask again")
     modes = objectives.modes_of(str(params["settings"]))
     return phantom_report.phantom_report(reference, settings_modes=modes, progress=progress)
+
+
+@job_handler(DMP_ROLLOUTS)
+def dmp_rollouts(
+    factory: sessionmaker[Session], params: dict[str, Any], progress: Progress
+) -> dict[str, Any]:
+    """The DMP fitted to a demonstration and rolled out (thesis 4.3, 4.4.1): per path its
+    samples and constraint residual, per rollout its summary. Computed in a read transaction
+    (it stores nothing but the job's result)."""
+    settings = params["settings"]
+    progress(0.05, "fitting the DMP and integrating the rollouts")
+    with read_transaction(factory) as session:
+        principal = principal_from(session, params["principal"])
+        row = lab.get_demonstration(session, principal, int(params["demonstration_id"]))
+        experiment = lab.run_rollouts(row, settings["kinds"], start=settings["start"],
+                                      goal=settings["goal"], tau=settings["tau"],
+                                      dt=settings["dt"])  # fmt: skip
+    demo = experiment.demonstration
+    return {
+        "demonstration_id": int(params["demonstration_id"]),
+        "demonstration": _path(
+            demo.t - demo.t[0], demo.positions, demo.rotations, experiment.demonstration_residual
+        ),
+        "figures": bool(settings.get("figures", True)),
+        "trajectories": bool(settings.get("trajectories", True)),
+        "rollouts": [
+            _path(r.t, r.positions, r.rotations, r.residual) | {"summary": r.summary()}
+            for r in experiment.rollouts
+        ],
+    }
+
+
+def _path(t: Any, positions: Any, rotations: Any, residual: Any) -> dict[str, Any]:
+    """A path as plain lists: times, positions, scalar-last quaternions, residual."""
+    return {
+        "t": _plain(t),
+        "positions": _plain(positions),
+        "quaternions": _plain(lab.quaternions_of(rotations)),
+        "residual": _plain(residual),
+    }
 
 
 @job_handler(MEDIUM)

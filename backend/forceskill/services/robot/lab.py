@@ -30,7 +30,7 @@ from forceskill.robot.demonstration import (
 from forceskill.robot.dmp import DMPError
 from forceskill.robot.medium import MediumError, MediumExperimentResult, run_medium_experiment
 from forceskill.robot.nonholonomic import NonholonomicDMP, numerical_example, position_rmse
-from forceskill.robot.so3 import matrices_to_quaternions
+from forceskill.robot.so3 import matrices_to_quaternions, quaternions_to_matrices
 from forceskill.services.accounts import audit
 from forceskill.services.accounts.access import Principal, missing
 from forceskill.services.csv_tables import csv_rows
@@ -258,7 +258,19 @@ def _vector(name: str, value: Sequence[float] | None) -> np.ndarray | None:
     return array
 
 
-def run_rollouts(
+@dataclass(frozen=True)
+class RolloutPlan:
+    """Checked rollout settings of a demonstration: what :func:`run_rollouts` integrates."""
+
+    kinds: tuple[str, ...]
+    step: float
+    tau: float | None
+    tau_used: float
+    start: np.ndarray | None
+    goal: np.ndarray | None
+
+
+def plan_rollouts(
     row: RobotDemonstration,
     kinds: Sequence[str] = ROLLOUT_KINDS,
     *,
@@ -266,18 +278,9 @@ def run_rollouts(
     goal: Sequence[float] | None = None,
     tau: float | None = None,
     dt: float | None = None,
-) -> DmpExperiment:
-    """Fit the DMP to a stored demonstration and roll it out in each requested kind.
-
-    Parameters
-    ----------
-    kinds : sequence of {"regular", "constrained", "optimised"}
-    start, goal : (3,) in m, optional
-        New start and goal positions (2.14); default the demonstrated ones.
-    tau : float, optional
-        Temporal scaling (2.14-2.16), seconds; default the demonstrated duration.
-    dt : float, optional
-        Integration step; default the demonstration's median step.
+) -> RolloutPlan:
+    """Check rollout settings against a stored demonstration (fast: nothing is integrated), so
+    a request is refused at once, before a job is queued.
 
     Raises
     ------
@@ -303,14 +306,48 @@ def run_rollouts(
         raise InvalidInput(
             f"tau / dt gives {tau_used / step:.0f} steps; at most {MAX_ROLLOUT_STEPS} per rollout"
         )
-    start_vector, goal_vector = _vector("start", start), _vector("goal", goal)
+    return RolloutPlan(tuple(dict.fromkeys(kinds)), step, tau, tau_used,
+                       _vector("start", start), _vector("goal", goal))  # fmt: skip
+
+
+def run_rollouts(
+    row: RobotDemonstration,
+    kinds: Sequence[str] = ROLLOUT_KINDS,
+    *,
+    start: Sequence[float] | None = None,
+    goal: Sequence[float] | None = None,
+    tau: float | None = None,
+    dt: float | None = None,
+) -> DmpExperiment:
+    """Fit the DMP to a stored demonstration and roll it out in each requested kind.
+
+    Parameters
+    ----------
+    kinds : sequence of {"regular", "constrained", "optimised"}
+    start, goal : (3,) in m, optional
+        New start and goal positions (2.14); default the demonstrated ones.
+    tau : float, optional
+        Temporal scaling (2.14-2.16), seconds; default the demonstrated duration.
+    dt : float, optional
+        Integration step; default the demonstration's median step.
+
+    Raises
+    ------
+    InvalidInput
+        As :func:`plan_rollouts`, or a rollout that fails to integrate.
+    """
+    plan = plan_rollouts(row, kinds, start=start, goal=goal, tau=tau, dt=dt)
+    trajectory = trajectory_of(row)
+    duration = float(trajectory.t[-1] - trajectory.t[0])
     dmp = _fitted_dmp(row, trajectory)
     relative_t = trajectory.t - trajectory.t[0]
     results = []
-    for kind in dict.fromkeys(kinds):
+    for kind in plan.kinds:
         began = time.perf_counter()
         try:
-            rollout = dmp.rollout(kind, dt=step, start=start_vector, goal=goal_vector, tau=tau)
+            rollout = dmp.rollout(
+                kind, dt=plan.step, start=plan.start, goal=plan.goal, tau=plan.tau
+            )
         except DMPError as error:
             raise InvalidInput(f"the {kind} rollout failed: {error}") from None
         elapsed = time.perf_counter() - began
@@ -323,7 +360,10 @@ def run_rollouts(
                 rotations=path.rotation,
                 residual=rollout.residual,
                 position_rmse_m=position_rmse(
-                    path.t * duration / tau_used, path.position, relative_t, trajectory.positions
+                    path.t * duration / plan.tau_used,
+                    path.position,
+                    relative_t,
+                    trajectory.positions,
                 ),
                 max_residual_m_per_s=float(np.max(np.abs(rollout.residual))),
                 rollout_seconds=elapsed,
@@ -335,6 +375,11 @@ def run_rollouts(
 def quaternions_of(rotations: np.ndarray) -> np.ndarray:
     """Scalar-last quaternions of rotation matrices (n, 3, 3) -> (n, 4)."""
     return matrices_to_quaternions(rotations)
+
+
+def rotations_of(quaternions: Sequence[Sequence[float]]) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) of scalar-last quaternions (n, 4): a stored path again."""
+    return quaternions_to_matrices(np.asarray(quaternions, dtype=float))
 
 
 def medium_experiment(
