@@ -80,3 +80,15 @@ def test_the_default_rate_and_reference_force_are_in_the_range_every_trial_has(
     monkeypatch.setenv(variable, value)
     with pytest.raises(ValidationError):
         Settings()
+
+
+def test_xapi_is_off_unless_an_http_endpoint_is_set() -> None:
+    from forceskill.services.xapi.config import from_settings
+
+    assert from_settings(Settings(xapi_endpoint="  ")) is None
+    config = from_settings(Settings(xapi_endpoint="https://lrs.example.org/xAPI", port=8123))
+    assert config is not None and config.endpoint == "https://lrs.example.org/xAPI/"
+    assert config.site_url == "http://127.0.0.1:8123/"
+    for bad in ("ftp://lrs.example.org/xAPI/", "lrs.example.org", "javascript:alert(1)"):
+        with pytest.raises(ValidationError, match="http"):
+            Settings(xapi_endpoint=bad)

@@ -138,8 +138,9 @@ def scored(
     low, high = scale
     result: dict[str, Any] = {}
     if score is not None:
-        scaled = (score - low) / (high - low)
-        result["score"] = {"raw": score, "min": low, "max": high, "scaled": scaled}
+        result["score"] = {"raw": score, "min": low, "max": high}
+        if high > low:
+            result["score"]["scaled"] = (score - low) / (high - low)
     if raw is not None:
         result["extensions"] = {EXT_RAW_SCORE: {"score": raw[0], "max": raw[1]}}
     statement = {
