@@ -71,15 +71,18 @@ def claim(
 
 def acknowledged(session: Session, row_id: int) -> None:
     """The LRS stored the statement (or already had it): it is sent, never to be sent again."""
-    row = session.get_one(XapiStatement, row_id)
+    if (row := session.get(XapiStatement, row_id)) is None:
+        return  # erased with its subject while it was being sent
     row.state, row.sent_at, row.claimed_until = OutboxState.SENT, utcnow(), None
     row.attempts += 1
     session.flush()
 
 
 def rejected(session: Session, row_id: int, reason: str) -> None:
-    """The LRS refused the statement itself (a 400 or 409): kept with the reason, not resent."""
-    row = session.get_one(XapiStatement, row_id)
+    """The LRS refused the statement itself (invalid, or another under its id): kept with
+    the reason, not resent."""
+    if (row := session.get(XapiStatement, row_id)) is None:
+        return
     row.state, row.claimed_until, row.last_error = OutboxState.REJECTED, None, reason[:MAX_ERROR]
     row.attempts += 1
     session.flush()
@@ -87,7 +90,8 @@ def rejected(session: Session, row_id: int, reason: str) -> None:
 
 def failed(session: Session, row_id: int, reason: str, config: XapiConfig) -> None:
     """The LRS was unreachable or answered an error: try again after the back-off."""
-    row = session.get_one(XapiStatement, row_id)
+    if (row := session.get(XapiStatement, row_id)) is None:
+        return
     row.attempts += 1
     row.claimed_until, row.last_error = None, reason[:MAX_ERROR]
     row.next_attempt_at = utcnow() + timedelta(seconds=config.backoff_after(row.attempts))
