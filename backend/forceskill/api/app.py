@@ -16,6 +16,7 @@ from forceskill.api.deps import declared_scope
 from forceskill.api.error_responses import document_error_responses
 from forceskill.api.errors import install_error_handlers
 from forceskill.api.heavy import HeavyReads
+from forceskill.api.json_body import JsonBodyGuard
 from forceskill.api.methods import MethodGate
 from forceskill.api.ratelimit import login_limiter
 from forceskill.api.routers import (
@@ -39,12 +40,14 @@ from forceskill.api.routers import (
     tokens,
     trials,
     users,
+    xapi,
 )
 from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.broker import broker_for
 from forceskill.services.ingest.live import LiveHub
+from forceskill.services.xapi import config as xapi_config
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
 
@@ -60,7 +63,7 @@ def api_router() -> APIRouter:
         jobs,
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, references, progression, campaigns,
+        analysis, audit, figures, robot, references, progression, campaigns, xapi,
     ):  # fmt: skip
         router.include_router(module.router)
     return router
@@ -117,6 +120,7 @@ def create_app(settings: Settings) -> FastAPI:
     )
     engine = make_engine(settings.database_url)
     app.state.settings = settings
+    xapi_config.install(xapi_config.from_settings(settings))
     app.state.engine = engine
     app.state.session_factory = make_session_factory(engine)
     app.state.secret_key = settings.resolved_secret_key()
@@ -125,6 +129,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.login_limiter = login_limiter(settings, broker)
     app.state.token_use = TokenUseRecorder()
     app.state.heavy_reads = HeavyReads(settings.heavy_reads, settings.heavy_read_queue)
+    app.add_middleware(JsonBodyGuard)  # inside BodyLimit: it reads a body already bounded
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
     app.add_middleware(MethodGate)
     install_error_handlers(app)
