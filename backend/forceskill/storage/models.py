@@ -279,7 +279,8 @@ class ReferenceModel(Base):
     """A frozen, versioned reference transform (scaler + PCA + signs) and its predictors.
 
     Versions are never overwritten; one is active. ``name`` is what reports print,
-    ``provenance`` what it was built from (the shipped cohort, or a site's chosen cohorts).
+    ``provenance`` what it was built from (the shipped cohort, or a site's chosen cohorts),
+    ``evidence`` what its predictions may claim (kept once its job computed it).
     """
 
     __tablename__ = "reference_model"
@@ -296,6 +297,9 @@ class ReferenceModel(Base):
         ForeignKey("user_account.id", ondelete="SET NULL")
     )
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    evidence: Mapped[dict[str, Any] | None] = mapped_column(JSON, default=None)
+    """What force may claim on this version (``services/assessment/reference_evidence``):
+    NULL until its evidence job has stored it."""
 
 
 class ModelFit(Base):

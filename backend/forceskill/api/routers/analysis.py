@@ -30,7 +30,15 @@ from forceskill.api.schemas.common import IsoDate
 from forceskill.api.schemas.jobs import JobRead
 from forceskill.api.schemas.ratings import ExcludeRatings
 from forceskill.services.accounts.access import Principal
-from forceskill.services.assessment import analytics, feedback, fitting, score_exclusions, stored
+from forceskill.services.assessment import (
+    analytics,
+    evidence_answers,
+    feedback,
+    fitting,
+    reference_evidence,
+    score_exclusions,
+    stored,
+)
 from forceskill.services.assessment.fitting import FitOutcome
 from forceskill.services.assessment.score_exclusions import ExclusionName
 from forceskill.services.catalog import trials
@@ -112,13 +120,16 @@ def read_features(trial_id: int, principal: CurrentPrincipal, session: DbSession
 def read_predictions(
     trial_id: int, principal: CurrentPrincipal, session: DbSession
 ) -> PredictionsRead:
-    """Predicted expert scores, each with its predictor's leave-one-out error (stored fit)."""
+    """Predicted expert scores as the reference's evidence allows them (``evidence``: a score
+    only where its Holm-corrected permutation p is below 0.05), and the first-round answers."""
     trial = trials.get_trial(session, principal, trial_id)
-    analysis = stored.stored_fit(session, trial).analysis
+    reference_row = stored.stored_reference(session)
+    outcome = stored.stored_fit(session, trial, reference_row)
     return PredictionsRead(
         trial_id=trial.id,
-        reference_version=analysis["reference_version"],
-        predictions=analysis["predictions"],
+        reference_version=outcome.analysis["reference_version"],
+        predictions=outcome.analysis["predictions"],
+        evidence=evidence_answers.trial_answers(session, reference_row, outcome.fit.parameters),
     )
 
 
@@ -246,4 +257,5 @@ def read_reference(session: DbSession) -> ReferenceRead:
         roles=list(model.roles),
         fit_settings=model.fit_settings,
         predictors=[p.to_dict() for ps in model.predictors.values() for p in ps],
+        evidence=reference_evidence.evidence_state(session, row),
     )

@@ -18,7 +18,7 @@ from forceskill.api.schemas.references import (
     ReferenceVersionDetail,
     ReferenceVersionRead,
 )
-from forceskill.services.assessment import reanalysis, reference_versions
+from forceskill.services.assessment import reanalysis, reference_evidence, reference_versions
 
 router = APIRouter(prefix="/references", tags=["references"])
 ReferenceId = Annotated[int, Path(ge=1, le=MAX_ID, description="reference version id")]
@@ -80,14 +80,33 @@ def read_reanalysis(
 def read_version(
     reference_id: ReferenceId, principal: CurrentPrincipal, session: DbSession
 ) -> ReferenceVersionDetail:
-    """A version with its trials and its per-expert leave-one-out record."""
+    """A version with its trials, its per-expert leave-one-out record and its evidence (the
+    pre-specified predictor, Holm-corrected permutation p per target, CV+ widths beside the
+    constant's, the resampling unit, the raters' yardstick) or why it has none yet."""
     row = reference_versions.get_version(session, principal, reference_id)
     return ReferenceVersionDetail.model_validate(
         {
             **ReferenceVersionRead.model_validate(row).model_dump(),
             **reference_versions.describe(row),
+            "evidence": reference_evidence.evidence_state(session, row),
         }
     )
+
+
+@router.post(
+    "/{reference_id}/evidence",
+    status_code=202,
+    response_model=JobRead,
+    responses={202: {"description": "the evidence job (its result links the version)"}},
+    dependencies=ADMIN,
+)
+def compute_evidence(
+    reference_id: ReferenceId, principal: CurrentPrincipal, session: DbSession
+) -> JSONResponse:
+    """Queue a version's evidence job (versions stored before evidence was kept get theirs;
+    asked again it is the same job, and a stored evidence is never recomputed)."""
+    row = reference_versions.get_version(session, principal, reference_id)
+    return accepted(reference_evidence.recompute(session, principal, row))
 
 
 @router.post("/{reference_id}/activate", response_model=ReferenceVersionRead, dependencies=ADMIN)

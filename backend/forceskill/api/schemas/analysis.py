@@ -56,10 +56,65 @@ class FeaturesRead(BaseModel):
     positions: list[dict[str, Any]]
 
 
+EvidenceState = Literal["ready", "computing", "failed", "not_requested"]
+
+
+class EvidenceStateRead(BaseModel):
+    """A reference version's stored evidence (``ready``), or why there is none yet."""
+
+    state: EvidenceState
+    message: str | None
+    job_id: int | None
+    evidence: dict[str, Any] | None
+
+
+class TargetAnswerRead(BaseModel):
+    """One target's answer as the evidence allows it: the predicted score and its interval
+    only where the target is reliable (Holm-corrected p below 0.05), else null and a sentence."""
+
+    target: str
+    reliable: bool
+    headline: bool = Field(description="reliable and inside the reference: shown prominently")
+    score: float | None
+    low: float | None
+    high: float | None
+    constant: float
+    constant_low: float
+    constant_high: float
+    level: float
+    interval_method: str
+    mean_width: float
+    constant_mean_width: float
+    permutation_p: float
+    permutation_p_holm: float
+    held_out_mae: float
+    baseline_mae: float
+    statement: str | None
+    outside: list[dict[str, Any]]
+
+
+class PredictionEvidenceRead(BaseModel):
+    """A trial's answers on its reference's stored evidence; none while it is computed."""
+
+    state: EvidenceState
+    message: str | None
+    job_id: int | None
+    unit: str | None = None
+    prespecified: dict[str, Any] | None = None
+    permutations: int | None = None
+    seed: int | None = None
+    alpha: float | None = None
+    level: float | None = None
+    family: str | None = None
+    targets: dict[str, TargetAnswerRead]
+    skipped: dict[str, str]
+
+
 class PredictionsRead(BaseModel):
     trial_id: int
     reference_version: str
-    predictions: dict[str, dict[str, Any]]  # per expert and "consensus": one answer
+    predictions: dict[str, dict[str, Any]]  # per expert and "consensus": the first-round answer
+    evidence: PredictionEvidenceRead
 
 
 class SyntheticRead(BaseModel):
@@ -118,6 +173,7 @@ class ReferenceRead(BaseModel):
     roles: list[str]
     fit_settings: dict[str, Any]
     predictors: list[dict[str, Any]]
+    evidence: EvidenceStateRead
 
 
 class IncisionFeedbackRead(BaseModel):

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 
 from pydantic import Field, StringConstraints
 
+from forceskill.api.schemas.analysis import EvidenceStateRead
 from forceskill.api.schemas.common import Boolean, ORMModel, StrictInput
 from forceskill.services.assessment.reference_versions import MAX_COHORTS
 from forceskill.storage.models import ReanalysisState
@@ -46,11 +47,13 @@ class ReferenceVersionRead(ORMModel):
 
 
 class ReferenceVersionDetail(ReferenceVersionRead):
-    """A version with its trials and, per expert, its nested leave-one-out record."""
+    """A version with its trials, per expert its nested leave-one-out record (first round,
+    exploratory), and the evidence kept with it."""
 
     labels: list[str]
     roles: list[str]
     assessment: dict[str, dict[str, Any]]
+    evidence: EvidenceStateRead
 
 
 class ReanalysisRead(ORMModel):

@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session
 from forceskill import __version__, reference_data
 from forceskill.analysis import pipeline
 from forceskill.services.accounts import audit
+from forceskill.services.assessment import reference_evidence
 from forceskill.services.errors import InvalidInput
 from forceskill.services.validation import check_finite_tree, check_rate, coordinates_problem
 from forceskill.storage.models import (
@@ -57,7 +58,8 @@ def shipped_reference() -> pipeline.ReferenceModel:
 
 
 def build_reference_model(session: Session, actor: User | None) -> ReferenceModel:
-    """Fit the shipped reference cohort and store the result as the active reference."""
+    """Fit the shipped reference cohort and store the result as the active reference; a new
+    row's evidence is queued as a job (about a second; pages say so until it is stored)."""
     model = shipped_reference()
     _LOADED[model.version] = model
     row = session.scalar(select(ReferenceModel).where(ReferenceModel.version == model.version))
@@ -71,6 +73,8 @@ def build_reference_model(session: Session, actor: User | None) -> ReferenceMode
             provenance={"source": "shipped"},
         )
         session.add(row)
+        session.flush()
+        reference_evidence.request_evidence(session, row, None)
     session.execute(update(ReferenceModel).values(is_active=False))
     row.is_active = True
     session.flush()

@@ -25,7 +25,7 @@ from forceskill.analysis import pipeline
 from forceskill.analysis.experts import SCORE_RANGE
 from forceskill.services.accounts import audit
 from forceskill.services.accounts.access import Principal, missing
-from forceskill.services.assessment import fitting
+from forceskill.services.assessment import fitting, reference_evidence
 from forceskill.services.errors import InvalidInput
 from forceskill.services.jobs import Progress, job_handler, submit_job
 from forceskill.storage.engine import transaction
@@ -261,7 +261,8 @@ def store_version(
     provenance: dict[str, Any],
     actor: User | None,
 ) -> tuple[ReferenceModel, bool]:
-    """Store a built reference as a new, inactive version; an identical one is returned as is."""
+    """Store a built reference as a new, inactive version and queue its evidence job; an
+    identical one is returned as is."""
     row = session.scalar(select(ReferenceModel).where(ReferenceModel.version == model.version))
     if row is not None:
         return row, False
@@ -281,6 +282,7 @@ def store_version(
         session, actor, "build", "reference_model", row.id,
         version=row.version, name=name, trials=provenance.get("n_trials"),
     )  # fmt: skip
+    reference_evidence.request_evidence(session, row, None)
     return row, True
 
 
@@ -321,7 +323,9 @@ def run_build(
 def list_versions(session: Session, principal: Principal) -> list[ReferenceModel]:
     """Every stored version, newest first (admins)."""
     principal.require_role(UserRole.ADMIN)
-    stmt = select(ReferenceModel).options(defer(ReferenceModel.data))
+    stmt = select(ReferenceModel).options(
+        defer(ReferenceModel.data), defer(ReferenceModel.evidence)
+    )
     return list(session.scalars(stmt.order_by(ReferenceModel.id.desc())))
 
 
@@ -335,8 +339,11 @@ def get_version(session: Session, principal: Principal, reference_id: int) -> Re
 
 
 def activate_version(session: Session, principal: Principal, reference_id: int) -> ReferenceModel:
-    """Make a stored version the one new fits are projected on (audited; old fits stay)."""
+    """Make a stored version the one new fits are projected on (audited; old fits stay); one
+    without its evidence gets it queued."""
     row = get_version(session, principal, reference_id)
+    if row.evidence is None:
+        reference_evidence.request_evidence(session, row, principal)
     if row.is_active:
         return row
     previous = session.scalar(select(ReferenceModel).where(ReferenceModel.is_active.is_(True)))

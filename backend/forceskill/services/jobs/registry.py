@@ -19,6 +19,7 @@ JobHandler = Callable[[sessionmaker[Session], dict[str, Any], Progress], dict[st
 HANDLER_MODULES: tuple[str, ...] = (
     "forceskill.services.jobs.fit_jobs",
     "forceskill.services.assessment.reference_versions",
+    "forceskill.services.assessment.reference_evidence",
     "forceskill.services.assessment.reanalysis",
 )
 """The modules whose import registers every handler (a worker imports them all at start)."""

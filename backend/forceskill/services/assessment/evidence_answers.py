@@ -1,0 +1,98 @@
+"""A trial's predicted expert scores as its reference's stored evidence allows them.
+
+Per target (each expert and the consensus) the answer carries the evidence's verdict (the
+permutation p and its Holm correction), the constant's CV+ interval and, only where the target
+is reliable (Holm-corrected p below 0.05 and better than the constant), the pre-specified
+predictor's score with its CV+ interval. ``headline`` is true only where the score is shown and
+the trial lies inside the reference on the predictor's features. While the evidence is being
+computed (or could not be) there are no targets and ``message`` says why.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from forceskill.analysis import evidence
+from forceskill.analysis.force_model import ForceModelFit
+from forceskill.analysis.pipeline import ReferenceModel as Reference
+from forceskill.analysis.prespecified import FoldAxes, NewTrialError, fold_axes, new_trial_answer
+from forceskill.services.assessment import fitting, reference_evidence
+from forceskill.storage.models import ReferenceModel
+
+_AXES: dict[tuple[str, str], FoldAxes] = {}
+
+
+def _axes(row: ReferenceModel, model: Reference, stored: dict[str, Any]) -> FoldAxes:
+    """The version's axes refit without each of its evidence's folds (cached: immutable)."""
+    key = (row.version, stored["unit"])
+    if key not in _AXES:
+        groups = np.array([stored["trials"][label]["fold"] for label in model.labels])
+        _AXES[key] = fold_axes(np.array(model.parameters), groups)
+    return _AXES[key]
+
+
+def _settings(stored: dict[str, Any]) -> dict[str, Any]:
+    keys = ("unit", "prespecified", "permutations", "seed", "alpha", "level", "family")
+    return {k: stored[k] for k in keys}
+
+
+def _answer(
+    target: str,
+    verdict: dict[str, Any],
+    interval: Any,
+    outside: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """One target's answer; the predictor's score and interval only where it is reliable."""
+    reliable = bool(verdict["reliable"])
+    record = verdict["interval"]
+    return {
+        "target": target,
+        "reliable": reliable,
+        "headline": reliable and not outside,
+        "score": interval.score if reliable else None,
+        "low": interval.low if reliable else None,
+        "high": interval.high if reliable else None,
+        "constant": interval.constant,
+        "constant_low": interval.constant_low,
+        "constant_high": interval.constant_high,
+        "level": record["level"],
+        "interval_method": record["method"],
+        "mean_width": record["mean_width"],
+        "constant_mean_width": record["constant_mean_width"],
+        "permutation_p": verdict["permutation_p"],
+        "permutation_p_holm": verdict["permutation_p_holm"],
+        "held_out_mae": verdict["held_out_mae"],
+        "baseline_mae": verdict["baseline_mae"],
+        "statement": verdict["statement"],
+        "outside": outside,
+    }
+
+
+def trial_answers(
+    session: Session, row: ReferenceModel, fit_parameters: dict[str, Any]
+) -> dict[str, Any]:
+    """A fitted trial's answers on `row` (its stored fit's ``parameters``); only reads."""
+    state = reference_evidence.evidence_state(session, row)
+    base = {"state": state["state"], "message": state["message"], "job_id": state["job_id"]}
+    stored = state["evidence"]
+    if stored is None:
+        return base | {"targets": {}, "skipped": {}}
+    model = fitting.reference_of(row)
+    x = ForceModelFit.from_dict(fit_parameters).parameter_vector()
+    features = set(evidence.PRESPECIFIED.features)
+    outside = [m for m in model.outside(model.coordinates(x)) if m["name"] in features]
+    targets = evidence.score_targets(model.scores)
+    answers = {}
+    for target, verdict in stored["targets"].items():
+        try:
+            interval = new_trial_answer(
+                _axes(row, model, stored), targets[target], x, verdict["interval"]["level"]
+            )
+        except NewTrialError as exc:
+            failed = {"state": reference_evidence.FAILED, "message": str(exc)}
+            return base | failed | {"targets": {}, "skipped": {}}
+        answers[target] = _answer(target, verdict, interval, outside)
+    return base | _settings(stored) | {"targets": answers, "skipped": stored["skipped"]}
