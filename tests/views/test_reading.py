@@ -113,63 +113,104 @@ def test_metric_units_follow_the_force_unit():
         metric_rows(metrics, "kg")
 
 
-def _answer(score, *, beats=True, extrapolated=False, outside=(), mae=0.67, base=0.70):
+def _answer(score, *, reliable=True, outside=(), p=0.01, mae=0.47, base=0.72, held_out=False):
     return {
-        "score": score,
-        "low": max(score - 0.75, 0.0),
-        "high": min(score + 0.75, 3.0),
+        "reliable": reliable,
+        "headline": reliable and not outside,
+        "held_out": held_out,
+        "score": score if reliable else None,
+        "low": max(score - 0.75, 0.0) if reliable else None,
+        "high": min(score + 0.75, 3.0) if reliable else None,
+        "constant": 1.5,
+        "constant_low": 0.25,
+        "constant_high": 2.75,
         "level": 0.8,
-        "beats_baseline": beats,
-        "extrapolated": extrapolated,
-        "outside": list(outside),
-        "loo_mae": mae,
+        "interval_method": "CV+",
+        "mean_width": 1.6,
+        "constant_mean_width": 2.5,
+        "permutation_p": p / 2,
+        "permutation_p_holm": p,
+        "held_out_mae": mae,
         "baseline_mae": base,
-        "spearman": 0.02,
-        "interval_coverage": 0.67,
-        "statement": None if beats else f"force does not predict this score ({mae} vs {base})",
+        "statement": None if reliable else "force does not predict these scores yet",
+        "outside": list(outside),
     }
 
 
-def test_the_consensus_that_beats_its_baseline_is_the_headline_with_its_interval():
-    headline = prediction_headline({"consensus": _answer(2.0), "A": _answer(1.0)})
+def _evidence(targets, state="ready", skipped=None):
+    return {
+        "state": state,
+        "message": None if state == "ready" else "the evidence of this version is being computed",
+        "job_id": None,
+        "unit": "subject",
+        "prespecified": {"family": "nearest_neighbour", "features": ["amplitude", "consistency"]},
+        "permutations": 10000,
+        "targets": targets,
+        "skipped": skipped or {},
+    }
+
+
+def test_a_reliable_consensus_is_the_headline_with_its_interval_beside_the_averages():
+    headline = prediction_headline(_evidence({"consensus": _answer(2.0), "A": _answer(1.0)}))
     assert headline["shown"] is True and headline["reason"] is None
     assert (headline["score"], headline["low"], headline["high"]) == (2.0, 1.25, 2.75)
-    assert headline["sentence"] == "Predicted consensus score 2.0 of 3 (80 % interval 1.2 to 2.8)."
-    assert "off by 0.67 points on average against 0.70 for always guessing" in headline["basis"]
-    assert "held the consensus for 67 %" in headline["basis"]
-    assert "Spearman +0.02 (0 is chance, 1 perfect)" in headline["basis"]
+    assert headline["sentence"] == (
+        "Predicted consensus score 2.0 of 3 (80 % CV+ interval 1.2 to 2.8; always guessing the "
+        "average: 0.2 to 2.8)."
+    )
+    basis = headline["basis"]
+    assert "nearest neighbour on amplitude and consistency" in basis
+    assert "each subject's trials held out" in basis
+    assert "off by 0.47 points on average against 0.72" in basis
+    assert "p = 0.010 after Holm's correction (10000 shuffles" in basis
+    assert "1.6 points wide on average, the average's 2.5" in basis
 
 
-def test_a_consensus_that_does_not_hold_is_no_headline_and_says_why():
-    worse = prediction_headline({"consensus": _answer(2.0, beats=False, mae=0.8, base=0.7)})
-    assert worse == {
-        "shown": False,
-        "sentence": "No predicted score is shown.",
-        "reason": "force does not predict this score (0.8 vs 0.7)",
-    }
+def test_a_consensus_force_does_not_predict_is_no_headline_and_says_so_with_its_p():
+    worse = prediction_headline(_evidence({"consensus": _answer(2.0, reliable=False, p=0.23)}))
+    assert worse["shown"] is False and worse["sentence"] == "No predicted score is shown."
+    assert worse["reason"].startswith(
+        "Force does not predict the experts' consensus scores better than their average yet "
+        "(p = 0.230 after Holm's correction"
+    )
+    assert "score" not in worse
     beyond = prediction_headline(
-        {"consensus": _answer(2.0, outside=[{"name": "pc1", "side": "above"}])}
+        _evidence({"consensus": _answer(2.0, outside=[{"name": "amplitude", "side": "above"}])})
     )
     assert beyond["shown"] is False
     assert beyond["reason"] == (
-        "this trial lies outside the reference trials on pc1 (above), so its predicted score "
-        "would be an extrapolation"
+        "this trial lies outside the reference trials on amplitude (above), so its predicted "
+        "score would be an extrapolation"
     )
-    hull = prediction_headline({"consensus": _answer(2.0, extrapolated=True)})
-    assert hull["shown"] is False and "span of the rated reference trials" in hull["reason"]
-    assert "too few rated trials" in prediction_headline({"A": _answer(1.0)})["reason"]
+    few = prediction_headline(_evidence({"A": _answer(1.0)}))
+    assert "too few rated trials" in few["reason"]
 
 
-def test_the_experts_own_answers_say_why_they_disagree_and_which_say_nothing():
+def test_while_the_evidence_is_computed_nothing_is_headlined():
+    computing = prediction_headline(_evidence({}, state="computing"))
+    assert computing == {
+        "shown": False,
+        "sentence": "No predicted score is shown yet.",
+        "reason": "the evidence of this version is being computed",
+    }
+    assert "being computed" in expert_answers_note(_evidence({}, state="computing"))
+
+
+def test_the_experts_own_answers_say_which_force_predicts_and_which_not_with_p():
     note = expert_answers_note(
-        {
-            "consensus": _answer(2.0),
-            "A": _answer(1.0, mae=0.82, base=1.04),
-            "D": _answer(3.0, mae=1.0, base=1.03, extrapolated=True),
-            "C": _answer(2.4, beats=False, mae=1.12, base=1.10),
-        }
+        _evidence(
+            {
+                "consensus": _answer(2.0),
+                "B": _answer(1.0, outside=[{"name": "consistency", "side": "below"}]),
+                "C": _answer(2.4, reliable=False, p=0.26, mae=0.93, base=1.13),
+            },
+            skipped={"D": "4 rated trials in 3 folds"},
+        )
     )
-    assert "They range from 1.0 to 3.0 for this trial" in note
-    assert "off by 0.82 to 1.00 points on average" in note
-    assert "For expert D this trial lies outside the reference" in note
-    assert "Force does not predict the score of expert C better than always guessing" in note
+    assert "Force predicts the scores of expert B better than their average" in note
+    assert "For expert B this trial lies outside the reference" in note
+    assert (
+        "Force does not predict expert C's scores better than their average yet (p = 0.260 "
+        "after Holm's correction; on the reference, off by 0.93 points against 1.13"
+    ) in note
+    assert "Not judged for expert D: 4 rated trials in 3 folds." in note

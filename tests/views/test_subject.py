@@ -79,7 +79,9 @@ def test_subject_figures_compare_first_and_latest():
     report = _Report(
         [_trial("S-1", 0.0), _trial("S-2", 0.5)],
         feature_benchmarks={n: _Mark(MARK) for n in FEATURE_NAMES},
-        score_predictors={"A": {"method": "ridge", "space": ["energy"], "loo_mae": 0.5}},
+        score_predictors={
+            "A": {"method": "nearest_neighbour", "space": ["amplitude"], "held_out_mae": 0.5}
+        },
         score_benchmarks={"A": _Mark(MARK)},
     )
     figures = subject.subject_figures(report)

@@ -106,41 +106,52 @@ def test_features_place_the_trial_on_the_reference():
     assert sum(len(t["x"]) for t in cohort) == 18 * 6
 
 
-def _answer(score, low, high, beats=True, reliable=True):
+def _answer(score, low, high, *, reliable=True, headline=True, p=0.01):
     return {
-        "score": score,
-        "low": low,
-        "high": high,
-        "level": 0.8,
         "reliable": reliable,
-        "beats_baseline": beats,
-        "loo_mae": 0.8,
-        "baseline_mae": 1.0 if beats else 0.7,
-        "statement": None if beats else "force does not predict this expert's score on ...",
+        "headline": reliable and headline,
+        "score": score if reliable else None,
+        "low": low if reliable else None,
+        "high": high if reliable else None,
+        "constant": 1.4,
+        "constant_low": 0.2,
+        "constant_high": 2.8,
+        "level": 0.8,
+        "permutation_p_holm": p,
+        "statement": None if reliable else "force does not predict expert C's scores yet",
         "outside": [],
     }
 
 
-def test_one_answer_per_expert_with_its_interval_or_no_marker_and_the_sentence():
-    predictions = {
-        "A": _answer(2.0, 1.0, 3.0),
-        "B": _answer(1.0, 0.2, 1.5, reliable=False),
-        "C": _answer(1.2, 0.0, 3.0, beats=False, reliable=False),
+def test_a_score_only_where_the_evidence_holds_beside_the_averages_interval():
+    evidence = {
+        "state": "ready",
+        "level": 0.8,
+        "targets": {
+            "A": _answer(2.0, 1.0, 3.0),
+            "B": _answer(1.0, 0.2, 1.5, headline=False),
+            "C": _answer(1.2, 0.0, 3.0, reliable=False, p=0.26),
+        },
     }
-    figure = trial.predictions_figure(predictions)
+    figure = trial.predictions_figure(evidence)
     assert_units_on_axes(figure)
-    (trace,) = figure["data"]
-    assert trace["x"] == ["expert A", "expert B"]
-    assert trace["y"] == [2.0, 1.0]
-    assert trace["error_y"]["array"] == [1.0, 0.5]
-    assert trace["error_y"]["arrayminus"] == [1.0, pytest.approx(0.8)]
-    assert trace["marker"]["symbol"] == ["circle", "circle-open"]
+    predicted, constant = figure["data"]
+    assert predicted["x"] == [pytest.approx(-0.12), pytest.approx(0.88)]
+    assert predicted["y"] == [2.0, 1.0]
+    assert predicted["error_y"]["array"] == [1.0, 0.5]
+    assert predicted["error_y"]["arrayminus"] == [1.0, pytest.approx(0.8)]
+    assert predicted["marker"]["symbol"] == ["circle", "circle-open"]
+    assert constant["y"] == [1.4, 1.4] and constant["error_y"]["array"] == [
+        pytest.approx(1.4),
+        pytest.approx(1.4),
+    ]
     (note,) = figure["layout"]["annotations"]
-    assert note["x"] == "expert C" and "does not" in note["text"]
+    assert note["x"] == 2 and "does not predict" in note["text"] and "p = 0.26" in note["text"]
+    assert figure["layout"]["xaxis"]["ticktext"] == ["expert A", "expert B", "expert C"]
     assert figure["layout"]["yaxis"]["range"] == [-0.15, 3.15]
-    assert "80 % prediction interval" in figure["layout"]["title"]["text"]
-    with pytest.raises(FigureInputError, match="no rated trials"):
-        trial.predictions_figure({})
+    assert "80 % CV+ interval" in figure["layout"]["title"]["text"]
+    with pytest.raises(FigureInputError, match="no judged targets"):
+        trial.predictions_figure({"state": "ready", "level": 0.8, "targets": {}})
 
 
 def test_force_profiles_mark_the_end_of_the_model_window(profiles):

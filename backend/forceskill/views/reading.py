@@ -184,38 +184,58 @@ def _outside_reason(answer: Mapping[str, Any]) -> str | None:
     if answer["outside"]:
         names = ", ".join(f"{m['name']} ({m['side']})" for m in answer["outside"])
         return f"this trial lies outside the reference trials on {names}"
-    if answer["extrapolated"]:
-        return "this trial lies outside the span of the rated reference trials"
     return None
 
 
-def prediction_headline(answers: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+def _p(answer: Mapping[str, Any]) -> str:
+    return f"p = {answer['permutation_p_holm']:.3f} after Holm's correction"
+
+
+def unreliable_sentence(target: str, answer: Mapping[str, Any]) -> str:
+    """The plain-words sentence a page shows instead of a score force does not predict."""
+    whose = "the experts' consensus" if target == CONSENSUS else f"expert {target}'s"
+    return (
+        f"Force does not predict {whose} scores better than their average yet ({_p(answer)}; "
+        f"on the reference, off by {answer['held_out_mae']:.2f} points against "
+        f"{answer['baseline_mae']:.2f} for always guessing the average)."
+    )
+
+
+def _interval_words(answer: Mapping[str, Any]) -> str:
+    level = 100 * float(answer["level"])
+    return (
+        f"{level:.0f} % {answer['interval_method']} interval {answer['low']:.1f} to "
+        f"{answer['high']:.1f}; always guessing the average: {answer['constant_low']:.1f} to "
+        f"{answer['constant_high']:.1f}"
+    )
+
+
+def prediction_headline(evidence: Mapping[str, Any]) -> dict[str, Any]:
     """The one predicted score a trainee sees first, or why there is none.
 
-    The consensus answer (``ReferenceAssessment.predict``) with its interval is the headline
-    only where its nested leave-one-out error beat always guessing the average and the trial
-    lies inside the reference; otherwise ``shown`` is false and ``reason`` says why in words.
-    ``basis`` states what the leave-one-out measured, so the number comes with its weight.
+    ``evidence`` is a trial's answers on its reference's stored evidence
+    (``services.assessment.evidence_answers.trial_answers``). The consensus is the headline only
+    where it is reliable (Holm-corrected permutation p below 0.05) and the trial lies inside the
+    reference; while the evidence is computed, or where it does not hold, ``shown`` is false and
+    ``reason`` says why in words. ``basis`` states what the evidence measured.
     """
-    answer = answers.get(CONSENSUS)
+    answer = evidence["targets"].get(CONSENSUS)
+    if evidence["state"] != "ready":
+        return {"shown": False, "sentence": "No predicted score is shown yet.",
+                "reason": evidence["message"]}  # fmt: skip
     if answer is None:
-        reason = "the reference has too few rated trials to predict the experts' consensus"
-    elif not answer["beats_baseline"]:
-        reason = answer["statement"]
+        reason = "the reference has too few rated trials to judge the experts' consensus"
+    elif not answer["reliable"]:
+        reason = unreliable_sentence(CONSENSUS, answer).rstrip(".")
     else:
         reason = _outside_reason(answer)
         if reason is not None:
             reason += ", so its predicted score would be an extrapolation"
     if reason is not None:
         return {"shown": False, "sentence": "No predicted score is shown.", "reason": reason}
-    level = 100 * float(answer["level"])
-    spearman = answer["spearman"]
-    ranks = (
-        "too few distinct scores to measure how well it ranks trials"
-        if spearman is None
-        else f"its ranking of those trials agreed with the consensus at Spearman {spearman:+.2f}"
-        " (0 is chance, 1 perfect)"
-    )
+    spec = evidence["prespecified"]
+    unit = "each subject's trials" if evidence["unit"] == "subject" else "each trial"
+    held = " (this trial by the reference learnt without its subject)" if answer["held_out"] else ""
     return {
         "shown": True,
         "score": answer["score"],
@@ -223,48 +243,47 @@ def prediction_headline(answers: Mapping[str, Mapping[str, Any]]) -> dict[str, A
         "high": answer["high"],
         "level": answer["level"],
         "sentence": (
-            f"Predicted consensus score {answer['score']:.1f} of 3 ({level:.0f} % interval "
-            f"{answer['low']:.1f} to {answer['high']:.1f})."
+            f"Predicted consensus score {answer['score']:.1f} of 3 ({_interval_words(answer)})"
+            f"{held}."
         ),
         "basis": (
-            "On the reference trials, each predicted by a reference built without it, this "
-            f"predictor was off by {answer['loo_mae']:.2f} points on average against "
-            f"{answer['baseline_mae']:.2f} for always guessing the average; its {level:.0f} % "
-            f"interval held the consensus for {100 * answer['interval_coverage']:.0f} % of "
-            f"them, and {ranks}."
+            f"The predictor fixed in advance ({spec['family'].replace('_', ' ')} on "
+            f"{' and '.join(spec['features'])}), judged on the reference with {unit} held out: "
+            f"off by {answer['held_out_mae']:.2f} points on average against "
+            f"{answer['baseline_mae']:.2f} for always guessing the average, {_p(answer)} "
+            f"({evidence['permutations']} shuffles of the scores); its intervals are "
+            f"{answer['mean_width']:.1f} points wide on average, the average's "
+            f"{answer['constant_mean_width']:.1f}."
         ),
         "reason": None,
     }
 
 
-def expert_answers_note(answers: Mapping[str, Mapping[str, Any]]) -> str:
-    """Why each expert's own prediction is folded away and why they may disagree, in words."""
-    experts = {t: a for t, a in answers.items() if t != CONSENSUS}
-    shown = {t: a for t, a in experts.items() if a["beats_baseline"]}
+def expert_answers_note(evidence: Mapping[str, Any]) -> str:
+    """Which experts' own scores force predicts, and, for each it does not, the sentence."""
+    if evidence["state"] != "ready":
+        return f"No expert's score is shown yet: {evidence['message']}."
+    experts = {t: a for t, a in evidence["targets"].items() if t != CONSENSUS}
+    shown = [t for t, a in experts.items() if a["reliable"]]
     sentences = [
         "Each expert's predictor learns from that expert's ratings alone, so these are not the "
         "headline."
     ]
-    if len(shown) > 1:
-        scores = [a["score"] for a in shown.values()]
-        errors = [a["loo_mae"] for a in shown.values()]
+    if shown:
         sentences.append(
-            f"They range from {min(scores):.1f} to {max(scores):.1f} for this trial; on the "
-            f"reference trials each was off by {min(errors):.2f} to {max(errors):.2f} points on "
-            "average, so one expert's number is too uncertain to read alone."
+            f"Force predicts the scores of {', '.join(_who(t) for t in shown)} better than their "
+            "average on the reference."
         )
-    beyond = [t for t, a in shown.items() if _outside_reason(a) is not None]
+    beyond = [t for t in shown if _outside_reason(experts[t]) is not None]
     if beyond:
         sentences.append(
             f"For {', '.join(_who(t) for t in beyond)} this trial lies outside the reference, "
             "so those scores are extrapolations."
         )
-    silent = [t for t, a in experts.items() if not a["beats_baseline"]]
-    if silent:
-        sentences.append(
-            f"Force does not predict the score of {', '.join(_who(t) for t in silent)} better "
-            "than always guessing the average, so no score is shown for them."
-        )
+    sentences += [unreliable_sentence(t, a) for t, a in experts.items() if not a["reliable"]]
+    sentences += [
+        f"Not judged for {_who(t)}: {reason}." for t, reason in evidence["skipped"].items()
+    ]
     return " ".join(sentences)
 
 

@@ -293,7 +293,7 @@ def subject_figures(report: SubjectReportData) -> dict[str, dict[str, Any]]:
     experts = sorted(report.score_predictors)
     if experts:
         scores = {e: [_predicted(t, e) for t in report.trials] for e in experts}
-        errors = {e: [report.score_predictors[e]["loo_mae"]] * len(labels) for e in experts}
+        errors = {e: [report.score_predictors[e]["held_out_mae"]] * len(labels) for e in experts}
         titles = {
             e: ("consensus" if e == "consensus" else f"expert {e}")
             + f" ({METHOD_LABELS.get(report.score_predictors[e]['method'], '')})"
@@ -303,7 +303,7 @@ def subject_figures(report: SubjectReportData) -> dict[str, dict[str, Any]]:
             labels,
             scores,
             {e: m.to_dict() for e, m in report.score_benchmarks.items()},
-            title="Predicted expert scores over trials (error bars: leave-one-out error)",
+            title="Predicted expert scores over trials (error bars: held-out error)",
             y_title="predicted " + style.SCORE_TITLE,
             errors=errors,
             panel_titles=titles,

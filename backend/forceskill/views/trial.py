@@ -374,72 +374,91 @@ def _target_label(target: str) -> str:
     return "consensus" if target == "consensus" else f"expert {target}"
 
 
-def predictions_figure(predictions: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """One answer per expert and the consensus: the score with its prediction interval.
+def predictions_figure(evidence: Mapping[str, Any]) -> dict[str, Any]:
+    """One answer per expert and the consensus, as the reference's stored evidence allows it.
 
     Parameters
     ----------
-    predictions : mapping of target to answer
-        ``ReferenceAssessment.predict`` answers (score, low, high, level, reliable,
-        beats_baseline, statement, outside, loo_mae, baseline_mae). A target whose predictor
-        does not beat always guessing the average gets no marker, only its sentence.
+    evidence : mapping
+        A trial's answers (``services.assessment.evidence_answers.trial_answers``, state
+        ``ready``). A reliable target (Holm-corrected permutation p below 0.05) gets its
+        predicted score with its CV+ interval and, beside it in grey, the interval of always
+        guessing the average; any other gets no marker, only the plain-words sentence with its p.
     """
-    if not predictions:
-        raise FigureInputError("no predictions to draw: the reference has no rated trials")
-    targets = list(predictions)
+    answers = evidence["targets"]
+    if not answers:
+        raise FigureInputError("no predictions to draw: the reference has no judged targets")
+    targets = list(answers)
     names = [_target_label(t) for t in targets]
-    shown = [t for t in targets if predictions[t]["beats_baseline"]]
+    shown = [t for t in targets if answers[t]["reliable"]]
     fig = go.Figure()
     if shown:
-        answers = [predictions[t] for t in shown]
-        fig.add_trace(
-            go.Scatter(
-                x=[_target_label(t) for t in shown],
-                y=[a["score"] for a in answers],
-                error_y={
-                    "type": "data",
-                    "symmetric": False,
-                    "array": [a["high"] - a["score"] for a in answers],
-                    "arrayminus": [a["score"] - a["low"] for a in answers],
-                    "thickness": 1.5,
-                    "width": 6,
-                },
-                mode="markers",
-                name="predicted score (bar: prediction interval)",
-                customdata=[
-                    [a["low"], a["high"], "reliable" if a["reliable"] else "outside the reference"]
-                    for a in answers
-                ],
-                marker={
-                    "size": 13,
-                    "color": style.BLUE,
-                    "symbol": ["circle" if a["reliable"] else "circle-open" for a in answers],
-                    "line": {"width": 2},
-                },
-                hovertemplate="%{x}: %{y:.1f} (interval %{customdata[0]:.1f} to "
-                "%{customdata[1]:.1f}; %{customdata[2]})<extra></extra>",
+        rows = [answers[t] for t in shown]
+        for key, name, colour, offset in (
+            ("", "predicted score (bar: CV+ interval)", style.BLUE, -0.12),
+            ("constant_", "always guessing the average (bar: its interval)", style.GREY, 0.12),
+        ):
+            centre = [a["score" if not key else "constant"] for a in rows]
+            fig.add_trace(
+                go.Scatter(
+                    x=[targets.index(t) + offset for t in shown],
+                    y=centre,
+                    error_y={
+                        "type": "data",
+                        "symmetric": False,
+                        "array": [a[f"{key}high"] - c for a, c in zip(rows, centre, strict=True)],
+                        "arrayminus": [
+                            c - a[f"{key}low"] for a, c in zip(rows, centre, strict=True)
+                        ],
+                        "thickness": 1.5,
+                        "width": 6,
+                    },
+                    mode="markers",
+                    name=name,
+                    customdata=[
+                        [_target_label(t), a[f"{key}low"], a[f"{key}high"]]
+                        for t, a in zip(shown, rows, strict=True)
+                    ],
+                    marker={
+                        "size": 13 if not key else 9,
+                        "color": colour,
+                        "symbol": [
+                            "circle" if a["headline"] or key else "circle-open" for a in rows
+                        ],
+                        "line": {"width": 2},
+                    },
+                    hovertemplate="%{customdata[0]}: %{y:.1f} (interval %{customdata[1]:.1f} "
+                    "to %{customdata[2]:.1f})<extra></extra>",
+                )
             )
-        )
     annotations = [
         {
-            "x": _target_label(t),
+            "x": targets.index(t),
             "y": 1.5,
-            "text": "force does not\npredict this score",
+            "text": (
+                "force does not predict\nthis score better than\nthe average yet\n"
+                f"(p = {answers[t]['permutation_p_holm']:.2f})"
+            ),
             "showarrow": False,
-            "font": {"color": style.GREY, "size": 12},
-            "hovertext": predictions[t]["statement"],
+            "font": {"color": style.GREY, "size": 11},
+            "hovertext": answers[t]["statement"],
         }
         for t in targets
-        if not predictions[t]["beats_baseline"]
+        if not answers[t]["reliable"]
     ]
-    level = next(iter(predictions.values())).get("level", 0.8)
+    level = float(evidence["level"])
     layout = style.base_layout(
-        f"Predicted expert scores (bars: {100 * level:.0f} % prediction interval)",
+        f"Predicted expert scores (bars: {100 * level:.0f} % CV+ interval; grey: the average's)",
         "expert rater",
         "predicted " + style.SCORE_TITLE,
     )
     layout["yaxis"] |= {"range": [-0.15, 3.15], "dtick": 1}
-    layout["xaxis"] |= {"type": "category", "categoryorder": "array", "categoryarray": names}
+    layout["xaxis"] |= {
+        "tickvals": list(range(len(names))),
+        "ticktext": names,
+        "range": [-0.5, len(names) - 0.5],
+        "zeroline": False,
+    }
     layout["annotations"] = annotations
     layout["height"] = 420
     fig.update_layout(layout)
@@ -458,6 +477,7 @@ class TrialReportData(Protocol):
     fitted_observed: list[list[float]]
     fit: dict[str, Any]
     analysis: dict[str, Any]
+    evidence: dict[str, Any]
     synthetic_force: list[list[float]]
     reference_features: list[list[float]]
     reference_roles: list[str]
@@ -499,5 +519,6 @@ def trial_figures(report: TrialReportData) -> dict[str, dict[str, Any]]:
         report.reference_roles,
         report.reference_labels,
     )
-    figures["predictions"] = predictions_figure(report.analysis["predictions"])
+    if report.evidence["state"] == "ready" and report.evidence["targets"]:
+        figures["predictions"] = predictions_figure(report.evidence)
     return figures

@@ -75,6 +75,38 @@ function showAgreement(agreement) {
   document.getElementById("icc-table").hidden = !(agreement.icc || []).length;
 }
 
+// The active reference's evidence: per target the model's held-out error beside always guessing
+// the average and the permutation p; beside it, each expert against the others (the error a
+// human rater makes), so the model's error is read against the raters'.
+function showEvidence(evidence) {
+  const hint = document.getElementById("evidence-hint");
+  const ready = evidence.state === "ready";
+  const unit = evidence.unit === "subject" ? "each subject's trials held out together" : "each trial held out";
+  hint.textContent = ready
+    ? `On the reference “${evidence.reference_name}”: the predictor fixed in advance (${evidence.prespecified.family.replaceAll("_", " ")} on ${evidence.prespecified.features.join(" and ")}), with ${unit} (${evidence.folds} folds); p from ${evidence.permutations} shuffles of the scores, Holm-corrected across the targets. A score is shown on the reports only where p is below ${evidence.alpha}.`
+    : evidence.message;
+  const who = (t) => (t === "consensus" ? "consensus" : t);
+  fill(document.querySelector("#evidence-table tbody"), Object.entries(evidence.targets).map(([t, r]) => el("tr", {},
+    el("th", { scope: "row" }, who(t)),
+    el("td", { class: "num" }, formatNumber(r.held_out_mae)),
+    el("td", { class: "num" }, formatNumber(r.baseline_mae)),
+    el("td", { class: "num" }, formatNumber(r.permutation_p_holm, 3)),
+    el("td", {}, `${formatNumber(r.mean_width, 1)} (${formatNumber(r.constant_mean_width, 1)})`),
+    el("td", {}, r.reliable
+      ? el("span", { class: "badge badge-ok" }, "predicts better than the average")
+      : `${r.statement.charAt(0).toUpperCase()}${r.statement.slice(1)}.`))));
+  document.getElementById("evidence-table").hidden = !ready;
+  const yardstick = evidence.yardstick;
+  document.getElementById("yardstick-hint").textContent = !ready ? ""
+    : yardstick.reason ?? `The raters' yardstick: ${yardstick.reading}.`;
+  fill(document.querySelector("#yardstick-table tbody"), Object.entries(ready ? yardstick.raters : {}).map(([e, r]) => el("tr", {},
+    el("th", { scope: "row" }, e),
+    el("td", { class: "num" }, formatNumber(r.mae)),
+    el("td", { class: "num" }, r.kappa === null ? "—" : formatNumber(r.kappa)),
+    el("td", { class: "num" }, String(r.n)))));
+  document.getElementById("yardstick-table").hidden = !ready || !Object.keys(yardstick.raters).length;
+}
+
 function groupTestBlock(expert, t) {
   const title = el("h3", {}, `Expert ${expert}`);
   if (t.message) return el("div", { class: "panel" }, title, el("p", { class: "empty-state" }, t.message));
@@ -141,6 +173,7 @@ async function load() {
     return;
   }
   showAgreement(report.agreement);
+  showEvidence(report.evidence);
   showGroupTests(report.group_tests);
   const critical = criticalValues(report.correlations);
   document.getElementById("correlation-hint").textContent =

@@ -4,11 +4,21 @@ import { api, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
 import {
-  explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
+  emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
 
 const FEATURES = ["abruptness", "smoothness", "energy", "confidence", "amplitude", "consistency"];
 const status = document.getElementById("report-status");
+
+// Why a target's score is not drawn, in plain words: the evidence is still being computed, or
+// force does not predict that expert's scores better than their average (with its p).
+function showScoreStatements(report) {
+  const evidence = report.score_evidence;
+  const lines = evidence.state === "ready" ? Object.values(evidence.statements) : [evidence.message];
+  const list = document.getElementById("score-statements");
+  fill(list, lines.map((line) => el("li", {}, line)));
+  list.hidden = lines.length === 0;
+}
 
 function fillTrials(report) {
   fill(document.querySelector("#subject-trials tbody"), report.trials.map((t) => el("tr", {},
@@ -58,6 +68,7 @@ async function main() {
     return;
   }
   fillTrials(report);
+  showScoreStatements(report);
   const range = Object.values(report.feature_benchmarks)[0];
   const note = document.getElementById("surgeon-range-note");
   note.hidden = range === undefined;
@@ -67,7 +78,9 @@ async function main() {
   const figures = report.figures;
   await Promise.all([
     renderFigure("fig-feature-curve", figures.feature_curve),
-    renderFigure("fig-score-curve", figures.score_curve),
+    figures.score_curve
+      ? renderFigure("fig-score-curve", figures.score_curve)
+      : emptyFigure("fig-score-curve", "No predicted score is drawn: see above why."),
     renderFigure("fig-first-latest-profiles", figures.first_latest_profiles),
     renderFigure("fig-first-latest-features", figures.first_latest_features),
   ]);

@@ -68,6 +68,28 @@ function showPredictionHeadline(report) {
   });
 }
 
+// One row per expert and the consensus, as the reference's evidence allows: a reliable target
+// (Holm-corrected p below 0.05) gets its score with its interval beside the average's; any
+// other gets the plain-words sentence, never a number.
+function fillPredictions(evidence) {
+  const spec = evidence.prespecified;
+  const predictor = spec ? `${METHODS[spec.family] ?? spec.family} on ${spec.features.join(" × ")}` : "";
+  const interval = (low, high) => `${formatNumber(low, 1)} to ${formatNumber(high, 1)}`;
+  fill(document.querySelector("#predictions-table tbody"), Object.entries(evidence.targets).map(
+    ([target, a]) => el("tr", {},
+      el("th", { scope: "row" }, target === "consensus" ? "consensus" : target),
+      el("td", {}, predictor),
+      el("td", {}, a.reliable
+        ? `${formatNumber(a.score, 1)} (${formatNumber(100 * a.level, 0)} % ${a.interval_method} interval ${interval(a.low, a.high)})`
+        : a.statement),
+      el("td", {}, interval(a.constant_low, a.constant_high)),
+      el("td", {}, `${formatNumber(a.permutation_p_holm, 3)} (uncorrected ${formatNumber(a.permutation_p, 3)})`),
+      el("td", {}, `${formatNumber(a.held_out_mae)} (guessing the average: ${formatNumber(a.baseline_mae)})`),
+      el("td", {}, a.outside.length
+        ? el("span", { class: "badge badge-warn" }, `outside the reference on ${a.outside.map((m) => m.name).join(", ")}`)
+        : a.reliable ? null : el("span", { class: "badge badge-warn" }, "not reliable")))));
+}
+
 function fillTables(report) {
   fill(document.querySelector("#features-table tbody"), report.positions.map((p) => el("tr", {},
     el("th", { scope: "row" }, FEATURES[p.name] ?? p.name,
@@ -76,18 +98,7 @@ function fillTables(report) {
     el("td", {}, percentileCell(p)),
     el("td", {}, p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`),
     el("td", {}, surgeonsCell(p)))));
-  fill(document.querySelector("#predictions-table tbody"), Object.entries(report.predictions).map(
-    ([target, a]) => el("tr", {},
-      el("th", { scope: "row" }, target === "consensus" ? "consensus" : target),
-      el("td", {}, METHODS[a.method] ?? a.method),
-      el("td", {}, a.space.join(" × ")),
-      el("td", {}, a.beats_baseline
-        ? `${formatNumber(a.score, 1)} (${formatNumber(100 * a.level, 0)} % interval ${formatNumber(a.low, 1)} to ${formatNumber(a.high, 1)})`
-        : a.statement),
-      el("td", {}, `${formatNumber(a.loo_mae)} (guessing the average: ${formatNumber(a.baseline_mae)})`),
-      el("td", {}, a.outside.length
-        ? el("span", { class: "badge badge-warn" }, `outside the reference on ${a.outside.map((m) => m.name).join(", ")}`)
-        : a.reliable ? null : el("span", { class: "badge badge-warn" }, "not reliable")))));
+  fillPredictions(report.predictions);
   fill(document.querySelector("#metrics-table tbody"), report.metrics.map((m) => el("tr", {},
     el("th", { scope: "row" }, m.label), el("td", {}, formatNumber(m.value, 3)), el("td", {}, m.unit))));
 }
@@ -209,7 +220,8 @@ async function main() {
     renderFigure("fig-features", figures.features),
     figures.predictions
       ? renderFigure("fig-predictions", figures.predictions)
-      : emptyFigure("fig-predictions", "No predictions: the reference has no rated trials."),
+      : emptyFigure("fig-predictions", report.predictions.message
+        ?? "No predictions: the reference has no rated trials."),
   ]);
   setStatus(status, "");
   try {

@@ -129,7 +129,9 @@ def read_predictions(
         trial_id=trial.id,
         reference_version=outcome.analysis["reference_version"],
         predictions=outcome.analysis["predictions"],
-        evidence=evidence_answers.trial_answers(session, reference_row, outcome.fit.parameters),
+        evidence=evidence_answers.trial_answers(
+            session, reference_row, outcome.analysis["parameters"]
+        ),
     )
 
 

@@ -68,9 +68,9 @@ def trial_figures(
         metrics=[MetricRead(**m) for m in reading.metric_rows(analysis["metrics"], report.unit)],
         positions=analysis["positions"],
         surgeon_ranges={k: r.to_dict() for k, r in report.surgeon_ranges.items()},
-        predictions=analysis["predictions"],
-        prediction_headline=reading.prediction_headline(analysis["predictions"]),
-        expert_answers_note=reading.expert_answers_note(analysis["predictions"]),
+        predictions=report.evidence,
+        prediction_headline=reading.prediction_headline(report.evidence),
+        expert_answers_note=reading.expert_answers_note(report.evidence),
         messages=analysis["messages"],
         figures=trial_views.trial_figures(report),
     )
@@ -109,6 +109,7 @@ def subject_figures(
         feature_benchmarks={k: b.to_dict() for k, b in report.feature_benchmarks.items()},
         score_predictors=report.score_predictors,
         score_benchmarks={k: b.to_dict() for k, b in report.score_benchmarks.items()},
+        score_evidence=report.score_evidence,
         proficiency=report.proficiency,
         figures=subject_views.subject_figures(report),
     )
@@ -173,6 +174,7 @@ def compute_cohort_figures(
         agreement=analytics["agreement"],
         correlations=analytics["correlations"],
         group_tests={e: v["tests"] for e, v in analytics["force_by_score"].items()},
+        evidence=analytics["evidence"],
         skipped=analytics["skipped"],
         figures=cohort_views.cohort_figures(analytics),
     )

@@ -75,6 +75,9 @@ class TargetAnswerRead(BaseModel):
     target: str
     reliable: bool
     headline: bool = Field(description="reliable and inside the reference: shown prominently")
+    held_out: bool = Field(
+        description="a reference trial, answered by the reference learnt without its subject"
+    )
     score: float | None
     low: float | None
     high: float | None

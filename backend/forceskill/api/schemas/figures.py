@@ -7,6 +7,8 @@ from typing import Any
 
 from pydantic import BaseModel
 
+from forceskill.api.schemas.analysis import PredictionEvidenceRead
+
 Figure = dict[str, Any]
 
 
@@ -58,7 +60,7 @@ class TrialFiguresRead(BaseModel):
     metrics: list[MetricRead]
     positions: list[dict[str, Any]]
     surgeon_ranges: dict[str, SurgeonRangeRead]  # per feature: what positions compare with
-    predictions: dict[str, dict[str, Any]]  # per expert and "consensus": one answer
+    predictions: PredictionEvidenceRead  # per expert and "consensus", as the evidence allows
     prediction_headline: PredictionHeadlineRead
     expert_answers_note: str  # why the experts' own answers are folded and may disagree
     messages: list[str]
@@ -86,8 +88,9 @@ class SubjectFiguresRead(BaseModel):
     trials: list[SubjectTrialSummary]
     skipped: list[str]
     feature_benchmarks: dict[str, SurgeonRangeRead]
-    score_predictors: dict[str, dict[str, Any]]
+    score_predictors: dict[str, dict[str, Any]]  # only the targets the evidence calls reliable
     score_benchmarks: dict[str, SurgeonRangeRead]
+    score_evidence: dict[str, Any]  # the evidence's state and a sentence per target not drawn
     proficiency: dict[str, dict[str, Any]] = {}
     figures: dict[str, Figure]
 
@@ -111,5 +114,6 @@ class CohortFiguresRead(BaseModel):
     agreement: dict[str, Any]
     correlations: dict[str, list[dict[str, Any]]]
     group_tests: dict[str, dict[str, Any]]
+    evidence: dict[str, Any]  # the active reference's evidence per target and the yardstick
     skipped: list[str]
     figures: dict[str, Figure]

@@ -4,19 +4,23 @@ Per target (each expert and the consensus) the answer carries the evidence's ver
 permutation p and its Holm correction), the constant's CV+ interval and, only where the target
 is reliable (Holm-corrected p below 0.05 and better than the constant), the pre-specified
 predictor's score with its CV+ interval. ``headline`` is true only where the score is shown and
-the trial lies inside the reference on the predictor's features. While the evidence is being
-computed (or could not be) there are no targets and ``message`` says why.
+the trial lies inside the reference on the predictor's features. A trial the reference learnt
+from (its fitted parameters are a reference trial's, bit for bit) is answered as the evidence
+judged it, by the reference learnt without its subject (``held_out``), never by itself. While
+the evidence is being computed (or could not be) there are no targets and ``message`` says why.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from sqlalchemy.orm import Session
 
 from forceskill.analysis import evidence
-from forceskill.analysis.force_model import ForceModelFit
+from forceskill.analysis.evidence import TrialInterval
+from forceskill.analysis.features import PARAMETER_NAMES
 from forceskill.analysis.pipeline import ReferenceModel as Reference
 from forceskill.analysis.prespecified import FoldAxes, NewTrialError, fold_axes, new_trial_answer
 from forceskill.services.assessment import fitting, reference_evidence
@@ -42,8 +46,9 @@ def _settings(stored: dict[str, Any]) -> dict[str, Any]:
 def _answer(
     target: str,
     verdict: dict[str, Any],
-    interval: Any,
+    interval: TrialInterval,
     outside: list[dict[str, Any]],
+    held_out: bool,
 ) -> dict[str, Any]:
     """One target's answer; the predictor's score and interval only where it is reliable."""
     reliable = bool(verdict["reliable"])
@@ -52,6 +57,7 @@ def _answer(
         "target": target,
         "reliable": reliable,
         "headline": reliable and not outside,
+        "held_out": held_out,
         "score": interval.score if reliable else None,
         "low": interval.low if reliable else None,
         "high": interval.high if reliable else None,
@@ -72,27 +78,39 @@ def _answer(
 
 
 def trial_answers(
-    session: Session, row: ReferenceModel, fit_parameters: dict[str, Any]
+    session: Session, row: ReferenceModel, parameters: Mapping[str, float]
 ) -> dict[str, Any]:
-    """A fitted trial's answers on `row` (its stored fit's ``parameters``); only reads."""
-    state = reference_evidence.evidence_state(session, row)
+    """A fitted trial's answers on `row` (its stored analysis' ``parameters``); only reads."""
+    return answers_on(reference_evidence.evidence_state(session, row), row, parameters)
+
+
+def answers_on(
+    state: dict[str, Any], row: ReferenceModel, parameters: Mapping[str, float]
+) -> dict[str, Any]:
+    """A fitted trial's answers on `row` given its ``evidence_state`` (read once for many)."""
     base = {"state": state["state"], "message": state["message"], "job_id": state["job_id"]}
     stored = state["evidence"]
     if stored is None:
         return base | {"targets": {}, "skipped": {}}
     model = fitting.reference_of(row)
-    x = ForceModelFit.from_dict(fit_parameters).parameter_vector()
+    x = np.array([float(parameters[name]) for name in PARAMETER_NAMES])
     features = set(evidence.PRESPECIFIED.features)
     outside = [m for m in model.outside(model.coordinates(x)) if m["name"] in features]
     targets = evidence.score_targets(model.scores)
+    same = np.flatnonzero(np.all(np.array(model.parameters) == x, axis=1))
+    own = stored["trials"][model.labels[same[0]]]["predictions"] if len(same) else None
     answers = {}
     for target, verdict in stored["targets"].items():
         try:
-            interval = new_trial_answer(
-                _axes(row, model, stored), targets[target], x, verdict["interval"]["level"]
+            interval = (
+                TrialInterval(**own[target])
+                if own is not None
+                else new_trial_answer(
+                    _axes(row, model, stored), targets[target], x, verdict["interval"]["level"]
+                )
             )
         except NewTrialError as exc:
             failed = {"state": reference_evidence.FAILED, "message": str(exc)}
             return base | failed | {"targets": {}, "skipped": {}}
-        answers[target] = _answer(target, verdict, interval, outside)
+        answers[target] = _answer(target, verdict, interval, outside, own is not None)
     return base | _settings(stored) | {"targets": answers, "skipped": stored["skipped"]}

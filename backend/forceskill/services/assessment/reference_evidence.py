@@ -132,3 +132,29 @@ def run_evidence(
                 reliable=reliable,
             )  # fmt: skip
     return result
+
+
+def evidence_summary(session: Session, row: ReferenceModel) -> dict[str, Any]:
+    """What the cohort page shows of a version's evidence: per target the model's held-out
+    error beside the constant's and the raters' (the yardstick), the Holm-corrected p and the
+    verdict, and how it was obtained; only the state and message while there is none."""
+    state = evidence_state(session, row)
+    stored = state["evidence"]
+    summary = {"state": state["state"], "message": state["message"], "reference_name": row.name}
+    if stored is None:
+        return summary | {"targets": {}, "yardstick": None}
+    keys = ("held_out_mae", "baseline_mae", "permutation_p", "permutation_p_holm", "reliable")
+    targets = {
+        target: {k: record[k] for k in keys}
+        | {
+            "statement": record["statement"],
+            "n_rated": record["n_rated"],
+            "mean_width": record["interval"]["mean_width"],
+            "constant_mean_width": record["interval"]["constant_mean_width"],
+            "interval_method": record["interval"]["method"],
+            "level": record["interval"]["level"],
+        }
+        for target, record in stored["targets"].items()
+    }
+    settings = {k: stored[k] for k in ("unit", "folds", "prespecified", "permutations", "alpha")}
+    return summary | settings | {"targets": targets, "yardstick": stored["yardstick"]}

@@ -16,13 +16,20 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
 from forceskill.analysis.assessment import CONSENSUS
+from forceskill.analysis.evidence import not_reliable_sentence
 from forceskill.analysis.features import PARAMETER_NAMES
 from forceskill.analysis.force_model import ForceModelFit, prepare_profiles
 from forceskill.analysis.pipeline import SURGEON_ROLE, ReferenceModel
 from forceskill.analysis.stability import incision_logliks, poorly_described
 from forceskill.analysis.surgeon_range import SurgeonRange, surgeon_range
 from forceskill.services.accounts.access import Principal
-from forceskill.services.assessment import analytics, fitting, stored
+from forceskill.services.assessment import (
+    analytics,
+    evidence_answers,
+    fitting,
+    reference_evidence,
+    stored,
+)
 from forceskill.services.assessment.score_exclusions import NONE, Exclusion
 from forceskill.services.catalog import subjects, trials
 from forceskill.services.errors import InvalidInput
@@ -53,6 +60,7 @@ class TrialReport:
     fitted_observed: list[list[float]]
     fit: dict[str, Any]
     analysis: dict[str, Any]
+    evidence: dict[str, Any]  # evidence_answers.trial_answers: what the scores may claim
     synthetic_force: list[list[float]]
     reference_features: list[list[float]]
     reference_roles: list[str]
@@ -124,6 +132,9 @@ def trial_report(session: Session, principal: Principal, trial_id: int) -> Trial
         fitted_observed=cropped.tolist(),
         fit=outcome.fit.parameters,
         analysis=outcome.analysis,
+        evidence=evidence_answers.trial_answers(
+            session, reference_row, outcome.analysis["parameters"]
+        ),
         synthetic_force=synthetic["force"],
         reference_features=[list(f) for f in reference.features],
         reference_roles=list(reference.roles),
@@ -185,9 +196,10 @@ def proficiency(
 class SubjectReport:
     """A subject's analysed trials with the reference surgeons' ranges (``surgeon_range``).
 
-    ``score_predictors`` names, per expert (and the consensus), the headline predictor drawn on
-    the learning curve, only where it beats guessing the average; ``skipped`` lists trials that
-    could not be analysed.
+    ``score_predictors`` names, per expert (and the consensus), the pre-specified predictor drawn
+    on the learning curve, only where the reference's stored evidence calls it reliable;
+    ``score_evidence`` the evidence's state and the sentence for each target not drawn;
+    ``skipped`` lists trials that could not be analysed.
     """
 
     subject_id: int
@@ -200,37 +212,63 @@ class SubjectReport:
     feature_benchmarks: dict[str, SurgeonRange]
     score_predictors: dict[str, dict[str, Any]]
     score_benchmarks: dict[str, SurgeonRange]
+    score_evidence: dict[str, Any] = field(default_factory=dict)
     skipped: list[str] = field(default_factory=list)
     proficiency: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def _score_predictors(reference: ReferenceModel) -> dict[str, dict[str, Any]]:
-    """The headline predictor of each expert (and the consensus) that beats guessing the
-    average in the nested leave-one-out; the others predict nothing worth a curve."""
+def _score_predictors(stored: dict[str, Any] | None) -> dict[str, dict[str, Any]]:
+    """The pre-specified predictor of each target the stored evidence calls reliable
+    (Holm-corrected permutation p below 0.05); the others predict nothing worth a curve."""
+    if stored is None:
+        return {}
+    spec = stored["prespecified"]
     return {
         target: {
-            "method": record.method,
-            "space": list(record.space),
-            "predictor": record.predictor,
-            "loo_mae": record.loo_mae,
-            "baseline_mae": record.baseline_mae,
+            "method": spec["family"],
+            "space": list(spec["features"]),
+            "predictor": f"{spec['family']}({', '.join(spec['features'])})",
+            "held_out_mae": record["held_out_mae"],
+            "baseline_mae": record["baseline_mae"],
+            "permutation_p_holm": record["permutation_p_holm"],
         }
-        for target, record in reference.assessment.records.items()
-        if record.beats_baseline
+        for target, record in stored["targets"].items()
+        if record["reliable"]
     }
 
 
+def _score_statements(state: dict[str, Any]) -> dict[str, Any]:
+    """What the page says about the score curves: the evidence's state and, per target not
+    drawn, the plain-words sentence with its p."""
+    stored = state["evidence"]
+    statements = (
+        {}
+        if stored is None
+        else {
+            target: f"{not_reliable_sentence(target).capitalize()} (p = "
+            f"{record['permutation_p_holm']:.3f} after Holm's correction)."
+            for target, record in stored["targets"].items()
+            if not record["reliable"]
+        }
+    )
+    return {"state": state["state"], "message": state["message"], "statements": statements}
+
+
 def _surgeon_benchmarks(
-    reference: ReferenceModel, targets: Sequence[str]
+    reference: ReferenceModel, stored: dict[str, Any] | None, targets: Sequence[str]
 ) -> tuple[dict[str, SurgeonRange], dict[str, SurgeonRange]]:
     """The surgeons' range of each feature and of each target's predicted score (each surgeon
-    trial as predicted by a reference built without it)."""
+    trial as the evidence predicted it: by the reference learnt without its subject)."""
     surgeons = [i for i, role in enumerate(reference.roles) if role == SURGEON_ROLE]
-    loo = reference.assessment.loo
+    held_out = {} if stored is None else stored["trials"]
     score_marks = {
         target: mark
         for target in targets
-        if (mark := surgeon_range([loo[reference.labels[i]][target].score for i in surgeons]))
+        if (
+            mark := surgeon_range(
+                [held_out[reference.labels[i]]["predictions"][target]["score"] for i in surgeons]
+            )
+        )
         is not None
     }
     return reference.surgeon_ranges(), score_marks
@@ -249,6 +287,7 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
         .order_by(Trial.performed_on.is_(None), Trial.performed_on, Trial.id)
     ).all()
     analyses = stored.stored_analyses(session, [t.id for t in rows], reference_row)
+    state = reference_evidence.evidence_state(session, reference_row)
     points, skipped = [], []
     for trial in rows:
         if not trial.incisions:
@@ -276,14 +315,16 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
                 created_at=trial.created_at,
                 calibrated=_is_calibrated(trial),
                 features=analysis["features"],
-                predictions=analysis["predictions"],
+                predictions=evidence_answers.answers_on(
+                    state, reference_row, analysis["parameters"]
+                )["targets"],
                 metrics=analysis["metrics"],
                 profiles_normalised=(prepare_profiles(profiles, window) / scale).tolist(),
             )
         )
     points.sort(key=lambda p: (p.performed_on is None, p.performed_on or date.min, p.attempt))
-    predictors = _score_predictors(reference)
-    feature_marks, score_marks = _surgeon_benchmarks(reference, list(predictors))
+    predictors = _score_predictors(state["evidence"])
+    feature_marks, score_marks = _surgeon_benchmarks(reference, state["evidence"], predictors)
     labels = [p.label for p in points]
     measures = {
         name: ([p.features[name] for p in points], mark, name.capitalize())
@@ -309,6 +350,7 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
         feature_benchmarks=feature_marks,
         score_predictors=predictors,
         score_benchmarks=score_marks,
+        score_evidence=_score_statements(state),
         skipped=skipped,
         proficiency=levels,
     )
@@ -326,7 +368,8 @@ def cohort_report(
     """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only.
 
     Trials without a stored fit are left out and listed under ``skipped`` as "label: reason",
-    so one bad recording does not hide the cohort.
+    so one bad recording does not hide the cohort; ``evidence`` is what the active reference's
+    stored evidence says force predicts, beside the raters' yardstick.
     """
     principal.require_role(UserRole.ADMIN, UserRole.INSTRUCTOR)
     if date_from and date_to and date_from > date_to:
@@ -339,4 +382,8 @@ def cohort_report(
         date_to=date_to,
         excluded=excluded,
     )
-    return result | {"skipped": [f"{s['label']}: {s['reason']}" for s in result["skipped"]]}
+    evidence = reference_evidence.evidence_summary(session, stored.stored_reference(session))
+    return result | {
+        "skipped": [f"{s['label']}: {s['reason']}" for s in result["skipped"]],
+        "evidence": evidence,
+    }
