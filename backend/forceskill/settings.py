@@ -133,6 +133,24 @@ class Settings(BaseSettings):
         description="Heavy reports that may wait for a free worker; a further one is refused "
         "with 503 and Retry-After.",
     )
+    proficiency_standard: Literal["contrasting_groups", "tolerance_interval"] = Field(
+        default="contrasting_groups",
+        description="How this site sets its proficiency standard on the active reference: "
+        "contrasting groups (the cut where the students' and surgeons' distributions cross) or "
+        "a tolerance interval of the surgeons' trials.",
+    )
+    standard_coverage: float = Field(
+        default=0.9,
+        ge=0.5,
+        lt=1.0,
+        description="The tolerance interval's coverage of the surgeons' population.",
+    )
+    standard_confidence: float = Field(
+        default=0.95,
+        ge=0.5,
+        lt=1.0,
+        description="The tolerance interval's confidence.",
+    )
 
     def trusted_proxy_list(self) -> list[str]:
         """The entries of ``trusted_proxies``."""

@@ -9,18 +9,25 @@ import pytest
 from sqlalchemy import select
 
 from forceskill import reference_data
-from forceskill.services.assessment import fitting
+from forceskill.services.assessment import fitting, reference_evidence
 from forceskill.services.assessment.fitting import fit_unfitted
 from forceskill.services.assessment.reference_cohort import import_reference
+from forceskill.services.jobs.registry import handler_for
 from forceskill.storage.models import CohortInstructor, Trial
+from forceskill.storage.models_jobs import Job
 
 
 @pytest.fixture
-def reference(session, world):  # type: ignore[no-untyped-def]
+def reference(session, session_factory, world):  # type: ignore[no-untyped-def]
+    """The shipped cohort fitted, its reference's evidence computed (as its job would)."""
     summary = import_reference(session, None, reference_force_n=10.0)
     session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
     fit_unfitted(session)  # GETs read stored fits, they never fit
     session.commit()
+    row = fitting.active_reference(session)
+    job = session.scalars(select(Job).where(Job.key == reference_evidence.evidence_key(row))).one()
+    handler_for(job.kind)(session_factory, dict(job.params), lambda f, m: None)
+    session.expire_all()
     return {t.label: t for t in session.scalars(select(Trial))}
 
 
@@ -167,26 +174,31 @@ def test_every_page_states_one_surgeons_range_for_the_same_trial(as_instructor, 
     )
 
 
-def test_the_consensus_is_the_headline_only_where_it_holds(as_instructor, reference):
-    """Issue 22 (5): a trial inside the reference gets the consensus score with its interval as
-    the one headline; a surgeon trial beyond the rated trials gets none, with the reason."""
+def test_the_consensus_is_the_headline_only_where_the_evidence_holds(as_instructor, reference):
+    """Issue 23 (2): the consensus (Holm-corrected p below 0.05 on the shipped reference) heads
+    the predictions with its CV+ interval beside the average's; expert A, whose p is not, gets
+    the plain-words sentence with its p and no number anywhere on the report."""
     a1 = as_instructor.get(f"/api/v1/figures/trials/{reference['A1'].id}").json()
-    consensus = a1["predictions"]["consensus"]
+    consensus = a1["predictions"]["targets"]["consensus"]
     headline = a1["prediction_headline"]
-    assert headline["shown"] is True and consensus["beats_baseline"] and consensus["reliable"]
+    assert headline["shown"] is True and consensus["reliable"] and consensus["held_out"]
     assert (headline["score"], headline["low"], headline["high"]) == (
         consensus["score"],
         consensus["low"],
         consensus["high"],
     )
-    assert f"{consensus['low']:.1f} to {consensus['high']:.1f}" in headline["sentence"]
-    assert f"against {consensus['baseline_mae']:.2f} for always guessing" in headline["basis"]
-    assert "expert C" in a1["expert_answers_note"]  # C does not beat its baseline
-    sb = as_instructor.get(f"/api/v1/figures/trials/{reference['SB'].id}").json()
-    assert sb["predictions"]["consensus"]["extrapolated"] is True
-    headline = sb["prediction_headline"]
-    assert headline["shown"] is False and headline["score"] is None
-    assert "extrapolation" in headline["reason"]
+    assert f"CV+ interval {consensus['low']:.1f} to {consensus['high']:.1f}" in headline["sentence"]
+    assert f"always guessing the average: {consensus['constant_low']:.1f}" in headline["sentence"]
+    assert f"p = {consensus['permutation_p_holm']:.3f} after Holm's correction" in headline["basis"]
+    expert_a = a1["predictions"]["targets"]["A"]
+    assert expert_a["reliable"] is False and expert_a["score"] is None
+    assert (
+        "Force does not predict expert A's scores better than their average yet (p = "
+        f"{expert_a['permutation_p_holm']:.3f}"
+    ) in a1["expert_answers_note"]
+    figure = a1["figures"]["predictions"]
+    drawn = {text for trace in figure["data"] for text in (c[0] for c in trace["customdata"])}
+    assert drawn == {"consensus"}
 
 
 def test_subject_without_analysable_trials_says_why(as_trainee, world, active_reference):

@@ -30,6 +30,10 @@ def get_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
+SiteSettings = Annotated[Settings, Depends(get_settings)]
+"""The site's settings (a route reading a site choice, such as its proficiency standard)."""
+
+
 async def take_turn(request: Request) -> AsyncIterator[write_gate.Turn | None]:
     """A writing request's turn among this process's SQLite writers, waited for in a thread of
     its own (never one of the request threadpool, which the holder needs to finish)."""

@@ -9,6 +9,10 @@ import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, renderFigure, setStatus,
 } from "./plots.js";
 
+const FEATURE_NAMES = {
+  abruptness: "Abruptness", smoothness: "Smoothness", energy: "Energy",
+  confidence: "Confidence", amplitude: "Amplitude", consistency: "Consistency",
+};
 const PLANES = { "fig-velocity": "velocity_plane", "fig-pc12": "pc12_plane", "fig-pc13": "pc13_plane" };
 const status = document.getElementById("report-status");
 const expertSelect = document.getElementById("filter-expert");
@@ -107,6 +111,20 @@ function showEvidence(evidence) {
   document.getElementById("yardstick-table").hidden = !ready || !Object.keys(yardstick.raters).length;
 }
 
+// The site's proficiency standard per feature on the active reference, and how many of the
+// chosen trials meet it; where it cannot be set yet, the reason (the trial reports then show
+// distances from the surgeons' mean only).
+function showStandard(standard, nTrials) {
+  document.getElementById("standard-hint").textContent = standard.statement;
+  const rule = (e) => ("cut" in e
+    ? `${e.expert_side === "above" ? "at least" : "at most"} ${formatNumber(e.cut)} (95 % interval ${formatNumber(e.low)} to ${formatNumber(e.high)})`
+    : `${formatNumber(e.low)} to ${formatNumber(e.high)}`);
+  fill(document.querySelector("#standard-table tbody"), Object.entries(standard.features).map(([name, e]) => el("tr", {},
+    el("th", { scope: "row" }, FEATURE_NAMES[name] ?? name),
+    el("td", {}, e.set ? rule(e) : `cannot be set yet: ${e.reason.split(": ").slice(-1)[0]}`),
+    el("td", { class: "num" }, e.set ? `${standard.meeting[name]} of ${nTrials}` : "—"))));
+}
+
 function groupTestBlock(expert, t) {
   const title = el("h3", {}, `Expert ${expert}`);
   if (t.message) return el("div", { class: "panel" }, title, el("p", { class: "empty-state" }, t.message));
@@ -174,6 +192,7 @@ async function load() {
   }
   showAgreement(report.agreement);
   showEvidence(report.evidence);
+  showStandard(report.proficiency_standard, report.n_trials);
   showGroupTests(report.group_tests);
   const critical = criticalValues(report.correlations);
   document.getElementById("correlation-hint").textContent =

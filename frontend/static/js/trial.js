@@ -38,19 +38,33 @@ function percentileCell(p) {
     `${text} (${where})`);
 }
 
-function surgeonsCell(p) {
-  if (p.within_surgeon_range === null) return "—";
-  const where = p.within_surgeon_range ? "yes" : `no, ${p.value > p.surgeon_max ? "above" : "below"}`;
-  const side = p.surgeons_side ? `; surgeons lie ${p.surgeons_side} than most trials` : "";
-  return `${where}${side}`; // what the range rests on is stated once, above the figure
+// The site's proficiency standard for one feature: met or not (with the cut or interval), or,
+// where it cannot be set yet, the distance from the surgeons' mean only.
+function standardCell(standard, name) {
+  const entry = standard.features[name];
+  const verdict = standard.judged.find((j) => j.name === name);
+  if (!entry || !entry.set) {
+    return verdict && verdict.distance !== null
+      ? `distance from the surgeons' mean: ${verdict.distance >= 0 ? "+" : ""}${formatNumber(verdict.distance)}`
+      : "—";
+  }
+  const rule = "cut" in entry
+    ? `${entry.expert_side === "above" ? "at least" : "at most"} ${formatNumber(entry.cut)} (95 % interval ${formatNumber(entry.low)} to ${formatNumber(entry.high)})`
+    : `${formatNumber(entry.low)} to ${formatNumber(entry.high)}`;
+  return el("span", { class: verdict.meets ? "badge badge-ok" : "badge badge-warn" },
+    `${verdict.meets ? "meets" : "does not meet"} ${rule}`);
 }
 
-// The one definition of the surgeons' range (the same on every page) and what it supports.
+// The one definition of the surgeons' range (the same on every page) and what it supports, and
+// the site's proficiency standard the features table judges the trial by.
 function showSurgeonRange(report) {
   const range = Object.values(report.surgeon_ranges)[0];
   const note = document.getElementById("surgeon-range-note");
   note.hidden = range === undefined;
   if (range) note.textContent = range.statement;
+  const standard = document.getElementById("standard-note");
+  standard.textContent = report.proficiency_standard.statement;
+  standard.hidden = false;
 }
 
 // The consensus prediction with its interval as the one headline, or why there is none; each
@@ -97,7 +111,7 @@ function fillTables(report) {
     el("td", {}, formatNumber(p.value)),
     el("td", {}, percentileCell(p)),
     el("td", {}, p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`),
-    el("td", {}, surgeonsCell(p)))));
+    el("td", {}, standardCell(report.proficiency_standard, p.name)))));
   fillPredictions(report.predictions);
   fill(document.querySelector("#metrics-table tbody"), report.metrics.map((m) => el("tr", {},
     el("th", { scope: "row" }, m.label), el("td", {}, formatNumber(m.value, 3)), el("td", {}, m.unit))));

@@ -8,7 +8,7 @@ from typing import Annotated
 from fastapi import APIRouter, Path, Query, Request, Response
 from sqlalchemy.orm import Session
 
-from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.deps import CurrentPrincipal, DbSession, SiteSettings, require_scope
 from forceskill.api.error_responses import declare
 from forceskill.api.heavy import heavy_read
 from forceskill.api.schemas.common import IsoDate
@@ -23,6 +23,7 @@ from forceskill.api.schemas.figures import (
 from forceskill.api.schemas.ratings import ExcludeRatings
 from forceskill.services.accounts.access import Principal
 from forceskill.services.assessment import reports, score_exclusions
+from forceskill.services.assessment.proficiency_standard import StandardMethod
 from forceskill.services.assessment.score_exclusions import ExclusionName
 from forceskill.views import cohort as cohort_views
 from forceskill.views import reading
@@ -39,11 +40,11 @@ RowId = Annotated[int, Path(ge=1, le=MAX_ID, description="database id")]
     "/trials/{trial_id}", response_model=TrialFiguresRead, dependencies=[require_scope("read")]
 )
 def trial_figures(
-    trial_id: RowId, principal: CurrentPrincipal, session: DbSession
+    trial_id: RowId, principal: CurrentPrincipal, session: DbSession, settings: SiteSettings
 ) -> TrialFiguresRead:
     """The trial report: force, virtual motion, model, synthetic envelope, features, scores
     (one trial's work, 0.1-0.2 s: computed in the request, not as a heavy read)."""
-    report = reports.trial_report(session, principal, trial_id)
+    report = reports.trial_report(session, principal, trial_id, StandardMethod.of(settings))
     analysis = report.analysis
     damping = float(report.fit["settings"]["damping"])
     sentences = reading.model_reading(
@@ -68,6 +69,7 @@ def trial_figures(
         metrics=[MetricRead(**m) for m in reading.metric_rows(analysis["metrics"], report.unit)],
         positions=analysis["positions"],
         surgeon_ranges={k: r.to_dict() for k, r in report.surgeon_ranges.items()},
+        proficiency_standard=report.standard,
         predictions=report.evidence,
         prediction_headline=reading.prediction_headline(report.evidence),
         expert_answers_note=reading.expert_answers_note(report.evidence),
@@ -125,6 +127,7 @@ def cohort_figures(
     request: Request,
     principal: CurrentPrincipal,
     session: DbSession,
+    settings: SiteSettings,
     cohort_id: Annotated[int | None, Query(ge=1, le=MAX_ID)] = None,
     date_from: IsoDate | None = None,
     date_to: IsoDate | None = None,
@@ -142,6 +145,7 @@ def cohort_figures(
         date_from=date_from,
         date_to=date_to,
         exclude=exclude,
+        standard_method=StandardMethod.of(settings),
     )
 
 
@@ -153,6 +157,7 @@ def compute_cohort_figures(
     date_from: date | None,
     date_to: date | None,
     exclude: ExclusionName | None,
+    standard_method: StandardMethod,
 ) -> CohortFiguresRead:
     """The cohort view's figures and statistics (a heavy read: `api.heavy` runs it)."""
     analytics = reports.cohort_report(
@@ -161,6 +166,7 @@ def compute_cohort_figures(
         cohort_id=cohort_id,
         date_from=date_from,
         date_to=date_to,
+        method=standard_method,
         excluded=score_exclusions.exclusion(exclude),
     )
     points = analytics["points"]
@@ -175,6 +181,7 @@ def compute_cohort_figures(
         correlations=analytics["correlations"],
         group_tests={e: v["tests"] for e, v in analytics["force_by_score"].items()},
         evidence=analytics["evidence"],
+        proficiency_standard=analytics["proficiency_standard"],
         skipped=analytics["skipped"],
         figures=cohort_views.cohort_figures(analytics),
     )

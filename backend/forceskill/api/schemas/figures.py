@@ -60,6 +60,7 @@ class TrialFiguresRead(BaseModel):
     metrics: list[MetricRead]
     positions: list[dict[str, Any]]
     surgeon_ranges: dict[str, SurgeonRangeRead]  # per feature: what positions compare with
+    proficiency_standard: dict[str, Any]  # the site's standard per feature, this trial judged
     predictions: PredictionEvidenceRead  # per expert and "consensus", as the evidence allows
     prediction_headline: PredictionHeadlineRead
     expert_answers_note: str  # why the experts' own answers are folded and may disagree
@@ -115,5 +116,6 @@ class CohortFiguresRead(BaseModel):
     correlations: dict[str, list[dict[str, Any]]]
     group_tests: dict[str, dict[str, Any]]
     evidence: dict[str, Any]  # the active reference's evidence per target and the yardstick
+    proficiency_standard: dict[str, Any]  # the site's standard per feature, trials meeting it
     skipped: list[str]
     figures: dict[str, Figure]

@@ -6,6 +6,7 @@ Each report is a frozen dataclass of plain values (lists, dicts, numbers): the f
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import date, datetime
@@ -29,6 +30,11 @@ from forceskill.services.assessment import (
     fitting,
     reference_evidence,
     stored,
+)
+from forceskill.services.assessment.proficiency_standard import (
+    StandardMethod,
+    judged,
+    proficiency_standard,
 )
 from forceskill.services.assessment.score_exclusions import NONE, Exclusion
 from forceskill.services.catalog import subjects, trials
@@ -61,6 +67,7 @@ class TrialReport:
     fit: dict[str, Any]
     analysis: dict[str, Any]
     evidence: dict[str, Any]  # evidence_answers.trial_answers: what the scores may claim
+    standard: dict[str, Any]  # proficiency_standard with ``judged``: this trial against it
     synthetic_force: list[list[float]]
     reference_features: list[list[float]]
     reference_roles: list[str]
@@ -102,8 +109,11 @@ def _unstable_incisions(fit: dict[str, Any], fitted: np.ndarray) -> list[int]:
     return [i + 1 for i in poorly_described(incision_logliks(model, fitted))]
 
 
-def trial_report(session: Session, principal: Principal, trial_id: int) -> TrialReport:
-    """The report data of a trial the caller may see, from its stored fit (409 without one).
+def trial_report(
+    session: Session, principal: Principal, trial_id: int, method: StandardMethod
+) -> TrialReport:
+    """The report data of a trial the caller may see, from its stored fit (409 without one),
+    judged against the site's proficiency standard set by `method`.
 
     It reads the trial, its incisions, its fit and the reference: nothing about the cohort, so
     its cost does not grow with the number of trials stored.
@@ -135,6 +145,8 @@ def trial_report(session: Session, principal: Principal, trial_id: int) -> Trial
         evidence=evidence_answers.trial_answers(
             session, reference_row, outcome.analysis["parameters"]
         ),
+        standard=(standard := proficiency_standard(session, method, reference_row))
+        | {"judged": judged(standard, outcome.analysis["features"])},
         synthetic_force=synthetic["force"],
         reference_features=[list(f) for f in reference.features],
         reference_roles=list(reference.roles),
@@ -363,9 +375,11 @@ def cohort_report(
     cohort_id: int | None,
     date_from: date | None,
     date_to: date | None,
+    method: StandardMethod,
     excluded: Exclusion = NONE,
 ) -> dict[str, Any]:
-    """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only.
+    """The cohort analytics (``analytics.cohort_analytics``) for instructors and admins only,
+    with the site's proficiency standard set by `method` and how many trials meet it.
 
     Trials without a stored fit are left out and listed under ``skipped`` as "label: reason",
     so one bad recording does not hide the cohort; ``evidence`` is what the active reference's
@@ -382,8 +396,14 @@ def cohort_report(
         date_to=date_to,
         excluded=excluded,
     )
-    evidence = reference_evidence.evidence_summary(session, stored.stored_reference(session))
+    reference_row = stored.stored_reference(session)
+    standard = proficiency_standard(session, method, reference_row)
+    meeting = Counter(
+        j["name"] for p in result["points"] for j in judged(standard, p["features"]) if j["meets"]
+    )
+    counts = {name: meeting[name] for name, e in standard["features"].items() if e["set"]}
     return result | {
         "skipped": [f"{s['label']}: {s['reason']}" for s in result["skipped"]],
-        "evidence": evidence,
+        "evidence": reference_evidence.evidence_summary(session, reference_row),
+        "proficiency_standard": standard | {"meeting": counts},
     }
