@@ -1,5 +1,6 @@
-"""The assessment in a real browser: one answer per expert with its interval or the honest
-sentence, the trainee-facing reading, readable features and proficiency on the subject page."""
+"""The assessment in a real browser: one answer per expert with its interval where the
+evidence holds or the plain-words sentence, the trainee-facing reading, readable features and
+proficiency on the subject page."""
 
 from __future__ import annotations
 
@@ -20,10 +21,13 @@ def test_trial_report_shows_one_answer_per_expert_or_the_sentence(page, demo_ser
     assert rows.count() == 5  # A-D and the consensus
     cells = {rows.nth(i).locator("th").inner_text(): rows.nth(i).inner_text() for i in range(5)}
     assert set(cells) == {"A", "B", "C", "D", "consensus"}
-    assert "force does not predict this expert's score on this reference" in cells["C"]
-    assert "% interval" in cells["A"] and "guessing the average" in cells["A"]
-    markers = page.evaluate("() => document.getElementById('fig-predictions').data[0].x")
-    assert "expert C" not in markers and "expert A" in markers
+    # on the demo reference only the consensus is reliable (Holm-corrected p below 0.05)
+    assert "force does not predict expert C's scores better than their average yet" in cells["C"]
+    assert "% CV+ interval" in cells["consensus"]
+    markers = page.evaluate(
+        "() => document.getElementById('fig-predictions').data.map((t) => t.customdata[0][0])"
+    )
+    assert markers == ["consensus", "consensus"]  # its score and, beside it, the average's
     reading = page.locator("#reading").inner_text()
     assert "You held your working force" in reading and "the surgeons' every" in reading
     assert "could not settle on one description" in reading

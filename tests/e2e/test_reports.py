@@ -3,6 +3,8 @@ figure holds data, the cohort figures hold every trial, trainees see only their 
 
 from __future__ import annotations
 
+import time
+
 import pytest
 from tests.e2e.conftest import screenshot
 
@@ -12,6 +14,7 @@ REFERENCE_TRIALS = 18
 PAPER_WIDTH = 794  # A4 at 96 dpi, px
 READY = "document.querySelector('#report-status').hidden"
 FAILED = "document.querySelector('#report-status').classList.contains('error')"
+EVIDENCE_DEADLINE_S = 120.0
 
 
 def open_as(page, server, email: str, path: str) -> None:  # type: ignore[no-untyped-def]
@@ -22,6 +25,20 @@ def open_as(page, server, email: str, path: str) -> None:  # type: ignore[no-unt
     page.get_by_label("Password").fill(server.passwords[email])
     page.get_by_role("button", name="Log in").click()
     page.wait_for_url(f"**{path}")
+    wait_for_evidence(page, server)
+
+
+def wait_for_evidence(page, server) -> None:  # type: ignore[no-untyped-def]
+    """Wait until the demo reference's evidence job has stored its result (a job the demo
+    queues at setup and the server's worker runs within seconds of starting)."""
+    deadline = time.monotonic() + EVIDENCE_DEADLINE_S
+    while time.monotonic() < deadline:
+        state = page.request.get(server.url + "/api/v1/reference").json()["evidence"]["state"]
+        if state == "ready":
+            return
+        assert state == "computing", state
+        time.sleep(0.2)
+    raise AssertionError("the demo reference's evidence was never stored")
 
 
 def wait_ready(page) -> None:  # type: ignore[no-untyped-def]

@@ -98,9 +98,9 @@ def test_phantom_report_beside_the_thesis_values(page, demo_server):
         interval = smoothness.locator(f"td[data-interval='{mode}']").inner_text()
         assert re.fullmatch(r"-?\d\.\d\d to -?\d\.\d\d", interval), interval
     failed = page.locator("#phantom-failed").inner_text()
-    assert failed == "Every checked chapter 6 finding is reproduced." or (
-        failed.startswith("Not reproduced: ") and "% of seed resamples" in failed
-    )
+    assert failed == (
+        "Every checked chapter 6 finding is matched (the phantom is calibrated to them)."
+    ) or (failed.startswith("Not matched: ") and "% of seed resamples" in failed)
     amplitude = page.locator("#phantom-features tbody tr[data-feature='amplitude'] td").nth(0)
     assert amplitude.inner_text() == "not significant"
     assert page.locator("#phantom-experts tbody tr").count() == 4

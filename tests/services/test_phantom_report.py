@@ -25,6 +25,7 @@ def test_small_report_reproduces_every_sign_of_fig_6_4(report: dict[str, Any], m
     assert result["trials"] == 21  # 7 rhos over [1, 7] x 3 phantom seeds, one trial each
     for name in FIG_6_4_POSITIVE:
         assert result["features"][name]["r"] > 0, name
+        assert result["features"][name]["slope"] > 0, name  # the slope has r's sign
         assert result["checks"][f"{name}_sign"]
     amplitude = result["features"]["amplitude"]
     assert amplitude["p"] >= phantom_report.THESIS_SIGNIFICANCE

@@ -439,9 +439,9 @@ function showPhantomReport(report) {
   const fragile = entries.flatMap(([mode, result]) => Object.entries(result.checks)
     .filter(([check, ok]) => ok && result.check_support[check] < FIRM_SUPPORT).map(checkText(mode, result)));
   $("phantom-failed").textContent = failed.length
-    ? `Not reproduced: ${failed.join(", ")}.` : "Every checked chapter 6 finding is reproduced.";
+    ? `Not matched: ${failed.join(", ")}.` : "Every checked chapter 6 finding is matched (the phantom is calibrated to them).";
   $("phantom-fragile").textContent = fragile.length
-    ? `Reproduced on these seeds, but not firmly: ${fragile.join(", ")}.` : "";
+    ? `Matched on these seeds, but not firmly: ${fragile.join(", ")}.` : "";
   $("phantom-view").hidden = false;
 }
 

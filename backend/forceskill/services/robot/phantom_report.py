@@ -155,14 +155,17 @@ def measure(
 
 
 def correlations(measurements: Measurements) -> dict[str, dict[str, float]]:
-    """Pearson r and two-sided p of rho against each feature over all simulated trials."""
+    """Pearson r and two-sided p of rho against each feature over all simulated trials, and the
+    least-squares slope (feature units per unit of rho): r depends on the rho design (its
+    range and spacing), the slope is what a unit of rho changes."""
     pairs = zip(measurements.rhos, measurements.coordinates, strict=True)
     x = [rho for rho, runs in pairs for _ in runs]
     result = {}
     for name in REPORT_FEATURES:
         y = [run[name] for runs in measurements.coordinates for run in runs]
         r, p = stats.pearsonr(x, y)
-        result[name] = {"r": float(r), "p": float(p)}
+        slope = stats.linregress(x, y).slope
+        result[name] = {"r": float(r), "p": float(p), "slope": float(slope)}
     return result
 
 
