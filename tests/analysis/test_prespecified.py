@@ -14,7 +14,13 @@ from forceskill.analysis.experts import SCORE_RANGE
 from forceskill.analysis.features import fit_reference_transform
 from forceskill.analysis.inference import cv_plus
 from forceskill.analysis.pipeline import ReferenceModel, build_reference
-from forceskill.analysis.prespecified import NewTrialError, fold_axes, new_trial_answer
+from forceskill.analysis.prespecified import (
+    NewTrialError,
+    fold_axes,
+    held_out,
+    new_trial_answer,
+    trial_points,
+)
 
 
 @pytest.fixture(scope="module")
@@ -88,3 +94,15 @@ def test_a_non_finite_trial_is_refused(reference: ReferenceModel, found: evidenc
     y = evidence.score_targets(reference.scores)["A"]
     with pytest.raises(NewTrialError):
         new_trial_answer(axes, y, np.full(8, np.nan), 0.8)
+
+
+def test_reused_held_out_errors_and_points_give_the_same_answer(
+    reference: ReferenceModel, found: evidence.Evidence
+) -> None:
+    axes = fold_axes(np.array(reference.parameters), found.groups)
+    x = _new_trial(reference)
+    points = trial_points(axes, x)
+    for y in evidence.score_targets(reference.scores).values():
+        assert new_trial_answer(axes, y, x, 0.8, held_out(axes, y), points) == (
+            new_trial_answer(axes, y, x, 0.8)
+        )

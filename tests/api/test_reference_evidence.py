@@ -4,10 +4,11 @@ holds, the trial report headlines nothing else, and admins alone ask for it agai
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from sqlalchemy import select
 
-from forceskill.analysis.evidence import PRESPECIFIED
+from forceskill.analysis.evidence import PRESPECIFIED, score_targets
 from forceskill.services.assessment import fitting, reference_evidence
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.services.jobs.registry import handler_for
@@ -125,3 +126,26 @@ def test_only_an_admin_asks_for_a_versions_evidence(session, as_admin, as_instru
     assert as_instructor.post(f"/api/v1/references/{row.id}/evidence").status_code == 403
     assert as_admin.post("/api/v1/references/999999/evidence").status_code == 404
     assert as_admin.post("/api/v1/references/0/evidence").status_code == 422
+
+
+def test_a_new_trial_gets_the_prespecified_score_with_its_cv_plus_interval(
+    session, session_factory, world, as_trainee, fitted
+):  # type: ignore[no-untyped-def]
+    """A trainee's trial that is no reference trial: 1-NN on the whole reference, its CV+
+    interval from the models learnt without each subject; still no number for expert A."""
+    source = session.scalars(select(Trial).where(Trial.label == "B")).one()
+    profiles = [[0.97 * f for f in incision.force_normalised] for incision in source.incisions]
+    trial = as_trainee.post("/api/v1/trials", json={"subject_id": world.subject.id}).json()
+    url = f"/api/v1/trials/{trial['id']}"
+    assert as_trainee.put(f"{url}/incisions", json={"profiles": profiles}).status_code == 200
+    fitting.fit_trial(session, session.get_one(Trial, trial["id"]))
+    session.commit()
+    _run_evidence(session, session_factory)
+    answers = as_trainee.get(f"{url}/predictions").json()["evidence"]
+    consensus, expert_a = answers["targets"]["consensus"], answers["targets"]["A"]
+    assert consensus["held_out"] is False and consensus["reliable"] is True
+    assert 0 <= consensus["low"] <= consensus["score"] <= consensus["high"] <= 3
+    model = fitting.reference_of(fitting.active_reference(session))
+    rated = score_targets(model.scores)["consensus"]
+    assert consensus["score"] in set(rated[np.isfinite(rated)].tolist())  # one trial's (1-NN)
+    assert expert_a["score"] is None and expert_a["statement"] == PLAIN

@@ -65,39 +65,82 @@ def _nearest(points: np.ndarray, scores: np.ndarray, query: np.ndarray) -> float
     return float(np.clip(weights @ scores, *SCORE_RANGE))
 
 
-def new_trial_answer(
-    axes: FoldAxes, scores: np.ndarray, parameters: np.ndarray, level: float
-) -> TrialInterval:
-    """The pre-specified predictor's score of a trial's parameters (8,) on one target's
-    reference ``scores`` (n,; NaN unrated), its CV+ interval and the constant's."""
+@dataclass(frozen=True, eq=False)
+class HeldOut:
+    """One target's folds as the evidence judged them: per fold with rated trials, its rated
+    training trials, the held-out errors of its rated trials and its training mean."""
+
+    folds: tuple[int, ...]
+    train: tuple[np.ndarray, ...]
+    residuals: tuple[np.ndarray, ...]
+    means: tuple[float, ...]
+    spread: tuple[np.ndarray, ...]  # the constant's held-out errors
+
+
+def held_out(axes: FoldAxes, scores: np.ndarray) -> HeldOut:
+    """The held-out errors of one target's reference ``scores`` (n,; NaN unrated): they do not
+    depend on the new trial, so a page answering many trials computes them once."""
     y = np.asarray(scores, dtype=float)
+    if len(y) != len(axes.groups):
+        raise NewTrialError("one score per reference trial is needed")
     rated = np.isfinite(y)
-    x = np.asarray(parameters, dtype=float).reshape(1, -1)
-    if len(y) != len(axes.groups) or not np.all(np.isfinite(x)):
-        raise NewTrialError("one score per reference trial and finite parameters are needed")
-    mu, residuals, means, spread, sizes = [], [], [], [], []
-    for k, (transform, points) in enumerate(zip(axes.folds, axes.fold_points, strict=True)):
+    folds, train, residuals, means, spread = [], [], [], [], []
+    for k, points in enumerate(axes.fold_points):
         held = np.flatnonzero(rated & (axes.groups == k))
-        train = np.flatnonzero(rated & (axes.groups != k))
+        inside = np.flatnonzero(rated & (axes.groups != k))
         if not len(held):
             continue
-        if not len(train):
+        if not len(inside):
             raise NewTrialError("every fold needs rated trials outside it")
-        query = _points(transform, x)[0]
-        prediction = _nearest(points[train], y[train], query)
-        mean = float(y[train].mean())
-        for i in held:
-            mu.append(prediction)
-            residuals.append(abs(y[i] - _nearest(points[train], y[train], points[i])))
-            means.append(mean)
-            spread.append(abs(y[i] - mean))
-        sizes.append(len(held))
+        mean = float(y[inside].mean())
+        folds.append(k)
+        train.append(inside)
+        residuals.append(
+            np.array([abs(y[i] - _nearest(points[inside], y[inside], points[i])) for i in held])
+        )
+        means.append(mean)
+        spread.append(np.abs(y[held] - mean))
+    return HeldOut(tuple(folds), tuple(train), tuple(residuals), tuple(means), tuple(spread))
+
+
+def trial_points(axes: FoldAxes, parameters: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A trial's parameters (8,) on the reference's axes (d,) and on each fold's (folds, d)."""
+    x = np.asarray(parameters, dtype=float).reshape(1, -1)
+    if x.shape[1] != len(PARAMETER_NAMES) or not np.all(np.isfinite(x)):
+        raise NewTrialError(f"the trial's {len(PARAMETER_NAMES)} parameters must be finite")
+    return _points(axes.full, x)[0], np.vstack([_points(t, x) for t in axes.folds])
+
+
+def new_trial_answer(
+    axes: FoldAxes,
+    scores: np.ndarray,
+    parameters: np.ndarray,
+    level: float,
+    errors: HeldOut | None = None,
+    points: tuple[np.ndarray, np.ndarray] | None = None,
+) -> TrialInterval:
+    """The pre-specified predictor's score of a trial's parameters (8,) on one target's
+    reference ``scores`` (n,; NaN unrated), its CV+ interval and the constant's. ``errors``
+    (:func:`held_out` of the same scores) and ``points`` (:func:`trial_points` of the same
+    trial) are reused when a page answers many targets and trials."""
+    y = np.asarray(scores, dtype=float)
+    full, on_folds = points if points is not None else trial_points(axes, parameters)
+    found = errors if errors is not None else held_out(axes, y)
+    rated = np.isfinite(y)
+    mu, means = [], []
+    for k, inside, residuals, mean in zip(
+        found.folds, found.train, found.residuals, found.means, strict=True
+    ):
+        query = on_folds[k]
+        mu.append(np.full(len(residuals), _nearest(axes.fold_points[k][inside], y[inside], query)))
+        means.append(np.full(len(residuals), mean))
+    sizes = [len(r) for r in found.residuals]
     ends = [
-        cv_plus(m, r, level, bounds=SCORE_RANGE, fold_sizes=sizes)
-        for m, r in ((mu, residuals), (means, spread))
+        cv_plus(np.concatenate(m), np.concatenate(r), level, bounds=SCORE_RANGE, fold_sizes=sizes)
+        for m, r in ((mu, found.residuals), (means, found.spread))
     ]
     return TrialInterval(
-        score=_nearest(axes.full_points[rated], y[rated], _points(axes.full, x)[0]),
+        score=_nearest(axes.full_points[rated], y[rated], full),
         low=ends[0].low,
         high=ends[0].high,
         constant=float(y[rated].mean()),

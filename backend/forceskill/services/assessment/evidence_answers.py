@@ -22,19 +22,32 @@ from forceskill.analysis import evidence
 from forceskill.analysis.evidence import TrialInterval
 from forceskill.analysis.features import PARAMETER_NAMES
 from forceskill.analysis.pipeline import ReferenceModel as Reference
-from forceskill.analysis.prespecified import FoldAxes, NewTrialError, fold_axes, new_trial_answer
+from forceskill.analysis.prespecified import (
+    FoldAxes,
+    HeldOut,
+    NewTrialError,
+    fold_axes,
+    held_out,
+    new_trial_answer,
+    trial_points,
+)
 from forceskill.services.assessment import fitting, reference_evidence
 from forceskill.storage.models import ReferenceModel
 
-_AXES: dict[tuple[str, str], FoldAxes] = {}
+_AXES: dict[tuple[str, str], tuple[FoldAxes, dict[str, HeldOut]]] = {}
 
 
-def _axes(row: ReferenceModel, model: Reference, stored: dict[str, Any]) -> FoldAxes:
-    """The version's axes refit without each of its evidence's folds (cached: immutable)."""
+def _axes(
+    row: ReferenceModel, model: Reference, stored: dict[str, Any]
+) -> tuple[FoldAxes, dict[str, HeldOut]]:
+    """The version's axes refit without each of its evidence's folds and each target's
+    held-out errors on them (cached per version and unit: both are immutable)."""
     key = (row.version, stored["unit"])
     if key not in _AXES:
         groups = np.array([stored["trials"][label]["fold"] for label in model.labels])
-        _AXES[key] = fold_axes(np.array(model.parameters), groups)
+        axes = fold_axes(np.array(model.parameters), groups)
+        targets = evidence.score_targets(model.scores)
+        _AXES[key] = axes, {t: held_out(axes, targets[t]) for t in stored["targets"]}
     return _AXES[key]
 
 
@@ -100,17 +113,24 @@ def answers_on(
     same = np.flatnonzero(np.all(np.array(model.parameters) == x, axis=1))
     own = stored["trials"][model.labels[same[0]]]["predictions"] if len(same) else None
     answers = {}
-    for target, verdict in stored["targets"].items():
-        try:
+    try:
+        axes, errors = _axes(row, model, stored)
+        points = trial_points(axes, x) if own is None else None
+        for target, verdict in stored["targets"].items():
             interval = (
                 TrialInterval(**own[target])
                 if own is not None
                 else new_trial_answer(
-                    _axes(row, model, stored), targets[target], x, verdict["interval"]["level"]
+                    axes,
+                    targets[target],
+                    x,
+                    verdict["interval"]["level"],
+                    errors[target],
+                    points,
                 )
             )
-        except NewTrialError as exc:
-            failed = {"state": reference_evidence.FAILED, "message": str(exc)}
-            return base | failed | {"targets": {}, "skipped": {}}
-        answers[target] = _answer(target, verdict, interval, outside, own is not None)
+            answers[target] = _answer(target, verdict, interval, outside, own is not None)
+    except NewTrialError as exc:
+        failed = {"state": reference_evidence.FAILED, "message": str(exc)}
+        return base | failed | {"targets": {}, "skipped": {}}
     return base | _settings(stored) | {"targets": answers, "skipped": stored["skipped"]}
