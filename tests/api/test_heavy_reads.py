@@ -32,6 +32,7 @@ from forceskill.api.routers.figures import compute_cohort_figures
 from forceskill.services.accounts import users
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.assessment.fitting import fit_unfitted
+from forceskill.services.assessment.proficiency_standard import StandardMethod
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.settings import Settings
 from forceskill.storage.engine import (
@@ -112,7 +113,13 @@ def test_beyond_the_limit_a_heavy_read_waits_or_is_refused_and_light_ones_are_se
         user = session.scalars(select(User).where(User.email == "instructor@test.local")).one()
         principal = Principal(user=user, scopes=frozenset({"read"}), via="token")
         here = compute_cohort_figures(
-            session, principal, cohort_id=None, date_from=None, date_to=None, exclude=None
+            session,
+            principal,
+            cohort_id=None,
+            date_from=None,
+            date_to=None,
+            exclude=None,
+            standard_method=StandardMethod.of(app.state.settings),
         )
     assert served.json() == here.model_dump(mode="json")
 

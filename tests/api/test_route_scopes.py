@@ -146,8 +146,10 @@ REFERENCE_ROUTES = {
     ("GET", "/api/v1/references/reanalyses/{batch_id}"): "admin",
     ("GET", "/api/v1/references/{reference_id}"): "admin",
     ("POST", "/api/v1/references/{reference_id}/activate"): "admin",
+    ("POST", "/api/v1/references/{reference_id}/evidence"): "admin",
 }
-"""Issue 12 item 7: building, activating and re-analysing reference versions is an admin's."""
+"""Issue 12 item 7: building, activating and re-analysing reference versions is an admin's
+(issue 23: and asking for a version's evidence)."""
 
 
 def test_reference_routes_are_all_admin_and_refuse_a_read_token(app, client, tokens):
