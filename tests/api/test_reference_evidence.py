@@ -113,6 +113,13 @@ def test_the_first_round_rule_no_longer_decides_and_the_active_reference_carries
         cohort["targets"]["B"]["reliable"] is False and cohort["targets"]["consensus"]["reliable"]
     )
     assert set(cohort["yardstick"]["raters"]) == {"A", "B", "C", "D"}
+    subject = as_instructor.get(f"/api/v1/figures/subjects/{fitted['F'].subject_id}").json()
+    assert set(subject["score_predictors"]) == {"consensus"}  # the curves the evidence allows
+    holm = cohort["targets"]["A"]["permutation_p_holm"]
+    assert subject["score_evidence"]["statements"]["A"] == (
+        f"Force does not predict expert A's scores better than their average yet (p = {holm:.3f} "
+        "after Holm's correction)."
+    )
 
 
 def test_only_an_admin_asks_for_a_versions_evidence(session, as_admin, as_instructor, fitted):  # type: ignore[no-untyped-def]

@@ -127,6 +127,7 @@ def trial_report(
     cropped = prepare_profiles(profiles, window)
     calibrated = _is_calibrated(trial)
     synthetic = analytics.synthetic_profiles(trial, outcome.fit.parameters, SYNTHETIC_DRAWS, 0)
+    standard = proficiency_standard(session, method, reference_row)
     return TrialReport(
         trial_id=trial.id,
         label=trial.label,
@@ -145,8 +146,7 @@ def trial_report(
         evidence=evidence_answers.trial_answers(
             session, reference_row, outcome.analysis["parameters"]
         ),
-        standard=(standard := proficiency_standard(session, method, reference_row))
-        | {"judged": judged(standard, outcome.analysis["features"])},
+        standard=standard | {"judged": judged(standard, outcome.analysis["features"])},
         synthetic_force=synthetic["force"],
         reference_features=[list(f) for f in reference.features],
         reference_roles=list(reference.roles),
@@ -249,6 +249,10 @@ def _score_predictors(stored: dict[str, Any] | None) -> dict[str, dict[str, Any]
     }
 
 
+def _capital(sentence: str) -> str:
+    return sentence[:1].upper() + sentence[1:]
+
+
 def _score_statements(state: dict[str, Any]) -> dict[str, Any]:
     """What the page says about the score curves: the evidence's state and, per target not
     drawn, the plain-words sentence with its p."""
@@ -257,7 +261,7 @@ def _score_statements(state: dict[str, Any]) -> dict[str, Any]:
         {}
         if stored is None
         else {
-            target: f"{not_reliable_sentence(target).capitalize()} (p = "
+            target: f"{_capital(not_reliable_sentence(target))} (p = "
             f"{record['permutation_p_holm']:.3f} after Holm's correction)."
             for target, record in stored["targets"].items()
             if not record["reliable"]
