@@ -107,6 +107,8 @@ def test_the_first_round_rule_no_longer_decides_and_the_active_reference_carries
     assert b["reliable"] is False and b["score"] is None and b["permutation_p_holm"] >= 0.05
     reference = as_trainee.get("/api/v1/reference").json()
     assert reference["evidence"]["state"] == "ready"
+    assert "trials" not in reference["evidence"]["evidence"]  # other subjects' answers: admins'
+    assert reference["evidence"]["evidence"]["targets"]["B"]["reliable"] is False
     cohort = as_instructor.get("/api/v1/figures/cohort").json()["evidence"]
     assert cohort["state"] == "ready" and cohort["unit"] == "subject"
     assert (

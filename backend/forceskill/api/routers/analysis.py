@@ -246,7 +246,8 @@ def compute_cohort_analytics(
 )
 def read_reference(session: DbSession) -> ReferenceRead:
     """The active reference: which version (id, name, shipped or site-built), its trials and
-    score predictors with their LOO errors."""
+    score predictors with their LOO errors, and its evidence without the per-trial answers
+    (admins read those at ``GET /references/{id}``)."""
     row = stored.stored_reference(session)
     model = fitting.reference_of(row)
     return ReferenceRead(
@@ -259,5 +260,5 @@ def read_reference(session: DbSession) -> ReferenceRead:
         roles=list(model.roles),
         fit_settings=model.fit_settings,
         predictors=[p.to_dict() for ps in model.predictors.values() for p in ps],
-        evidence=reference_evidence.evidence_state(session, row),
+        evidence=reference_evidence.without_trials(reference_evidence.evidence_state(session, row)),
     )

@@ -81,6 +81,15 @@ def evidence_state(session: Session, row: ReferenceModel) -> dict[str, Any]:
     return {"state": COMPUTING, "message": message, "job_id": job.id, "evidence": None}
 
 
+def without_trials(state: dict[str, Any]) -> dict[str, Any]:
+    """An evidence state without its per-trial part (each reference trial's fold and held-out
+    answers): what any reader of the active reference may see; admins read it whole."""
+    stored = state["evidence"]
+    if stored is None:
+        return state
+    return state | {"evidence": {k: v for k, v in stored.items() if k != "trials"}}
+
+
 def compute(model: pipeline.ReferenceModel, progress: Progress) -> dict[str, Any]:
     """The evidence of a reference model as stored: the targets' verdicts, each trial's held-out
     answers, the settings and the yardstick (pure computation, no database)."""
