@@ -46,6 +46,7 @@ def test_predictions_wait_for_the_evidence_then_show_only_what_it_holds(
     row = fitting.active_reference(session)
     detail = as_admin.get(f"/api/v1/references/{row.id}").json()
     assert detail["evidence"]["state"] == "computing" and detail["evidence"]["evidence"] is None
+    assert detail["evidence_state"] == "computing"
     url = f"/api/v1/trials/{fitted['F'].id}/predictions"
     waiting = as_instructor.get(url).json()["evidence"]
     assert (waiting["state"], waiting["targets"]) == ("computing", {})
@@ -56,6 +57,8 @@ def test_predictions_wait_for_the_evidence_then_show_only_what_it_holds(
     _run_evidence(session, session_factory)
     stored = as_admin.get(f"/api/v1/references/{row.id}").json()["evidence"]
     assert stored["state"] == "ready"
+    listed = as_admin.get("/api/v1/references").json()
+    assert [(v["id"], v["evidence_state"]) for v in listed] == [(row.id, "ready")]
     evidence = stored["evidence"]
     assert evidence["prespecified"] == PRESPECIFIED.to_dict()
     assert (evidence["unit"], evidence["permutations"], evidence["seed"]) == ("subject", 10_000, 0)

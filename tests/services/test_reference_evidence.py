@@ -81,12 +81,18 @@ def test_a_version_stored_without_its_evidence_says_so_until_asked(session):
     session.flush()
     state = reference_evidence.evidence_state(session, row)
     assert state["state"] == "not_requested" and "an admin can compute it" in state["message"]
+    assert reference_evidence.evidence_states(session, [row]) == {row.id: "not_requested"}
     job = reference_evidence.request_evidence(session, row, None)
     assert reference_evidence.request_evidence(session, row, None).id == job.id
+    assert reference_evidence.evidence_states(session, [row]) == {row.id: "computing"}
     job.state, job.error = JobState.FAILED, "this reference keeps no subjects"
     session.flush()
     failed = reference_evidence.evidence_state(session, row)
     assert failed["state"] == "failed" and "keeps no subjects" in failed["message"]
+    assert reference_evidence.evidence_states(session, [row]) == {row.id: "failed"}
+    row.evidence = {"targets": {}}
+    session.flush()
+    assert reference_evidence.evidence_states(session, [row]) == {row.id: "ready"}
 
 
 def test_a_reference_without_subjects_cannot_be_judged_leave_subject_out():

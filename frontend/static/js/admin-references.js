@@ -36,6 +36,11 @@ function follow(job, label) {
   return followJob(job, (current) => showJob($("reference-job"), current, label));
 }
 
+// What force may claim on a version: its evidence (computed by a job when it was stored).
+const EVIDENCE = {
+  ready: "kept", computing: "being computed", failed: "could not be computed", not_requested: "not computed",
+};
+
 function versionRow(version) {
   const action = version.is_active
     ? el("button", { type: "button", class: "secondary small", "data-reanalyse": version.id,
@@ -48,6 +53,7 @@ function versionRow(version) {
     el("td", {}, builtFrom(version.provenance)),
     el("td", { class: "date" }, when(version.created_at)),
     el("td", {}, version.is_active ? el("span", { class: "badge badge-active" }, "active") : "kept"),
+    el("td", {}, EVIDENCE[version.evidence_state] ?? version.evidence_state),
     el("td", { class: "row-actions" }, action));
 }
 

@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Path
 from fastapi.responses import JSONResponse
+from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.routers.jobs import accepted
@@ -19,8 +20,10 @@ from forceskill.api.schemas.references import (
     ReferenceVersionRead,
 )
 from forceskill.services.assessment import reanalysis, reference_evidence, reference_versions
+from forceskill.storage.models import ReferenceModel
 
 router = APIRouter(prefix="/references", tags=["references"])
+FIELDS = tuple(f for f in ReferenceVersionRead.model_fields if f != "evidence_state")
 ReferenceId = Annotated[int, Path(ge=1, le=MAX_ID, description="reference version id")]
 BatchId = Annotated[int, Path(ge=1, le=MAX_ID, description="re-analysis batch id")]
 ADMIN = [require_scope("admin")]
@@ -28,9 +31,20 @@ ADMIN = [require_scope("admin")]
 
 @router.get("", response_model=list[ReferenceVersionRead], dependencies=ADMIN)
 def list_versions(principal: CurrentPrincipal, session: DbSession) -> list[ReferenceVersionRead]:
-    """Every stored version, newest first; one is active."""
+    """Every stored version, newest first, with its evidence's state; one is active."""
     rows = reference_versions.list_versions(session, principal)
-    return [ReferenceVersionRead.model_validate(r) for r in rows]
+    return _reads(session, rows)
+
+
+def _reads(session: Session, rows: list[ReferenceModel]) -> list[ReferenceVersionRead]:
+    """Versions as read, each with its evidence's state."""
+    states = reference_evidence.evidence_states(session, rows)
+    return [
+        ReferenceVersionRead.model_validate(
+            {k: getattr(r, k) for k in FIELDS} | {"evidence_state": states[r.id]}
+        )
+        for r in rows
+    ]
 
 
 @router.post(
@@ -86,7 +100,7 @@ def read_version(
     row = reference_versions.get_version(session, principal, reference_id)
     return ReferenceVersionDetail.model_validate(
         {
-            **ReferenceVersionRead.model_validate(row).model_dump(),
+            **_reads(session, [row])[0].model_dump(),
             **reference_versions.describe(row),
             "evidence": reference_evidence.evidence_state(session, row),
         }
@@ -115,4 +129,4 @@ def activate_version(
 ) -> ReferenceVersionRead:
     """Make this version the one new fits are projected on (audited; old fits stay)."""
     row = reference_versions.activate_version(session, principal, reference_id)
-    return ReferenceVersionRead.model_validate(row)
+    return _reads(session, [row])[0]

@@ -7,7 +7,7 @@ from typing import Annotated, Any
 
 from pydantic import Field, StringConstraints
 
-from forceskill.api.schemas.analysis import EvidenceStateRead
+from forceskill.api.schemas.analysis import EvidenceState, EvidenceStateRead
 from forceskill.api.schemas.common import Boolean, ORMModel, StrictInput
 from forceskill.services.assessment.reference_versions import MAX_COHORTS
 from forceskill.storage.models import ReanalysisState
@@ -44,6 +44,9 @@ class ReferenceVersionRead(ORMModel):
     built_by_id: int | None
     provenance: dict[str, Any]
     created_at: datetime
+    evidence_state: EvidenceState = Field(
+        description="its evidence: ready, computing, failed or not_requested"
+    )
 
 
 class ReferenceVersionDetail(ReferenceVersionRead):

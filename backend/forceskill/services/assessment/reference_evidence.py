@@ -81,6 +81,29 @@ def evidence_state(session: Session, row: ReferenceModel) -> dict[str, Any]:
     return {"state": COMPUTING, "message": message, "job_id": job.id, "evidence": None}
 
 
+def evidence_states(session: Session, rows: list[ReferenceModel]) -> dict[int, str]:
+    """Each version's evidence state (as :func:`evidence_state` names it) in two queries,
+    without loading any stored evidence: what a list of versions shows."""
+    ids = [r.id for r in rows]
+    ready = set(
+        session.scalars(
+            select(ReferenceModel.id).where(
+                ReferenceModel.id.in_(ids), ReferenceModel.evidence.is_not(None)
+            )
+        )
+    )
+    keys = {evidence_key(r): r.id for r in rows if r.id not in ready}
+    found = session.execute(select(Job.key, Job.state).where(Job.key.in_(list(keys))))
+    jobs = {key: state for key, state in found}
+    states = {i: READY for i in ready}
+    for key, ident in keys.items():
+        job = jobs.get(key)
+        states[ident] = (
+            NOT_REQUESTED if job is None else FAILED if job is JobState.FAILED else COMPUTING
+        )
+    return states
+
+
 def without_trials(state: dict[str, Any]) -> dict[str, Any]:
     """An evidence state without its per-trial part (each reference trial's fold and held-out
     answers): what any reader of the active reference may see; admins read it whole."""
