@@ -5,14 +5,14 @@ A criterion is never edited, a new one is a new version; an outcome names the ve
 when the trial's fit was stored. Trials fitted before this revision have no outcome.
 
 Revision ID: 0012
-Revises: 0010
+Revises: 0011
 """
 
 import sqlalchemy as sa
 from alembic import op
 
 revision = "0012"
-down_revision = "0010"
+down_revision = "0011"
 branch_labels = None
 depends_on = None
 

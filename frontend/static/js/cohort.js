@@ -10,6 +10,10 @@ import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, renderFigure, setStatus,
 } from "./plots.js";
 
+const FEATURE_NAMES = {
+  abruptness: "Abruptness", smoothness: "Smoothness", energy: "Energy",
+  confidence: "Confidence", amplitude: "Amplitude", consistency: "Consistency",
+};
 const PLANES = { "fig-velocity": "velocity_plane", "fig-pc12": "pc12_plane", "fig-pc13": "pc13_plane" };
 const status = document.getElementById("report-status");
 const expertSelect = document.getElementById("filter-expert");
@@ -74,6 +78,52 @@ function showAgreement(agreement) {
     el("td", { class: "num" }, formatNumber(f.f_statistic)),
     el("td", { class: "num" }, pValue(f.p_value)))));
   document.getElementById("icc-table").hidden = !(agreement.icc || []).length;
+}
+
+// The active reference's evidence: per target the model's held-out error beside always guessing
+// the average and the permutation p; beside it, each expert against the others (the error a
+// human rater makes), so the model's error is read against the raters'.
+function showEvidence(evidence) {
+  const hint = document.getElementById("evidence-hint");
+  const ready = evidence.state === "ready";
+  const unit = evidence.unit === "subject" ? "each subject's trials held out together" : "each trial held out";
+  hint.textContent = ready
+    ? `On the reference “${evidence.reference_name}”: the predictor fixed in advance (${evidence.prespecified.family.replaceAll("_", " ")} on ${evidence.prespecified.features.join(" and ")}), with ${unit} (${evidence.folds} folds); p from ${evidence.permutations} shuffles of the scores, Holm-corrected across the targets. A score is shown on the reports only where p is below ${evidence.alpha}.`
+    : evidence.message;
+  const who = (t) => (t === "consensus" ? "consensus" : t);
+  fill(document.querySelector("#evidence-table tbody"), Object.entries(evidence.targets).map(([t, r]) => el("tr", {},
+    el("th", { scope: "row" }, who(t)),
+    el("td", { class: "num" }, formatNumber(r.held_out_mae)),
+    el("td", { class: "num" }, formatNumber(r.baseline_mae)),
+    el("td", { class: "num" }, formatNumber(r.permutation_p_holm, 3)),
+    el("td", {}, `${formatNumber(r.mean_width, 1)} (${formatNumber(r.constant_mean_width, 1)})`),
+    el("td", {}, r.reliable
+      ? el("span", { class: "badge badge-ok" }, "predicts better than the average")
+      : `${r.statement.charAt(0).toUpperCase()}${r.statement.slice(1)}.`))));
+  document.getElementById("evidence-table").hidden = !ready;
+  const yardstick = evidence.yardstick;
+  document.getElementById("yardstick-hint").textContent = !ready ? ""
+    : yardstick.reason ?? `The raters' yardstick: ${yardstick.reading}.`;
+  fill(document.querySelector("#yardstick-table tbody"), Object.entries(ready ? yardstick.raters : {}).map(([e, r]) => el("tr", {},
+    el("th", { scope: "row" }, e),
+    el("td", { class: "num" }, formatNumber(r.mae)),
+    el("td", { class: "num" }, r.kappa === null ? "—" : formatNumber(r.kappa)),
+    el("td", { class: "num" }, String(r.n)))));
+  document.getElementById("yardstick-table").hidden = !ready || !Object.keys(yardstick.raters).length;
+}
+
+// The site's proficiency standard per feature on the active reference, and how many of the
+// chosen trials meet it; where it cannot be set yet, the reason (the trial reports then show
+// distances from the surgeons' mean only).
+function showStandard(standard, nTrials) {
+  document.getElementById("standard-hint").textContent = standard.statement;
+  const rule = (e) => ("cut" in e
+    ? `${e.expert_side === "above" ? "at least" : "at most"} ${formatNumber(e.cut)} (95 % interval ${formatNumber(e.low)} to ${formatNumber(e.high)})`
+    : `${formatNumber(e.low)} to ${formatNumber(e.high)}`);
+  fill(document.querySelector("#standard-table tbody"), Object.entries(standard.features).map(([name, e]) => el("tr", {},
+    el("th", { scope: "row" }, FEATURE_NAMES[name] ?? name),
+    el("td", {}, e.set ? rule(e) : `cannot be set yet: ${e.reason.split(": ").slice(-1)[0]}`),
+    el("td", { class: "num" }, e.set ? `${standard.meeting[name]} of ${nTrials}` : "—"))));
 }
 
 function groupTestBlock(expert, t) {
@@ -142,6 +192,8 @@ async function load() {
     return;
   }
   showAgreement(report.agreement);
+  showEvidence(report.evidence);
+  showStandard(report.proficiency_standard, report.n_trials);
   showGroupTests(report.group_tests);
   const critical = criticalValues(report.correlations);
   document.getElementById("correlation-hint").textContent =

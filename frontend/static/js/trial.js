@@ -39,19 +39,33 @@ function percentileCell(p) {
     `${text} (${where})`);
 }
 
-function surgeonsCell(p) {
-  if (p.within_surgeon_range === null) return "—";
-  const where = p.within_surgeon_range ? "yes" : `no, ${p.value > p.surgeon_max ? "above" : "below"}`;
-  const side = p.surgeons_side ? `; surgeons lie ${p.surgeons_side} than most trials` : "";
-  return `${where}${side}`; // what the range rests on is stated once, above the figure
+// The site's proficiency standard for one feature: met or not (with the cut or interval), or,
+// where it cannot be set yet, the distance from the surgeons' mean only.
+function standardCell(standard, name) {
+  const entry = standard.features[name];
+  const verdict = standard.judged.find((j) => j.name === name);
+  if (!entry || !entry.set) {
+    return verdict && verdict.distance !== null
+      ? `distance from the surgeons' mean: ${verdict.distance >= 0 ? "+" : ""}${formatNumber(verdict.distance)}`
+      : "—";
+  }
+  const rule = "cut" in entry
+    ? `${entry.expert_side === "above" ? "at least" : "at most"} ${formatNumber(entry.cut)} (95 % interval ${formatNumber(entry.low)} to ${formatNumber(entry.high)})`
+    : `${formatNumber(entry.low)} to ${formatNumber(entry.high)}`;
+  return el("span", { class: verdict.meets ? "badge badge-ok" : "badge badge-warn" },
+    `${verdict.meets ? "meets" : "does not meet"} ${rule}`);
 }
 
-// The one definition of the surgeons' range (the same on every page) and what it supports.
+// The one definition of the surgeons' range (the same on every page) and what it supports, and
+// the site's proficiency standard the features table judges the trial by.
 function showSurgeonRange(report) {
   const range = Object.values(report.surgeon_ranges)[0];
   const note = document.getElementById("surgeon-range-note");
   note.hidden = range === undefined;
   if (range) note.textContent = range.statement;
+  const standard = document.getElementById("standard-note");
+  standard.textContent = report.proficiency_standard.statement;
+  standard.hidden = false;
 }
 
 // The consensus prediction with its interval as the one headline, or why there is none; each
@@ -69,6 +83,28 @@ function showPredictionHeadline(report) {
   });
 }
 
+// One row per expert and the consensus, as the reference's evidence allows: a reliable target
+// (Holm-corrected p below 0.05) gets its score with its interval beside the average's; any
+// other gets the plain-words sentence, never a number.
+function fillPredictions(evidence) {
+  const spec = evidence.prespecified;
+  const predictor = spec ? `${METHODS[spec.family] ?? spec.family} on ${spec.features.join(" × ")}` : "";
+  const interval = (low, high) => `${formatNumber(low, 1)} to ${formatNumber(high, 1)}`;
+  fill(document.querySelector("#predictions-table tbody"), Object.entries(evidence.targets).map(
+    ([target, a]) => el("tr", {},
+      el("th", { scope: "row" }, target === "consensus" ? "consensus" : target),
+      el("td", {}, predictor),
+      el("td", {}, a.reliable
+        ? `${formatNumber(a.score, 1)} (${formatNumber(100 * a.level, 0)} % ${a.interval_method} interval ${interval(a.low, a.high)})`
+        : a.statement),
+      el("td", {}, interval(a.constant_low, a.constant_high)),
+      el("td", {}, `${formatNumber(a.permutation_p_holm, 3)} (uncorrected ${formatNumber(a.permutation_p, 3)})`),
+      el("td", {}, `${formatNumber(a.held_out_mae)} (guessing the average: ${formatNumber(a.baseline_mae)})`),
+      el("td", {}, a.outside.length
+        ? el("span", { class: "badge badge-warn" }, `outside the reference on ${a.outside.map((m) => m.name).join(", ")}`)
+        : a.reliable ? null : el("span", { class: "badge badge-warn" }, "not reliable")))));
+}
+
 function fillTables(report) {
   fill(document.querySelector("#features-table tbody"), report.positions.map((p) => el("tr", {},
     el("th", { scope: "row" }, FEATURES[p.name] ?? p.name,
@@ -76,19 +112,8 @@ function fillTables(report) {
     el("td", {}, formatNumber(p.value)),
     el("td", {}, percentileCell(p)),
     el("td", {}, p.surgeon_min === null ? "—" : `${formatNumber(p.surgeon_min)} to ${formatNumber(p.surgeon_max)}`),
-    el("td", {}, surgeonsCell(p)))));
-  fill(document.querySelector("#predictions-table tbody"), Object.entries(report.predictions).map(
-    ([target, a]) => el("tr", {},
-      el("th", { scope: "row" }, target === "consensus" ? "consensus" : target),
-      el("td", {}, METHODS[a.method] ?? a.method),
-      el("td", {}, a.space.join(" × ")),
-      el("td", {}, a.beats_baseline
-        ? `${formatNumber(a.score, 1)} (${formatNumber(100 * a.level, 0)} % interval ${formatNumber(a.low, 1)} to ${formatNumber(a.high, 1)})`
-        : a.statement),
-      el("td", {}, `${formatNumber(a.loo_mae)} (guessing the average: ${formatNumber(a.baseline_mae)})`),
-      el("td", {}, a.outside.length
-        ? el("span", { class: "badge badge-warn" }, `outside the reference on ${a.outside.map((m) => m.name).join(", ")}`)
-        : a.reliable ? null : el("span", { class: "badge badge-warn" }, "not reliable")))));
+    el("td", {}, standardCell(report.proficiency_standard, p.name)))));
+  fillPredictions(report.predictions);
   fill(document.querySelector("#metrics-table tbody"), report.metrics.map((m) => el("tr", {},
     el("th", { scope: "row" }, m.label), el("td", {}, formatNumber(m.value, 3)), el("td", {}, m.unit))));
 }
@@ -214,7 +239,8 @@ async function main() {
     renderFigure("fig-features", figures.features),
     figures.predictions
       ? renderFigure("fig-predictions", figures.predictions)
-      : emptyFigure("fig-predictions", "No predictions: the reference has no rated trials."),
+      : emptyFigure("fig-predictions", report.predictions.message
+        ?? "No predictions: the reference has no rated trials."),
   ]);
   setStatus(status, "");
   try {

@@ -19,6 +19,7 @@ JobHandler = Callable[[sessionmaker[Session], dict[str, Any], Progress], dict[st
 HANDLER_MODULES: tuple[str, ...] = (
     "forceskill.services.jobs.fit_jobs",
     "forceskill.services.assessment.reference_versions",
+    "forceskill.services.assessment.reference_evidence",
     "forceskill.services.assessment.reanalysis",
     "forceskill.services.campaigns.to_reference",
 )
