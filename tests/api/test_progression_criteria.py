@@ -71,7 +71,7 @@ def test_an_instructor_sets_versions_of_a_criterion_audited(
     url = CRITERION.format(world.cohort.id)
     empty = as_trainee.get(url).json()
     assert empty["current"] is None and empty["history"] == []
-    assert "campaigns are not built" in empty["campaign_consensus"]
+    assert "not connected to criteria" in empty["campaign_consensus"]
     first = as_instructor.put(url, json=RULE)
     assert first.status_code == 200, first.text
     second = as_instructor.put(url, json=RULE | {"score": {"threshold": 2.5, "lower_bound": True}})
@@ -150,8 +150,12 @@ def test_with_too_few_experts_a_criterion_cannot_use_features(
 ):
     url = CRITERION.format(world.cohort.id)
     features = as_instructor.get(url).json()["features"]
-    assert features["usable"] is False and features["n_expert"] == 0
-    assert "needs at least 15 experts' (surgeons') analysed trials" in features["reason"]
+    # the active reference is the shipped one: its 2 surgeons cannot set a standard
+    assert features["usable"] is False and features["n_expert"] == 2
+    assert (
+        "needs at least 15 experts' (surgeons') trials in the active reference, and it has 2"
+        in (features["reason"])
+    )
     body = RULE | {"features": {"names": ["energy"], "method": "tolerance_interval"}}
     response = as_instructor.put(url, json=body)
     assert response.status_code == 422

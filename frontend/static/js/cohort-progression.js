@@ -123,7 +123,7 @@ export async function showProgression(container, cohortId) {
     el("h2", {}, "Progression"),
     el("p", { id: "criterion-summary", class: "hint" }, describe(read.current)),
     read.features.reason ? el("p", { id: "criterion-features-note", class: "notice" }, read.features.reason) : null,
-    el("p", { class: "hint" }, "A campaign's consensus rating cannot be a criterion yet: campaigns are not built."),
+    el("p", { class: "hint" }, "A campaign's consensus rating cannot be a criterion yet: it is not connected to the criteria."),
     criterionForm(cohortId, read, say, reload), status,
     el("h3", {}, "Alerts"),
     alerts.length ? el("ul", { id: "progression-alerts", class: "warnings" }, alerts) : el("p", { id: "progression-alerts", class: "hint" }, "No alerts."),

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.deps import CurrentPrincipal, DbSession, SiteSettings, require_scope
 from forceskill.api.schemas.progression import (
     AssessRead,
     CohortCriterionRead,
@@ -22,6 +22,7 @@ from forceskill.api.schemas.progression import (
     TrialGoalRead,
     TrialScheduleRead,
 )
+from forceskill.services.assessment.proficiency_standard import StandardMethod
 from forceskill.services.progression import criteria, goals, outcomes, progress, schedules
 from forceskill.views import progression as views
 
@@ -98,10 +99,11 @@ def read_trial_schedule(
     dependencies=[require_scope("read")],
 )
 def read_cohort_criterion(
-    cohort_id: int, principal: CurrentPrincipal, session: DbSession
+    cohort_id: int, principal: CurrentPrincipal, session: DbSession, settings: SiteSettings
 ) -> CohortCriterionRead:
     """The cohort's criterion in force, its earlier versions, and whether features can be used."""
-    return CohortCriterionRead(**criteria.cohort_criterion(session, principal, cohort_id))
+    site = StandardMethod.of(settings)
+    return CohortCriterionRead(**criteria.cohort_criterion(session, principal, cohort_id, site))
 
 
 @router.put(
@@ -110,10 +112,17 @@ def read_cohort_criterion(
     dependencies=[require_scope("write")],
 )
 def set_cohort_criterion(
-    cohort_id: int, body: CriterionSet, principal: CurrentPrincipal, session: DbSession
+    cohort_id: int,
+    body: CriterionSet,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    settings: SiteSettings,
 ) -> CriterionRead:
     """Add a version of the cohort's criterion; outcomes already stored keep theirs."""
-    return CriterionRead(**criteria.set_criterion(session, principal, cohort_id, body.to_input()))
+    site = StandardMethod.of(settings)
+    return CriterionRead(
+        **criteria.set_criterion(session, principal, cohort_id, body.to_input(), site)
+    )
 
 
 @router.post(

@@ -28,6 +28,7 @@ from forceskill.services.accounts.access import (
     ensure_can_manage_cohort,
     missing,
 )
+from forceskill.services.assessment.proficiency_standard import StandardMethod
 from forceskill.services.errors import InvalidInput
 from forceskill.services.progression import site_standard
 from forceskill.storage.models import Cohort
@@ -117,8 +118,11 @@ def _cohort(session: Session, principal: Principal, cohort_id: int) -> None:
         raise missing("cohort", cohort_id)
 
 
-def cohort_criterion(session: Session, principal: Principal, cohort_id: int) -> dict[str, Any]:
-    """The criterion in force (or None), its earlier versions, and whether features can be used."""
+def cohort_criterion(
+    session: Session, principal: Principal, cohort_id: int, site: StandardMethod
+) -> dict[str, Any]:
+    """The criterion in force (or None), its earlier versions, and whether features can be used
+    (``site``: how the site sets its proficiency standard)."""
     _cohort(session, principal, cohort_id)
     rows = session.scalars(
         select(ProgressionCriterion)
@@ -130,8 +134,8 @@ def cohort_criterion(session: Session, principal: Principal, cohort_id: int) -> 
         "cohort_id": cohort_id,
         "current": criterion_read(rows[0]) if rows else None,
         "history": [criterion_read(r) for r in rows],
-        "features": site_standard.availability(session),
-        "campaign_consensus": "not available: campaigns are not built yet",
+        "features": site_standard.availability(session, site),
+        "campaign_consensus": "not available: a campaign's consensus is not connected to criteria",
     }
 
 
@@ -163,13 +167,13 @@ def _check(body: CriterionInput) -> None:
         raise InvalidInput("with a given limit, the Gaussian chart needs its own limit too")
 
 
-def _standards(session: Session, part: FeaturePart) -> list[dict[str, Any]]:
+def _standards(session: Session, part: FeaturePart, site: StandardMethod) -> list[dict[str, Any]]:
     """Each feature's standard copied in; refused (422) naming why one cannot be set."""
     copied = []
     for name in part.names:
         try:
             copied.append(
-                {"name": name} | site_standard.feature_standard(session, name, part.method)
+                {"name": name} | site_standard.feature_standard(session, name, part.method, site)
             )
         except site_standard.StandardNotSet as exc:
             raise InvalidInput(f"feature {name} cannot be part of a criterion: {exc}") from None
@@ -215,7 +219,11 @@ def _limits(body: CriterionInput) -> dict[str, Any]:
 
 
 def set_criterion(
-    session: Session, principal: Principal, cohort_id: int, body: CriterionInput
+    session: Session,
+    principal: Principal,
+    cohort_id: int,
+    body: CriterionInput,
+    site: StandardMethod,
 ) -> dict[str, Any]:
     """Add a new version of the cohort's criterion (its instructors and admins); audited.
 
@@ -231,7 +239,10 @@ def set_criterion(
         else {"threshold": body.score.threshold, "lower_bound": body.score.lower_bound},
         "features": None
         if body.features is None
-        else {"method": body.features.method, "standards": _standards(session, body.features)},
+        else {
+            "method": body.features.method,
+            "standards": _standards(session, body.features, site),
+        },
         "combine": body.combine,
     }
     limits = _limits(body)
