@@ -11,7 +11,9 @@ import pytest
 from sqlalchemy import func, select
 
 from forceskill import reference_data
-from forceskill.services.assessment import fitting
+from forceskill.analysis import pipeline
+from forceskill.services.assessment import fitting, reference_evidence
+from forceskill.services.assessment.stored import stored_reference
 from forceskill.storage.models import AuditEntry, Trial
 from forceskill.storage.models_criteria import ProgressionCriterion
 
@@ -31,6 +33,17 @@ RULE = {
 
 @pytest.fixture
 def active_reference(session, world):  # type: ignore[no-untyped-def]
+    """The shipped reference, active, with its evidence stored as its job stores it (the
+    consensus is reliable on it: Holm p 0.042)."""
+    row = fitting.build_reference_model(session, None)
+    model = pipeline.ReferenceModel.from_dict(row.data)
+    row.evidence = reference_evidence.compute(model, lambda *_: 0)
+    session.commit()
+
+
+@pytest.fixture
+def reference_without_evidence(session, world):  # type: ignore[no-untyped-def]
+    """The shipped reference, active, its evidence not yet computed."""
     fitting.build_reference_model(session, None)
     session.commit()
 
@@ -141,6 +154,25 @@ def test_a_bad_criterion_is_refused_and_changes_nothing(as_instructor, world, se
         response = as_instructor.put(url, json=body)
     assert response.status_code == 422, response.text
     assert "error" in response.json()
+    assert _count(session, ProgressionCriterion) == 0
+    assert _audits(session, "set_progression_criterion") == 0
+
+
+def test_a_score_the_evidence_calls_unreliable_cannot_be_a_criterion(
+    as_instructor, world, session, reference_without_evidence
+):
+    row = stored_reference(session)
+    stored = reference_evidence.compute(pipeline.ReferenceModel.from_dict(row.data), lambda *_: 0)
+    consensus = stored["targets"]["consensus"]  # as a site's own reference might find:
+    consensus.update(reliable=False, permutation_p_holm=0.21)
+    row.evidence = stored
+    session.commit()
+    response = as_instructor.put(CRITERION.format(world.cohort.id), json=RULE)
+    assert response.status_code == 409
+    assert response.json()["error"]["message"].startswith(
+        "the predicted score cannot be part of a criterion: force does not predict the experts' "
+        "consensus better than its average yet (Holm-corrected permutation p = 0.210)"
+    )
     assert _count(session, ProgressionCriterion) == 0
     assert _audits(session, "set_progression_criterion") == 0
 

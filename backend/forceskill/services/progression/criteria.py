@@ -19,6 +19,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from forceskill.analysis import cusum
+from forceskill.analysis.assessment import CONSENSUS
 from forceskill.analysis.experts import SCORE_RANGE
 from forceskill.analysis.features import FEATURE_NAMES
 from forceskill.services.accounts import audit
@@ -28,8 +29,10 @@ from forceskill.services.accounts.access import (
     ensure_can_manage_cohort,
     missing,
 )
+from forceskill.services.assessment import reference_evidence
 from forceskill.services.assessment.proficiency_standard import StandardMethod
-from forceskill.services.errors import InvalidInput
+from forceskill.services.assessment.stored import FitNeeded, stored_reference
+from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.progression import site_standard
 from forceskill.storage.models import Cohort
 from forceskill.storage.models_criteria import ProgressionCriterion
@@ -167,6 +170,29 @@ def _check(body: CriterionInput) -> None:
         raise InvalidInput("with a given limit, the Gaussian chart needs its own limit too")
 
 
+def _check_score_reliable(session: Session) -> None:
+    """Refuse (409) a score part when the active reference's stored evidence says force does not
+    predict the consensus better than its average: a criterion never judges by a score the
+    product itself calls unreliable. Without a reference or its evidence yet, nothing is known
+    against it and the part is taken."""
+    try:
+        row = stored_reference(session)
+    except FitNeeded:
+        return
+    state = reference_evidence.evidence_state(session, row)
+    if state["state"] != reference_evidence.READY:
+        return
+    record = state["evidence"]["targets"].get(CONSENSUS)
+    if record is None:
+        raise Conflict("the predicted score cannot be part of a criterion: no consensus scores")
+    if not record["reliable"]:
+        raise Conflict(
+            "the predicted score cannot be part of a criterion: force does not predict the "
+            "experts' consensus better than its average yet (Holm-corrected permutation p = "
+            f"{record['permutation_p_holm']:.3f})"
+        )
+
+
 def _standards(session: Session, part: FeaturePart, site: StandardMethod) -> list[dict[str, Any]]:
     """Each feature's standard copied in; refused (422) naming why one cannot be set."""
     copied = []
@@ -233,6 +259,8 @@ def set_criterion(
         raise missing("cohort", cohort_id)
     ensure_can_manage_cohort(session, principal, cohort_id)
     _check(body)
+    if body.score is not None:
+        _check_score_reliable(session)
     rule = {
         "score": None
         if body.score is None
