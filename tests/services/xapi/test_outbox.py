@@ -12,8 +12,9 @@ from tests import factories
 from tests.lrs import Ralph
 
 from forceskill import reference_data
+from forceskill.analysis import pipeline
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
-from forceskill.services.assessment import fitting, ratings
+from forceskill.services.assessment import evidence_answers, fitting, ratings, reference_evidence
 from forceskill.services.catalog.trials import excision_of, side_of
 from forceskill.services.xapi import config as xapi_config
 from forceskill.services.xapi import outbox, profile
@@ -92,7 +93,9 @@ def test_a_statement_is_written_and_rolled_back_with_its_event(session_factory, 
 
 
 def test_the_lrs_accepts_the_profiles_statements(session, session_factory, world, xapi_on, ralph):
-    fitting.build_reference_model(session, None)
+    row = fitting.build_reference_model(session, None)
+    model = pipeline.ReferenceModel.from_dict(row.data)
+    row.evidence = reference_evidence.compute(model, lambda *_: 0)  # as its job stores it
     give_reference_profiles(session, world.trial)
     session.add(TrialFeedback(trial_id=world.trial.id, kind=FeedbackKind.NONE,
                               source=ScheduleSource.RETENTION, retention_test=True))  # fmt: skip
@@ -117,8 +120,14 @@ def test_the_lrs_accepts_the_profiles_statements(session, session_factory, world
     extensions = completed["result"]["extensions"]
     assert extensions[profile.EXT_FEATURES] == outcome.analysis["features"]
     predictions = extensions[profile.EXT_PREDICTIONS]
-    assert set(predictions) == set(outcome.analysis["predictions"])
-    for target, answer in outcome.analysis["predictions"].items():
+    parameters = outcome.analysis["parameters"]
+    answers = evidence_answers.trial_answers(session, row, parameters)["targets"]
+    assert set(predictions) == set(answers) == {"A", "B", "C", "D", "consensus"}
+    # a score only where the evidence calls the target reliable: the consensus (Holm p 0.042)
+    assert {t for t, p in predictions.items() if p["reliable"]} == {"consensus"}
+    assert all(predictions[t]["score"] is None for t in "ABCD")
+    assert predictions["consensus"]["score"] is not None
+    for target, answer in answers.items():
         assert predictions[target]["score"] == answer["score"]
         assert (predictions[target]["low"], predictions[target]["high"]) == (
             answer["low"], answer["high"])  # fmt: skip

@@ -191,7 +191,7 @@ def store_fit(
     record_outcome(session, trial, row, result)
     audit.record(session, actor, "fit", "trial", trial.id, reference=reference_row.version)
     if first_analysis:  # a re-analysis of a fitted trial is not a new completion
-        xapi_events.trial_completed(session, trial, result, reference_row.version)
+        xapi_events.trial_completed(session, trial, result, reference_row)
     return FitOutcome(fit=row, features=features, analysis=result)
 
 

@@ -16,7 +16,7 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from forceskill.services.xapi import outbox, profile
-from forceskill.storage.models import Rating, Trial
+from forceskill.storage.models import Rating, ReferenceModel, Trial
 from forceskill.storage.models_progression import FeedbackKind, TrialFeedback
 
 
@@ -28,13 +28,18 @@ def _retention_and_feedback(session: Session, trial: Trial) -> tuple[bool, str]:
 
 
 def trial_completed(
-    session: Session, trial: Trial, analysis: dict[str, Any], reference_version: str
+    session: Session, trial: Trial, analysis: dict[str, Any], reference_row: ReferenceModel
 ) -> None:
-    """A trial's analysis was stored: ``completed`` with its features and predicted scores."""
+    """A trial's analysis was stored: ``completed`` with its features and predicted scores as
+    the reference's evidence allows them (a score only where it calls the target reliable)."""
     subject = trial.subject
     if subject.cohort.is_reference:
         return
     retention, feedback = _retention_and_feedback(session, trial)
+    # imported here: evidence_answers reads fits through the module that calls this one
+    from forceskill.services.assessment.evidence_answers import trial_answers
+
+    predictions = trial_answers(session, reference_row, analysis["parameters"])["targets"]
     outbox.add(
         session,
         "completed",
@@ -48,10 +53,10 @@ def trial_completed(
             trial=(trial.id, trial.label, trial.attempt),
             retention=retention,
             feedback=feedback,
-            reference_version=reference_version,
+            reference_version=reference_row.version,
             n_incisions=len(trial.incisions),
             features=analysis["features"],
-            predictions=analysis["predictions"],
+            predictions=predictions,
         ),
     )
 

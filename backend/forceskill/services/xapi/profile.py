@@ -68,7 +68,8 @@ def _verb(iri: str, word: str) -> dict[str, Any]:
 
 
 def predictions_extension(predictions: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """Per target (expert or consensus) the predicted 0-3 score, its interval and trust."""
+    """Per target (expert or consensus) the predicted 0-3 score and its interval (null where the
+    reference's evidence does not call the target reliable) and that verdict."""
     return {
         target: {key: answer.get(key) for key in PREDICTION_KEYS}
         for target, answer in predictions.items()
