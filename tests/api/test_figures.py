@@ -164,8 +164,11 @@ def test_every_page_states_one_surgeons_range_for_the_same_trial(as_instructor, 
         level = subject["proficiency"][name]
         assert level["range"] == span
         assert level["inside"][at] is position["within_surgeon_range"], name
-    # of the predicted scores only the headline one (the consensus) is counted for proficiency
-    assert set(subject["proficiency"]) == set(expected) | {"consensus"}
+        # two surgeons set no standard: no verdict, only the range described
+        assert level["standard_set"] is False and level["proficient"] is False, name
+        assert level["sentence"].startswith(f"Proficiency on {name.capitalize()} cannot be judged")
+    # proficiency by score is the cohort's criterion (progression), not this list
+    assert set(subject["proficiency"]) == set(expected)
     abruptness = next(p for p in report["positions"] if p["name"] == "abruptness")
     assert abruptness["toward_surgeons"] is False and abruptness["within_surgeon_range"] is False
     assert expected["abruptness"]["n"] == 2 and "thin yardstick" in expected["abruptness"]["caveat"]

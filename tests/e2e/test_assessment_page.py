@@ -43,7 +43,7 @@ def test_subject_report_lists_proficiency_per_measure(page, demo_server):
     page.goto(f"{demo_server.url}/subject?id={subject_id}")
     wait_ready(page)
     items = page.locator("#proficiency li")
-    assert items.count() == 7  # every feature, plus the consensus score (the headline one)
+    assert items.count() == 6  # every feature (proficiency by score is the cohort's criterion)
     assert "Smoothness" in page.locator("#proficiency").inner_text()
     assert "thin yardstick" in page.locator("#surgeon-range-note").inner_text()
     assert "smoothness" in page.locator("#subject-trials thead").inner_text().lower()

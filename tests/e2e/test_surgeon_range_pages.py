@@ -53,9 +53,16 @@ def test_the_trial_report_and_the_subject_page_state_one_range(page, demo_server
     wait_ready(page)
     assert page.locator("#surgeon-range-note").inner_text() == statement
     sentence = page.locator("#proficiency li").filter(has_text="on Abruptness").inner_text()
-    # D1 lies inside the range, D2 (0.48) beyond its high end: one of two, as the trial says.
-    assert sentence.startswith("Not yet proficient on Abruptness: 1 of 2 trials inside the")
-    assert sentence.endswith("inside the surgeons' range; proficiency needs two consecutive ones.")
+    # two surgeons set no standard: no verdict; D1 lies inside the range, D2 (0.48) beyond its
+    # high end: one of two, as the trial says.
+    assert sentence.startswith(
+        "Proficiency on Abruptness cannot be judged yet: the site's proficiency standard needs "
+        "at least 15 expert trials, there are 2."
+    )
+    assert sentence.endswith(
+        "1 of 2 trials lie inside the surgeons' range, which describes their trials and is no "
+        "standard."
+    )
     assert "2 SD" not in page.locator("#report-body").inner_text()
     screenshot(page, "subject-surgeon-range")
 

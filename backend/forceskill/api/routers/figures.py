@@ -84,11 +84,11 @@ def trial_figures(
     dependencies=[require_scope("read")],
 )
 def subject_figures(
-    subject_id: RowId, principal: CurrentPrincipal, session: DbSession
+    subject_id: RowId, principal: CurrentPrincipal, session: DbSession, settings: SiteSettings
 ) -> SubjectFiguresRead:
     """The subject report: learning curves against the surgeons, first against latest trial
     (one subject's work: computed in the request, not as a heavy read)."""
-    report = reports.subject_report(session, principal, subject_id)
+    report = reports.subject_report(session, principal, subject_id, StandardMethod.of(settings))
     return SubjectFiguresRead(
         subject_id=report.subject_id,
         code=report.code,

@@ -16,7 +16,6 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
-from forceskill.analysis.assessment import CONSENSUS
 from forceskill.analysis.evidence import not_reliable_sentence
 from forceskill.analysis.features import PARAMETER_NAMES
 from forceskill.analysis.force_model import ForceModelFit, prepare_profiles
@@ -34,6 +33,7 @@ from forceskill.services.assessment import (
 from forceskill.services.assessment.proficiency_standard import (
     StandardMethod,
     judged,
+    meets,
     proficiency_standard,
 )
 from forceskill.services.assessment.score_exclusions import NONE, Exclusion
@@ -174,34 +174,53 @@ class SubjectTrial:
 
 
 def proficiency(
-    labels: Sequence[str], values: Sequence[float], mark: SurgeonRange, name: str
+    labels: Sequence[str],
+    values: Sequence[float],
+    mark: SurgeonRange,
+    name: str,
+    entry: dict[str, Any],
 ) -> dict[str, Any]:
-    """Proficient once two consecutive trials fall inside the surgeons' range (the LapSim
-    rule of two consecutive trials, on the range every page states).
+    """Proficient once two consecutive trials meet the site's proficiency standard of the
+    feature (``entry``, :func:`proficiency_standard`; the LapSim rule of two in a row). Where
+    the standard cannot be set yet there is no verdict: the sentence says why and how many
+    trials fall inside the surgeons' range, which describes their trials and sets no standard.
 
-    Returns the per-trial inside flags, whether and since which trial the subject is
-    proficient, a sentence, and the range with its statement (what it is and rests on, which
-    the page shows once above the sentences).
+    Returns the per-trial inside-the-range flags, ``meets`` (per trial; None where the standard
+    is not set), whether and since which trial the subject is proficient, a sentence, and the
+    range with its statement (shown once above the sentences).
     """
     inside = [mark.contains(v) for v in values]
-    since = next((labels[i] for i in range(1, len(inside)) if inside[i - 1] and inside[i]), None)
+    base = {"inside": inside, "range": mark.to_dict(), "standard_set": bool(entry["set"])}
+    if not entry["set"]:
+        why = entry["reason"].split(": ", 1)[-1].removeprefix("it ")
+        return base | {
+            "meets": [None] * len(values),
+            "proficient": False,
+            "since": None,
+            "sentence": (
+                f"Proficiency on {name} cannot be judged yet: the site's proficiency standard "
+                f"{why}. "
+                f"{sum(inside)} of {len(inside)} trials lie inside the surgeons' range, which "
+                "describes their trials and is no standard."
+            ),
+        }
+    met = [bool(meets(entry, v)) for v in values]
+    since = next((labels[i] for i in range(1, len(met)) if met[i - 1] and met[i]), None)
     if since is not None:
         sentence = (
-            f"Proficient on {name} since trial {since} (two consecutive trials inside the "
-            "surgeons' range)."
+            f"Proficient on {name} since trial {since} (two consecutive trials meeting the "
+            "site's proficiency standard)."
         )
     else:
         sentence = (
-            f"Not yet proficient on {name}: {sum(inside)} of {len(inside)} trials inside the "
-            "surgeons' range; proficiency needs two consecutive ones."
+            f"Not yet proficient on {name}: {sum(met)} of {len(met)} trials meet the site's "
+            "proficiency standard; proficiency needs two consecutive ones."
         )
-    return {
-        "inside": inside,
-        "proficient": since is not None,
-        "since": since,
-        "range": mark.to_dict(),
-        "sentence": sentence,
-    }
+    return (
+        base
+        | {"meets": met, "proficient": since is not None, "since": since}
+        | {"sentence": sentence}
+    )
 
 
 @dataclass(frozen=True)
@@ -290,9 +309,12 @@ def _surgeon_benchmarks(
     return reference.surgeon_ranges(), score_marks
 
 
-def subject_report(session: Session, principal: Principal, subject_id: int) -> SubjectReport:
+def subject_report(
+    session: Session, principal: Principal, subject_id: int, method: StandardMethod
+) -> SubjectReport:
     """Every trial of a subject the caller may see that has a stored fit (the others are listed
-    as skipped), in a constant number of queries; only reads."""
+    as skipped), in a constant number of queries, judged by the site's proficiency standard
+    (``method``); only reads."""
     subject = subjects.get_subject(session, principal, subject_id)
     reference_row = stored.stored_reference(session)
     reference = fitting.reference_of(reference_row)
@@ -346,13 +368,9 @@ def subject_report(session: Session, principal: Principal, subject_id: int) -> S
         name: ([p.features[name] for p in points], mark, name.capitalize())
         for name, mark in feature_marks.items()
     }
-    consensus = score_marks.get(CONSENSUS)
-    if consensus is not None and all(CONSENSUS in p.predictions for p in points):
-        # of the scores only the headline one: each expert's alone is too uncertain to read
-        scores = [p.predictions[CONSENSUS]["score"] for p in points]
-        measures[CONSENSUS] = (scores, consensus, "the consensus score")
+    standard = proficiency_standard(session, method, reference_row)["features"]
     levels = {
-        key: proficiency(labels, values, mark, name)
+        key: proficiency(labels, values, mark, name, standard[key])
         for key, (values, mark, name) in measures.items()
     }
     return SubjectReport(
