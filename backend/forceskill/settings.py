@@ -134,6 +134,55 @@ class Settings(BaseSettings):
         "with 503 and Retry-After.",
     )
 
+    media_store: Literal["folder", "s3"] = Field(
+        default="folder",
+        description="Where videos are kept: a folder (embedded) or an S3-compatible bucket "
+        "(scale-out: every server process serves every video).",
+    )
+    media_dir: Path | None = Field(
+        default=None,
+        description="The folder store's directory; unset: a folder named after the SQLite "
+        "database beside it (<name>-media), or ./forceskill-media on PostgreSQL.",
+    )
+    media_s3_bucket: str = Field(default="", max_length=63)
+    media_s3_endpoint_url: str | None = Field(
+        default=None,
+        max_length=512,
+        description="The S3 endpoint (MinIO, Ceph, a cloud); unset: boto3's default for the "
+        "region. Credentials come from boto3's usual chain (AWS_ACCESS_KEY_ID, ...).",
+    )
+    media_s3_region: str = Field(default="us-east-1", max_length=32)
+    media_s3_prefix: str = Field(
+        default="forceskill/",
+        pattern=r"^([A-Za-z0-9][A-Za-z0-9_.-]{0,39}/)?$",
+        description="Key prefix of every object this site stores in the bucket.",
+    )
+    media_max_file_bytes: int = Field(
+        default=2_000_000_000,
+        gt=0,
+        description="Largest video one upload may declare (Upload-Length); larger is 413.",
+    )
+    media_quota_bytes: int = Field(
+        default=50_000_000_000,
+        gt=0,
+        description="Bytes of video (stored and being uploaded) the whole site may hold; an "
+        "upload that would pass it is 413.",
+    )
+    media_upload_expiry_s: float = Field(
+        default=86_400.0,
+        ge=10.0,
+        le=30 * 86_400.0,
+        description="Seconds an unfinished upload is kept after its last PATCH (Upload-Expires); "
+        "then it is removed.",
+    )
+    video_retention_days: int | None = Field(
+        default=None,
+        ge=1,
+        le=36_500,
+        description="Days a video is kept after its trial was created; unset: kept until its "
+        "consent is withdrawn or its trial deleted.",
+    )
+
     def trusted_proxy_list(self) -> list[str]:
         """The entries of ``trusted_proxies``."""
         return [p.strip() for p in self.trusted_proxies.split(",") if p.strip()]
@@ -141,6 +190,22 @@ class Settings(BaseSettings):
     def serial_port_patterns(self) -> list[str]:
         """The entries of ``serial_ports``."""
         return [p.strip() for p in self.serial_ports.split(",") if p.strip()]
+
+    def media_folder(self) -> Path:
+        """The folder store's directory (``media_dir``, else beside the SQLite database)."""
+        if self.media_dir is not None:
+            return self.media_dir
+        prefix = "sqlite:///"
+        if self.database_url.startswith(prefix) and ":memory:" not in self.database_url:
+            database = Path(self.database_url.removeprefix(prefix).split("?", 1)[0])
+            return database.with_name(database.stem + "-media")
+        return Path("forceskill-media")
+
+    @model_validator(mode="after")
+    def _s3_needs_a_bucket(self) -> Settings:
+        if self.media_store == "s3" and not self.media_s3_bucket:
+            raise ValueError("FORCESKILL_MEDIA_STORE=s3 needs FORCESKILL_MEDIA_S3_BUCKET")
+        return self
 
     @field_validator("broker_url")
     @classmethod

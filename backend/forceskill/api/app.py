@@ -23,6 +23,7 @@ from forceskill.api.routers import (
     audit,
     auth,
     cohorts,
+    consent,
     exchange,
     experts,
     figures,
@@ -44,6 +45,7 @@ from forceskill.api.static import mount_frontend
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.broker import broker_for
 from forceskill.services.ingest.live import LiveHub
+from forceskill.services.media.store import store_for
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
 
@@ -59,7 +61,7 @@ def api_router() -> APIRouter:
         jobs,
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, references, progression,
+        analysis, audit, figures, robot, references, progression, consent,
     ):  # fmt: skip
         router.include_router(module.router)
     return router
@@ -123,6 +125,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.live_hub = broker.hub if broker is not None else LiveHub()
     app.state.login_limiter = login_limiter(settings, broker)
     app.state.token_use = TokenUseRecorder()
+    app.state.media_store = store_for(settings)
     app.state.heavy_reads = HeavyReads(settings.heavy_reads, settings.heavy_read_queue)
     app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
     app.add_middleware(MethodGate)

@@ -407,6 +407,7 @@ class ReferenceReanalysis(Base):
 from forceskill.storage import (  # noqa: E402, F401
     models_ingest,
     models_jobs,
+    models_media,
     models_progression,
     models_robot,
 )

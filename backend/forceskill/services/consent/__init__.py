@@ -1,0 +1,1 @@
+"""Consent: each subject's consent to video and to research use (`consent.consent_of`)."""

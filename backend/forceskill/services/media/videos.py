@@ -1,0 +1,151 @@
+"""Trial videos: their rows, their view in the trial JSON, and their deletion from the store.
+
+Deleting a video deletes its row in the caller's transaction and its bytes (video and poster)
+once that transaction commits, unless another trial's row holds the same content (keys are
+content-addressed). A rollback deletes nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from sqlalchemy import delete, event, func, select
+from sqlalchemy.orm import Session
+
+from forceskill.services.accounts import audit
+from forceskill.services.media.store import MediaStore
+from forceskill.storage.models import Trial, User
+from forceskill.storage.models_media import MediaUpload, TrialVideo
+
+log = logging.getLogger(__name__)
+_DOOMED = "media_keys_to_delete"
+_DOOMED_UPLOADS = "media_uploads_to_drop"
+
+EXTENSIONS = {"matroska,webm": "webm", "mov,mp4,m4a,3gp,3g2,mj2": "mp4", "ogg": "ogv"}
+CONTENT_TYPES = {"webm": "video/webm", "mp4": "video/mp4", "ogv": "video/ogg"}
+
+
+def video_key(sha256: str, extension: str) -> str:
+    """The content-addressed key of a video."""
+    return f"videos/{sha256[:2]}/{sha256}.{extension}"
+
+
+def poster_key(sha256: str) -> str:
+    """The key of a video's poster frame (JPEG)."""
+    return f"posters/{sha256[:2]}/{sha256}.jpg"
+
+
+def video_url(trial_id: int) -> str:
+    return f"/api/v1/media/trials/{trial_id}/video"
+
+
+def poster_url(trial_id: int) -> str:
+    return f"/api/v1/media/trials/{trial_id}/poster"
+
+
+def video_of(session: Session, trial_id: int) -> TrialVideo | None:
+    return session.get(TrialVideo, trial_id)
+
+
+def video_view(row: TrialVideo | None) -> dict[str, Any] | None:
+    """The ``video`` member of a trial's JSON (None without a video)."""
+    if row is None:
+        return None
+    return {
+        "url": video_url(row.trial_id),
+        "poster_url": poster_url(row.trial_id) if row.poster_key else None,
+        "content_type": row.content_type,
+        "duration_s": row.duration_s,
+        "frame_count": row.frame_count,
+        "offset_s": row.offset_s,
+        "sync_error_s": row.sync_error_s,
+        "bytes": row.bytes,
+    }
+
+
+def _delete_after_commit(session: Session, store: MediaStore) -> None:
+    """Delete the keys and staged uploads the committed transaction let go of."""
+    keys: set[str] = session.info.pop(_DOOMED, set())
+    uploads: set[str] = session.info.pop(_DOOMED_UPLOADS, set())
+    for key in sorted(keys):
+        try:
+            store.delete(key)
+        except Exception:  # the row is gone; the retention sweep removes the orphan later
+            log.exception("could not delete %s from the %s media store", key, store.name)
+    for upload_id in sorted(uploads):
+        try:
+            store.drop_staged(upload_id)
+        except Exception:
+            log.exception("could not drop staged upload %s", upload_id)
+
+
+def _forget_after_rollback(session: Session, _previous: object) -> None:
+    if not session.in_transaction():
+        session.info.pop(_DOOMED, None)
+        session.info.pop(_DOOMED_UPLOADS, None)
+
+
+def _arm(session: Session, store: MediaStore) -> None:
+    if not event.contains(session, "after_soft_rollback", _forget_after_rollback):
+        event.listen(session, "after_soft_rollback", _forget_after_rollback)
+
+    def run(committed: Session) -> None:
+        _delete_after_commit(committed, store)
+
+    if not session.info.get("media_armed"):
+        session.info["media_armed"] = True
+        event.listen(session, "after_commit", run)
+
+
+def drop_upload_after_commit(session: Session, store: MediaStore, upload: MediaUpload) -> None:
+    """Delete an upload's row now and its staged parts once the transaction commits."""
+    session.info.setdefault(_DOOMED_UPLOADS, set()).add(upload.id)
+    _arm(session, store)
+    session.delete(upload)
+
+
+def _still_used(session: Session, key: str) -> bool:
+    used = select(func.count()).where((TrialVideo.key == key) | (TrialVideo.poster_key == key))
+    return bool(session.scalar(used))
+
+
+def forget_rows(session: Session, store: MediaStore, rows: list[TrialVideo]) -> list[str]:
+    """Delete video rows now and their bytes after commit (keys no other row holds)."""
+    keys = {k for row in rows for k in (row.key, row.poster_key) if k}
+    if not rows:
+        return []
+    trial_ids = [row.trial_id for row in rows]
+    session.execute(delete(TrialVideo).where(TrialVideo.trial_id.in_(trial_ids)))
+    for row in rows:
+        session.expunge(row)
+    doomed = sorted(key for key in keys if not _still_used(session, key))
+    session.info.setdefault(_DOOMED, set()).update(doomed)
+    _arm(session, store)
+    return doomed
+
+
+def delete_subject_videos(
+    session: Session, actor: User | None, store: MediaStore, subject_id: int, *, reason: str
+) -> int:
+    """Delete every video and upload in progress of a subject's trials; audited with the count."""
+    trials = select(Trial.id).where(Trial.subject_id == subject_id)
+    rows = list(session.scalars(select(TrialVideo).where(TrialVideo.trial_id.in_(trials))))
+    uploads = list(session.scalars(select(MediaUpload).where(MediaUpload.trial_id.in_(trials))))
+    for upload in uploads:
+        drop_upload_after_commit(session, store, upload)
+    keys = forget_rows(session, store, rows)
+    if rows or uploads:
+        audit.record(
+            session,
+            actor,
+            "delete_videos",
+            "subject",
+            subject_id,
+            reason=reason,
+            videos=len(rows),
+            uploads=len(uploads),
+            trial_ids=sorted(row.trial_id for row in rows),
+            keys=keys,
+        )
+    return len(rows)
