@@ -56,7 +56,6 @@ def upgrade() -> None:
         sa.Column("parts", sa.JSON(), nullable=False),
         sa.Column("filetype", sa.String(length=64), nullable=False),
         sa.Column("offset_s", sa.Float(), nullable=True),
-        sa.Column("started_at", sa.Float(), nullable=True),
         sa.Column("sync_error_s", sa.Float(), nullable=True),
         sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
         sa.Column("expires_at", sa.DateTime(timezone=True), nullable=False),

@@ -32,16 +32,19 @@ from forceskill.api.routers import (
     instruments,
     jobs,
     live,
+    media,
     progression,
     references,
     robot,
     subjects,
     tokens,
     trials,
+    uploads,
     users,
 )
 from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
+from forceskill.api.tus import TusEnvelope, tus_patch
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.broker import broker_for
 from forceskill.services.ingest.live import LiveHub
@@ -62,6 +65,7 @@ def api_router() -> APIRouter:
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
         analysis, audit, figures, robot, references, progression, consent,
+        uploads, media,
     ):  # fmt: skip
         router.include_router(module.router)
     return router
@@ -127,7 +131,8 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.token_use = TokenUseRecorder()
     app.state.media_store = store_for(settings)
     app.state.heavy_reads = HeavyReads(settings.heavy_reads, settings.heavy_read_queue)
-    app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes, streamed=tus_patch)
+    app.add_middleware(TusEnvelope)
     app.add_middleware(MethodGate)
     install_error_handlers(app)
     install_security_headers(app, DOCS_PATHS)

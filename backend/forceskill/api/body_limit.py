@@ -8,6 +8,7 @@ rest is never read, so no request can make the server hold more than the limit i
 from __future__ import annotations
 
 import contextlib
+from collections.abc import Callable
 
 from starlette.datastructures import Headers
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -22,9 +23,14 @@ class BodyTooLarge(Exception):
 class BodyLimit:
     """Answer 413 with the error body once a request body exceeds `max_bytes`."""
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(
+        self, app: ASGIApp, max_bytes: int, streamed: Callable[[Scope], bool] = lambda _: False
+    ) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.streamed = streamed
+        """Requests whose route streams its body to disk under a bound of its own (a tus PATCH,
+        bounded by the upload's declared length): not counted here."""
 
     def _refusal(self) -> ASGIApp:
         return error_response(
@@ -34,7 +40,7 @@ class BodyLimit:
         )
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http":
+        if scope["type"] != "http" or self.streamed(scope):
             await self.app(scope, receive, send)
             return
         length = Headers(scope=scope).get("content-length")

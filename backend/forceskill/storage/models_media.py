@@ -56,9 +56,6 @@ class MediaUpload(Base):
     parts: Mapped[list[str]] = mapped_column(JSON, default=list)
     filetype: Mapped[str] = mapped_column(String(64))
     offset_s: Mapped[float | None] = mapped_column(Float)
-    started_at: Mapped[float | None] = mapped_column(
-        Float, doc="epoch seconds (server clock) of the first frame, from a live recording"
-    )
     sync_error_s: Mapped[float | None] = mapped_column(Float)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     expires_at: Mapped[datetime] = mapped_column(index=True)

@@ -15,12 +15,14 @@ from forceskill.api.schemas.trials import (
     IncisionRead,
     ProfilesUpload,
     TrialCreate,
+    TrialDetail,
     TrialRead,
     TrialUpdate,
     trial_read,
 )
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services.catalog import exchange, profiles, trials
+from forceskill.services.media import videos
 from forceskill.services.progression import schedules
 from forceskill.services.validation import MAX_RATE_HZ, MIN_RATE_HZ
 from forceskill.storage.models import TrialStatus
@@ -72,9 +74,12 @@ def create_trial(
     return trial_read(trial)
 
 
-@router.get("/{trial_id}", response_model=TrialRead, dependencies=[require_scope("read")])
-def read_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialRead:
-    return trial_read(trials.get_trial(session, principal, trial_id))
+@router.get("/{trial_id}", response_model=TrialDetail, dependencies=[require_scope("read")])
+def read_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialDetail:
+    """The trial with its video (``video`` null when it has none)."""
+    trial = trials.get_trial(session, principal, trial_id)
+    video = videos.video_view(videos.video_of(session, trial.id))
+    return TrialDetail(**trial_read(trial).model_dump(), video=video)
 
 
 @router.patch("/{trial_id}", response_model=TrialRead, dependencies=[require_scope("write")])

@@ -18,6 +18,7 @@ from forceskill.api.schemas.common import (
     SampleRate,
     StrictInput,
 )
+from forceskill.api.schemas.media import VideoRead
 from forceskill.services.validation import MAX_EXPERT_SCALE
 from forceskill.storage.models import Side, SubjectRole, Trial, TrialStatus
 
@@ -63,6 +64,12 @@ class TrialRead(ORMModel):
     notes: str
     incision_count: int
     created_at: datetime
+
+
+class TrialDetail(TrialRead):
+    """A trial with its video (null when it has none)."""
+
+    video: VideoRead | None
 
 
 class IncisionRead(ORMModel):
