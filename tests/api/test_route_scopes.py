@@ -32,6 +32,8 @@ def _url(path: str) -> str:
 
 
 def _refused_for_scope(response) -> bool:  # type: ignore[no-untyped-def]
+    if response.request.method == "HEAD":  # a HEAD answer has no body to name the scope
+        return response.status_code == 403
     message = response.json()["error"]["message"] if response.status_code == 403 else ""
     return message.startswith(InsufficientScope.message_start)
 

@@ -1,15 +1,19 @@
-"""The tus 1.0 envelope of /api/v1/uploads: ``Tus-Resumable`` on every response, and a request
-without a supported ``Tus-Resumable`` (OPTIONS aside) refused with 412 and ``Tus-Version``.
+"""The tus 1.0 envelope of /api/v1/uploads: ``Tus-Resumable`` on every response (``Tus-Version``
+too on a 412), and the route dependency refusing a request without a supported
+``Tus-Resumable`` (412), checked after the route's scope.
 
-Pure ASGI, so the header is also on error responses made by the error handlers.
+Pure ASGI, so the headers are also on error responses made by the error handlers.
 """
 
 from __future__ import annotations
 
-from starlette.datastructures import Headers, MutableHeaders
+from typing import Annotated, Any
+
+from fastapi import Depends, Header
+from starlette.datastructures import MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from forceskill.api.errors import error_response
+from forceskill.services.errors import DomainError
 from forceskill.services.media.uploads import TUS_VERSION
 
 UPLOADS_PATH = "/api/v1/uploads"
@@ -25,7 +29,7 @@ def tus_patch(scope: Scope) -> bool:
 
 
 class TusEnvelope:
-    """Add ``Tus-Resumable`` to every uploads response; refuse other protocol versions."""
+    """Add ``Tus-Resumable`` to every uploads response."""
 
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -37,15 +41,27 @@ class TusEnvelope:
 
         async def send_with_version(message: Message) -> None:
             if message["type"] == "http.response.start":
-                MutableHeaders(scope=message)["Tus-Resumable"] = TUS_VERSION
+                headers = MutableHeaders(scope=message)
+                headers["Tus-Resumable"] = TUS_VERSION
+                if message["status"] == TusVersionMismatch.status_code:
+                    headers["Tus-Version"] = TUS_VERSION
             await send(message)
 
-        version = Headers(scope=scope).get("tus-resumable")
-        if scope["method"] != "OPTIONS" and version != TUS_VERSION:
-            response = error_response(
-                412, "tus_version", f"send Tus-Resumable: {TUS_VERSION} (the one version served)"
-            )
-            response.headers["Tus-Version"] = TUS_VERSION
-            await response(scope, receive, send_with_version)
-            return
         await self.app(scope, receive, send_with_version)
+
+
+class TusVersionMismatch(DomainError):
+    """A request without ``Tus-Resumable: 1.0.0``."""
+
+    status_code = 412
+    code = "tus_version"
+
+
+def _check_version(tus_resumable: Annotated[str | None, Header()] = None) -> None:
+    if tus_resumable != TUS_VERSION:
+        raise TusVersionMismatch(f"send Tus-Resumable: {TUS_VERSION} (the one version served)")
+
+
+def tus_resumable() -> Any:
+    """The route dependency refusing another tus version (put after the route's scope)."""
+    return Depends(_check_version)

@@ -1,9 +1,10 @@
 """tus 1.0 uploads of trial videos: OPTIONS, POST (creation), HEAD (offset), PATCH, DELETE.
 
-``Tus-Resumable`` is added and checked by `api.tus.TusEnvelope`. A PATCH streams its body to a
-scratch file (never held in memory, never past the upload's declared length) with no database
-transaction open, then `services.media.uploads` stages and counts it; the last part is probed
-and attached to the trial before the 204. A PATCH cut off by the client keeps what arrived.
+``Tus-Resumable`` is checked by `api.tus.tus_resumable` (after the scope) and added to every
+response by `api.tus.TusEnvelope`. A PATCH streams its body to a scratch file (never held in
+memory, never past the upload's declared length) with no database transaction open, then
+`services.media.uploads` stages and counts it; the last part is probed and attached to the
+trial before the 204. A PATCH cut off by the client keeps what arrived.
 """
 
 from __future__ import annotations
@@ -26,12 +27,15 @@ from forceskill.api.deps import (
     read_principal,
     require_scope,
 )
-from forceskill.api.tus import UPLOADS_PATH
+from forceskill.api.tus import UPLOADS_PATH, tus_resumable
 from forceskill.services.errors import DomainError, InvalidInput, PayloadTooLarge
 from forceskill.services.media import uploads
 
 router = APIRouter(prefix="/uploads", tags=["uploads"])
 
+WRITE = [require_scope("write"), tus_resumable()]
+STREAMED_WRITE = [require_scope("write", read_principal), tus_resumable()]
+"""A PATCH resolves its caller in a read transaction of its own: none is held while it streams."""
 OFFSET_STREAM = "application/offset+octet-stream"
 WRITE_EVERY = 1 << 20
 """Bytes buffered before each write to the scratch file (in a thread)."""
@@ -67,7 +71,7 @@ def discover(request: Request) -> Response:
     )
 
 
-@router.post("", status_code=201, dependencies=[require_scope("write")])
+@router.post("", status_code=201, dependencies=WRITE)
 def create(
     request: Request,
     principal: CurrentPrincipal,
@@ -94,7 +98,7 @@ def create(
     )
 
 
-@router.head("/{upload_id}", dependencies=[require_scope("write")])
+@router.head("/{upload_id}", dependencies=WRITE)
 def offset(upload_id: str, principal: CurrentPrincipal, session: DbSession) -> Response:
     """The bytes received so far (resume from there)."""
     upload = uploads.get_upload(session, principal, upload_id)
@@ -134,9 +138,7 @@ async def _receive(request: Request, scratch: anyio.Path, room: int) -> int:
     return size
 
 
-@router.patch(
-    "/{upload_id}", status_code=204, dependencies=[require_scope("write", read_principal)]
-)
+@router.patch("/{upload_id}", status_code=204, dependencies=STREAMED_WRITE)
 async def patch(
     upload_id: str,
     request: Request,
@@ -171,7 +173,7 @@ async def patch(
     return Response(status_code=204, headers=headers)
 
 
-@router.delete("/{upload_id}", status_code=204, dependencies=[require_scope("write")])
+@router.delete("/{upload_id}", status_code=204, dependencies=WRITE)
 def terminate(
     upload_id: str, request: Request, principal: CurrentPrincipal, session: DbSession
 ) -> Response:
