@@ -1,20 +1,56 @@
 """Media: a trial's video with HTTP Range (206, 416) and its poster frame, private to those
-who may read the trial."""
+who may read the trial; the media sweep (retention, expired uploads), submitted by each server
+process once per period and on an admin's request."""
 
 from __future__ import annotations
 
+import contextlib
+import logging
+from collections.abc import AsyncIterator
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Request
-from fastapi.responses import Response, StreamingResponse
+import anyio
+from fastapi import APIRouter, FastAPI, Header, Request
+from fastapi.responses import JSONResponse, Response, StreamingResponse
+from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import iterate_in_threadpool
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.errors import error_response
-from forceskill.services.media import serving
+from forceskill.api.routers.jobs import accepted
+from forceskill.services.media import retention, serving
 from forceskill.services.media.serving import RangeNotSatisfiable
+from forceskill.storage.base import utcnow
+from forceskill.storage.engine import transaction
+from forceskill.storage.models import UserRole
 
-router = APIRouter(prefix="/media", tags=["media"])
+log = logging.getLogger(__name__)
+
+
+def _submit_sweep(factory: sessionmaker[Session]) -> None:
+    with transaction(factory) as session:
+        retention.submit_sweep(session, utcnow())
+
+
+async def _sweep_every_period(factory: sessionmaker[Session]) -> None:
+    """Submit the sweep each period (the first one period after start)."""
+    while True:
+        await anyio.sleep(retention.SWEEP_PERIOD_S)
+        try:
+            await anyio.to_thread.run_sync(_submit_sweep, factory)
+        except Exception:  # the next period tries again
+            log.exception("could not submit the media sweep")
+
+
+@contextlib.asynccontextmanager
+async def _lifespan(app: FastAPI) -> AsyncIterator[None]:
+    async with anyio.create_task_group() as tasks:
+        tasks.start_soon(_sweep_every_period, app.state.session_factory)
+        yield
+        tasks.cancel_scope.cancel()
+
+
+router = APIRouter(prefix="/media", tags=["media"], lifespan=_lifespan)
 
 PRIVATE = "private, max-age=3600"
 
@@ -75,3 +111,10 @@ def trial_poster(
     size = store.size(served.key) or 0
     body = b"".join(store.read(served.key, 0, size - 1)) if size else b""
     return Response(body, media_type="image/jpeg", headers={"Cache-Control": PRIVATE})
+
+
+@router.post("/sweep", status_code=202, dependencies=[require_scope("admin")])
+def sweep(principal: CurrentPrincipal, session: DbSession) -> JSONResponse:
+    """Run the media sweep now (videos past retention, expired uploads, orphaned parts)."""
+    principal.require_role(UserRole.ADMIN)
+    return accepted(retention.submit_sweep(session, utcnow(), principal))

@@ -20,6 +20,7 @@ HANDLER_MODULES: tuple[str, ...] = (
     "forceskill.services.jobs.fit_jobs",
     "forceskill.services.assessment.reference_versions",
     "forceskill.services.assessment.reanalysis",
+    "forceskill.services.media.retention",
 )
 """The modules whose import registers every handler (a worker imports them all at start)."""
 

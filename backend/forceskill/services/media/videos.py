@@ -22,9 +22,6 @@ log = logging.getLogger(__name__)
 _DOOMED = "media_keys_to_delete"
 _DOOMED_UPLOADS = "media_uploads_to_drop"
 
-EXTENSIONS = {"matroska,webm": "webm", "mov,mp4,m4a,3gp,3g2,mj2": "mp4", "ogg": "ogv"}
-CONTENT_TYPES = {"webm": "video/webm", "mp4": "video/mp4", "ogv": "video/ogg"}
-
 
 def video_key(sha256: str, extension: str) -> str:
     """The content-addressed key of a video."""
@@ -125,6 +122,31 @@ def forget_rows(session: Session, store: MediaStore, rows: list[TrialVideo]) -> 
     return doomed
 
 
+def audit_deletion(
+    session: Session,
+    actor: User | None,
+    subject_id: int,
+    rows: list[TrialVideo],
+    uploads: list[MediaUpload],
+    keys: list[str],
+    *,
+    reason: str,
+) -> None:
+    """The audit row of a deletion of a subject's videos (and uploads in progress)."""
+    audit.record(
+        session,
+        actor,
+        "delete_videos",
+        "subject",
+        subject_id,
+        reason=reason,
+        videos=len(rows),
+        uploads=len(uploads),
+        trial_ids=sorted(row.trial_id for row in rows),
+        keys=keys,
+    )
+
+
 def delete_subject_videos(
     session: Session, actor: User | None, store: MediaStore, subject_id: int, *, reason: str
 ) -> int:
@@ -136,16 +158,5 @@ def delete_subject_videos(
         drop_upload_after_commit(session, store, upload)
     keys = forget_rows(session, store, rows)
     if rows or uploads:
-        audit.record(
-            session,
-            actor,
-            "delete_videos",
-            "subject",
-            subject_id,
-            reason=reason,
-            videos=len(rows),
-            uploads=len(uploads),
-            trial_ids=sorted(row.trial_id for row in rows),
-            keys=keys,
-        )
+        audit_deletion(session, actor, subject_id, rows, uploads, keys, reason=reason)
     return len(rows)
