@@ -51,7 +51,7 @@ def upgrade() -> None:
         sa.Column("id", sa.String(length=32), nullable=False),
         sa.Column("trial_id", sa.Integer(), nullable=False),
         sa.Column("created_by_id", sa.Integer(), nullable=True),
-        sa.Column("length", sa.BigInteger(), nullable=False),
+        sa.Column("length", sa.BigInteger(), nullable=True),
         sa.Column("received", sa.BigInteger(), nullable=False),
         sa.Column("parts", sa.JSON(), nullable=False),
         sa.Column("filetype", sa.String(length=64), nullable=False),
@@ -60,7 +60,8 @@ def upgrade() -> None:
         sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
         sa.Column("expires_at", sa.DateTime(timezone=True), nullable=False),
         sa.CheckConstraint(
-            "received >= 0 AND received <= length", name=op.f("ck_media_upload_received_range")
+            "received >= 0 AND (length IS NULL OR received <= length)",
+            name=op.f("ck_media_upload_received_range"),
         ),
         _cascade_fk("media_upload", "trial_id", "trial"),
         _user_fk("media_upload", "created_by_id"),

@@ -249,3 +249,61 @@ def test_a_patch_with_a_cookie_needs_csrf(consenting, world, clip):
     del consenting.headers["X-CSRF-Token"]
     response = tus.patch(consenting, created.headers["Location"], 0, clip[:10])
     assert response.status_code == 403
+
+
+def test_a_recording_defers_its_length_to_the_last_patch(consenting, world, session, clip):
+    headers = {
+        **tus.TUS,
+        "Upload-Defer-Length": "1",
+        "Upload-Metadata": tus.metadata(trial_id=world.trial.id, filetype="video/webm"),
+    }
+    created = consenting.post(tus.UPLOADS, headers=headers)
+    assert created.status_code == 201, created.text
+    location = created.headers["Location"]
+    assert tus.head(consenting, location).headers["Upload-Defer-Length"] == "1"
+    third = len(clip) // 3
+    assert tus.patch(consenting, location, 0, clip[:third]).status_code == 204
+    assert tus.patch(consenting, location, third, clip[third : 2 * third]).status_code == 204
+    assert consenting.get(f"/api/v1/trials/{world.trial.id}").json()["video"] is None
+    last = consenting.patch(
+        location,
+        headers={
+            **tus.TUS,
+            "Upload-Offset": str(2 * third),
+            "Upload-Length": str(len(clip)),
+            "Content-Type": "application/offset+octet-stream",
+        },
+        content=clip[2 * third :],
+    )
+    assert last.status_code == 204, last.text
+    video = consenting.get(f"/api/v1/trials/{world.trial.id}").json()["video"]
+    assert video["frame_count"] == 50
+
+
+def test_a_deferred_length_cannot_be_less_than_received_nor_change(consenting, world, session):
+    headers = {
+        **tus.TUS,
+        "Upload-Defer-Length": "1",
+        "Upload-Metadata": tus.metadata(trial_id=world.trial.id, filetype="video/webm"),
+    }
+    location = consenting.post(tus.UPLOADS, headers=headers).headers["Location"]
+    assert tus.patch(consenting, location, 0, b"a" * 100).status_code == 204
+
+    def declare(length: int, offset: int = 100, body: bytes = b""):  # type: ignore[no-untyped-def]
+        return consenting.patch(
+            location,
+            headers={
+                **tus.TUS,
+                "Upload-Offset": str(offset),
+                "Upload-Length": str(length),
+                "Content-Type": "application/offset+octet-stream",
+            },
+            content=body,
+        )
+
+    assert declare(99).status_code == 409
+    assert declare(LIMIT + 1).status_code == 413
+    assert declare(150, body=b"b" * 10).status_code == 204
+    assert tus.head(consenting, location).headers["Upload-Length"] == "150"
+    assert declare(160, offset=110).status_code == 409
+    assert declare(150, offset=110, body=b"c" * 41).status_code == 413

@@ -43,7 +43,9 @@ class MediaUpload(Base):
 
     __tablename__ = "media_upload"
     __table_args__ = (
-        CheckConstraint("received >= 0 AND received <= length", name="received_range"),
+        CheckConstraint(
+            "received >= 0 AND (length IS NULL OR received <= length)", name="received_range"
+        ),
     )
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
@@ -51,7 +53,9 @@ class MediaUpload(Base):
     created_by_id: Mapped[int | None] = mapped_column(
         ForeignKey("user_account.id", ondelete="SET NULL")
     )
-    length: Mapped[int] = mapped_column(BigInteger)
+    length: Mapped[int | None] = mapped_column(
+        BigInteger, doc="None: deferred (tus creation-defer-length) until a PATCH declares it"
+    )
     received: Mapped[int] = mapped_column(BigInteger, default=0)
     parts: Mapped[list[str]] = mapped_column(JSON, default=list)
     filetype: Mapped[str] = mapped_column(String(64))

@@ -77,13 +77,21 @@ def create(
     principal: CurrentPrincipal,
     session: DbSession,
     upload_length: Annotated[str | None, Header()] = None,
+    upload_defer_length: Annotated[str | None, Header()] = None,
     upload_metadata: Annotated[str, Header()] = "",
 ) -> Response:
     """Create an upload for a trial (metadata ``trial_id``, ``filetype``, optional
-    ``offset_s``, ``sync_error_s``); 403 without video consent, 413 over a limit."""
-    length = _count(upload_length, "Upload-Length (deferred lengths are not supported)")
-    if length == 0:
-        raise InvalidInput("Upload-Length must be more than 0 bytes")
+    ``offset_s``, ``sync_error_s``); its ``Upload-Length``, or ``Upload-Defer-Length: 1`` to
+    declare it in a later PATCH (a recording in progress); 403 without video consent, 413 over
+    a limit."""
+    if upload_defer_length is not None and upload_length is None:
+        if upload_defer_length != "1":
+            raise InvalidInput("Upload-Defer-Length must be 1")
+        length = None
+    else:
+        length = _count(upload_length, "Upload-Length (or Upload-Defer-Length: 1)")
+        if length == 0:
+            raise InvalidInput("Upload-Length must be more than 0 bytes")
     metadata = uploads.upload_metadata(uploads.parse_metadata(upload_metadata))
     upload = uploads.create_upload(
         session, principal, request.app.state.settings, length=length, metadata=metadata
@@ -102,15 +110,16 @@ def create(
 def offset(upload_id: str, principal: CurrentPrincipal, session: DbSession) -> Response:
     """The bytes received so far (resume from there)."""
     upload = uploads.get_upload(session, principal, upload_id)
-    return Response(
-        status_code=200,
-        headers={
-            "Upload-Offset": str(upload.received),
-            "Upload-Length": str(upload.length),
-            "Upload-Expires": _http_date(upload.expires_at),
-            "Cache-Control": "no-store",
-        },
-    )
+    headers = {
+        "Upload-Offset": str(upload.received),
+        "Upload-Expires": _http_date(upload.expires_at),
+        "Cache-Control": "no-store",
+    }
+    if upload.length is None:
+        headers["Upload-Defer-Length"] = "1"
+    else:
+        headers["Upload-Length"] = str(upload.length)
+    return Response(status_code=200, headers=headers)
 
 
 async def _receive(request: Request, scratch: anyio.Path, room: int) -> int:
@@ -144,29 +153,36 @@ async def patch(
     request: Request,
     principal: ReadPrincipal,
     upload_offset: Annotated[str | None, Header()] = None,
+    upload_length: Annotated[str | None, Header()] = None,
     content_type: Annotated[str, Header()] = "",
 ) -> Response:
-    """Append bytes at ``Upload-Offset`` (409 if it is not the bytes received)."""
+    """Append bytes at ``Upload-Offset`` (409 if it is not the bytes received); an upload
+    created with ``Upload-Defer-Length: 1`` declares its ``Upload-Length`` in a PATCH."""
     if content_type.split(";", 1)[0].strip().lower() != OFFSET_STREAM:
         raise UnsupportedMediaType(f"a PATCH's Content-Type must be {OFFSET_STREAM}")
     at = _count(upload_offset, "Upload-Offset")
+    declared = None if upload_length is None else _count(upload_length, "Upload-Length")
     state = request.app.state
     factory, store, settings = state.session_factory, state.media_store, state.settings
-    upload = await anyio.to_thread.run_sync(uploads.check_patch, factory, principal, upload_id, at)
+    upload = await anyio.to_thread.run_sync(
+        uploads.check_patch, factory, principal, settings, upload_id, at, declared
+    )
     scratch = anyio.Path(store.scratch_dir()) / f"{upload_id}-{uuid.uuid4().hex[:8]}.part"
     try:
-        size = await _receive(request, scratch, upload.length - at)
-        received = at
-        if size:
-            received = await anyio.to_thread.run_sync(
-                uploads.accept_part, factory, store, settings, upload, at, Path(scratch), size
-            )
+        size = await _receive(request, scratch, uploads.room(settings, upload, declared))
+        length = upload.length
+        if size or (declared is not None and length is None):
+            length = await anyio.to_thread.run_sync(
+                uploads.accept_part, factory, store, settings, upload, at, Path(scratch), size,
+                declared,
+            )  # fmt: skip
     finally:
         await scratch.unlink(missing_ok=True)
-    if received == upload.length:  # also an empty PATCH retrying a failed completion
+    received = at + size
+    if received == length:  # also an empty PATCH retrying a failed completion
         await anyio.to_thread.run_sync(uploads.finish, factory, store, principal, upload_id)
     headers = {"Upload-Offset": str(received)}
-    if received < upload.length:
+    if length is None or received < length:
         expires = await anyio.to_thread.run_sync(uploads.expires_at, factory, upload_id)
         if expires is not None:
             headers["Upload-Expires"] = _http_date(expires)

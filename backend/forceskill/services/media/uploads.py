@@ -38,7 +38,7 @@ from forceskill.storage.models import Trial, User
 from forceskill.storage.models_media import MediaUpload, TrialVideo
 
 TUS_VERSION = "1.0.0"
-TUS_EXTENSIONS = "creation,expiration,termination"
+TUS_EXTENSIONS = "creation,creation-defer-length,expiration,termination"
 MAX_METADATA_CHARS = 4096
 MAX_METADATA_PAIRS = 16
 FILETYPES = frozenset({"video/webm", "video/mp4", "video/ogg", "video/x-matroska"})
@@ -111,11 +111,13 @@ def upload_metadata(pairs: dict[str, str]) -> UploadMetadata:
     )
 
 
-def used_bytes(session: Session) -> int:
-    """Bytes the site holds: stored videos (each content once) and uploads in progress."""
+def used_bytes(session: Session, settings: Settings) -> int:
+    """Bytes the site holds: stored videos (each content once) and uploads in progress (their
+    declared length, or the per-file limit while it is deferred)."""
     per_key = select(func.max(TrialVideo.bytes).label("bytes")).group_by(TrialVideo.key)
     stored = session.scalar(select(func.coalesce(func.sum(per_key.subquery().c.bytes), 0)))
-    pending = session.scalar(select(func.coalesce(func.sum(MediaUpload.length), 0)))
+    reserved = func.coalesce(MediaUpload.length, settings.media_max_file_bytes)
+    pending = session.scalar(select(func.coalesce(func.sum(reserved), 0)))
     return int(stored or 0) + int(pending or 0)
 
 
@@ -132,21 +134,20 @@ def create_upload(
     principal: Principal,
     settings: Settings,
     *,
-    length: int,
+    length: int | None,
     metadata: UploadMetadata,
 ) -> MediaUpload:
-    """A new upload of `length` bytes for a trial the caller may write; audited.
+    """A new upload of `length` bytes (None: declared by a later PATCH) for a trial the caller
+    may write; audited.
 
     404 for a trial the caller cannot see, 403 without the subject's video consent, 413 over
-    the per-file limit or the site's quota.
+    the per-file limit or the site's quota (a deferred length reserves the per-file limit).
     """
     trial = _writable_trial(session, principal, metadata.trial_id)
     require_video_consent(session, trial.subject_id)
-    if length > settings.media_max_file_bytes:
-        raise PayloadTooLarge(
-            f"the video's {length} bytes exceed the limit of {settings.media_max_file_bytes}"
-        )
-    if used_bytes(session) + length > settings.media_quota_bytes:
+    check_length(settings, length)
+    reserve = settings.media_max_file_bytes if length is None else length
+    if used_bytes(session, settings) + reserve > settings.media_quota_bytes:
         raise PayloadTooLarge(
             f"the site's video quota of {settings.media_quota_bytes} bytes would be passed"
         )
@@ -170,6 +171,22 @@ def create_upload(
     return upload
 
 
+def check_length(settings: Settings, length: int | None) -> None:
+    """413 for a declared length over the per-file limit."""
+    if length is not None and length > settings.media_max_file_bytes:
+        raise PayloadTooLarge(
+            f"the video's {length} bytes exceed the limit of {settings.media_max_file_bytes}"
+        )
+
+
+def room(settings: Settings, upload: MediaUpload, declared: int | None) -> int:
+    """The bytes a PATCH at the upload's offset may carry (declaring `declared`, if any)."""
+    length = upload.length if upload.length is not None else declared
+    if length is None:
+        return settings.media_max_file_bytes - upload.received
+    return length - upload.received
+
+
 def _expired(upload: MediaUpload, now: datetime) -> bool:
     return upload.expires_at <= now
 
@@ -184,10 +201,17 @@ def get_upload(session: Session, principal: Principal, upload_id: str) -> MediaU
 
 
 def check_patch(
-    factory: sessionmaker[Session], principal: Principal, upload_id: str, offset: int
+    factory: sessionmaker[Session],
+    principal: Principal,
+    settings: Settings,
+    upload_id: str,
+    offset: int,
+    declared: int | None,
 ) -> MediaUpload:
     """The upload a PATCH at `offset` continues, checked in a read transaction (409 if the
-    offset is not the bytes received; 403 if video consent was withdrawn meanwhile)."""
+    offset is not the bytes received or `declared` changes a length; 403 if video consent was
+    withdrawn meanwhile; 413 for a declared length over the limit)."""
+    check_length(settings, declared)
     with read_transaction(factory) as session:
         upload = get_upload(session, principal, upload_id)
         require_video_consent(session, session.get_one(Trial, upload.trial_id).subject_id)
@@ -196,6 +220,11 @@ def check_patch(
                 f"Upload-Offset {offset} is not the {upload.received} bytes received; "
                 "ask HEAD for the offset"
             )
+        if declared is not None:
+            if upload.length is not None and declared != upload.length:
+                raise Conflict(f"the upload's length is {upload.length}; it cannot change")
+            if declared < upload.received:
+                raise Conflict(f"Upload-Length {declared} is less than the bytes received")
         return upload
 
 
@@ -207,30 +236,37 @@ def accept_part(
     offset: int,
     part: Path,
     size: int,
-) -> int:
-    """Stage `size` bytes received at `offset` and count them; the new offset.
+    declared: int | None,
+) -> int | None:
+    """Stage `size` bytes received at `offset` and count them (with the length `declared`, if
+    the upload's was deferred); the upload's length, as now known.
 
     The count moves only if no other PATCH moved it first (409 then, and the part is dropped).
     """
     name = f"{offset:016d}-{uuid.uuid4().hex[:8]}"
-    store.stage(upload.id, name, part)
+    if size:
+        store.stage(upload.id, name, part)
+    length = upload.length if upload.length is not None else declared
     with transaction(factory) as session:
         moved = session.execute(
             update(MediaUpload)
             .where(MediaUpload.id == upload.id, MediaUpload.received == offset)
             .values(
                 received=offset + size,
-                parts=[*upload.parts, name],
+                length=length,
+                parts=[*upload.parts, name] if size else upload.parts,
                 expires_at=utcnow() + timedelta(seconds=settings.media_upload_expiry_s),
             )
         ).rowcount
     if moved != 1:
-        store.drop_staged(upload.id, [name])
+        if size:
+            store.drop_staged(upload.id, [name])
         raise OffsetMismatch("another PATCH of this upload was counted first; ask HEAD")
-    return offset + size
+    return length
 
 
 def expires_at(factory: sessionmaker[Session], upload_id: str) -> datetime | None:
+    """When the upload expires (None once it is gone)."""
     with read_transaction(factory) as session:
         row = session.get(MediaUpload, upload_id)
         return row.expires_at if row is not None else None
