@@ -25,6 +25,7 @@ def test_a_withholding_subscription_sends_no_force_even_for_what_it_queued_befor
         return [await asyncio.wait_for(subscription.get(), 5) for _ in range(3)]
 
     streaming, incision, warning = run_coroutine(scenario())
+    assert isinstance(streaming.pop("server_time_s"), float)  # when the samples arrived (sync)
     assert streaming == {
         "type": "streaming",
         "trial_id": 3,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import time
 from collections.abc import AsyncIterator
 from typing import Annotated
 
@@ -18,11 +19,14 @@ from starlette.concurrency import iterate_in_threadpool
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.errors import error_response
 from forceskill.api.routers.jobs import accepted
-from forceskill.services.media import retention, serving
+from forceskill.api.schemas.media import ClockRead, SyncSet, TimelineRead, VideoRead
+from forceskill.services.media import retention, serving, videos
 from forceskill.services.media.serving import RangeNotSatisfiable
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import transaction
 from forceskill.storage.models import UserRole
+from forceskill.views import timeline
+from forceskill.views.timeline import PlacedIncision
 
 log = logging.getLogger(__name__)
 
@@ -118,3 +122,41 @@ def sweep(principal: CurrentPrincipal, session: DbSession) -> JSONResponse:
     """Run the media sweep now (videos past retention, expired uploads, orphaned parts)."""
     principal.require_role(UserRole.ADMIN)
     return accepted(retention.submit_sweep(session, utcnow(), principal))
+
+
+@router.get("/clock", response_model=ClockRead, dependencies=[require_scope("read")])
+def clock(response: Response) -> ClockRead:
+    """The server's wall clock: the live page times round trips to it to map its own clock
+    onto the server's (the video sync)."""
+    response.headers["Cache-Control"] = "no-store"
+    return ClockRead(server_time_s=time.time())
+
+
+@router.put(
+    "/trials/{trial_id}/sync", response_model=VideoRead, dependencies=[require_scope("write")]
+)
+def set_sync(
+    trial_id: int, body: SyncSet, principal: CurrentPrincipal, session: DbSession
+) -> VideoRead:
+    """Set the video's offset from the force (and its estimated error); audited."""
+    row = videos.set_sync(
+        session, principal, trial_id, offset_s=body.offset_s, sync_error_s=body.sync_error_s
+    )
+    return VideoRead(**videos.video_view(row))
+
+
+@router.get(
+    "/trials/{trial_id}/timeline", response_model=TimelineRead, dependencies=[require_scope("read")]
+)
+def trial_timeline(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TimelineRead:
+    """The force over trial time with each incision's start, peak and end (the report's
+    video-linked plot)."""
+    placed, unplaced = videos.placed_incisions(session, principal, trial_id)
+    incisions = [PlacedIncision.of(p) for p in placed]
+    return TimelineRead(
+        trial_id=trial_id,
+        placed=len(placed),
+        unplaced=unplaced,
+        events=timeline.events(incisions),
+        figure=timeline.timeline_figure(incisions),
+    )

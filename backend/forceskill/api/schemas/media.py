@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from datetime import datetime
+from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from forceskill.api.schemas.common import Boolean, StrictInput
+from forceskill.api.schemas.common import Boolean, Number, StrictInput
+from forceskill.services.media.uploads import MAX_OFFSET_S, MAX_SYNC_ERROR_S
 
 
 class ConsentSet(StrictInput):
@@ -36,3 +38,32 @@ class VideoRead(BaseModel):
     offset_s: float = Field(description="video time (s) at the trial's force t = 0")
     sync_error_s: float | None = Field(description="estimated error of offset_s, s")
     bytes: int
+
+
+class SyncSet(StrictInput):
+    """How the trial's video maps to its force time."""
+
+    offset_s: Number = Field(
+        ge=-MAX_OFFSET_S, le=MAX_OFFSET_S, description="video time (s) at the force's t = 0"
+    )
+    sync_error_s: Number | None = Field(ge=0, le=MAX_SYNC_ERROR_S, description="s")
+
+
+class ClockRead(BaseModel):
+    server_time_s: float = Field(description="the server's wall clock, seconds since 1970 UTC")
+
+
+class EventRead(BaseModel):
+    kind: Literal["start", "peak", "end"]
+    incision: int
+    t_s: float = Field(description="trial time, s")
+
+
+class TimelineRead(BaseModel):
+    """The force over trial time, its events, and how many incisions had no place in it."""
+
+    trial_id: int
+    placed: int
+    unplaced: int = Field(description="incisions without a place in time (uploaded profiles)")
+    events: list[EventRead]
+    figure: dict[str, Any]

@@ -4,11 +4,12 @@ Ingest threads (serial readers, bridge batches) call :meth:`LiveHub.publish` and
 :meth:`LiveHub.publish_samples` from any thread; each subscriber lives on the event loop of
 its WebSocket and receives:
 
-* ``samples`` messages at display rate: at most ``message_rate_hz`` a second on average (a
-  token bucket of ``burst`` messages absorbs arrival jitter, so a 30 Hz stream goes out sample
-  by sample without waiting), each holding the samples since the previous one (decimated by a
-  stride when there are more than ``max_samples_per_message``); a 1 kHz stream costs a browser
-  30 messages a second;
+* ``samples`` messages at display rate (``server_time_s``: when the newest of them reached the
+  hub, by the server's wall clock, read by the live page's video sync): at most
+  ``message_rate_hz`` a second on average (a token bucket of ``burst`` messages absorbs arrival
+  jitter, so a 30 Hz stream goes out sample by sample without waiting), each holding the
+  samples since the previous one (decimated by a stride when there are more than
+  ``max_samples_per_message``); a 1 kHz stream costs a browser 30 messages a second;
 * every other event (incision, warning, gap, ...) as it happens, after the samples that
   precede it; ``trial_complete`` once the trial is stored complete, so a page reading the
   trial on it finds it so.
@@ -62,6 +63,7 @@ def without_force(message: Message) -> Message:
             "count": len(seq),
             "last_seq": seq[-1] if seq else None,
             "dropped": message.get("dropped", 0),
+            "server_time_s": message.get("server_time_s"),
         }
     if kind == "incision":
         return {k: v for k, v in message.items() if k in INCISION_KEYS_WITHOUT_FORCE}
@@ -100,8 +102,11 @@ class _SampleBuffer:
     t: list[float] = field(default_factory=list)
     force_n: list[float] = field(default_factory=list)
     skipped: int = 0
+    arrived_s: float = 0.0
+    """Server wall-clock time (epoch s) the newest sample reached this hub (video sync)."""
 
     def extend(self, seq: Sequence[int], t: Sequence[float], force_n: Sequence[float]) -> None:
+        self.arrived_s = time.time()
         self.seq.extend(seq)
         self.t.extend(t)
         self.force_n.extend(force_n)
@@ -123,6 +128,7 @@ class _SampleBuffer:
             "force_n": [self.force_n[i] for i in picks],
             "stride": stride,
             "skipped": self.skipped,
+            "server_time_s": self.arrived_s,
         }
         self.seq, self.t, self.force_n, self.skipped = [], [], [], 0
         return message

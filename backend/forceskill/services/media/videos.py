@@ -14,6 +14,8 @@ from sqlalchemy import delete, event, func, select
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import audit
+from forceskill.services.accounts.access import Principal, ensure_can_write_subject, missing
+from forceskill.services.catalog.trials import get_trial
 from forceskill.services.media.store import MediaStore
 from forceskill.storage.models import Trial, User
 from forceskill.storage.models_media import MediaUpload, TrialVideo
@@ -160,3 +162,55 @@ def delete_subject_videos(
     if rows or uploads:
         audit_deletion(session, actor, subject_id, rows, uploads, keys, reason=reason)
     return len(rows)
+
+
+def set_sync(
+    session: Session,
+    principal: Principal,
+    trial_id: int,
+    *,
+    offset_s: float,
+    sync_error_s: float | None,
+) -> TrialVideo:
+    """Set how the trial's video maps to its force time (a live page's measured sync, or a
+    correction); the caller must be able to write the trial; audited."""
+    trial = get_trial(session, principal, trial_id)
+    ensure_can_write_subject(
+        session, principal, trial.subject, as_missing=missing("trial", trial_id)
+    )
+    row = session.get(TrialVideo, trial_id)
+    if row is None:
+        raise missing("video of trial", trial_id)
+    before = (row.offset_s, row.sync_error_s)
+    row.offset_s, row.sync_error_s = offset_s, sync_error_s
+    session.flush()
+    audit.record(
+        session,
+        principal.user,
+        "set_video_sync",
+        "trial",
+        trial_id,
+        offset_s=offset_s,
+        sync_error_s=sync_error_s,
+        before=list(before),
+    )
+    return row
+
+
+def placed_incisions(
+    session: Session, principal: Principal, trial_id: int
+) -> tuple[list[dict[str, Any]], int]:
+    """The trial's incisions recorded live, each with its first sample's trial time (its
+    sequence number over the rate), and how many have no place in time (uploaded profiles)."""
+    trial = get_trial(session, principal, trial_id)
+    placed = [
+        {
+            "index": i.index,
+            "start_s": i.first_seq / i.sample_rate_hz,
+            "sample_rate_hz": i.sample_rate_hz,
+            "force_n": list(i.force_n),
+        }
+        for i in trial.incisions
+        if i.first_seq is not None and i.force_n and len(i.force_n) >= 2
+    ]
+    return placed, len(trial.incisions) - len(placed)
