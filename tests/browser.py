@@ -21,15 +21,40 @@ CHROMIUM_ARGS = [
 
 
 @pytest.fixture(scope="session")
-def browser() -> Iterator[object]:
+def playwright_driver() -> Iterator[object]:
+    """The one sync Playwright of the session (every browser is launched from it)."""
     from playwright.sync_api import sync_playwright
 
     if not Path(CHROMIUM).exists():
         pytest.fail("Debian chromium is missing: run ./scripts/test, which installs it")
     with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-        yield browser
-        browser.close()
+        yield playwright
+
+
+@pytest.fixture(scope="session")
+def browser(playwright_driver) -> Iterator[object]:  # type: ignore[no-untyped-def]
+    browser = playwright_driver.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+    yield browser
+    browser.close()
+
+
+@pytest.fixture(scope="session")
+def camera_browser(playwright_driver, tmp_path_factory) -> Iterator[object]:  # type: ignore[no-untyped-def]
+    """A second chromium whose camera is a clip made here (a YUV4MPEG2 file, looped), granted
+    without asking, and whose videos play without a gesture; the other tests keep `browser`."""
+    from tests.media_clips import make_y4m
+
+    clip = make_y4m(tmp_path_factory.mktemp("camera") / "camera.y4m", seconds=4.0, fps=25)
+    args = [
+        *CHROMIUM_ARGS,
+        "--use-fake-device-for-media-stream",
+        "--use-fake-ui-for-media-stream",
+        f"--use-file-for-fake-video-capture={clip}",
+        "--autoplay-policy=no-user-gesture-required",
+    ]
+    browser = playwright_driver.chromium.launch(executable_path=CHROMIUM, args=args)
+    yield browser
+    browser.close()
 
 
 FUNCTION_SOURCE = re.compile(r"^\s*(async\s+)?(function\b|\([\w\s,{}=]*\)\s*=>|\w+\s*=>)")
@@ -51,6 +76,17 @@ def csp_safe_wait_for_function(page) -> None:  # type: ignore[no-untyped-def]
 @pytest.fixture
 def page(browser):  # type: ignore[no-untyped-def]
     """A fresh page that fails the test on any console error or uncaught page error."""
+    yield from checked_page(browser)
+
+
+@pytest.fixture
+def camera_page(camera_browser):  # type: ignore[no-untyped-def]
+    """A fresh page of `camera_browser`, failing the test on any console error as `page` does."""
+    yield from checked_page(camera_browser)
+
+
+def checked_page(browser) -> Iterator[object]:  # type: ignore[no-untyped-def]
+    """A page in a context of its own; afterwards, any unexpected console error fails."""
     context = browser.new_context(viewport={"width": 1280, "height": 800})
     page = context.new_page()
     csp_safe_wait_for_function(page)

@@ -18,9 +18,10 @@ from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine
 from forceskill.storage.migrate import upgrade
 from tests import factories
-from tests.browser import browser, page
+from tests.browser import browser, camera_browser, camera_page, page, playwright_driver
 
-__all__ = ["browser", "page"]  # one chromium for e2e and packaging tests
+# one Playwright for e2e and packaging tests: one chromium, and one with a fake camera
+__all__ = ["browser", "camera_browser", "camera_page", "page", "playwright_driver"]
 
 POSTGRES_ADMIN_URL = os.environ.get(
     "FORCESKILL_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"

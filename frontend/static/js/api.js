@@ -71,6 +71,11 @@ export function newestOnly() {
   };
 }
 
+// The CSRF header of an unsafe request sent with fetch() directly (the tus uploads).
+export function csrfHeaders() {
+  return csrfToken ? { "X-CSRF-Token": csrfToken } : {};
+}
+
 export function setCsrf(token) {
   csrfToken = token;
 }

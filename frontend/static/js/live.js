@@ -11,6 +11,7 @@ import { AlarmSound, cueStrength, fadeAfterOf, setFadeAfter } from "./live-cue.j
 import { ForceMeter } from "./live-meter.js";
 import { FeedbackSchedule } from "./live-schedule.js";
 import { LiveSocket } from "./live-socket.js";
+import { LiveCamera } from "./live-video.js";
 import { renderHeader } from "./shell.js";
 
 const WINDOW_S = 10;
@@ -80,6 +81,7 @@ function wireLiveView() {
   const coach = el("div", { id: "tare-coach", class: "coach", hidden: true });
   $("live").insertBefore(coach, document.querySelector("#live .live-body"));
   view.coach = new TareCoach(coach, requestTare);
+  view.camera = new LiveCamera($("camera"));
 }
 
 function setConnection(kind, text) {
@@ -133,6 +135,7 @@ async function loadChoices() {
     const mine = await api(`/subjects/${state.me.subject_id}`);
     subjects.add(new Option(`${mine.code} (you)`, mine.id));
     state.alarm = mine.force_alarm_n;
+    await view.camera.consentFor(mine.id);
   } else {
     for (const s of await apiAll("/subjects")) subjects.add(new Option(s.code, s.id));
     $("alarm-setting").hidden = false;
@@ -162,6 +165,7 @@ const newestSubject = newestOnly(); // switching subjects quickly: only the last
 async function showAlarmOf() {
   const subject = await newestSubject(() => api(`/subjects/${$("subject").value}`));
   if (subject === STALE) return;
+  await view.camera.consentFor(subject.id);
   state.alarm = subject.force_alarm_n;
   $("alarm").value = subject.force_alarm_n ?? "";
   $("cue-fade").value = fadeAfterOf(subject.id) ?? "";
@@ -208,6 +212,7 @@ async function start(event) {
   }
   say($("setup-status"), "");
   $("incision-target").textContent = state.session.incisions_per_trial;
+  if (!resuming) await view.camera.record(state.trial).catch((error) => warn(`The camera could not record: ${explain(error)}.`));
   enterLive();
   view.coach.begin(); // hands off, countdown, tare, then "cut now"
 }
@@ -332,9 +337,11 @@ function onMessage(message) {
       break;
     case "streaming":
       markReceiving();
+      view.camera.sampleArrived(message);
       break;
     case "samples":
       markReceiving();
+      view.camera.sampleArrived(message);
       if (state.schedule.live) addSamples(message.t, message.force_n); // none/summary: never drawn
       break;
     case "incision_started":
@@ -362,6 +369,7 @@ function onMessage(message) {
       break;
     case "trial_complete":
       say($("live-status"), "All incisions recorded. Fitting the force model…");
+      view.camera.finish(state.trial.id); // the upload ends while the model is fitted
       if (state.schedule.kind === "summary") showSummary();
       break;
     case "fitted":
@@ -573,9 +581,11 @@ async function pollStatus(generation) {
   }
 }
 
-function finish(url) {
+async function finish(url) {
   state.finished = true;
   if (state.socket) state.socket.close();
+  if (view.camera.recording) say($("live-status"), "Fitted. Storing the video…");
+  await view.camera.finish(state.trial.id);
   location.assign(url);
 }
 
@@ -600,6 +610,7 @@ async function stop() {
     if (state.socket) state.socket.close();
     setConnection("bad", "Stopped");
     say($("live-status"), "Recording stopped. The incisions so far are stored with the trial.");
+    await view.camera.finish(state.trial.id);
     if (state.incisionCount === 0) showProblem("Stopped before the first incision", "This trial has no incisions yet.");
   } catch (error) {
     say($("live-status"), `Could not stop: ${explain(error)}.`, "error");

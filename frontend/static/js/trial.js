@@ -7,6 +7,7 @@ import { FeedbackSchedule } from "./live-schedule.js";
 import { showTrialRecording } from "./recordings.js";
 import { renderHeader } from "./shell.js";
 import { ratingText, setupMyRating } from "./trial-rating.js";
+import { showTrialVideo } from "./trial-video.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
@@ -200,7 +201,11 @@ async function main() {
   // The ratings are asked for now, while the figures are drawn, not after them.
   const ratingsShown = showRatings(id).then(() => null, (error) => error);
   const figures = report.figures;
+  const videoShown = showTrialVideo(trial).catch((error) => {
+    document.getElementById("video-sync").textContent = explainError(error, "video");
+  });
   await Promise.all([
+    videoShown,
     renderFigure("fig-force-newton", figures.force_newton),
     renderFigure("fig-force-normalised", figures.force_normalised),
     renderFigure("fig-virtual", figures.virtual_motion),

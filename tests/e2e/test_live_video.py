@@ -1,0 +1,122 @@
+"""Video beside the force in a real browser (issue 25 acceptance): a consenting trainee records a
+trial with the emulated scalpel and chromium's fake camera (a clip this test makes); the upload
+is cut off for a few seconds mid-trial and still ends as one whole video; the report plays it,
+its cursor follows the video, and clicking an incision's start seeks to within one frame of the
+time the stored sync gives."""
+
+from __future__ import annotations
+
+import pytest
+from tests.e2e.conftest import screenshot
+from tests.e2e.live_support import api, stop_live_sessions
+from tests.e2e.test_shell import login
+
+pytestmark = pytest.mark.e2e
+
+TRAINEE = "trainee@forceskill.local"
+CAMERA = "window.forceskillCamera"
+FRAME_S = 1 / 25  # the fake camera's clip is 25 frames a second
+
+
+def _consent(page, video: bool) -> int:  # type: ignore[no-untyped-def]
+    subject = page.request.get(
+        page.url.split("/", 3)[:3][-1] and f"{_origin(page)}/api/v1/auth/status"
+    )
+    subject_id = subject.json()["user"]["subject_id"]
+    response = api(
+        page, "PUT", f"/subjects/{subject_id}/consent", {"video": video, "research": False}
+    )
+    assert response.ok, response.text()
+    return subject_id
+
+
+def _origin(page) -> str:  # type: ignore[no-untyped-def]
+    return page.evaluate("() => location.origin")
+
+
+def _click_event(page, index: int) -> None:  # type: ignore[no-untyped-def]
+    """Click the timeline's event marker `index` where plotly drew it."""
+    x, y = page.evaluate(
+        """(index) => {
+          const plot = document.getElementById('fig-timeline');
+          const trace = plot.data[plot.data.length - 1];
+          const xa = plot._fullLayout.xaxis, ya = plot._fullLayout.yaxis;
+          const box = plot.getBoundingClientRect();
+          return [box.left + xa._offset + xa.l2p(trace.x[index]),
+                  box.top + ya._offset + ya.l2p(trace.y[index])];
+        }""",
+        index,
+    )
+    page.mouse.move(x, y)
+    page.mouse.click(x, y)
+
+
+@pytest.mark.timeout(600)
+def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera_page, demo_server):
+    page = camera_page
+    page.expected_errors = ["net::ERR_FAILED"]  # the uploads cut off on purpose below
+    login(page, demo_server, TRAINEE)
+    _consent(page, False)
+    page.goto(demo_server.url + "/live")
+    page.wait_for_selector("#camera-note:has-text('not consented')")
+    assert page.locator("#camera-toggle").is_disabled()  # no consent: the camera cannot start
+    _consent(page, True)
+    page.reload()
+    page.wait_for_selector("#camera-toggle:enabled")
+    page.click("#camera-toggle")
+    page.wait_for_function("() => document.getElementById('camera-preview').readyState >= 2")
+    page.wait_for_selector("#port option[value='emulator']", state="attached")
+    page.select_option("#port", "emulator")
+    page.get_by_role("button", name="Start trial").click()
+    trial_id = page.evaluate("() => window.forceskillLive.trial.id")
+    try:
+        page.wait_for_function(
+            f"() => {CAMERA}.upload && {CAMERA}.upload.offset > 0", timeout=60_000
+        )
+        page.route("**/api/v1/uploads**", lambda route: route.abort())  # the network drops
+        page.wait_for_function(f"() => {CAMERA}.upload.retries >= 3", timeout=60_000)
+        held = page.evaluate(f"() => {CAMERA}.upload.bytesPending()")
+        assert held > 0  # what was recorded meanwhile waits in the page
+        page.unroute("**/api/v1/uploads**")  # and comes back
+        page.wait_for_selector(".incision[data-index='3']", timeout=180_000)
+        screenshot(page, "live-video")
+        page.wait_for_url("**/trial?id=*", timeout=300_000)
+    finally:
+        stop_live_sessions(page, trial_id)
+
+    page.wait_for_selector("#video-card", state="visible", timeout=60_000)
+    trial = api(page, "GET", f"/trials/{trial_id}").json()
+    video = trial["video"]
+    assert video["content_type"] == "video/webm" and video["sync_error_s"] is not None
+    assert video["frame_count"] > 25 * 20  # one whole video of the trial (tens of seconds)
+    assert abs(video["frame_count"] * FRAME_S - video["duration_s"]) < 2.0
+    page.wait_for_function("() => document.getElementById('fig-timeline').data")
+    page.evaluate("() => document.getElementById('trial-video').play()")
+    page.wait_for_function("() => document.getElementById('trial-video').currentTime > 1.0")
+    page.evaluate("() => document.getElementById('trial-video').pause()")
+    cursor = page.evaluate(
+        "() => [Number(document.getElementById('fig-timeline').dataset.cursor),"
+        " document.getElementById('trial-video').currentTime]"
+    )
+    page.wait_for_function(
+        "(offset) => Math.abs(Number(document.getElementById('fig-timeline').dataset.cursor)"
+        " - (document.getElementById('trial-video').currentTime - offset)) < 1e-6",
+        arg=video["offset_s"],
+    )
+    assert cursor[0] == pytest.approx(cursor[1] - video["offset_s"], abs=0.5)
+
+    events = api(page, "GET", f"/media/trials/{trial_id}/timeline").json()["events"]
+    first = next(i for i, e in enumerate(events) if e["kind"] == "start" and e["incision"] == 1)
+    target = events[first]["t_s"] + video["offset_s"]
+    assert 0 <= target <= video["duration_s"]
+    page.evaluate(
+        """() => { const v = document.getElementById('trial-video');
+                   window.shownFrame = null;
+                   v.addEventListener('seeked', () => v.requestVideoFrameCallback(
+                     (now, m) => { window.shownFrame = m.mediaTime; }), { once: true }); }"""
+    )
+    _click_event(page, first)
+    page.wait_for_function("() => window.shownFrame !== null", timeout=30_000)
+    shown = page.evaluate("() => window.shownFrame")
+    assert abs(shown - target) <= FRAME_S + 1e-3, (shown, target)
+    screenshot(page, "trial-video")
