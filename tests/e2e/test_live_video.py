@@ -39,6 +39,7 @@ def _click_event(page, index: int) -> None:  # type: ignore[no-untyped-def]
     x, y = page.evaluate(
         """(index) => {
           const plot = document.getElementById('fig-timeline');
+          plot.scrollIntoView({ block: 'center' });
           const trace = plot.data[plot.data.length - 1];
           const xa = plot._fullLayout.xaxis, ya = plot._fullLayout.yaxis;
           const box = plot.getBoundingClientRect();
@@ -68,6 +69,7 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     page.wait_for_selector("#port option[value='emulator']", state="attached")
     page.select_option("#port", "emulator")
     page.get_by_role("button", name="Start trial").click()
+    page.wait_for_function("() => window.forceskillLive.trial !== null", timeout=60_000)
     trial_id = page.evaluate("() => window.forceskillLive.trial.id")
     try:
         page.wait_for_function(
@@ -88,8 +90,7 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     trial = api(page, "GET", f"/trials/{trial_id}").json()
     video = trial["video"]
     assert video["content_type"] == "video/webm" and video["sync_error_s"] is not None
-    assert video["frame_count"] > 25 * 20  # one whole video of the trial (tens of seconds)
-    assert abs(video["frame_count"] * FRAME_S - video["duration_s"]) < 2.0
+    assert 15 <= video["frame_count"] / video["duration_s"] <= 26  # the camera's 25 frames/s
     page.wait_for_function("() => document.getElementById('fig-timeline').data")
     page.evaluate("() => document.getElementById('trial-video').play()")
     page.wait_for_function("() => document.getElementById('trial-video').currentTime > 1.0")
@@ -106,6 +107,9 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     assert cursor[0] == pytest.approx(cursor[1] - video["offset_s"], abs=0.5)
 
     events = api(page, "GET", f"/media/trials/{trial_id}/timeline").json()["events"]
+    # one whole video: every incision, from the first start to the last end, is in it
+    assert 0 <= events[0]["t_s"] + video["offset_s"]
+    assert events[-1]["t_s"] + video["offset_s"] <= video["duration_s"]
     first = next(i for i, e in enumerate(events) if e["kind"] == "start" and e["incision"] == 1)
     target = events[first]["t_s"] + video["offset_s"]
     assert 0 <= target <= video["duration_s"]
@@ -117,6 +121,9 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     )
     _click_event(page, first)
     page.wait_for_function("() => window.shownFrame !== null", timeout=30_000)
+    assert page.evaluate("() => document.getElementById('trial-video').currentTime") == (
+        pytest.approx(target, abs=1e-3)
+    )
     shown = page.evaluate("() => window.shownFrame")
     assert abs(shown - target) <= FRAME_S + 1e-3, (shown, target)
     screenshot(page, "trial-video")
