@@ -10,8 +10,11 @@ import av
 import numpy as np
 
 
-def _frame_rgb(index: int, width: int, height: int) -> np.ndarray:
-    image = np.zeros((height, width, 3), dtype=np.uint8)
+def _frame_rgb(index: int, width: int, height: int, noisy: bool = False) -> np.ndarray:
+    if noisy:  # random texture: compresses poorly, for clips of a realistic size
+        image = np.random.default_rng(index).integers(0, 256, (height, width, 3), dtype=np.uint8)
+    else:
+        image = np.zeros((height, width, 3), dtype=np.uint8)
     image[..., 1] = 40
     column = (index * 7) % width
     image[:, column : column + 8, 0] = 255
@@ -25,15 +28,20 @@ def make_webm(
     fps: int = 25,
     size: tuple[int, int] = (160, 120),
     codec: str = "libvpx",
+    noisy: bool = False,
 ) -> Path:
-    """Write `seconds` of video at `fps` frames per second (VP8 by default) to `path`."""
+    """Write `seconds` of video at `fps` frames per second (VP8 by default) to `path`; `noisy`
+    frames are random texture (large files)."""
     width, height = size
     with av.open(str(path), mode="w", format="webm") as out:
         stream = out.add_stream(codec, rate=fps)
         stream.width, stream.height, stream.pix_fmt = width, height, "yuv420p"
         stream.codec_context.time_base = Fraction(1, fps)
+        if noisy:
+            stream.bit_rate = 4_000_000
         for index in range(round(seconds * fps)):
-            frame = av.VideoFrame.from_ndarray(_frame_rgb(index, width, height), format="rgb24")
+            image = _frame_rgb(index, width, height, noisy)
+            frame = av.VideoFrame.from_ndarray(image, format="rgb24")
             frame.pts = index
             out.mux(stream.encode(frame))
         out.mux(stream.encode(None))

@@ -8,7 +8,7 @@ import re
 
 import pytest
 
-HTTP_METHODS = ("get", "put", "post", "delete", "patch")
+HTTP_METHODS = ("get", "put", "post", "delete", "patch", "head", "options")  # tus: HEAD, OPTIONS
 
 
 def _concrete(path: str) -> str:

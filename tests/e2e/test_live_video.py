@@ -108,7 +108,7 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
 
     events = api(page, "GET", f"/media/trials/{trial_id}/timeline").json()["events"]
     # one whole video: every incision, from the first start to the last end, is in it
-    assert 0 <= events[0]["t_s"] + video["offset_s"]
+    assert events[0]["t_s"] + video["offset_s"] >= 0
     assert events[-1]["t_s"] + video["offset_s"] <= video["duration_s"]
     first = next(i for i, e in enumerate(events) if e["kind"] == "start" and e["incision"] == 1)
     target = events[first]["t_s"] + video["offset_s"]

@@ -17,6 +17,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import iterate_in_threadpool
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
+from forceskill.api.error_responses import declare
 from forceskill.api.errors import error_response
 from forceskill.api.routers.jobs import accepted
 from forceskill.api.schemas.media import ClockRead, SyncSet, TimelineRead, VideoRead
@@ -82,6 +83,7 @@ def _stream(request: Request, served: serving.Served) -> StreamingResponse:
     "/trials/{trial_id}/video",
     response_class=StreamingResponse,
     dependencies=[require_scope("read")],
+    responses={**declare(416), 206: {"description": "The range asked for"}},
 )
 def trial_video(
     trial_id: int,

@@ -27,6 +27,7 @@ from forceskill.api.deps import (
     read_principal,
     require_scope,
 )
+from forceskill.api.error_responses import declare
 from forceskill.api.tus import UPLOADS_PATH, tus_resumable
 from forceskill.services.errors import DomainError, InvalidInput, PayloadTooLarge
 from forceskill.services.media import uploads
@@ -71,7 +72,7 @@ def discover(request: Request) -> Response:
     )
 
 
-@router.post("", status_code=201, dependencies=WRITE)
+@router.post("", status_code=201, dependencies=WRITE, responses=declare(412, 413))
 def create(
     request: Request,
     principal: CurrentPrincipal,
@@ -106,7 +107,7 @@ def create(
     )
 
 
-@router.head("/{upload_id}", dependencies=WRITE)
+@router.head("/{upload_id}", dependencies=WRITE, responses=declare(412))
 def offset(upload_id: str, principal: CurrentPrincipal, session: DbSession) -> Response:
     """The bytes received so far (resume from there)."""
     upload = uploads.get_upload(session, principal, upload_id)
@@ -147,7 +148,12 @@ async def _receive(request: Request, scratch: anyio.Path, room: int) -> int:
     return size
 
 
-@router.patch("/{upload_id}", status_code=204, dependencies=STREAMED_WRITE)
+@router.patch(
+    "/{upload_id}",
+    status_code=204,
+    dependencies=STREAMED_WRITE,
+    responses=declare(412, 413, 415),
+)
 async def patch(
     upload_id: str,
     request: Request,
@@ -189,7 +195,7 @@ async def patch(
     return Response(status_code=204, headers=headers)
 
 
-@router.delete("/{upload_id}", status_code=204, dependencies=WRITE)
+@router.delete("/{upload_id}", status_code=204, dependencies=WRITE, responses=declare(412))
 def terminate(
     upload_id: str, request: Request, principal: CurrentPrincipal, session: DbSession
 ) -> Response:
