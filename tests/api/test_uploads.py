@@ -307,3 +307,13 @@ def test_a_deferred_length_cannot_be_less_than_received_nor_change(consenting, w
     assert tus.head(consenting, location).headers["Upload-Length"] == "150"
     assert declare(160, offset=110).status_code == 409
     assert declare(150, offset=110, body=b"c" * 41).status_code == 413
+
+
+def test_the_trials_list_shows_the_poster_of_a_trial_with_video(consenting, world, clip):
+    assert (
+        tus.upload(consenting, clip, trial_id=world.trial.id, filetype="video/webm").status_code
+        == 204
+    )
+    items = consenting.get("/api/v1/trials").json()["items"]
+    posters = {item["id"]: item["poster_url"] for item in items}
+    assert posters == {world.trial.id: f"/api/v1/media/trials/{world.trial.id}/poster"}

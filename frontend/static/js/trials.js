@@ -34,7 +34,9 @@ async function load() {
     const result = await newest(() => api(`/trials?${query()}`));
     if (result === STALE) return;
     const rows = result.items.map((t) => el("tr", { "data-trial": t.id },
-      el("td", {}, el("a", { href: `/trial?id=${t.id}` }, t.label)),
+      el("td", {}, el("a", { href: `/trial?id=${t.id}` },
+        t.poster_url ? el("img", { class: "poster", src: t.poster_url, alt: "", width: 64, loading: "lazy" }) : null,
+        t.label)),
       el("td", {}, el("a", { href: `/subject?id=${t.subject_id}` }, t.subject_code)),
       el("td", {}, String(t.attempt)),
       el("td", {}, trialDate(t)),

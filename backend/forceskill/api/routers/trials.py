@@ -16,6 +16,7 @@ from forceskill.api.schemas.trials import (
     ProfilesUpload,
     TrialCreate,
     TrialDetail,
+    TrialListItem,
     TrialRead,
     TrialUpdate,
     trial_read,
@@ -25,14 +26,14 @@ from forceskill.services.catalog import exchange, profiles, trials
 from forceskill.services.media import videos
 from forceskill.services.progression import schedules
 from forceskill.services.validation import MAX_RATE_HZ, MIN_RATE_HZ
-from forceskill.storage.models import TrialStatus
+from forceskill.storage.models import Trial, TrialStatus
 
 router = APIRouter(prefix="/trials", tags=["trials"])
 
 UPLOAD_BODY = json_or_csv_body(ProfilesUpload, "incision,sample,force")
 
 
-@router.get("", response_model=Page[TrialRead], dependencies=[require_scope("read")])
+@router.get("", response_model=Page[TrialListItem], dependencies=[require_scope("read")])
 def list_trials(
     principal: CurrentPrincipal,
     session: DbSession,
@@ -42,8 +43,9 @@ def list_trials(
     status: TrialStatus | None = None,
     date_from: IsoDate | None = None,
     date_to: IsoDate | None = None,
-) -> Page[TrialRead]:
-    """Visible trials by date then id; follow ``next_after`` (keyset) or number the pages."""
+) -> Page[TrialListItem]:
+    """Visible trials by date then id, each with its video's poster (if any); follow
+    ``next_after`` (keyset) or number the pages."""
     result = trials.list_trials(
         session,
         principal,
@@ -56,7 +58,12 @@ def list_trials(
         page_size=paging.page_size,
         after=paging.after,
     )
-    return page_response(result, trial_read)
+    posters = videos.poster_urls(session, [trial.id for trial in result.items])
+
+    def item(trial: Trial) -> TrialListItem:
+        return TrialListItem(**trial_read(trial).model_dump(), poster_url=posters.get(trial.id))
+
+    return page_response(result, item)
 
 
 @router.post("", response_model=TrialRead, status_code=201, dependencies=[require_scope("write")])

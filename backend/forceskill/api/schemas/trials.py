@@ -66,6 +66,12 @@ class TrialRead(ORMModel):
     created_at: datetime
 
 
+class TrialListItem(TrialRead):
+    """A trial in a list, with its video's poster frame (null: no video or no poster)."""
+
+    poster_url: str | None
+
+
 class TrialDetail(TrialRead):
     """A trial with its video (null when it has none)."""
 

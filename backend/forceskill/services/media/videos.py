@@ -43,6 +43,16 @@ def poster_url(trial_id: int) -> str:
     return f"/api/v1/media/trials/{trial_id}/poster"
 
 
+def poster_urls(session: Session, trial_ids: list[int]) -> dict[int, str]:
+    """The poster URL of each of these trials that has a video with a poster (one query)."""
+    if not trial_ids:
+        return {}
+    stmt = select(TrialVideo.trial_id).where(
+        TrialVideo.trial_id.in_(trial_ids), TrialVideo.poster_key.is_not(None)
+    )
+    return {trial_id: poster_url(trial_id) for trial_id in session.scalars(stmt)}
+
+
 def video_of(session: Session, trial_id: int) -> TrialVideo | None:
     return session.get(TrialVideo, trial_id)
 
