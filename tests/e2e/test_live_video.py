@@ -127,3 +127,45 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     shown = page.evaluate("() => window.shownFrame")
     assert abs(shown - target) <= FRAME_S + 1e-3, (shown, target)
     screenshot(page, "trial-video")
+
+
+@pytest.mark.timeout(300)
+def test_a_reload_mid_recording_still_stores_what_was_recorded(camera_page, demo_server):
+    page = camera_page
+    page.expected_errors = ["net::ERR_FAILED"]  # the uploads cut off on purpose below
+    login(page, demo_server, TRAINEE)
+    _consent(page, True)
+    page.goto(demo_server.url + "/live")
+    page.wait_for_selector("#camera-toggle:enabled")
+    page.click("#camera-toggle")
+    page.wait_for_function("() => document.getElementById('camera-preview').readyState >= 2")
+    page.wait_for_selector("#port option[value='emulator']", state="attached")
+    page.select_option("#port", "emulator")
+    page.get_by_role("button", name="Start trial").click()
+    page.wait_for_function("() => window.forceskillLive.trial !== null", timeout=60_000)
+    trial_id = page.evaluate("() => window.forceskillLive.trial.id")
+    try:
+        sending = f"() => {CAMERA}.upload && {CAMERA}.upload.offset > 0"
+        page.wait_for_function(sending, timeout=60_000)
+        page.route("**/api/v1/uploads**", lambda route: route.abort())
+        # a few seconds recorded and kept in the page (IndexedDB), none of it counted
+        page.wait_for_function(f"() => {CAMERA}.upload.bytesPending() > 0", timeout=60_000)
+        page.wait_for_function(f"() => {CAMERA}.upload.retries >= 3", timeout=60_000)
+        page.unroute("**/api/v1/uploads**")
+        page.reload()
+        page.wait_for_function("() => window.forceskillResumed === 1", timeout=120_000)
+        video = api(page, "GET", f"/trials/{trial_id}").json()["video"]
+        assert video is not None and video["frame_count"] > 25  # more than a second of video
+        assert video["duration_s"] > 1.0
+        left = page.evaluate(
+            """() => new Promise((done) => {
+                 const open = indexedDB.open('forceskill-uploads');
+                 open.onsuccess = () => {
+                   const req = open.result.transaction('uploads').objectStore('uploads').count();
+                   req.onsuccess = () => done(req.result);
+                 };
+               })"""
+        )
+        assert left == 0  # nothing left to resume
+    finally:
+        stop_live_sessions(page, trial_id)

@@ -137,32 +137,36 @@ export class LiveCamera {
     const seq = message.seq ? message.seq[message.seq.length - 1] : message.last_seq;
     if (!this.recorder || message.server_time_s == null || seq == null || !this.rateHz) return;
     const t0 = message.server_time_s - seq / this.rateHz;
-    if (this.forceT0 === null || t0 < this.forceT0) this.forceT0 = t0;
+    if (this.forceT0 !== null && t0 >= this.forceT0) return;
+    this.forceT0 = t0;
+    if (this.firstFrameS !== null) this.upload.keepSync(this.currentSync()); // kept for a reload
+  }
+
+  // The sync as measured so far (see the top of this file).
+  currentSync() {
+    const firstFrameServer = this.firstFrameS + this.clock.offsetS;
+    return {
+      offset_s: this.forceT0 - firstFrameServer,
+      sync_error_s: this.clock.errorS + this.frameS + 1 / this.rateHz,
+    };
   }
 
   // Stop recording, upload the rest, then store the sync; resolves when all is stored.
-  finish(trialId) {
-    if (!this.finishing && this.recorder) this.finishing = this.finishUpload(trialId);
+  finish() {
+    if (!this.finishing && this.recorder) this.finishing = this.finishUpload();
     return this.finishing || Promise.resolve();
   }
 
-  async finishUpload(trialId) {
+  async finishUpload() {
     const stopped = new Promise((resolve) => this.recorder.addEventListener("stop", resolve, { once: true }));
     this.recorder.stop();
     await stopped;
     this.recorder = null;
     this.say("Finishing the video upload…");
     try {
-      await this.upload.finish();
-      if (this.forceT0 !== null && this.firstFrameS !== null) {
-        const firstFrameServer = this.firstFrameS + this.clock.offsetS;
-        const body = {
-          offset_s: this.forceT0 - firstFrameServer,
-          sync_error_s: this.clock.errorS + this.frameS + 1 / this.rateHz,
-        };
-        await api(`/media/trials/${trialId}/sync`, { method: "PUT", body });
-        this.sync = body;
-      }
+      if (this.forceT0 !== null && this.firstFrameS !== null) this.upload.keepSync(this.currentSync());
+      await this.upload.finish(); // stores the sync too, once the video is stored
+      this.sync = this.upload.sync;
       this.say("Video stored with the trial.");
     } catch (error) {
       const why = error instanceof ApiError ? error.message : String(error);

@@ -12,6 +12,7 @@ import { ForceMeter } from "./live-meter.js";
 import { FeedbackSchedule } from "./live-schedule.js";
 import { LiveSocket } from "./live-socket.js";
 import { LiveCamera } from "./live-video.js";
+import { resumeUploads } from "./tus-upload.js";
 import { renderHeader } from "./shell.js";
 
 const WINDOW_S = 10;
@@ -369,7 +370,7 @@ function onMessage(message) {
       break;
     case "trial_complete":
       say($("live-status"), "All incisions recorded. Fitting the force model…");
-      view.camera.finish(state.trial.id); // the upload ends while the model is fitted
+      view.camera.finish(); // the upload ends while the model is fitted
       if (state.schedule.kind === "summary") showSummary();
       break;
     case "fitted":
@@ -585,7 +586,7 @@ async function finish(url) {
   state.finished = true;
   if (state.socket) state.socket.close();
   if (view.camera.recording) say($("live-status"), "Fitted. Storing the video…");
-  await view.camera.finish(state.trial.id);
+  await view.camera.finish();
   location.assign(url);
 }
 
@@ -610,7 +611,7 @@ async function stop() {
     if (state.socket) state.socket.close();
     setConnection("bad", "Stopped");
     say($("live-status"), "Recording stopped. The incisions so far are stored with the trial.");
-    await view.camera.finish(state.trial.id);
+    await view.camera.finish();
     if (state.incisionCount === 0) showProblem("Stopped before the first incision", "This trial has no incisions yet.");
   } catch (error) {
     say($("live-status"), `Could not stop: ${explain(error)}.`, "error");
@@ -648,6 +649,11 @@ async function main() {
     return;
   }
   if (query.get("discarded")) say($("setup-status"), `Trial ${query.get("discarded")} discarded: it does not count as an attempt.`);
+  // a video this browser was uploading when the page was left: send the rest and end it
+  resumeUploads().then((n) => {
+    window.forceskillResumed = n; // read by the browser tests
+    if (n) view.camera.say(`The video of ${n === 1 ? "a trial" : `${n} trials`} recorded before the page was reloaded is stored.`);
+  });
   try {
     await loadChoices();
   } catch (error) {
