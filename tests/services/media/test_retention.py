@@ -101,3 +101,19 @@ def test_the_sweep_is_a_job_submitted_once_per_period(as_admin, as_trainee, sess
     assert as_trainee.post("/api/v1/media/sweep").status_code == 403
     kinds = session.scalars(select(Job.kind).where(Job.kind == retention.MEDIA_SWEEP)).all()
     assert len(kinds) == 2
+
+
+def test_videos_no_row_refers_to_are_dropped_once_old(
+    app, with_video, world, session, session_factory, settings
+):
+    store = app.state.media_store
+    row = session.scalars(select(TrialVideo)).one()
+    stray = store.scratch_dir() / "stray"
+    stray.write_bytes(b"a deleted trial's video")
+    store.put("videos/ff/" + "f" * 64 + ".webm", stray, "video/webm")
+    now = utcnow()
+    assert retention.sweep(session_factory, store, settings, now)["objects_dropped"] == 0  # new
+    later = now + timedelta(seconds=retention.ORPHAN_AGE_S + 1)
+    assert retention.sweep(session_factory, store, settings, later)["objects_dropped"] == 1
+    assert store.size("videos/ff/" + "f" * 64 + ".webm") is None
+    assert store.size(row.key) is not None and store.size(row.poster_key) is not None

@@ -85,3 +85,13 @@ def test_the_folder_defaults_beside_the_sqlite_database(tmp_path: Path):
     assert Settings(secret_key=SECRET, database_url=url).media_folder() == tmp_path / "site-media"
     with pytest.raises(ValueError, match="BUCKET"):
         Settings(secret_key=SECRET, media_store="s3")
+
+
+def test_the_listing_names_every_object_under_a_folder(store: MediaStore):
+    store.put("videos/aa/one.webm", _local(store, "one", b"1"), "video/webm")
+    store.put("videos/bb/two.webm", _local(store, "two", b"22"), "video/webm")
+    store.put("posters/aa/one.jpg", _local(store, "three", b"3"), "image/jpeg")
+    listed = dict(store.listing("videos/"))
+    assert set(listed) == {"videos/aa/one.webm", "videos/bb/two.webm"}
+    assert all(at > 0 for at in listed.values())
+    assert list(store.listing("nothing/")) == []

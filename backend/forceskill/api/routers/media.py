@@ -112,10 +112,10 @@ def trial_poster(
     trial_id: int, request: Request, principal: CurrentPrincipal, session: DbSession
 ) -> Response:
     """The first frame of the trial's video, as a JPEG."""
-    served = serving.poster(session, principal, trial_id)
+    key = serving.poster(session, principal, trial_id)
     store = request.app.state.media_store
-    size = store.size(served.key) or 0
-    body = b"".join(store.read(served.key, 0, size - 1)) if size else b""
+    size = store.size(key) or 0  # a poster is a few kilobytes: read whole
+    body = b"".join(store.read(key, 0, size - 1)) if size else b""
     return Response(body, media_type="image/jpeg", headers={"Cache-Control": PRIVATE})
 
 

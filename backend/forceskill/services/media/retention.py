@@ -2,8 +2,10 @@
 
 ``FORCESKILL_VIDEO_RETENTION_DAYS`` deletes a video that many days after its trial was created
 (audited per subject); an upload past its ``Upload-Expires`` is removed; staged parts whose
-upload row is gone (a drop that failed) are dropped. Each server process submits the sweep
-once per `SWEEP_PERIOD_S` under a key of that period, so a site of many processes runs it once.
+upload row is gone (a drop that failed) are dropped, and so are videos and posters no row
+refers to (a deleted trial's: its row cascades, its bytes stay until here). Each server
+process submits the sweep once per `SWEEP_PERIOD_S` under a key of that period, so a site of
+many processes runs it once.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from forceskill.storage.models_media import MediaUpload, TrialVideo
 
 MEDIA_SWEEP = "media_sweep"
 SWEEP_PERIOD_S = 3600
+ORPHAN_AGE_S = 3600
 
 
 def past_retention(session: Session, days: int, now: datetime) -> list[TrialVideo]:
@@ -61,7 +64,27 @@ def sweep(
     orphans = sorted(store.staged_uploads() - live)
     for upload_id in orphans:
         store.drop_staged(upload_id)
-    return {"videos_deleted": deleted, "uploads_expired": expired, "orphans_dropped": len(orphans)}
+    return {
+        "videos_deleted": deleted,
+        "uploads_expired": expired,
+        "orphans_dropped": len(orphans),
+        "objects_dropped": drop_unreferenced(factory, store, now),
+    }
+
+
+def drop_unreferenced(factory: sessionmaker[Session], store: MediaStore, now: datetime) -> int:
+    """Delete videos and posters no row refers to (a deleted trial's, a failed deletion's) and
+    older than `ORPHAN_AGE_S` (an upload stores its file just before its row); the count."""
+    cutoff = now.timestamp() - ORPHAN_AGE_S
+    old = [key for folder in ("videos/", "posters/") for key, at in store.listing(folder)
+           if at <= cutoff]  # fmt: skip
+    with read_transaction(factory) as session:
+        rows = session.execute(select(TrialVideo.key, TrialVideo.poster_key)).all()
+    held = {key for row in rows for key in row if key is not None}
+    dropped = [key for key in old if key not in held]
+    for key in dropped:
+        store.delete(key)
+    return len(dropped)
 
 
 @job_handler(MEDIA_SWEEP)

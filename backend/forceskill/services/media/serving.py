@@ -79,9 +79,9 @@ def video(
     return Served(row.key, row.content_type, row.bytes, row.sha256, start, end, partial)
 
 
-def poster(session: Session, principal: Principal, trial_id: int) -> Served:
-    """The trial's poster frame (JPEG), whole."""
+def poster(session: Session, principal: Principal, trial_id: int) -> str:
+    """The store key of the trial's poster frame (JPEG)."""
     row = _row(session, principal, trial_id)
     if row.poster_key is None:
         raise missing("poster of trial", trial_id)
-    return Served(row.poster_key, "image/jpeg", 0, row.sha256, 0, -1, False)
+    return row.poster_key

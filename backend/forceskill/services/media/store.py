@@ -55,6 +55,9 @@ class MediaStore(Protocol):
     def delete(self, key: str) -> None:
         """Remove the object (no error when it is already gone)."""
 
+    def listing(self, folder: str) -> Iterator[tuple[str, float]]:
+        """Every object under `folder` (a key prefix ending in ``/``): key, epoch s modified."""
+
 
 def _safe_name(name: str) -> str:
     """A single path segment of our own making; anything else is a bug."""
@@ -133,6 +136,13 @@ class FolderStore:
 
     def delete(self, key: str) -> None:
         self._path(key).unlink(missing_ok=True)
+
+    def listing(self, folder: str) -> Iterator[tuple[str, float]]:
+        base = self._path(folder.rstrip("/"))
+        if base.is_dir():
+            for path in base.rglob("*"):
+                if path.is_file():
+                    yield path.relative_to(self.root).as_posix(), path.stat().st_mtime
 
 
 class S3Store:
@@ -217,6 +227,14 @@ class S3Store:
 
     def delete(self, key: str) -> None:
         self.client.delete_object(Bucket=self.bucket, Key=self._key(key))
+
+    def listing(self, folder: str) -> Iterator[tuple[str, float]]:
+        pages = self.client.get_paginator("list_objects_v2").paginate(
+            Bucket=self.bucket, Prefix=self._key(folder.rstrip("/")) + "/"
+        )
+        for page in pages:
+            for item in page.get("Contents", []):
+                yield item["Key"][len(self.prefix) :], item["LastModified"].timestamp()
 
 
 def store_for(settings: Settings) -> MediaStore:

@@ -289,7 +289,6 @@ def _refuse(
                 reason=reason[:200],
             )
             videos.drop_upload_after_commit(session, store, upload)
-    store.drop_staged(upload_id)
 
 
 def finish(
