@@ -4,14 +4,14 @@ Downgrading deletes the ``rater`` accounts (the old role CHECK cannot hold them)
 campaign tables.
 
 Revision ID: 0014
-Revises: 0012
+Revises: 0013
 """
 
 import sqlalchemy as sa
 from alembic import op
 
 revision = "0014"
-down_revision = "0012"
+down_revision = "0013"
 branch_labels = None
 depends_on = None
 

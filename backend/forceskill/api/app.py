@@ -25,6 +25,7 @@ from forceskill.api.routers import (
     auth,
     campaigns,
     cohorts,
+    consent,
     exchange,
     experts,
     figures,
@@ -33,20 +34,24 @@ from forceskill.api.routers import (
     instruments,
     jobs,
     live,
+    media,
     progression,
     references,
     robot,
     subjects,
     tokens,
     trials,
+    uploads,
     users,
     xapi,
 )
 from forceskill.api.security_headers import install_security_headers
 from forceskill.api.static import mount_frontend
+from forceskill.api.tus import TusEnvelope, tus_patch
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.broker import broker_for
 from forceskill.services.ingest.live import LiveHub
+from forceskill.services.media.store import store_for
 from forceskill.services.xapi import config as xapi_config
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
@@ -63,7 +68,8 @@ def api_router() -> APIRouter:
         jobs,
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
-        analysis, audit, figures, robot, references, progression, campaigns, xapi,
+        analysis, audit, figures, robot, references, progression, campaigns, xapi, consent,
+        uploads, media,
     ):  # fmt: skip
         router.include_router(module.router)
     return router
@@ -128,9 +134,11 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.live_hub = broker.hub if broker is not None else LiveHub()
     app.state.login_limiter = login_limiter(settings, broker)
     app.state.token_use = TokenUseRecorder()
+    app.state.media_store = store_for(settings)
     app.state.heavy_reads = HeavyReads(settings.heavy_reads, settings.heavy_read_queue)
     app.add_middleware(JsonBodyGuard)  # inside BodyLimit: it reads a body already bounded
-    app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes)
+    app.add_middleware(BodyLimit, max_bytes=settings.max_upload_bytes, streamed=tus_patch)
+    app.add_middleware(TusEnvelope)
     app.add_middleware(MethodGate)
     install_error_handlers(app)
     install_security_headers(app, DOCS_PATHS)

@@ -414,6 +414,7 @@ from forceskill.storage import (  # noqa: E402, F401
     models_criteria,
     models_ingest,
     models_jobs,
+    models_media,
     models_progression,
     models_robot,
     models_xapi,

@@ -11,6 +11,8 @@ import { AlarmSound } from "./live-cue.js";
 import { ForceMeter } from "./live-meter.js";
 import { FeedbackSchedule } from "./live-schedule.js";
 import { LiveSocket } from "./live-socket.js";
+import { LiveCamera } from "./live-video.js";
+import { resumeUploads } from "./tus-upload.js";
 import { renderHeader } from "./shell.js";
 
 const WINDOW_S = 10;
@@ -80,6 +82,7 @@ function wireLiveView() {
   const coach = el("div", { id: "tare-coach", class: "coach", hidden: true });
   $("live").insertBefore(coach, document.querySelector("#live .live-body"));
   view.coach = new TareCoach(coach, requestTare);
+  view.camera = new LiveCamera($("camera"));
 }
 
 function setConnection(kind, text) {
@@ -133,6 +136,7 @@ async function loadChoices() {
     subjects.add(new Option(`${mine.code} (you)`, mine.id));
     $("goal-setting").hidden = false;
     state.alarm = mine.force_alarm_n;
+    await view.camera.consentFor(mine.id);
   } else {
     for (const s of await apiAll("/subjects")) subjects.add(new Option(s.code, s.id));
     $("alarm-setting").hidden = false;
@@ -161,6 +165,7 @@ const newestSubject = newestOnly(); // switching subjects quickly: only the last
 async function showAlarmOf() {
   const subject = await newestSubject(() => api(`/subjects/${$("subject").value}`));
   if (subject === STALE) return;
+  await view.camera.consentFor(subject.id);
   state.alarm = subject.force_alarm_n;
   $("alarm").value = subject.force_alarm_n ?? "";
 }
@@ -205,6 +210,7 @@ async function start(event) {
   }
   say($("setup-status"), "");
   $("incision-target").textContent = state.session.incisions_per_trial;
+  if (!resuming) await view.camera.record(state.trial).catch((error) => warn(`The camera could not record: ${explain(error)}.`));
   enterLive();
   view.coach.begin(); // hands off, countdown, tare, then "cut now"
 }
@@ -339,9 +345,11 @@ function onMessage(message) {
       break;
     case "streaming":
       markReceiving();
+      view.camera.sampleArrived(message);
       break;
     case "samples":
       markReceiving();
+      view.camera.sampleArrived(message);
       if (state.schedule.live) addSamples(message.t, message.force_n); // none/summary: never drawn
       break;
     case "incision_started":
@@ -369,6 +377,7 @@ function onMessage(message) {
       break;
     case "trial_complete":
       say($("live-status"), "All incisions recorded. Fitting the force model…");
+      view.camera.finish(); // the upload ends while the model is fitted
       if (state.schedule.kind === "summary") showSummary();
       break;
     case "fitted":
@@ -580,9 +589,11 @@ async function pollStatus(generation) {
   }
 }
 
-function finish(url) {
+async function finish(url) {
   state.finished = true;
   if (state.socket) state.socket.close();
+  if (view.camera.recording) say($("live-status"), "Fitted. Storing the video…");
+  await view.camera.finish();
   location.assign(url);
 }
 
@@ -607,6 +618,7 @@ async function stop() {
     if (state.socket) state.socket.close();
     setConnection("bad", "Stopped");
     say($("live-status"), "Recording stopped. The incisions so far are stored with the trial.");
+    await view.camera.finish();
     if (state.incisionCount === 0) showProblem("Stopped before the first incision", "This trial has no incisions yet.");
   } catch (error) {
     say($("live-status"), `Could not stop: ${explain(error)}.`, "error");
@@ -644,6 +656,11 @@ async function main() {
     return;
   }
   if (query.get("discarded")) say($("setup-status"), `Trial ${query.get("discarded")} discarded: it does not count as an attempt.`);
+  // a video this browser was uploading when the page was left: send the rest and end it
+  resumeUploads().then((n) => {
+    window.forceskillResumed = n; // read by the browser tests
+    if (n) view.camera.say(`The video of ${n === 1 ? "a trial" : `${n} trials`} recorded before the page was reloaded is stored.`);
+  });
   try {
     await loadChoices();
   } catch (error) {

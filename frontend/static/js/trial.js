@@ -8,6 +8,7 @@ import { showTrialRecording } from "./recordings.js";
 import { renderHeader } from "./shell.js";
 import { showGoal } from "./trial-goal.js";
 import { ratingText, setupMyRating } from "./trial-rating.js";
+import { showTrialVideo } from "./trial-video.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
 } from "./plots.js";
@@ -230,7 +231,11 @@ async function main() {
   // The ratings are asked for now, while the figures are drawn, not after them.
   const ratingsShown = showRatings(id).then(() => null, (error) => error);
   const figures = report.figures;
+  const videoShown = showTrialVideo(trial).catch((error) => {
+    document.getElementById("video-sync").textContent = explainError(error, "video");
+  });
   await Promise.all([
+    videoShown,
     renderFigure("fig-force-newton", figures.force_newton),
     renderFigure("fig-force-normalised", figures.force_normalised),
     renderFigure("fig-virtual", figures.virtual_motion),

@@ -16,6 +16,8 @@ from forceskill.api.schemas.trials import (
     IncisionRead,
     ProfilesUpload,
     TrialCreate,
+    TrialDetail,
+    TrialListItem,
     TrialRead,
     TrialUpdate,
     trial_read,
@@ -23,16 +25,17 @@ from forceskill.api.schemas.trials import (
 from forceskill.api.uploads import json_or_csv_body, read_json_or_csv
 from forceskill.services.catalog import exchange, profiles, trials
 from forceskill.services.exports import workbook
+from forceskill.services.media import videos
 from forceskill.services.progression import schedules
 from forceskill.services.validation import MAX_RATE_HZ, MIN_RATE_HZ
-from forceskill.storage.models import TrialStatus
+from forceskill.storage.models import Trial, TrialStatus
 
 router = APIRouter(prefix="/trials", tags=["trials"])
 
 UPLOAD_BODY = json_or_csv_body(ProfilesUpload, "incision,sample,force")
 
 
-@router.get("", response_model=Page[TrialRead], dependencies=[require_scope("read")])
+@router.get("", response_model=Page[TrialListItem], dependencies=[require_scope("read")])
 def list_trials(
     principal: CurrentPrincipal,
     session: DbSession,
@@ -42,8 +45,9 @@ def list_trials(
     status: TrialStatus | None = None,
     date_from: IsoDate | None = None,
     date_to: IsoDate | None = None,
-) -> Page[TrialRead]:
-    """Visible trials by date then id; follow ``next_after`` (keyset) or number the pages."""
+) -> Page[TrialListItem]:
+    """Visible trials by date then id, each with its video's poster (if any); follow
+    ``next_after`` (keyset) or number the pages."""
     result = trials.list_trials(
         session,
         principal,
@@ -56,7 +60,12 @@ def list_trials(
         page_size=paging.page_size,
         after=paging.after,
     )
-    return page_response(result, trial_read)
+    posters = videos.poster_urls(session, [trial.id for trial in result.items])
+
+    def item(trial: Trial) -> TrialListItem:
+        return TrialListItem(**trial_read(trial).model_dump(), poster_url=posters.get(trial.id))
+
+    return page_response(result, item)
 
 
 @router.post("", response_model=TrialRead, status_code=201, dependencies=[require_scope("write")])
@@ -74,9 +83,12 @@ def create_trial(
     return trial_read(trial)
 
 
-@router.get("/{trial_id}", response_model=TrialRead, dependencies=[require_scope("read")])
-def read_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialRead:
-    return trial_read(trials.get_trial(session, principal, trial_id))
+@router.get("/{trial_id}", response_model=TrialDetail, dependencies=[require_scope("read")])
+def read_trial(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TrialDetail:
+    """The trial with its video (``video`` null when it has none)."""
+    trial = trials.get_trial(session, principal, trial_id)
+    video = videos.video_view(videos.video_of(session, trial.id))
+    return TrialDetail(**trial_read(trial).model_dump(), video=video)
 
 
 @router.patch("/{trial_id}", response_model=TrialRead, dependencies=[require_scope("write")])

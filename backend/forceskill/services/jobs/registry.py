@@ -22,6 +22,7 @@ HANDLER_MODULES: tuple[str, ...] = (
     "forceskill.services.assessment.reference_evidence",
     "forceskill.services.assessment.reanalysis",
     "forceskill.services.campaigns.to_reference",
+    "forceskill.services.media.retention",
 )
 """The modules whose import registers every handler (a worker imports them all at start)."""
 
