@@ -169,6 +169,19 @@ def test_a_patch_past_the_declared_length_is_413_and_nothing_kept(
     assert not [p for p in _files(settings) if "staging" in p.parts]
 
 
+def test_a_patch_that_is_not_a_tus_body_keeps_the_site_body_limit(consenting, world, settings):
+    # Only a tus body (application/offset+octet-stream) is exempt from the site's body limit:
+    # a JSON-typed PATCH was exempt too, so the JSON guard in front of the route read it whole
+    # into memory, however large, before the route refused its type.
+    created = tus.create(consenting, LIMIT, trial_id=world.trial.id, filetype="video/webm")
+    headers = {**tus.TUS, "Upload-Offset": "0", "Content-Type": "application/json"}
+    body = b"[" + b"0," * settings.max_upload_bytes + b"0]"
+    response = consenting.patch(created.headers["Location"], headers=headers, content=body)
+    assert response.status_code == 413
+    assert response.json()["error"]["code"] == "payload_too_large"
+    assert tus.head(consenting, created.headers["Location"]).headers["Upload-Offset"] == "0"
+
+
 def test_a_file_that_is_not_video_is_refused_and_deleted(consenting, world, session, settings):
     data = b"this is not a video at all " * 200
     response = tus.upload(consenting, data, trial_id=world.trial.id, filetype="video/webm")

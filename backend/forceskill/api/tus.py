@@ -10,11 +10,14 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import Depends, Header
-from starlette.datastructures import MutableHeaders
+from starlette.datastructures import Headers, MutableHeaders
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from forceskill.services.errors import DomainError
 from forceskill.services.media.uploads import TUS_VERSION
+
+OFFSET_STREAM = "application/offset+octet-stream"
+"""The content type of a tus PATCH body."""
 
 UPLOADS_PATH = "/api/v1/uploads"
 
@@ -24,8 +27,15 @@ def is_upload_path(path: str) -> bool:
 
 
 def tus_patch(scope: Scope) -> bool:
-    """A PATCH of an upload: its route streams the body to disk, bounded by the upload."""
-    return scope["method"] == "PATCH" and is_upload_path(scope["path"])
+    """A tus PATCH of an upload (its content type ``application/offset+octet-stream``): its
+    route streams the body to disk, bounded by the upload. Any other body keeps the site's
+    body limit, so nothing outside the route (the JSON guard) buffers an unbounded one."""
+    content_type = Headers(scope=scope).get("content-type", "")
+    return (
+        scope["method"] == "PATCH"
+        and is_upload_path(scope["path"])
+        and content_type.split(";", 1)[0].strip().lower() == OFFSET_STREAM
+    )
 
 
 class TusEnvelope:

@@ -28,7 +28,7 @@ from forceskill.api.deps import (
     require_scope,
 )
 from forceskill.api.error_responses import declare
-from forceskill.api.tus import UPLOADS_PATH, tus_resumable
+from forceskill.api.tus import OFFSET_STREAM, UPLOADS_PATH, tus_resumable
 from forceskill.services.errors import DomainError, InvalidInput, PayloadTooLarge
 from forceskill.services.media import uploads
 
@@ -37,7 +37,6 @@ router = APIRouter(prefix="/uploads", tags=["uploads"])
 WRITE = [require_scope("write"), tus_resumable()]
 STREAMED_WRITE = [require_scope("write", read_principal), tus_resumable()]
 """A PATCH resolves its caller in a read transaction of its own: none is held while it streams."""
-OFFSET_STREAM = "application/offset+octet-stream"
 WRITE_EVERY = 1 << 20
 """Bytes buffered before each write to the scratch file (in a thread)."""
 

@@ -1,7 +1,7 @@
 """The backup archive: ``manifest.json``, the database copy and the media folder, in one
 gzipped tar written next to OUT and renamed into place (a partial archive never exists).
 
-The media folder is the site's store of files beside the database (videos), when the site has
+The media folder is the site's folder store of videos (docs/video.md), when it keeps them in
 one: :func:`media_folder` reads it from the settings, and backup and restore take it as given.
 """
 
@@ -33,8 +33,6 @@ from forceskill.storage.migrate import current, upgrade
 FORMAT = "forceskill.backup/1"
 DATABASE_MEMBER = {"sqlite": "database.sqlite3", "postgresql": "database.pgdump"}
 MEDIA_MEMBER = "media"
-MEDIA_SETTING = "media_dir"
-"""The settings field naming the media folder; a site without that field has no media."""
 
 
 @dataclass(frozen=True)
@@ -58,9 +56,9 @@ class Manifest:
 
 
 def media_folder(settings: Settings) -> Path | None:
-    """The site's media folder from its settings (``MEDIA_SETTING``), or None: no media."""
-    folder = getattr(settings, MEDIA_SETTING, None)
-    return Path(folder) if folder else None
+    """The site's media folder (the folder store's, ``Settings.media_folder``), or None when
+    its videos are in an S3 bucket, which the bucket's own versioning or replication keeps."""
+    return settings.media_folder() if settings.media_store == "folder" else None
 
 
 def create_backup(url: str, out: Path, media: Path | None) -> Manifest:
