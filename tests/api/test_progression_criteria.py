@@ -20,7 +20,9 @@ from forceskill.storage.models_criteria import ProgressionCriterion
 CRITERION = "/api/v1/progression/cohorts/{}/criterion"
 SUBJECT = "/api/v1/progression/subjects/{}"
 COHORT = "/api/v1/progression/cohorts/{}"
-GOOD, BAD = "E", "F"  # reference trials predicted 2.25 and 0.0 (consensus, 0-3)
+# copies of reference trials: as new trials the pre-specified 1-NN finds the trial itself, so
+# the evidence answers their consensus, 2.25 and 0.0 (0-3)
+GOOD, BAD = "E", "F"
 RULE = {
     "score": {"threshold": 2.0},
     "streak": 3,
@@ -212,7 +214,9 @@ def test_a_trial_is_judged_when_its_fit_is_stored_and_a_new_criterion_never_rewr
     assert (outcome["success"], outcome["criterion_id"], outcome["criterion_version"]) == (
         True, first["id"], 1,
     )  # fmt: skip
-    assert outcome["score"] == pytest.approx(2.25)
+    # the score judged is the one the trial report shows: the evidence's answer
+    shown = as_trainee.get(f"/api/v1/trials/{judged}/predictions").json()["evidence"]
+    assert outcome["score"] == shown["targets"]["consensus"]["score"] == pytest.approx(2.25)
     assert outcome["detail"]["parts"]["score"]["met"] is True
     later_outcome = trials[later]["outcome"]
     assert (later_outcome["success"], later_outcome["criterion_id"]) == (False, second["id"])

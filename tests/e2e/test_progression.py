@@ -22,7 +22,9 @@ pytestmark = pytest.mark.e2e
 INSTRUCTOR = "instructor@forceskill.local"
 TRAINEE = "trainee@forceskill.local"
 READY = "() => document.querySelector('#report-status').hidden"
-GOOD, BAD = "E", "F"  # reference trials predicted 2.25 and 0.0 (consensus, 0-3)
+# copies of reference trials: as new trials the pre-specified 1-NN finds the trial itself, so
+# the evidence answers their consensus, 2.25 and 0.0 (0-3)
+GOOD, BAD = "E", "F"
 CRITERION = {
     "score": {"threshold": 2.0},
     "streak": 2,

@@ -17,12 +17,14 @@ from sqlalchemy.orm import Session
 from forceskill.analysis.assessment import CONSENSUS
 from forceskill.services.accounts import audit
 from forceskill.services.accounts.access import Principal, ensure_can_manage_cohort, missing
+from forceskill.services.assessment import evidence_answers, reference_evidence
 from forceskill.services.assessment.fitting import PREDICTIONS_FORMAT
 from forceskill.services.assessment.stored import stored_reference
 from forceskill.services.progression import criteria, site_standard
 from forceskill.storage.models import (
     Cohort,
     ModelFit,
+    ReferenceModel,
     Subject,
     Trial,
     TrialFeatures,
@@ -31,20 +33,21 @@ from forceskill.storage.models import (
 from forceskill.storage.models_criteria import ProgressionCriterion, TrialOutcome
 
 
-def evaluate(rule: dict[str, Any], analysis: dict[str, Any]) -> tuple[bool, dict[str, Any]]:
+def evaluate(
+    rule: dict[str, Any], features: dict[str, float], consensus: dict[str, Any] | None
+) -> tuple[bool, dict[str, Any]]:
     """(success, detail) of one analysis under a stored rule; pure.
 
-    ``detail`` holds each part's value and whether it was met; a score part reads the consensus
-    prediction (its score, or its interval's lower bound), a feature part each feature against
-    the standard copied into the rule.
+    ``detail`` holds each part's value and whether it was met; a score part reads
+    ``consensus``, the consensus prediction as the reference's evidence allows it (its score, or
+    its CV+ interval's lower bound; None where the evidence does not call it reliable, which
+    fails the part), a feature part each feature against the standard copied into the rule.
     """
-    consensus = analysis.get("predictions", {}).get(CONSENSUS)
     parts: dict[str, Any] = {}
     if rule.get("score") is not None:
         score_rule = rule["score"]
-        value = None
-        if consensus is not None:
-            value = float(consensus["low"] if score_rule["lower_bound"] else consensus["score"])
+        answer = consensus or {}
+        value = answer.get("low") if score_rule["lower_bound"] else answer.get("score")
         parts["score"] = {
             "value": value,
             "threshold": score_rule["threshold"],
@@ -52,7 +55,6 @@ def evaluate(rule: dict[str, Any], analysis: dict[str, Any]) -> tuple[bool, dict
             "met": value is not None and value >= score_rule["threshold"],
         }
     if rule.get("features") is not None:
-        features = analysis["features"]
         checks = [
             {
                 "name": s["name"],
@@ -67,18 +69,40 @@ def evaluate(rule: dict[str, Any], analysis: dict[str, Any]) -> tuple[bool, dict
     return success, {"parts": parts, "combine": rule["combine"]}
 
 
+def consensus_answer(
+    session: Session, reference_row: ReferenceModel, analysis: dict[str, Any]
+) -> dict[str, Any] | None:
+    """The trial's consensus prediction as the reference's stored evidence allows it
+    (``score`` and ``low``, None where not reliable), or None while that evidence is not
+    stored: then a score part cannot be judged yet."""
+    answers = evidence_answers.trial_answers(session, reference_row, analysis["parameters"])
+    if answers["state"] != reference_evidence.READY:
+        return None
+    record = answers["targets"].get(CONSENSUS) or {}
+    return {"score": record.get("score"), "low": record.get("low")}
+
+
 def _store(
-    session: Session, trial_id: int, fit_id: int, criterion: ProgressionCriterion, analysis: dict
-) -> TrialOutcome:
-    success, detail = evaluate(criterion.rule, analysis)
-    consensus = analysis.get("predictions", {}).get(CONSENSUS) or {}
+    session: Session,
+    trial_id: int,
+    fit_id: int,
+    criterion: ProgressionCriterion,
+    reference_row: ReferenceModel,
+    analysis: dict[str, Any],
+) -> TrialOutcome | None:
+    """Store the outcome of one analysis; None (nothing stored) when the rule has a score part
+    and the reference's evidence is not stored yet."""
+    consensus = consensus_answer(session, reference_row, analysis)
+    if consensus is None and criterion.rule.get("score") is not None:
+        return None
+    success, detail = evaluate(criterion.rule, analysis["features"], consensus)
     row = TrialOutcome(
         trial_id=trial_id,
         model_fit_id=fit_id,
         criterion_id=criterion.id,
         success=success,
-        score=consensus.get("score"),
-        score_low=consensus.get("low"),
+        score=(consensus or {}).get("score"),
+        score_low=(consensus or {}).get("low"),
         detail=detail,
     )
     session.add(row)
@@ -86,13 +110,19 @@ def _store(
 
 
 def record_outcome(
-    session: Session, trial: Trial, fit: ModelFit, analysis: dict[str, Any]
+    session: Session,
+    trial: Trial,
+    fit: ModelFit,
+    reference_row: ReferenceModel,
+    analysis: dict[str, Any],
 ) -> TrialOutcome | None:
-    """Judge a fit just stored by its cohort's criterion in force; None when there is none."""
+    """Judge a fit just stored by its cohort's criterion in force; None when there is none, or
+    when its score part waits for the reference's evidence (judged later by
+    :func:`assess_unjudged`)."""
     criterion = criteria.current(session, trial.subject.cohort_id)
     if criterion is None:
         return None
-    row = _store(session, trial.id, fit.id, criterion, analysis)
+    row = _store(session, trial.id, fit.id, criterion, reference_row, analysis)
     session.flush()
     return row
 
@@ -130,9 +160,11 @@ def assess_unjudged(session: Session, principal: Principal, cohort_id: int) -> d
         )
     ).all()
     rows = [r for r in rows if r[2].predictions.get("format") == PREDICTIONS_FORMAT]
-    for fit_id, trial_id, features in rows:
-        analysis = dict(features.features) | {"predictions": features.predictions["predictions"]}
-        _store(session, trial_id, fit_id, criterion, analysis)
+    stored_rows = [
+        _store(session, trial_id, fit_id, criterion, reference, dict(features.features))
+        for fit_id, trial_id, features in rows
+    ]
+    judged_now = sum(r is not None for r in stored_rows)
     session.flush()
     audit.record(
         session,
@@ -141,6 +173,6 @@ def assess_unjudged(session: Session, principal: Principal, cohort_id: int) -> d
         "cohort",
         cohort_id,
         criterion_id=criterion.id,
-        judged=len(rows),
+        judged=judged_now,
     )
-    return {"cohort_id": cohort_id, "criterion_id": criterion.id, "judged": len(rows)}
+    return {"cohort_id": cohort_id, "criterion_id": criterion.id, "judged": judged_now}
