@@ -24,6 +24,7 @@ from forceskill.services.ingest.pipeline import (
     StreamPipeline,
     validate_rows,
 )
+from forceskill.services.jobs.fit_jobs import TRIAL_FIT
 from forceskill.services.jobs.submit import install_dispatcher
 from forceskill.storage.models import (
     Calibration,
@@ -221,7 +222,7 @@ def test_closing_leaves_a_fit_no_worker_takes_queued_and_says_so(db, world, capl
     assert f"fit-trial-{trial.id}" in caplog.text and "stays stored" in caplog.text
     waiter = next(t for t in threading.enumerate() if t.name == f"fit-trial-{trial.id}")
     with db() as session:
-        job = session.scalar(select(Job))
+        job = session.scalar(select(Job).where(Job.kind == TRIAL_FIT))  # not the evidence job
         assert job.state is JobState.QUEUED
         assert session.get(Trial, trial.id).status is TrialStatus.COMPLETE
         job.state, job.error = JobState.FAILED, "failed by the test"  # lets the waiter return
