@@ -147,8 +147,20 @@ async function show(item) {
   $("rate-item").hidden = false;
   $("rate-item").dataset.item = String(item.item);
   paint();
+  showVideo(item.video_url);
   const view = await api(item.force_url.slice(API_PREFIX.length));
   if (current === item) await renderFigure("force-figure", view.force);
+}
+
+// The item's video where its trial has one (a campaign-scoped URL, served with byte ranges).
+function showVideo(url) {
+  const video = $("rate-video");
+  video.hidden = !url;
+  if (url && video.getAttribute("src") !== url) video.src = url;
+  if (!url && video.hasAttribute("src")) {
+    video.removeAttribute("src");
+    video.load();
+  }
 }
 
 async function listRated() {

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Path, Request, Response
-from fastapi.responses import JSONResponse, PlainTextResponse
+from fastapi import APIRouter, Header, Path, Request, Response
+from fastapi.responses import JSONResponse, PlainTextResponse, StreamingResponse
 from sqlalchemy.orm import Session
 
 from forceskill.api.deps import CurrentPrincipal, DbSession, require_scope
 from forceskill.api.error_responses import declare
 from forceskill.api.heavy import heavy_read
 from forceskill.api.routers.jobs import accepted
+from forceskill.api.routers.media import stream, unsatisfiable
 from forceskill.api.schemas.campaigns import (
     MAX_ID,
     CampaignCreate,
@@ -41,6 +42,7 @@ from forceskill.services.campaigns import (
     reliability,
     to_reference,
 )
+from forceskill.services.media.serving import RangeNotSatisfiable
 
 router = APIRouter(prefix="/campaigns", tags=["campaigns"])
 CampaignId = Annotated[int, Path(ge=1, le=MAX_ID, description="campaign id")]
@@ -177,6 +179,29 @@ def read_force(
 ) -> ForceViewRead:
     """The item's force profiles (campaign-scoped: the URL and figure name no trial)."""
     return ForceViewRead(**queue.force_view(session, principal, campaign_id, item_id))
+
+
+@router.get(
+    "/{campaign_id}/items/{item_id}/video",
+    response_class=StreamingResponse,
+    dependencies=RATE,
+    responses={**declare(416), 206: {"description": "The range asked for"}},
+)
+def read_video(
+    campaign_id: CampaignId,
+    item_id: ItemId,
+    request: Request,
+    principal: CurrentPrincipal,
+    session: DbSession,
+    range_: Annotated[str | None, Header(alias="Range")] = None,
+) -> Response:
+    """The item's video (campaign-scoped: the URL names no trial); ``Range: bytes=a-b`` gets
+    206 with ``Content-Range``."""
+    try:
+        served = queue.item_video(session, principal, campaign_id, item_id, range_)
+    except RangeNotSatisfiable as exc:
+        return unsatisfiable(exc)
+    return stream(request, served)
 
 
 @router.post("/{campaign_id}/ratings", response_model=SavedRatingRead, dependencies=RATE)

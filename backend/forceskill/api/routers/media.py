@@ -60,7 +60,8 @@ router = APIRouter(prefix="/media", tags=["media"], lifespan=_lifespan)
 PRIVATE = "private, max-age=3600"
 
 
-def _stream(request: Request, served: serving.Served) -> StreamingResponse:
+def stream(request: Request, served: serving.Served) -> StreamingResponse:
+    """A stored video (or its range) streamed from the store, privately cached."""
     store = request.app.state.media_store
     length = served.end - served.start + 1
     headers = {
@@ -77,6 +78,13 @@ def _stream(request: Request, served: serving.Served) -> StreamingResponse:
         media_type=served.content_type,
         headers=headers,
     )
+
+
+def unsatisfiable(exc: RangeNotSatisfiable) -> Response:
+    """416 with the error body and ``Content-Range: bytes */size``."""
+    response = error_response(416, exc.code, exc.message)
+    response.headers["Content-Range"] = f"bytes */{exc.size}"
+    return response
 
 
 @router.get(
@@ -97,10 +105,8 @@ def trial_video(
     try:
         served = serving.video(session, principal, store, trial_id, range_)
     except RangeNotSatisfiable as exc:
-        response = error_response(416, exc.code, exc.message)
-        response.headers["Content-Range"] = f"bytes */{exc.size}"
-        return response
-    return _stream(request, served)
+        return unsatisfiable(exc)
+    return stream(request, served)
 
 
 @router.get(

@@ -162,7 +162,9 @@ class QueueItemRead(BaseModel):
     done: int
     total: int
     force_url: str
-    video_url: str | None = Field(description="null until trials carry video")
+    video_url: str | None = Field(
+        description="the item's video (campaign-scoped, Range served), null when its trial has none"
+    )
     rating: OwnRatingRead | None
 
 

@@ -1,4 +1,5 @@
-"""A rater's queue: the next item, an assigned item with their own rating, its force view.
+"""A rater's queue: the next item, an assigned item with their own rating, its force view and
+its video (where the trial has one).
 
 Everything here answers a rater about their own assigned items only, and names an item by its
 alias: never the trial's id, label, subject, group, date, a model output or another rater's
@@ -16,6 +17,7 @@ from forceskill.services.accounts.access import Principal, missing
 from forceskill.services.assessment.fitting import trial_profiles
 from forceskill.services.campaigns.campaigns import get_campaign, is_rater, rater_progress
 from forceskill.services.errors import Forbidden
+from forceskill.services.media import serving
 from forceskill.storage.models import Trial
 from forceskill.storage.models_campaigns import (
     Campaign,
@@ -23,6 +25,7 @@ from forceskill.storage.models_campaigns import (
     CampaignItem,
     CampaignRating,
 )
+from forceskill.storage.models_media import TrialVideo
 from forceskill.views.trial import force_profiles_figure
 
 
@@ -104,7 +107,7 @@ def item_view(
         "done": done,
         "total": total,
         "force_url": f"{base}/force",
-        "video_url": None,
+        "video_url": f"{base}/video" if session.get(TrialVideo, item.trial_id) else None,
         "rating": None if rating is None else rating_view(rating),
     }
 
@@ -188,3 +191,16 @@ def force_view(
         sides=[i.side.value for i in trial.incisions],
     )
     return {"item": item.id, "alias": item.alias, "force": figure}
+
+
+def item_video(
+    session: Session, principal: Principal, campaign_id: int, item_id: int, range_: str | None
+) -> serving.Served:
+    """The item's video for its rater (campaign-scoped: the URL names no trial), or the range
+    asked for; 404 when the item is not theirs or has no video."""
+    campaign = rater_campaign(session, principal, campaign_id)
+    item, _ = assigned_item(session, principal, campaign, item_id)
+    row = session.get(TrialVideo, item.trial_id)
+    if row is None:
+        raise missing("video of item", item.id)
+    return serving.served(row, range_)

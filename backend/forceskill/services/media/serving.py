@@ -74,7 +74,12 @@ def video(
     session: Session, principal: Principal, store: MediaStore, trial_id: int, range_: str | None
 ) -> Served:
     """The trial's video (or the range asked for) if the caller may read the trial."""
-    row = _row(session, principal, trial_id)
+    return served(_row(session, principal, trial_id), range_)
+
+
+def served(row: TrialVideo, range_: str | None) -> Served:
+    """What to send of a stored video for a Range header (416 when it cannot be served); the
+    caller has decided who may read it (the trial's access, or a campaign's assignment)."""
     start, end, partial = parse_range(range_, row.bytes)
     return Served(row.key, row.content_type, row.bytes, row.sha256, start, end, partial)
 
