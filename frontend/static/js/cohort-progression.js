@@ -74,8 +74,9 @@ function criterionForm(cohortId, read, say, reload) {
     };
     try {
       const saved = await api(`/progression/cohorts/${cohortId}/criterion`, { method: "PUT", body });
-      say(`Saved as version ${saved.version}: trials fitted from now on are judged by it; earlier outcomes keep theirs.`);
-      await reload();
+      const text = `Saved as version ${saved.version}: trials fitted from now on are judged by it; earlier outcomes keep theirs.`;
+      say(text);
+      await reload(text); // the section is drawn anew: the new status keeps the message
     } catch (error) {
       say(`Not saved: ${explain(error)}.`, true);
     }
@@ -97,8 +98,9 @@ function table(progress) {
 
 let latest = 0; // the newest call: an older one that answers late shows nothing
 
-// Fill `container` with the criterion (a form for those who manage the cohort) and the table.
-export async function showProgression(container, cohortId) {
+// Fill `container` with the criterion (a form for those who manage the cohort) and the table;
+// `notice` is said in the new section's status (what a save reported before the redraw).
+export async function showProgression(container, cohortId, notice = "") {
   latest += 1;
   const mine = latest;
   if (!cohortId) {
@@ -116,7 +118,8 @@ export async function showProgression(container, cohortId) {
     api(`/progression/cohorts/${cohortId}`),
   ]);
   if (mine !== latest) return;
-  const reload = () => showProgression(container, cohortId);
+  if (notice) say(notice);
+  const reload = (text) => showProgression(container, cohortId, text);
   const figure = progress.figures.trials_to_proficiency;
   const alerts = progress.alerts.map((a) => el("li", { class: `alert ${a.kind}`, "data-kind": a.kind }, el("a", { href: `/subject?id=${a.subject_id}` }, a.message)));
   fill(container,
