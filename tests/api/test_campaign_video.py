@@ -38,7 +38,9 @@ def clip(tmp_path_factory: pytest.TempPathFactory) -> bytes:
 def test_a_rater_gets_the_items_video_at_a_campaign_url_and_nobody_else(
     app, as_trainee, as_instructor, world, session, clip
 ):
-    consent = as_trainee.put(CONSENT.format(world.subject.id), json={"video": True, "research": False})
+    consent = as_trainee.put(
+        CONSENT.format(world.subject.id), json={"video": True, "research": False}
+    )
     assert consent.status_code == 200
     sent = tus.upload(as_trainee, clip, trial_id=world.trial.id, filetype="video/webm")
     assert sent.status_code == 204, sent.text
