@@ -39,7 +39,9 @@ def trial_completed(
     # imported here: evidence_answers reads fits through the module that calls this one
     from forceskill.services.assessment.evidence_answers import trial_answers
 
-    predictions = trial_answers(session, reference_row, analysis["parameters"])["targets"]
+    def predictions() -> dict[str, Any]:  # only built when xAPI is on (the builder runs)
+        return trial_answers(session, reference_row, analysis["parameters"])["targets"]
+
     outbox.add(
         session,
         "completed",
@@ -56,7 +58,7 @@ def trial_completed(
             reference_version=reference_row.version,
             n_incisions=len(trial.incisions),
             features=analysis["features"],
-            predictions=predictions,
+            predictions=predictions(),
         ),
     )
 
