@@ -36,6 +36,7 @@ from forceskill.reference_data import SAMPLE_RATE_HZ, load_trials
 
 DT = 1.0 / SAMPLE_RATE_HZ
 WINDOW = 120
+GOAL_RATIO = 0.5  # issue 28: the cohort fit's CPU time at most half the published recipe's
 
 
 def published_fit(profiles: np.ndarray) -> float:
@@ -116,10 +117,12 @@ def main() -> None:
     print(f"reference cohort: {len(profiles)} trials, median of {args.repeats} interleaved runs")
     for label, times in (("wall", wall), ("cpu", cpu)):
         base, ours = statistics.median(times["published"]), statistics.median(times["ours"])
+        ratio = ours / base
+        verdict = "met" if ratio <= GOAL_RATIO else "NOT met"
         print(
             f"  {label}: published (1 unseeded start, hmmlearn defaults) {base:.3f} s, "
             f"forceskill (8 seeded starts, tol 1e-4) {ours:.3f} s, "
-            f"ratio {ours / base:.2f} (goal <= 0.5)"
+            f"ratio {ratio:.2f} (goal <= {GOAL_RATIO}: {verdict})"
         )
     print(
         f"  log-likelihood gain over the last published run: min {gain.min():.3f}, "
@@ -130,10 +133,11 @@ def main() -> None:
     for label, settings in (("default", {}), ("run to tol 1e-4", {"n_iter": 1000, "tol": 1e-4})):
         with threadpool_limits(limits=1):
             margin = np.array([our_fit(p) - best_seeded_fit(p, 20, settings) for p in profiles])
+        verdict = "met" if np.all(margin >= 0) else "NOT met"
         print(
             f"  against the best of 20 seeded hmmlearn fits ({label}): "
             f"{int(np.sum(margin >= 0))}/{margin.size} trials at least as good, "
-            f"worst margin {margin.min():+.4f} nats"
+            f"worst margin {margin.min():+.4f} nats (goal: every trial: {verdict})"
         )
 
     trials = synthetic_trials(args.synthetic)

@@ -1,42 +1,59 @@
 """Live ingest benchmark (issue 4): durable throughput of the bridge path, and latency from the
 emulator writing a sample to a browser's WebSocket receiving it.
 
-Run: ``python3 benchmarks/ingest.py [--seconds 8]``.
+Run: ``python3 benchmarks/ingest.py [--seconds 8] [--skip-latency] [--skip-postgres]``.
 
 A real server (``forceskill serve`` in a subprocess, SQLite file with ``synchronous=FULL``)
 is started on a fresh database. Then:
 
-1. **Throughput.** A :class:`~forceskill.bridge.BridgeClient` fed by a synthetic reader (no
-   serial port can go faster than 2 kHz) streams rest-noise samples; the server validates,
-   calibrates, tares, compensates drift, segments and commits every batch before acking it.
-   Reported: acknowledged (= durably stored) samples per second for 1000- and 250-sample
-   batches, against the goal (50,000/s) and against a naive run with one commit per sample
-   (batches of 1). The stored sample count is checked against the acknowledged one.
+1. **Throughput** (issue 28 item 1). First the limits of this disk: one-row transactions of
+   raw SQLite (WAL, ``synchronous=FULL``: one fsync each) per second, which times the batch
+   size is the fsync-bound limit of one commit a batch; and raw ``sqlite3`` inserting the same
+   batches (one row a batch holding its encoded block, one transaction each). Then the server:
+   ``STATIONS`` bridge connections, each its own stream, send batches encoded before the clock
+   starts as the bridge sends them (binary: a JSON header and the samples as one block),
+   ``WINDOW`` ahead of their acknowledgements; the server checks and commits every batch before
+   acking it, so acknowledged samples per second is durable ingest (goal: 200,000/s at 10,000-
+   sample batches, the most a batch may hold). The analysis (calibration, tare, drift,
+   segmentation) runs behind the acks in the same process, and is reported as it catches up.
+   Then the bridge client itself, fed by a synthetic reader, for the cost of the client's
+   per-sample work (a real scalpel gives at most 2 kHz). The stored sample count is checked
+   against the acknowledged one after every run. Last, PostgreSQL: one ``forceskill serve``
+   against two on one database (:func:`scale_ingest.measure_scale_ingest`), goal ratio >= 1.6.
 2. **Latency.** ``scalpel-emu`` streams at 30 Hz and 1 kHz; the server reads its pty (serial
    ingest) and a WebSocket client receives the live ``samples`` messages. Latency of a sample =
    receipt time - (emulator start + device time); the emulator's clock is CLOCK_MONOTONIC from
    its start, taken when it prints its pty path (uncertainty about 1 ms). The same through the
    bridge (whose batches wait at most ``max_delay_s``). Reported: p50 / p99 against the goal
-   (p99 <= 50 ms at 30 Hz).
+   (p99 <= 50 ms at 30 Hz). This is the method of ``benchmarks/live_latency.py``, which
+   measures the issue-28 goal (p99 <= 15 ms at 1 kHz on every path, Redis included) with the
+   same-run floor and where the milliseconds go; use that one for the live path.
 """
 
 from __future__ import annotations
 
 import argparse
+import asyncio
+import contextlib
+import itertools
 import json
 import os
 import socket
+import sqlite3
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import websockets.asyncio.client
 from bench_site import add_recording_trials, seed_trainee
+from scale_ingest import measure_scale_ingest
 from sqlalchemy import func, select
 from websockets.sync.client import connect
 
@@ -44,7 +61,9 @@ from forceskill.bridge import BridgeClient
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
 from forceskill.instrument.protocol import ChannelError, Protocol
 from forceskill.instrument.reader import ReaderStats, Sample
-from forceskill.storage.engine import make_engine, make_session_factory
+from forceskill.instrument.sample_block import SampleBlock, encode_block
+from forceskill.services.ingest.bridge import binary_batch
+from forceskill.storage.engine import SQLITE_PRAGMAS, make_engine, make_session_factory
 from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     StreamChunk,
@@ -54,7 +73,12 @@ from forceskill.storage.models_ingest import IngestStream
 SECRET = "benchmark-secret-" + "x" * 32
 PTY_PORTS = {"FORCESKILL_SERIAL_PORTS": "/dev/pts/*"}
 """The emulator's pseudo-terminals, which the server does not offer as serial ports by default."""
-GOAL_SAMPLES_PER_S = 50_000
+GOAL_SAMPLES_PER_S = 200_000
+GOAL_TWO_PROCESSES = 1.6
+GOAL_BATCH = 10_000
+BATCH_SIZES = (10_000, 5_000, 1_000, 250)
+STATIONS = 2
+WINDOW = 8
 GOAL_P99_MS_30HZ = 50.0
 
 
@@ -62,6 +86,7 @@ class Site:
     """A server subprocess on a fresh SQLite database with a trainee, a token and trials."""
 
     def __init__(self, folder: Path) -> None:
+        folder.mkdir(parents=True, exist_ok=True)
         self.path = folder / "bench.db"
         upgrade(f"sqlite:///{self.path}")
         self.db = make_session_factory(make_engine(f"sqlite:///{self.path}"))
@@ -214,6 +239,163 @@ def throughput(site: Site, batch_samples: int, seconds: float) -> tuple[float, f
     )
 
 
+def fsyncs_per_second(folder: Path, seconds: float) -> float:
+    """One-row transactions per second of raw SQLite (WAL, synchronous=FULL): one fsync each."""
+    with contextlib.closing(_raw_sqlite(folder / "fsync.db")) as raw:
+        raw.execute("CREATE TABLE t (k INTEGER)")
+        count, start = 0, time.perf_counter()
+        while time.perf_counter() - start < seconds:
+            raw.execute("BEGIN IMMEDIATE")
+            raw.execute("INSERT INTO t VALUES (?)", (count,))
+            raw.execute("COMMIT")
+            count += 1
+        return count / (time.perf_counter() - start)
+
+
+def raw_sqlite_rate(folder: Path, batch_samples: int, seconds: float) -> float:
+    """Samples per second raw ``sqlite3`` stores as the server stores them: one row a batch
+    holding its encoded block, one transaction (fsync) a batch."""
+    with contextlib.closing(_raw_sqlite(folder / f"raw-{batch_samples}.db")) as raw:
+        raw.execute(
+            "CREATE TABLE chunk (id INTEGER PRIMARY KEY, stream_id TEXT, first_seq INTEGER, "
+            "last_seq INTEGER, n_samples INTEGER, block BLOB, received_at TEXT, "
+            "UNIQUE (stream_id, first_seq))"
+        )
+        stored, start = 0, time.perf_counter()
+        for block in blocks(batch_samples):
+            if time.perf_counter() - start >= seconds:
+                break
+            raw.execute("BEGIN IMMEDIATE")
+            raw.execute(
+                "INSERT INTO chunk (stream_id, first_seq, last_seq, n_samples, block, "
+                "received_at) VALUES ('s', ?, ?, ?, ?, datetime('now'))",
+                (block.first_seq, block.last_seq, len(block), encode_block(block)),
+            )
+            raw.execute("COMMIT")
+            stored += len(block)
+        return stored / (time.perf_counter() - start)
+
+
+def _raw_sqlite(path: Path) -> sqlite3.Connection:
+    raw = sqlite3.connect(path, isolation_level=None)
+    for pragma in SQLITE_PRAGMAS:
+        raw.execute(pragma)
+    return raw
+
+
+def blocks(batch_samples: int) -> Iterator[SampleBlock]:
+    """Rest-noise batches of one stream, endlessly (the same data for every measurement)."""
+    rng = np.random.default_rng(0)
+    for first in itertools.count(0, batch_samples):
+        seq = np.arange(first, first + batch_samples)
+        yield SampleBlock(
+            seq, seq * 1000, 10_000_000 + rng.integers(-10, 11, seq.size),
+            np.full(seq.size, 5_000_000), np.zeros(seq.size, dtype=np.int64),
+        )  # fmt: skip
+
+
+async def _station(
+    site: Site, trial_id: int, batch_samples: int, seconds: float
+) -> tuple[str, int, float]:
+    """Send binary batches for ``seconds``, ``WINDOW`` ahead of their acks, then take the
+    last acks; returns (stream id, samples acknowledged, seconds until the last ack)."""
+    stream_id = f"bench-{trial_id}"
+    url = f"ws://127.0.0.1:{site.port}/api/v1/ingest/bridge"
+    headers = {"Authorization": f"Bearer {site.token}"}
+    source = blocks(batch_samples)
+    acked = in_flight = 0
+    async with websockets.asyncio.client.connect(
+        url, additional_headers=headers, max_size=1 << 20
+    ) as bridge:
+        start = time.perf_counter()
+        while True:
+            sending = time.perf_counter() - start < seconds
+            while sending and in_flight < WINDOW:
+                block = next(source)
+                header = {"type": "batch", "stream_id": stream_id, "trial_id": trial_id,
+                          "first_seq": block.first_seq, "gaps": []}  # fmt: skip
+                await bridge.send(binary_batch(header, block))
+                in_flight += 1
+            if not in_flight:
+                return stream_id, acked, time.perf_counter() - start
+            reply = json.loads(await bridge.recv())
+            if reply.get("type") != "ack" or reply.get("duplicate"):
+                raise RuntimeError(f"the server did not store a batch: {reply}")
+            acked += reply["n_samples"]
+            in_flight -= 1
+
+
+def server_rate(site: Site, batch_samples: int, seconds: float) -> tuple[float, int, int]:
+    """(durable samples/s, acknowledged, stored) of ``STATIONS`` streams sent at once."""
+    trials = [site.new_trial() for _ in range(STATIONS)]
+
+    async def run() -> list[tuple[str, int, float]]:
+        return await asyncio.gather(*(_station(site, t, batch_samples, seconds) for t in trials))
+
+    results = asyncio.run(run())
+    acked = sum(n for _, n, _ in results)
+    stored = sum(site.stored_samples(stream_id) for stream_id, _, _ in results)
+    return acked / max(elapsed for _, _, elapsed in results), acked, stored
+
+
+def goal(rate: float) -> str:
+    met = "met" if rate >= GOAL_SAMPLES_PER_S else "NOT met"
+    return f"goal {GOAL_SAMPLES_PER_S}: ratio {rate / GOAL_SAMPLES_PER_S:.2f} ({met})"
+
+
+def throughput_report(folder: Path, seconds: float) -> None:
+    """Durable ingest on SQLite against this disk's limits, then the analysis catching up."""
+    fsyncs = fsyncs_per_second(folder, min(seconds, 3.0))
+    print(f"this disk: {fsyncs:.0f} one-row commits/s of raw SQLite (synchronous=FULL)")
+    print("durable ingest, one server process on SQLite (ack after commit, fsync on)")
+    site = Site(folder / "throughput")
+    try:
+        for batch in BATCH_SIZES:
+            raw = raw_sqlite_rate(folder, batch, min(seconds, 3.0))
+            rate, acked, stored = server_rate(site, batch, seconds)
+            if stored != acked:
+                raise RuntimeError(f"{acked} samples acknowledged but {stored} stored")
+            limit = fsyncs * batch
+            print(
+                f"  {batch:6d}-sample batches: server {rate:8.0f} samples/s  {goal(rate)}\n"
+                f"  {'':21s}raw sqlite3 insert {raw:8.0f} (server/raw {rate / raw:.2f}); "
+                f"fsync-bound limit {limit:9.0f} (server/limit {rate / limit:.2f}); "
+                f"stored {stored} of {acked} acked"
+            )
+        for batch in (GOAL_BATCH, 1000):
+            rate, processed, acked, stored = throughput(site, batch, seconds)
+            print(
+                f"  bridge client (synthetic reader), {batch}-sample batches: {rate:8.0f} "
+                f"samples/s (stored {stored} of {acked} acked; analysed meanwhile "
+                f"{processed:.0f} samples/s)"
+            )
+        backlog, start = site.backlog(), time.monotonic()
+        while site.backlog() > 0 and time.monotonic() - start < 4 * seconds:
+            time.sleep(0.5)
+        left, spent = site.backlog(), time.monotonic() - start
+        print(
+            f"  analysis behind the acks: {backlog} samples waiting; {backlog - left} analysed "
+            f"in {spent:.1f} s ({(backlog - left) / spent:.0f} samples/s), {left} left"
+        )
+    finally:
+        site.close()
+
+
+def postgres_report() -> None:
+    """One against two ``forceskill serve`` processes on one PostgreSQL database."""
+    result = measure_scale_ingest(stations=4, batches=10, batch_samples=GOAL_BATCH)
+    acked = result["acked_samples_per_s"]
+    ratio = result["acked_ratio_two_vs_one"]
+    met = "met" if ratio >= GOAL_TWO_PROCESSES else "NOT met"
+    print(
+        f"durable ingest on PostgreSQL, {result['stations']} streams of {GOAL_BATCH}-sample "
+        f"batches: one process {acked['1_process']} samples/s, two {acked['2_process']}; "
+        f"two / one {ratio:.2f}  goal >= {GOAL_TWO_PROCESSES}: {met}  (rounds "
+        f"{result['acked_rounds']}, load average {result['load_average_1min']} on "
+        f"{result['cpus']} CPUs)"
+    )
+
+
 def collect_latencies(site: Site, trial_id: int, t0: float, seconds: float) -> np.ndarray:
     """Latency (s) of every sample the live socket delivers during ``seconds``.
 
@@ -280,31 +462,18 @@ def describe(name: str, latencies: np.ndarray, goal_ms: float | None) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=8.0, help="length of each run")
+    parser.add_argument("--skip-latency", action="store_true")
+    parser.add_argument("--skip-postgres", action="store_true")
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as folder:
-        site = Site(Path(folder))
+    with tempfile.TemporaryDirectory() as name:
+        folder = Path(name)
+        throughput_report(folder, args.seconds)
+        if not args.skip_postgres:
+            postgres_report()
+        if args.skip_latency:
+            return
+        site = Site(folder / "latency")  # a fresh server: no analysis backlog
         try:
-            print("durable throughput through the bridge path (ack after commit, fsync on)")
-            naive, _, naive_acked, naive_stored = throughput(site, 1, min(args.seconds, 4.0))
-            print(
-                f"  {'one commit per sample (naive baseline)':40s} {naive:8.0f} samples/s"
-                f"  (stored {naive_stored} of {naive_acked} acked)"
-            )
-            for batch in (1000, 250):
-                rate, processed, acked, stored = throughput(site, batch, args.seconds)
-                print(
-                    f"  {f'{batch}-sample batches':40s} {rate:8.0f} samples/s"
-                    f"  goal {GOAL_SAMPLES_PER_S}: ratio {rate / GOAL_SAMPLES_PER_S:.2f}"
-                    f"  vs naive: x{rate / naive:.0f}  (stored {stored} of {acked} acked;"
-                    f" processed meanwhile {processed:.0f} samples/s)"
-                )
-            start, backlog = time.monotonic(), site.backlog()
-            while site.backlog() > 0:
-                time.sleep(0.5)
-            print(
-                f"  processing caught up with a backlog of {backlog} samples in"
-                f" {time.monotonic() - start:.1f} s (processing runs behind the acks)"
-            )
             print("latency, emulator write -> live WebSocket client receive")
             for rate_hz, seconds in ((30, max(args.seconds, 10.0)), (1000, args.seconds)):
                 goal = GOAL_P99_MS_30HZ if rate_hz == 30 else None

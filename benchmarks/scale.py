@@ -10,7 +10,7 @@ with ratings). Through the API in process (FastAPI's test client, an admin token
 
 - cohort figures (``GET /api/v1/figures/cohort``) and cohort analytics
   (``GET /api/v1/analytics/cohort``) of each cohort against the reference cohort's; goals:
-  at most 3x at 1,000 trials and 10x at 10,000;
+  at most 3x at 1,000 trials and at 10,000 (issue 28);
 - the trials list of each cohort, 50 a page: its last page by keyset (``after``) and by offset
   (``page``) against its first page (keyset should stay flat);
 - the report of one reference trial (``GET /api/v1/figures/trials/{id}``) after each cohort was
@@ -55,7 +55,8 @@ from forceskill.storage.engine import transaction  # noqa: E402
 from forceskill.storage.migrate import upgrade  # noqa: E402
 from forceskill.storage.models import Trial, User, UserRole  # noqa: E402
 
-GOALS = {1000: 3.0, 10000: 10.0}  # cohort size -> largest ratio against the 18-trial cohort
+GOALS = {1000: 3.0, 10000: 3.0}  # cohort size -> largest ratio against the 18-trial cohort
+FLAT = 1.5  # the largest ratio a read that should not grow with the cohort may show
 
 
 def _median_time(call: Callable[[], Any], repeats: int) -> float:
@@ -141,7 +142,7 @@ def _list_lines(client: TestClient, cohort_id: int, size: int, repeats: int) -> 
         baseline, seconds = _paired_times(first, last, repeats)
         lines.append(
             f"  trials list page {last_page:>4} by {how}: {seconds:8.4f} s  (page 1 alongside: "
-            f"{baseline:.4f} s)  ratio {seconds / baseline:6.2f}x"
+            f"{baseline:.4f} s)  ratio {seconds / baseline:6.2f}x  ({_flat(seconds / baseline)})"
         )
     return lines
 
@@ -155,6 +156,11 @@ def _ratio_line(name: str, size: int, seconds: float, baseline: float) -> str:
         f"  {name:<18} {size:>6} trials: {seconds:8.3f} s  (18 trials alongside: "
         f"{baseline:.3f} s)  ratio {ratio:6.2f}x  ({verdict})"
     )
+
+
+def _flat(ratio: float) -> str:
+    """The verdict on a read that should stay flat in cohort size."""
+    return f"goal flat, <= {FLAT:g}x: {'met' if ratio <= FLAT else 'NOT met'}"
 
 
 def _run_optional(script: str, function: str) -> None:
@@ -241,7 +247,8 @@ def main() -> None:
                 baseline, seconds = _paired_times(small_report, _get(client, report), args.repeats)
                 print(
                     f"  trial report with {stored:>6} trials stored: {seconds:8.3f} s  (a site of "
-                    f"18 alongside: {baseline:.3f} s)  ratio {seconds / baseline:6.2f}x (flat: 1x)"
+                    f"18 alongside: {baseline:.3f} s)  ratio {seconds / baseline:6.2f}x "
+                    f"({_flat(seconds / baseline)})"
                 )
         client.close()
         small.close()

@@ -1,12 +1,12 @@
 """Aggregate durable ingest with two API processes against one (issue 13 item 4), in one run.
 
-Run: ``python3 benchmarks/scale_ingest.py [--stations 4] [--batches 40] [--batch-samples 250]
+Run: ``python3 benchmarks/scale_ingest.py [--stations 4] [--batches 10] [--batch-samples 10000]
 [--rounds 2]``; ``benchmarks/scale.py`` calls :func:`measure_scale_ingest` and prints its dict.
 
 Two ``forceskill serve`` processes, A and B, run on one fresh PostgreSQL database (no broker:
 storing a batch needs none). ``stations`` bridge connections (one per recording trial, each its
-own stream) send pre-encoded batches of rest-noise samples, ``window`` batches ahead of their
-acknowledgements, as the bridge does. A server acknowledges a batch only after committing it,
+own stream) send pre-encoded binary batches of rest-noise samples, ``window`` batches ahead of
+their acknowledgements, as the bridge does. A server acknowledges a batch only after committing it,
 so acknowledged samples per second is durable throughput. Configurations: every station on A
 (one process), then stations split evenly over A and B (two processes); the same two processes
 run throughout, B idle in the first. Rounds run in ABBA order (1, 2, 2, 1, ...) so a drift of
@@ -48,6 +48,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from websockets.asyncio.client import connect
 
+from forceskill.instrument.sample_block import SampleBlock
+from forceskill.services.ingest.bridge import binary_batch
 from forceskill.storage.engine import make_engine, make_session_factory
 from forceskill.storage.models import (
     StreamChunk,
@@ -148,26 +150,25 @@ def _wait_ready(url: str, timeout: float = 180.0) -> None:
             time.sleep(0.2)
 
 
-def station_messages(trial_id: int, batches: int, batch_samples: int) -> tuple[str, list[str]]:
-    """One station's stream id and its batches, JSON-encoded before the clock starts."""
+def station_messages(trial_id: int, batches: int, batch_samples: int) -> tuple[str, list[bytes]]:
+    """One station's stream id and its batches, encoded as the bridge sends them (binary: a
+    JSON header and the samples as one block) before the clock starts."""
     stream_id = f"bench-{uuid.uuid4().hex[:16]}"
-    noise = np.random.default_rng(trial_id).integers(-10, 11, batches * batch_samples).tolist()
+    rng = np.random.default_rng(trial_id)
     messages = []
     for b in range(batches):
-        first = b * batch_samples
-        rows = [
-            [seq, seq * 33_333, 10_000_000 + noise[seq], 5_000_000, 0]
-            for seq in range(first, first + batch_samples)
-        ]
-        message: dict[str, Any] = {
-            "type": "batch", "stream_id": stream_id, "trial_id": trial_id,
-            "first_seq": first, "samples": rows, "gaps": [],
-        }  # fmt: skip
-        messages.append(json.dumps(message))
+        seq = np.arange(b * batch_samples, (b + 1) * batch_samples)
+        block = SampleBlock(
+            seq, seq * 33_333, 10_000_000 + rng.integers(-10, 11, seq.size),
+            np.full(seq.size, 5_000_000), np.zeros(seq.size, dtype=np.int64),
+        )  # fmt: skip
+        header = {"type": "batch", "stream_id": stream_id, "trial_id": trial_id,
+                  "first_seq": int(seq[0]), "gaps": []}  # fmt: skip
+        messages.append(binary_batch(header, block))
     return stream_id, messages
 
 
-async def _station(url: str, token: str, messages: list[str], window: int) -> int:
+async def _station(url: str, token: str, messages: list[bytes], window: int) -> int:
     """Send every batch, at most ``window`` unacknowledged; returns the samples acknowledged."""
     acked = 0
     ws_url = url.replace("http://", "ws://", 1) + BRIDGE
@@ -189,7 +190,7 @@ async def _station(url: str, token: str, messages: list[str], window: int) -> in
 
 
 async def _run(
-    targets: Sequence[str], token: str, streams: Sequence[list[str]], window: int
+    targets: Sequence[str], token: str, streams: Sequence[list[bytes]], window: int
 ) -> tuple[int, float]:
     """All stations at once (station k on ``targets[k]``); returns (acked samples, seconds)."""
     start = time.perf_counter()
@@ -224,7 +225,11 @@ def _measure(
 
 
 def measure_scale_ingest(
-    stations: int = 4, batches: int = 40, batch_samples: int = 250, window: int = 8, rounds: int = 2
+    stations: int = 4,
+    batches: int = 10,
+    batch_samples: int = 10_000,
+    window: int = 8,
+    rounds: int = 2,
 ) -> dict[str, Any]:
     """Durable samples/s acknowledged by one API process and by two on one database."""
     if not (1 <= stations <= 64 and 1 <= batches <= 10_000 and 1 <= batch_samples <= 10_000):
@@ -267,8 +272,8 @@ def measure_scale_ingest(
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stations", type=int, default=4)
-    parser.add_argument("--batches", type=int, default=40)
-    parser.add_argument("--batch-samples", type=int, default=250)
+    parser.add_argument("--batches", type=int, default=10)
+    parser.add_argument("--batch-samples", type=int, default=10_000)
     parser.add_argument("--window", type=int, default=8)
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()

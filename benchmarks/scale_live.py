@@ -14,6 +14,12 @@ same for both clients; the difference between the two is what the fan-out adds, 
 sample by sample (receipt on B - receipt on A). Reported: p50, p99 and the largest latency of
 each client, the p99 ratio B / A, and samples a client never received; the goal is
 p99 <= 100 ms on B at 30 Hz. Needs PostgreSQL at 127.0.0.1:5432 and Redis at 127.0.0.1:6379.
+
+Why its numbers differ from ``benchmarks/ingest.py``'s (issue 28): it times from when this
+script sent a one-sample batch, so it counts the commit-then-ack and the analysis but neither a
+sensor nor a bridge's batching, and it waits for each ack before sending the next batch. The
+sensor-to-browser latency of every path, with one method, is ``benchmarks/live_latency.py``;
+this script stays for what it isolates: what the fan-out adds (B - A, sample by sample).
 """
 
 from __future__ import annotations

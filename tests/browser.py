@@ -20,10 +20,17 @@ CHROMIUM_ARGS = [
 ]  # fmt: skip
 
 
+EXPECT_TIMEOUT_MS = 30_000
+"""How long an ``expect`` waits for its condition: Playwright's 5 s default failed a passing
+test on a loaded machine (the admin page's user table); a met condition returns at once."""
+
+
 @pytest.fixture(scope="session")
 def playwright_driver() -> Iterator[object]:
     """The one sync Playwright of the session (every browser is launched from it)."""
-    from playwright.sync_api import sync_playwright
+    from playwright.sync_api import expect, sync_playwright
+
+    expect.set_options(timeout=EXPECT_TIMEOUT_MS)
 
     if not Path(CHROMIUM).exists():
         pytest.fail("Debian chromium is missing: run ./scripts/test, which installs it")

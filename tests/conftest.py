@@ -19,6 +19,7 @@ from forceskill.storage.engine import make_engine
 from forceskill.storage.migrate import upgrade
 from tests import factories
 from tests.browser import browser, camera_browser, camera_page, page, playwright_driver
+from tests.databases import new_migrated_postgres, new_migrated_sqlite
 
 # one Playwright for e2e and packaging tests: one chromium, and one with a fake camera
 __all__ = ["browser", "camera_browser", "camera_page", "page", "playwright_driver"]
@@ -55,15 +56,31 @@ def _drop_postgres_database(url: str) -> None:
         conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
 
 
-def new_database_url(kind: str, folder: Path) -> str:
-    """A fresh, empty database of `kind`; PostgreSQL is required in CI, else skipped if absent."""
-    if kind == "sqlite":
-        return f"sqlite:///{folder / f'test-{uuid.uuid4().hex[:8]}.db'}"
+def _require_postgres() -> None:
+    """Fail in CI, else skip the test, when the PostgreSQL server is not reachable."""
     if not _postgres_available():
         if os.environ.get("CI"):
             pytest.fail("PostgreSQL on 127.0.0.1:5432 is required in CI")
         pytest.skip("PostgreSQL on 127.0.0.1:5432 is not reachable")
+
+
+def new_database_url(kind: str, folder: Path) -> str:
+    """A fresh, empty database of `kind`; PostgreSQL is required in CI, else skipped if absent."""
+    if kind == "sqlite":
+        return f"sqlite:///{folder / f'test-{uuid.uuid4().hex[:8]}.db'}"
+    _require_postgres()
     return _create_postgres_database()
+
+
+def new_migrated_database_url(kind: str, folder: Path) -> str:
+    """A fresh database of `kind` at the newest revision, copied from one this process migrated
+    (tests/databases.py); skipped without PostgreSQL as `new_database_url` is."""
+    if kind == "sqlite":
+        url = f"sqlite:///{folder / f'test-{uuid.uuid4().hex[:8]}.db'}"
+        new_migrated_sqlite(url)
+        return url
+    _require_postgres()
+    return new_migrated_postgres(POSTGRES_ADMIN_URL, f"forceskill_test_{uuid.uuid4().hex[:10]}")
 
 
 class MigratedDatabases:

@@ -5,9 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import date
 
+from argon2 import PasswordHasher
 from sqlalchemy.orm import Session
 
-from forceskill.services.accounts.security import hash_password
 from forceskill.services.catalog.trials import excision_of, side_of
 from forceskill.storage.models import (
     Cohort,
@@ -23,7 +23,11 @@ from forceskill.storage.models import (
 )
 
 PASSWORD = "correct horse battery"
-_HASH = hash_password(PASSWORD)
+# argon2id at its lightest cost: the service verifies a hash with the cost the hash itself
+# records, so every login of these accounts runs the real verification path (argon2id, the
+# service's hasher) in about a millisecond instead of the service's full cost (0.1-0.5 s per
+# login, paid by hundreds of tests); accounts created through the service keep the full cost.
+_HASH = PasswordHasher(time_cost=1, memory_cost=8, parallelism=1).hash(PASSWORD)
 
 
 def user(session: Session, email: str, role: UserRole) -> User:

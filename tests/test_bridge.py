@@ -31,11 +31,11 @@ from forceskill.bridge import (
     bridge_url,
 )
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
+from forceskill.instrument.sample_block import decode_block
 from forceskill.reference_data import data_dir
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.accounts.users import create_token, revoke_token
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import (
     ApiToken,
     Incision,
@@ -47,6 +47,7 @@ from forceskill.storage.models import (
 )
 from forceskill.storage.models_ingest import IngestStream
 from tests import factories
+from tests.databases import new_migrated_sqlite
 
 SECRET = "bridge-test-secret-" + "x" * 32
 
@@ -74,6 +75,25 @@ def test_batches_are_sealed_by_size_or_age_and_never_change() -> None:
     assert buffer.ack(10, duplicate=False) is None  # acknowledged twice: nothing left to drop
     assert [b.first_seq for b in buffer.unacked()] == [0, 20, 25]
     assert buffer.stats.acked_samples == 10
+
+
+def test_sealing_by_age_waits_for_the_previous_acknowledgement() -> None:
+    buffer = BatchBuffer(
+        batch_samples=10, max_delay_s=0.05, max_buffered_samples=1000, max_waiting=1
+    )
+    buffer.add(rows(0, 3), [], now=0.0)
+    assert buffer.due_in(now=0.02) == pytest.approx(0.03)
+    assert buffer.seal_due(now=0.06)  # nothing awaits an ack: sealed by age
+    buffer.add(rows(3, 4), [], now=0.07)
+    assert buffer.due_in(now=0.2) is None  # the batch at 0 is not acknowledged yet
+    assert not buffer.seal_due(now=0.2)
+    buffer.add(rows(7, 8), [], now=0.2)  # the open batch keeps filling, and seals by size
+    assert [(b.first_seq, len(b.rows)) for b in buffer.unacked()] == [(0, 3), (3, 10)]
+    buffer.ack(0, duplicate=False)
+    buffer.ack(3, duplicate=False)
+    assert buffer.seal_due(now=0.26)  # acknowledged and old enough: what gathered goes
+    assert [(b.first_seq, len(b.rows)) for b in buffer.unacked()] == [(13, 2)]
+    assert buffer.due_in(now=0.3) is None  # no open batch
 
 
 def test_a_full_buffer_drops_the_oldest_batch_as_a_reported_gap() -> None:
@@ -165,7 +185,7 @@ def running(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Server, 
     """One server for the module (its start-up imports take seconds), its database and a
     trainee's token with the ingest and read scopes."""
     path = tmp_path_factory.mktemp("server") / "server.db"
-    upgrade(f"sqlite:///{path}")
+    new_migrated_sqlite(f"sqlite:///{path}")
     engine = make_engine(f"sqlite:///{path}")
     db = make_session_factory(engine)
     with db() as session:
@@ -265,7 +285,7 @@ def test_samples_acknowledged_before_a_sigkill_are_stored_exactly_once(site: Sit
     with site.db() as session:
         mine = StreamChunk.stream_id == bridge.stream_id
         chunks = {
-            c.first_seq: [row[0] for row in c.samples["rows"]]
+            c.first_seq: decode_block(c.block).seq.tolist()
             for c in session.scalars(select(StreamChunk).where(mine))
         }
         stream = session.scalar(

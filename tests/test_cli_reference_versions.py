@@ -27,9 +27,9 @@ from forceskill.storage.engine import (
     read_transaction,
     transaction,
 )
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import AuditEntry, ReferenceModel, User, UserRole
 from tests import factories
+from tests.databases import new_migrated_sqlite
 from tests.services.test_reference_versions import count, run_job
 
 ADMIN = "cli-admin@test.local"
@@ -62,7 +62,7 @@ class Site:
 @pytest.fixture
 def site(tmp_path: Path) -> Iterator[Site]:
     path = tmp_path / "site.db"
-    upgrade(f"sqlite:///{path}")
+    new_migrated_sqlite(f"sqlite:///{path}")
     engine = make_engine(f"sqlite:///{path}")
     factory = make_session_factory(engine)
     with transaction(factory) as session:

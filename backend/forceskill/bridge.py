@@ -1,15 +1,20 @@
 """``forceskill bridge``: read a scalpel on this computer and stream it to a forceskill server.
 
 A reader thread polls the serial port (:class:`~forceskill.instrument.reader.ScalpelReader`:
-protocol detection, gaps, reconnect) and cuts the samples into batches, rows
-``[seq, t_us, active, reference, errors]``. A batch is sealed when it holds ``batch_samples``
-samples or its first sample is ``max_delay_s`` old, and never changes after that, so it is
-identified by ``(stream_id, first_seq)``. Sealed batches stay in a bounded buffer until the
-server acknowledges them (it acknowledges only after committing); after a disconnect they are
-all sent again, oldest first, and the server stores each exactly once. If the server stays
-away so long that the buffer is full, the oldest batch is dropped and reported to the server
-as a gap (reason ``bridge_overflow``), never silently. A gap the reader reports seals the open
-batch, so each gap travels with the batch that follows it.
+protocol detection, gaps, reconnect) and cuts the samples into batches, rows ``[seq, t_us,
+active, reference, errors]``, sent as binary messages (a JSON header and the samples as one
+block: ``services.ingest.bridge.binary_batch``). A batch is sealed when it holds
+``batch_samples`` samples, or when its first sample is ``max_delay_s`` old and the batch before
+it has been acknowledged: while the server commits one batch, the samples that arrive gather
+into the next one instead of queueing as many small batches behind a commit each (a server
+slower than ``max_delay_s`` per commit would otherwise fall behind without end, and every sample
+with it). A batch never changes once sealed, so it is identified by ``(stream_id, first_seq)``.
+Sealed batches stay in a bounded buffer until the server acknowledges them (it acknowledges only
+after committing); after a disconnect they are all sent again, oldest first, and the server
+stores each exactly once. If the server stays away so long that the buffer is full, the oldest
+batch is dropped and reported to the server as a gap (reason ``bridge_overflow``), never
+silently. A gap the reader reports seals the open batch, so each gap travels with the batch that
+follows it.
 
 Failover: ``--server`` may name up to eight servers of one site (``URL1,URL2``, each API process
 of a scaled-out deployment on one database). The bridge streams to one at a time; when it is
@@ -45,7 +50,8 @@ from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 
 from forceskill.instrument.protocol import Protocol
 from forceskill.instrument.reader import Gap, Sample, ScalpelReader
-from forceskill.services.ingest.bridge import MAX_BATCH_SAMPLES, MAX_MESSAGE_BYTES
+from forceskill.instrument.sample_block import block_from_rows
+from forceskill.services.ingest.bridge import MAX_BATCH_SAMPLES, MAX_MESSAGE_BYTES, binary_batch
 
 logger = logging.getLogger(__name__)
 
@@ -168,12 +174,22 @@ class BatchBuffer:
     batch_samples : int
         Samples per batch.
     max_delay_s : float
-        Longest time a sample waits in the open batch.
+        Age of the open batch's first sample at which it is sealed (once ``max_waiting``
+        allows).
     max_buffered_samples : int
         Bound on unacknowledged samples; beyond it the oldest batch is dropped (as a gap).
+    max_waiting : int or None
+        Sealing by age waits while this many sealed batches are unacknowledged (the client
+        tries again on each acknowledgement); None: it never waits.
     """
 
-    def __init__(self, batch_samples: int, max_delay_s: float, max_buffered_samples: int) -> None:
+    def __init__(
+        self,
+        batch_samples: int,
+        max_delay_s: float,
+        max_buffered_samples: int,
+        max_waiting: int | None = None,
+    ) -> None:
         if not 1 <= batch_samples <= MAX_BATCH_SAMPLES:
             raise BridgeOptionsError(f"batch_samples must be between 1 and {MAX_BATCH_SAMPLES}")
         if max_delay_s <= 0 or max_buffered_samples < batch_samples:
@@ -183,6 +199,7 @@ class BatchBuffer:
         self.batch_samples = batch_samples
         self.max_delay_s = max_delay_s
         self.max_buffered_samples = max_buffered_samples
+        self.max_waiting = max_waiting
         self.stats = BridgeStats()
         self._lock = threading.Lock()
         self._sealed: deque[Batch] = deque()
@@ -210,12 +227,28 @@ class BatchBuffer:
         return sealed
 
     def seal_due(self, now: float, force: bool = False) -> bool:
-        """Seal the open batch if its first sample waited ``max_delay_s`` (or ``force``)."""
+        """Seal the open batch if its first sample waited ``max_delay_s`` and fewer than
+        ``max_waiting`` batches await their acknowledgement (or ``force``)."""
         with self._lock:
-            if self._open is None or not (force or now - self._open.opened_at >= self.max_delay_s):
+            if self._open is None:
+                return False
+            due = now - self._open.opened_at >= self.max_delay_s and not self._waiting()
+            if not (force or due):
                 return False
             self._seal()
             return True
+
+    def due_in(self, now: float) -> float | None:
+        """Seconds until the open batch is old enough to seal (None: no open batch, or it
+        waits for an acknowledgement, which seals it)."""
+        with self._lock:
+            if self._open is None or self._waiting():
+                return None
+            return max(0.0, self._open.opened_at + self.max_delay_s - now)
+
+    def _waiting(self) -> bool:
+        """Whether sealing by age waits for an acknowledgement (call with the lock held)."""
+        return self.max_waiting is not None and len(self._sealed) >= self.max_waiting
 
     def _seal(self) -> None:
         assert self._open is not None
@@ -276,9 +309,11 @@ class BridgeClient:
     stream_id : str, optional
         Continue an earlier stream; a new one by default.
     batch_samples, max_delay_s, max_buffered_samples
-        Batching and the bound of the unacknowledged buffer (see :class:`BatchBuffer`).
+        Batching and the bound of the unacknowledged buffer (see :class:`BatchBuffer`; a
+        batch is sealed by age only once the one before it is acknowledged).
     window : int
-        Batches sent ahead of their acknowledgement.
+        Batches sent ahead of their acknowledgement (full batches, and those left
+        unacknowledged by a lost connection).
     nominal_rate_hz : float
         Sample rate the reader assumes to estimate gaps in the text protocol.
     reader_factory : callable
@@ -315,7 +350,7 @@ class BridgeClient:
         self.stream_id = stream_id or f"bridge-{uuid4().hex[:16]}"
         self.window = window
         self.on_ack = on_ack
-        self.buffer = BatchBuffer(batch_samples, max_delay_s, max_buffered_samples)
+        self.buffer = BatchBuffer(batch_samples, max_delay_s, max_buffered_samples, max_waiting=1)
         self._reader = reader_factory(port, protocol=protocol, nominal_rate_hz=nominal_rate_hz)
         self._stop = threading.Event()
         self._reading_done = threading.Event()
@@ -371,7 +406,8 @@ class BridgeClient:
         try:
             while not self._stop.is_set() and (deadline is None or time.monotonic() < deadline):
                 rows, gaps = [], []
-                for event in self._reader.poll(0.02):
+                due = self.buffer.due_in(time.monotonic())  # never sleep past a batch's age
+                for event in self._reader.poll(0.02 if due is None else min(0.02, due + 1e-4)):
                     if isinstance(event, Sample):
                         errors = int(event.active_errors) | int(event.reference_errors) << 4
                         rows.append(
@@ -463,7 +499,7 @@ class BridgeClient:
                         break
                     if batch.first_seq in in_flight:
                         continue
-                    await socket.send(json.dumps(self._message(batch, first)))
+                    await socket.send(self._message(batch, first))
                     first = False
                     in_flight[batch.first_seq] = batch
                     batch.sends += 1
@@ -488,17 +524,19 @@ class BridgeClient:
                 batch = self.buffer.ack(first_seq, bool(reply.get("duplicate")))
                 if batch is not None and self.on_ack is not None:
                     self.on_ack(batch)
+                self.buffer.seal_due(time.monotonic())  # what gathered while it was stored
                 assert self._wake is not None
                 self._wake.set()
 
-    def _message(self, batch: Batch, with_device: bool) -> dict[str, Any]:
+    def _message(self, batch: Batch, with_device: bool) -> bytes:
+        """The batch as a binary message (its samples as one block, see
+        :func:`~forceskill.services.ingest.bridge.binary_batch`)."""
         stats = self._reader.stats
-        message: dict[str, Any] = {
+        header: dict[str, Any] = {
             "type": "batch",
             "stream_id": self.stream_id,
             "trial_id": self.trial_id,
             "first_seq": batch.first_seq,
-            "samples": batch.rows,
             "gaps": batch.gaps,
             "counters": {
                 "crc_errors": stats.crc_errors,
@@ -509,10 +547,10 @@ class BridgeClient:
         }
         if with_device:
             info = self._reader.info
-            message["device"] = {
+            header["device"] = {
                 "port": self._reader.port,
                 "protocol": stats.protocol.value if stats.protocol else None,
                 "serial_number": info.serial_number if info else None,
                 "firmware_version": info.firmware_version if info else None,
             }
-        return message
+        return binary_batch(header, block_from_rows(batch.rows))

@@ -1,5 +1,5 @@
 """The `forceskill` command: demo, serve, worker, db, import, analyse, reference, progression,
-backup, restore, user, bridge, emulate and robot."""
+backup, restore, export, erase, user, bridge, emulate and robot."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import sys
 from collections.abc import Callable, Sequence
 
 from forceskill.cli_backup import add_backup_commands
+from forceskill.cli_export import add_export_commands
+from forceskill.cli_governance import add_governance_commands
 from forceskill.cli_options import add_database, settings_from
 from forceskill.cli_progression import add_progression_command
 from forceskill.cli_reference import add_reference_commands
@@ -61,6 +63,9 @@ def _serve(settings: Settings, workers: int = 1) -> None:
 
     from forceskill.api.app import create_app
     from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
+    from forceskill.services.ingest.live import favour_live_threads
+
+    favour_live_threads()
 
     options = {
         "host": settings.host,
@@ -498,6 +503,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_reference_commands(commands)
     add_progression_command(commands)
     add_backup_commands(commands)
+    add_export_commands(commands)
+    add_governance_commands(commands)
 
     user = commands.add_parser("user", help="accounts")
     user.add_argument("action", choices=["password"], help="'password': set a new random one")
@@ -515,7 +522,13 @@ def build_parser() -> argparse.ArgumentParser:
     bridge.add_argument("--trial", type=int, help="trial id (default: newest recording trial)")
     bridge.add_argument("--protocol", choices=["auto", "framed", "text"], default="auto")
     bridge.add_argument("--stream-id", help="continue an earlier stream")
-    bridge.add_argument("--batch-samples", type=int, default=250, help="samples per batch")
+    bridge.add_argument(
+        "--batch-samples",
+        type=int,
+        default=250,
+        help="most samples per batch (1-10,000); a batch is also sealed once its first sample "
+        "is 10 ms old, which decides at a scalpel's rates (docs/architecture.md)",
+    )
     bridge.add_argument("--rate", type=float, default=30.0, help="nominal sample rate, Hz")
     bridge.add_argument("--duration", type=float, help="stop after this many seconds")
     bridge.set_defaults(func=cmd_bridge)

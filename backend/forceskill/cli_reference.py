@@ -280,7 +280,9 @@ def add_reference_commands(commands: argparse._SubParsersAction) -> None:
     )
     actions = reference.add_subparsers(dest="reference_command", required=True)
     build = actions.add_parser("build", help="fit a cohort directory into a reference model")
-    build.add_argument("directory", help="folder with forces.csv and trials.csv")
+    build.add_argument(
+        "directory", help="folder or .zip (a research export) with forces.csv and trials.csv"
+    )
     build.add_argument("--out", required=True, help="REF.json to write")
     build.set_defaults(func=cmd_reference_build)
     report = actions.add_parser(

@@ -225,8 +225,9 @@ class Settings(BaseSettings):
         default=None,
         ge=1,
         le=36_500,
-        description="Days a video is kept after its trial was created; unset: kept until its "
-        "consent is withdrawn or its trial deleted.",
+        description="Days a video is kept after its trial was created, until an admin stores "
+        "the site's retention policy (docs/governance.md), which then rules; unset: kept until "
+        "its consent is withdrawn or its trial deleted.",
     )
 
     def trusted_proxy_list(self) -> list[str]:

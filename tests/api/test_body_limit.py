@@ -15,12 +15,12 @@ from pathlib import Path
 import pytest
 from sqlalchemy import func, select
 from starlette.types import Message
+from tests.databases import new_migrated_sqlite
 from tests.event_loop import run_coroutine
 
 from forceskill.api.body_limit import BodyLimit
 from forceskill.services.accounts.security import hash_password
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import LoginSession, User, UserRole
 
 LIMIT = 1000
@@ -44,7 +44,7 @@ def _free_port() -> int:
 def server(tmp_path: Path) -> Iterator[tuple[int, str]]:
     """A real uvicorn on 127.0.0.1 with FORCESKILL_MAX_UPLOAD_BYTES=1000 and one user."""
     url = f"sqlite:///{tmp_path / 'limit.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     with transaction(make_session_factory(make_engine(url))) as session:
         session.add(
             User(

@@ -9,7 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 from tests import factories
-from tests.conftest import _drop_postgres_database, new_database_url
+from tests.conftest import _drop_postgres_database, new_migrated_database_url
 
 from forceskill.api.app import create_app
 from forceskill.services.accounts import users
@@ -17,7 +17,6 @@ from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.catalog import trials
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import Trial, UserRole
 
 SECRET = "concurrent-trials-" + "s" * 32
@@ -62,8 +61,7 @@ def _post_concurrently(url: str, tokens: list[str], subject_id: int, rounds: int
 
 @pytest.mark.parametrize("kind", ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
 def test_finding_12_concurrent_creates_are_201_or_409_never_500(kind: str, tmp_path: Path):
-    url = new_database_url(kind, tmp_path)
-    upgrade(url)
+    url = new_migrated_database_url(kind, tmp_path)
     try:
         tokens, subject_id = _seed(url, CLIENTS)
         statuses = _post_concurrently(url, tokens, subject_id, rounds=ROUNDS)
@@ -86,8 +84,7 @@ def test_finding_12_two_creates_that_read_the_same_attempt_get_201_and_409(
 ):
     """Both requests choose their attempt before either inserts (held at a barrier): the
     second insert meets the unique constraint, which must be a 409, not a 500."""
-    url = new_database_url("postgres", tmp_path)
-    upgrade(url)
+    url = new_migrated_database_url("postgres", tmp_path)
     try:
         tokens, subject_id = _seed(url, 2)
         both_chose = threading.Barrier(2, timeout=60)

@@ -6,7 +6,6 @@ worker ends with its server, even a SIGKILLed one."""
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import queue
 import signal
@@ -25,7 +24,8 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 from tests import factories
-from tests.conftest import _drop_postgres_database, new_database_url
+from tests.conftest import _drop_postgres_database, new_migrated_database_url
+from tests.databases import new_migrated_sqlite
 
 from forceskill.api.app import create_app
 from forceskill.api.routers.figures import compute_cohort_figures
@@ -41,7 +41,6 @@ from forceskill.storage.engine import (
     read_transaction,
     transaction,
 )
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import CohortInstructor, User, UserRole
 
 SECRET = "heavy-reads-test-" + "s" * 32
@@ -57,8 +56,7 @@ def _token(session: Any, user: User) -> str:
 def site(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[tuple[FastAPI, dict]]:
     """A committed database (the reference cohort fitted, its instructor and a trainee) and
     an app on it allowing one heavy read at once and one waiting; the tokens by role."""
-    url = new_database_url(request.param, tmp_path)
-    upgrade(url)
+    url = new_migrated_database_url(request.param, tmp_path)
     engine = make_engine(url)
     with transaction(make_session_factory(engine)) as session:
         summary = import_reference(session, None, reference_force_n=10.0)
@@ -83,7 +81,34 @@ def _client(app: FastAPI, token: str) -> TestClient:
     return TestClient(app, headers={"Authorization": f"Bearer {token}"})
 
 
-def test_beyond_the_limit_a_heavy_read_waits_or_is_refused_and_light_ones_are_served(site):
+@pytest.fixture
+def earlier_children() -> set[int]:
+    """Child processes running before the test's app exists (an earlier test's report workers
+    still ending in this pytest process): none of them is the app's."""
+    return {pid for pid in _children(os.getpid()) if _running(pid)}
+
+
+def _apps_children(earlier: set[int]) -> list[int]:
+    """The app's worker processes still running, as the kernel says (/proc): multiprocessing's
+    own list can keep a worker that two threads joined at once (the pool's manager and close)."""
+    return [
+        pid
+        for pid in _children(os.getpid())
+        if _running(pid) and pid not in earlier and not _resource_tracker(pid)
+    ]
+
+
+def _resource_tracker(pid: int) -> bool:
+    """multiprocessing's resource tracker, a child of every process that spawns (not a worker)."""
+    try:
+        return b"resource_tracker" in (Path("/proc") / str(pid) / "cmdline").read_bytes()
+    except FileNotFoundError:
+        return False
+
+
+def test_beyond_the_limit_a_heavy_read_waits_or_is_refused_and_light_ones_are_served(
+    earlier_children, site
+):
     app, tokens = site
     answers: queue.Queue[httpx.Response] = queue.Queue()
 
@@ -107,7 +132,7 @@ def test_beyond_the_limit_a_heavy_read_waits_or_is_refused_and_light_ones_are_se
         asker.join()
     assert served.status_code == 200, served.text[:300]
     assert served.json()["n_trials"] == 18
-    assert multiprocessing.active_children()  # the worker that computed it
+    assert _apps_children(earlier_children)  # the worker that computed it
 
     with read_transaction(app.state.session_factory) as session:
         user = session.scalars(select(User).where(User.email == "instructor@test.local")).one()
@@ -131,7 +156,7 @@ def test_beyond_the_limit_a_heavy_read_waits_or_is_refused_and_light_ones_are_se
         "details": None,
     }
     app.state.heavy_reads.close()  # as when the server stops
-    assert not multiprocessing.active_children()
+    assert not _apps_children(earlier_children)
 
 
 def _children(pid: int) -> set[int]:
@@ -165,7 +190,7 @@ def _until(condition: Any, what: str) -> None:
 
 def test_a_heavy_read_worker_ends_with_its_server_even_killed(tmp_path: Path):
     database = tmp_path / "server.db"
-    upgrade(f"sqlite:///{database}")
+    new_migrated_sqlite(f"sqlite:///{database}")
     engine = make_engine(f"sqlite:///{database}")
     with transaction(make_session_factory(engine)) as session:
         token = _token(session, factories.user(session, "t@test.local", UserRole.TRAINEE))

@@ -170,3 +170,22 @@ def test_issue_21_the_import_service_refuses_a_malformed_shape_itself(name, chan
     change(doc)
     with pytest.raises(InvalidInput):
         validate_document(doc)
+
+
+def test_only_an_admin_imports_a_cohort_marked_as_the_reference(as_instructor, as_admin, session):
+    """An instructor's document claiming ``is_reference`` was stored as a reference cohort: its
+    trainees' xAPI statements were then never sent (reference cohorts are the shipped data).
+    It is refused whole now; an admin may still import one (an export of the shipped cohort)."""
+    doc = _document()
+    doc["cohort"]["is_reference"] = True
+    before = snapshot(session)
+    error = assert_error(as_instructor.post("/api/v1/import", json=doc), 403, "forbidden")
+    assert "reference" in error["message"]
+    assert snapshot(session) == before
+    doc["cohort"]["is_reference"] = False
+    assert as_instructor.post("/api/v1/import", json=doc).status_code == 201
+    doc = _document()
+    doc["cohort"] |= {"name": "Imported reference", "is_reference": True}
+    doc["subjects"][0]["code"] = "IMP-02"
+    doc["trials"][0]["subject"] = "IMP-02"
+    assert as_admin.post("/api/v1/import", json=doc).status_code == 201

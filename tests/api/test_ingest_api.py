@@ -15,10 +15,10 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.websockets import WebSocketDisconnect
 from tests import factories
+from tests.databases import new_migrated_sqlite
 
 from forceskill.api.app import create_app
 from forceskill.settings import Settings
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import StreamChunk, Trial
 from forceskill.storage.models_ingest import IngestStream
 
@@ -49,7 +49,7 @@ def overrides() -> dict[str, object]:
 @pytest.fixture
 def site(tmp_path: Path, overrides: dict[str, object]) -> Iterator[Site]:
     url = f"sqlite:///{tmp_path / 'site.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     app = create_app(Settings(database_url=url, secret_key="k" * 48, **overrides))
     db = app.state.session_factory
     with db() as session:

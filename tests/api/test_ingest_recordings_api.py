@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 from tests import factories
+from tests.databases import new_migrated_sqlite
 
 from forceskill.api.app import create_app
 from forceskill.settings import Settings
-from forceskill.storage.migrate import upgrade
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -32,7 +32,7 @@ class Site:
 @pytest.fixture
 def site(tmp_path: Path) -> Iterator[Site]:
     url = f"sqlite:///{tmp_path / 'site.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     app = create_app(Settings(database_url=url, secret_key="k" * 48))
     with app.state.session_factory() as session:
         world = factories.build_world(session)

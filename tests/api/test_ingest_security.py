@@ -21,14 +21,16 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.websockets import WebSocketDisconnect
 from tests import factories
+from tests.databases import new_migrated_sqlite
 from tests.event_loop import run_coroutine
 
 from forceskill.api import sockets
 from forceskill.api.app import create_app
 from forceskill.instrument import ports as port_listing
 from forceskill.instrument.reader import ScalpelReader
+from forceskill.instrument.sample_block import block_from_rows, decode_block
+from forceskill.services.ingest.bridge import binary_batch
 from forceskill.settings import Settings
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import Instrument, StreamChunk
 from forceskill.storage.models_ingest import IngestGap, IngestStream
 
@@ -50,7 +52,7 @@ class Site:
 @pytest.fixture
 def site(tmp_path: Path) -> Iterator[Site]:
     url = f"sqlite:///{tmp_path / 'site.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     settings = Settings(database_url=url, secret_key="k" * 48, serial_ports="/dev/pts/*")
     app = create_app(settings)
     db = app.state.session_factory
@@ -350,6 +352,61 @@ def test_finding_4_websocket_messages_and_batches_are_bounded(site: Site) -> Non
     assert chunks(site) == []
 
 
+def binary(site: Site, first: int, n: int, **extra: Any) -> bytes:
+    """The batch as the bridge sends it: a JSON header, then its samples as one block."""
+    header = {k: v for k, v in batch(site, first, n, **extra).items() if k != "samples"}
+    return binary_batch(header, block_from_rows(rows(first, n)))
+
+
+def test_issue_28_a_binary_batch_is_stored_as_one_block_like_its_json_twin(site: Site) -> None:
+    _, token = new_token(site, ["ingest"])
+    with site.client.websocket_connect(BRIDGE, headers={"Authorization": f"Bearer {token}"}) as s:
+        s.send_bytes(binary(site, 0, 20))
+        assert s.receive_json() == {
+            "type": "ack", "stream_id": "bridge-a", "first_seq": 0, "n_samples": 20,
+            "duplicate": False,
+        }  # fmt: skip
+        s.send_bytes(binary(site, 0, 20))
+        assert s.receive_json()["duplicate"]
+        assert acked(s, batch(site, 0, 20))["duplicate"]  # the same samples sent as JSON
+        s.send_bytes(binary(site, 20, 5))
+        assert not s.receive_json()["duplicate"]
+    with site.db() as session:
+        stored = list(session.scalars(select(StreamChunk).order_by(StreamChunk.first_seq)))
+    assert [(c.first_seq, c.last_seq, c.n_samples) for c in stored] == [(0, 19, 20), (20, 24, 5)]
+    assert decode_block(stored[0].block).rows() == rows(0, 20)
+
+
+def samples_in_header(message: bytes) -> bytes:
+    """The message with a ``samples`` field added to its header (its length updated)."""
+    length = int.from_bytes(message[:4], "little")
+    header = json.loads(message[4 : 4 + length])
+    text = json.dumps({**header, "samples": []}).encode()
+    return len(text).to_bytes(4, "little") + text + message[4 + length :]
+
+
+@pytest.mark.parametrize(
+    ("damage", "message"),
+    [
+        (lambda m: m[:3], "header's length"),
+        (lambda m: (10**6).to_bytes(4, "little") + m[4:], "shorter than the header"),
+        (lambda m: m[:-1], "bytes, not"),
+        (lambda m: m.replace(b"FSB1", b"FSB2"), "FSB1"),
+        (samples_in_header, "samples"),
+    ],
+    ids=["no-length", "short", "truncated-block", "magic", "samples-in-header"],
+)
+def test_issue_28_a_malformed_binary_batch_is_refused_and_nothing_is_stored(
+    site: Site, damage: Any, message: str
+) -> None:
+    _, token = new_token(site, ["ingest"])
+    with site.client.websocket_connect(BRIDGE, headers={"Authorization": f"Bearer {token}"}) as s:
+        s.send_bytes(damage(binary(site, 0, 3)))
+        error, code, _ = refused(s)
+    assert code == 4422 and error["code"] == "invalid_input" and message in error["message"]
+    assert chunks(site) == []
+
+
 # -- finding 13: the bridge stream stays consistent -----------------------------------------
 
 
@@ -367,7 +424,7 @@ def test_finding_13_a_resend_with_other_content_is_a_conflict_and_changes_nothin
     assert code == 4409 and error["code"] == "conflict" and error["first_seq"] == 0
     with site.db() as session:
         (stored,) = session.scalars(select(StreamChunk))
-        assert stored.samples["rows"] == rows(0, 20)
+        assert decode_block(stored.block).rows() == rows(0, 20)
 
 
 def test_finding_13_repeating_a_stored_gap_is_idempotent(site: Site) -> None:

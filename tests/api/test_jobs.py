@@ -9,13 +9,13 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 from tests import factories
 from tests.conftest import login_client
+from tests.databases import new_migrated_sqlite
 from tests.services.jobs_support import DEADLINE_S, finish_job
 
 from forceskill.api.app import create_app
 from forceskill.services.assessment.reference_cohort import import_reference
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import CohortInstructor, ModelFit, Trial
 from forceskill.storage.models_jobs import Job
 
@@ -150,7 +150,7 @@ def test_a_fit_that_cannot_succeed_fails_with_its_reason(app, world, as_trainee)
 def test_the_servers_own_worker_runs_a_posted_fit(tmp_path):
     """A real app on its own SQLite file: the lifespan's embedded worker runs the job."""
     url = f"sqlite:///{tmp_path / 'embedded.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     engine = make_engine(url)
     with transaction(make_session_factory(engine)) as session:
         world = factories.build_world(session)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -14,13 +15,13 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select
 from starlette.websockets import WebSocketDisconnect
 from tests import factories
+from tests.databases import new_migrated_sqlite
 from tests.event_loop import run_coroutine
 
 from forceskill.api.app import create_app
 from forceskill.reference_data import load_trials
 from forceskill.services.ingest.live import LiveHub, LiveSettingsError
 from forceskill.settings import Settings
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import ApiToken
 
 pytestmark = pytest.mark.timeout(120)
@@ -74,6 +75,36 @@ def test_samples_go_out_at_display_rate_with_the_samples_since_the_last_message(
     assert all(m["type"] == "samples" and m["stride"] == 1 for m in messages)
 
 
+def test_samples_and_events_from_an_ingest_thread_arrive_in_order() -> None:
+    async def scenario() -> list[dict]:
+        hub = LiveHub(queue_size=1024, message_rate_hz=1000.0, max_samples_per_message=10_000)
+        sub = hub.subscribe(5)
+
+        def ingest() -> None:  # a reader thread: 500 chunks, an event after every 100th
+            for k in range(500):
+                hub.publish_samples(5, [k], [k / 1000], [0.0])
+                if k % 100 == 99:
+                    hub.publish(5, {"type": "warning", "after": k})
+
+        worker = threading.Thread(target=ingest)
+        worker.start()
+        await asyncio.to_thread(worker.join)
+        received: list[dict] = []
+        while sum(len(m.get("seq", ())) for m in received) < 500 or len(received) < 6:
+            received.append(await asyncio.wait_for(sub.get(), 10))
+        return received
+
+    received = run_coroutine(scenario())
+    seen = -1
+    for message in received:
+        if message["type"] == "samples":
+            assert message["seq"][0] == seen + 1
+            seen = message["seq"][-1]
+        else:
+            assert message["after"] == seen  # after exactly the samples that preceded it
+    assert seen == 499
+
+
 def test_a_message_with_too_many_samples_is_decimated_keeping_the_newest() -> None:
     async def scenario() -> dict:
         hub = LiveHub(max_samples_per_message=100)
@@ -108,7 +139,7 @@ class Site:
 @pytest.fixture
 def site(tmp_path: Path) -> Iterator[Site]:
     url = f"sqlite:///{tmp_path / 'live.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     app = create_app(Settings(database_url=url, secret_key="k" * 48))
     with app.state.session_factory() as session:
         world = factories.build_world(session)

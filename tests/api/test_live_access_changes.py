@@ -21,12 +21,11 @@ from sqlalchemy import delete, event, select, update
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.websockets import WebSocketDisconnect
 from tests import factories
-from tests.conftest import _drop_postgres_database, new_database_url
+from tests.conftest import _drop_postgres_database, new_migrated_database_url
 
 from forceskill.api.app import create_app
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import CohortInstructor, StreamChunk, Subject, Trial
 
 pytestmark = pytest.mark.timeout(120)
@@ -51,8 +50,7 @@ class Site:
 
 @pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
 def site(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Site]:
-    url = new_database_url(request.param, tmp_path)
-    upgrade(url)
+    url = new_migrated_database_url(request.param, tmp_path)
     engine = make_engine(url)
     app = create_app(Settings(database_url=url, secret_key=SECRET))
     try:

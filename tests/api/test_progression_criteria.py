@@ -9,13 +9,16 @@ from datetime import timedelta
 
 import pytest
 from sqlalchemy import func, select
+from tests import factories
+from tests.conftest import login_client
 
 from forceskill import reference_data
 from forceskill.analysis import pipeline
 from forceskill.services.assessment import fitting, reference_evidence
 from forceskill.services.assessment.stored import stored_reference
-from forceskill.storage.models import AuditEntry, Trial
-from forceskill.storage.models_criteria import ProgressionCriterion
+from forceskill.storage.models import AuditEntry, Trial, UserRole
+from forceskill.storage.models_campaigns import CampaignItem
+from forceskill.storage.models_criteria import ProgressionCriterion, ProgressionEvent
 
 CRITERION = "/api/v1/progression/cohorts/{}/criterion"
 SUBJECT = "/api/v1/progression/subjects/{}"
@@ -55,8 +58,8 @@ def _profiles(label: str) -> list[list[float]]:
     return [[10.0 * f for f in p] for p in trial.profiles]
 
 
-def _fitted_trial(client, session, subject_id: int, label: str, **body) -> int:  # type: ignore[no-untyped-def]
-    """A trial of ``label``'s profiles created, uploaded and fitted (the real path); its id."""
+def _uploaded_trial(client, subject_id: int, label: str, **body) -> int:  # type: ignore[no-untyped-def]
+    """A trial of ``label``'s profiles created and uploaded, not fitted yet; its id."""
     created = client.post("/api/v1/trials", json={"subject_id": subject_id, **body})
     assert created.status_code == 201, created.text
     trial_id = created.json()["id"]
@@ -65,8 +68,18 @@ def _fitted_trial(client, session, subject_id: int, label: str, **body) -> int: 
         json={"unit": "newton", "sample_rate_hz": 30.0, "profiles": _profiles(label)},
     )
     assert upload.status_code == 200, upload.text
+    return trial_id
+
+
+def _fit(session, trial_id: int) -> None:  # type: ignore[no-untyped-def]
     fitting.fit_trial(session, session.get_one(Trial, trial_id))
     session.commit()
+
+
+def _fitted_trial(client, session, subject_id: int, label: str, **body) -> int:  # type: ignore[no-untyped-def]
+    """A trial of ``label``'s profiles created, uploaded and fitted (the real path); its id."""
+    trial_id = _uploaded_trial(client, subject_id, label, **body)
+    _fit(session, trial_id)
     return trial_id
 
 
@@ -86,7 +99,7 @@ def test_an_instructor_sets_versions_of_a_criterion_audited(
     url = CRITERION.format(world.cohort.id)
     empty = as_trainee.get(url).json()
     assert empty["current"] is None and empty["history"] == []
-    assert "not connected to criteria" in empty["campaign_consensus"]
+    assert empty["campaigns"] == []  # a trainee manages no campaign
     first = as_instructor.put(url, json=RULE)
     assert first.status_code == 200, first.text
     second = as_instructor.put(url, json=RULE | {"score": {"threshold": 2.5, "lower_bound": True}})
@@ -311,3 +324,173 @@ def test_the_subject_report_draws_the_charts_with_units_and_compares_retention(
     strip = figures["outcome_strip"]["data"]
     schedules = next(t for t in strip if t["name"] == "schedule")["y"]
     assert schedules[-1] == "none"  # the retention test recorded without feedback
+
+
+def test_proficiency_and_relapse_are_stored_once_per_criterion_version(
+    as_instructor, as_trainee, world, session, active_reference
+):
+    cohort, subject = world.cohort.id, world.subject.id
+    first = as_instructor.put(CRITERION.format(cohort), json=RULE).json()
+    ids = [_fitted_trial(as_trainee, session, subject, label) for label in [BAD, GOOD, GOOD, GOOD]]
+    events = as_trainee.get(SUBJECT.format(subject)).json()["events"]
+    assert [(e["kind"], e["trial_id"], e["number"], e["criterion_version"], e["cause"])
+            for e in events] == [("proficient", ids[3], 4, 1, "outcome")]  # fmt: skip
+
+    # judging again (a re-analysis, the unjudged judged) adds no second event
+    fitting.fit_trial(session, session.get_one(Trial, ids[3]))
+    session.commit()
+    as_instructor.post(f"/api/v1/progression/cohorts/{cohort}/outcomes")
+    assert _count(session, ProgressionEvent) == 1
+
+    ids += [_fitted_trial(as_trainee, session, subject, BAD) for _ in range(2)]  # 1.61 + 1.61
+    page = as_instructor.get(COHORT.format(cohort)).json()
+    relapse = page["events"][-1]
+    assert (relapse["kind"], relapse["trial_id"], relapse["number"], relapse["code"]) == (
+        "relapse", ids[5], 6, "S01",
+    )  # fmt: skip
+    [alert] = page["alerts"]
+    assert (alert["kind"], alert["event_id"]) == ("relapse", relapse["id"])
+    assert alert["recorded_at"] == relapse["recorded_at"]
+
+    # a new version the stored outcomes meet records its own events now; the old ones stay
+    second = as_instructor.put(CRITERION.format(cohort), json=RULE | {"limit": 3.0}).json()
+    report = as_trainee.get(SUBJECT.format(subject)).json()
+    assert [(e["kind"], e["criterion_id"], e["cause"]) for e in report["events"]] == [
+        ("proficient", first["id"], "outcome"),
+        ("relapse", first["id"], "outcome"),
+        ("proficient", second["id"], "criterion"),
+        ("relapse", second["id"], "criterion"),
+    ]
+    assert report["tests"]["alerts"][0]["event_id"] == report["events"][3]["id"]
+    # a stricter version the outcomes do not meet records nothing and removes nothing
+    as_instructor.put(CRITERION.format(cohort), json=RULE | {"streak": 5})
+    report = as_trainee.get(SUBJECT.format(subject)).json()
+    assert report["tests"]["proficient"] is False and len(report["events"]) == 4
+    assert _count(session, ProgressionEvent) == 4
+
+
+OSATS = (
+    "respect_for_tissue", "time_and_motion", "instrument_handling", "knowledge_of_instruments",
+    "use_of_assistants", "flow_of_operation", "knowledge_of_procedure",
+)  # fmt: skip
+
+
+def _rate(client, campaign_id: int, item_id: int, value: int):  # type: ignore[no-untyped-def]
+    return client.post(
+        f"/api/v1/campaigns/{campaign_id}/ratings",
+        json={"item": item_id, "scores": dict.fromkeys(OSATS, value), "final": True},
+    )
+
+
+def _two_trial_campaign(app, as_instructor, as_trainee, world, session, name: str):  # type: ignore[no-untyped-def]
+    """Two raters' clients, the BAD and GOOD trials uploaded for the world's subject, and a
+    campaign of both trials that each rater rates; returns (clients, trial ids, campaign id)."""
+    slug = name.lower().replace(" ", "-")
+    raters = [factories.user(session, f"{slug}-{i}@test.local", UserRole.RATER) for i in (1, 2)]
+    session.commit()
+    clients = [login_client(app, r.email) for r in raters]
+    rated = [_uploaded_trial(as_trainee, world.subject.id, label) for label in (BAD, GOOD)]
+    made = as_instructor.post("/api/v1/campaigns", json={
+        "name": name, "form": "osats", "trial_ids": rated,
+        "rater_ids": [r.id for r in raters], "ratings_per_trial": 2, "seed": 7,
+    })  # fmt: skip
+    assert made.status_code == 201, made.text
+    return clients, rated, made.json()["id"]
+
+
+def test_a_campaigns_consensus_judges_a_trial_once_its_raters_have_rated(
+    app, as_instructor, as_trainee, world, session, active_reference
+):
+    clients, rated, campaign = _two_trial_campaign(
+        app, as_instructor, as_trainee, world, session, "Block 1"
+    )
+    subject, cohort = world.subject.id, world.cohort.id
+    offered = as_instructor.get(CRITERION.format(cohort)).json()["campaigns"]
+    assert [(c["id"], c["ratings_per_trial"], c["n_items"]) for c in offered] == [(campaign, 2, 2)]
+
+    url = CRITERION.format(cohort)
+    body = RULE | {"score": None, "campaign": {"campaign_id": campaign, "threshold": 2.0},
+                   "streak": 1}  # fmt: skip
+    for bad, status in (({"campaign_id": 999, "threshold": 2.0}, 404),
+                        ({"campaign_id": campaign, "threshold": 3.5}, 422),
+                        ({"campaign_id": campaign}, 422)):  # fmt: skip
+        assert as_instructor.put(url, json=body | {"campaign": bad}).status_code == status
+    assert _count(session, ProgressionCriterion) == 0
+    assert as_trainee.put(url, json=body).status_code == 403
+    criterion = as_instructor.put(url, json=body)
+    assert criterion.status_code == 200, criterion.text
+    part = criterion.json()["rule"]["campaign"]
+    assert (part["name"], part["ratings_per_trial"], part["form"]) == (
+        "Block 1", 2, {"key": "osats", "version": 1},
+    )  # fmt: skip
+
+    for trial_id in rated:  # fitted before any rating: each waits for its consensus
+        _fit(session, trial_id)
+    outside = _fitted_trial(as_trainee, session, subject, GOOD)  # not in the campaign: fails
+    items = dict(session.execute(
+        select(CampaignItem.trial_id, CampaignItem.id).where(CampaignItem.campaign_id == campaign)
+    ).all())  # fmt: skip
+    assert _rate(clients[0], campaign, items[rated[1]], 5).status_code == 200
+    session.expire_all()
+    report = as_trainee.get(SUBJECT.format(subject)).json()
+    trials = {t["trial_id"]: t for t in report["trials"]}
+    assert trials[rated[1]]["outcome"] is None  # one of the two ratings needed
+    assert trials[outside]["outcome"]["success"] is False
+    assert trials[outside]["outcome"]["detail"]["parts"]["campaign"]["in_campaign"] is False
+
+    assert _rate(clients[1], campaign, items[rated[1]], 4).status_code == 200  # the second
+    for client, value in zip(clients, (1, 2), strict=True):
+        assert _rate(client, campaign, items[rated[0]], value).status_code == 200
+    report = as_trainee.get(SUBJECT.format(subject)).json()
+    trials = {t["trial_id"]: t for t in report["trials"]}
+    good = trials[rated[1]]["outcome"]["detail"]["parts"]["campaign"]
+    # OSATS totals 35 and 28 on 7-35, put on 0-3: 3.0 and 2.25; their mean 2.625
+    assert (good["value"], good["ratings"], good["met"]) == (pytest.approx(2.625), 2, True)
+    bad = trials[rated[0]]["outcome"]["detail"]["parts"]["campaign"]
+    assert (bad["value"], bad["met"]) == (pytest.approx(0.375), False)  # totals 7 and 14
+    # the rating that completed the consensus made the trainee proficient (one success)
+    assert [(e["kind"], e["trial_id"]) for e in report["events"]] == [("proficient", rated[1])]
+    # an amendment after the judgment does not judge the trial again
+    amend = clients[0].post(f"/api/v1/campaigns/{campaign}/ratings", json={
+        "item": items[rated[1]], "scores": dict.fromkeys(OSATS, 1), "final": True,
+        "reason": "second look",
+    })  # fmt: skip
+    assert amend.status_code == 200, amend.text
+    again = as_trainee.get(SUBJECT.format(subject)).json()
+    assert {t["trial_id"]: t for t in again["trials"]}[rated[1]]["outcome"]["success"] is True
+
+
+def test_closing_a_campaign_judges_the_trials_still_waiting_for_its_consensus(
+    app, as_instructor, as_trainee, world, session, active_reference
+):
+    """Was: a trial waiting for a campaign's consensus stayed unjudged once the campaign was
+    closed with its ratings incomplete (no rating could come any more). Closing judges it: its
+    campaign part fails; a trial judged before keeps its outcome."""
+    clients, rated, campaign = _two_trial_campaign(
+        app, as_instructor, as_trainee, world, session, "Block 2"
+    )
+    subject, cohort = world.subject.id, world.cohort.id
+    body = RULE | {"score": None, "campaign": {"campaign_id": campaign, "threshold": 2.0},
+                   "streak": 1}  # fmt: skip
+    assert as_instructor.put(CRITERION.format(cohort), json=body).status_code == 200
+    for trial_id in rated:
+        _fit(session, trial_id)
+    items = dict(session.execute(
+        select(CampaignItem.trial_id, CampaignItem.id).where(CampaignItem.campaign_id == campaign)
+    ).all())  # fmt: skip
+    for client in clients:  # the good trial gets both its ratings, the bad one only one
+        assert _rate(client, campaign, items[rated[1]], 5).status_code == 200
+    assert _rate(clients[0], campaign, items[rated[0]], 5).status_code == 200
+
+    def outcomes() -> dict[int, dict | None]:  # type: ignore[type-arg]
+        report = as_trainee.get(SUBJECT.format(subject)).json()
+        return {t["trial_id"]: t["outcome"] for t in report["trials"]}
+
+    before = outcomes()
+    assert before[rated[0]] is None and before[rated[1]]["success"] is True
+    closed = as_instructor.put(f"/api/v1/campaigns/{campaign}/state", json={"state": "closed"})
+    assert closed.status_code == 200, closed.text
+    after = outcomes()
+    part = after[rated[0]]["detail"]["parts"]["campaign"]
+    assert (after[rated[0]]["success"], part["value"], part["ratings"]) == (False, None, 1)
+    assert after[rated[1]] == before[rated[1]]

@@ -1,6 +1,6 @@
 """Video sync (issue 25 item 2): the server clock the live page times, the stored offset and
 its error (audited, bounded, the trial's writers only), and the force over trial time with its
-events that the report links to the video."""
+events (incision start, peak, end, regime switches) that the report links to the video."""
 
 from __future__ import annotations
 
@@ -13,8 +13,12 @@ from tests import tus_client as tus
 from tests.conftest import login_client
 from tests.media_clips import make_webm
 
+from forceskill.analysis.force_model import ForceModelFit, regime_switches
+from forceskill.services.assessment.fitting import fit_trial, trial_profiles
+from forceskill.services.assessment.reference_cohort import import_reference
+from forceskill.services.assessment.stored import stored_fit
 from forceskill.settings import Settings
-from forceskill.storage.models import AuditEntry, Incision
+from forceskill.storage.models import AuditEntry, CohortInstructor, Incision, Trial
 
 SYNC = "/api/v1/media/trials/{}/sync"
 TIMELINE = "/api/v1/media/trials/{}/timeline"
@@ -103,3 +107,45 @@ def test_uploaded_profiles_have_no_place_in_time(as_trainee, world, app):
     assert (body["placed"], body["unplaced"], body["events"]) == (0, 3, [])
     other = login_client(app, world.other_trainee.email)
     assert other.get(TIMELINE.format(world.trial.id)).status_code == 404
+
+
+def test_a_fitted_trials_regime_switches_are_events_at_their_force_samples(
+    as_instructor, world, session
+):
+    summary = import_reference(session, None, reference_force_n=10.0)
+    session.add(CohortInstructor(cohort_id=summary.cohort_id, user_id=world.instructor.id))
+    trial = session.scalars(select(Trial).where(Trial.label == "B")).one()
+    fit_trial(session, trial)
+    for k, row in enumerate(trial.incisions):  # placed 300 samples apart, forces in newtons
+        force = [10.0 * f for f in row.force_normalised]
+        session.execute(
+            update(Incision).where(Incision.id == row.id).values(first_seq=300 * k, force_n=force)
+        )
+    session.commit()
+    body = as_instructor.get(TIMELINE.format(trial.id)).json()
+    assert body["fitted"] is True
+    profiles, scale = trial_profiles(trial)
+    fit = ForceModelFit.from_dict(stored_fit(session, trial).fit.parameters)
+    expected = [
+        (trial.incisions[s.incision_row].index, (300 * s.incision_row + s.sample) / 30, s.regime)
+        for s in regime_switches(fit, profiles / scale)
+    ]
+    assert len(expected) > 12  # the reference trial's cuts switch regime
+    switches = [
+        (e["incision"], e["t_s"], e["regime"]) for e in body["events"] if e["kind"] == "switch"
+    ]
+    assert sorted(switches) == pytest.approx(sorted(expected))
+    assert {r for _, _, r in switches} == {"L", "U"}
+    trace = body["figure"]["data"][-1]
+    assert trace["customdata"] == [e["t_s"] for e in body["events"]]
+    assert sum("enters regime" in text for text in trace["text"]) == len(expected)
+
+
+def test_an_unfitted_trial_has_no_regime_switches_and_says_so(as_trainee, world, session):
+    rows = session.scalars(select(Incision).where(Incision.trial_id == world.trial.id)).all()
+    for k, row in enumerate(rows):
+        session.execute(update(Incision).where(Incision.id == row.id).values(first_seq=60 * k))
+    session.commit()
+    body = as_trainee.get(TIMELINE.format(world.trial.id)).json()
+    assert body["fitted"] is False
+    assert {e["kind"] for e in body["events"]} == {"start", "peak", "end"}

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import socket
+import sqlite3
 import subprocess
 import sys
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import closing, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,12 +22,23 @@ from tests.browser import screenshot
 __all__ = ["screenshot"]  # the e2e tests import it from here
 
 
+FORCESKILL = [sys.executable, "-m", "forceskill.cli"]
+DEMO_DATABASE = "forceskill.db"  # where `forceskill demo` keeps its site, in its folder
+
+
 @dataclass
 class DemoServer:
     url: str
     passwords: dict[str, str]
     process: subprocess.Popen[str]
     output: list[str] = field(default_factory=list)  # everything it printed, for diagnosis
+    pristine: Path | None = None  # the site as set up, before any test changed it
+
+
+def demo_env(**settings: str) -> dict[str, str]:
+    """This environment without FORCESKILL_ settings, plus ``settings``."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
+    return env | settings
 
 
 def _free_port() -> int:
@@ -81,10 +94,55 @@ def serving_demo(forceskill: list[str], folder: Path, env: dict[str, str]) -> It
             process.wait()
 
 
+def _jobs_settled(database: Path, within_s: float = 600.0) -> None:
+    """Wait until no job of the demo's is queued or running (the reference's evidence, asked
+    for when the demo built it): a copy taken then holds no job its server will never finish."""
+    deadline = time.monotonic() + within_s
+    with closing(sqlite3.connect(f"file:{database}?mode=ro", uri=True)) as db:
+        while db.execute(
+            "SELECT count(*) FROM job WHERE state IN ('queued', 'running')"
+        ).fetchone()[0]:
+            if time.monotonic() > deadline:
+                pytest.fail(f"the demo's jobs did not finish within {within_s:.0f} s")
+            time.sleep(0.2)
+
+
+def _snapshot(folder: Path, into: Path) -> None:
+    """Copy a serving demo's folder into ``into`` once its jobs are done: its database by
+    SQLite's online backup (a consistent copy while the server runs), its other files (the
+    secret key) as they are."""
+    _jobs_settled(folder / DEMO_DATABASE)
+    for item in folder.iterdir():
+        if item.is_file() and not item.name.startswith(DEMO_DATABASE):
+            shutil.copy2(item, into / item.name)
+    with (
+        closing(sqlite3.connect(folder / DEMO_DATABASE)) as source,
+        closing(sqlite3.connect(into / DEMO_DATABASE)) as target,
+    ):
+        source.backup(target)
+
+
 @pytest.fixture(scope="session")
 def demo_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    """`forceskill demo` exactly as the README runs it, in its own folder and port."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("demo"), env) as server:
+    """`forceskill demo` exactly as the README runs it, in its own folder and port; its site is
+    copied once it serves and its jobs are done (``pristine``), for the tests that need a demo
+    of their own."""
+    folder = tmp_path_factory.mktemp("demo")
+    with serving_demo(FORCESKILL, folder, demo_env()) as server:
+        server.pristine = tmp_path_factory.mktemp("demo-pristine")
+        _snapshot(folder, server.pristine)
+        yield server
+
+
+@contextmanager
+def serving_own_demo(
+    demo_server: DemoServer, folder: Path, env: dict[str, str]
+) -> Iterator[DemoServer]:
+    """``forceskill demo`` on a copy of the shared demo's site as it was set up: a fresh demo of
+    its own (``env`` its settings) without importing and fitting the reference cohort again;
+    the accounts' passwords are the shared demo's (the copy does not print them again)."""
+    assert demo_server.pristine is not None
+    shutil.copytree(demo_server.pristine, folder, dirs_exist_ok=True)
+    with serving_demo(FORCESKILL, folder, env) as server:
+        server.passwords = dict(demo_server.passwords) | server.passwords
         yield server

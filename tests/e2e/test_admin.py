@@ -112,3 +112,19 @@ def test_instructor_is_turned_away(page, demo_server):
     expect(page.locator("#admin-denied")).to_contain_text("for administrators")
     assert page.locator("#admin-content").is_hidden()
     assert page.get_by_role("link", name="Admin").count() == 0
+
+
+def test_admin_sets_the_retention_policy(page, demo_server):
+    login(page, demo_server, "admin@forceskill.local", "/admin")
+    expect(page.locator("#retention-source")).to_contain_text("No policy stored yet")
+    page.get_by_label("Videos").fill("0")
+    page.get_by_role("button", name="Save policy").click()
+    expect(page.locator("#retention-error")).to_contain_text("whole days from 1 to 36500")
+    page.get_by_label("Videos").fill("3650")
+    page.get_by_label("Audit rows").fill("36500")
+    page.get_by_role("button", name="Save policy").click()
+    expect(page.locator("#retention-feedback")).to_contain_text("Policy saved")
+    page.reload()
+    expect(page.get_by_label("Videos")).to_have_value("3650")
+    expect(page.get_by_label("Trials (with everything of them)")).to_have_value("")
+    expect(page.locator("#retention-source")).to_contain_text("Stored")

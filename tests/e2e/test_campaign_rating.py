@@ -9,16 +9,14 @@ demo's admin page lists.
 
 from __future__ import annotations
 
-import os
 import re
-import sys
 from collections.abc import Iterator
 
 import httpx
 import pytest
 from playwright.sync_api import expect
 from tests.browser import csp_safe_wait_for_function
-from tests.e2e.conftest import DemoServer, screenshot, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, screenshot, serving_own_demo
 
 pytestmark = pytest.mark.e2e
 
@@ -30,10 +28,10 @@ N_TRIALS = 18
 
 
 @pytest.fixture(scope="module")
-def own_demo(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("campaign-demo"), env) as server:
+def own_demo(tmp_path_factory: pytest.TempPathFactory, demo_server) -> Iterator[DemoServer]:
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("campaign-demo"), demo_env()
+    ) as server:
         admin = httpx.Client(base_url=server.url + "/api/v1", timeout=120)
         login = admin.post(
             "/auth/login", json={"email": ADMIN, "password": server.passwords[ADMIN]}
@@ -152,3 +150,15 @@ def test_three_raters_rate_by_keyboard_and_the_instructor_sees_reliability_updat
     expect(page.locator("#bias-table tbody tr")).to_have_count(3)
     expect(page.locator("#model-line")).to_contain_text("MAE")
     screenshot(page, "campaign-reliability")
+    # closing asks first (it ends the ratings and judges the trials waiting for the consensus)
+    page.get_by_role("button", name="Close campaign").click()
+    expect(page.locator("#close-confirm")).to_be_visible()
+    expect(page.locator("#close-confirm-text")).to_contain_text("judged now")
+    page.get_by_role("button", name="Keep it open").click()
+    expect(page.locator("#close-confirm")).to_be_hidden()
+    expect(page.locator("#detail-meta")).to_contain_text(" · open · ")
+    page.get_by_role("button", name="Close campaign").click()
+    page.get_by_role("button", name="Yes, close it").click()
+    expect(page.locator("#detail-meta")).to_contain_text(" · closed · ")
+    expect(page.locator("#detail-close")).to_be_hidden()
+    expect(page.locator("#close-confirm")).to_be_hidden()

@@ -5,23 +5,21 @@ shared one's cohort figures count each expert's ratings of the reference cohort.
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Iterator
 
 import pytest
 from playwright.sync_api import expect
-from tests.e2e.conftest import DemoServer, screenshot, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, screenshot, serving_own_demo
 from tests.e2e.test_rating import INSTRUCTOR, api_client, open_as, wait_ready
 
 pytestmark = pytest.mark.e2e
 
 
 @pytest.fixture(scope="module")
-def fresh_demo(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("rating-demo"), env) as server:
+def fresh_demo(tmp_path_factory: pytest.TempPathFactory, demo_server) -> Iterator[DemoServer]:
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("rating-demo"), demo_env()
+    ) as server:
         yield server
 
 

@@ -3,12 +3,10 @@ report (a real browser on a demo server of its own, since this adds a trial)."""
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Iterator
 
 import pytest
-from tests.e2e.conftest import DemoServer, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, serving_own_demo
 
 pytestmark = pytest.mark.e2e
 
@@ -24,10 +22,8 @@ RECORD_STATUS = """() => document.addEventListener("DOMContentLoaded", () => {
 
 
 @pytest.fixture(scope="module")
-def own_demo(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("jobs-demo"), env) as server:
+def own_demo(tmp_path_factory: pytest.TempPathFactory, demo_server) -> Iterator[DemoServer]:
+    with serving_own_demo(demo_server, tmp_path_factory.mktemp("jobs-demo"), demo_env()) as server:
         yield server
 
 

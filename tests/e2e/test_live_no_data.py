@@ -5,12 +5,10 @@ trainee an attempt number."""
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Iterator
 
 import pytest
-from tests.e2e.conftest import DemoServer, screenshot, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, screenshot, serving_own_demo
 from tests.e2e.live_support import api, silent_pty, stop_live_sessions
 from tests.e2e.test_shell import login
 
@@ -35,12 +33,13 @@ def silent_port() -> Iterator[str]:
 
 
 @pytest.fixture(scope="module")
-def port_server(tmp_path_factory, silent_port) -> Iterator[DemoServer]:  # type: ignore[no-untyped-def]
+def port_server(tmp_path_factory, silent_port, demo_server) -> Iterator[DemoServer]:  # type: ignore[no-untyped-def]
     """A demo of its own (its trainee starts with no trials) that allows the silent port."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    env["FORCESKILL_SERIAL_PORTS"] = silent_port
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("demo-ports"), env) as server:
+    with serving_own_demo(
+        demo_server,
+        tmp_path_factory.mktemp("demo-ports"),
+        demo_env(FORCESKILL_SERIAL_PORTS=silent_port),
+    ) as server:
         yield server
 
 

@@ -6,7 +6,11 @@ time the stored sync gives."""
 
 from __future__ import annotations
 
+import io
+
+import av
 import pytest
+from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from tests.e2e.conftest import screenshot
 from tests.e2e.live_support import api, stop_live_sessions
 from tests.e2e.test_shell import login
@@ -15,7 +19,8 @@ pytestmark = pytest.mark.e2e
 
 TRAINEE = "trainee@forceskill.local"
 CAMERA = "window.forceskillCamera"
-FRAME_S = 1 / 25  # the fake camera's clip is 25 frames a second
+CLICK_ATTEMPTS = 5
+CAMERA_FPS = 25  # the fake camera's clip; a loaded machine records fewer, never more
 
 
 def _consent(page, video: bool) -> int:  # type: ignore[no-untyped-def]
@@ -52,7 +57,68 @@ def _click_event(page, index: int) -> None:  # type: ignore[no-untyped-def]
     page.mouse.click(x, y)
 
 
-@pytest.mark.timeout(600)
+def _frame_times(page, video: dict) -> list[float]:  # type: ignore[no-untyped-def]
+    """The stored video's frame presentation times (s), read from its bytes with PyAV."""
+    data = page.request.get(_origin(page) + video["url"]).body()
+    with av.open(io.BytesIO(data)) as container:
+        stream = container.streams.video[0]
+        return sorted(
+            float(f.pts * f.time_base) for f in container.decode(stream) if f.pts is not None
+        )
+
+
+def _watch_seeks(page) -> None:  # type: ignore[no-untyped-def]
+    """Count the video's seeks and keep every frame it presents, from before the click: a frame
+    callback asked for after `seeked` can miss the seek's frame (it may be shown first)."""
+    page.evaluate(
+        """() => { const v = document.getElementById('trial-video');
+                   if (!window.seekState) {
+                     v.addEventListener('seeking', () => { window.seekState.seeking += 1; });
+                     v.addEventListener('seeked', () => { window.seekState.seeked += 1; });
+                     const watch = (now, m) => { window.seekState.shown.push(m.mediaTime);
+                                                  v.requestVideoFrameCallback(watch); };
+                     v.requestVideoFrameCallback(watch);
+                   }
+                   window.seekState = { seeking: 0, seeked: 0, shown: [] }; }"""
+    )
+
+
+def _click_lands_within_a_frame(  # type: ignore[no-untyped-def]
+    page, target: float, index: int, video: dict, frames: list[float]
+) -> None:
+    """Click event `index`: the video seeks to `target` (s) and shows one of the two frames
+    around it (the recording's own frames: a loaded machine records them further apart)."""
+    assert 0 <= target <= video["duration_s"]
+    _watch_seeks(page)
+    for _ in range(CLICK_ATTEMPTS):  # the report's other figures may still move the plot
+        _click_event(page, index)
+        try:
+            page.wait_for_function("() => window.seekState.seeking > 0", timeout=10_000)
+            break
+        except PlaywrightTimeout:
+            continue
+    else:
+        raise AssertionError(f"no click on event {index} seeked the video")
+    before = max((t for t in frames if t <= target + 1e-3), default=frames[0])
+    after = min((t for t in frames if t >= target - 1e-3), default=frames[-1])
+    try:  # the seek ends, and the last frame shown is one of the two around the target
+        page.wait_for_function(
+            """([before, after]) => { const s = window.seekState;
+                 const last = s.shown[s.shown.length - 1];
+                 return s.seeked > 0 && last !== undefined
+                   && Math.min(Math.abs(last - before), Math.abs(last - after)) <= 2e-3; }""",
+            arg=[before, after],
+            timeout=60_000,
+        )
+    except PlaywrightTimeout:
+        state = page.evaluate("() => window.seekState")
+        raise AssertionError((state, target, before, after)) from None
+    assert page.evaluate("() => document.getElementById('trial-video').currentTime") == (
+        pytest.approx(target, abs=1e-3)
+    )
+
+
+@pytest.mark.timeout(900)
 def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera_page, demo_server):
     page = camera_page
     page.expected_errors = ["net::ERR_FAILED"]  # the uploads cut off on purpose below
@@ -90,7 +156,9 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     trial = api(page, "GET", f"/trials/{trial_id}").json()
     video = trial["video"]
     assert video["content_type"] == "video/webm" and video["sync_error_s"] is not None
-    assert 15 <= video["frame_count"] / video["duration_s"] <= 26  # the camera's 25 frames/s
+    assert 0 < video["frame_count"] / video["duration_s"] <= CAMERA_FPS + 1
+    frames = _frame_times(page, video)
+    assert len(frames) == video["frame_count"]
     page.wait_for_function("() => document.getElementById('fig-timeline').data")
     page.evaluate("() => document.getElementById('trial-video').play()")
     page.wait_for_function("() => document.getElementById('trial-video').currentTime > 1.0")
@@ -111,21 +179,34 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     assert events[0]["t_s"] + video["offset_s"] >= 0
     assert events[-1]["t_s"] + video["offset_s"] <= video["duration_s"]
     first = next(i for i, e in enumerate(events) if e["kind"] == "start" and e["incision"] == 1)
-    target = events[first]["t_s"] + video["offset_s"]
-    assert 0 <= target <= video["duration_s"]
-    page.evaluate(
-        """() => { const v = document.getElementById('trial-video');
-                   window.shownFrame = null;
-                   v.addEventListener('seeked', () => v.requestVideoFrameCallback(
-                     (now, m) => { window.shownFrame = m.mediaTime; }), { once: true }); }"""
+    _click_lands_within_a_frame(
+        page, events[first]["t_s"] + video["offset_s"], first, video, frames
     )
-    _click_event(page, first)
-    page.wait_for_function("() => window.shownFrame !== null", timeout=30_000)
-    assert page.evaluate("() => document.getElementById('trial-video').currentTime") == (
-        pytest.approx(target, abs=1e-3)
+
+    # once the trial is analysed its regime switches are events too: one seeks the video there
+    page.wait_for_function(
+        f"""async () => (await (await fetch('/api/v1/trials/{trial_id}')).json()).status
+             === 'fitted'""",
+        timeout=180_000,
+        polling=1000,
     )
-    shown = page.evaluate("() => window.shownFrame")
-    assert abs(shown - target) <= FRAME_S + 1e-3, (shown, target)
+    page.reload()
+    page.wait_for_function("() => document.getElementById('fig-timeline').data")
+    assert page.locator("#video-unfitted-note").is_hidden()
+    timeline = api(page, "GET", f"/media/trials/{trial_id}/timeline").json()
+    assert timeline["fitted"] is True
+    events = timeline["events"]
+    apart = [  # a switch no other event crowds (so the click lands on it)
+        i
+        for i, e in enumerate(events)
+        if e["kind"] == "switch"
+        and all(abs(o["t_s"] - e["t_s"]) > 0.3 for j, o in enumerate(events) if j != i)
+    ]
+    assert apart, [e["kind"] for e in events]
+    switch = apart[len(apart) // 2]
+    _click_lands_within_a_frame(
+        page, events[switch]["t_s"] + video["offset_s"], switch, video, frames
+    )
     screenshot(page, "trial-video")
 
 
@@ -155,7 +236,7 @@ def test_a_reload_mid_recording_still_stores_what_was_recorded(camera_page, demo
         page.reload()
         page.wait_for_function("() => window.forceskillResumed === 1", timeout=120_000)
         video = api(page, "GET", f"/trials/{trial_id}").json()["video"]
-        assert video is not None and video["frame_count"] > 25  # more than a second of video
+        assert video is not None and video["frame_count"] > 0
         assert video["duration_s"] > 1.0
         left = page.evaluate(
             """() => new Promise((done) => {

@@ -5,14 +5,12 @@ emulator process ending (checked by its pid)."""
 
 from __future__ import annotations
 
-import os
-import sys
 import time
 from collections.abc import Callable, Iterator
 
 import pytest
 from tests.browser import csp_safe_wait_for_function
-from tests.e2e.conftest import DemoServer, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, serving_own_demo
 from tests.e2e.live_support import api, stop_live_sessions
 from tests.e2e.test_shell import login
 from tests.processes import alive, children_named
@@ -136,12 +134,13 @@ def test_the_trials_list_stops_and_the_trial_report_discards_a_recording_trial(p
 
 
 @pytest.fixture(scope="module")
-def quick_abandon_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
+def quick_abandon_server(
+    tmp_path_factory: pytest.TempPathFactory, demo_server
+) -> Iterator[DemoServer]:
     """The demo with FORCESKILL_ABANDONED_AFTER_S at its least (5 s)."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    env["FORCESKILL_ABANDONED_AFTER_S"] = "5"
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("abandon"), env) as server:
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("abandon"), demo_env(FORCESKILL_ABANDONED_AFTER_S="5")
+    ) as server:
         yield server
 
 

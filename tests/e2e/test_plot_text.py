@@ -4,12 +4,10 @@ own, since this adds a trial with a hostile label)."""
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Iterator
 
 import pytest
-from tests.e2e.conftest import DemoServer, screenshot, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, screenshot, serving_own_demo
 
 pytestmark = pytest.mark.e2e
 
@@ -29,10 +27,10 @@ PLOTS = """(label) => [...document.querySelectorAll('.figure[data-rendered] svg.
 
 
 @pytest.fixture(scope="module")
-def own_demo(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("plot-text-demo"), env) as server:
+def own_demo(tmp_path_factory: pytest.TempPathFactory, demo_server) -> Iterator[DemoServer]:
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("plot-text-demo"), demo_env()
+    ) as server:
         yield server
 
 

@@ -5,12 +5,10 @@ a demo server of its own, since this adds trials and a criterion)."""
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Iterator
 
 import pytest
-from tests.e2e.conftest import DemoServer, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, serving_own_demo
 from tests.e2e.live_support import api
 from tests.e2e.test_shell import login
 
@@ -36,10 +34,10 @@ CRITERION = {
 
 
 @pytest.fixture(scope="module")
-def own_demo(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("progression-demo"), env) as server:
+def own_demo(tmp_path_factory: pytest.TempPathFactory, demo_server) -> Iterator[DemoServer]:
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("progression-demo"), demo_env()
+    ) as server:
         yield server
 
 
@@ -135,9 +133,18 @@ def test_proficient_after_k_in_a_row_then_a_relapse_alerts_the_instructor(page, 
     assert row.locator(".relapsed").inner_text() == "yes"
     alert = page.locator("#progression-alerts li[data-kind='relapse']")
     assert f"trial {relapse['label']}" in alert.inner_text()
+    # both stored as events under version 1, shown beside the alerts
+    recorded = page.locator("#progression-events li")
+    assert [recorded.nth(i).get_attribute("data-kind") for i in range(2)] == [
+        "proficient",
+        "relapse",
+    ]
+    assert "reached proficiency at judged trial 3 under version 1" in recorded.nth(0).inner_text()
+    assert f"relapsed at judged trial {relapse['number']}" in recorded.nth(1).inner_text()
     page.goto(f"{own_demo.url}/subject?id={subject_id}")
     page.wait_for_selector("#progression-alerts li[data-kind='relapse']")
     assert "Relapse" in page.locator("#progression-reading").inner_text()
+    assert page.locator("#progression-events li[data-kind='relapse']").count() == 1
     # the cohort pages' figures computed in the server's worker are done before it stops
     _open_cohort(page, own_demo)
     page.wait_for_function(READY, timeout=240_000)

@@ -8,16 +8,14 @@ of the shared demo sees.
 
 from __future__ import annotations
 
-import os
 import re
-import sys
 import time
 from collections.abc import Iterator
 
 import pytest
 from playwright.sync_api import expect
 from tests.browser import StaleAnswer
-from tests.e2e.conftest import DemoServer, screenshot, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, screenshot, serving_own_demo
 
 pytestmark = pytest.mark.e2e
 
@@ -33,10 +31,10 @@ RECORD_MESSAGES = """() => {
 
 
 @pytest.fixture(scope="module")
-def own_demo(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("reference-demo"), env) as server:
+def own_demo(tmp_path_factory: pytest.TempPathFactory, demo_server) -> Iterator[DemoServer]:
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("reference-demo"), demo_env()
+    ) as server:
         yield server
 
 

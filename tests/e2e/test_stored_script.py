@@ -7,15 +7,13 @@ Runs on its own demo server so the hostile data never reaches the other browser 
 
 from __future__ import annotations
 
-import os
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from itertools import cycle
 
 import httpx
 import pytest
-from tests.e2e.conftest import DemoServer, screenshot, serving_demo
+from tests.e2e.conftest import DemoServer, demo_env, screenshot, serving_own_demo
 
 pytestmark = pytest.mark.e2e
 
@@ -238,10 +236,11 @@ def plant(server: DemoServer) -> Planted:
 @pytest.fixture(scope="module")
 def hostile_server(
     tmp_path_factory: pytest.TempPathFactory,
+    demo_server: DemoServer,
 ) -> Iterator[tuple[DemoServer, Planted]]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("FORCESKILL_")}
-    forceskill = [sys.executable, "-m", "forceskill.cli"]
-    with serving_demo(forceskill, tmp_path_factory.mktemp("hostile-demo"), env) as server:
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("hostile-demo"), demo_env()
+    ) as server:
         yield server, plant(server)
 
 

@@ -33,6 +33,7 @@ from tests.scaleout.servers import (
 )
 
 from forceskill.instrument.emulator import EmulatorOptions, run_emulator
+from forceskill.instrument.sample_block import decode_block
 from forceskill.reference_data import data_dir
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import make_engine, make_session_factory
@@ -100,7 +101,7 @@ def stored(db: sessionmaker[Session], trial_id: int, after: datetime) -> tuple[l
     """Every stored sample's sequence number, and how many chunks were stored after ``after``."""
     with db() as session:
         chunks = list(session.scalars(select(StreamChunk).where(StreamChunk.trial_id == trial_id)))
-        seqs = sorted(row[0] for chunk in chunks for row in chunk.samples["rows"])
+        seqs = sorted(s for chunk in chunks for s in decode_block(chunk.block).seq.tolist())
         return seqs, sum(chunk.received_at > after for chunk in chunks)
 
 

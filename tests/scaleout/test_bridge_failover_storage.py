@@ -18,6 +18,7 @@ from sqlalchemy import Engine, func, select, text, update
 from sqlalchemy.orm import Session, sessionmaker
 from tests import factories
 
+from forceskill.instrument.sample_block import decode_block
 from forceskill.reference_data import load_trials
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.errors import InvalidInput
@@ -141,10 +142,8 @@ def post(
 
 def stored_seqs(db: sessionmaker[Session], trial_id: int) -> list[int]:
     with db() as session:
-        chunks = session.scalars(
-            select(StreamChunk.samples).where(StreamChunk.trial_id == trial_id)
-        )
-        return sorted(row[0] for chunk in chunks for row in chunk["rows"])
+        chunks = session.scalars(select(StreamChunk.block).where(StreamChunk.trial_id == trial_id))
+        return sorted(seq for block in chunks for seq in decode_block(block).seq.tolist())
 
 
 def waits_for_a_lock(db: sessionmaker[Session], process: str) -> bool:

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 import redis
 from fastapi.testclient import TestClient
+from tests.databases import new_migrated_sqlite
 from tests.event_loop import run_coroutine
 
 from forceskill.api.app import create_app
@@ -30,12 +31,12 @@ from forceskill.services.broker.live import (
     LiveSubscriber,
     decode_envelope,
     encode_envelope,
+    merge_samples,
 )
 from forceskill.services.broker.login_limiter import RedisLoginBackoff
 from forceskill.services.broker.runtime import Broker
 from forceskill.services.ingest.live import LiveHub, Subscription
 from forceskill.settings import Settings
-from forceskill.storage.migrate import upgrade
 
 REDIS_URL = os.environ.get("FORCESKILL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
 
@@ -374,7 +375,7 @@ def test_the_app_runs_its_broker_for_its_lifetime_and_none_when_embedded(
     tmp_path: Path, prefix: str
 ) -> None:
     url = f"sqlite:///{tmp_path / 'app.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     before = _broker_threads()
     app = create_app(
         Settings(database_url=url, secret_key="k" * 48, broker_url=REDIS_URL, broker_prefix=prefix)
@@ -439,3 +440,38 @@ def test_the_embedded_app_needs_no_redis_client(tmp_path: Path) -> None:
     )
     assert ran.returncode == 0, ran.stderr
     assert "pip install 'forceskill[scale]'" in ran.stdout
+
+
+def _samples(first: int, n: int, stream: str | None = "s") -> dict:
+    seq = list(range(first, first + n))
+    named = {} if stream is None else {"stream": stream}
+    return {"samples": {"seq": seq, "t": [s / 1000 for s in seq], "force_n": [0.5] * n, **named}}
+
+
+def test_queued_samples_go_out_merged_in_order_and_bounded() -> None:
+    event = {"event": {"type": "incision"}}
+    bodies = [
+        (1, _samples(0, 3)),
+        (1, _samples(3, 2)),
+        (2, _samples(0, 4)),  # another trial
+        (2, _samples(4, 1, stream="other")),  # another stream
+        (2, event),
+        (2, _samples(5, SAMPLES_PER_ENVELOPE - 1, stream="other")),
+        (2, _samples(SAMPLES_PER_ENVELOPE + 4, 2, stream="other")),  # would pass the bound
+    ]
+    merged = merge_samples(bodies)
+    shape = [
+        (trial, body["samples"]["seq"][0], len(body["samples"]["seq"]))
+        if "samples" in body
+        else (trial, "event", 0)
+        for trial, body in merged
+    ]
+    assert shape == [
+        (1, 0, 5),
+        (2, 0, 4),
+        (2, 4, 1),
+        (2, "event", 0),
+        (2, 5, SAMPLES_PER_ENVELOPE - 1),
+        (2, SAMPLES_PER_ENVELOPE + 4, 2),
+    ]
+    assert merged[0][1]["samples"]["t"] == [0.0, 0.001, 0.002, 0.003, 0.004]

@@ -16,6 +16,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select, text
 from sqlalchemy.orm import Session, sessionmaker
 from tests import factories
+from tests.databases import new_migrated_sqlite
 from tests.scaleout.uvicorn_thread import serve
 from tests.services.jobs_support import finished, wait_for
 from tests.synthetic_cohort import add_synthetic_cohort
@@ -35,7 +36,6 @@ from forceskill.storage.engine import (
     read_transaction,
     transaction,
 )
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import ApiToken, Cohort, UserRole
 
 SECRET = "read-path-test-secret-" + "x" * 32
@@ -57,7 +57,7 @@ class Site:
 @pytest.fixture
 def site(tmp_path: Path) -> Iterator[Site]:
     url = f"sqlite:///{tmp_path / 'site.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     app = create_app(Settings(database_url=url, secret_key=SECRET))
     with transaction(app.state.session_factory) as session:
         world = factories.build_world(session)

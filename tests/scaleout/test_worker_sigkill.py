@@ -22,7 +22,7 @@ import pytest
 import redis
 from sqlalchemy import func, select, text
 from sqlalchemy.orm import Session, sessionmaker
-from tests.conftest import _drop_postgres_database, new_database_url
+from tests.conftest import _drop_postgres_database, new_migrated_database_url
 
 from forceskill.services.assessment.fitting import active_reference
 from forceskill.services.assessment.reference_cohort import import_reference
@@ -31,7 +31,6 @@ from forceskill.services.jobs.fit_jobs import submit_trial_fit
 from forceskill.services.jobs.submit import install_dispatcher
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import ModelFit, Trial
 from forceskill.storage.models_jobs import Job, JobState
 
@@ -61,8 +60,7 @@ def prefix() -> Iterator[str]:
 
 @pytest.fixture
 def database_url(tmp_path: Path) -> Iterator[str]:
-    url = new_database_url("postgres", tmp_path)
-    upgrade(url)
+    url = new_migrated_database_url("postgres", tmp_path)
     yield url
     _drop_postgres_database(url)
 

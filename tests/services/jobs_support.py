@@ -8,23 +8,25 @@ from pathlib import Path
 from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
-from tests.conftest import _drop_postgres_database, new_database_url
+from tests.conftest import _drop_postgres_database, new_migrated_database_url
 
 from forceskill.api.schemas.jobs import JobRead
 from forceskill.services.jobs.embedded import run_ready_jobs
 from forceskill.services.jobs.states import JobTiming
 from forceskill.storage.engine import make_engine, make_session_factory, transaction
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models_jobs import Job, JobState
 
 DEADLINE_S = 120.0
 TEST_TIMING = JobTiming(heartbeat_s=1.0, backoff_s=0.05)
+IN_THREAD_TIMING = JobTiming(heartbeat_s=3600.0, backoff_s=0.05)
+"""For jobs run in the test's thread on the shared test app's one connection: a heartbeat
+thread would use that connection at the same time as the job (their savepoints interleave and
+one fails), so such a job never beats; nothing else could claim it meanwhile."""
 
 
 def committed_database(kind: str, folder: Path) -> Iterator[sessionmaker[Session]]:
     """A fresh migrated database whose transactions really commit (workers see each other)."""
-    url = new_database_url(kind, folder)
-    upgrade(url)
+    url = new_migrated_database_url(kind, folder)
     engine = make_engine(url)
     try:
         yield make_session_factory(engine)
@@ -65,7 +67,7 @@ def finish_job(app: Any, response: Any) -> dict[str, Any]:
     assert response.status_code == 202, response.text
     job = response.json()
     assert response.headers["Location"] == f"/api/v1/jobs/{job['id']}"
-    run_ready_jobs(app.state.session_factory, TEST_TIMING)
+    run_ready_jobs(app.state.session_factory, IN_THREAD_TIMING)
     return job_row_json(app, job["id"])
 
 

@@ -9,6 +9,7 @@ import pytest
 from fastapi.testclient import TestClient
 from tests import factories
 from tests.conftest import login_client
+from tests.databases import new_migrated_sqlite
 
 from forceskill.api.app import create_app
 from forceskill.robot.bayesopt import BayesianOptimiser, BayesOptSettings
@@ -19,7 +20,6 @@ from forceskill.services.robot import studies
 from forceskill.services.robot.objectives import simulated_trial
 from forceskill.settings import Settings
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import Incision, Trial, TrialStatus, UserRole
 
 EMAIL = "robotics@test.local"
@@ -37,7 +37,7 @@ def start_server(settings: Settings) -> tuple[object, TestClient]:
 
 def test_study_resumes_after_a_restart_with_the_same_next_ask(tmp_path: Path):
     url = f"sqlite:///{tmp_path / 'robot.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     engine = make_engine(url)
     with make_session_factory(engine)() as session:
         factories.user(session, EMAIL, UserRole.INSTRUCTOR)

@@ -126,7 +126,7 @@ def group_tests(
     ----------
     values : array-like, shape (n,)
         One value per observation (e.g. per force sample, as in Fig. 5.8).
-    groups : sequence, length n
+    groups : sequence or numeric ndarray, length n
         The group (expert score) of each observation.
     alpha : float
         Family-wise error rate of the post-hoc comparisons.
@@ -136,12 +136,18 @@ def group_tests(
     GroupTests
     """
     x = np.asarray(values, dtype=float)
-    labels = list(groups)
-    if x.shape != (len(labels),):
-        raise ValueError("values and groups must have the same length")
-    keys = sorted(set(labels))
-    position = {key: i for i, key in enumerate(keys)}
-    codes = np.fromiter((position[lab] for lab in labels), dtype=int, count=len(labels))
+    if isinstance(groups, np.ndarray) and groups.dtype.kind in "fiu":  # numbers: sorted at once
+        if x.shape != groups.shape:
+            raise ValueError("values and groups must have the same length")
+        unique, codes = np.unique(groups, return_inverse=True)
+        keys = unique.tolist()
+    else:
+        labels = list(groups)
+        if x.shape != (len(labels),):
+            raise ValueError("values and groups must have the same length")
+        keys = sorted(set(labels))
+        position = {key: i for i, key in enumerate(keys)}
+        codes = np.fromiter((position[lab] for lab in labels), dtype=int, count=len(labels))
     samples = [x[codes == i] for i in range(len(keys))]
     usable = [(k, s) for k, s in zip(keys, samples, strict=True) if s.size >= 2]
     if len(usable) < 2:

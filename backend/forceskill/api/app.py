@@ -28,7 +28,9 @@ from forceskill.api.routers import (
     consent,
     exchange,
     experts,
+    exports,
     figures,
+    governance,
     health,
     ingest,
     instruments,
@@ -50,7 +52,7 @@ from forceskill.api.static import mount_frontend
 from forceskill.api.tus import TusEnvelope, tus_patch
 from forceskill.services.accounts.token_use import TokenUseRecorder
 from forceskill.services.broker import broker_for
-from forceskill.services.ingest.live import LiveHub
+from forceskill.services.ingest.live import LiveHub, favour_live_threads
 from forceskill.services.media.store import store_for
 from forceskill.services.xapi import config as xapi_config
 from forceskill.settings import Settings
@@ -69,7 +71,7 @@ def api_router() -> APIRouter:
         health, auth, users, tokens, cohorts, subjects, trials, experts, instruments, exchange,
         ingest, live,
         analysis, audit, figures, robot, references, progression, campaigns, xapi, consent,
-        uploads, media,
+        governance, uploads, media, exports,
     ):  # fmt: skip
         router.include_router(module.router)
     return router
@@ -110,6 +112,7 @@ async def _broker_lifespan(app: FastAPI) -> AsyncIterator[None]:
 
 def app_from_environment() -> FastAPI:
     """The app on the environment's settings: what each `serve --workers` process imports."""
+    favour_live_threads()
     return create_app(Settings())
 
 

@@ -139,11 +139,25 @@ class HeavyReads:
             pool.shutdown(wait=False)
 
     def close(self) -> None:
-        """Stop the worker processes (when the server stops)."""
+        """Stop the worker processes (when the server stops) without waiting for their work.
+
+        Once the server stops, a report still computing is nobody's, and a worker still
+        starting (importing the app at a low priority) would hold the stop until its start
+        ends: 20-30 s measured per stop in the test suite on a loaded machine, whose apps
+        stop a second after they start. So the workers are ended (SIGTERM) and reaped.
+        """
         with self._state:
             pool, self._pool = self._pool, None
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
+        if pool is None:
+            return
+        # ProcessPoolExecutor has no public way to end its workers before Python 3.14; its
+        # table of them is dropped by shutdown, so it is taken first
+        processes = list((pool._processes or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join()
 
 
 def heavy_read(

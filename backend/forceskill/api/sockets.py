@@ -232,15 +232,15 @@ async def send(websocket: WebSocket, message: dict[str, Any]) -> bool:
     return True
 
 
-async def receive_text(websocket: WebSocket, max_bytes: int) -> str:
-    """The next text (or UTF-8 bytes) message, at most ``max_bytes`` long.
+async def receive_message(websocket: WebSocket, max_bytes: int) -> str | bytes:
+    """The next message as it came: text, or bytes (a binary frame); at most ``max_bytes``.
 
     Raises
     ------
     SocketClosed
         The client closed the socket.
-    PayloadTooLarge, InvalidInput
-        A longer message, or bytes that are not UTF-8.
+    PayloadTooLarge
+        A longer message.
     """
     try:
         message = await websocket.receive()
@@ -252,6 +252,20 @@ async def receive_text(websocket: WebSocket, max_bytes: int) -> str:
     size = len(raw) if isinstance(raw, bytes) or raw.isascii() else len(raw.encode())
     if size > max_bytes:
         raise PayloadTooLarge(f"a message may hold at most {max_bytes} bytes")
+    return raw
+
+
+async def receive_text(websocket: WebSocket, max_bytes: int) -> str:
+    """The next text (or UTF-8 bytes) message, at most ``max_bytes`` long.
+
+    Raises
+    ------
+    SocketClosed
+        The client closed the socket.
+    PayloadTooLarge, InvalidInput
+        A longer message, or bytes that are not UTF-8.
+    """
+    raw = await receive_message(websocket, max_bytes)
     if isinstance(raw, bytes):
         try:
             return raw.decode("utf-8")

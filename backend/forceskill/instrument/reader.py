@@ -361,7 +361,8 @@ class ScalpelReader:
         if self._serial is None:
             return self._try_reconnect(timeout)
         try:
-            self._serial.timeout = timeout
+            if self._serial.timeout != timeout:  # pyserial reconfigures the port on every set
+                self._serial.timeout = timeout
             data = self._serial.read(1)
             if data:
                 waiting = self._serial.in_waiting

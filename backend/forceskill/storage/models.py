@@ -13,6 +13,7 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Integer,
+    LargeBinary,
     String,
     Text,
     UniqueConstraint,
@@ -229,7 +230,9 @@ class Incision(Base):
 
 
 class StreamChunk(Base):
-    """Raw samples as received, keyed by stream and first sequence number (exactly once)."""
+    """Raw samples of one batch as received, keyed by stream and first sequence number
+    (exactly once): one binary block of the batch's sample columns
+    (:mod:`forceskill.instrument.sample_block`) with its sequence range, not a row a sample."""
 
     __tablename__ = "stream_chunk"
     __table_args__ = (UniqueConstraint("stream_id", "first_seq"),)
@@ -238,8 +241,9 @@ class StreamChunk(Base):
     trial_id: Mapped[int] = mapped_column(ForeignKey("trial.id", ondelete="CASCADE"), index=True)
     stream_id: Mapped[str] = mapped_column(String(64))
     first_seq: Mapped[int] = mapped_column(Integer)
+    last_seq: Mapped[int] = mapped_column(Integer)
     n_samples: Mapped[int] = mapped_column(Integer)
-    samples: Mapped[dict[str, Any]] = mapped_column(JSON)
+    block: Mapped[bytes] = mapped_column(LargeBinary)
     received_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
@@ -412,6 +416,7 @@ class ReferenceReanalysis(Base):
 from forceskill.storage import (  # noqa: E402, F401
     models_campaigns,
     models_criteria,
+    models_governance,
     models_ingest,
     models_jobs,
     models_media,

@@ -4,7 +4,8 @@ the trainee's goal and self-assessment of a trial.
 A criterion is never edited: setting one adds a version (``progression_criterion``), with the
 proficiency standard it uses copied in. A trial's outcome (``trial_outcome``) is computed when
 its analysis is stored and names the version in force then, so a changed criterion never
-rewrites a past outcome.
+rewrites a past outcome. Reaching proficiency and relapsing are stored as events
+(``progression_event``), once per subject, kind and criterion version.
 """
 
 from __future__ import annotations
@@ -84,6 +85,37 @@ class TrialOutcome(Base):
     score: Mapped[float | None] = mapped_column(Float)
     score_low: Mapped[float | None] = mapped_column(Float)
     detail: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class ProgressionEvent(Base):
+    """A trainee reached proficiency or relapsed under one criterion version, stored once.
+
+    ``trial_id``/``number``: the practice trial at which the sequence reached it and its 1-based
+    position among the judged practice trials; ``cause``: what recorded it, the storing of an
+    outcome (``outcome``) or the setting of the version (``criterion``, for trainees whose stored
+    outcomes already meet it). Unique per subject, criterion version and kind: judging again or
+    recomputing never adds a second, and a later version adds its own beside it.
+    """
+
+    __tablename__ = "progression_event"
+    __table_args__ = (
+        UniqueConstraint("subject_id", "criterion_id", "kind"),
+        CheckConstraint("kind IN ('proficient', 'relapse')", name="kind_values"),
+        CheckConstraint("cause IN ('outcome', 'criterion')", name="cause_values"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    subject_id: Mapped[int] = mapped_column(
+        ForeignKey("subject.id", ondelete="CASCADE"), index=True
+    )
+    trial_id: Mapped[int] = mapped_column(ForeignKey("trial.id", ondelete="CASCADE"), index=True)
+    criterion_id: Mapped[int] = mapped_column(
+        ForeignKey("progression_criterion.id", ondelete="RESTRICT"), index=True
+    )
+    kind: Mapped[str] = mapped_column(String(16))
+    number: Mapped[int] = mapped_column(Integer)
+    cause: Mapped[str] = mapped_column(String(16))
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 

@@ -147,24 +147,22 @@ def label_positions(x: Sequence[float], y: Sequence[float]) -> list[str]:
     return positions
 
 
-def _edges(values: Sequence[float]) -> np.ndarray:
+def _edges(values: np.ndarray) -> np.ndarray:
     """`GRID_SIZE` equal bins over the values (a unit-wide one around a constant)."""
-    low, high = min(values), max(values)
+    low, high = float(values.min()), float(values.max())
     if high <= low:
         low, high = low - 0.5, high + 0.5
     return np.linspace(low, high, GRID_SIZE + 1)
 
 
-def _trial_densities(
-    fig: go.Figure, points: Sequence[Mapping[str, Any]], x: list[float], y: list[float]
-) -> None:
+def _trial_densities(fig: go.Figure, roles: np.ndarray, x: np.ndarray, y: np.ndarray) -> None:
     """Each role's trials as contour lines of its trial count per grid cell, in its colour: the
     counts are binned here, so the figure's size does not grow with the cohort."""
     edges = (_edges(x), _edges(y))
     centres = [(e[:-1] + e[1:]) / 2 for e in edges]
-    for role in sorted({p["role"] for p in points}):
-        chosen = [i for i, p in enumerate(points) if p["role"] == role]
-        counts, _, _ = np.histogram2d([x[i] for i in chosen], [y[i] for i in chosen], bins=edges)
+    for role in sorted(set(roles.tolist())):
+        chosen = roles == role
+        counts, _, _ = np.histogram2d(x[chosen], y[chosen], bins=edges)
         colour = style.ROLE_COLOURS.get(role, style.GREY)
         fig.add_trace(
             go.Contour(
@@ -177,11 +175,24 @@ def _trial_densities(
                 showscale=False,
                 line={"width": 1.5},
                 meta="trial-density",
-                name=f"{role} ({len(chosen)} trials, density)",
+                name=f"{role} ({int(chosen.sum())} trials, density)",
                 showlegend=True,
                 hovertemplate=f"{role}: %{{z:.0f}} trials in this cell<extra></extra>",
             )
         )
+
+
+def _expert_scores(points: Sequence[Mapping[str, Any]]) -> dict[str, np.ndarray]:
+    """Expert code -> every point's score by that expert, shape (n_points,), NaN where unrated;
+    one pass over the points, so a plane costs array operations and not a loop per expert."""
+    experts = sorted({e for p in points for e, s in p["scores"].items() if s is not None})
+    table = np.full((len(experts), len(points)), np.nan)
+    row = {e: i for i, e in enumerate(experts)}
+    for j, point in enumerate(points):
+        for expert, score in point["scores"].items():
+            if score is not None:
+                table[row[expert], j] = score
+    return dict(zip(experts, table, strict=True))
 
 
 def plane_figure(
@@ -207,20 +218,15 @@ def plane_figure(
     """
     if not points:
         raise FigureInputError("no trials to plot on this plane")
-    x = [float(p["coordinates"][x_name]) for p in points]
-    y = [float(p["coordinates"][y_name]) for p in points]
+    x = np.array([p["coordinates"][x_name] for p in points], dtype=float)
+    y = np.array([p["coordinates"][y_name] for p in points], dtype=float)
     dense = len(points) > DENSITY_ABOVE
     surface_of = binned_score_surface if dense else score_surface
-    experts = sorted({e for p in points for e, s in p["scores"].items() if s is not None})
     fig = go.Figure()
     shown = False
-    for expert in experts:
-        rated = [i for i, p in enumerate(points) if p["scores"].get(expert) is not None]
-        surface = surface_of(
-            [x[i] for i in rated],
-            [y[i] for i in rated],
-            [points[i]["scores"][expert] for i in rated],
-        )
+    for expert, scores in _expert_scores(points).items():
+        rated = ~np.isnan(scores)
+        surface = surface_of(x[rated], y[rated], scores[rated])
         if surface is None:
             continue
         grid_x, grid_y, z = surface
@@ -243,7 +249,10 @@ def plane_figure(
             )
         )
         shown = True
-    (_trial_densities if dense else _trial_markers)(fig, points, x, y)
+    if dense:
+        _trial_densities(fig, np.array([p["role"] for p in points]), x, y)
+    else:
+        _trial_markers(fig, points, x.tolist(), y.tolist())
     if dense:
         title += (
             f" ({len(points):,} trials, more than {DENSITY_ABOVE:,}: drawn as density contours "

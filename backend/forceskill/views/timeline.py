@@ -2,7 +2,8 @@
 
 Each incision is drawn where it happened in the trial (from its first sample's sequence
 number), so a video synchronised to the trial can move a cursor over it; the events (each
-incision's start, peak and end) are one marker trace the report page makes clickable.
+incision's start, peak and end, and each switch of its fitted velocity regime) are one marker
+trace the report page makes clickable.
 """
 
 from __future__ import annotations
@@ -15,17 +16,24 @@ import plotly.graph_objects as go
 
 from forceskill.views.style import INK, SEQUENCE, base_layout, to_dict
 
-EVENT_SYMBOLS = {"start": "triangle-right", "peak": "diamond", "end": "triangle-left"}
+EVENT_SYMBOLS = {
+    "start": "triangle-right",
+    "peak": "diamond",
+    "end": "triangle-left",
+    "switch": "circle-open",
+}
 
 
 @dataclass(frozen=True)
 class PlacedIncision:
-    """One incision at its place in the trial: first sample's time (s), rate (Hz), force (N)."""
+    """One incision at its place in the trial: first sample's time (s), rate (Hz), force (N),
+    and where its fitted regime path switches: (sample, regime entered)."""
 
     index: int
     start_s: float
     sample_rate_hz: float
     force_n: np.ndarray
+    switches: tuple[tuple[int, str], ...] = ()
 
     @classmethod
     def of(cls, placed: dict[str, Any]) -> PlacedIncision:
@@ -35,19 +43,36 @@ class PlacedIncision:
             start_s=float(placed["start_s"]),
             sample_rate_hz=float(placed["sample_rate_hz"]),
             force_n=np.asarray(placed["force_n"], dtype=float),
+            switches=tuple((int(k), str(r)) for k, r in placed.get("switches", ())),
         )
 
 
 def events(incisions: list[PlacedIncision]) -> list[dict[str, Any]]:
-    """Each incision's start, peak and end in trial time (s), in time order."""
+    """Each incision's start, peak, end and regime switches in trial time (s), in time order;
+    each with the force (N) there and, for a switch, the regime entered."""
     found = []
     for incision in incisions:
         n = incision.force_n.size
-        peak = int(np.argmax(incision.force_n))
-        for kind, sample in (("start", 0), ("peak", peak), ("end", n - 1)):
-            t = incision.start_s + sample / incision.sample_rate_hz
-            found.append({"kind": kind, "incision": incision.index, "t_s": t})
+        marks = [("start", 0, None), ("peak", int(np.argmax(incision.force_n)), None)]
+        marks += [("switch", k, regime) for k, regime in incision.switches if 0 <= k < n]
+        marks.append(("end", n - 1, None))
+        for kind, sample, regime in marks:
+            found.append(
+                {
+                    "kind": kind,
+                    "incision": incision.index,
+                    "t_s": incision.start_s + sample / incision.sample_rate_hz,
+                    "force_n": float(incision.force_n[sample]),
+                    "regime": regime,
+                }
+            )
     return sorted(found, key=lambda e: (e["t_s"], e["incision"]))
+
+
+def _label(event: dict[str, Any]) -> str:
+    """The hover text of an event: which incision, what happened."""
+    what = f"enters regime {event['regime']}" if event["kind"] == "switch" else event["kind"]
+    return f"incision {event['incision']} {what}"
 
 
 def timeline_figure(incisions: list[PlacedIncision]) -> dict[str, Any]:
@@ -69,18 +94,10 @@ def timeline_figure(incisions: list[PlacedIncision]) -> dict[str, Any]:
             )
         )
     marks = events(incisions)
-    peaks = {i.index: float(np.max(i.force_n)) for i in incisions}
-    starts = {i.index: (float(i.force_n[0]), float(i.force_n[-1])) for i in incisions}
-    y = [
-        peaks[e["incision"]]
-        if e["kind"] == "peak"
-        else starts[e["incision"]][0 if e["kind"] == "start" else 1]
-        for e in marks
-    ]
     figure.add_trace(
         go.Scatter(
             x=[e["t_s"] for e in marks],
-            y=y,
+            y=[e["force_n"] for e in marks],
             mode="markers",
             name="events (click to see the video there)",
             marker={
@@ -89,7 +106,7 @@ def timeline_figure(incisions: list[PlacedIncision]) -> dict[str, Any]:
                 "symbol": [EVENT_SYMBOLS[e["kind"]] for e in marks],
             },
             customdata=[e["t_s"] for e in marks],
-            text=[f"incision {e['incision']} {e['kind']}" for e in marks],
+            text=[_label(e) for e in marks],
             hovertemplate="%{text} · %{x:.2f} s<extra></extra>",
         )
     )

@@ -164,20 +164,39 @@ async function setUpForm() {
   $("campaign-new").hidden = false;
 }
 
+// Closing asks first: it ends the ratings and judges the trials waiting for the consensus.
+function setUpClosing(id) {
+  const ask = (open) => {
+    $("close-confirm").hidden = !open;
+    $("detail-close").disabled = open;
+    if (open) $("close-cancel").focus();
+  };
+  $("detail-close").addEventListener("click", () => ask(true));
+  $("close-cancel").addEventListener("click", () => {
+    ask(false);
+    $("detail-close").focus();
+  });
+  $("close-confirmed").addEventListener("click", async () => {
+    $("close-confirmed").disabled = true;
+    try {
+      await api(`/campaigns/${id}/state`, { method: "PUT", body: { state: "closed" } });
+      ask(false);
+      await refresh(id);
+    } catch (error) {
+      setStatus($("detail-feedback"), message(error), "error");
+    } finally {
+      $("close-confirmed").disabled = false;
+    }
+  });
+}
+
 async function main() {
   const me = await requireUser();
   renderHeader(me);
   const id = queryId("id");
   try {
     if (id !== null) {
-      $("detail-close").addEventListener("click", async () => {
-        try {
-          await api(`/campaigns/${id}/state`, { method: "PUT", body: { state: "closed" } });
-          await refresh(id);
-        } catch (error) {
-          setStatus($("detail-feedback"), message(error), "error");
-        }
-      });
+      setUpClosing(id);
       await follow(id);
     }
     await listCampaigns();

@@ -20,6 +20,7 @@ function describe(criterion) {
   const parts = [];
   if (rule.score) parts.push(`predicted consensus score${rule.score.lower_bound ? " (its interval's lower bound)" : ""} at least ${rule.score.threshold}`);
   if (rule.features) parts.push(`${rule.features.standards.map((s) => s.name).join(", ")} meeting the site's standard (${rule.features.method.replace("_", " ")})`);
+  if (rule.campaign) parts.push(`a consensus rating of at least ${rule.campaign.threshold} in campaign "${rule.campaign.name}" (once its ${rule.campaign.ratings_per_trial} ratings per trial are in)`);
   const limits = criterion.limits;
   return `Version ${criterion.version}: a trial succeeds with ${parts.join(rule.combine === "all" ? " and " : " or ")}; proficient after ${criterion.streak} in a row. `
     + `CUSUM p0 = ${criterion.acceptable}, p1 = ${criterion.unacceptable}, h = ${limits.cusum.limit.toFixed(2)} (LC-CUSUM h = ${limits.lc_cusum.limit.toFixed(2)}, ${limits.cusum.method}); stuck after ${criterion.stuck_window} trials without a new best.`;
@@ -36,6 +37,11 @@ function criterionForm(cohortId, read, say, reload) {
   const method = el("select", { id: "criterion-method", disabled: !usable },
     el("option", { value: "tolerance_interval" }, "Tolerance interval of the experts"),
     el("option", { value: "contrasting_groups", disabled: !read.features.contrasting_groups }, "Contrasting groups"));
+  const campaign = el("select", { id: "criterion-campaign", disabled: read.campaigns.length === 0 },
+    el("option", { value: "" }, "no campaign"),
+    read.campaigns.map((c) => el("option", { value: String(c.id) }, `${c.name} (${c.state}, ${c.ratings_per_trial} ratings per trial, ${c.n_items} trials)`)));
+  campaign.value = rule.campaign ? String(rule.campaign.campaign_id) : "";
+  const consensus = number("criterion-consensus", rule.campaign?.threshold ?? 2, { min: "0", max: "3", step: "0.05" });
   const combine = el("select", { id: "criterion-combine" }, el("option", { value: "all" }, "all parts"), el("option", { value: "any" }, "any part"));
   combine.value = rule.combine ?? "all";
   const streak = number("criterion-streak", current?.streak ?? 2, { min: "1", max: "20", step: "1" });
@@ -50,6 +56,9 @@ function criterionForm(cohortId, read, say, reload) {
     el("fieldset", {}, el("legend", {}, "Features meeting the site's standard"),
       FEATURES.map((name, i) => el("label", { for: `criterion-feature-${name}` }, boxes[i], ` ${name}`)),
       el("label", { for: "criterion-method" }, "Standard"), method),
+    el("fieldset", {}, el("legend", {}, "A campaign's consensus rating"),
+      el("label", { for: "criterion-campaign" }, "Campaign"), campaign,
+      el("label", { for: "criterion-consensus" }, "Consensus at least (0-3)"), consensus),
     el("label", { for: "criterion-combine" }, "A success needs"), combine,
     el("label", { for: "criterion-streak" }, "Successes in a row for proficiency"), streak,
     el("label", { for: "criterion-p0" }, "Acceptable failure rate p0"), p0,
@@ -64,6 +73,7 @@ function criterionForm(cohortId, read, say, reload) {
     const body = {
       score: threshold.value === "" ? null : { threshold: Number(threshold.value), lower_bound: lower.checked },
       features: names.length ? { names, method: method.value } : null,
+      campaign: campaign.value ? { campaign_id: Number(campaign.value), threshold: Number(consensus.value) } : null,
       combine: combine.value,
       streak: Number(streak.value),
       acceptable: Number(p0.value),
@@ -121,15 +131,24 @@ export async function showProgression(container, cohortId, notice = "") {
   if (notice) say(notice);
   const reload = (text) => showProgression(container, cohortId, text);
   const figure = progress.figures.trials_to_proficiency;
+  const events = progress.events.map((e) => el("li", { "data-kind": e.kind, "data-event": String(e.id) },
+    el("a", { href: `/subject?id=${e.subject_id}` }, e.code),
+    ` ${e.kind === "proficient" ? "reached proficiency" : "relapsed"} at judged trial ${e.number} under version ${e.criterion_version}`,
+    e.cause === "criterion" ? " (recorded as that version was set)" : "",
+    `, recorded ${new Date(e.recorded_at).toLocaleString()}`));
   const alerts = progress.alerts.map((a) => el("li", { class: `alert ${a.kind}`, "data-kind": a.kind }, el("a", { href: `/subject?id=${a.subject_id}` }, a.message)));
   fill(container,
     el("h2", {}, "Progression"),
     el("p", { id: "criterion-summary", class: "hint" }, describe(read.current)),
     read.features.reason ? el("p", { id: "criterion-features-note", class: "notice" }, read.features.reason) : null,
-    el("p", { class: "hint" }, "A campaign's consensus rating cannot be a criterion yet: it is not connected to the criteria."),
+    el("p", { id: "criterion-campaign-note", class: "hint" }, read.campaigns.length
+      ? "A trial in the chosen campaign waits for its consensus (the raters' mean, on 0-3) and is judged when its last rating arrives; a trial outside it does not meet that part."
+      : "No campaign you manage: a campaign's consensus rating can be a criterion part once you manage one."),
     criterionForm(cohortId, read, say, reload), status,
     el("h3", {}, "Alerts"),
     alerts.length ? el("ul", { id: "progression-alerts", class: "warnings" }, alerts) : el("p", { id: "progression-alerts", class: "hint" }, "No alerts."),
+    el("h3", {}, "Recorded"),
+    events.length ? el("ul", { id: "progression-events" }, events) : el("p", { id: "progression-events", class: "hint" }, "Nobody has reached proficiency or relapsed yet."),
     el("h3", {}, "Subjects"),
     el("p", { class: "hint" }, `${progress.proficient} proficient (median ${progress.median_trials_to_proficiency ?? "—"} judged trials), ${progress.stuck} stuck, ${progress.relapsed} relapsed.`),
     el("div", { class: "table-scroll" }, table(progress)),

@@ -55,6 +55,11 @@ export async function showProgression(id) {
   const list = document.getElementById("progression-alerts");
   fill(list, alerts.map((a) => el("li", { "data-kind": a.kind }, a.message)));
   list.hidden = alerts.length === 0;
+  const recorded = document.getElementById("progression-events");
+  fill(recorded, report.events.map((e) => el("li", { "data-kind": e.kind },
+    `${e.kind === "proficient" ? "Reached proficiency" : "Relapsed"} at judged trial ${e.number} under criterion version ${e.criterion_version}`
+    + `${e.cause === "criterion" ? " (recorded as that version was set)" : ""}, recorded ${new Date(e.recorded_at).toLocaleString()}.`)));
+  recorded.hidden = report.events.length === 0;
   const retention = document.getElementById("retention");
   fill(retention, report.retention.length
     ? retentionTable(report.retention)

@@ -3,6 +3,7 @@
 import { api, requireUser } from "./api.js";
 import { el, fill } from "./dom.js";
 import { renderHeader } from "./shell.js";
+import { showGovernance } from "./subject-governance.js";
 import { showProgression } from "./subject-progression.js";
 import {
   emptyFigure, explainError, formatNumber, keepFiguresFitted, queryId, renderFigure, setStatus,
@@ -42,6 +43,7 @@ async function main() {
     setStatus(status, message, "error");
     return;
   }
+  showGovernance(me, id);
   let report;
   try {
     report = await api(`/figures/subjects/${id}`);

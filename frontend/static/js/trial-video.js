@@ -1,7 +1,7 @@
 // The trial report's video beside the force: the video (served with Range, so seeking works),
 // the force over trial time (/media/trials/{id}/timeline) with a cursor that follows the video
-// as it plays or is scrubbed, and the force events (each incision's start, peak and end) that
-// seek the video there when clicked. Video time = force time + offset_s (the stored sync).
+// as it plays or is scrubbed, and the force events (each incision's start, peak and end, and
+// each switch of its fitted velocity regime) that seek the video there when clicked. Video time = force time + offset_s (the stored sync).
 import { api } from "./api.js";
 import { renderFigure } from "./plots.js";
 
@@ -23,6 +23,7 @@ export async function showTrialVideo(trial) {
     document.getElementById("video-timeline-note").hidden = false;
     return { video, timeline, plot: null };
   }
+  document.getElementById("video-unfitted-note").hidden = timeline.fitted;
   const plot = await renderFigure("fig-timeline", timeline.figure);
   const offset = trial.video.offset_s;
   const events = plot.data.length - 1; // the events trace is the last

@@ -10,18 +10,18 @@ import tarfile
 import pytest
 from sqlalchemy import func, select
 from tests import factories
+from tests.databases import new_migrated_sqlite
 
 from forceskill.services.backup.archive import create_backup, restore_backup
 from forceskill.services.backup.database import BackupError
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import Trial
 
 
 @pytest.fixture
 def site(tmp_path):
     url = f"sqlite:///{tmp_path / 'site.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     engine = make_engine(url)
     with make_session_factory(engine)() as session:
         factories.build_world(session)

@@ -17,12 +17,13 @@ from pathlib import Path
 
 import pytest
 from sqlalchemy import select
+from tests.databases import new_migrated_sqlite
 from tests.scaleout.servers import ServerProcess, bearer, postgres_database, seed_site
 from tests.services.ingest.test_ingest_pipeline import reference_rows
 from websockets.sync.client import connect
 
+from forceskill.instrument.sample_block import decode_block
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import StreamChunk
 
 pytestmark = pytest.mark.timeout(600)
@@ -43,7 +44,7 @@ def database(kind: str, folder: Path, name: str) -> Iterator[str]:
     if kind == "sqlite":
         url = f"sqlite:///{folder / name}.db"
         if name == "live":
-            upgrade(url)
+            new_migrated_sqlite(url)
         yield url
     else:
         with postgres_database() as url:
@@ -92,7 +93,7 @@ def stored_rows(url: str) -> dict[int, list[int]]:
     engine = make_engine(url)
     with make_session_factory(engine)() as session:
         chunks = session.scalars(select(StreamChunk).where(StreamChunk.stream_id == STREAM))
-        rows = {row[0]: row for chunk in chunks for row in chunk.samples["rows"]}
+        rows = {row[0]: row for chunk in chunks for row in decode_block(chunk.block).rows()}
     engine.dispose()
     return rows
 

@@ -10,16 +10,16 @@ from pathlib import Path
 import pytest
 from sqlalchemy.orm import Session, sessionmaker
 from tests import factories
+from tests.databases import new_migrated_sqlite
 
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 
 
 @pytest.fixture
 def db(tmp_path: Path) -> Iterator[sessionmaker[Session]]:
     """Sessions on a fresh SQLite file (``ingest.db`` in the test's folder)."""
     url = f"sqlite:///{tmp_path / 'ingest.db'}"
-    upgrade(url)
+    new_migrated_sqlite(url)
     engine = make_engine(url)
     yield make_session_factory(engine)
     engine.dispose()

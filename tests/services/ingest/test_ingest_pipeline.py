@@ -18,12 +18,7 @@ from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.errors import Conflict, Forbidden, InvalidInput, NotFound
 from forceskill.services.ingest import IngestRegistry, accept_batch
 from forceskill.services.ingest.live import LiveHub
-from forceskill.services.ingest.pipeline import (
-    PipelineSettings,
-    SampleRowError,
-    StreamPipeline,
-    validate_rows,
-)
+from forceskill.services.ingest.pipeline import PipelineSettings, StreamPipeline
 from forceskill.services.jobs.fit_jobs import TRIAL_FIT
 from forceskill.services.jobs.submit import install_dispatcher
 from forceskill.storage.models import (
@@ -316,26 +311,6 @@ def test_access_and_bad_batches_are_refused_and_change_nothing(db, world, regist
         )
     with db() as session:
         assert session.scalar(select(func.sum(StreamChunk.n_samples))) == 5
-
-
-def test_rows_without_device_time_are_valid() -> None:
-    validate_rows([[4, None, 1, 2, 0], [6, None, 1, 2, 0x10]], after_seq=3)
-
-
-@pytest.mark.parametrize(
-    ("row", "message"),
-    [
-        ([0, 0, 1, 2], "fields"),
-        ([0, 0, 1.5, 2, 0], "integers"),
-        ([0, "x", 1, 2, 0], "t_us"),
-        ([0, 0, 2**28, 2, 0], "28-bit"),
-        ([-1, 0, 1, 2, 0], "outside 0"),
-        ([0, 0, True, 2, 0], "integers"),
-    ],
-)
-def test_malformed_rows_are_named(row: list, message: str) -> None:
-    with pytest.raises(SampleRowError, match=message):
-        validate_rows([row], None)
 
 
 def test_finding_9_a_stream_whose_processing_fails_says_why_and_stops(

@@ -16,13 +16,13 @@ from pathlib import Path
 import pytest
 from sqlalchemy import select
 from tests import factories
+from tests.databases import new_migrated_sqlite
 from tests.lrs import PASSWORD, USERNAME, Ralph
 from tests.scaleout.servers import SECRET, ServerProcess, bearer
 
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.accounts.users import create_token
 from forceskill.storage.engine import make_engine, make_session_factory
-from forceskill.storage.migrate import upgrade
 from forceskill.storage.models import UserRole
 from forceskill.storage.models_xapi import OutboxState, XapiStatement
 
@@ -73,7 +73,7 @@ def proxy(ralph: Ralph) -> Iterator[HoldingProxy]:
 
 def seed(url: str) -> tuple[factories.World, str]:
     """The test world in a fresh SQLite file, and an admin's API token."""
-    upgrade(url)
+    new_migrated_sqlite(url)
     engine = make_engine(url)
     with make_session_factory(engine)() as session:
         world = factories.build_world(session)

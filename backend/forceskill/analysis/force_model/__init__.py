@@ -23,8 +23,9 @@ Sequences are put in a canonical order before fitting, so the result does not de
 order in which incisions are given.
 
 The package: `profiles` (validation, window, canonical order), `fit_result` (the fitted model),
-`multistart_em` (the EM engine), `fit` (`fit_force_model`), `sampling` (synthetic profiles and the
-predictive check) and `estimator` (`ForceModel`). Callers import the public names from here.
+`multistart_em` (the EM engine), `fit` (`fit_force_model`), `regimes` (where the Viterbi regime
+path switches), `sampling` (synthetic profiles and the predictive check) and `estimator`
+(`ForceModel`). Callers import the public names from here.
 """
 
 from forceskill.analysis.force_model.estimator import ForceModel
@@ -38,6 +39,7 @@ from forceskill.analysis.force_model.profiles import (
     canonical_order,
     prepare_profiles,
 )
+from forceskill.analysis.force_model.regimes import RegimeSwitch, regime_switches
 from forceskill.analysis.force_model.sampling import (
     PredictiveCheck,
     SyntheticProfiles,
@@ -53,10 +55,12 @@ __all__ = [
     "InvalidProfilesError",
     "InvalidSettingsError",
     "PredictiveCheck",
+    "RegimeSwitch",
     "SyntheticProfiles",
     "canonical_order",
     "fit_force_model",
     "predictive_check",
     "prepare_profiles",
+    "regime_switches",
     "sample_profiles",
 ]

@@ -21,6 +21,7 @@ from forceskill.analysis.force_model.profiles import (
     canonical_order,
     prepare_profiles,
 )
+from forceskill.analysis.force_model.regimes import regime_names
 from forceskill.analysis.maxwell import DEFAULT_DAMPING, DEFAULT_STIFFNESS, virtual_velocity
 
 logger = logging.getLogger(__name__)
@@ -44,7 +45,7 @@ def _degeneracy_messages(
     variances: np.ndarray, occupancy: np.ndarray, floor: float, n_samples: int
 ) -> list[str]:
     """What is wrong with a fit's regimes: a variance on the floor, an empty regime."""
-    names = _regime_names(len(variances))
+    names = regime_names(len(variances))
     messages = []
     for j, name in enumerate(names):
         if variances[j] <= floor * (1.0 + 1e-9):
@@ -57,11 +58,6 @@ def _degeneracy_messages(
                 f"regime {name} is empty: it explains {occupancy[j]:.2f} of {n_samples} samples"
             )
     return messages
-
-
-def _regime_names(k: int) -> list[str]:
-    """``L``/``U`` for two regimes, else 1..K."""
-    return ["L", "U"] if k == 2 else [str(j + 1) for j in range(k)]
 
 
 def fit_force_model(
@@ -174,7 +170,7 @@ def fit_force_model(
     if n_states > 1 and np.ptp(means) <= 1e-6 * max(np.abs(spread).max(), 1.0):
         messages.append("the regimes coincide: the data show no switching to model")
     degenerate = bool(messages)
-    names = _regime_names(n_states)
+    names = regime_names(n_states)
     for j, name in enumerate(names):
         if dwell[j] > n_t * dt:
             messages.append(

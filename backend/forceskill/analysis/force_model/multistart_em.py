@@ -17,7 +17,11 @@ from sklearn.utils import check_random_state
 
 _LOG_2PI = math.log(2.0 * math.pi)
 MIN_OCCUPANCY_RATIO = 0.005  # a regime holding less than this share of samples is "empty"
-_MERGE_TOL = 1e-3  # running starts this close in (means, log variances, Q) follow one EM path
+_MERGE_TOL = 3e-2
+"""Running starts this close (max abs difference of means, log variances and Q, regimes sorted
+by mean) follow one EM path. 3e-2 rather than 1e-3 spends a fifth fewer E-steps on the 18
+reference trials with the same best log-likelihood (to 2e-4 nats) and the same n_best on
+every trial (benchmarks/force_model.py prints both)."""
 _MAX_EXTRAPOLATION = 3.0  # the longest SQUAREM step, in EM steps' lengths (|a|)
 
 

@@ -35,6 +35,7 @@ from forceskill.api.schemas.jobs import JobRead
 from forceskill.services.accounts.access import Principal
 from forceskill.services.campaigns import (
     campaigns,
+    closing,
     export,
     forms,
     queue,
@@ -138,8 +139,9 @@ def read_campaign(
 def set_state(
     campaign_id: CampaignId, body: CampaignStateSet, principal: CurrentPrincipal, session: DbSession
 ) -> CampaignRead:
-    """Close (or reopen) a campaign; a closed campaign saves no rating."""
-    campaign = campaigns.set_state(session, principal, campaign_id, state=body.state)
+    """Close (or reopen) a campaign; a closed campaign saves no rating, and closing judges the
+    trials waiting for its consensus under a progression criterion (their campaign part fails)."""
+    campaign = closing.set_campaign_state(session, principal, campaign_id, state=body.state)
     return CampaignRead(**campaigns.describe(session, principal, campaign))
 
 

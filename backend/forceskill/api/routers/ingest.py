@@ -8,6 +8,7 @@ import threading
 from collections.abc import AsyncIterator
 from dataclasses import asdict
 from functools import partial
+from typing import Any
 
 from fastapi import APIRouter, FastAPI, Query, Request, WebSocket
 from pydantic import ValidationError
@@ -19,6 +20,7 @@ from forceskill.api.error_responses import declare
 from forceskill.api.schemas.ingest import (
     BridgeAck,
     BridgeBatch,
+    BridgeBatchHeader,
     IngestSessionCreate,
     IngestSessionRead,
     RecordingDiscard,
@@ -26,11 +28,16 @@ from forceskill.api.schemas.ingest import (
     SerialPortRead,
 )
 from forceskill.instrument.protocol import Protocol
+from forceskill.instrument.sample_block import SampleBlock, SampleBlockError, decode_block
 from forceskill.services import ingest
 from forceskill.services.accounts.access import Principal
 from forceskill.services.accounts.socket_auth import SocketCredential
 from forceskill.services.errors import DomainError, InvalidInput
-from forceskill.services.ingest.bridge import MAX_MESSAGE_BYTES
+from forceskill.services.ingest.bridge import (
+    MAX_BATCH_SAMPLES,
+    MAX_MESSAGE_BYTES,
+    split_binary_batch,
+)
 from forceskill.services.ingest.live import LiveHub
 from forceskill.services.ingest.pipeline import PipelineSettings
 from forceskill.services.ingest.recordings import discard_recording, list_recordings
@@ -203,7 +210,8 @@ def discard(
 
 @router.websocket("/bridge")
 async def bridge_socket(websocket: WebSocket) -> None:
-    """Batches in, acknowledgements out; each ack is sent only after its batch is committed.
+    """Batches in (binary, or JSON text), acknowledgements out; each ack is sent only after
+    its batch is committed.
 
     Authenticated by the ``Authorization: Bearer`` header only; closed with 4401 when the
     token is revoked, with 4404 once its caller may no longer record into a trial it has
@@ -221,13 +229,25 @@ async def bridge_socket(websocket: WebSocket) -> None:
         )
 
 
-def _batch(raw: str) -> BridgeBatch:
+def _batch(raw: str | bytes) -> tuple[BridgeBatchHeader, SampleBlock | list[Any]]:
+    """A batch's header and samples: a binary message's block, or a JSON batch's rows."""
     try:
-        return BridgeBatch.model_validate_json(raw)
+        if isinstance(raw, str):
+            batch = BridgeBatch.model_validate_json(raw)
+            return batch, batch.samples
+        header, block = split_binary_batch(raw)
+        parsed = BridgeBatchHeader.model_validate_json(header)
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first.get("loc", ()))
         raise InvalidInput(f"invalid batch: {where}: {first.get('msg')}") from None
+    try:
+        samples = decode_block(block)
+    except SampleBlockError as exc:
+        raise InvalidInput(f"invalid batch: samples: {exc}") from None
+    if len(samples) > MAX_BATCH_SAMPLES:
+        raise InvalidInput(f"invalid batch: samples: at most {MAX_BATCH_SAMPLES} samples")
+    return parsed, samples
 
 
 async def _bridge(
@@ -236,7 +256,7 @@ async def _bridge(
     """Store and acknowledge batches; ``recorded`` gets each trial a batch was stored for."""
     registry = ingest_registry(websocket.app)
     while True:
-        batch = _batch(await sockets.receive_text(websocket, MAX_MESSAGE_BYTES))
+        batch, samples = _batch(await sockets.receive_message(websocket, MAX_MESSAGE_BYTES))
         try:
             ack = await run_in_threadpool(
                 ingest.accept_batch,
@@ -245,7 +265,7 @@ async def _bridge(
                 stream_id=batch.stream_id,
                 trial_id=batch.trial_id,
                 first_seq=batch.first_seq,
-                samples=batch.samples,
+                samples=samples,
                 gaps=[g.model_dump() for g in batch.gaps],
                 device=batch.device.model_dump() if batch.device else None,
                 counters=batch.counters.model_dump() if batch.counters else None,

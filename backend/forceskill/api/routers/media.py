@@ -1,6 +1,6 @@
 """Media: a trial's video with HTTP Range (206, 416) and its poster frame, private to those
-who may read the trial; the media sweep (retention, expired uploads), submitted by each server
-process once per period and on an admin's request."""
+who may read the trial; the sweep (the site's retention policy, expired uploads, orphans),
+submitted by each server process once per period and on an admin's request."""
 
 from __future__ import annotations
 
@@ -127,7 +127,7 @@ def trial_poster(
 
 @router.post("/sweep", status_code=202, dependencies=[require_scope("admin")])
 def sweep(principal: CurrentPrincipal, session: DbSession) -> JSONResponse:
-    """Run the media sweep now (videos past retention, expired uploads, orphaned parts)."""
+    """Run the sweep now (the retention policy, expired uploads, orphaned parts)."""
     principal.require_role(UserRole.ADMIN)
     return accepted(retention.submit_sweep(session, utcnow(), principal))
 
@@ -157,14 +157,15 @@ def set_sync(
     "/trials/{trial_id}/timeline", response_model=TimelineRead, dependencies=[require_scope("read")]
 )
 def trial_timeline(trial_id: int, principal: CurrentPrincipal, session: DbSession) -> TimelineRead:
-    """The force over trial time with each incision's start, peak and end (the report's
-    video-linked plot)."""
-    placed, unplaced = videos.placed_incisions(session, principal, trial_id)
+    """The force over trial time with each incision's start, peak, end and regime switches (the
+    report's video-linked plot)."""
+    placed, unplaced, fitted = videos.placed_incisions(session, principal, trial_id)
     incisions = [PlacedIncision.of(p) for p in placed]
     return TimelineRead(
         trial_id=trial_id,
         placed=len(placed),
         unplaced=unplaced,
+        fitted=fitted,
         events=timeline.events(incisions),
         figure=timeline.timeline_figure(incisions),
     )

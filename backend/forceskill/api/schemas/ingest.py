@@ -8,9 +8,9 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, Field, model_validator
 
 from forceskill.api.schemas.common import ORMModel, StrictInput
+from forceskill.instrument.sample_block import MAX_SEQ
 from forceskill.services.ingest import StreamStatus
 from forceskill.services.ingest.bridge import MAX_BATCH_SAMPLES
-from forceskill.services.ingest.pipeline import MAX_SEQ
 from forceskill.storage.models_ingest import IngestSource, IngestState
 
 Seq = Annotated[int, Field(strict=True, ge=0, le=MAX_SEQ)]
@@ -182,10 +182,11 @@ SampleRow = tuple[
 its range (28-bit LDC1612 codes, 8 error bits, device time in microseconds)."""
 
 
-class BridgeBatch(StrictInput):
-    """One batch from a bridge: rows ``[seq, t_us, active, reference, errors]``, seq rising.
+class BridgeBatchHeader(StrictInput):
+    """A batch without its samples: the JSON header of a binary batch, whose samples follow
+    as one block (``services.ingest.bridge.binary_batch``).
 
-    ``first_seq`` (the first row's seq) and ``stream_id`` identify the batch: a resent batch
+    ``first_seq`` (the first sample's seq) and ``stream_id`` identify the batch: a resent batch
     is acknowledged again without being stored twice. ``gaps`` are losses the bridge's reader
     saw up to this batch; ``counters`` its reader's cumulative counters.
     """
@@ -194,10 +195,16 @@ class BridgeBatch(StrictInput):
     stream_id: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9._:-]+$")
     trial_id: int = Field(strict=True, ge=1, le=MAX_SEQ)
     first_seq: Seq
-    samples: list[SampleRow] = Field(min_length=1, max_length=MAX_BATCH_SAMPLES)
     gaps: list[BridgeGap] = Field(default_factory=list, max_length=1000)
     device: BridgeDevice | None = None
     counters: BridgeCounters | None = None
+
+
+class BridgeBatch(BridgeBatchHeader):
+    """One batch from a bridge as JSON text: rows ``[seq, t_us, active, reference, errors]``,
+    seq rising (see :class:`BridgeBatchHeader`)."""
+
+    samples: list[SampleRow] = Field(min_length=1, max_length=MAX_BATCH_SAMPLES)
 
 
 class BridgeAck(BaseModel):

@@ -54,9 +54,14 @@ class ClockRead(BaseModel):
 
 
 class EventRead(BaseModel):
-    kind: Literal["start", "peak", "end"]
+    """A force event the report seeks the video to: an incision's start, peak or end, or a
+    switch of its fitted velocity regime (Viterbi path of the trial's fit)."""
+
+    kind: Literal["start", "peak", "end", "switch"]
     incision: int
     t_s: float = Field(description="trial time, s")
+    force_n: float = Field(description="force there, N")
+    regime: str | None = Field(description="for a switch: the regime entered (L or U)")
 
 
 class TimelineRead(BaseModel):
@@ -65,5 +70,6 @@ class TimelineRead(BaseModel):
     trial_id: int
     placed: int
     unplaced: int = Field(description="incisions without a place in time (uploaded profiles)")
+    fitted: bool = Field(description="whether regime switches are shown (the trial is fitted)")
     events: list[EventRead]
     figure: dict[str, Any]

@@ -12,6 +12,7 @@ from forceskill.analysis.features import FEATURE_NAMES
 from forceskill.api.schemas.common import Boolean, Integer, Number, PlainText, StrictInput
 from forceskill.services.progression.criteria import (
     MAX_HORIZON,
+    CampaignPart,
     CriterionInput,
     FeaturePart,
     GaussianPart,
@@ -94,6 +95,14 @@ class FeaturePartSet(StrictInput):
     method: Literal["contrasting_groups", "tolerance_interval"] = "tolerance_interval"
 
 
+class CampaignPartSet(StrictInput):
+    """Success needs the trial's consensus rating in a campaign the setter manages at least
+    ``threshold`` (the raters' mean final total put on 0-3)."""
+
+    campaign_id: Integer = Field(ge=1, le=2**31 - 1)
+    threshold: Number = Field(ge=SCORE_RANGE[0], le=SCORE_RANGE[1], description="0-3 score")
+
+
 class GaussianSet(StrictInput):
     """The Gaussian CUSUM of the predicted score, signalling a drop below ``target``."""
 
@@ -108,6 +117,7 @@ class CriterionSet(StrictInput):
 
     score: ScorePartSet | None = None
     features: FeaturePartSet | None = None
+    campaign: CampaignPartSet | None = None
     combine: Literal["all", "any"] = "all"
     streak: Integer = Field(default=2, ge=1, le=20, description="successes in a row")
     acceptable: Rate = Field(default=0.1, description="p0, the acceptable failure rate")
@@ -138,6 +148,9 @@ class CriterionSet(StrictInput):
             else GaussianPart(self.gaussian.target, self.gaussian.sd, self.gaussian.shift),
             gaussian_limit=None if self.gaussian is None else self.gaussian.limit,
             stuck_window=self.stuck_window,
+            campaign=None
+            if self.campaign is None
+            else CampaignPart(self.campaign.campaign_id, self.campaign.threshold),
         )
 
 
@@ -165,12 +178,22 @@ class FeatureAvailability(BaseModel):
     reason: str | None = Field(description="why features cannot be used, for the page")
 
 
+class CampaignChoice(BaseModel):
+    id: int
+    name: str
+    state: Literal["open", "closed"]
+    ratings_per_trial: int = Field(description="final ratings an item needs for its consensus")
+    n_items: int
+
+
 class CohortCriterionRead(BaseModel):
     cohort_id: int
     current: CriterionRead | None
     history: list[CriterionRead]
     features: FeatureAvailability
-    campaign_consensus: str
+    campaigns: list[CampaignChoice] = Field(
+        description="the campaigns the caller manages, whose consensus a criterion may read"
+    )
 
 
 class AssessRead(BaseModel):
@@ -226,6 +249,25 @@ class AlertRead(BaseModel):
     kind: Literal["relapse", "deterioration", "stuck"]
     at: TrialAt
     message: str
+    event_id: int | None = Field(
+        default=None, description="a relapse's stored event under the version in force"
+    )
+    recorded_at: datetime | None = None
+
+
+class ProgressionEventRead(BaseModel):
+    """Reaching proficiency or relapsing, stored once per subject, kind and criterion version."""
+
+    id: int
+    kind: Literal["proficient", "relapse"]
+    trial_id: int = Field(description="the practice trial at which it happened")
+    number: int = Field(description="1-based position among the judged practice trials")
+    criterion_id: int
+    criterion_version: int
+    cause: Literal["outcome", "criterion"] = Field(
+        description="recorded as an outcome was stored, or as a criterion version was set"
+    )
+    recorded_at: datetime
 
 
 class SequentialTestsRead(BaseModel):
@@ -319,6 +361,7 @@ class SubjectProgressRead(BaseModel):
     trials: list[ProgressTrial]
     retention: list[RetentionRead]
     criterion: CriterionRead | None
+    events: list[ProgressionEventRead]
     tests: SequentialTestsRead | None
     experts_level: ExpertsLevel | None
     self_assessment: list[SelfAgainstOthers]
@@ -341,11 +384,17 @@ class CohortAlert(AlertRead):
     code: str
 
 
+class CohortEvent(ProgressionEventRead):
+    subject_id: int
+    code: str
+
+
 class CohortProgressRead(BaseModel):
     cohort_id: int
     criterion: CriterionRead | None
     subjects: list[ProgressRow]
     alerts: list[CohortAlert]
+    events: list[CohortEvent] = Field(description="the stored progression events, oldest first")
     median_trials_to_proficiency: float | None
     proficient: int
     stuck: int

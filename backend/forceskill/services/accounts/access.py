@@ -15,10 +15,12 @@ from sqlalchemy.orm import Session
 from forceskill.services.errors import Forbidden, NotFound
 from forceskill.storage.models import CohortInstructor, Subject, User, UserRole
 
-SCOPES = ("read", "write", "ingest", "robot", "admin", "rate")
+SCOPES = ("read", "write", "ingest", "robot", "admin", "rate", "research")
 ROLE_SCOPES: dict[UserRole, frozenset[str]] = {
     UserRole.ADMIN: frozenset(SCOPES),
-    UserRole.INSTRUCTOR: frozenset({"read", "write", "ingest", "robot", "rate"}),
+    # `research`: the de-identified export of consented subjects (services/exports/research),
+    # of the subjects the account may already read in full (an instructor: their cohorts').
+    UserRole.INSTRUCTOR: frozenset({"read", "write", "ingest", "robot", "rate", "research"}),
     UserRole.TRAINEE: frozenset({"read", "write", "ingest"}),
     # A rater holds only `rate`, which only the campaign rater routes declare: their queues.
     UserRole.RATER: frozenset({"rate"}),

@@ -136,17 +136,31 @@ def _agreement(scores: Sequence[dict[str, float | None]]) -> dict[str, Any]:
 
 
 def _correlations(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Per expert with four or more rated trials: Spearman rho of each parameter and feature."""
+    """Per expert with four or more rated trials: Spearman rho of each parameter and feature.
+
+    Each quantity is read off the points once, as an array over every point, and each
+    expert's rated trials are picked from it, so the cost is one pass plus array work."""
     experts = sorted({e for p in points for e, s in p["scores"].items() if s is not None})
+    columns: dict[tuple[str, str], np.ndarray] = {}
+
+    def column(group: str, name: str) -> np.ndarray:
+        if (group, name) not in columns:
+            columns[group, name] = np.array([p[group][name] for p in points], dtype=float)
+        return columns[group, name]
+
     table = {}
     for expert in experts:
-        rated = [p for p in points if p["scores"].get(expert) is not None]
-        if len(rated) < 4:
+        scores = np.array(
+            [np.nan if (s := p["scores"].get(expert)) is None else s for p in points], dtype=float
+        )
+        rated = np.flatnonzero(~np.isnan(scores))
+        if rated.size < 4:
             continue
-        quantities = {name: [p["parameters"][name] for p in rated] for name in PARAMETER_NAMES} | {
-            name: [p["features"][name] for p in rated] for name in rated[0]["features"]
+        first = points[int(rated[0])]
+        quantities = {name: column("parameters", name)[rated] for name in PARAMETER_NAMES} | {
+            name: column("features", name)[rated] for name in first["features"]
         }
-        rows = metrics.spearman_table(quantities, [p["scores"][expert] for p in rated])
+        rows = metrics.spearman_table(quantities, scores[rated])
         table[expert] = [
             {
                 "name": r.name,
@@ -161,18 +175,28 @@ def _correlations(points: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return table
 
 
-def _force_windows(session: Session, trial_ids: Sequence[int]) -> dict[int, list[float]]:
+def _force_windows(session: Session, trial_ids: Sequence[int]) -> dict[int, np.ndarray]:
     """Trial id -> the first `FIG_WINDOW` normalised samples of each incision, concatenated
-    (finite ones only: a sample stored before uploads were checked is left out)."""
-    windows: dict[int, list[float]] = {trial_id: [] for trial_id in trial_ids}
+    (finite ones only: a sample stored before uploads were checked is left out). A window of
+    floats is filtered as an array; any other (a stored null, a string) sample by sample."""
+    windows: dict[int, list[np.ndarray]] = {trial_id: [] for trial_id in trial_ids}
     rows = session.execute(
         select(Incision.trial_id, Incision.force_normalised)
         .where(Incision.trial_id.in_(list(trial_ids)))
         .order_by(Incision.trial_id, Incision.index)
     )
     for trial_id, force in rows:
-        windows[trial_id] += [v for v in force[:FIG_WINDOW] if finite(v) is not None]
-    return windows
+        window = force[:FIG_WINDOW]
+        if all(type(v) is float for v in window):
+            samples = np.array(window, dtype=float)
+            windows[trial_id].append(samples[np.isfinite(samples)])
+        else:
+            kept = [v for v in window if finite(v) is not None]
+            windows[trial_id].append(np.array(kept, dtype=float))
+    return {
+        trial_id: np.concatenate(parts) if parts else np.empty(0)
+        for trial_id, parts in windows.items()
+    }
 
 
 def evenly_spaced(items: Sequence[int], at_most: int) -> list[int]:
@@ -193,8 +217,10 @@ def _force_samples_by_score(
     result: dict[str, Any] = {}
     for expert in sorted({e for t in trial_ids for e in scores.get(t, {})}):
         graded = [(t, s) for t in chosen if (s := scores[t].get(expert)) is not None]
-        values = np.array([v for t, _ in graded for v in windows[t]], dtype=float)
-        groups = np.array([s for t, s in graded for _ in windows[t]], dtype=float)
+        values = np.concatenate([windows[t] for t, _ in graded] or [np.empty(0)])
+        groups = np.repeat(
+            np.array([s for _, s in graded], dtype=float), [windows[t].size for t, _ in graded]
+        )
         summary: dict[str, dict[str, float]] = {}
         for score in np.unique(groups):
             picked = values[groups == score]
@@ -207,7 +233,7 @@ def _force_samples_by_score(
                 "q3": float(q3),
             }
         try:
-            tests = metrics.group_tests(values, groups.tolist()).to_dict()
+            tests = metrics.group_tests(values, groups).to_dict()
         except metrics.InsufficientGroupsError as exc:
             tests = {"message": str(exc)}
         n_rated = sum(1 for t in rated if scores[t].get(expert) is not None)

@@ -188,10 +188,10 @@ def store_fit(
     # progression reads stored fits through this package: imported here, not at the top
     from forceskill.services.progression.outcomes import record_outcome
 
-    record_outcome(session, trial, row, reference_row, result)
-    audit.record(session, actor, "fit", "trial", trial.id, reference=reference_row.version)
     if first_analysis:  # a re-analysis of a fitted trial is not a new completion
         xapi_events.trial_completed(session, trial, result, reference_row)
+    record_outcome(session, trial, row, reference_row, result)  # after: what it completes follows
+    audit.record(session, actor, "fit", "trial", trial.id, reference=reference_row.version)
     return FitOutcome(fit=row, features=features, analysis=result)
 
 

@@ -1,6 +1,7 @@
 """A reference cohort on disk, in the shipped cohort's format, and reference models as JSON.
 
-A cohort directory holds ``forces.csv`` (``trial,incision,sample,force``: one row per sample)
+A cohort directory (or a zip holding the same files at its root, as a research export is)
+holds ``forces.csv`` (``trial,incision,sample,force``: one row per sample)
 and ``trials.csv`` (``trial,role`` and optionally ``subject,attempt`` and any other columns, plus
 one ``expert_<code>`` column per expert: a score on the 0-3 scale or blank). A ``subject``
 column names who cut each trial (every row, same rule as a label): the evidence's
@@ -15,6 +16,7 @@ import csv
 import io
 import json
 import re
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,8 +50,26 @@ def _read(path: Path, limit: int) -> str:
         raise InvalidInput(f"{path} cannot be read: {exc.strerror}") from None
 
 
-def _rows(path: Path, limit: int, required: tuple[str, ...]) -> tuple[list[str], list]:
-    reader = csv.reader(io.StringIO(_read(path, limit).removeprefix("\ufeff")))
+def _read_member(archive: zipfile.ZipFile, path: Path, limit: int) -> str:
+    """A file at the root of a zip, by its name, at most `limit` bytes once inflated."""
+    try:
+        info = archive.getinfo(path.name)
+    except KeyError:
+        raise InvalidInput(f"{path} does not exist") from None
+    if info.file_size > limit:
+        raise InvalidInput(f"{path} is {info.file_size} bytes; at most {limit} are read")
+    with archive.open(info) as member:
+        data = member.read(limit + 1)
+    if len(data) > limit:
+        raise InvalidInput(f"{path} is larger than {limit} bytes")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InvalidInput(f"{path} is not UTF-8 text") from None
+
+
+def _rows(path: Path, text: str, required: tuple[str, ...]) -> tuple[list[str], list]:
+    reader = csv.reader(io.StringIO(text.removeprefix("\ufeff")))
     try:
         header = [name.strip() for name in next(reader, [])]
         missing = [name for name in required if name not in header]
@@ -95,11 +115,29 @@ class CohortFiles:
     experts: list[str]
 
 
+def _texts(root: Path) -> tuple[str, str]:
+    """``trials.csv`` and ``forces.csv`` of a cohort folder or of a ``.zip`` of one."""
+    if not (root.suffix.lower() == ".zip" and root.is_file()):
+        return (
+            _read(root / "trials.csv", MAX_TRIALS_BYTES),
+            _read(root / "forces.csv", MAX_FORCES_BYTES),
+        )
+    try:
+        with zipfile.ZipFile(root) as archive:
+            return (
+                _read_member(archive, root / "trials.csv", MAX_TRIALS_BYTES),
+                _read_member(archive, root / "forces.csv", MAX_FORCES_BYTES),
+            )
+    except (zipfile.BadZipFile, NotImplementedError, OSError) as exc:
+        raise InvalidInput(f"{root} cannot be read as a zip archive: {exc}") from None
+
+
 def read_cohort(directory: str | Path) -> CohortFiles:
-    """Parse and check ``forces.csv`` and ``trials.csv`` of a cohort directory."""
+    """Parse and check ``forces.csv`` and ``trials.csv`` of a cohort directory or zip."""
     root = Path(directory)
     trials_path, forces_path = root / "trials.csv", root / "forces.csv"
-    header, trial_rows = _rows(trials_path, MAX_TRIALS_BYTES, ("trial", "role"))
+    trials_text, forces_text = _texts(root)
+    header, trial_rows = _rows(trials_path, trials_text, ("trial", "role"))
     experts = {m.group(1).upper(): name for name in header if (m := EXPERT_COLUMN.match(name))}
     if len(trial_rows) > MAX_TRIALS:
         raise InvalidInput(f"{trials_path} lists more than {MAX_TRIALS} trials")
@@ -115,7 +153,7 @@ def read_cohort(directory: str | Path) -> CohortFiles:
             raise InvalidInput(f"{trials_path} line {line}: subject {subject!r} is not valid")
         scores = {e: _score(trials_path, line, c, row[c]) for e, c in experts.items()}
         meta[label] = (row["role"].strip().lower()[:32], scores, subject)
-    _, force_rows = _rows(forces_path, MAX_FORCES_BYTES, ("trial", "incision", "sample", "force"))
+    _, force_rows = _rows(forces_path, forces_text, ("trial", "incision", "sample", "force"))
     samples: dict[str, dict[int, dict[int, float]]] = {}
     for line, row in force_rows:
         label = row["trial"].strip()

@@ -8,6 +8,7 @@ skipped. Many trials' fits load in one query, whatever their number.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -23,7 +24,12 @@ from forceskill.services.assessment.fitting import (
     trial_profiles,
 )
 from forceskill.services.errors import Conflict, InvalidInput
-from forceskill.services.validation import coordinates_problem, non_finite_at
+from forceskill.services.validation import (
+    COORDINATE_NAMES,
+    MAX_ABS_FEATURE,
+    coordinates_problem,
+    non_finite_at,
+)
 from forceskill.storage.models import ModelFit, ReferenceModel, Trial, TrialFeatures
 
 NOT_FITTED = "not fitted yet"
@@ -189,11 +195,35 @@ COORDINATES = ("parameters", "principal_components", "features")
 
 def unusable_reason(analysis: dict[str, Any]) -> str | None:
     """Why a stored analysis cannot be shown (a number that is not finite, or coordinates out
-    of range: rows stored before fits were checked), or None."""
+    of range: rows stored before fits were checked), or None. The common case, every number
+    a finite float in range, is recognised in one pass (`_plainly_usable`); only the rest is
+    searched for what is wrong."""
+    if _plainly_usable(analysis):
+        return None
     problem = coordinates_problem(analysis)
     if problem is None and (path := non_finite_at(analysis)) is not None:
         problem = f"{path} is not a finite number"
     return f"its stored fit is unusable: {problem}" if problem is not None else None
+
+
+_NEEDED = {group: frozenset(names) for group, names in COORDINATE_NAMES.items()}
+
+
+def _plainly_usable(analysis: dict[str, Any]) -> bool:
+    """True when each coordinate group is a dict of floats holding every name it needs, whose
+    sum is finite (so none is NaN or infinite) and whose components and features are within
+    +-MAX_ABS_FEATURE: what `coordinates_problem` and `non_finite_at` would both pass. False
+    says only "look closer" (an int, a nested value, an overflowing sum)."""
+    for group, needed in _NEEDED.items():
+        values = analysis.get(group)
+        if type(values) is not dict or not needed <= values.keys():
+            return False
+        numbers = values.values()
+        if not all(type(v) is float for v in numbers) or not math.isfinite(sum(numbers)):
+            return False
+        if group != "parameters" and max(map(abs, numbers), default=0.0) > MAX_ABS_FEATURE:
+            return False
+    return len(analysis) == len(_NEEDED)
 
 
 def _parsable(session: Session) -> ColumnElement[bool]:

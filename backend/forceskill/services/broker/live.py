@@ -138,6 +138,26 @@ def decode_envelope(payload: bytes) -> Envelope | None:
     return None
 
 
+def merge_samples(bodies: list[tuple[int, dict[str, Any]]]) -> list[tuple[int, dict[str, Any]]]:
+    """``bodies`` with each run of consecutive samples of one trial and stream joined into
+    envelopes of at most ``SAMPLES_PER_ENVELOPE``: what queued while Redis answered goes out
+    as a few envelopes, so a 1 kHz stream costs Redis and every subscriber a few messages a
+    round trip, not one per reader chunk. Order is kept (events split the runs)."""
+    merged: list[tuple[int, dict[str, Any]]] = []
+    for trial_id, body in bodies:
+        piece = body.get("samples")
+        last = merged[-1] if merged else None
+        if piece is not None and last is not None and last[0] == trial_id and "samples" in last[1]:
+            into = last[1]["samples"]
+            fits = len(into["seq"]) + len(piece["seq"]) <= SAMPLES_PER_ENVELOPE
+            if fits and into.get("stream") == piece.get("stream"):
+                for key in ("seq", "t", "force_n"):
+                    into[key] = [*into[key], *piece[key]]
+                continue
+        merged.append((trial_id, body))
+    return merged
+
+
 class LivePublisher:
     """A hub's relay to Redis: a bounded queue (oldest dropped) drained by one thread.
 
@@ -209,7 +229,8 @@ class LivePublisher:
                 self._ready.wait()
             if not self._queue:
                 return None
-            return [self._queue.popleft() for _ in range(min(PUBLISH_BATCH, len(self._queue)))]
+            taken = [self._queue.popleft() for _ in range(min(PUBLISH_BATCH, len(self._queue)))]
+        return merge_samples(taken)
 
     def _run(self) -> None:
         """Publish queued envelopes in pipelined batches until closed."""

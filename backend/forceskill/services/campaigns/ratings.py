@@ -4,6 +4,10 @@ only with a reason, every final and amendment kept as a revision; each save audi
 Refusals change nothing: a score off its item's scale or a final missing items is 422; a
 campaign closed or past its deadline, a second final without a reason, or a draft over a final
 is 409.
+
+The first final rating of an item may complete its consensus: a trial waiting for it under a
+progression criterion is judged then, in the same transaction (``progression.outcomes``); an
+amendment after that does not judge the trial again (an outcome is never rewritten).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from forceskill.services.campaigns.queue import (
     rating_view,
 )
 from forceskill.services.errors import Conflict, InvalidInput
+from forceskill.services.progression import outcomes
 from forceskill.services.validation import MAX_TEXT, check_text
 from forceskill.storage.base import utcnow
 from forceskill.storage.models_campaigns import CampaignRating, CampaignRatingRevision
@@ -95,6 +100,8 @@ def save_rating(
         raise Conflict(
             "another save of this rating arrived at the same moment; send it again"
         ) from None
+    if final:  # the consensus may be complete now: judge a trial waiting for it
+        outcomes.judge_rated_trial(session, campaign.id, item.trial_id)
     action = "amend" if amending else ("rate" if final else "save_draft")
     audit.record(
         session, principal.user, action, "campaign_rating", rating.id, campaign=campaign.id,

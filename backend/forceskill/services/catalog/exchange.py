@@ -27,7 +27,7 @@ from forceskill.services.catalog.trials import (
     side_of,
     subject_has_label,
 )
-from forceskill.services.errors import Conflict, InvalidInput
+from forceskill.services.errors import Conflict, Forbidden, InvalidInput
 from forceskill.services.text_out import spreadsheet_row
 from forceskill.services.validation import (
     MAX_ATTEMPT,
@@ -315,6 +315,12 @@ def import_document(session: Session, principal: Principal, doc: dict[str, Any])
     cohort_doc, subjects_doc, experts_doc, trials_doc = (
         doc["cohort"], doc["subjects"], doc["experts"], doc["trials"]
     )  # fmt: skip
+    if cohort_doc.get("is_reference") and principal.role is not UserRole.ADMIN:
+        # a reference cohort is the site's own data (no learner statements are sent for it)
+        raise Forbidden(
+            "only an admin may import a cohort marked is_reference (the site's reference "
+            "data); import it with is_reference false"
+        )
     cohort, stored = _stored_rows(session, principal, cohort_doc, subjects_doc)
     _check_against_database(session, trials_doc, stored)
 

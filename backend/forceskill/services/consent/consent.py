@@ -3,7 +3,8 @@
 Consent is data checked where data is written and read: uploads of video for a subject without
 video consent are refused (`require_video_consent`), and withdrawing it deletes every stored
 video of the subject at once (`services.media.videos.delete_subject_videos`), audited. Other
-domains (the research export) read `consent_of`.
+domains read `consent_of`, or `research_consented` to select many subjects at once (the
+research export).
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import datetime
 
+from sqlalchemy import ColumnElement, select
 from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import audit
@@ -56,6 +58,12 @@ def consent_of(session: Session, subject_id: int) -> Consent:
         user = session.get(User, row.recorded_by_id)
         email = user.email if user is not None else None
     return Consent(subject_id, row.video, row.research, row.recorded_by_id, email, row.recorded_at)
+
+
+def research_consented() -> ColumnElement[bool]:
+    """SQL condition on `Subject`: research consent recorded and not withdrawn."""
+    given = select(SubjectConsent.subject_id).where(SubjectConsent.research.is_(True))
+    return Subject.id.in_(given)
 
 
 def require_video_consent(session: Session, subject_id: int) -> None:

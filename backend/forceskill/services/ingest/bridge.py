@@ -1,7 +1,10 @@
 """Bridge batches: each stored exactly once, acknowledged only after the commit.
 
-``forceskill bridge`` posts batches ``{stream_id, trial_id, first_seq, samples, gaps}``; a batch
-is identified by ``(stream_id, first_seq)``. The stream stays consistent whatever arrives:
+``forceskill bridge`` posts batches ``{stream_id, trial_id, first_seq, samples, gaps}``, as
+binary messages (:func:`binary_batch`: a JSON header and the samples as one block, read with
+whole-array operations) or as JSON text (``samples`` as rows); a batch is stored as one block
+either way and identified by ``(stream_id, first_seq)``. The stream stays consistent whatever
+arrives:
 
 * a resend (same ``first_seq``, same samples) is acknowledged as a duplicate, changing nothing;
   the same ``first_seq`` with different samples is refused as a conflict, changing nothing;
@@ -19,25 +22,28 @@ is identified by ``(stream_id, first_seq)``. The stream stays consistent whateve
 
 from __future__ import annotations
 
+import json
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from forceskill.instrument.sample_block import (
+    SampleBlock,
+    SampleBlockError,
+    block_from_rows,
+    encode_block,
+)
 from forceskill.services.accounts.access import Principal, can_read_subject
 from forceskill.services.accounts.socket_auth import SocketCredential, current_principal
 from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.ingest.devices import calibration_for_device
-from forceskill.services.ingest.pipeline import (
-    MAX_STORED_WARNINGS,
-    ROW_COLUMNS,
-    Row,
-    SampleRowError,
-    validate_rows,
-)
+from forceskill.services.ingest.pipeline import MAX_STORED_WARNINGS, Row
 from forceskill.services.ingest.registry import IngestRegistry
 from forceskill.services.ingest.streams import new_stream, trial_for_ingest
 from forceskill.storage.base import utcnow
@@ -51,8 +57,35 @@ MAX_BATCH_SAMPLES = 10_000
 """Most samples in one bridge batch (the bridge sends 250 by default)."""
 
 MAX_MESSAGE_BYTES = 1 << 20
-"""Largest WebSocket message the server reads (a full batch of 10,000 rows at their widest,
-about 65 bytes each, plus 1,000 gaps is under 0.8 MiB)."""
+"""Largest WebSocket message the server reads (a full JSON batch of 10,000 rows at their
+widest, about 65 bytes each, plus 1,000 gaps is under 0.8 MiB; a binary one 0.2 MiB)."""
+
+
+BINARY_LENGTH = struct.Struct("<I")
+
+
+def binary_batch(header: dict[str, Any], block: SampleBlock) -> bytes:
+    """A binary bridge message: the header's JSON length (uint32, little-endian), the header
+    (a JSON batch without ``samples``), then the samples as one block."""
+    text = json.dumps(header, separators=(",", ":")).encode()
+    return BINARY_LENGTH.pack(len(text)) + text + encode_block(block)
+
+
+def split_binary_batch(message: bytes) -> tuple[bytes, bytes]:
+    """(header JSON, block bytes) of a binary bridge message (see :func:`binary_batch`).
+
+    Raises
+    ------
+    InvalidInput
+        Too short for the header length it announces.
+    """
+    if len(message) < BINARY_LENGTH.size:
+        raise InvalidInput("a binary batch starts with its header's length")
+    (length,) = BINARY_LENGTH.unpack_from(message)
+    end = BINARY_LENGTH.size + length
+    if end > len(message):
+        raise InvalidInput("a binary batch is shorter than the header it announces")
+    return message[BINARY_LENGTH.size : end], message[end:]
 
 
 @dataclass(frozen=True)
@@ -72,13 +105,16 @@ def accept_batch(
     stream_id: str,
     trial_id: int,
     first_seq: int,
-    samples: Sequence[Row],
+    samples: SampleBlock | Sequence[Row],
     gaps: Sequence[dict[str, Any]] = (),
     device: dict[str, Any] | None = None,
     counters: dict[str, int] | None = None,
     credential: SocketCredential | None = None,
 ) -> BatchAck:
     """Store one bridge batch exactly once; returns after the commit (then it is processed).
+
+    ``samples`` is a checked block (a binary batch) or raw rows (a JSON batch), which are
+    checked here; either way the batch is stored as one block.
 
     Raises
     ------
@@ -90,13 +126,15 @@ def accept_batch(
     InvalidInput
         Malformed samples or gaps (the batch is not stored).
     """
-    if not samples or samples[0][0] != first_seq:
-        raise InvalidInput("a batch needs samples, the first one at first_seq")
-    try:
-        validate_rows(samples, None)  # before the stream row is locked: nothing waits on it
-    except SampleRowError as exc:
+    try:  # before the stream row is locked: nothing waits on it
+        block = samples if isinstance(samples, SampleBlock) else block_from_rows(samples)
+    except SampleBlockError as exc:
         raise InvalidInput(f"batch at seq {first_seq}: {exc}") from None
-    batch = _Batch(stream_id, trial_id, first_seq, samples, gaps, device or {}, counters)
+    if block.first_seq != first_seq:
+        raise InvalidInput("a batch needs samples, the first one at first_seq")
+    batch = _Batch(
+        stream_id, trial_id, first_seq, block, encode_block(block), gaps, device or {}, counters
+    )
     with registry.stream_lock(stream_id):
         try:
             stored = _store(registry, principal, batch, credential)
@@ -119,7 +157,8 @@ class _Batch:
     stream_id: str
     trial_id: int
     first_seq: int
-    samples: Sequence[Row]
+    samples: SampleBlock
+    encoded: bytes
     gaps: Sequence[dict[str, Any]]
     device: dict[str, Any]
     counters: dict[str, int] | None
@@ -169,13 +208,15 @@ def _store(
         else:
             _check_stream(session, principal, stream, batch.trial_id)
         ack = BatchAck(batch.stream_id, batch.first_seq, len(batch.samples), duplicate=False)
-        stored = session.scalar(
+        # a batch after every stored sample is new: only one that is not can be a resend
+        resend = stream.last_seq is not None and batch.first_seq <= stream.last_seq
+        stored = resend and session.scalar(
             select(StreamChunk).where(
                 StreamChunk.stream_id == batch.stream_id, StreamChunk.first_seq == batch.first_seq
             )
         )
-        if stored is not None:
-            if stored.samples["rows"] != [list(row) for row in batch.samples]:
+        if stored:
+            if bytes(stored.block) != batch.encoded:
                 raise Conflict(
                     f"the batch at seq {batch.first_seq} differs from the one stored with that "
                     "first_seq; nothing was changed"
@@ -187,7 +228,7 @@ def _store(
                 f"does not increase (seq {stream.last_seq} is stored)"
             )
         new_gaps = _reconcile_gaps(session, stream, batch.samples, batch.gaps)
-        _store_batch(session, stream, batch.samples, new_gaps, batch.counters)
+        _store_batch(session, stream, batch, new_gaps)
         return _Stored(ack, new_gaps, stream.trial_id)
 
 
@@ -206,10 +247,18 @@ def _covered(start: int, end: int, ranges: list[tuple[int, int]]) -> list[tuple[
 
 
 def _reconcile_gaps(
-    session: Session, stream: IngestStream, rows: Sequence[Row], gaps: Sequence[dict[str, Any]]
+    session: Session, stream: IngestStream, block: SampleBlock, gaps: Sequence[dict[str, Any]]
 ) -> list[dict[str, Any]]:
-    """The gaps to store with this batch: the reported new ones plus unreported jumps."""
+    """The gaps to store with this batch: the reported new ones plus unreported jumps (the
+    stored gaps are read only if there is either)."""
     after = -1 if stream.last_seq is None else stream.last_seq
+    seqs = block.seq
+    previous = np.concatenate([[after], seqs[:-1]])
+    jumps = np.flatnonzero(seqs > previous + 1)  # a jump from "nothing stored" is no jump
+    if stream.last_seq is None:
+        jumps = jumps[jumps > 0]
+    if not gaps and not jumps.size:
+        return []
     stored = sorted(
         (g.first_missing, g.first_missing + g.count - 1)
         for g in session.scalars(select(IngestGap).where(IngestGap.stream_pk == stream.id))
@@ -217,7 +266,6 @@ def _reconcile_gaps(
     first_stored = session.scalar(
         select(func.min(StreamChunk.first_seq)).where(StreamChunk.stream_id == stream.stream_id)
     )  # a gap before it is a loss from the stream's start (the bridge's buffer overflowed)
-    seqs = [row[0] for row in rows]
     accepted: list[dict[str, Any]] = []
     for gap in sorted(gaps, key=lambda g: g["first_missing"]):
         first, last = gap["first_missing"], gap["first_missing"] + gap["count"] - 1
@@ -228,7 +276,7 @@ def _reconcile_gaps(
             raise Conflict(f"the gap at seq {first}..{last} overlaps a stored gap")
         if first <= after and (first_stored is None or last >= first_stored):
             raise Conflict(f"the gap at seq {first}..{last} overlaps stored samples")
-        if any(first <= s <= last for s in seqs):
+        if np.any((seqs >= first) & (seqs <= last)):
             raise InvalidInput(f"the gap at seq {first}..{last} overlaps samples of this batch")
         if accepted and first <= accepted[-1]["first_missing"] + accepted[-1]["count"] - 1:
             raise InvalidInput(f"the gap at seq {first} overlaps another gap of this batch")
@@ -236,36 +284,32 @@ def _reconcile_gaps(
     known = sorted(
         stored + [(g["first_missing"], g["first_missing"] + g["count"] - 1) for g in accepted]
     )
-    previous = stream.last_seq
-    for seq in seqs:
-        if previous is not None and seq > previous + 1:
-            for first, last in _covered(previous + 1, seq - 1, known):
-                accepted.append(
-                    {
-                        "first_missing": first,
-                        "count": last - first + 1,
-                        "reason": UNREPORTED,
-                        "estimated": False,
-                    }
-                )
-        previous = seq
+    for k in jumps.tolist():
+        for first, last in _covered(int(previous[k]) + 1, int(seqs[k]) - 1, known):
+            accepted.append(
+                {
+                    "first_missing": first,
+                    "count": last - first + 1,
+                    "reason": UNREPORTED,
+                    "estimated": False,
+                }
+            )
     return sorted(accepted, key=lambda g: g["first_missing"])
 
 
 def _store_batch(
-    session: Session,
-    stream: IngestStream,
-    samples: Sequence[Row],
-    gaps: Sequence[dict[str, Any]],
-    counters: dict[str, int] | None,
+    session: Session, stream: IngestStream, batch: _Batch, gaps: Sequence[dict[str, Any]]
 ) -> None:
+    """The batch as one chunk (its block), its gaps and the stream's counters."""
+    samples, counters = batch.samples, batch.counters
     session.add(
         StreamChunk(
             trial_id=stream.trial_id,
             stream_id=stream.stream_id,
-            first_seq=samples[0][0],
+            first_seq=samples.first_seq,
+            last_seq=samples.last_seq,
             n_samples=len(samples),
-            samples={"columns": list(ROW_COLUMNS), "rows": [list(row) for row in samples]},
+            block=batch.encoded,
         )
     )
     for gap in gaps:
@@ -286,7 +330,7 @@ def _store_batch(
             ),
         ][-MAX_STORED_WARNINGS:]
     stream.samples += len(samples)
-    stream.last_seq = samples[-1][0]
+    stream.last_seq = samples.last_seq
     stream.dropped_samples += sum(g["count"] for g in gaps)
     for name, value in (counters or {}).items():
         setattr(stream, name, value)

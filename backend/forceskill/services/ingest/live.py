@@ -6,10 +6,12 @@ its WebSocket and receives:
 
 * ``samples`` messages at display rate (``server_time_s``: when the newest of them reached the
   hub, by the server's wall clock, read by the live page's video sync): at most
-  ``message_rate_hz`` a second on average (a token bucket of ``burst`` messages absorbs arrival
-  jitter, so a 30 Hz stream goes out sample by sample without waiting), each holding the
-  samples since the previous one (decimated by a stride when there are more than
-  ``max_samples_per_message``); a 1 kHz stream costs a browser 30 messages a second;
+  ``message_rate_hz`` a second on average (200: a sample waits at most 5 ms for its message;
+  a token bucket of ``burst`` messages absorbs arrival jitter, so a 30 Hz stream goes out
+  sample by sample without waiting), each holding the samples since the previous one
+  (decimated by a stride when there are more than ``max_samples_per_message``); a 1 kHz
+  stream costs a browser 200 messages a second of about five samples (the live page draws
+  once an animation frame whatever arrives);
 * every other event (incision, warning, gap, ...) as it happens, after the samples that
   precede it; ``trial_complete`` once the trial is stored complete, so a page reading the
   trial on it finds it so.
@@ -17,6 +19,10 @@ its WebSocket and receives:
 A subscriber's queue holds at most ``queue_size`` messages; when a client stops reading, the
 oldest message is dropped (and counted) instead of waiting, so a stalled tab never slows ingest
 or other clients and memory stays bounded.
+
+Ingest threads hand messages to a subscriber's event loop through its inbox: one wake-up of
+the loop (``call_soon_threadsafe``) takes everything that arrived meanwhile, in order, so a
+1 kHz stream does not wake the loop a thousand times a second once it is busy.
 
 A hub delivers to the subscribers of its own process. Given a :class:`LiveRelay` (the broker's
 publisher, :mod:`forceskill.services.broker`), ``publish`` and ``publish_samples`` also hand
@@ -29,6 +35,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import sys
 import threading
 import time
 from collections import OrderedDict
@@ -70,6 +77,18 @@ def without_force(message: Message) -> Message:
     if kind == "warning":
         return {k: v for k, v in message.items() if k != "value"}
     return message
+
+
+SWITCH_INTERVAL_S = 0.001
+"""The server's thread switch interval (Python's: 5 ms); see :func:`favour_live_threads`."""
+
+
+def favour_live_threads() -> None:
+    """Let a thread that is woken (a serial reader by its port, the event loop by the hub)
+    take the GIL from a busy one within 1 ms instead of 5: each handoff on the live path
+    (reader -> event loop -> socket, bridge worker -> event loop) can otherwise wait that long
+    behind a committer or a request serialising JSON. Called once by ``forceskill serve``."""
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
 
 
 class LiveSettingsError(ValueError):
@@ -149,6 +168,9 @@ class Subscription:
         self._refilled = time.monotonic()
         self._timer: asyncio.TimerHandle | None = None
         self._newest: OrderedDict[str, int] = OrderedDict()
+        self._inbox: list[tuple[Any, tuple[Any, ...]]] = []
+        self._inbox_lock = threading.Lock()
+        self._woken = False
         self.withhold_force = False
         """Set before the first :meth:`get`: every message then leaves :func:`without_force`
         (applied on the way out, so nothing queued earlier escapes it)."""
@@ -158,7 +180,34 @@ class Subscription:
         message = await self.queue.get()
         return without_force(message) if self.withhold_force else message
 
+    def _post(self, method: Any, args: tuple[Any, ...]) -> None:
+        """From another thread: queue ``method(*args)`` for the loop, waking it only if no
+        wake-up is pending (that one takes this call too, after the earlier ones).
+
+        Raises
+        ------
+        RuntimeError
+            The loop has closed.
+        """
+        with self._inbox_lock:
+            self._inbox.append((method, args))
+            if self._woken:
+                return
+            self._woken = True
+        try:
+            self.loop.call_soon_threadsafe(self._take_inbox)
+        except RuntimeError:
+            with self._inbox_lock:
+                self._woken = False
+            raise
+
     # everything below runs on self.loop
+
+    def _take_inbox(self) -> None:
+        with self._inbox_lock:
+            calls, self._inbox, self._woken = self._inbox, [], False
+        for method, args in calls:
+            method(*args)
 
     def _put(self, message: Message) -> None:
         if self.closed:
@@ -264,7 +313,7 @@ class LiveHub:
         self,
         *,
         queue_size: int = 256,
-        message_rate_hz: float = 30.0,
+        message_rate_hz: float = 200.0,
         burst: int = 3,
         max_samples_per_message: int = 100,
         max_buffered_samples: int = 20_000,
@@ -373,6 +422,6 @@ class LiveHub:
             method(*args)
             return
         try:
-            subscription.loop.call_soon_threadsafe(method, *args)
+            subscription._post(method, args)
         except RuntimeError:  # the client's loop has closed
             self.unsubscribe(subscription)

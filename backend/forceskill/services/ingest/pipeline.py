@@ -3,17 +3,19 @@
 Both ingest paths (the server reading a serial port, a bridge posting batches) end here. A raw
 sample is the row ``[seq, device_time_us, active, reference, errors]``: host sequence number,
 device time in microseconds (``None`` in the text protocol), the two 28-bit LDC1612 channel
-codes and their error bits (``active | reference << 4``). The pipeline
+codes and their error bits (``active | reference << 4``); the pipeline takes them as a
+:class:`~forceskill.instrument.sample_block.SampleBlock` (the columns of one batch). It
 
 1. converts the differential counts ``active - reference`` to newtons with the trial's
    calibration (thesis 5.2: about 3752 counts/N for the characterised unit), tares at the
    stream's start and compensates drift between incisions (``instrument.drift``);
 2. segments incisions online (``analysis.segmentation``); samples with sensor errors are left
    out of the force and bridged by the segmenter's interpolation like a gap;
-3. on :meth:`StreamPipeline.flush`, writes the raw rows as one ``stream_chunk`` (serial path;
-   the bridge path stores rows before processing them), each finished incision as an
-   ``incision`` row (``force_n`` and ``force_n / trial.reference_force_n``), the stream's
-   gaps, counters and ``processed_seq``, and marks the trial complete after the last incision.
+3. on :meth:`StreamPipeline.flush`, writes the raw samples as one ``stream_chunk`` block
+   (serial path; the bridge path stores blocks before processing them), each finished
+   incision as an ``incision`` row (``force_n`` and ``force_n / trial.reference_force_n``),
+   the stream's gaps, counters and ``processed_seq``, and marks the trial complete after the
+   last incision.
 
 The processing state is a function of the stored rows (and the recorded tare points), so a
 pipeline rebuilt after a server restart, or by another server process taking the stream's
@@ -48,6 +50,14 @@ from forceskill.analysis.segmentation import (
 )
 from forceskill.instrument.calibration import Calibration
 from forceskill.instrument.drift import DriftCompensator, DriftSettings, InstrumentWarning
+from forceskill.instrument.sample_block import MAX_SEQ as MAX_SEQ  # also a counter's bound
+from forceskill.instrument.sample_block import (
+    SampleBlock,
+    block_from_rows,
+    concatenate,
+    decode_block,
+    encode_block,
+)
 from forceskill.services.assessment.feedback import decimate
 from forceskill.services.catalog.trials import excision_of, side_of
 from forceskill.services.errors import Conflict
@@ -58,10 +68,6 @@ from forceskill.storage.models_ingest import IngestGap, IngestState, IngestStrea
 
 logger = logging.getLogger(__name__)
 
-ROW_COLUMNS = ("seq", "t_us", "active", "reference", "errors")
-MAX_SEQ = 2**31 - 1
-"""Largest sequence number (and counter) of a stream: the 32-bit INTEGER columns it is stored
-in on PostgreSQL. 2^31 samples are 12 days of continuous recording at 2 kHz."""
 MAX_STORED_WARNINGS = 50
 TARE_CHECK_S = 0.5
 """Seconds of the latest force a tare request is judged on (:meth:`StreamPipeline.check_tare`)."""
@@ -80,70 +86,7 @@ def _recent_samples(sample_rate_hz: float) -> int:
 
 
 class SampleRowError(ValueError):
-    """A batch of raw sample rows that cannot be stored, with the reason."""
-
-
-def validate_rows(rows: Sequence[Row], after_seq: int | None) -> None:
-    """Check raw rows: five fields, integer codes, strictly increasing sequence numbers.
-
-    A column-wise check (C-speed builtins) passes good batches; only a failing batch is
-    walked row by row to name the first bad row.
-
-    Raises
-    ------
-    SampleRowError
-        Naming the first offending row.
-    """
-    if not (rows and _columns_ok(rows, after_seq)):
-        _check_row_by_row(rows, after_seq)
-
-
-_INT = {int}
-_OPTIONAL_INT = {int, type(None)}
-
-
-def _columns_ok(rows: Sequence[Row], after_seq: int | None) -> bool:
-    try:
-        seq, t_us, active, reference, errors = zip(*rows, strict=True)
-    except (ValueError, TypeError):
-        return False
-    if not (
-        set(map(type, seq)) <= _INT
-        and set(map(type, active)) <= _INT
-        and set(map(type, reference)) <= _INT
-        and set(map(type, errors)) <= _INT
-        and set(map(type, t_us)) <= _OPTIONAL_INT
-    ):
-        return False
-    codes_ok = min(active) >= 0 and min(reference) >= 0 and max(active) < 2**28
-    if not (codes_ok and max(reference) < 2**28 and min(errors) >= 0 and max(errors) < 256):
-        return False
-    if min(seq) < 0 or max(seq) > MAX_SEQ or min((t for t in t_us if t is not None), default=0) < 0:
-        return False
-    order = np.fromiter(seq, dtype=np.int64, count=len(seq))
-    first_ok = after_seq is None or order[0] > after_seq
-    return bool(first_ok and np.all(np.diff(order) > 0))
-
-
-def _check_row_by_row(rows: Sequence[Row], after_seq: int | None) -> None:
-    if not rows:
-        raise SampleRowError("a batch needs at least one sample")
-    previous = after_seq
-    for i, row in enumerate(rows):
-        if len(row) != len(ROW_COLUMNS):
-            raise SampleRowError(f"sample {i} has {len(row)} fields; expected {ROW_COLUMNS}")
-        seq, t_us, active, reference, errors = row
-        if not all(type(v) is int for v in (seq, active, reference, errors)):
-            raise SampleRowError(f"sample {i}: seq, active, reference, errors must be integers")
-        if t_us is not None and (type(t_us) is not int or t_us < 0):
-            raise SampleRowError(f"sample {i}: t_us must be a non-negative integer or null")
-        if not (0 <= active < 2**28 and 0 <= reference < 2**28 and 0 <= errors < 256):
-            raise SampleRowError(f"sample {i}: channel codes must be 28-bit, errors 8-bit")
-        if not 0 <= seq <= MAX_SEQ:
-            raise SampleRowError(f"sample {i}: sequence number {seq} is outside 0..{MAX_SEQ}")
-        if previous is not None and seq <= previous:
-            raise SampleRowError(f"sample {i}: sequence number {seq} does not increase")
-        previous = seq
+    """A stream that cannot take samples (its trial needs no more incisions), with the reason."""
 
 
 @dataclass(frozen=True)
@@ -171,7 +114,7 @@ class PipelineSettings:
 class Pending:
     """What the next flush writes, with the processing state it reflects."""
 
-    rows: list[Row] = field(default_factory=list)
+    blocks: list[SampleBlock] = field(default_factory=list)
     incisions: list[DetectedIncision] = field(default_factory=list)
     gaps: list[dict[str, Any]] = field(default_factory=list)
     warnings: list[dict[str, Any]] = field(default_factory=list)
@@ -254,24 +197,34 @@ class StreamPipeline:
 
     # -- processing ----------------------------------------------------------------------
 
-    def feed(self, rows: Sequence[Row], *, store: bool = True) -> None:
-        """Process raw rows (validated, increasing seq); queue them for storage if ``store``.
+    def feed_rows(self, rows: Sequence[Row]) -> None:
+        """Process raw rows read from a serial port and queue them for storage (see
+        :meth:`feed`); no rows, nothing to do.
 
-        The bridge path stores (and acknowledges) rows before they are processed, so it
+        Raises
+        ------
+        SampleBlockError
+            A row out of range (see :func:`~forceskill.instrument.sample_block.block_from_rows`).
+        """
+        if rows:
+            self.feed(block_from_rows(rows))
+
+    def feed(self, block: SampleBlock, *, store: bool = True) -> None:
+        """Process a checked block of raw samples; queue it for storage if ``store``.
+
+        The bridge path stores (and acknowledges) blocks before they are processed, so it
         feeds them with ``store=False``.
         """
-        if not rows:
-            return
         if store:
-            self._pending.rows.extend(rows)
-        self.last_seq = rows[-1][0]
-        self._note_rate(len(rows))
+            self._pending.blocks.append(block)
+        self.last_seq = block.last_seq
+        self._note_rate(len(block))
         start = 0
-        for cut in self._tare_cuts(rows):
-            self._process(rows[start:cut])
+        for cut in self._tare_cuts(block):
+            self._process(block.take(slice(start, cut)))
             self._retare_now()
             start = cut
-        self._process(rows[start:])
+        self._process(block.take(slice(start, None)))
 
     def add_gap(self, first_missing: int, count: int, reason: str, estimated: bool) -> None:
         """Record lost samples (stored on the next flush) and tell live clients."""
@@ -361,13 +314,13 @@ class StreamPipeline:
         while self._rate_window and now - self._rate_window[0][0] > 2.0:
             self._rate_window.popleft()
 
-    def _tare_cuts(self, rows: Sequence[Row]) -> list[int]:
-        """Positions in ``rows`` before which a recorded tare applies."""
+    def _tare_cuts(self, block: SampleBlock) -> list[int]:
+        """Positions in ``block`` before which a recorded tare applies."""
         cuts = []
         while self._applied_tares < len(self.tare_seqs):
             at = self.tare_seqs[self._applied_tares]
-            position = next((i for i, row in enumerate(rows) if row[0] >= at), None)
-            if position is None:
+            position = int(np.searchsorted(block.seq, at))
+            if position == len(block):
                 break
             cuts.append(position)
             self._applied_tares += 1
@@ -377,21 +330,20 @@ class StreamPipeline:
         self.compensator.retare()
         self.publish({"type": "tare", "seq": self.last_seq})
 
-    def _process(self, rows: Sequence[Row]) -> None:
-        good = [row for row in rows if not row[4]]
-        self.sensor_errors += len(rows) - len(good)
-        if not good:
+    def _process(self, block: SampleBlock) -> None:
+        good = block.take(block.errors == 0)
+        self.sensor_errors += len(block) - len(good)
+        if not len(good):
             return
-        data = np.array([[r[0], r[2], r[3]] for r in good], dtype=np.int64)
-        seq, codes = data[:, 0], data[:, 1:]
-        chunk = self.compensator.push(codes[:, 0] - codes[:, 1], codes)
+        seq, codes = good.seq, np.column_stack([good.active, good.reference])
+        chunk = self.compensator.push(good.active - good.reference, codes)
         for warning in chunk.warnings:
             self._warn(warning, int(seq[min(warning.sample_index, seq.size - 1)]))
         self._recent.extend(zip(seq.tolist(), chunk.newtons.tolist(), strict=True))
         if np.any(np.abs(chunk.newtons) >= self.segmenter.settings.onset_n):
             self.last_active = time.monotonic()  # someone cuts: the session is not abandoned
         if self._live and self.hub is not None:
-            t = [r[1] / 1e6 if r[1] is not None else r[0] / self.sample_rate_hz for r in good]
+            t = good.times_s(self.sample_rate_hz).tolist()
             newtons = chunk.newtons.tolist()
             self.hub.publish_samples(self.trial_id, seq.tolist(), t, newtons, self.stream_id)
         if self.complete:
@@ -493,9 +445,9 @@ class StreamPipeline:
                 .order_by(StreamChunk.first_seq)
             )
             for chunk in chunks:
-                rows = chunk.samples["rows"]
-                self.feed(rows, store=False)
-                replayed += len(rows)
+                block = decode_block(chunk.block)
+                self.feed(block, store=False)
+                replayed += len(block)
         finally:
             self._live = True
             self._pending = Pending()
@@ -505,7 +457,7 @@ class StreamPipeline:
     def has_pending(self) -> bool:
         """Whether a flush would write anything."""
         p = self._pending
-        return bool(p.rows or p.incisions or p.gaps or p.warnings)
+        return bool(p.blocks or p.incisions or p.gaps or p.warnings)
 
     def take_pending(self) -> Pending:
         """Hand over what is pending (for :meth:`write`, possibly on another thread)."""
@@ -534,14 +486,16 @@ class StreamPipeline:
         counters : dict, optional
             Reader counters to store on the stream (``crc_errors``, ``garbage_bytes``, ...).
         """
-        if pending.rows:
+        block = concatenate(pending.blocks) if pending.blocks else None
+        if block is not None:
             session.add(
                 StreamChunk(
                     trial_id=self.trial_id,
                     stream_id=self.stream_id,
-                    first_seq=pending.rows[0][0],
-                    n_samples=len(pending.rows),
-                    samples={"columns": list(ROW_COLUMNS), "rows": pending.rows},
+                    first_seq=block.first_seq,
+                    last_seq=block.last_seq,
+                    n_samples=len(block),
+                    block=encode_block(block),
                 )
             )
         for incision in pending.incisions:
@@ -556,9 +510,9 @@ class StreamPipeline:
         )
         trial = session.get(Trial, self.trial_id)
         assert stream is not None and trial is not None
-        if pending.rows:
-            stream.samples += len(pending.rows)
-            stream.last_seq = pending.rows[-1][0]
+        if block is not None:
+            stream.samples += len(block)
+            stream.last_seq = block.last_seq
         if pending.incisions:
             stream.incisions = pending.incisions[-1].number
         stream.processed_seq = self.stored_seq = pending.last_seq
@@ -579,7 +533,7 @@ class StreamPipeline:
             if trial.status is TrialStatus.RECORDING:
                 trial.status = TrialStatus.COMPLETE
         session.flush()
-        return FlushResult(len(pending.rows), len(pending.incisions), completed)
+        return FlushResult(0 if block is None else len(block), len(pending.incisions), completed)
 
     def _store_incision(self, session: Session, incision: DetectedIncision) -> None:
         index = self.incision_offset + incision.number

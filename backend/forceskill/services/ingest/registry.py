@@ -23,6 +23,7 @@ from sqlalchemy import or_, select
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.instrument.reader import ScalpelReader
+from forceskill.instrument.sample_block import decode_block
 from forceskill.services.accounts import audit
 from forceskill.services.errors import (
     Conflict,
@@ -143,6 +144,7 @@ class IngestRegistry:
         self._dirty: set[str] = set()
         self._retry: dict[str, float] = {}  # stream -> monotonic time to look at it again
         self._flushed_at: dict[str, float] = {}  # stream -> monotonic time of its last flush
+        self._held: dict[str, float] = {}  # stream -> monotonic time its lease is re-taken by
         self._waiting: dict[str, int | None] = {}  # stream -> processed_seq its holder was at
         self._wake = threading.Condition(self._lock)
         self._busy = False
@@ -181,6 +183,23 @@ class IngestRegistry:
     def drop_pipeline(self, stream_id: str) -> None:
         with self._lock:
             self._pipelines.pop(stream_id, None)
+            self._held.pop(stream_id, None)
+
+    def _lease_held(self, stream_id: str) -> bool:
+        """Whether this process took the stream's lease less than half a lease ago and has
+        not released it: its next step reads without renewing it (no write, so no commit
+        stands between a stored batch and its live push). Only a hint: every flush checks the
+        lease row itself (:func:`lease.holds`)."""
+        with self._lock:
+            return time.monotonic() < self._held.get(stream_id, 0.0)
+
+    def _note_lease(self, stream_id: str, held: bool) -> None:
+        """Remember that the lease was just taken or renewed (``held``) or released."""
+        with self._lock:
+            if held:
+                self._held[stream_id] = time.monotonic() + self.lease_s / 2
+            else:
+                self._held.pop(stream_id, None)
 
     def add_serial(self, ingest: SerialIngest) -> None:
         with self._lock:
@@ -373,21 +392,25 @@ class IngestRegistry:
         up and written (or ended).
 
         The lease is taken, the stream read again under it, and the chunks read in one short
-        transaction; they are processed outside any transaction; the flush first locks the
-        lease row and checks that it still names this process (whatever the clocks say, another
-        process that took the lease over has put its own name there), then writes, renews the
-        lease or releases it when nothing more is stored, and commits.
+        transaction (a read-only one while this process took the lease less than half a lease
+        ago: no commit then delays the live push); they are processed outside any transaction;
+        the flush first locks the lease row and checks that it still names this process
+        (whatever the clocks say, another process that took the lease over has put its own
+        name there), then writes, renews the lease or releases it when nothing more is
+        stored, and commits.
         """
         with self._lock:
             waited, seen = stream_id in self._waiting, self._waiting.pop(stream_id, None)
-        with transaction(self.session_factory) as session:
+        held = self._lease_held(stream_id)
+        release = False
+        with (read_transaction if held else transaction)(self.session_factory) as session:
             stream = session.scalar(select(IngestStream).where(IngestStream.stream_id == stream_id))
             if stream is None or stream.state not in (IngestState.RUNNING, IngestState.COMPLETE):
                 self.drop_pipeline(stream_id)
                 return None
             if stream.last_seq is None or stream.processed_seq == stream.last_seq:
                 return None
-            if not lease.take(session, stream.id, self.owner, self.lease_s):
+            if not held and not lease.take(session, stream.id, self.owner, self.lease_s):
                 if waited and seen != stream.processed_seq:
                     return None  # its holder is alive and analysing it
                 return self._wait_for_holder(session, stream)
@@ -398,7 +421,7 @@ class IngestRegistry:
             after = -1 if pipeline.last_seq is None else pipeline.last_seq
             batches = list(
                 session.scalars(
-                    select(StreamChunk.samples)
+                    select(StreamChunk.block)
                     .where(
                         StreamChunk.stream_id == stream_id,
                         StreamChunk.first_seq > after,
@@ -407,11 +430,19 @@ class IngestRegistry:
                     .limit(self.chunks_per_step + 1)
                 )
             )
-            if not batches and pipeline.last_seq == pipeline.stored_seq:
+            release = not batches and pipeline.last_seq == pipeline.stored_seq
+            if release and not held:
                 lease.extend(session, stream.id, self.owner, None)
-                return None
-        for samples in batches[: self.chunks_per_step]:
-            pipeline.feed(samples["rows"], store=False)
+        if release and held:
+            with transaction(self.session_factory) as session:
+                lease.extend(session, pipeline.stream_pk, self.owner, None)
+        if release:
+            self._note_lease(stream_id, False)
+            return None
+        if not held:
+            self._note_lease(stream_id, True)  # taken, and committed now
+        for block in batches[: self.chunks_per_step]:
+            pipeline.feed(decode_block(block), store=False)
         more = len(batches) > self.chunks_per_step
         caught_up = batches and not more and not pipeline.complete
         if caught_up and (wait := self._flush_wait(stream_id)) > 0:
@@ -424,6 +455,7 @@ class IngestRegistry:
                 return None
             completed = pipeline.flush(session).completed
             lease.extend(session, pipeline.stream_pk, self.owner, self.lease_s if more else None)
+        self._note_lease(stream_id, more)
         with self._lock:
             if more:
                 self._flushed_at[stream_id] = time.monotonic()

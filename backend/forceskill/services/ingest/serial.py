@@ -209,11 +209,11 @@ class SerialIngest:
                     if isinstance(event, Sample):
                         rows.append(sample_row(event))
                         continue
-                    self.pipeline.feed(rows)
+                    self.pipeline.feed_rows(rows)
                     unsignalled += len(rows)
                     rows = []
                     self._on_event(event)
-                self.pipeline.feed(rows)
+                self.pipeline.feed_rows(rows)
                 unsignalled += len(rows)
                 complete = self.pipeline.complete
             now = time.monotonic()

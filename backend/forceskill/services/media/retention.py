@@ -1,30 +1,32 @@
-"""The media sweep, run as a job: videos past the site's retention, expired uploads, orphans.
+"""The sweep, run as a job: the site's retention policy, expired uploads, orphans.
 
-``FORCESKILL_VIDEO_RETENTION_DAYS`` deletes a video that many days after its trial was created
-(audited per subject); an upload past its ``Upload-Expires`` is removed; staged parts whose
-upload row is gone (a drop that failed) are dropped, and so are videos and posters no row
-refers to (a deleted trial's: its row cascades, its bytes stay until here). Each server
-process submits the sweep once per `SWEEP_PERIOD_S` under a key of that period, so a site of
-many processes runs it once.
+It applies the retention policy (`services/governance/retention.py`: trials, raw samples,
+videos and audit rows past their days, held subjects spared; until an admin stores a policy,
+videos follow ``FORCESKILL_VIDEO_RETENTION_DAYS``); an upload past its ``Upload-Expires`` is
+removed; staged parts whose upload row is gone (a drop that failed) are dropped, and so are
+videos and posters no row refers to (a deleted trial's: its row cascades, its bytes stay until
+here). Each server process submits the sweep once per `SWEEP_PERIOD_S` under a key of that
+period, so a site of many processes runs it once.
 """
 
 from __future__ import annotations
 
-from datetime import datetime, timedelta
+from datetime import datetime
 from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from forceskill.services.accounts.access import Principal
+from forceskill.services.governance.policy import effective_policy
+from forceskill.services.governance.retention import apply_policy
 from forceskill.services.jobs.registry import Progress, job_handler
 from forceskill.services.jobs.submit import submit_job
-from forceskill.services.media import uploads, videos
+from forceskill.services.media import uploads
 from forceskill.services.media.store import MediaStore, store_for
 from forceskill.settings import Settings, get_settings
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import read_transaction, transaction
-from forceskill.storage.models import Trial
 from forceskill.storage.models_jobs import Job
 from forceskill.storage.models_media import MediaUpload, TrialVideo
 
@@ -33,39 +35,21 @@ SWEEP_PERIOD_S = 3600
 ORPHAN_AGE_S = 3600
 
 
-def past_retention(session: Session, days: int, now: datetime) -> list[TrialVideo]:
-    """The videos whose trial was created `days` or more days before `now`."""
-    cutoff = now - timedelta(days=days)
-    stmt = select(TrialVideo).join(Trial, Trial.id == TrialVideo.trial_id)
-    return list(session.scalars(stmt.where(Trial.created_at <= cutoff)))
-
-
 def sweep(
     factory: sessionmaker[Session], store: MediaStore, settings: Settings, now: datetime
 ) -> dict[str, int]:
-    """Delete what the site no longer keeps; the counts of each kind."""
-    deleted = 0
+    """Delete what the site no longer keeps (one transaction for the policy and expired
+    uploads; the store's orphans after it); the counts of each kind."""
     with transaction(factory) as session:
         expired = uploads.remove_expired(session, store, now)
-        if settings.video_retention_days is not None:
-            rows = past_retention(session, settings.video_retention_days, now)
-            by_subject: dict[int, list[TrialVideo]] = {}
-            for row in rows:
-                subject_id = session.get_one(Trial, row.trial_id).subject_id
-                by_subject.setdefault(subject_id, []).append(row)
-            for subject_id, held in sorted(by_subject.items()):
-                keys = videos.forget_rows(session, store, held)
-                videos.audit_deletion(
-                    session, None, subject_id, held, [], keys, reason="retention_period"
-                )
-                deleted += len(held)
+        policy = effective_policy(session, settings)
+        applied = apply_policy(session, store, policy, now)
     with read_transaction(factory) as session:
         live = set(session.scalars(select(MediaUpload.id)))
     orphans = sorted(store.staged_uploads() - live)
     for upload_id in orphans:
         store.drop_staged(upload_id)
-    return {
-        "videos_deleted": deleted,
+    return applied | {
         "uploads_expired": expired,
         "orphans_dropped": len(orphans),
         "objects_dropped": drop_unreferenced(factory, store, now),
@@ -93,7 +77,7 @@ def run_sweep(
 ) -> dict[str, Any]:
     """The sweep on this process's settings (every process of a site has the same)."""
     settings = get_settings()
-    progress(0.1, "sweeping the media store")
+    progress(0.1, "applying the retention policy, sweeping the media store")
     return sweep(session_factory, store_for(settings), settings, utcnow())
 
 

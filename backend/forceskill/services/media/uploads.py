@@ -32,6 +32,7 @@ from forceskill.services.errors import Conflict, InvalidInput, NotFound, Payload
 from forceskill.services.media import probe, videos
 from forceskill.services.media.store import MediaStore
 from forceskill.settings import Settings
+from forceskill.storage import site_lock
 from forceskill.storage.base import utcnow
 from forceskill.storage.engine import read_transaction, transaction
 from forceskill.storage.models import Trial, User
@@ -39,6 +40,7 @@ from forceskill.storage.models_media import MediaUpload, TrialVideo
 
 TUS_VERSION = "1.0.0"
 TUS_EXTENSIONS = "creation,creation-defer-length,expiration,termination"
+QUOTA_LOCK = "media-quota"
 MAX_METADATA_CHARS = 4096
 MAX_METADATA_PAIRS = 16
 FILETYPES = frozenset({"video/webm", "video/mp4", "video/ogg", "video/x-matroska"})
@@ -141,12 +143,14 @@ def create_upload(
     may write; audited.
 
     404 for a trial the caller cannot see, 403 without the subject's video consent, 413 over
-    the per-file limit or the site's quota (a deferred length reserves the per-file limit).
+    the per-file limit or the site's quota (a deferred length reserves the per-file limit);
+    creations are serialised across processes, so simultaneous ones cannot pass the quota.
     """
     trial = _writable_trial(session, principal, metadata.trial_id)
     require_video_consent(session, trial.subject_id)
     check_length(settings, length)
     reserve = settings.media_max_file_bytes if length is None else length
+    site_lock.hold(session, QUOTA_LOCK)  # another process's create cannot pass the same check
     if used_bytes(session, settings) + reserve > settings.media_quota_bytes:
         raise PayloadTooLarge(
             f"the site's video quota of {settings.media_quota_bytes} bytes would be passed"

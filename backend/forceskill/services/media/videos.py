@@ -15,6 +15,7 @@ from sqlalchemy.orm import Session
 
 from forceskill.services.accounts import audit
 from forceskill.services.accounts.access import Principal, ensure_can_write_subject, missing
+from forceskill.services.assessment import regime_path
 from forceskill.services.catalog.trials import get_trial
 from forceskill.services.media.store import MediaStore
 from forceskill.storage.models import Trial, User
@@ -209,18 +210,21 @@ def set_sync(
 
 def placed_incisions(
     session: Session, principal: Principal, trial_id: int
-) -> tuple[list[dict[str, Any]], int]:
+) -> tuple[list[dict[str, Any]], int, bool]:
     """The trial's incisions recorded live, each with its first sample's trial time (its
-    sequence number over the rate), and how many have no place in time (uploaded profiles)."""
+    sequence number over the rate) and its regime switches (sample, regime entered); how many
+    have no place in time (uploaded profiles); whether the trial is fitted (no switches else)."""
     trial = get_trial(session, principal, trial_id)
+    switches = regime_path.switches_by_incision(session, trial)
     placed = [
         {
             "index": i.index,
             "start_s": i.first_seq / i.sample_rate_hz,
             "sample_rate_hz": i.sample_rate_hz,
             "force_n": list(i.force_n),
+            "switches": (switches or {}).get(i.index, []),
         }
         for i in trial.incisions
         if i.first_seq is not None and i.force_n and len(i.force_n) >= 2
     ]
-    return placed, len(trial.incisions) - len(placed)
+    return placed, len(trial.incisions) - len(placed), switches is not None

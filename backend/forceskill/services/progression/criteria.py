@@ -1,12 +1,12 @@
 """Progression criteria set by a cohort's instructors (issue 24 item 1).
 
 A trial succeeds when its predicted consensus score (or that prediction's interval's lower
-bound) reaches a threshold, or chosen features meet the site's proficiency standard, or both
-(``all``) or either (``any``); proficiency is ``streak`` successes in a row. Setting a criterion
-adds a version and never edits one: the standard of each feature is copied in when it is set,
-and the CUSUM and LC-CUSUM limits are given or chosen then (``analysis.cusum``), so a version
-judges every trial alike for ever. A campaign's consensus rating as a criterion waits for
-campaigns (another issue).
+bound) reaches a threshold, or chosen features meet the site's proficiency standard, or a
+chosen campaign's consensus rating reaches a threshold, or all (``all``) or any (``any``) of the
+parts set; proficiency is ``streak`` successes in a row. Setting a criterion adds a version and
+never edits one: the standard of each feature and the campaign's name, form and ratings needed
+are copied in when it is set, and the CUSUM and LC-CUSUM limits are given or chosen then
+(``analysis.cusum``), so a version judges every trial alike for ever.
 """
 
 from __future__ import annotations
@@ -32,9 +32,10 @@ from forceskill.services.accounts.access import (
 from forceskill.services.assessment import reference_evidence
 from forceskill.services.assessment.proficiency_standard import StandardMethod
 from forceskill.services.assessment.stored import FitNeeded, stored_reference
+from forceskill.services.campaigns.campaigns import is_manager, list_campaigns, managed_campaign
 from forceskill.services.errors import Conflict, InvalidInput
 from forceskill.services.progression import site_standard
-from forceskill.storage.models import Cohort
+from forceskill.storage.models import Cohort, Subject, UserRole
 from forceskill.storage.models_criteria import ProgressionCriterion
 
 MAX_HORIZON = 200
@@ -62,6 +63,15 @@ class FeaturePart:
 
 
 @dataclass(frozen=True)
+class CampaignPart:
+    """Success needs the trial's consensus rating in campaign ``campaign_id`` (0-3) at least
+    ``threshold``."""
+
+    campaign_id: int
+    threshold: float
+
+
+@dataclass(frozen=True)
 class GaussianPart:
     """The Gaussian CUSUM of the predicted score: a drop of ``shift`` SDs below ``target``."""
 
@@ -86,6 +96,7 @@ class CriterionInput:
     gaussian: GaussianPart | None
     gaussian_limit: float | None
     stuck_window: int
+    campaign: CampaignPart | None = None
 
 
 def current(session: Session, cohort_id: int) -> ProgressionCriterion | None:
@@ -138,14 +149,37 @@ def cohort_criterion(
         "current": criterion_read(rows[0]) if rows else None,
         "history": [criterion_read(r) for r in rows],
         "features": site_standard.availability(session, site),
-        "campaign_consensus": "not available: a campaign's consensus is not connected to criteria",
+        "campaigns": _campaign_choices(session, principal),
     }
+
+
+def _campaign_choices(session: Session, principal: Principal) -> list[dict[str, Any]]:
+    """The campaigns the caller manages, whose consensus a criterion they set may read."""
+    if principal.role not in (UserRole.ADMIN, UserRole.INSTRUCTOR):
+        return []
+    return [
+        {
+            "id": c.id,
+            "name": c.name,
+            "state": c.state.value,
+            "ratings_per_trial": c.ratings_per_trial,
+            "n_items": len(c.items),
+        }
+        for c in list_campaigns(session, principal)
+        if is_manager(principal, c)
+    ]
 
 
 def _check(body: CriterionInput) -> None:
     """Refuse a criterion that judges nothing or whose settings a chart cannot use."""
-    if body.score is None and body.features is None:
-        raise InvalidInput("a criterion needs a score threshold, features, or both")
+    if body.score is None and body.features is None and body.campaign is None:
+        raise InvalidInput(
+            "a criterion needs a score threshold, features or a campaign's consensus"
+        )
+    if body.campaign is not None:
+        low, high = SCORE_RANGE
+        if not (math.isfinite(body.campaign.threshold) and low <= body.campaign.threshold <= high):
+            raise InvalidInput(f"the consensus threshold must be between {low:g} and {high:g}")
     if body.score is not None:
         low, high = SCORE_RANGE
         if not (math.isfinite(body.score.threshold) and low <= body.score.threshold <= high):
@@ -244,6 +278,19 @@ def _limits(body: CriterionInput) -> dict[str, Any]:
     }
 
 
+def _campaign_part(session: Session, principal: Principal, part: CampaignPart) -> dict[str, Any]:
+    """The campaign part as stored: the campaign (one the setter manages: 404/403 otherwise)
+    with its name, form and ratings needed copied in, and the threshold."""
+    campaign = managed_campaign(session, principal, part.campaign_id)
+    return {
+        "campaign_id": campaign.id,
+        "name": campaign.name,
+        "form": {"key": campaign.form_key, "version": campaign.form_version},
+        "ratings_per_trial": campaign.ratings_per_trial,
+        "threshold": part.threshold,
+    }
+
+
 def set_criterion(
     session: Session,
     principal: Principal,
@@ -253,7 +300,10 @@ def set_criterion(
 ) -> dict[str, Any]:
     """Add a new version of the cohort's criterion (its instructors and admins); audited.
 
-    Outcomes already stored keep the version they were judged by.
+    Outcomes already stored keep the version they were judged by, and events already stored
+    stay; the trainees whose stored outcomes meet the new version's settings get its events
+    now (``events.record``, cause ``criterion``), so the events under the version in force agree
+    with what the reports compute from the stored outcomes.
     """
     if session.get(Cohort, cohort_id) is None:
         raise missing("cohort", cohort_id)
@@ -271,6 +321,9 @@ def set_criterion(
             "method": body.features.method,
             "standards": _standards(session, body.features, site),
         },
+        "campaign": None
+        if body.campaign is None
+        else _campaign_part(session, principal, body.campaign),
         "combine": body.combine,
     }
     limits = _limits(body)
@@ -298,6 +351,11 @@ def set_criterion(
     )
     session.add(row)
     session.flush()
+    # events read outcomes through the progress module, which reads this one: imported here
+    from forceskill.services.progression import events
+
+    subjects = session.scalars(select(Subject.id).where(Subject.cohort_id == cohort_id)).all()
+    events.record(session, subjects, row, "criterion")
     audit.record(
         session,
         principal.user,

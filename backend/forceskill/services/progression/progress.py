@@ -3,6 +3,8 @@
 The outcomes are read as stored (each judged by the criterion version in force when its trial's
 fit was stored); the sequential tests use the settings of the cohort's criterion in force now.
 Retention tests are kept out of the practice sequence and compared with its end instead.
+Reaching proficiency and relapsing are also stored as events when they happen (``events``):
+the reports list them, and a relapse alert names its stored event.
 Reads only: nothing here writes.
 """
 
@@ -32,7 +34,7 @@ from forceskill.services.accounts.access import (
 from forceskill.services.assessment.stored import FitNeeded, stored_analyses, stored_reference
 from forceskill.services.progression import criteria, goals
 from forceskill.storage.models import Cohort, Subject, SubjectRole, Trial, UserRole
-from forceskill.storage.models_criteria import ProgressionCriterion, TrialOutcome
+from forceskill.storage.models_criteria import ProgressionCriterion, ProgressionEvent, TrialOutcome
 from forceskill.storage.models_progression import FeedbackKind, TrialFeedback
 
 END_OF_PRACTICE = 3
@@ -54,12 +56,12 @@ class TrialRow:
         return bool(self.feedback and self.feedback.retention_test)
 
 
-def _judged(rows: Sequence[TrialRow]) -> list[tuple[TrialRow, TrialOutcome]]:
+def judged_pairs(rows: Sequence[TrialRow]) -> list[tuple[TrialRow, TrialOutcome]]:
     """The judged practice trials (an outcome, not a retention test), with their outcomes."""
     return [(r, r.outcome) for r in rows if r.outcome is not None and not r.retention]
 
 
-def _rows(session: Session, subject_ids: Sequence[int]) -> dict[int, list[TrialRow]]:
+def trial_rows(session: Session, subject_ids: Sequence[int]) -> dict[int, list[TrialRow]]:
     """Subject id -> its trials (oldest first) with schedule and newest outcome, in one query."""
     newest = (
         select(TrialOutcome.trial_id, func.max(TrialOutcome.id).label("outcome_id"))
@@ -79,6 +81,32 @@ def _rows(session: Session, subject_ids: Sequence[int]) -> dict[int, list[TrialR
     for trial, outcome, feedback, version in session.execute(stmt):
         grouped[trial.subject_id].append(TrialRow(trial, outcome, feedback, version))
     return grouped
+
+
+def stored_events(session: Session, subject_ids: Sequence[int]) -> dict[int, list[dict[str, Any]]]:
+    """Subject id -> its stored events, oldest first, each with the version it was recorded
+    under (one query)."""
+    query = (
+        select(ProgressionEvent, ProgressionCriterion.version)
+        .join(ProgressionCriterion, ProgressionCriterion.id == ProgressionEvent.criterion_id)
+        .where(ProgressionEvent.subject_id.in_(subject_ids))
+        .order_by(ProgressionEvent.id)
+    )
+    found: dict[int, list[dict[str, Any]]] = {i: [] for i in subject_ids}
+    for event, version in session.execute(query):
+        found[event.subject_id].append(
+            {
+                "id": event.id,
+                "kind": event.kind,
+                "trial_id": event.trial_id,
+                "number": event.number,
+                "criterion_id": event.criterion_id,
+                "criterion_version": version,
+                "cause": event.cause,
+                "recorded_at": event.created_at,
+            }
+        )
+    return found
 
 
 def _trial_read(row: TrialRow) -> dict[str, Any]:
@@ -152,7 +180,7 @@ def _retention(rows: list[TrialRow]) -> list[dict[str, Any]]:
     for i, row in enumerate(rows):
         if not row.retention:
             continue
-        before = _judged(rows[:i])[-END_OF_PRACTICE:]
+        before = judged_pairs(rows[:i])[-END_OF_PRACTICE:]
         scores = [o.score for _, o in before if o.score is not None]
         end = sum(scores) / len(scores) if scores else None
         test = row.outcome
@@ -179,8 +207,12 @@ def _retention(rows: list[TrialRow]) -> list[dict[str, Any]]:
     return compared
 
 
-def _alerts(code: str, p: analysis.Progression, judged: list[TrialRow]) -> list[dict[str, Any]]:
-    """The instructor's alerts: a relapse after proficiency, a deterioration before it, stuck."""
+def _alerts(
+    code: str, p: analysis.Progression, judged: list[TrialRow], recorded: dict[str, dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The instructor's alerts: a relapse after proficiency, a deterioration before it, stuck.
+    A relapse names its stored event under the version in force (``recorded``: kind -> event)
+    and when it was recorded."""
     found = []
     if p.relapse_at is not None:
         found.append(("relapse", p.relapse_at, "relapsed after proficiency: the CUSUM signalled"))
@@ -192,15 +224,50 @@ def _alerts(code: str, p: analysis.Progression, judged: list[TrialRow]) -> list[
     for kind, index, what in found:
         at = _at(judged, index)
         assert at is not None
-        alerts.append({"kind": kind, "at": at, "message": f"{code} {what} (trial {at['label']})"})
+        alert = {"kind": kind, "at": at, "message": f"{code} {what} (trial {at['label']})"}
+        if kind == "relapse":
+            event = recorded.get("relapse")
+            alert |= {
+                "event_id": None if event is None else event["id"],
+                "recorded_at": None if event is None else event["recorded_at"],
+            }
+        alerts.append(alert)
     return alerts
 
 
+def _scores(pairs: list[tuple[TrialRow, TrialOutcome]]) -> list[float]:
+    """The predicted scores of the judged trials, or none unless every one has a finite one."""
+    scores = [o.score for _, o in pairs if o.score is not None]
+    return scores if len(scores) == len(pairs) and all(map(math.isfinite, scores)) else []
+
+
+def sequence_tests(
+    pairs: list[tuple[TrialRow, TrialOutcome]], criterion: ProgressionCriterion
+) -> analysis.Progression:
+    """The sequential tests of judged practice trials (oldest first) under a criterion's
+    settings; used by the reports and by the recording of progression events alike."""
+    limits = criterion.limits
+    return analysis.progression(
+        [0 if o.success else 1 for _, o in pairs],
+        _scores(pairs),
+        streak=criterion.streak,
+        p0=criterion.acceptable,
+        p1=criterion.unacceptable,
+        cusum_limit=limits["cusum"]["limit"],
+        lc_limit=limits["lc_cusum"]["limit"],
+        window=criterion.stuck_window,
+    )
+
+
 def summarise(
-    subject: Subject, rows: list[TrialRow], criterion: ProgressionCriterion | None
+    subject: Subject,
+    rows: list[TrialRow],
+    criterion: ProgressionCriterion | None,
+    stored: list[dict[str, Any]],
 ) -> dict[str, Any]:
-    """One subject's progression from their rows under the criterion's test settings."""
-    pairs = _judged(rows)
+    """One subject's progression from their rows under the criterion's test settings, with
+    their stored progression events (``stored``, every version's)."""
+    pairs = judged_pairs(rows)
     judged = [r for r, _ in pairs]
     base: dict[str, Any] = {
         "subject_id": subject.id,
@@ -209,24 +276,14 @@ def summarise(
         "trials": [_trial_read(r) for r in rows],
         "retention": _retention(rows),
         "criterion": None if criterion is None else criteria.criterion_read(criterion),
+        "events": stored,
         "tests": None,
     }
     if criterion is None or not judged:
         return base
-    failures = [0 if o.success else 1 for _, o in pairs]
-    scores = [o.score for _, o in pairs if o.score is not None]
-    scores = scores if len(scores) == len(judged) and all(map(math.isfinite, scores)) else []
+    scores = _scores(pairs)
     limits = criterion.limits
-    p = analysis.progression(
-        failures,
-        scores,
-        streak=criterion.streak,
-        p0=criterion.acceptable,
-        p1=criterion.unacceptable,
-        cusum_limit=limits["cusum"]["limit"],
-        lc_limit=limits["lc_cusum"]["limit"],
-        window=criterion.stuck_window,
-    )
+    p = sequence_tests(pairs, criterion)
     base["tests"] = {
         "proficient": p.proficient_at is not None,
         "proficient_at": _at(judged, p.proficient_at),
@@ -241,7 +298,12 @@ def summarise(
         "gaussian": _gaussian(criterion, scores, judged),
         "curve": _curve(scores) if scores else {"fitted": False, "reason": "no predicted scores"},
         "sequence": [r.trial.id for r in judged],
-        "alerts": _alerts(subject.code, p, judged),
+        "alerts": _alerts(
+            subject.code,
+            p,
+            judged,
+            {e["kind"]: e for e in stored if e["criterion_id"] == criterion.id},
+        ),
     }
     return base
 
@@ -270,8 +332,9 @@ def subject_progress(session: Session, principal: Principal, subject_id: int) ->
         raise missing("subject", subject_id)
     ensure_can_read_subject(session, principal, subject)
     criterion = criteria.current(session, subject.cohort_id)
-    rows = _rows(session, [subject.id])[subject.id]
-    return summarise(subject, rows, criterion) | {
+    rows = trial_rows(session, [subject.id])[subject.id]
+    stored = stored_events(session, [subject.id])[subject.id]
+    return summarise(subject, rows, criterion, stored) | {
         "cohort_id": subject.cohort_id,
         "experts_level": experts_level(session),
         "self_assessment": goals.self_against_others(session, [r.trial for r in rows]),
@@ -290,10 +353,11 @@ def cohort_progress(session: Session, principal: Principal, cohort_id: int) -> d
         .order_by(Subject.code)
     ).all()
     criterion = criteria.current(session, cohort_id)
-    rows = _rows(session, [s.id for s in subjects])
-    table, alerts = [], []
+    rows = trial_rows(session, [s.id for s in subjects])
+    stored = stored_events(session, [s.id for s in subjects])
+    table, alerts, recorded = [], [], []
     for subject in subjects:
-        summary = summarise(subject, rows[subject.id], criterion)
+        summary = summarise(subject, rows[subject.id], criterion, stored[subject.id])
         tests = summary["tests"]
         table.append(
             {
@@ -315,12 +379,16 @@ def cohort_progress(session: Session, principal: Principal, cohort_id: int) -> d
             a | {"subject_id": subject.id, "code": subject.code}
             for a in (tests or {}).get("alerts", [])
         ]
+        recorded += [
+            e | {"subject_id": subject.id, "code": subject.code} for e in stored[subject.id]
+        ]
     reached = [r["trials_to_proficiency"] for r in table if r["trials_to_proficiency"] is not None]
     return {
         "cohort_id": cohort_id,
         "criterion": None if criterion is None else criteria.criterion_read(criterion),
         "subjects": table,
         "alerts": alerts,
+        "events": sorted(recorded, key=lambda e: e["id"]),
         "median_trials_to_proficiency": median(reached) if reached else None,
         "proficient": len(reached),
         "stuck": sum(r["stuck"] for r in table),

@@ -4,9 +4,8 @@ statement exists exactly when its event does (rolled back together).
 Emitted for learners of this site (never for the published reference cohort, whose subjects
 are not): a trial completed (its analysis stored for the first time since its incisions were
 set: live or uploaded; a retention trial as a retention test) and a rating given or its score
-changed.
-Reaching proficiency and relapsing are computed on reading a report, not stored as events, so
-their statements are defined in docs/xapi.md but not emitted.
+changed; a trainee reached proficiency or relapsed (a stored progression event,
+``services.progression.events``).
 """
 
 from __future__ import annotations
@@ -16,7 +15,8 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from forceskill.services.xapi import outbox, profile
-from forceskill.storage.models import Rating, ReferenceModel, Trial
+from forceskill.storage.models import Rating, ReferenceModel, Subject, Trial
+from forceskill.storage.models_criteria import ProgressionCriterion, ProgressionEvent
 from forceskill.storage.models_progression import FeedbackKind, TrialFeedback
 
 
@@ -89,5 +89,48 @@ def trial_rated(session: Session, rating: Rating) -> None:
             score=rating.score,
             scale=(rating.scale_min, rating.scale_max),
             raw=raw,
+        ),
+    )
+
+
+def _criterion(criterion: ProgressionCriterion) -> dict[str, Any]:
+    """The criterion version an event was recorded under, as the statements carry it."""
+    return {
+        "id": criterion.id,
+        "version": criterion.version,
+        "streak": criterion.streak,
+        "acceptable": criterion.acceptable,
+        "unacceptable": criterion.unacceptable,
+    }
+
+
+def progression_event(
+    session: Session,
+    subject: Subject,
+    trial: Trial,
+    event: ProgressionEvent,
+    criterion: ProgressionCriterion,
+    cusum: tuple[float, float] | None = None,
+) -> None:
+    """A stored progression event: ``mastered`` (proficiency reached at ``trial``) or, with the
+    CUSUM's (score, limit) where it signalled, ``relapsed``."""
+    if subject.cohort.is_reference:
+        return
+    verb = "mastered" if cusum is None else "relapsed"
+    outbox.add(
+        session,
+        verb,
+        subject.id,
+        lambda statement_id, at, site: profile.progression(
+            statement_id,
+            at,
+            site,
+            subject_code=subject.code,
+            cohort=(subject.cohort.id, subject.cohort.name),
+            trial=(trial.id, trial.label),
+            number=event.number,
+            criterion=_criterion(criterion),
+            event_id=event.id,
+            cusum=cusum,
         ),
     )

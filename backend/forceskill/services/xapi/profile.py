@@ -1,8 +1,9 @@
 """The forceskill xAPI profile: verbs, activity types, extensions, and the statements built of
 them (docs/xapi.md). Pure: values in, statement dicts out, nothing read or written.
 
-Verbs are ADL's where one fits; activity types and extensions are names under ``urn:forceskill``
-(identifiers, not addresses). Learners are accounts on this site named by their subject code.
+Verbs are ADL's where one fits (``relapsed`` has none: it is a name under ``urn:forceskill``);
+activity types and extensions are names under ``urn:forceskill`` (identifiers, not addresses).
+Learners are accounts on this site named by their subject code.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from typing import Any
 PROFILE = "urn:forceskill:xapi"
 VERB_COMPLETED = "http://adlnet.gov/expapi/verbs/completed"
 VERB_SCORED = "http://adlnet.gov/expapi/verbs/scored"
+VERB_MASTERED = "http://adlnet.gov/expapi/verbs/mastered"
+VERB_RELAPSED = f"{PROFILE}:verb:relapsed"
 TYPE_TRIAL = f"{PROFILE}:activity-type:trial"
 TYPE_RETENTION_TEST = f"{PROFILE}:activity-type:retention-test"
 TYPE_COHORT = f"{PROFILE}:activity-type:cohort"
@@ -25,6 +28,10 @@ EXT_REFERENCE = f"{PROFILE}:extension:reference-version"
 EXT_FEEDBACK = f"{PROFILE}:extension:feedback-schedule"
 EXT_RATING = f"{PROFILE}:extension:rating-id"
 EXT_RAW_SCORE = f"{PROFILE}:extension:raw-score"
+EXT_CRITERION = f"{PROFILE}:extension:criterion"
+EXT_PRACTICE_TRIAL = f"{PROFILE}:extension:practice-trial"
+EXT_CUSUM = f"{PROFILE}:extension:cusum"
+EXT_EVENT = f"{PROFILE}:extension:progression-event-id"
 PREDICTION_KEYS = ("score", "low", "high", "level", "reliable")
 PLATFORM = "forceskill"
 
@@ -158,3 +165,47 @@ def scored(
         },
     }
     return statement | ({"result": result} if result else {})
+
+
+def _progression_context(
+    site_url: str, cohort: tuple[int, str], criterion: Mapping[str, Any], event_id: int
+) -> dict[str, Any]:
+    return {
+        "platform": PLATFORM,
+        "contextActivities": _cohort_grouping(site_url, *cohort),
+        "extensions": {EXT_CRITERION: dict(criterion), EXT_EVENT: event_id},
+    }
+
+
+def progression(
+    statement_id: str,
+    at: datetime,
+    site_url: str,
+    *,
+    subject_code: str,
+    cohort: tuple[int, str],
+    trial: tuple[int, str],
+    number: int,
+    criterion: Mapping[str, Any],
+    event_id: int,
+    cusum: tuple[float, float] | None,
+) -> dict[str, Any]:
+    """A progression event under a criterion version at ``trial`` (id, label), the
+    ``number``-th judged practice trial. Without ``cusum``: ``mastered``, the trial completed
+    the run of ``criterion["streak"]`` successes. With ``cusum`` (score, limit there):
+    ``relapsed``, the Bernoulli CUSUM restarted at proficiency reached its limit."""
+    extensions: dict[str, Any] = {EXT_PRACTICE_TRIAL: number}
+    if cusum is None:
+        verb = _verb(VERB_MASTERED, "mastered")
+    else:
+        verb = _verb(VERB_RELAPSED, "relapsed")
+        extensions[EXT_CUSUM] = {"score": cusum[0], "limit": cusum[1]}
+    return {
+        "id": statement_id,
+        "timestamp": at.isoformat(),
+        "actor": learner(site_url, subject_code),
+        "verb": verb,
+        "object": trial_activity(site_url, *trial, False),
+        "result": {"success": cusum is None, "extensions": extensions},
+        "context": _progression_context(site_url, cohort, criterion, event_id),
+    }
