@@ -5,16 +5,21 @@ practice. Real fits of reference trials, on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
+import math
 from datetime import timedelta
 
+import numpy as np
 import pytest
+from scipy import stats
 from sqlalchemy import func, select
 from tests import factories
 from tests.conftest import login_client
 
 from forceskill import reference_data
 from forceskill.analysis import pipeline
-from forceskill.services.assessment import fitting, reference_evidence
+from forceskill.analysis.features import FEATURE_NAMES
+from forceskill.services.accounts.access import ROLE_SCOPES, Principal
+from forceskill.services.assessment import fitting, reference_evidence, reference_versions
 from forceskill.services.assessment.stored import stored_reference
 from forceskill.storage.models import AuditEntry, Trial, UserRole
 from forceskill.storage.models_campaigns import CampaignItem
@@ -208,6 +213,89 @@ def test_with_too_few_experts_a_criterion_cannot_use_features(
     assert response.status_code == 422
     assert "feature energy cannot be part of a criterion" in response.json()["error"]["message"]
     assert _count(session, ProgressionCriterion) == 0
+
+
+@pytest.fixture
+def reference_of_15_surgeons(session, world):  # type: ignore[no-untyped-def]
+    """A site reference of the shipped trials' fits, active, in which 15 trials are surgeons'
+    (all but C2, F and G, the three lowest in energy): enough for a tolerance interval of the
+    surgeons' trials, too few students (3) for contrasting groups. Its labels are the site's
+    own (a reference's version hashes labels, not roles). Returns the surgeons' energies."""
+    shipped = fitting.shipped_reference()
+    students = {"C2", "F", "G"}
+    roles = ["student" if label in students else "surgeon" for label in shipped.labels]
+    model = pipeline.reference_from_parameters(
+        [f"site-{label}" for label in shipped.labels],
+        roles,
+        np.asarray(shipped.parameters),
+        shipped.scores,
+        shipped.fit_settings,
+        subjects=shipped.subjects,
+    )
+    row, _ = reference_versions.store_version(
+        session, model, name="15 surgeons", provenance={}, actor=None
+    )
+    reference_versions.activate_version(
+        session, Principal(world.admin, frozenset(ROLE_SCOPES[UserRole.ADMIN]), "session"), row.id
+    )
+    session.commit()
+    energy = FEATURE_NAMES.index("energy")
+    return [f[energy] for f, role in zip(model.features, roles, strict=True) if role == "surgeon"]
+
+
+def _howe_interval(values: list[float], coverage: float, confidence: float) -> tuple[float, float]:
+    """Howe's two-sided normal tolerance interval, worked out here from its formula."""
+    n = len(values)
+    mean = sum(values) / n
+    sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
+    z = stats.norm.ppf(0.5 + coverage / 2)
+    k = math.sqrt((n - 1) * (1 + 1 / n) * z**2 / stats.chi2.ppf(1 - confidence, n - 1))
+    return mean - k * sd, mean + k * sd
+
+
+def test_a_feature_criterion_judges_trials_against_the_sites_standard_end_to_end(
+    as_instructor, as_trainee, world, session, reference_of_15_surgeons
+):
+    """Was covered only through its refusal (2 surgeons) and the standard's unit tests: with a
+    reference whose standard can be set, the criterion copies it and judges fitted trials."""
+    url = CRITERION.format(world.cohort.id)
+    available = as_instructor.get(url).json()["features"]
+    assert available["usable"] is True and available["contrasting_groups"] is False
+    assert (available["n_expert"], available["n_novice"]) == (15, 3)
+    rule = {k: v for k, v in RULE.items() if k != "score"} | {"streak": 1}
+    # contrasting groups needs 15 students too: refused, nothing stored
+    refused = as_instructor.put(
+        url, json=rule | {"features": {"names": ["energy"], "method": "contrasting_groups"}}
+    )
+    assert refused.status_code == 422, refused.text
+    assert "feature energy cannot be part of a criterion" in refused.json()["error"]["message"]
+    assert _count(session, ProgressionCriterion) == 0
+
+    body = rule | {"features": {"names": ["energy"], "method": "tolerance_interval"}}
+    created = as_instructor.put(url, json=body)
+    assert created.status_code == 200, created.text
+    (copied,) = created.json()["rule"]["features"]["standards"]
+    low, high = _howe_interval(reference_of_15_surgeons, copied["coverage"], copied["confidence"])
+    assert (copied["name"], copied["method"], copied["n_expert"]) == (
+        "energy", "tolerance_interval", 15,
+    )  # fmt: skip
+    assert (copied["low"], copied["high"]) == (pytest.approx(low), pytest.approx(high))
+
+    subject = world.subject.id
+    good, bad = (_fitted_trial(as_trainee, session, subject, label) for label in (GOOD, BAD))
+    trials = {t["trial_id"]: t for t in as_trainee.get(SUBJECT.format(subject)).json()["trials"]}
+    for trial_id, inside in ((good, True), (bad, False)):
+        energy = as_trainee.get(f"/api/v1/trials/{trial_id}/features").json()["features"]["energy"]
+        assert (low <= energy <= high) is inside, (energy, low, high)  # E inside, F below
+        outcome = trials[trial_id]["outcome"]
+        assert outcome["success"] is inside
+        (check,) = outcome["detail"]["parts"]["features"]["checks"]
+        assert check == {"name": "energy", "value": pytest.approx(energy), "met": inside}
+    # one success in a row is proficiency (streak 1): the trainee is proficient since E
+    report = as_trainee.get(SUBJECT.format(subject)).json()
+    assert report["tests"]["proficient"] is True
+    assert report["tests"]["proficient_at"]["trial_id"] == good
+    assert [(e["kind"], e["trial_id"]) for e in report["events"]] == [("proficient", good)]
 
 
 def test_a_trial_is_judged_when_its_fit_is_stored_and_a_new_criterion_never_rewrites_it(
