@@ -50,7 +50,9 @@ function modelSentence(model) {
 }
 
 function renderReliability(result) {
-  const when = new Date(result.computed_at).toLocaleTimeString();
+  // the date as well as the time: a page left open overnight must not pass yesterday's figures
+  // off as today's
+  const when = new Date(result.computed_at).toLocaleString(undefined, { dateStyle: "medium", timeStyle: "medium" });
   $("reliability-when").textContent = `· ${result.n_final} final ratings, computed ${when}`;
   $("reliability-when").dataset.nFinal = String(result.n_final);
   $("reliability-design").textContent = result.design === "crossed"
