@@ -1,5 +1,6 @@
 """The subject page's legal hold and erasure in a real browser (admins): a hold placed keeps
-the erase button disabled; lifted, the subject is erased once its code is typed exactly. The
+the erase button disabled; lifted, the subject is erased once its code is typed exactly, once
+however often the button is clicked. The
 subject is made for the test, so the shared demo keeps its own."""
 
 from __future__ import annotations
@@ -32,6 +33,11 @@ def test_admin_holds_then_erases_a_subject(page, demo_server):
     page.get_by_role("button", name="Erase subject").click()
     expect(page.locator("#governance-feedback")).to_contain_text(f"Type {CODE} exactly")
     page.get_by_label("Type the subject's code to confirm").fill(CODE)
-    page.get_by_role("button", name="Erase subject").click()
+    # a double click erases once: before the button was off in flight, the second POST got a
+    # 404 (a console error, which fails the test) after the first had erased the subject
+    erasures: list[str] = []
+    page.on("request", lambda r: erasures.append(r.url) if r.url.endswith("/erase") else None)
+    page.get_by_role("button", name="Erase subject").dblclick()
     expect(page.locator("#report-title")).to_have_text("Subject erased")
     assert page.request.get(api + f"/subjects/{made.json()['id']}").status == 404
+    assert len(erasures) == 1, erasures

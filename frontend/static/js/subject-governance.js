@@ -24,10 +24,24 @@ function showHold(hold) {
   $("erase-subject").disabled = hold.held;
 }
 
+// The section's buttons are off while a request is in flight: a double click, or a click on
+// Erase while a hold is being placed, sends one request, not two racing ones.
+async function whileBusy(work) {
+  const buttons = [...$("governance").querySelectorAll("button")];
+  const enabled = buttons.filter((b) => !b.disabled);
+  for (const b of enabled) b.disabled = true;
+  try {
+    return await work();
+  } finally {
+    for (const b of enabled) b.disabled = false;
+  }
+}
+
 async function change(url, options, done) {
   say("");
   try {
-    showHold(await api(url, options));
+    const hold = await whileBusy(() => api(url, options));
+    showHold(hold);
     say(done);
   } catch (error) {
     say(message(error), { error: true });
@@ -41,7 +55,8 @@ async function erase(subjectId, code) {
     return;
   }
   try {
-    const erased = await api(`/subjects/${subjectId}/erase`, { method: "POST", body: { confirm_code: typed } });
+    const erased = await whileBusy(() =>
+      api(`/subjects/${subjectId}/erase`, { method: "POST", body: { confirm_code: typed } }));
     for (const id of ["report-body", "report-actions", "report-status", "governance"]) $(id).hidden = true;
     $("report-title").textContent = "Subject erased";
     $("report-meta").textContent =
