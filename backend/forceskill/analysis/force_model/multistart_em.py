@@ -39,15 +39,18 @@ class _Starts:
         return _Starts(*(getattr(self, f.name)[rows] for f in fields(self)))
 
 
-def _kmeans_1d(x: np.ndarray, n_states: int, n_iter: int = 100) -> np.ndarray:
-    """Deterministic 1-D Lloyd k-means from quantile centres; returns labels, shape (n,)."""
-    centres = np.quantile(x, (np.arange(n_states) + 0.5) / n_states)
+def _kmeans_1d(x: np.ndarray, centres: np.ndarray, n_iter: int = 100) -> np.ndarray:
+    """Deterministic 1-D Lloyd k-means from the given centres; returns labels, shape (n,).
+
+    Distances are laid out centre-major, (K, n): numpy reduces a long last axis far faster.
+    """
+    n_states = len(centres)
     labels = np.zeros(x.shape, dtype=int)
     for _ in range(n_iter):
-        labels = np.argmin(np.abs(x[:, None] - centres[None, :]), axis=1)
-        updated = np.array(
-            [x[labels == k].mean() if np.any(labels == k) else centres[k] for k in range(n_states)]
-        )
+        labels = np.argmin(np.abs(x[None, :] - centres[:, None]), axis=0)
+        counts = np.bincount(labels, minlength=n_states)
+        sums = np.bincount(labels, weights=x, minlength=n_states)
+        updated = np.where(counts > 0, sums / np.maximum(counts, 1), centres)
         if np.array_equal(updated, centres):
             break
         centres = updated
@@ -72,7 +75,13 @@ def initial_starts(
     sticky = np.full((k, k), 0.1 / max(k - 1, 1))
     np.fill_diagonal(sticky, 0.9)
 
-    labels = _kmeans_1d(x, k).reshape(sequences.shape)
+    levels = (np.arange(k) + 1.0) / (k + 1.0)
+    # every quantile the starts use, from one partial sort of the data
+    quantiles = np.quantile(
+        x, np.concatenate([(np.arange(k) + 0.5) / k, levels, 0.4 + 0.2 * levels])
+    )
+    kmeans_centres, quantile_means, close_means = np.split(quantiles, 3)
+    labels = _kmeans_1d(x, kmeans_centres).reshape(sequences.shape)
     flat = labels.ravel()
     counts = np.ones((k, k))
     np.add.at(counts, (labels[:, :-1].ravel(), labels[:, 1:].ravel()), 1.0)
@@ -85,14 +94,13 @@ def initial_starts(
         variances[0, j] = max(members.var() if members.size > 1 else data_var, floor)
 
     rng = check_random_state(random_state)
-    levels = (np.arange(k) + 1.0) / (k + 1.0)
     for s in range(1, n_starts):
         transmat[s] = sticky
         if s == 1:  # quantile means, equal spread
-            means[s] = np.quantile(x, levels)
+            means[s] = quantile_means
             variances[s] = data_var / k
         elif s in (2, 3):  # close means, one narrow and one wide regime (either way round)
-            means[s] = np.quantile(x, 0.4 + 0.2 * levels)
+            means[s] = close_means
             variances[s] = data_var * np.geomspace(0.05, 1.0, k)[:: 1 if s == 2 else -1]
         else:  # seeded random: data points as means, spreads over 1.5 decades
             means[s] = np.sort(rng.choice(x, size=k, replace=False))
@@ -122,13 +130,18 @@ def _emission_scaled(
     offset : ndarray, shape (S,)
         Sum of the log of the removed maxima: ``loglik = scaled loglik + offset``.
     """
+    # computed regime-major, (S, K, N * T): numpy broadcasts and reduces along a long last axis
+    # several times faster than along a last axis of K = 2; hmmlearn's kernels get frame-major
     inv_sd = 1.0 / np.sqrt(variances)
-    z = (x[None, :, None] - means[:, None, :]) * inv_sd[:, None, :]
-    logb = (np.log(inv_sd) - 0.5 * _LOG_2PI)[:, None, :] - 0.5 * (z * z)
-    peak = logb[..., 0].copy()
-    for j in range(1, logb.shape[-1]):  # an elementwise max is much faster than a K-axis reduce
-        np.maximum(peak, logb[..., j], out=peak)
-    return np.exp(logb - peak[..., None]), peak.sum(axis=1)
+    z = (x[None, None, :] - means[:, :, None]) * inv_sd[:, :, None]
+    logb = (np.log(inv_sd) - 0.5 * _LOG_2PI)[:, :, None] - 0.5 * (z * z)
+    peak = logb[:, 0].copy()
+    for j in range(1, logb.shape[1]):
+        np.maximum(peak, logb[:, j], out=peak)
+    frameprob = np.empty((means.shape[0], x.size, means.shape[1]))
+    for j in range(logb.shape[1]):
+        np.exp(logb[:, j] - peak, out=frameprob[..., j])
+    return frameprob, peak.sum(axis=1)
 
 
 @dataclass(frozen=True)
@@ -157,45 +170,40 @@ def _expectation(x: np.ndarray, n_t: int, starts: _Starts, active: np.ndarray) -
     loglik = offset.copy()
     forward = np.empty_like(frameprob)
     backward = np.empty_like(frameprob)
-    for a, s in enumerate(active):
-        startprob, transmat = starts.startprob[s], starts.transmat[s]
-        for begin in range(0, n_total, n_t):
-            fp = frameprob[a, begin : begin + n_t]
-            logprob, fwd, scaling = _hmmc.forward_scaling(startprob, transmat, fp)
-            backward[a, begin : begin + n_t] = _hmmc.backward_scaling(
-                startprob, transmat, fp, scaling
-            )
-            forward[a, begin : begin + n_t] = fwd
-            loglik[a] += logprob
-    # Expected transitions, xi_t(i, j) = fwd_t(i) Q(i, j) b_{t+1}(j) bwd_{t+1}(j) with the
-    # scaled lattices (hmmlearn's compute_scaling_xi_sum), summed within sequences at once.
     n_seq = n_total // n_t
-    ahead = (frameprob * backward).reshape(-1, n_seq, n_t, k)[:, :, 1:]
-    behind = forward.reshape(-1, n_seq, n_t, k)[:, :, :-1]
-    xi_sum = np.empty((len(active), k, k))
-    for i in range(k):
-        for j in range(k):
-            xi_sum[:, i, j] = _sum_frames(behind[..., i] * ahead[..., j])
+    per_sequence = (a.reshape(len(active), n_seq, n_t, k) for a in (frameprob, forward, backward))
+    for a, (fps, fwds, bwds) in enumerate(zip(*per_sequence, strict=True)):
+        startprob, transmat = starts.startprob[active[a]], starts.transmat[active[a]]
+        scaled_loglik = 0.0
+        for fp, fwd, bwd in zip(fps, fwds, bwds, strict=True):
+            logprob, fwd[...], scaling = _hmmc.forward_scaling(startprob, transmat, fp)
+            bwd[...] = _hmmc.backward_scaling(startprob, transmat, fp, scaling)
+            scaled_loglik += logprob
+        loglik[a] += scaled_loglik
+    # Expected transitions, xi_t(i, j) = fwd_t(i) Q(i, j) b_{t+1}(j) bwd_{t+1}(j) with the
+    # scaled lattices (hmmlearn's compute_scaling_xi_sum), summed over all frame pairs by one
+    # matrix product; each sequence's first frame is zeroed ahead so no pair spans two.
+    ahead = frameprob * backward
+    ahead[:, ::n_t] = 0.0
+    xi_sum = np.matmul(forward[:, :-1].transpose(0, 2, 1), ahead[:, 1:])
     xi_sum *= starts.transmat[active]
-    posteriors = forward * backward
-    total = posteriors[..., 0].copy()
+    # Posteriors fwd * bwd / their per-frame total; the division is folded into the weights
+    # of one product giving occupancy and the sums of posterior * x and posterior * x**2.
+    unnormalised = forward * backward
+    total = unnormalised[..., 0].copy()
     for j in range(1, k):
-        total += posteriors[..., j]
-    posteriors /= total[..., None]
-    columns = [posteriors[..., j] for j in range(k)]
+        total += unnormalised[..., j]
+    weights = np.stack([np.ones_like(x), x, x * x])[None] / total[:, None, :]
+    moments = np.matmul(weights, unnormalised)  # (S, 3, K)
+    first = unnormalised[:, ::n_t] / total[:, ::n_t, None]
     return _Expectation(
         loglik=loglik,
-        occupancy=np.stack([_sum_frames(c) for c in columns], axis=1),
-        first=posteriors[:, ::n_t, :].sum(axis=1),
-        weighted_sum=np.stack([_sum_frames(c * x) for c in columns], axis=1),
-        weighted_square=np.stack([_sum_frames(c * (x * x)) for c in columns], axis=1),
+        occupancy=moments[:, 0],
+        first=first.sum(axis=1),
+        weighted_sum=moments[:, 1],
+        weighted_square=moments[:, 2],
         xi_sum=xi_sum,
     )
-
-
-def _sum_frames(values: np.ndarray) -> np.ndarray:
-    """Sum over every axis but the first (starts); per-regime slices keep this fast."""
-    return values.reshape(values.shape[0], -1).sum(axis=1)
 
 
 def _maximisation(stats: _Expectation, floor: float) -> _Starts:
@@ -216,10 +224,10 @@ def _signatures(starts: _Starts, active: np.ndarray) -> np.ndarray:
     Regimes are sorted by mean, so two starts on one optimum with swapped labels agree.
     """
     order = np.argsort(starts.means[active], axis=1, kind="stable")
-    means = np.take_along_axis(starts.means[active], order, axis=1)
-    log_variances = np.log(np.take_along_axis(starts.variances[active], order, axis=1))
-    transmat = np.take_along_axis(starts.transmat[active], order[:, :, None], axis=1)
-    transmat = np.take_along_axis(transmat, order[:, None, :], axis=2)
+    rows = active[:, None]
+    means = starts.means[rows, order]
+    log_variances = np.log(starts.variances[rows, order])
+    transmat = starts.transmat[rows[:, :, None], order[:, :, None], order[:, None, :]]
     return np.concatenate([means, log_variances, transmat.reshape(active.size, -1)], axis=1)
 
 
