@@ -4,10 +4,12 @@ import numpy as np
 import pandas as pd
 import pingouin
 import pytest
+from scipy import stats
 
 from forceskill.analysis.metrics import (
     InsufficientGroupsError,
     force_metrics,
+    games_howell_p,
     group_tests,
     spearman_critical_value,
     spearman_table,
@@ -47,6 +49,17 @@ def test_welch_anova_and_games_howell_match_pingouin(samples):
         assert pair.p_value == pytest.approx(row["pval"], abs=2e-3)
     levene = pingouin.homoscedasticity(frame, dv="v", group="g", method="levene")
     assert result.levene_p == pytest.approx(levene["pval"].iloc[0], rel=1e-6)
+
+
+def test_games_howell_of_the_pairs_asked_equals_scipys_whole_matrix(samples):
+    # Only the pairs above the diagonal are integrated; each must be scipy's own p-value.
+    values, groups = samples
+    parts = [values[groups == g] for g in range(4)]
+    pairs = [(0, 1), (0, 3), (1, 2), (2, 3)]
+    expected = stats.tukey_hsd(*parts, equal_var=False).pvalue
+    np.testing.assert_allclose(
+        games_howell_p(parts, pairs), [expected[i, j] for i, j in pairs], rtol=1e-12
+    )
 
 
 def test_group_tests_need_two_groups():

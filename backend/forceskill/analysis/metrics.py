@@ -3,8 +3,8 @@
 Per trial: mean force, force SD, peak force, scaled force (mean / peak, an overshoot index),
 mean absolute time derivative (aggressiveness) and force integral (cutting energy). Group tests
 by expert score: Levene for unequal variances, Welch's ANOVA and Games-Howell post-hoc (scipy's
-``f_oneway`` and ``tukey_hsd`` with ``equal_var=False``), and Spearman correlations judged
-against the critical value for the sample size.
+``f_oneway``, and ``tukey_hsd``'s ``equal_var=False`` formulas for the pairs only), and Spearman
+correlations judged against the critical value for the sample size.
 
 Profiles have shape ``(n_incisions, n_samples)``; forces are in newtons when the trial is
 calibrated, otherwise in the reference cohort's normalised units.
@@ -158,16 +158,17 @@ def group_tests(
     samples = [s for _, s in usable]
     levene = stats.levene(*samples)
     welch = stats.f_oneway(*samples, equal_var=False)
-    games_howell = stats.tukey_hsd(*samples, equal_var=False)
+    pairs = list(itertools.combinations(range(len(keys)), 2))
+    games_howell = games_howell_p(samples, pairs)
     pairwise = tuple(
         PairwiseComparison(
             group_a=keys[i],
             group_b=keys[j],
             mean_difference=float(samples[i].mean() - samples[j].mean()),
-            p_value=float(games_howell.pvalue[i, j]),
-            significant=bool(games_howell.pvalue[i, j] < alpha),
+            p_value=float(p),
+            significant=bool(p < alpha),
         )
-        for i, j in itertools.combinations(range(len(keys)), 2)
+        for (i, j), p in zip(pairs, games_howell, strict=True)
     )
     return GroupTests(
         groups=tuple(keys),
@@ -179,6 +180,24 @@ def group_tests(
         pairwise=pairwise,
         alpha=alpha,
     )
+
+
+def games_howell_p(samples: list[np.ndarray], pairs: list[tuple[int, int]]) -> np.ndarray:
+    """Games-Howell p-values of the given pairs of groups, shape (len(pairs),).
+
+    The formulas of ``scipy.stats.tukey_hsd(..., equal_var=False)`` (Welch's standard error
+    and degrees of freedom, the studentized range over all groups), evaluated for the pairs
+    asked only: scipy integrates the whole k x k matrix, diagonal and mirror included, which
+    was most of a 10,000-trial cohort view's time.
+    """
+    means = np.array([s.mean() for s in samples])
+    var_n = np.array([s.var(ddof=1) / s.size for s in samples])
+    dof = np.array([s.size - 1 for s in samples])
+    i, j = (np.array(side, dtype=int) for side in zip(*pairs, strict=True))
+    standard_error = np.sqrt(var_n[i] + var_n[j]) / 2**0.5
+    welch_df = (var_n[i] + var_n[j]) ** 2 / (var_n[i] ** 2 / dof[i] + var_n[j] ** 2 / dof[j])
+    t_stat = np.abs(means[i] - means[j]) / standard_error
+    return stats.studentized_range.sf(t_stat, len(samples), welch_df)
 
 
 @cache  # deterministic in (n, alpha, tails) and ~0.1 s above n = 9: computed once

@@ -207,6 +207,7 @@ def unusable_reason(analysis: dict[str, Any]) -> str | None:
 
 
 _NEEDED = {group: frozenset(names) for group, names in COORDINATE_NAMES.items()}
+_FLOAT_ONLY = {float}  # the types of a group of plain numbers (`map(type, ...)` runs in C)
 
 
 def _plainly_usable(analysis: dict[str, Any]) -> bool:
@@ -219,7 +220,7 @@ def _plainly_usable(analysis: dict[str, Any]) -> bool:
         if type(values) is not dict or not needed <= values.keys():
             return False
         numbers = values.values()
-        if not all(type(v) is float for v in numbers) or not math.isfinite(sum(numbers)):
+        if set(map(type, numbers)) != _FLOAT_ONLY or not math.isfinite(sum(numbers)):
             return False
         if group != "parameters" and max(map(abs, numbers), default=0.0) > MAX_ABS_FEATURE:
             return False
