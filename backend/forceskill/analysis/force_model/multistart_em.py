@@ -94,6 +94,7 @@ def initial_starts(
         variances[0, j] = max(members.var() if members.size > 1 else data_var, floor)
 
     rng = check_random_state(random_state)
+    spreads = np.geomspace(0.05, 1.0, k)
     for s in range(1, n_starts):
         transmat[s] = sticky
         if s == 1:  # quantile means, equal spread
@@ -101,7 +102,7 @@ def initial_starts(
             variances[s] = data_var / k
         elif s in (2, 3):  # close means, one narrow and one wide regime (either way round)
             means[s] = close_means
-            variances[s] = data_var * np.geomspace(0.05, 1.0, k)[:: 1 if s == 2 else -1]
+            variances[s] = data_var * spreads[:: 1 if s == 2 else -1]
         else:  # seeded random: data points as means, spreads over 1.5 decades
             means[s] = np.sort(rng.choice(x, size=k, replace=False))
             variances[s] = data_var * 10.0 ** rng.uniform(-1.5, 0.0, size=k)
@@ -168,18 +169,17 @@ def _expectation(x: np.ndarray, n_t: int, starts: _Starts, active: np.ndarray) -
     frameprob, offset = _emission_scaled(x, starts.means[active], starts.variances[active])
     n_total, k = frameprob.shape[1:]
     loglik = offset.copy()
-    forward = np.empty_like(frameprob)
-    backward = np.empty_like(frameprob)
-    n_seq = n_total // n_t
-    per_sequence = (a.reshape(len(active), n_seq, n_t, k) for a in (frameprob, forward, backward))
-    for a, (fps, fwds, bwds) in enumerate(zip(*per_sequence, strict=True)):
+    lattices: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])  # forward, backward
+    for a, sequences in enumerate(frameprob.reshape(len(active), n_total // n_t, n_t, k)):
         startprob, transmat = starts.startprob[active[a]], starts.transmat[active[a]]
         scaled_loglik = 0.0
-        for fp, fwd, bwd in zip(fps, fwds, bwds, strict=True):
-            logprob, fwd[...], scaling = _hmmc.forward_scaling(startprob, transmat, fp)
-            bwd[...] = _hmmc.backward_scaling(startprob, transmat, fp, scaling)
+        for fp in sequences:
+            logprob, fwd, scaling = _hmmc.forward_scaling(startprob, transmat, fp)
+            lattices[0].append(fwd)
+            lattices[1].append(_hmmc.backward_scaling(startprob, transmat, fp, scaling))
             scaled_loglik += logprob
         loglik[a] += scaled_loglik
+    forward, backward = (np.concatenate(part).reshape(frameprob.shape) for part in lattices)
     # Expected transitions, xi_t(i, j) = fwd_t(i) Q(i, j) b_{t+1}(j) bwd_{t+1}(j) with the
     # scaled lattices (hmmlearn's compute_scaling_xi_sum), summed over all frame pairs by one
     # matrix product; each sequence's first frame is zeroed ahead so no pair spans two.
@@ -187,21 +187,25 @@ def _expectation(x: np.ndarray, n_t: int, starts: _Starts, active: np.ndarray) -
     ahead[:, ::n_t] = 0.0
     xi_sum = np.matmul(forward[:, :-1].transpose(0, 2, 1), ahead[:, 1:])
     xi_sum *= starts.transmat[active]
-    # Posteriors fwd * bwd / their per-frame total; the division is folded into the weights
-    # of one product giving occupancy and the sums of posterior * x and posterior * x**2.
+    # Posteriors fwd * bwd / their per-frame total, regime-major (S, K, N * T), so that one
+    # matrix product with the columns [1, x, x**2] gives occupancy, sum of posterior * x and of
+    # posterior * x**2 for every start and regime at once.
     unnormalised = forward * backward
     total = unnormalised[..., 0].copy()
     for j in range(1, k):
         total += unnormalised[..., j]
-    weights = np.stack([np.ones_like(x), x, x * x])[None] / total[:, None, :]
-    moments = np.matmul(weights, unnormalised)  # (S, 3, K)
-    first = unnormalised[:, ::n_t] / total[:, ::n_t, None]
+    posteriors = np.empty((len(active), k, n_total))
+    for j in range(k):
+        np.divide(unnormalised[..., j], total, out=posteriors[:, j])
+    powers = np.empty((n_total, 3))
+    powers[:, 0], powers[:, 1], powers[:, 2] = 1.0, x, x * x
+    moments = (posteriors.reshape(-1, n_total) @ powers).reshape(len(active), k, 3)
     return _Expectation(
         loglik=loglik,
-        occupancy=moments[:, 0],
-        first=first.sum(axis=1),
-        weighted_sum=moments[:, 1],
-        weighted_square=moments[:, 2],
+        occupancy=moments[..., 0],
+        first=posteriors[:, :, ::n_t].sum(axis=2),
+        weighted_sum=moments[..., 1],
+        weighted_square=moments[..., 2],
         xi_sum=xi_sum,
     )
 
