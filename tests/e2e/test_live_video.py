@@ -192,6 +192,9 @@ def test_a_consenting_trainee_records_video_with_the_trial_and_reviews_it(camera
     )
     page.reload()
     page.wait_for_function("() => document.getElementById('fig-timeline').data")
+    # the click handler snaps a click on the force line near a marker to the marker's event by
+    # the drawn x range: plotly fills it in (a click on a switch landed a sample early without)
+    assert page.evaluate("() => document.getElementById('fig-timeline').layout.xaxis.range.length")
     assert page.locator("#video-unfitted-note").is_hidden()
     timeline = api(page, "GET", f"/media/trials/{trial_id}/timeline").json()
     assert timeline["fitted"] is True

@@ -5,6 +5,7 @@
 import { api } from "./api.js";
 import { renderFigure } from "./plots.js";
 
+const SNAP_PX = 6; // an event marker's radius (its size is 9 px) and a little more
 const CURSOR = { type: "line", yref: "paper", y0: 0, y1: 1, line: { color: "#d55e00", width: 2 } };
 
 export async function showTrialVideo(trial) {
@@ -48,9 +49,23 @@ export async function showTrialVideo(trial) {
     video.requestVideoFrameCallback(follow);
   };
   video.requestVideoFrameCallback(follow);
+  // A marker sits on the force line, whose samples under it are as close to a click as the
+  // marker: plotly may hand over one of them (up to the marker's radius earlier), so a click
+  // on the line within SNAP_PX of an event seeks to that event.
+  const nearestEvent = (x) => {
+    const range = plot.layout.xaxis?.range;
+    if (!range) return null;
+    const [x0, x1] = range;
+    const tolerance = (SNAP_PX * Math.abs(x1 - x0)) / Math.max(plot.clientWidth, 1);
+    let best = null;
+    for (const t of plot.data[events].customdata) {
+      if (Math.abs(t - x) <= tolerance && (best === null || Math.abs(t - x) < Math.abs(best - x))) best = t;
+    }
+    return best;
+  };
   plot.on("plotly_click", (event) => {
     const point = event.points.find((p) => p.curveNumber === events) || event.points[0];
-    const t = point.curveNumber === events ? point.customdata : point.x;
+    const t = point.curveNumber === events ? point.customdata : (nearestEvent(point.x) ?? point.x);
     video.currentTime = Math.min(Math.max(0, t + offset), trial.video.duration_s);
   });
   return { video, timeline, plot };
