@@ -187,8 +187,8 @@ def games_howell_p(samples: list[np.ndarray], pairs: list[tuple[int, int]]) -> n
 
     The formulas of ``scipy.stats.tukey_hsd(..., equal_var=False)`` (Welch's standard error
     and degrees of freedom, the studentized range over all groups), evaluated for the pairs
-    asked only: scipy integrates the whole k x k matrix, diagonal and mirror included, which
-    was most of a 10,000-trial cohort view's time.
+    asked only: scipy integrates the whole k x k matrix, diagonal and mirror included, each
+    entry tens of milliseconds, so a cohort view spent more than twice what it needs.
     """
     means = np.array([s.mean() for s in samples])
     var_n = np.array([s.var(ddof=1) / s.size for s in samples])
