@@ -7,6 +7,7 @@ starts that meet are followed once, starts trailing far behind are stopped early
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields
 from typing import Any
@@ -36,7 +37,9 @@ class _Starts:
 
     def take(self, rows: np.ndarray) -> _Starts:
         """A copy of some starts' parameters."""
-        return _Starts(*(getattr(self, f.name)[rows] for f in fields(self)))
+        return _Starts(
+            self.startprob[rows], self.transmat[rows], self.means[rows], self.variances[rows]
+        )
 
 
 def _kmeans_1d(x: np.ndarray, centres: np.ndarray, n_iter: int = 100) -> np.ndarray:
@@ -55,6 +58,14 @@ def _kmeans_1d(x: np.ndarray, centres: np.ndarray, n_iter: int = 100) -> np.ndar
             break
         centres = updated
     return labels
+
+
+@functools.cache
+def _spreads(k: int) -> np.ndarray:
+    """Relative spreads of the narrow/wide starts' regimes, 0.05 to 1 (read-only, shared)."""
+    spreads = np.geomspace(0.05, 1.0, k)
+    spreads.flags.writeable = False
+    return spreads
 
 
 def initial_starts(
@@ -80,7 +91,11 @@ def initial_starts(
     quantiles = np.quantile(
         x, np.concatenate([(np.arange(k) + 0.5) / k, levels, 0.4 + 0.2 * levels])
     )
-    kmeans_centres, quantile_means, close_means = np.split(quantiles, 3)
+    kmeans_centres, quantile_means, close_means = (
+        quantiles[:k],
+        quantiles[k : 2 * k],
+        quantiles[2 * k :],
+    )
     labels = _kmeans_1d(x, kmeans_centres).reshape(sequences.shape)
     flat = labels.ravel()
     counts = np.ones((k, k))
@@ -94,7 +109,7 @@ def initial_starts(
         variances[0, j] = max(members.var() if members.size > 1 else data_var, floor)
 
     rng = check_random_state(random_state)
-    spreads = np.geomspace(0.05, 1.0, k)
+    spreads = _spreads(k)
     for s in range(1, n_starts):
         transmat[s] = sticky
         if s == 1:  # quantile means, equal spread
@@ -107,8 +122,8 @@ def initial_starts(
             means[s] = np.sort(rng.choice(x, size=k, replace=False))
             variances[s] = data_var * 10.0 ** rng.uniform(-1.5, 0.0, size=k)
             transmat[s] = rng.dirichlet(np.ones(k) + 4.0 * np.eye(k)[0], size=k)
-            for j in range(k):  # put the heavy Dirichlet weight on the diagonal
-                transmat[s, j] = np.roll(transmat[s, j], j)
+            for j in range(1, k):  # put the heavy Dirichlet weight on the diagonal (np.roll)
+                transmat[s, j] = transmat[s, j, (np.arange(k) - j) % k]
         variances[s] = np.maximum(variances[s], floor)
     return _Starts(startprob, transmat, means, variances)
 
@@ -158,7 +173,14 @@ class _Expectation:
 
     def take(self, rows: np.ndarray) -> _Expectation:
         """The statistics of a subset of the starts."""
-        return _Expectation(**{f.name: getattr(self, f.name)[rows] for f in fields(self)})
+        return _Expectation(
+            self.loglik[rows],
+            self.occupancy[rows],
+            self.first[rows],
+            self.weighted_sum[rows],
+            self.weighted_square[rows],
+            self.xi_sum[rows],
+        )
 
 
 def _expectation(x: np.ndarray, n_t: int, starts: _Starts, active: np.ndarray) -> _Expectation:
@@ -169,17 +191,21 @@ def _expectation(x: np.ndarray, n_t: int, starts: _Starts, active: np.ndarray) -
     frameprob, offset = _emission_scaled(x, starts.means[active], starts.variances[active])
     n_total, k = frameprob.shape[1:]
     loglik = offset.copy()
-    lattices: tuple[list[np.ndarray], list[np.ndarray]] = ([], [])  # forward, backward
+    forwards: list[np.ndarray] = []
+    backwards: list[np.ndarray] = []
+    keep_forward, keep_backward = forwards.append, backwards.append  # bound once: ~50k calls
+    forward_scaling, backward_scaling = _hmmc.forward_scaling, _hmmc.backward_scaling
     for a, sequences in enumerate(frameprob.reshape(len(active), n_total // n_t, n_t, k)):
         startprob, transmat = starts.startprob[active[a]], starts.transmat[active[a]]
         scaled_loglik = 0.0
         for fp in sequences:
-            logprob, fwd, scaling = _hmmc.forward_scaling(startprob, transmat, fp)
-            lattices[0].append(fwd)
-            lattices[1].append(_hmmc.backward_scaling(startprob, transmat, fp, scaling))
+            logprob, fwd, scaling = forward_scaling(startprob, transmat, fp)
+            keep_forward(fwd)
+            keep_backward(backward_scaling(startprob, transmat, fp, scaling))
             scaled_loglik += logprob
         loglik[a] += scaled_loglik
-    forward, backward = (np.concatenate(part).reshape(frameprob.shape) for part in lattices)
+    forward = np.concatenate(forwards).reshape(frameprob.shape)
+    backward = np.concatenate(backwards).reshape(frameprob.shape)
     # Expected transitions, xi_t(i, j) = fwd_t(i) Q(i, j) b_{t+1}(j) bwd_{t+1}(j) with the
     # scaled lattices (hmmlearn's compute_scaling_xi_sum), summed over all frame pairs by one
     # matrix product; each sequence's first frame is zeroed ahead so no pair spans two.
