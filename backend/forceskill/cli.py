@@ -298,6 +298,7 @@ def cmd_emulate(args: argparse.Namespace) -> int:
             script_rate_hz=args.script_rate,
             incisions=args.incisions,
             pause_s=args.pause,
+            speed=args.speed,
             seed=args.seed,
             link=Path(args.link) if args.link else None,
             garbage_rate=args.garbage_rate,
@@ -542,6 +543,9 @@ def build_parser() -> argparse.ArgumentParser:
     emulate.add_argument("--script-rate", type=float, default=30.0, help="script sample rate, Hz")
     emulate.add_argument("--incisions", type=int, default=12, help="synthetic trial size")
     emulate.add_argument("--pause", type=float, default=2.0, help="rest between incisions, s")
+    emulate.add_argument(
+        "--speed", type=float, default=1.0, help="times faster than real time (1-20)"
+    )
     emulate.add_argument("--seed", type=int, default=1)
     emulate.add_argument("--link", help="keep a symlink at this path to the current pty")
     emulate.add_argument("--garbage-rate", type=float, default=0.0)

@@ -84,6 +84,15 @@ class Settings(BaseSettings):
         description="Emulated scalpels one account runs at once; a further start is refused "
         "with 409 naming the running session to stop.",
     )
+    emulator_speed: float = Field(
+        default=1.0,
+        ge=1.0,
+        le=20.0,
+        description="Times faster than real time the emulated scalpel streams its trial (1-20; "
+        "1, real time, is what a trainee practises at): the same samples and sample times, "
+        "sooner, for a quick demo or a test that records whole trials; the live page's "
+        "measured rate shows the faster arrival.",
+    )
     abandoned_after_s: float = Field(
         default=600.0,
         ge=5.0,

@@ -31,6 +31,7 @@ typedef struct {
     double force_scale;
     double script_rate_hz;
     double pause_s;
+    double speed;
     double counts_per_newton;
     double noise_counts;
     double drift_counts_per_s;
@@ -86,6 +87,8 @@ static void usage(FILE *out)
             "  --script-rate HZ         sample rate of the script (default 30)\n"
             "  --incisions N            synthetic trial size without --script (default 12)\n"
             "  --pause S                rest before, between and after incisions (default 2)\n"
+            "  --speed X                stream X times faster than real time, 1-20 (default 1):\n"
+            "                           the same samples and device times, sooner (demos, tests)\n"
             "  --counts-per-newton X    sensitivity (default 3752)\n"
             "  --noise COUNTS           noise std per channel (default 8)\n"
             "  --drift COUNTS_PER_S     differential drift (default 1)\n"
@@ -123,6 +126,7 @@ static int parse_options(int argc, char **argv, options_t *o)
         {"close-after", required_argument, 0, 'a'},   {"reopen-ms", required_argument, 0, 'o'},
         {"incisions", required_argument, 0, 'i'},     {"help", no_argument, 0, 'h'},
         {"lossless", no_argument, 0, 'L'},   {"wait-for-tare", no_argument, 0, 'W'},
+        {"speed", required_argument, 0, 'V'},
         {0, 0, 0, 0}};
     int c;
     double value = 0.0;
@@ -134,6 +138,7 @@ static int parse_options(int argc, char **argv, options_t *o)
     o->force_scale = 1.0;
     o->script_rate_hz = 30.0;
     o->pause_s = 2.0;
+    o->speed = 1.0;
     o->counts_per_newton = 3752.0;
     o->noise_counts = 8.0;
     o->drift_counts_per_s = 1.0;
@@ -201,6 +206,10 @@ static int parse_options(int argc, char **argv, options_t *o)
         case 'P':
             if (value < 0.0) name = "--pause must be >= 0";
             o->pause_s = value;
+            break;
+        case 'V':
+            if (!(value >= 1.0 && value <= 20.0)) name = "--speed must be from 1 to 20";
+            o->speed = value;
             break;
         case 'k':
             if (!(value > 0.0)) name = "--counts-per-newton must be positive";
@@ -382,8 +391,9 @@ static int run(emulator_t *emu, scalpel_t *scalpel, ldc_sim_t *sim, const force_
     emu->period_s = 1.0 / (double)o->rate_hz;
 
     while (!stop_requested) {
+        /* deadline: the sample's device time; it is due at deadline / speed of wall time */
         double deadline = emu->anchor_s + (double)(emu->tick - emu->anchor_tick) * emu->period_s;
-        double wait = deadline - (now_s() - start);
+        double wait = deadline / o->speed - (now_s() - start);
         if (wait > 0.0) {
             struct timespec timeout;
             struct pollfd pfd = {emu->link_up ? emu->link.master : -1, POLLIN, 0};

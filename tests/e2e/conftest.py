@@ -134,6 +134,20 @@ def demo_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[DemoServer
         yield server
 
 
+@pytest.fixture(scope="module")
+def fast_demo_server(
+    demo_server: DemoServer, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[DemoServer]:
+    """A demo of its own whose emulated scalpel streams 8 times faster than real time
+    (FORCESKILL_EMULATOR_SPEED): for the journeys that record a whole trial and wait for
+    nothing a person does meanwhile, in 15 s rather than 100; the ones at human speed (a tare
+    pressed under load, a browser closed mid-trial, video beside the force) keep real time."""
+    with serving_own_demo(
+        demo_server, tmp_path_factory.mktemp("fast"), demo_env(FORCESKILL_EMULATOR_SPEED="8")
+    ) as server:
+        yield server
+
+
 @contextmanager
 def serving_own_demo(
     demo_server: DemoServer, folder: Path, env: dict[str, str]

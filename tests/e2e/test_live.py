@@ -1,5 +1,7 @@
 """The live cutting page in a real browser: a trainee records 12 emulated incisions, watches the
-trace grow and stay bounded, gets feedback per incision and lands on the fitted trial report."""
+trace grow and stay bounded, gets feedback per incision and lands on the fitted trial report
+(on a demo whose emulator streams 8 times faster than real time: nothing here waits on a
+person)."""
 
 from __future__ import annotations
 
@@ -14,9 +16,9 @@ PLOTTED = "() => document.getElementById('live-plot').data[0].x.length"
 
 
 @pytest.mark.timeout(420)
-def test_trainee_records_a_trial_live_and_sees_its_report(page, demo_server):
-    login(page, demo_server, "trainee@forceskill.local")
-    page.goto(demo_server.url + "/live")
+def test_trainee_records_a_trial_live_and_sees_its_report(page, fast_demo_server):
+    login(page, fast_demo_server, "trainee@forceskill.local")
+    page.goto(fast_demo_server.url + "/live")
     page.wait_for_selector("#port option[value='emulator']", state="attached")
     page.select_option("#port", "emulator")
     page.get_by_role("button", name="Start trial").click()

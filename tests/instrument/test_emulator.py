@@ -87,6 +87,9 @@ def test_missing_compiler_is_named(tmp_path: Path, monkeypatch: pytest.MonkeyPat
         ({"garbage_rate": 1.5}, "garbage_rate"),
         ({"script": Path("/no/such/script.csv")}, "does not exist"),
         ({"serial_number": "x" * 25}, "serial_number"),
+        ({"speed": 0.5}, "speed"),
+        ({"speed": 21.0}, "speed"),
+        ({"speed": float("nan")}, "speed"),
     ],
 )
 def test_invalid_options_are_rejected(kwargs: dict[str, object], message: str) -> None:
@@ -101,6 +104,8 @@ def test_options_become_command_line_flags(tmp_path: Path) -> None:
     assert "--seed=7" in args
     assert f"--link={tmp_path / 'l'}" in args
     assert "--wait-for-tare" not in args
+    assert "--speed=1.0" in args
+    assert "--speed=8.0" in EmulatorOptions(speed=8.0).to_args()
     assert "--wait-for-tare" in EmulatorOptions(wait_for_tare=True).to_args()
 
 
@@ -122,6 +127,8 @@ def test_running_emulator_exposes_a_terminal() -> None:
         (["--protocol=binary"], "--protocol"),
         (["--script=/no/such.csv"], "cannot open force script"),
         (["--noise=abc"], "not a number"),
+        (["--speed=0.5"], "--speed"),
+        (["--speed=25"], "--speed"),
     ],
 )
 def test_binary_rejects_bad_arguments_clearly(argv: list[str], message: str) -> None:

@@ -35,7 +35,9 @@ def user_cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="session")
 def wheel_demo(wheel_venv: Path, elsewhere: Path, user_cache: Path) -> Iterator[DemoServer]:
-    """The installed ``forceskill demo``, started in ``elsewhere``."""
-    env = clean_env(XDG_CACHE_HOME=str(user_cache))
+    """The installed ``forceskill demo``, started in ``elsewhere``; its emulated scalpel streams
+    8 times faster than real time (the same trial, sooner): the tests here record whole
+    trials to check the install, not the pace (tests/e2e checks the live page at human speed)."""
+    env = clean_env(XDG_CACHE_HOME=str(user_cache), FORCESKILL_EMULATOR_SPEED="8")
     with serving_demo([str(wheel_venv / "bin" / "forceskill")], elsewhere, env) as server:
         yield server

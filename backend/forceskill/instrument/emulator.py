@@ -57,6 +57,10 @@ class EmulatorBuildError(EmulatorError):
     """The build tools are missing or the build failed; the message says which."""
 
 
+MAX_SPEED = 20.0
+"""The fastest ``speed`` scalpel-emu accepts (times real time)."""
+
+
 class EmulatorOptionsError(ValueError):
     """An emulator option is out of range."""
 
@@ -74,6 +78,8 @@ class EmulatorOptions:
     tests of what is read whatever the machine's load (the device itself drops).
     ``wait_for_tare`` streams rest until the host's first tare command, then the script, as a
     trainee waits for the zero before cutting (the server's emulator sessions use it).
+    ``speed`` streams that many times faster than real time (1-20): the same samples and
+    device times, sooner, so that a demo or a test records a whole trial in seconds.
     """
 
     protocol: Literal["framed", "text"] = "framed"
@@ -84,6 +90,7 @@ class EmulatorOptions:
     script_rate_hz: float = 30.0
     incisions: int = 12
     pause_s: float = 2.0
+    speed: float = 1.0
     counts_per_newton: float = 3752.0
     noise_counts: float = 8.0
     drift_counts_per_s: float = 1.0
@@ -111,6 +118,8 @@ class EmulatorOptions:
                 raise EmulatorOptionsError(f"{name} must be a probability in [0, 1]")
         if self.counts_per_newton <= 0 or self.script_rate_hz <= 0:
             raise EmulatorOptionsError("counts_per_newton and script_rate_hz must be positive")
+        if not 1.0 <= self.speed <= MAX_SPEED:
+            raise EmulatorOptionsError(f"speed must be 1-{MAX_SPEED:g}, got {self.speed}")
         if self.pause_s < 0 or self.noise_counts < 0 or self.close_after < 0:
             raise EmulatorOptionsError("pause_s, noise_counts and close_after must be >= 0")
         if self.script is not None and not Path(self.script).is_file():
@@ -127,6 +136,7 @@ class EmulatorOptions:
             f"--script-rate={self.script_rate_hz!r}",
             f"--incisions={self.incisions}",
             f"--pause={self.pause_s!r}",
+            f"--speed={self.speed!r}",
             f"--counts-per-newton={self.counts_per_newton!r}",
             f"--noise={self.noise_counts!r}",
             f"--drift={self.drift_counts_per_s!r}",

@@ -66,6 +66,7 @@ def ingest_registry(app: FastAPI) -> ingest.IngestRegistry:
                 extra_ports=app.state.settings.serial_port_patterns(),
                 max_emulators=app.state.settings.max_emulators,
                 max_emulators_per_user=app.state.settings.max_emulators_per_user,
+                emulator_speed=app.state.settings.emulator_speed,
                 abandoned_after_s=app.state.settings.abandoned_after_s,
             )
         return app.state.ingest_registry

@@ -94,6 +94,8 @@ class IngestRegistry:
     max_emulators, max_emulators_per_user : int
         Emulated scalpels (a ``scalpel-emu`` process each) this process runs at once, in all
         and for one account (``FORCESKILL_MAX_EMULATORS``, ``..._PER_USER``).
+    emulator_speed : float
+        Times faster than real time the emulators stream (``FORCESKILL_EMULATOR_SPEED``).
     abandoned_after_s : float
         Seconds without a live viewer and without activity after which a serial session is
         stopped by the server (``FORCESKILL_ABANDONED_AFTER_S``; :mod:`.abandon`).
@@ -116,6 +118,7 @@ class IngestRegistry:
         flush_interval_s: float = 0.1,
         max_emulators: int = 4,
         max_emulators_per_user: int = 1,
+        emulator_speed: float = 1.0,
         abandoned_after_s: float = 600.0,
     ) -> None:
         if not 0 < retry_s < lease_s or sweep_s <= 0:
@@ -134,6 +137,7 @@ class IngestRegistry:
         self.flush_interval_s = flush_interval_s
         self.max_emulators = max_emulators
         self.max_emulators_per_user = max_emulators_per_user
+        self.emulator_speed = emulator_speed
         self._emulators: list[EmulatorSlot] = []
         self.owner = lease.new_owner()
         self._lock = threading.Lock()

@@ -157,6 +157,7 @@ def start_serial(
             script=reference_data.data_dir() / "forces.csv",
             trial=EMULATOR_REPLAY_TRIAL,
             force_scale=reference_force_n,
+            speed=registry.emulator_speed,
             wait_for_tare=True,  # cuts once tared at rest, as a trainee would (the page tares)
         )
         try:
