@@ -1,11 +1,12 @@
-"""The batched E-step against a plain log-space forward-backward, sequence by sequence."""
+"""The batched E-step against a plain log-space forward-backward, sequence by sequence; the
+k-means assignment against argmin."""
 
 import numpy as np
 import pytest
 from scipy.special import logsumexp
 from scipy.stats import norm
 
-from forceskill.analysis.force_model.multistart_em import _expectation, _Starts
+from forceskill.analysis.force_model.multistart_em import _expectation, _nearest, _Starts
 
 
 def _naive_statistics(sequences, startprob, transmat, means, variances):
@@ -60,3 +61,13 @@ def test_batched_e_step_matches_each_sequence_computed_alone(n_states):
         )
         for name, value in expected.items():
             np.testing.assert_allclose(getattr(batched, name)[row], value, rtol=1e-10, err_msg=name)
+
+
+@pytest.mark.parametrize("centres", [[-1.0, 1.0], [0.5, -0.5], [-1.0, 0.0, 1.0], [2.0, 0.0, 0.0]])
+def test_nearest_centre_is_argmin_ties_included(centres):
+    """The first nearest centre, as argmin gives it: points exactly between two centres (and
+    two equal centres) take the lower index."""
+    x = np.concatenate([np.random.default_rng(3).normal(size=500), [0.0, 0.5, 1.0, -0.5, 2.0]])
+    centres = np.array(centres)
+    expected = np.argmin(np.abs(x[None, :] - centres[:, None]), axis=0)
+    np.testing.assert_array_equal(_nearest(x, centres), expected)

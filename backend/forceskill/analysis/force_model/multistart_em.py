@@ -42,15 +42,26 @@ class _Starts:
         )
 
 
-def _kmeans_1d(x: np.ndarray, centres: np.ndarray, n_iter: int = 100) -> np.ndarray:
-    """Deterministic 1-D Lloyd k-means from the given centres; returns labels, shape (n,).
+def _nearest(x: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Index of each point's nearest centre, the first on a tie: ``argmin`` over the distances
+    to every centre, found one centre at a time (a quarter of argmin's time for K = 2)."""
+    labels = np.zeros(x.shape, dtype=np.intp)
+    best = np.abs(x - centres[0])
+    for j in range(1, len(centres)):
+        distance = np.abs(x - centres[j])
+        closer = distance < best
+        labels[closer] = j
+        if j + 1 < len(centres):
+            np.minimum(best, distance, out=best)
+    return labels
 
-    Distances are laid out centre-major, (K, n): numpy reduces a long last axis far faster.
-    """
+
+def _kmeans_1d(x: np.ndarray, centres: np.ndarray, n_iter: int = 100) -> np.ndarray:
+    """Deterministic 1-D Lloyd k-means from the given centres; returns labels, shape (n,)."""
     n_states = len(centres)
     labels = np.zeros(x.shape, dtype=int)
     for _ in range(n_iter):
-        labels = np.argmin(np.abs(x[None, :] - centres[:, None]), axis=0)
+        labels = _nearest(x, centres)
         counts = np.bincount(labels, minlength=n_states)
         sums = np.bincount(labels, weights=x, minlength=n_states)
         updated = np.where(counts > 0, sums / np.maximum(counts, 1), centres)
@@ -98,8 +109,8 @@ def initial_starts(
     )
     labels = _kmeans_1d(x, kmeans_centres).reshape(sequences.shape)
     flat = labels.ravel()
-    counts = np.ones((k, k))
-    np.add.at(counts, (labels[:, :-1].ravel(), labels[:, 1:].ravel()), 1.0)
+    pairs = (labels[:, :-1] * k + labels[:, 1:]).ravel()
+    counts = 1.0 + np.bincount(pairs, minlength=k * k).reshape(k, k)
     transmat[0] = counts / counts.sum(axis=1, keepdims=True)
     first = np.bincount(labels[:, 0], minlength=k) + 1.0
     startprob[0] = first / first.sum()
