@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 from collections.abc import AsyncIterator, Iterator, Sequence
 
 from fastapi import APIRouter, FastAPI
@@ -61,10 +62,14 @@ from forceskill.storage.engine import make_engine, make_session_factory
 API_PREFIX = "/api/v1"
 
 
+@functools.cache
 def api_router() -> APIRouter:
     """Every REST router under /api/v1. A router's lifespan is entered in this order and left in
     the reverse, so `jobs` (the job worker) comes first: it stops last, after ingest has closed
-    and the fits of trials completed while stopping have run."""
+    and the fits of trials completed while stopping have run. Built once per process: every
+    app made in it serves these same routes (they hold no app state), so the ~170 routes'
+    dependency and response models are analysed once, not again for each app (0.7 s at
+    `create_app` and as much at its first request, each time a test made an app)."""
     router = APIRouter(prefix=API_PREFIX)
     for module in (
         jobs,
@@ -95,15 +100,16 @@ def document_scopes(app: FastAPI) -> None:
 
 
 @contextlib.asynccontextmanager
-async def _broker_lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Run the broker's live threads and the heavy-read worker processes while the app serves
-    (after ingest stops, close both)."""
+async def _serving(app: FastAPI) -> AsyncIterator[None]:
+    """Run the broker's live threads and the heavy-read worker processes while the app serves,
+    and inside them the routers' lifespans (so after ingest stops, both are closed)."""
     broker = app.state.broker
     if broker is not None:
         broker.start()
     app.state.heavy_reads.warm(app.state.session_factory)
     try:
-        yield
+        async with api_router().lifespan_context(app):
+            yield
     finally:
         if broker is not None:
             broker.close()
@@ -125,7 +131,8 @@ def create_app(settings: Settings) -> FastAPI:
         docs_url=None,  # /docs and /redoc come from api_docs: offline, bundles packaged
         redoc_url=None,
         openapi_url="/openapi.json",
-        lifespan=_broker_lifespan,
+        routes=list(api_router().routes),  # the process's routes, not copies (`api_router`)
+        lifespan=_serving,
     )
     engine = make_engine(settings.database_url)
     app.state.settings = settings
@@ -145,7 +152,6 @@ def create_app(settings: Settings) -> FastAPI:
     app.add_middleware(MethodGate)
     install_error_handlers(app)
     install_security_headers(app, DOCS_PATHS)
-    app.include_router(api_router())
     document_scopes(app)
     document_error_responses(app)
     mount_api_docs(app)
