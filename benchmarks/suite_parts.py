@@ -2,13 +2,17 @@
 run (issue 11: the suite under 20 minutes on 2 cores). Ratios are old / new, same machine, same
 load.
 
-Run: ``python3 benchmarks/suite_parts.py [--parts venv,toolchain,xdist] [--repeat 1]``.
+Run: ``python3 benchmarks/suite_parts.py [--parts app,venv,toolchain,xdist] [--repeat 1]``.
 
 - ``toolchain``: ``scripts/test``'s install of the checkout with the test extras at the lock's
   versions into a fresh venv, by pip (cache warm) against the locked uv with an empty cache.
 - ``xdist``: a selection of the suite (``SUITE_PARTS_TESTS``, default the browser and CLI tests)
   in one pytest process against two pytest-xdist workers grouped by file, as scripts/test runs
   (``SUITE_PARTS_WORKERS``, default ``1,2``, says which numbers of processes to compare).
+- ``app``: what most tests pay first, an app made by the factory, its lifespan entered and two
+  requests answered (``tests/conftest.py``'s ``app`` and ``client``), with routes built for that
+  app alone (the old way: the routers included afresh into each app) against the process's
+  routes shared (``create_app``); ``SUITE_PARTS_APPS`` apps each (default 10).
 - ``venv``: the packaging tests' fresh venv (base interpreter) holding the wheel and the lock's
   dependencies, installed by pip (its cache warm, as in earlier suite runs) against the locked
   uv with an empty cache (a new machine) and with its cache filled (every later run).
@@ -99,7 +103,51 @@ def xdist_part(work: Path) -> dict[str, float]:
     }
 
 
+APPS = int(os.environ.get("SUITE_PARTS_APPS", "10"))
+
+
+def app_part(work: Path) -> dict[str, float]:
+    """``APPS`` apps on one migrated SQLite file, each through its lifespan and two requests:
+    routes included afresh into each app (as before ``api_router`` was shared) against
+    ``create_app``; the two ways alternate so both see the same load."""
+    from fastapi import FastAPI
+    from fastapi.testclient import TestClient
+
+    from forceskill.api.app import api_router, create_app
+    from forceskill.settings import Settings
+    from forceskill.storage.migrate import upgrade
+
+    url = f"sqlite:///{work / 'apps.db'}"
+    upgrade(url)
+    settings = Settings(database_url=url, secret_key="suite-parts-" + "k" * 32)
+
+    def own_routes() -> FastAPI:
+        app = create_app(settings)
+        app.router.routes[:] = [r for r in app.router.routes if r not in api_router().routes]
+        lifespan = app.router.lifespan_context  # already enters the routers' lifespans once
+        app.include_router(api_router.__wrapped__())  # the routers included afresh
+        app.router.lifespan_context = lifespan
+        return app
+
+    def serve(make: Callable[[], FastAPI]) -> float:
+        start = time.monotonic()
+        app = make()
+        with TestClient(app) as client:
+            assert client.get("/api/v1/health").status_code == 200
+            assert client.get("/api/v1/trials").status_code == 401
+        app.state.engine.dispose()
+        return time.monotonic() - start
+
+    serve(own_routes), serve(lambda: create_app(settings))  # imports, first builds
+    totals = {"routes built per app": 0.0, "routes shared (create_app)": 0.0}
+    for _ in range(APPS):
+        totals["routes built per app"] += serve(own_routes)
+        totals["routes shared (create_app)"] += serve(lambda: create_app(settings))
+    return totals
+
+
 PARTS: dict[str, Callable[[Path], dict[str, float]]] = {
+    "app": app_part,
     "xdist": xdist_part,
     "venv": venv_part,
     "toolchain": toolchain_part,
