@@ -68,8 +68,9 @@ def api_router() -> APIRouter:
     the reverse, so `jobs` (the job worker) comes first: it stops last, after ingest has closed
     and the fits of trials completed while stopping have run. Built once per process: every
     app made in it serves these same routes (they hold no app state), so the ~170 routes'
-    dependency and response models are analysed once, not again for each app (0.7 s at
-    `create_app` and as much at its first request, each time a test made an app)."""
+    dependency and response models are analysed once, not again for each app: an app through
+    its first requests took 0.75 s with routes of its own, 0.05 s with these (a test makes an
+    app each; `benchmarks/suite_parts.py --parts app`)."""
     router = APIRouter(prefix=API_PREFIX)
     for module in (
         jobs,
