@@ -65,7 +65,10 @@ def test_framed_waits_for_start_then_streams_consecutive_samples() -> None:
     assert steps <= {5000, 4999, 5001}
 
 
-def test_script_is_replayed_with_pauses_in_newtons(tmp_path: Path) -> None:
+@pytest.mark.parametrize("speed", [1.0, 10.0])
+def test_script_is_replayed_with_pauses_in_newtons(tmp_path: Path, speed: float) -> None:
+    """The script's forces with its pauses, device times a sample period apart; --speed sends
+    these same samples sooner, not other ones."""
     profiles = [[1.0, 2.0, 3.0], [0.5, 4.0]]
     options = EmulatorOptions(
         rate_hz=100,
@@ -73,6 +76,7 @@ def test_script_is_replayed_with_pauses_in_newtons(tmp_path: Path) -> None:
         trial="T1",
         script_rate_hz=100,
         pause_s=0.2,
+        speed=speed,
         counts_per_newton=1000.0,
         **QUIET,
         **LOSSLESS,
@@ -90,32 +94,6 @@ def test_script_is_replayed_with_pauses_in_newtons(tmp_path: Path) -> None:
     assert newtons == expected
     # the firmware's tare (first 16 samples at rest) makes 'compensated' read the same
     assert [round(s.compensated / 1000.0, 2) for s in samples[16:]] == expected[16:]
-
-
-def test_at_speed_the_same_script_and_device_times_are_streamed(tmp_path: Path) -> None:
-    """--speed sends the samples sooner, not other ones: the script's forces with its pauses
-    and device times a sample period apart, as at real time."""
-    profiles = [[1.0, 2.0, 3.0], [0.5, 4.0]]
-    options = EmulatorOptions(
-        rate_hz=100,
-        script=write_script(tmp_path, profiles),
-        trial="T1",
-        script_rate_hz=100,
-        pause_s=0.2,
-        speed=10.0,
-        counts_per_newton=1000.0,
-        **QUIET,
-        **LOSSLESS,
-    )
-    with run_emulator(options) as emu:
-        port = serial.Serial(emu.path, 9600, timeout=0.2)
-        port.write(b"2")
-        records = read_records(port, StreamParser(Protocol.FRAMED), 1 + 20 + 3 + 20 + 2 + 20)
-        port.close()
-    samples = [r for r in records if isinstance(r, SampleRecord)][: 20 + 3 + 20 + 2 + 20]
-    rest = samples[0].active - samples[0].reference
-    newtons = [round((s.active - s.reference - rest) / 1000.0, 2) for s in samples]
-    assert newtons == [0.0] * 20 + [1.0, 2.0, 3.0] + [0.0] * 20 + [0.5, 4.0] + [0.0] * 20
     steps = {b.device_time_us - a.device_time_us for a, b in itertools.pairwise(samples)}
     assert steps <= {10_000, 9_999, 10_001}
     first = samples[0].device_seq
