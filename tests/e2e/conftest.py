@@ -140,8 +140,9 @@ def fast_demo_server(
 ) -> Iterator[DemoServer]:
     """A demo of its own whose emulated scalpel streams 8 times faster than real time
     (FORCESKILL_EMULATOR_SPEED): for the journeys that record a whole trial and wait for
-    nothing a person does meanwhile, in 15 s rather than 100; the ones at human speed (a tare
-    pressed under load, a browser closed mid-trial, video beside the force) keep real time."""
+    nothing a person does meanwhile (test_live's journey took 29 s in the suite, 104 s at real
+    time); the ones at human speed (a tare pressed under load, a browser closed mid-trial,
+    video beside the force) keep real time."""
     with serving_own_demo(
         demo_server, tmp_path_factory.mktemp("fast"), demo_env(FORCESKILL_EMULATOR_SPEED="8")
     ) as server:
