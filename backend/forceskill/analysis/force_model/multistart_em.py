@@ -102,11 +102,7 @@ def initial_starts(
     quantiles = np.quantile(
         x, np.concatenate([(np.arange(k) + 0.5) / k, levels, 0.4 + 0.2 * levels])
     )
-    kmeans_centres, quantile_means, close_means = (
-        quantiles[:k],
-        quantiles[k : 2 * k],
-        quantiles[2 * k :],
-    )
+    kmeans_centres, quantile_means, close_means = quantiles.reshape(3, k)
     labels = _kmeans_1d(x, kmeans_centres).reshape(sequences.shape)
     flat = labels.ravel()
     pairs = (labels[:, :-1] * k + labels[:, 1:]).ravel()
