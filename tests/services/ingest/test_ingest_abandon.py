@@ -105,6 +105,30 @@ def test_only_a_session_without_viewer_or_activity_for_the_whole_time_is_stopped
     ]
 
 
+def test_the_audit_row_is_written_before_the_session_stops(db) -> None:
+    CLOCK[0] = 100.0
+
+    def audited() -> list[int]:
+        with db() as session:
+            stops = select(AuditEntry.entity_id).where(AuditEntry.action == "stop")
+            return list(session.scalars(stops))
+
+    @dataclass
+    class Audited(FakeSession):
+        """Records, at its stop, which stops were audited by then."""
+
+        seen: list[int] = field(default_factory=list)
+
+        def stop(self, timeout: float = 5.0, reason: str | None = None) -> None:
+            self.seen.extend(audited())
+            super().stop(timeout, reason)
+
+    quiet = Audited(7, 17, last_active=0.0)
+    watch = AbandonWatch(lambda: [quiet], LiveHub(), db, after_s=60.0, clock=lambda: CLOCK[0])
+    assert watch.check_once() == [7]
+    assert quiet.seen == [7]
+
+
 @pytest.fixture
 def trial(db: sessionmaker[Session]) -> tuple[Principal, int]:
     """A trainee's recording trial whose emulated cuts stay at rest (0.01 N reference force)."""

@@ -8,8 +8,9 @@ in this process, or in another one reported through the broker's presence:
 threshold, which every incision crosses; a tare comes from a page that watches). It is then
 stopped like a user's stop (its samples and incisions kept, its port closed, its emulator
 process ended, the trial left ``recording`` to resume or discard), with the reason in the
-stream's ``error`` and an audit row by the system (no user). One thread per registry looks
-every ``check_s``.
+stream's ``error`` and an audit row by the system (no user), written before the stop so that
+a stream seen stopped already has its audit row. One thread per registry looks every
+``check_s``.
 """
 
 from __future__ import annotations
@@ -135,8 +136,8 @@ class AbandonWatch:
                 ingest.trial_id,
                 quiet_s,
             )
+            self._audit(ingest, quiet_s)  # first: whoever sees the stopped stream sees why
             ingest.stop(reason=abandoned_reason(self.after_s))
-            self._audit(ingest, quiet_s)
             stopped.append(ingest.stream_pk)
         return stopped
 
