@@ -240,3 +240,36 @@ def test_a_serial_session_a_dead_process_left_running_is_ended_on_start(db, tria
         registry.close()
     ended = stream_of(db, left_pk)
     assert ended.state is IngestState.STOPPED and "restarted" in (ended.error or "")
+
+
+def test_a_stopped_stream_is_not_listed_live_while_its_thread_finishes(db, trial) -> None:
+    principal, trial_id = trial
+    with db() as session:
+        session.add(
+            IngestStream(
+                stream_id="serial-ending",
+                trial_id=trial_id,
+                user_id=principal.user.id,
+                source=IngestSource.SERIAL,
+                state=IngestState.STOPPED,
+                sensitivity_counts_per_n=3752.0,
+                offset_counts=0.0,
+                nominal_calibration=True,
+            )
+        )
+        session.commit()
+
+    @dataclass
+    class Finishing:
+        """A registry whose session and pipeline for the stream have not gone yet."""
+
+        session_factory: sessionmaker[Session]
+
+        def serial_session(self, stream_pk: int) -> object:
+            return object()
+
+        def pipeline(self, stream_id: str) -> object:
+            return object()
+
+    (listed,) = list_recordings(Finishing(db), principal)  # type: ignore[arg-type]
+    assert (listed.state, listed.live) == (IngestState.STOPPED, False)

@@ -96,8 +96,11 @@ def _recording(
 ) -> Recording:
     running = [s for s in streams if s.state is IngestState.RUNNING]
     stream = running[-1] if running else streams[-1]
-    live = registry.serial_session(stream.id) is not None or (
-        stream.state is IngestState.RUNNING and registry.pipeline(stream.stream_id) is not None
+    # a stored end is the truth: a reading thread still finishing after its stopped row is
+    # not a live session (the pages would offer to watch a stream that has ended)
+    live = stream.state is IngestState.RUNNING and (
+        registry.serial_session(stream.id) is not None
+        or registry.pipeline(stream.stream_id) is not None
     )
     return Recording(
         trial_id=trial.id,

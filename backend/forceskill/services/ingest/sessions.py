@@ -231,11 +231,12 @@ def _identify(reader: ScalpelReader, timeout: float) -> DeviceInfo | None:
 
 def _status(registry: IngestRegistry, session: Session, stream: IngestStream) -> StreamStatus:
     """The status, with gaps and the trial's incision count loaded (usable after the session)."""
-    serial = registry.serial_session(stream.id)
-    pipeline = serial.pipeline if serial is not None else registry.pipeline(stream.stream_id)
-    live = serial is not None or (pipeline is not None and stream.state is IngestState.RUNNING)
     session.refresh(stream)
     list(stream.gaps)
+    serial = registry.serial_session(stream.id)
+    pipeline = serial.pipeline if serial is not None else registry.pipeline(stream.stream_id)
+    # the stored state read first: a thread still finishing after its ended row is not live
+    live = pipeline is not None and stream.state is IngestState.RUNNING
     return StreamStatus(
         stream=stream,
         live=live,
