@@ -1,6 +1,6 @@
 """Issue 22 (phones): every page at 360 and 390 px wide with the demo's real data scrolls only
-up and down; and the small items the trainee found: percentile pills on one line, the Trials
-list's subject a link, reference trials with a date."""
+up and down, the Trials list with its Status in view; and the small items the trainee found:
+percentile pills on one line, the Trials list's subject a link, reference trials with a date."""
 
 from __future__ import annotations
 
@@ -30,9 +30,19 @@ READY = {  # what shows a page holds its data (besides no status line still sayi
 WIDTH = "() => [document.documentElement.scrollWidth, document.documentElement.clientWidth]"
 
 
+STATUS_RIGHT = """() => [Math.max(...[...document.querySelectorAll('#trials-table .badge')]
+    .map((b) => b.getBoundingClientRect().right)), document.documentElement.clientWidth]"""
+
+
 def assert_no_sideways_scroll(page, name: str) -> None:  # type: ignore[no-untyped-def]
     scroll_width, client_width = page.evaluate(WIDTH)
     assert scroll_width <= client_width, f"{name}: {scroll_width} px wide in {client_width} px"
+
+
+def assert_trial_status_in_view(page) -> None:  # type: ignore[no-untyped-def]
+    """The Trials list's Status shows without scrolling the table sideways."""
+    status_right, client_width = page.evaluate(STATUS_RIGHT)
+    assert status_right <= client_width, f"status ends at {status_right} px of {client_width}"
 
 
 @pytest.mark.parametrize("width", [360, 390])
@@ -48,6 +58,8 @@ def test_every_page_fits_a_phone(page, demo_server, width: int):
         page.goto(demo_server.url + url)
         page.wait_for_function(f"() => ({ready}) && {NOT_LOADING}", timeout=120_000)
         assert_no_sideways_scroll(page, url)
+        if path == "/trials":
+            assert_trial_status_in_view(page)
         screenshot(page, f"phone-{width}-{path.strip('/').split('?')[0]}")
 
 
