@@ -154,6 +154,26 @@ def stream_of(db: sessionmaker[Session], stream_pk: int) -> IngestStream:
         return stream
 
 
+def stored_serial_stream(
+    db: sessionmaker[Session], principal: Principal, trial_id: int, name: str, state: IngestState
+) -> int:
+    """A serial stream row in ``state`` with no session behind it; returns its pk."""
+    with db() as session:
+        stream = IngestStream(
+            stream_id=name,
+            trial_id=trial_id,
+            user_id=principal.user.id,
+            source=IngestSource.SERIAL,
+            state=state,
+            sensitivity_counts_per_n=3752.0,
+            offset_counts=0.0,
+            nominal_calibration=True,
+        )
+        session.add(stream)
+        session.commit()
+        return stream.id
+
+
 def test_an_abandoned_emulator_session_is_stopped_its_process_ends_and_samples_stay(
     db, registry, trial
 ) -> None:
@@ -218,20 +238,7 @@ def test_discard_stops_the_session_and_deletes_the_trial_with_its_samples(db, tr
 
 def test_a_serial_session_a_dead_process_left_running_is_ended_on_start(db, trial) -> None:
     principal, trial_id = trial
-    with db() as session:
-        left = IngestStream(
-            stream_id="serial-left",
-            trial_id=trial_id,
-            user_id=principal.user.id,
-            source=IngestSource.SERIAL,
-            state=IngestState.RUNNING,
-            sensitivity_counts_per_n=3752.0,
-            offset_counts=0.0,
-            nominal_calibration=True,
-        )
-        session.add(left)
-        session.commit()
-        left_pk = left.id
+    left_pk = stored_serial_stream(db, principal, trial_id, "serial-left", IngestState.RUNNING)
     registry = IngestRegistry(db, LiveHub())
     try:
         assert registry.end_orphaned_serial() == 1
@@ -244,20 +251,7 @@ def test_a_serial_session_a_dead_process_left_running_is_ended_on_start(db, tria
 
 def test_a_stopped_stream_is_not_listed_live_while_its_thread_finishes(db, trial) -> None:
     principal, trial_id = trial
-    with db() as session:
-        session.add(
-            IngestStream(
-                stream_id="serial-ending",
-                trial_id=trial_id,
-                user_id=principal.user.id,
-                source=IngestSource.SERIAL,
-                state=IngestState.STOPPED,
-                sensitivity_counts_per_n=3752.0,
-                offset_counts=0.0,
-                nominal_calibration=True,
-            )
-        )
-        session.commit()
+    stored_serial_stream(db, principal, trial_id, "serial-ending", IngestState.STOPPED)
 
     @dataclass
     class Finishing:
