@@ -103,16 +103,17 @@ def _complete_table(
     ratings: experts are left out fewest-rated first (ties by code) while that keeps more
     ratings (of three trials or more where any has), so a new rater of a few trials does not
     shrink the agreement of the others to those trials (ties keep more experts)."""
-    counts: dict[str, int] = {}
-    for s in scores:
-        for e, v in s.items():
-            counts[e] = counts.get(e, 0) + (v is not None)
-    ranked = sorted(counts, key=lambda e: (-counts[e], e))
-    best: tuple[list[str], list[list[float]]] = (sorted(ranked), [])
+    codes = sorted({e for s in scores for e in s})
+    rated = np.array(
+        [[np.nan if (v := s.get(e)) is None else v for e in codes] for s in scores], dtype=float
+    ).reshape(len(scores), len(codes))  # one pass over the ratings; the subsets are array work
+    counts = dict(zip(codes, (~np.isnan(rated)).sum(axis=0).tolist(), strict=True))
+    ranked = sorted(codes, key=lambda e: (-counts[e], e))
+    best: tuple[list[str], list[list[float]]] = (codes, [])
     for k in range(len(ranked), 1, -1):
         experts = sorted(ranked[:k])
-        rows = [[s.get(e) for e in experts] for s in scores]
-        table = [[v for v in row if v is not None] for row in rows if None not in row]
+        columns = rated[:, [codes.index(e) for e in experts]]
+        table = columns[~np.isnan(columns).any(axis=1)].tolist()
         if (len(table) >= 3, len(table) * k) > (len(best[1]) >= 3, len(best[1]) * len(best[0])):
             best = (experts, table)
     return best
