@@ -6,6 +6,8 @@ worker ends with its server, even a SIGKILLed one."""
 
 from __future__ import annotations
 
+import gc
+import json
 import os
 import queue
 import signal
@@ -22,18 +24,21 @@ import httpx
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from pydantic import BaseModel
 from sqlalchemy import select
 from tests import factories
 from tests.conftest import _drop_postgres_database, new_migrated_database_url
 from tests.databases import new_migrated_sqlite
 
 from forceskill.api.app import create_app
+from forceskill.api.heavy import HeavyReads
 from forceskill.api.routers.figures import compute_cohort_figures
 from forceskill.services.accounts import users
 from forceskill.services.accounts.access import ROLE_SCOPES, Principal
 from forceskill.services.assessment.fitting import fit_unfitted
 from forceskill.services.assessment.proficiency_standard import StandardMethod
 from forceskill.services.assessment.reference_cohort import import_reference
+from forceskill.services.errors import InvalidInput
 from forceskill.settings import Settings
 from forceskill.storage.engine import (
     make_engine,
@@ -229,3 +234,41 @@ def test_a_heavy_read_worker_ends_with_its_server_even_killed(tmp_path: Path):
     finally:
         for pid in filter(_running, children):
             os.kill(pid, signal.SIGKILL)
+
+
+class CollectorState(BaseModel):
+    """Whether the cyclic garbage collector was on where a read computed."""
+
+    enabled: bool
+
+
+def collector_state(session: Any, principal: Principal) -> CollectorState:
+    """A heavy read answering whether the collector is on while it computes."""
+    return CollectorState(enabled=gc.isenabled())
+
+
+def failing_read(session: Any, principal: Principal) -> CollectorState:
+    """A heavy read that fails as a bad request would."""
+    raise InvalidInput("this read fails")
+
+
+def test_a_worker_computes_with_the_cycle_collector_off_and_turns_it_on_again(tmp_path: Path):
+    url = f"sqlite:///{tmp_path / 'reads.db'}"
+    new_migrated_sqlite(url)
+    factory = make_session_factory(make_engine(url))
+    reads = HeavyReads(limit=1, queue=0)  # one worker: every read below runs in the same one
+    try:
+        with transaction(factory) as session:
+            factories.user(session, "i@test.local", UserRole.INSTRUCTOR)  # the worker reads it
+        with read_transaction(factory) as session:
+            user = session.scalars(select(User)).one()
+            principal = Principal(user=user, scopes=ROLE_SCOPES[user.role], via="session")
+            assert json.loads(reads.compute(factory, session, principal, collector_state)) == {
+                "enabled": False
+            }
+            with pytest.raises(InvalidInput, match="this read fails"):
+                reads.compute(factory, session, principal, failing_read)
+        assert reads._workers(url).submit(gc.isenabled).result(timeout=120) is True
+    finally:
+        reads.close()
+        factory.kw["bind"].dispose()

@@ -13,6 +13,7 @@ SQLite) it computes in the request's thread and session, under the same slots.
 
 from __future__ import annotations
 
+import gc
 import multiprocessing
 import multiprocessing.connection
 import os
@@ -231,8 +232,21 @@ def _compute(
     its result as JSON."""
     assert _worker_sessions is not None, "_start_worker did not run"
     user_id, scopes, via = caller
-    with read_transaction(_worker_sessions) as session:
+    with _no_cycle_collection(), read_transaction(_worker_sessions) as session:
         user = session.get(User, user_id)
         if user is None or not user.is_active:
             raise NotAuthenticated("the account is no longer active")
         return _json(compute(session, Principal(user, frozenset(scopes), via), **params))
+
+
+@contextmanager
+def _no_cycle_collection() -> Iterator[None]:
+    """In a worker (one read at a time, no other thread allocating): the cyclic collector off
+    while a read computes. A read of 10,000 trials makes a few hundred thousand objects that
+    live until it returns, so the collector scanned the whole heap for them to free nothing
+    (a fifth of the read's time measured); what the read leaves in cycles is collected later."""
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.enable()
