@@ -178,6 +178,70 @@ def _run_optional(script: str, function: str) -> None:
         print(f"  {key}: {value}")
 
 
+def _cohort_parts(args: argparse.Namespace, folder: Path) -> None:
+    """The cohort figures and analytics, the trials lists and the trial report, on databases
+    in `folder` (the synthetic one, unless ``--database`` names another, and a site of 18)."""
+    url = args.database or f"sqlite:///{folder / 'scale.db'}"
+    upgrade(url)
+    settings = Settings(database_url=url, secret_key="benchmark-secret-" + "x" * 32)
+    app = create_app(settings)
+    token, reference_cohort, trial_id = _seed(app)
+    client = TestClient(app)
+    client.headers["Authorization"] = f"Bearer {token}"
+    figures = "/api/v1/figures/cohort?cohort_id={}"
+    analytics = "/api/v1/analytics/cohort?cohort_id={}"
+    report = f"/api/v1/figures/trials/{trial_id}"
+    # A second site that keeps only the 18 trials: the trial report's paired baseline.
+    small_url = f"sqlite:///{folder / 'small.db'}"
+    upgrade(small_url)
+    small_app = create_app(Settings(database_url=small_url, secret_key=settings.secret_key))
+    small_token, _, small_trial = _seed(small_app)
+    small = TestClient(small_app)
+    small.headers["Authorization"] = f"Bearer {small_token}"
+    small_report = _get(small, f"/api/v1/figures/trials/{small_trial}")
+    base: dict[str, float] = {}
+    if not args.skip_cohort:
+        base["figures"] = _median_time(_get(client, figures.format(reference_cohort)), args.repeats)
+        base["analytics"] = _median_time(
+            _get(client, analytics.format(reference_cohort)), args.repeats
+        )
+    if not args.skip_trial_report:
+        base["report"] = _median_time(_get(client, report), args.repeats)
+    print(f"database: {url.split('://')[0]}; baseline: the 18-trial reference cohort")
+    for name, seconds in base.items():
+        print(f"  {name:<18}     18 trials: {seconds:8.3f} s")
+    stored = 18
+    for size in args.sizes:
+        start = time.perf_counter()
+        with transaction(app.state.session_factory) as session:
+            cohort = add_synthetic_cohort(session, size, name=f"Synthetic {size}", seed=size)
+        stored += size
+        print(f"inserted {size} synthetic fitted trials in {time.perf_counter() - start:.1f} s")
+        if not args.skip_cohort:
+            for name, path in (("cohort figures", figures), ("cohort analytics", analytics)):
+                baseline, seconds = _paired_times(
+                    _get(client, path.format(reference_cohort)),
+                    _get(client, path.format(cohort.cohort_id)),
+                    args.repeats,
+                )
+                print(_ratio_line(name, size, seconds, baseline))
+        if not args.skip_lists:
+            for line in _list_lines(client, cohort.cohort_id, size, args.repeats):
+                print(line)
+        if not args.skip_trial_report:
+            baseline, seconds = _paired_times(small_report, _get(client, report), args.repeats)
+            print(
+                f"  trial report with {stored:>6} trials stored: {seconds:8.3f} s  (a site of "
+                f"18 alongside: {baseline:.3f} s)  ratio {seconds / baseline:6.2f}x "
+                f"({_flat(seconds / baseline)})"
+            )
+    client.close()
+    small.close()
+    for each in (app, small_app):
+        each.state.heavy_reads.close()
+        each.state.engine.dispose()
+
+
 def main() -> None:
     """Parse the flags, run the chosen parts, print their numbers."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
@@ -194,66 +258,8 @@ def main() -> None:
         parser.error("sizes must be 1-100,000 trials and repeats 1-20")
 
     if not (args.skip_cohort and args.skip_lists and args.skip_trial_report):
-        url = args.database or f"sqlite:///{tempfile.mkdtemp(prefix='scale-')}/scale.db"
-        upgrade(url)
-        settings = Settings(database_url=url, secret_key="benchmark-secret-" + "x" * 32)
-        app = create_app(settings)
-        token, reference_cohort, trial_id = _seed(app)
-        client = TestClient(app)
-        client.headers["Authorization"] = f"Bearer {token}"
-        figures = "/api/v1/figures/cohort?cohort_id={}"
-        analytics = "/api/v1/analytics/cohort?cohort_id={}"
-        report = f"/api/v1/figures/trials/{trial_id}"
-        # A second site that keeps only the 18 trials: the trial report's paired baseline.
-        small_url = f"sqlite:///{tempfile.mkdtemp(prefix='scale-small-')}/small.db"
-        upgrade(small_url)
-        small_app = create_app(Settings(database_url=small_url, secret_key=settings.secret_key))
-        small_token, _, small_trial = _seed(small_app)
-        small = TestClient(small_app)
-        small.headers["Authorization"] = f"Bearer {small_token}"
-        small_report = _get(small, f"/api/v1/figures/trials/{small_trial}")
-        base: dict[str, float] = {}
-        if not args.skip_cohort:
-            base["figures"] = _median_time(
-                _get(client, figures.format(reference_cohort)), args.repeats
-            )
-            base["analytics"] = _median_time(
-                _get(client, analytics.format(reference_cohort)), args.repeats
-            )
-        if not args.skip_trial_report:
-            base["report"] = _median_time(_get(client, report), args.repeats)
-        print(f"database: {url.split('://')[0]}; baseline: the 18-trial reference cohort")
-        for name, seconds in base.items():
-            print(f"  {name:<18}     18 trials: {seconds:8.3f} s")
-        stored = 18
-        for size in args.sizes:
-            start = time.perf_counter()
-            with transaction(app.state.session_factory) as session:
-                cohort = add_synthetic_cohort(session, size, name=f"Synthetic {size}", seed=size)
-            stored += size
-            print(f"inserted {size} synthetic fitted trials in {time.perf_counter() - start:.1f} s")
-            if not args.skip_cohort:
-                for name, path in (("cohort figures", figures), ("cohort analytics", analytics)):
-                    baseline, seconds = _paired_times(
-                        _get(client, path.format(reference_cohort)),
-                        _get(client, path.format(cohort.cohort_id)),
-                        args.repeats,
-                    )
-                    print(_ratio_line(name, size, seconds, baseline))
-            if not args.skip_lists:
-                for line in _list_lines(client, cohort.cohort_id, size, args.repeats):
-                    print(line)
-            if not args.skip_trial_report:
-                baseline, seconds = _paired_times(small_report, _get(client, report), args.repeats)
-                print(
-                    f"  trial report with {stored:>6} trials stored: {seconds:8.3f} s  (a site of "
-                    f"18 alongside: {baseline:.3f} s)  ratio {seconds / baseline:6.2f}x "
-                    f"({_flat(seconds / baseline)})"
-                )
-        client.close()
-        small.close()
-        app.state.engine.dispose()
-        small_app.state.engine.dispose()
+        with tempfile.TemporaryDirectory(prefix="scale-") as folder:  # ~200 MB at 10,000 trials
+            _cohort_parts(args, Path(folder))
     if not args.skip_live:
         _run_optional("scale_live", "measure_live_latency")
     if not args.skip_ingest:
